@@ -1,0 +1,102 @@
+//! Keypoint state estimation on seeded synthetic frames: a cylinder-model person seen by one
+//! or more D435-like cameras, depth ray-cast exactly, detections = projected keypoints with
+//! pixel noise. Prints the 3D error of the fused keypoints per keypoint and overall.
+//!
+//! ```text
+//! cargo run --release -p hct-core --example keypoints -- [--seed N] [--frames N] [--cameras N]
+//! ```
+//!
+//! The lifted keypoint lies on the body's *surface* (the depth camera sees the skin, not the
+//! joint centre), so its error is about one cylinder radius along the viewing ray: the paper's
+//! lift has this bias by construction; the keypart registration that follows is what
+//! corrects it.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::time::Instant;
+
+use hct_core::body::Keypoint;
+use hct_core::pipeline::{CameraView, KeypointEstimator};
+use hct_core::synth;
+
+fn arg(args: &[String], name: &str, default: u64) -> u64 {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| panic!("{name} takes a whole number, got {v}"))
+        })
+        .unwrap_or(default)
+}
+
+fn main() -> Result<(), hct_core::HctError> {
+    let args: Vec<String> = std::env::args().collect();
+    let seed = arg(&args, "--seed", 1);
+    let frames = arg(&args, "--frames", 200) as usize;
+    let n_cams = arg(&args, "--cameras", 2) as usize;
+
+    let mut rng = synth::SplitMix64::new(seed);
+    let cameras = synth::camera_rig(n_cams)?;
+    let mut est = KeypointEstimator::paper(n_cams)?;
+    let mut errors: Vec<Vec<f64>> = vec![Vec::new(); Keypoint::COUNT];
+    let mut present_frames = 0usize;
+    let mut estimate_time = 0.0;
+    let mut state = synth::random_person(&mut rng);
+    for frame in 0..frames {
+        // A new pose every 10 frames (1 s at the paper's 10 fps).
+        if frame % 10 == 0 {
+            state = synth::random_person(&mut rng);
+        }
+        let pose = synth::default_pose(&state)?;
+        let depth: Vec<_> = cameras
+            .iter()
+            .map(|c| synth::render_depth(c, &pose, 0.0))
+            .collect::<Result<_, _>>()?;
+        let dets: Vec<_> = cameras
+            .iter()
+            .map(|c| synth::detections(c, &pose, 0.85, 1.0, &mut rng))
+            .collect::<Result<_, _>>()?;
+        let views: Vec<_> = (0..n_cams)
+            .map(|i| CameraView {
+                camera: &cameras[i],
+                depth: &depth[i],
+                detections: &dets[i],
+            })
+            .collect();
+        let t = Instant::now();
+        let out = est.estimate(&views)?;
+        estimate_time += t.elapsed().as_secs_f64();
+        for (kp, fused) in out.existing() {
+            present_frames += 1;
+            errors[kp.index()].push((fused.position - pose.keypoint(kp)).norm() * 1000.0);
+        }
+    }
+
+    println!("hct-core keypoint estimation: seed {seed}, {frames} frames, {n_cams} camera(s)");
+    println!("| keypoint | fused in | mean error (mm) | p95 (mm) |");
+    println!("|---|---|---|---|");
+    let mut all = Vec::new();
+    for kp in Keypoint::ALL {
+        let e = &mut errors[kp.index()];
+        all.extend_from_slice(e);
+        let (mean, p95) = stats(e);
+        println!("| {} | {} | {mean:.1} | {p95:.1} |", kp.name(), e.len());
+    }
+    let (mean, p95) = stats(&mut all);
+    println!("| all | {present_frames} | {mean:.1} | {p95:.1} |");
+    println!(
+        "estimator time: {:.2} µs per frame (presence + depth slice + lift + fusion)",
+        1e6 * estimate_time / frames as f64
+    );
+    Ok(())
+}
+
+fn stats(e: &mut [f64]) -> (f64, f64) {
+    if e.is_empty() {
+        return (f64::NAN, f64::NAN);
+    }
+    e.sort_by(f64::total_cmp);
+    let mean = e.iter().sum::<f64>() / e.len() as f64;
+    let p95 = e[((e.len() as f64 * 0.95).ceil() as usize).clamp(1, e.len()) - 1];
+    (mean, p95)
+}

@@ -1,0 +1,47 @@
+//! # hct-core
+//!
+//! The perception core of **hct** (hierarchically connected tree): the COCO-17 body model and
+//! its 24-DOF tree of cylinder keyparts, cameras, and keypoint state estimation from RGB-D
+//! frames seen by several cameras, after Ying, Huang & Dong, *Multi-View Active Sensing for
+//! Human-Robot Interaction via Hierarchically Connected Tree*.
+//!
+//! | module | paper |
+//! |---|---|
+//! | [`body`] | section 3.1, Table 1: keypoints, keyparts, the tree, body model, forward kinematics |
+//! | [`camera`] | Eq. 7 (back-projection), projection, field of view |
+//! | [`heatmap`] | Eq. 2–4: heatmap argmax and confidence, crop transform |
+//! | [`presence`] | Eq. 5 and 11: sliding-window presence |
+//! | [`depth`] | Eq. 6: depth slice |
+//! | [`fusion`] | Eq. 8–10: confidence-weighted multi-camera fusion |
+//! | [`pipeline`] | Algorithm 1, lines 1–13: composable stages behind traits |
+//! | [`synth`] | seeded synthetic frames for examples, tests and benches |
+//!
+//! Equation numbers follow the paper's LaTeX source order; `spec/equations.md` maps each to
+//! its function and property test, and gives the issues' numbering (one higher) beside it.
+//!
+//! ```
+//! use hct_core::{pipeline::{CameraView, KeypointEstimator}, synth};
+//! let mut rng = synth::SplitMix64::new(1);
+//! let cameras = synth::camera_rig(2)?;
+//! let pose = synth::default_pose(&synth::random_person(&mut rng))?;
+//! let depth: Vec<_> = cameras.iter().map(|c| synth::render_depth(c, &pose, 0.0)).collect::<Result<_, _>>()?;
+//! let dets: Vec<_> = cameras.iter().map(|c| synth::detections(c, &pose, 0.9, 0.5, &mut rng)).collect::<Result<_, _>>()?;
+//! let mut est = KeypointEstimator::paper(2)?;
+//! let views: Vec<_> = (0..2).map(|i| CameraView { camera: &cameras[i], depth: &depth[i], detections: &dets[i] }).collect();
+//! let mut frame = est.estimate(&views)?;
+//! for _ in 0..4 { frame = est.estimate(&views)?; } // fill the presence window
+//! assert!(frame.fused[0].is_some(), "the nose is seen");
+//! # Ok::<(), hct_core::HctError>(())
+//! ```
+
+pub mod body;
+pub mod camera;
+pub mod depth;
+pub mod error;
+pub mod fusion;
+pub mod heatmap;
+pub mod pipeline;
+pub mod presence;
+pub mod synth;
+
+pub use error::{HctError, Result};

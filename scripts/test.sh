@@ -1,0 +1,36 @@
+#!/usr/bin/env bash
+# The whole test suite: formatting, lints (warnings are errors), every crate's tests,
+# property tests and doctests. `.ci/run` calls exactly this. Fails loudly on the first error.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+
+for tool in cargo rustfmt cargo-clippy; do
+    command -v "$tool" >/dev/null 2>&1 || {
+        echo "error: '$tool' not found: hct needs the Rust toolchain with rustfmt and clippy" >&2
+        exit 1
+    }
+done
+
+echo "== cargo fmt --check"
+cargo fmt --all -- --check
+
+echo "== cargo clippy --all-targets -- -D warnings"
+cargo clippy --workspace --all-targets --locked -- -D warnings
+
+echo "== cargo test"
+log=$(mktemp)
+trap 'rm -f "$log"' EXIT
+cargo test --workspace --locked 2>&1 | tee "$log"
+read -r passed failed < <(awk '/^test result:/ {
+    for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i }
+} END { print p + 0, f + 0 }' "$log")
+[ "$passed" -gt 0 ] || { echo "error: cargo test ran no test" >&2; exit 1; }
+
+echo "== benches compile"
+cargo bench --workspace --locked --no-run
+
+echo "== examples run"
+cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >/dev/null
+
+echo "all checks passed"
+echo "tests: ${passed} passed, ${failed} failed"

@@ -31,6 +31,7 @@ cargo bench --workspace --locked --no-run
 
 echo "== examples run"
 cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >/dev/null
+cargo run --release --locked -q -p hct-core --example robots >/dev/null
 
 echo "all checks passed"
 echo "tests: ${passed} passed, ${failed} failed"

@@ -56,6 +56,22 @@ pub enum HctError {
         /// Why it is degenerate.
         reason: String,
     },
+    /// A file or string that does not parse as the format it claims (URDF, SRDF, STL, ...).
+    #[error("cannot parse {what}: {reason}")]
+    Parse {
+        /// What was being parsed (file name or format).
+        what: String,
+        /// Why it failed, with the offending element where known.
+        reason: String,
+    },
+    /// A file that cannot be read.
+    #[error("cannot read `{path}`: {reason}")]
+    Io {
+        /// The path.
+        path: String,
+        /// The operating system's reason.
+        reason: String,
+    },
     /// A name (keypoint, keypart, joint, ...) that hct does not know.
     #[error("unknown {what} `{name}`")]
     Unknown {

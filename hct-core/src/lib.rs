@@ -14,6 +14,8 @@
 //! | [`depth`] | Eq. 6: depth slice |
 //! | [`fusion`] | Eq. 8–10: confidence-weighted multi-camera fusion |
 //! | [`pipeline`] | Algorithm 1, lines 1–13: composable stages behind traits |
+//! | [`robot`] | URDF/SRDF robots: kinematic tree, limits, forward kinematics, capsule envelopes |
+//! | [`geometry`], [`mesh`] | capsules and bounding-capsule fitting; STL meshes |
 //! | [`synth`] | seeded synthetic frames for examples, tests and benches |
 //!
 //! Equation numbers follow the paper's LaTeX source order; `spec/equations.md` maps each to
@@ -39,9 +41,12 @@ pub mod camera;
 pub mod depth;
 pub mod error;
 pub mod fusion;
+pub mod geometry;
 pub mod heatmap;
+pub mod mesh;
 pub mod pipeline;
 pub mod presence;
+pub mod robot;
 pub mod synth;
 
 pub use error::{HctError, Result};

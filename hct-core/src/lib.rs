@@ -14,6 +14,7 @@
 //! | [`depth`] | Eq. 6: depth slice |
 //! | [`fusion`] | Eq. 8–10: confidence-weighted multi-camera fusion |
 //! | [`pipeline`] | Algorithm 1, lines 1–13: composable stages behind traits |
+//! | [`icp`] | Eq. 1: ICP of a keypart cloud to its cylinder, closed-form rigid update |
 //! | [`robot`] | URDF/SRDF robots: kinematic tree, limits, forward kinematics, capsule envelopes |
 //! | [`geometry`], [`mesh`] | capsules and bounding-capsule fitting; STL meshes |
 //! | [`synth`] | seeded synthetic frames for examples, tests and benches |
@@ -43,6 +44,7 @@ pub mod error;
 pub mod fusion;
 pub mod geometry;
 pub mod heatmap;
+pub mod icp;
 pub mod mesh;
 pub mod pipeline;
 pub mod presence;

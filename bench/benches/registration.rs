@@ -1,0 +1,79 @@
+//! Keypart registration benchmarks (issue 3): ICP of a 2000-point cylinder cloud, 30
+//! iterations, one thread, for the update rules hct offers. For scale, Open3D 0.20's
+//! point-to-point ICP takes 21.7 ms for 2000 points and 30 iterations on a machine like this
+//! one (issue 3's figure).
+//!
+//! Run: `cargo bench -p hct-bench --bench registration`.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hct_core::body::CylinderDims;
+use hct_core::icp::{register_cylinder, Correspondence, IcpSettings, Update};
+use hct_core::synth::SplitMix64;
+use nalgebra::{Isometry3, Point3, Vector3};
+
+fn cloud(dims: &CylinderDims, n: usize, sigma: f64, truth: &Isometry3<f64>) -> Vec<Point3<f64>> {
+    let mut rng = SplitMix64::new(9);
+    (0..n)
+        .map(|_| {
+            let a = rng.range(-1.6, 1.6);
+            let r = dims.radius + sigma * rng.normal();
+            truth * Point3::new(r * a.cos(), r * a.sin(), rng.range(0.0, dims.length))
+        })
+        .collect()
+}
+
+fn icp(c: &mut Criterion) {
+    let dims = CylinderDims {
+        radius: 0.05,
+        length: 0.3,
+    };
+    let truth = Isometry3::new(Vector3::new(0.2, -0.1, 1.0), Vector3::new(0.3, -0.4, 0.2));
+    let data = cloud(&dims, 2000, 0.003, &truth);
+    let start = truth
+        * Isometry3::new(
+            Vector3::new(0.01, -0.005, 0.01),
+            Vector3::new(0.05, -0.04, 0.0),
+        );
+    let mut g = c.benchmark_group("icp 2000 pts x 30 iterations");
+    for (name, correspondence, update) in [
+        (
+            "surface pairing, Gauss-Newton (default)",
+            Correspondence::Surface,
+            Update::GaussNewton,
+        ),
+        (
+            "surface pairing, closed-form SVD (Eq. 1)",
+            Correspondence::Surface,
+            Update::ClosedForm,
+        ),
+        (
+            "model cloud 2000 pts brute force, closed-form SVD",
+            Correspondence::ModelPoints {
+                rings: 40,
+                per_ring: 40,
+            },
+            Update::ClosedForm,
+        ),
+    ] {
+        let settings = IcpSettings {
+            max_iterations: 30,
+            tolerance: 0.0,
+            correspondence,
+            update,
+            ..IcpSettings::default()
+        };
+        if matches!(correspondence, Correspondence::ModelPoints { .. }) {
+            g.sample_size(10);
+        }
+        g.bench_function(name, |b| {
+            b.iter(|| register_cylinder(black_box(&data), &dims, &start, &settings).unwrap())
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, icp);
+criterion_main!(benches);

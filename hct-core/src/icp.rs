@@ -1,0 +1,515 @@
+//! Registration of a keypart's point cloud to its cylinder model: the ICP of Eq. 1 (the
+//! issues' Eq. 2), `χ = argmin Σ ‖y_i − T(x_i, χ)‖²`, with the rigid update in closed form
+//! (Kabsch: SVD of the 3×3 cross-covariance).
+//!
+//! The cylinder model lives in its own frame: base disc centred at the origin, axis +z,
+//! length `L`, radius `R` (as [`CylinderPose`](crate::body::CylinderPose) places it).
+//! A registration's pose maps model to world. Rotation about the axis (roll) is unobservable
+//! for a cylinder: the paper's model drops it, and results are compared modulo it.
+//!
+//! Correspondences ([`Correspondence`]):
+//! * `Surface` (default): each data point is paired with its closest point on the capped
+//!   cylinder's surface, computed analytically. No sampling error, no nearest-neighbour
+//!   search, and the cost is exactly the squared point-to-surface distance.
+//! * `ModelPoints { .. }`: the paper's literal form, a model cloud `C_model` sampled on the
+//!   surface (a seeded regular lattice) and nearest-neighbour pairing (brute force: a
+//!   reference, not the fast path).
+
+use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::body::CylinderDims;
+use crate::error::{ensure_finite, HctError, Result};
+
+/// How data points are paired with the model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Correspondence {
+    /// Closest point on the analytic capped cylinder surface.
+    Surface,
+    /// Nearest of a model cloud sampled on the surface: `rings × per_ring` lateral points
+    /// plus both caps at the same spacing.
+    ModelPoints {
+        /// Rings along the axis.
+        rings: usize,
+        /// Points around each ring.
+        per_ring: usize,
+    },
+}
+
+/// ICP settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IcpSettings {
+    /// Iteration limit.
+    pub max_iterations: usize,
+    /// Converged when the RMS residual changes by less than this (metres).
+    pub tolerance: f64,
+    /// Fewer data points than this is [`IcpStatus::TooFewPoints`] (at least 3).
+    pub min_points: usize,
+    /// Pairing rule.
+    pub correspondence: Correspondence,
+    /// How each iteration updates the pose.
+    pub update: Update,
+}
+
+/// The per-iteration pose update.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Update {
+    /// The paper's Eq. 1: the closed-form rigid fit of the paired points (SVD). Converges
+    /// slowly along the cylinder's axis, which only the ends constrain.
+    ClosedForm,
+    /// Extension: one damped Gauss–Newton step on the point-to-surface distance (residual
+    /// along the surface normal at the paired point). The ends' normals weigh an axial error
+    /// fully, so it converges in a few iterations where `ClosedForm` needs hundreds.
+    GaussNewton,
+}
+
+impl Default for IcpSettings {
+    fn default() -> Self {
+        IcpSettings {
+            max_iterations: 50,
+            tolerance: 1e-7,
+            min_points: 10,
+            correspondence: Correspondence::Surface,
+            update: Update::GaussNewton,
+        }
+    }
+}
+
+impl IcpSettings {
+    /// Errors unless `max_iterations ≥ 1`, `tolerance ≥ 0` and finite, `min_points ≥ 3`, and a
+    /// model cloud has at least 2 rings of 3 points.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, reason: &str| {
+            Err(HctError::InvalidSetting {
+                name,
+                reason: reason.to_owned(),
+            })
+        };
+        if self.max_iterations == 0 {
+            return bad("max_iterations", "must be at least 1");
+        }
+        if !(self.tolerance.is_finite() && self.tolerance >= 0.0) {
+            return bad("tolerance", "must be finite and >= 0");
+        }
+        if self.min_points < 3 {
+            return bad("min_points", "a rigid fit needs at least 3 points");
+        }
+        if let Correspondence::ModelPoints { rings, per_ring } = self.correspondence {
+            if rings < 2 || per_ring < 3 {
+                return bad(
+                    "correspondence",
+                    "model cloud needs >= 2 rings of >= 3 points",
+                );
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How a registration ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum IcpStatus {
+    /// The residual stopped changing.
+    Converged,
+    /// `max_iterations` ran out first; the pose is the last iterate.
+    IterationLimit,
+    /// Too few data points; the pose is the initial one.
+    TooFewPoints,
+    /// The correspondences could not fix a rotation (all paired model points collinear); the
+    /// pose is the last good iterate.
+    Degenerate,
+}
+
+/// The result of a registration.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct IcpResult {
+    /// Model-to-world pose.
+    pub pose: Isometry3<f64>,
+    /// Outcome.
+    pub status: IcpStatus,
+    /// Iterations run.
+    pub iterations: usize,
+    /// RMS distance of the data to the model at `pose` (under the chosen pairing), metres.
+    pub rms: f64,
+    /// Data points used.
+    pub points: usize,
+}
+
+/// The rigid transform `T` minimising `Σ ‖dst_i − T src_i‖²` (Kabsch / Umeyama without
+/// scale; reflections excluded).
+///
+/// Errors on mismatched lengths, fewer than 3 pairs, non-finite points, or a `src` set whose
+/// spread does not fix a rotation (collinear or coincident points).
+pub fn rigid_fit(src: &[Point3<f64>], dst: &[Point3<f64>]) -> Result<Isometry3<f64>> {
+    if src.len() != dst.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "rigid fit point pairs",
+            expected: src.len(),
+            got: dst.len(),
+        });
+    }
+    if src.len() < 3 {
+        return Err(HctError::Empty {
+            what: "rigid fit (needs 3 pairs)",
+        });
+    }
+    for p in src.iter().chain(dst) {
+        ensure_finite("rigid fit point", p.coords.as_slice())?;
+    }
+    let n = src.len() as f64;
+    let cs = src.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let cd = dst.iter().fold(Vector3::zeros(), |a, p| a + p.coords) / n;
+    let mut h = Matrix3::zeros();
+    let mut spread = Matrix3::zeros();
+    for (s, d) in src.iter().zip(dst) {
+        let a = s.coords - cs;
+        h += a * (d.coords - cd).transpose();
+        spread += a * a.transpose();
+    }
+    let sv = spread.symmetric_eigenvalues();
+    let (_, mid, hi) = sorted3(sv[0], sv[1], sv[2]);
+    if hi.is_nan() || hi <= 0.0 || mid <= 1e-12 * hi {
+        return Err(HctError::Degenerate {
+            what: "rigid fit",
+            reason: "source points are collinear or coincident".to_owned(),
+        });
+    }
+    let rot = kabsch_rotation(&h);
+    let t = cd - rot * cs;
+    Ok(Isometry3::from_parts(
+        Translation3::from(t),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    ))
+}
+
+fn sorted3(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
+    let mut v = [a, b, c];
+    v.sort_by(f64::total_cmp);
+    (v[0], v[1], v[2])
+}
+
+/// `R = V diag(1, 1, det(V Uᵀ)) Uᵀ` for `H = U Σ Vᵀ`.
+#[cfg(not(feature = "faer"))]
+fn kabsch_rotation(h: &Matrix3<f64>) -> Rotation3<f64> {
+    let svd = h.svd(true, true);
+    match (svd.u, svd.v_t) {
+        (Some(u), Some(v_t)) => {
+            let v = v_t.transpose();
+            let d = (v * u.transpose()).determinant().signum();
+            let m = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
+            Rotation3::from_matrix_unchecked(m)
+        }
+        _ => Rotation3::identity(),
+    }
+}
+
+/// `R = V diag(1, 1, det(V Uᵀ)) Uᵀ` for `H = U Σ Vᵀ`, with faer's SVD.
+#[cfg(feature = "faer")]
+fn kabsch_rotation(h: &Matrix3<f64>) -> Rotation3<f64> {
+    let m = faer::Mat::<f64>::from_fn(3, 3, |i, j| h[(i, j)]);
+    let Ok(svd) = m.svd() else {
+        return Rotation3::identity();
+    };
+    let u = Matrix3::from_fn(|i, j| svd.U()[(i, j)]);
+    let v = Matrix3::from_fn(|i, j| svd.V()[(i, j)]);
+    let d = (v * u.transpose()).determinant().signum();
+    Rotation3::from_matrix_unchecked(
+        v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose(),
+    )
+}
+
+/// The closest point to `p` (model frame) on the surface of the capped cylinder.
+pub fn closest_on_cylinder(p: &Point3<f64>, dims: &CylinderDims) -> Point3<f64> {
+    closest_with_normal(p, dims).0
+}
+
+/// The closest surface point and the unit outward normal there (for a point outside the
+/// solid, the direction from the closest point to it: the distance's gradient, which at a rim
+/// is neither the lateral nor the cap normal).
+#[inline]
+pub fn closest_with_normal(p: &Point3<f64>, dims: &CylinderDims) -> (Point3<f64>, Vector3<f64>) {
+    let (r, l) = (dims.radius, dims.length);
+    let rho = (p.x * p.x + p.y * p.y).sqrt();
+    let (ux, uy) = if rho > 1e-15 {
+        (p.x / rho, p.y / rho)
+    } else {
+        (1.0, 0.0)
+    };
+    let zc = p.z.clamp(0.0, l);
+    // Lateral candidate and its squared distance.
+    let lat = Point3::new(r * ux, r * uy, zc);
+    let d_lat = (rho - r) * (rho - r) + (p.z - zc) * (p.z - zc);
+    // Cap candidates share the clamped disc point.
+    let (dx, dy, drho) = if rho > r {
+        (r * ux, r * uy, rho - r)
+    } else {
+        (p.x, p.y, 0.0)
+    };
+    let d_bot = drho * drho + p.z * p.z;
+    let d_top = drho * drho + (p.z - l) * (p.z - l);
+    let (m, piece_normal) = if d_lat <= d_bot && d_lat <= d_top {
+        (lat, Vector3::new(ux, uy, 0.0))
+    } else if d_bot <= d_top {
+        (Point3::new(dx, dy, 0.0), -Vector3::z())
+    } else {
+        (Point3::new(dx, dy, l), Vector3::z())
+    };
+    let outside = rho > r || p.z < 0.0 || p.z > l;
+    let d = p - m;
+    let n2 = d.norm_squared();
+    let normal = if outside && n2 > 1e-24 {
+        d / n2.sqrt()
+    } else {
+        piece_normal
+    };
+    (m, normal)
+}
+
+/// One damped Gauss–Newton step on `Σ (nᵢ·(yᵢ − T mᵢ))²` over a world-side twist
+/// `(ω, v)`: `T ← exp(ω, v) · T`. Rotation about the cylinder's own axis is in the normal
+/// matrix's null space (roll is unobservable); the damping `λ = 1e-9 · trace` keeps the
+/// solve regular and leaves roll alone, since the gradient has no component along it.
+fn gauss_newton_step(
+    pose: &Isometry3<f64>,
+    matched: &[(Point3<f64>, Vector3<f64>)],
+    cloud: &[Point3<f64>],
+) -> Result<Isometry3<f64>> {
+    let mut jtj = nalgebra::Matrix6::<f64>::zeros();
+    let mut jtr = nalgebra::Vector6::<f64>::zeros();
+    let rot = pose.rotation.to_rotation_matrix().into_inner();
+    let t = pose.translation.vector;
+    for ((m, n), y) in matched.iter().zip(cloud) {
+        let p = Point3::from(rot * m.coords + t);
+        let nw = rot * n;
+        let r = nw.dot(&(y - p));
+        let c = p.coords.cross(&nw);
+        let j = nalgebra::Vector6::new(c.x, c.y, c.z, nw.x, nw.y, nw.z);
+        jtj += j * j.transpose();
+        jtr += j * r;
+    }
+    let damping = 1e-9 * jtj.trace().max(1e-30);
+    jtj += nalgebra::Matrix6::identity() * damping;
+    let step = jtj
+        .cholesky()
+        .map(|c| c.solve(&jtr))
+        .ok_or(HctError::Degenerate {
+            what: "Gauss-Newton step",
+            reason: "normal matrix not positive definite".to_owned(),
+        })?;
+    let omega = Vector3::new(step[0], step[1], step[2]);
+    let v = Vector3::new(step[3], step[4], step[5]);
+    let delta = Isometry3::from_parts(
+        Translation3::from(v),
+        UnitQuaternion::from_scaled_axis(omega),
+    );
+    Ok(delta * pose)
+}
+
+/// The model cloud of `ModelPoints`: `rings × per_ring` lattice points on the lateral
+/// surface and caps filled at the ring spacing.
+pub fn sample_cylinder(dims: &CylinderDims, rings: usize, per_ring: usize) -> Vec<Point3<f64>> {
+    let mut pts = Vec::new();
+    let rings = rings.max(2);
+    let per_ring = per_ring.max(3);
+    for i in 0..rings {
+        let z = dims.length * i as f64 / (rings - 1) as f64;
+        for k in 0..per_ring {
+            let a = std::f64::consts::TAU * k as f64 / per_ring as f64;
+            pts.push(Point3::new(dims.radius * a.cos(), dims.radius * a.sin(), z));
+        }
+    }
+    let spacing = std::f64::consts::TAU * dims.radius / per_ring as f64;
+    let n_r = (dims.radius / spacing).floor() as usize;
+    for j in 1..=n_r {
+        let rr = dims.radius * (j as f64 - 0.5) / n_r as f64;
+        let count = ((std::f64::consts::TAU * rr / spacing).round() as usize).max(1);
+        for k in 0..count {
+            let a = std::f64::consts::TAU * k as f64 / count as f64;
+            for z in [0.0, dims.length] {
+                pts.push(Point3::new(rr * a.cos(), rr * a.sin(), z));
+            }
+        }
+    }
+    pts
+}
+
+/// Registers `cloud` (world frame) to the cylinder `dims`, starting from `initial`
+/// (model-to-world). Eq. 1 with the chosen correspondences, iterated to convergence.
+///
+/// Errors on invalid settings or dimensions and on non-finite points; an empty or small
+/// cloud is the outcome [`IcpStatus::TooFewPoints`].
+pub fn register_cylinder(
+    cloud: &[Point3<f64>],
+    dims: &CylinderDims,
+    initial: &Isometry3<f64>,
+    settings: &IcpSettings,
+) -> Result<IcpResult> {
+    settings.validate()?;
+    ensure_finite("cylinder dimensions", &[dims.radius, dims.length])?;
+    if dims.radius <= 0.0 || dims.length <= 0.0 {
+        return Err(HctError::InvalidSetting {
+            name: "cylinder",
+            reason: "radius and length must be > 0".to_owned(),
+        });
+    }
+    for p in cloud {
+        ensure_finite("point cloud", p.coords.as_slice())?;
+    }
+    ensure_finite("initial pose", initial.translation.vector.as_slice())?;
+    ensure_finite("initial pose", initial.rotation.coords.as_slice())?;
+    if cloud.len() < settings.min_points {
+        return Ok(IcpResult {
+            pose: *initial,
+            status: IcpStatus::TooFewPoints,
+            iterations: 0,
+            rms: f64::NAN,
+            points: cloud.len(),
+        });
+    }
+    let model = match settings.correspondence {
+        Correspondence::Surface => Vec::new(),
+        Correspondence::ModelPoints { rings, per_ring } => sample_cylinder(dims, rings, per_ring),
+    };
+    let pair = |q: &Point3<f64>| -> (Point3<f64>, Vector3<f64>) {
+        match settings.correspondence {
+            Correspondence::Surface => closest_with_normal(q, dims),
+            Correspondence::ModelPoints { .. } => {
+                let m = model
+                    .iter()
+                    .copied()
+                    .min_by(|a, b| (a - q).norm_squared().total_cmp(&(b - q).norm_squared()))
+                    .unwrap_or(*q);
+                (m, closest_with_normal(&m, dims).1)
+            }
+        }
+    };
+    let mut pose = *initial;
+    let mut matched = vec![(Point3::origin(), Vector3::zeros()); cloud.len()];
+    let mut prev_rms = f64::INFINITY;
+    let mut status = IcpStatus::IterationLimit;
+    let mut iterations = 0;
+    let mut rms = f64::NAN;
+    for it in 0..settings.max_iterations {
+        iterations = it + 1;
+        // y ↦ Rᵀ(y − t) with the rotation as a matrix: cheaper per point than a quaternion.
+        let rt = pose.rotation.to_rotation_matrix().into_inner().transpose();
+        let t = pose.translation.vector;
+        let mut sq = 0.0;
+        for (m, y) in matched.iter_mut().zip(cloud) {
+            let q = Point3::from(rt * (y.coords - t));
+            *m = pair(&q);
+            sq += (q - m.0).norm_squared();
+        }
+        rms = (sq / cloud.len() as f64).sqrt();
+        if (prev_rms - rms).abs() <= settings.tolerance {
+            status = IcpStatus::Converged;
+            break;
+        }
+        prev_rms = rms;
+        let next = match settings.update {
+            Update::ClosedForm => {
+                let src: Vec<_> = matched.iter().map(|m| m.0).collect();
+                rigid_fit(&src, cloud)
+            }
+            Update::GaussNewton => gauss_newton_step(&pose, &matched, cloud),
+        };
+        match next {
+            Ok(next) => pose = next,
+            Err(HctError::Degenerate { .. }) => {
+                status = IcpStatus::Degenerate;
+                break;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+    Ok(IcpResult {
+        pose,
+        status,
+        iterations,
+        rms,
+        points: cloud.len(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rigid_fit_recovers_a_transform_and_rejects_bad_input() {
+        let src = [
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(0.0, 2.0, 0.0),
+            Point3::new(0.0, 0.0, 3.0),
+        ];
+        let t = Isometry3::new(Vector3::new(0.3, -1.0, 2.0), Vector3::new(0.4, 0.2, -1.1));
+        let dst: Vec<_> = src.iter().map(|p| t * p).collect();
+        let fit = rigid_fit(&src, &dst).unwrap();
+        for (s, d) in src.iter().zip(&dst) {
+            assert!((fit * s - d).norm() < 1e-12);
+        }
+        let line = [
+            Point3::new(0.0, 0.0, 0.0),
+            Point3::new(1.0, 0.0, 0.0),
+            Point3::new(2.0, 0.0, 0.0),
+        ];
+        assert!(matches!(
+            rigid_fit(&line, &line),
+            Err(HctError::Degenerate { .. })
+        ));
+        assert!(rigid_fit(&src[..2], &dst[..2]).is_err());
+        assert!(rigid_fit(&src, &dst[..3]).is_err());
+    }
+
+    #[test]
+    fn closest_point_lies_on_the_surface() {
+        let dims = CylinderDims {
+            radius: 0.1,
+            length: 0.5,
+        };
+        let cases = [
+            (Point3::new(0.3, 0.0, 0.2), Point3::new(0.1, 0.0, 0.2)),
+            (Point3::new(0.0, 0.05, 0.9), Point3::new(0.0, 0.05, 0.5)),
+            (Point3::new(0.0, 0.01, 0.25), Point3::new(0.0, 0.1, 0.25)),
+            (Point3::new(0.3, 0.0, -0.2), Point3::new(0.1, 0.0, 0.0)),
+        ];
+        for (p, want) in cases {
+            assert!(
+                (closest_on_cylinder(&p, &dims) - want).norm() < 1e-12,
+                "{p:?}"
+            );
+        }
+    }
+
+    #[test]
+    fn small_and_bad_clouds() {
+        let dims = CylinderDims {
+            radius: 0.05,
+            length: 0.3,
+        };
+        let r =
+            register_cylinder(&[], &dims, &Isometry3::identity(), &IcpSettings::default()).unwrap();
+        assert_eq!(r.status, IcpStatus::TooFewPoints);
+        let nan = vec![Point3::new(f64::NAN, 0.0, 0.0); 20];
+        assert!(
+            register_cylinder(&nan, &dims, &Isometry3::identity(), &IcpSettings::default())
+                .is_err()
+        );
+        let bad = IcpSettings {
+            min_points: 2,
+            ..Default::default()
+        };
+        assert!(register_cylinder(&[], &dims, &Isometry3::identity(), &bad).is_err());
+        let zero = CylinderDims {
+            radius: 0.0,
+            length: 0.3,
+        };
+        assert!(
+            register_cylinder(&[], &zero, &Isometry3::identity(), &IcpSettings::default()).is_err()
+        );
+    }
+}

@@ -75,5 +75,65 @@ fn icp(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, icp);
+/// The keypart stage for one frame: 2 cameras at 640×480, masks, extraction,
+/// preprocessing (1 cm voxels, clustering) and hierarchical registration of the 10 keyparts.
+fn body_frame(c: &mut Criterion) {
+    use hct_core::body::{BodyModel, BodyState};
+    use hct_core::depth::DiscMean;
+    use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+    use hct_core::synth;
+    let model = BodyModel::default();
+    let mut rng = SplitMix64::new(1);
+    let cams = synth::camera_rig(2).unwrap();
+    let pose = model
+        .forward_kinematics(&synth::random_person(&mut rng))
+        .unwrap();
+    let depth: Vec<_> = cams
+        .iter()
+        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
+        .collect();
+    let dets: Vec<_> = cams
+        .iter()
+        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
+        .collect();
+    let views: Vec<_> = (0..2)
+        .map(|i| CameraView {
+            camera: &cams[i],
+            depth: &depth[i],
+            detections: &dets[i],
+        })
+        .collect();
+    let mut est = KeypointEstimator::paper(2).unwrap();
+    let mut kf = est.estimate(&views).unwrap();
+    for _ in 0..4 {
+        kf = est.estimate(&views).unwrap();
+    }
+    let settings = BodySettings::default();
+    let sampler = DiscMean::default();
+    let rest = BodyState::default();
+    let points: usize = {
+        let b = sense_body(&model, &views, &kf, &sampler, &[], &rest, &settings).unwrap();
+        b.clouds.clouds.iter().map(Vec::len).sum()
+    };
+    eprintln!("keypart stage: {points} points after preprocessing");
+    c.bench_function(
+        "keypart stage 2 cams 640x480 (masks+extraction+preprocessing+tree)",
+        |b| {
+            b.iter(|| {
+                sense_body(
+                    &model,
+                    black_box(&views),
+                    &kf,
+                    &sampler,
+                    &[],
+                    &rest,
+                    &settings,
+                )
+                .unwrap()
+            })
+        },
+    );
+}
+
+criterion_group!(benches, icp, body_frame);
 criterion_main!(benches);

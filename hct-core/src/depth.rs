@@ -11,6 +11,7 @@
 use nalgebra::Point2;
 
 use crate::error::{ensure_finite, HctError, Result};
+use crate::math::{ceil_i64, floor_i64};
 
 /// A depth image in metres, row-major. Zero, negative, NaN and infinite values mean "no data".
 #[derive(Debug, Clone, PartialEq)]
@@ -241,29 +242,6 @@ fn sum_valid(span: &[f32]) -> (f64, usize) {
         count += usize::from(valid);
     }
     (sum, count)
-}
-
-/// `floor(x)` as an integer without a libm call (baseline x86-64 has no rounding
-/// instruction); saturates like `as` for values outside `i64`.
-#[inline]
-fn floor_i64(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) > x {
-        t - 1
-    } else {
-        t
-    }
-}
-
-/// `ceil(x)` as an integer without a libm call.
-#[inline]
-fn ceil_i64(x: f64) -> i64 {
-    let t = x as i64;
-    if (t as f64) < x {
-        t + 1
-    } else {
-        t
-    }
 }
 
 /// Turns a neighbourhood of a depth image into one depth for a keypoint.

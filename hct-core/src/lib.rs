@@ -13,10 +13,13 @@
 //! | [`presence`] | Eq. 5 and 11: sliding-window presence |
 //! | [`depth`] | Eq. 6: depth slice |
 //! | [`fusion`] | Eq. 8–10: confidence-weighted multi-camera fusion |
+//! | [`keypart`] | Eq. 11–13: mask keypoints, trapezoids, depth-ordered label images, cloud extraction |
+//! | [`cloud`] | voxel filter, pass-through, Euclidean clustering, robot-point removal |
 //! | [`pipeline`] | Algorithm 1, lines 1–13: composable stages behind traits |
 //! | [`icp`] | Eq. 1: ICP of a keypart cloud to its cylinder, closed-form rigid update |
 //! | [`robot`] | URDF/SRDF robots: kinematic tree, limits, forward kinematics, capsule envelopes |
 //! | [`geometry`], [`mesh`] | capsules and bounding-capsule fitting; STL meshes |
+//! | [`tree`] | section 4.1: supplementation, hierarchical estimation with joint constraints and limits |
 //! | [`synth`] | seeded synthetic frames for examples, tests and benches |
 //!
 //! Equation numbers follow the paper's LaTeX source order; `spec/equations.md` maps each to
@@ -39,16 +42,20 @@
 
 pub mod body;
 pub mod camera;
+pub mod cloud;
 pub mod depth;
 pub mod error;
 pub mod fusion;
 pub mod geometry;
 pub mod heatmap;
 pub mod icp;
+pub mod keypart;
+pub mod math;
 pub mod mesh;
 pub mod pipeline;
 pub mod presence;
 pub mod robot;
 pub mod synth;
+pub mod tree;
 
 pub use error::{HctError, Result};

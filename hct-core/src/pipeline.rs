@@ -14,7 +14,7 @@
 
 use nalgebra::Point3;
 
-use crate::body::Keypoint;
+use crate::body::{Keypart, Keypoint};
 use crate::camera::Camera;
 use crate::depth::{DepthImage, DepthSampler, DiscMean};
 use crate::error::{HctError, Result};
@@ -133,6 +133,10 @@ pub struct CameraKeypoints {
     pub depth: [Option<f64>; Keypoint::COUNT],
     /// Eq. 7's camera-frame point where the depth was found.
     pub lifted: [Option<Point3<f64>>; Keypoint::COUNT],
+    /// Eq. 11's weighted score per keypart (window over `c_(j) = max_{k ∈ K_(j)} c_k`).
+    pub part_scores: [f64; Keypart::COUNT],
+    /// `E_j = 1`: the keypart is present in this camera's view.
+    pub part_present: [bool; Keypart::COUNT],
 }
 
 /// The estimator's output for one frame.
@@ -163,6 +167,8 @@ pub struct KeypointEstimator<S = DiscMean, F = ConfidenceWeightedFusion> {
     cameras: usize,
     /// `cameras × 17` windows, camera-major.
     windows: Vec<PresenceWindow>,
+    /// `cameras × 10` keypart windows (Eq. 11), camera-major.
+    part_windows: Vec<PresenceWindow>,
     scratch: Vec<KeypointObservation>,
 }
 
@@ -189,6 +195,7 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
             sampler,
             fuser,
             cameras,
+            part_windows: vec![window.clone(); cameras * Keypart::COUNT],
             windows: vec![window; cameras * Keypoint::COUNT],
             scratch: Vec::with_capacity(cameras),
         })
@@ -199,6 +206,11 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
         self.cameras
     }
 
+    /// The presence window of one keypart in one camera (`None` for an unknown camera).
+    pub fn part_window(&self, camera: usize, part: Keypart) -> Option<&PresenceWindow> {
+        (camera < self.cameras).then(|| &self.part_windows[camera * Keypart::COUNT + part.index()])
+    }
+
     /// The presence window of one keypoint in one camera (`None` for an unknown camera).
     pub fn window(&self, camera: usize, kp: Keypoint) -> Option<&PresenceWindow> {
         (camera < self.cameras).then(|| &self.windows[camera * Keypoint::COUNT + kp.index()])
@@ -207,6 +219,7 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
     /// Forgets all history (a new sequence).
     pub fn reset(&mut self) {
         self.windows.iter_mut().for_each(PresenceWindow::reset);
+        self.part_windows.iter_mut().for_each(PresenceWindow::reset);
     }
 
     /// Processes one synchronised frame: `views[i]` is camera `i`.
@@ -239,7 +252,16 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
                 present: [false; Keypoint::COUNT],
                 depth: [None; Keypoint::COUNT],
                 lifted: [None; Keypoint::COUNT],
+                part_scores: [0.0; Keypart::COUNT],
+                part_present: [false; Keypart::COUNT],
             };
+            for part in Keypart::ALL {
+                let window = &mut self.part_windows[i * Keypart::COUNT + part.index()];
+                window.push(keypart_confidence(view.detections, part))?;
+                let score = window.score();
+                ck.part_scores[part.index()] = score;
+                ck.part_present[part.index()] = presence_decision(score, window.settings().alpha);
+            }
             for kp in Keypoint::ALL {
                 let det = view.detections.get(kp);
                 let window = &mut self.windows[i * Keypoint::COUNT + kp.index()];
@@ -278,6 +300,14 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
     }
 }
 
+/// Eq. 11's `c_(j)`: the largest confidence among the keypart's keypoints.
+pub fn keypart_confidence(detections: &Detections2D, part: Keypart) -> f64 {
+    part.keypoints()
+        .iter()
+        .map(|&k| detections.get(k).confidence)
+        .fold(0.0, f64::max)
+}
+
 /// A detector in front of an estimator: frames in, fused keypoints out.
 #[derive(Debug, Clone)]
 pub struct KeypointPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion> {
@@ -307,4 +337,117 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> KeypointPipeline<D,
         let keypoints = self.estimator.estimate(&views)?;
         Ok((detections, keypoints))
     }
+}
+
+/// Settings of the keypart stage ([`sense_body`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BodySettings {
+    /// Voxel, pass-through, clustering and robot-removal settings.
+    pub preprocess: crate::cloud::PreprocessSettings,
+    /// Hierarchical estimation settings.
+    pub tree: crate::tree::TreeSettings,
+    /// Depth pass-through at extraction, metres (D435: 0.2–10 m; default `(0.2, 6.0)`).
+    pub depth_range: Option<(f64, f64)>,
+}
+
+/// The keypart stage's output for one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyFrame {
+    /// Per camera, its label image.
+    pub labels: Vec<crate::keypart::LabelImage>,
+    /// Keypart clouds after preprocessing (what registration saw).
+    pub clouds: crate::keypart::KeypartClouds,
+    /// `E_j = 1` in at least one camera.
+    pub observed: [bool; Keypart::COUNT],
+    /// The tree estimate, `None` when the torso could not be placed.
+    pub estimate: Option<crate::tree::TreeEstimate>,
+}
+
+/// Algorithm 1, lines 14–28: mask keypoints and trapezoids per camera (Eq. 12–13), label
+/// images in depth order, cloud extraction, preprocessing (voxel, pass-through, robot
+/// removal, the keypart's Euclidean cluster) and hierarchical estimation of the tree.
+///
+/// `views` and `keypoints` are the same frame's keypoint-stage input and output;
+/// `robot` holds the robot's link envelopes at its current joint state (already padded, or
+/// padded here by `preprocess.robot_padding`).
+pub fn sense_body<S: DepthSampler>(
+    model: &crate::body::BodyModel,
+    views: &[CameraView<'_>],
+    keypoints: &KeypointFrame,
+    sampler: &S,
+    robot: &[crate::geometry::Capsule],
+    previous: &crate::body::BodyState,
+    settings: &BodySettings,
+) -> Result<BodyFrame> {
+    use crate::cloud::{
+        euclidean_clusters, pass_through, remove_robot, select_cluster, voxel_filter,
+    };
+    use crate::keypart::{extract_clouds, mask_keypoints, trapezoid, KeypartClouds, LabelImage};
+    settings.preprocess.validate()?;
+    if views.len() != keypoints.cameras.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "camera views vs keypoint frame",
+            expected: keypoints.cameras.len(),
+            got: views.len(),
+        });
+    }
+    let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
+    let mut raw = KeypartClouds::default();
+    let mut labels = Vec::with_capacity(views.len());
+    let mut observed = [false; Keypart::COUNT];
+    for (view, ck) in views.iter().zip(&keypoints.cameras) {
+        let kps = mask_keypoints(view.camera, view.detections, &keypoints.fused);
+        let mut traps = Vec::new();
+        for part in Keypart::ALL {
+            if !ck.part_present[part.index()] {
+                continue;
+            }
+            observed[part.index()] = true;
+            if let Some(t) = trapezoid(part, view.camera, model, &kps, view.depth, sampler)? {
+                traps.push(t);
+            }
+        }
+        let k = view.camera.intrinsics();
+        let img = LabelImage::draw(k.width, k.height, &traps)?;
+        extract_clouds(view.camera, view.depth, &img, depth_range, &mut raw)?;
+        labels.push(img);
+    }
+    let pre = &settings.preprocess;
+    let padded: Vec<_> = robot.iter().map(|c| c.padded(pre.robot_padding)).collect();
+    let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
+    let mut clouds = KeypartClouds::default();
+    for part in Keypart::ALL {
+        let pts = voxel_filter(raw.get(part), pre.voxel)?;
+        let pts = pass_through(&pts, &pre.workspace);
+        let pts = remove_robot(&pts, &padded);
+        let clusters = euclidean_clusters(&pts, pre.cluster_tolerance, pre.min_cluster)?;
+        let ends: Vec<_> = part
+            .keypoints()
+            .iter()
+            .filter_map(|&k| fused_at(k))
+            .collect();
+        let axis = match ends.as_slice() {
+            [] => None,
+            [a, rest @ ..] => {
+                let b = rest.last().copied().unwrap_or(*a);
+                crate::geometry::Capsule::new(*a, b, model.part(part).radius + pre.axis_reach).ok()
+            }
+        };
+        let chosen: Option<&[usize]> = match &axis {
+            Some(axis) => select_cluster(&pts, &clusters, axis),
+            None => clusters.first().map(Vec::as_slice),
+        };
+        clouds.clouds[part.index()] =
+            chosen.map_or_else(Vec::new, |c| c.iter().map(|&i| pts[i]).collect());
+    }
+    let fused: [Option<Point3<f64>>; Keypoint::COUNT] =
+        keypoints.fused.map(|f| f.map(|f| f.position));
+    let estimate =
+        crate::tree::estimate_tree(model, &fused, &clouds, &observed, previous, &settings.tree)?;
+    Ok(BodyFrame {
+        labels,
+        clouds,
+        observed,
+        estimate,
+    })
 }

@@ -1,0 +1,418 @@
+//! Keypart point-cloud extraction (paper section 4.3; Eq. 11–13, the issues' Eq. 12–14).
+//!
+//! Per camera: the mask keypoints of Eq. 12 (fused keypoints projected into the camera, the
+//! detector's own 2D estimate where a keypoint was not fused), one isosceles trapezoid per
+//! present keypart (Eq. 13), the trapezoids drawn into a label image from far to near so
+//! nearer keypparts occlude farther ones, and one pass over depth and labels that
+//! back-projects every labelled pixel into its keypart's world-frame cloud.
+//!
+//! **Reading of Eq. 13.** `L_{j,b} = f·R_j / d_{j,b}` is taken as the *half*-width of base
+//! `b`: a cylinder of radius `R` at depth `d` projects to a band `2fR/d` pixels wide, so a
+//! trapezoid whose bases extend `L` either side of their midpoints is exactly as wide as the
+//! cylinder's image. Reading `L` as the full width would mask only the middle half of each
+//! limb.
+
+use nalgebra::{Point2, Point3, Vector2};
+
+use crate::body::{BodyModel, Keypart, Keypoint};
+use crate::camera::Camera;
+use crate::depth::{is_valid_depth, DepthImage, DepthSampler};
+use crate::error::{HctError, Result};
+use crate::fusion::FusedKeypoint;
+use crate::heatmap::Detections2D;
+
+/// A mask keypoint (Eq. 12): where keypoint `k` lies in this camera's image, and the depth of
+/// the fused point when the position came from fusion.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MaskKeypoint {
+    /// Pixel position.
+    pub pixel: Point2<f64>,
+    /// Camera-frame depth of the fused keypoint, when it was fused and lies in front.
+    pub depth: Option<f64>,
+}
+
+/// Eq. 12 for one camera: fused keypoints (`k ∈ K_E`) projected, `K p̄* / d*`; the others
+/// (and fused ones behind the camera) keep the detector's 2D estimate.
+pub fn mask_keypoints(
+    camera: &Camera,
+    detections: &Detections2D,
+    fused: &[Option<FusedKeypoint>; Keypoint::COUNT],
+) -> [MaskKeypoint; Keypoint::COUNT] {
+    let mut out = [MaskKeypoint {
+        pixel: Point2::origin(),
+        depth: None,
+    }; Keypoint::COUNT];
+    for kp in Keypoint::ALL {
+        let det = detections.get(kp).pixel;
+        out[kp.index()] = fused[kp.index()]
+            .and_then(|f| {
+                let pc = camera.world_to_camera(&f.position);
+                camera.project_camera(&pc).map(|px| MaskKeypoint {
+                    pixel: px,
+                    depth: Some(pc.z),
+                })
+            })
+            .unwrap_or(MaskKeypoint {
+                pixel: det,
+                depth: None,
+            });
+    }
+    out
+}
+
+/// An isosceles trapezoid in the image enveloping one keypart's projection.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Trapezoid {
+    /// The keypart.
+    pub part: Keypart,
+    /// Midpoint of the upper base (the joint end).
+    pub upper: Point2<f64>,
+    /// Midpoint of the lower base.
+    pub lower: Point2<f64>,
+    /// Half-width of the upper base, `f R / d_upper`, pixels.
+    pub upper_half_width: f64,
+    /// Half-width of the lower base, pixels.
+    pub lower_half_width: f64,
+    /// Depth used for drawing order: the mean of the two bases' depths, metres.
+    pub depth: f64,
+}
+
+impl Trapezoid {
+    /// The four corners, in order around the boundary.
+    pub fn corners(&self) -> [Point2<f64>; 4] {
+        let axis = self.lower - self.upper;
+        let len = axis.norm();
+        // A keypart seen end-on has no image axis: use a square (x as the axis).
+        let (dir, upper, lower) = if len < 1e-9 {
+            let h = self.upper_half_width.max(self.lower_half_width);
+            let d = Vector2::x();
+            (d, self.upper - d * h, self.lower + d * h)
+        } else {
+            (axis / len, self.upper, self.lower)
+        };
+        let n = Vector2::new(-dir.y, dir.x);
+        [
+            upper - n * self.upper_half_width,
+            upper + n * self.upper_half_width,
+            lower + n * self.lower_half_width,
+            lower - n * self.lower_half_width,
+        ]
+    }
+
+    /// Whether the pixel centre `p` lies inside (or on) the trapezoid.
+    pub fn contains(&self, p: &Point2<f64>) -> bool {
+        inside_quad(&self.corners(), p)
+    }
+}
+
+/// Whether `p` lies inside (or on) the convex quadrilateral `c` (either orientation).
+fn inside_quad(c: &[Point2<f64>; 4], p: &Point2<f64>) -> bool {
+    let mut sign = 0.0;
+    for i in 0..4 {
+        let (a, b) = (c[i], c[(i + 1) % 4]);
+        let cross = (b - a).perp(&(p - a));
+        if cross.abs() < 1e-12 {
+            continue;
+        }
+        if sign == 0.0 {
+            sign = cross.signum();
+        } else if cross.signum() != sign {
+            return false;
+        }
+    }
+    sign != 0.0
+}
+
+/// A base midpoint in the image and, where known, its depth from fused keypoints.
+type BaseMidpoint = (Point2<f64>, Option<f64>);
+
+/// The base midpoints of a keypart in the image, from its mask keypoints: limb segments
+/// run from their joint keypoint to their end keypoint; the torso from the shoulders'
+/// midpoint to the hips'; the head along the line from the shoulders' midpoint through the
+/// ears' midpoint, placed by the body model's neck and head lengths.
+fn base_midpoints(
+    part: Keypart,
+    kps: &[MaskKeypoint; Keypoint::COUNT],
+    model: &BodyModel,
+) -> (BaseMidpoint, BaseMidpoint) {
+    use Keypoint::*;
+    let at = |k: Keypoint| (kps[k.index()].pixel, kps[k.index()].depth);
+    let mid = |a: Keypoint, b: Keypoint| {
+        let (pa, da) = at(a);
+        let (pb, db) = at(b);
+        let d = match (da, db) {
+            (Some(x), Some(y)) => Some(0.5 * (x + y)),
+            (x, y) => x.or(y),
+        };
+        (nalgebra::center(&pa, &pb), d)
+    };
+    match part {
+        Keypart::Torso => (mid(LeftShoulder, RightShoulder), mid(LeftHip, RightHip)),
+        Keypart::Head => {
+            let (neck, dn) = mid(LeftShoulder, RightShoulder);
+            let (ears, de) = mid(LeftEar, RightEar);
+            let head = model.part(Keypart::Head);
+            let centre = model.neck_length + 0.5 * head.length;
+            let along = |s: f64| neck + (ears - neck) * (s / centre);
+            let d = de.or(dn);
+            (
+                (along(model.neck_length + head.length), d),
+                (along(model.neck_length), d),
+            )
+        }
+        _ => {
+            let joint = part.joint().map_or(Nose, |j| j.keypoints()[0]);
+            let end = part.end_keypoint().unwrap_or(joint);
+            (at(joint), at(end))
+        }
+    }
+}
+
+/// Eq. 13: the trapezoid of a present keypart in one camera. Each base's depth is the depth
+/// slice at its midpoint; where the image has no valid depth there, the fused keypoints'
+/// depth stands in. `Ok(None)` when neither gives a depth (the keypart is not drawn in this
+/// camera).
+pub fn trapezoid<S: DepthSampler>(
+    part: Keypart,
+    camera: &Camera,
+    model: &BodyModel,
+    kps: &[MaskKeypoint; Keypoint::COUNT],
+    depth: &DepthImage,
+    sampler: &S,
+) -> Result<Option<Trapezoid>> {
+    let ((upper, du), (lower, dl)) = base_midpoints(part, kps, model);
+    let f = camera.intrinsics().focal();
+    let radius = model.part(part).radius;
+    let base_depth = |p: &Point2<f64>, fallback: Option<f64>| -> Result<Option<f64>> {
+        Ok(sampler.sample(depth, p)?.or(fallback).filter(|d| *d > 0.0))
+    };
+    let (Some(d_up), Some(d_lo)) = (base_depth(&upper, du)?, base_depth(&lower, dl)?) else {
+        return Ok(None);
+    };
+    Ok(Some(Trapezoid {
+        part,
+        upper,
+        lower,
+        upper_half_width: f * radius / d_up,
+        lower_half_width: f * radius / d_lo,
+        depth: 0.5 * (d_up + d_lo),
+    }))
+}
+
+/// Label of a pixel with no keypart.
+pub const NO_PART: u8 = u8::MAX;
+
+/// One keypart label per pixel (`NO_PART` for none).
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelImage {
+    width: u32,
+    height: u32,
+    labels: Vec<u8>,
+    /// Rows `rows.0..rows.1` may hold labels; the others are all `NO_PART`.
+    rows: (u32, u32),
+}
+
+impl LabelImage {
+    /// Draws `trapezoids` from the farthest to the nearest (painter's order), so each pixel
+    /// ends up with the nearest keypart that covers it — at most one.
+    pub fn draw(width: u32, height: u32, trapezoids: &[Trapezoid]) -> Result<Self> {
+        if width == 0 || height == 0 {
+            return Err(HctError::Empty {
+                what: "label image",
+            });
+        }
+        let mut order: Vec<&Trapezoid> = trapezoids.iter().collect();
+        order.sort_by(|a, b| b.depth.total_cmp(&a.depth));
+        let mut labels = vec![NO_PART; width as usize * height as usize];
+        let mut rows = (height, 0);
+        for t in order {
+            let c = t.corners();
+            if c.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
+                return Err(HctError::NonFinite { what: "trapezoid" });
+            }
+            let fold = |f: fn(f64, f64) -> f64, init: f64, g: fn(&Point2<f64>) -> f64| {
+                c.iter().map(g).fold(init, f)
+            };
+            let u0 = fold(f64::min, f64::INFINITY, |p| p.x).floor().max(0.0);
+            let u1 = fold(f64::max, f64::NEG_INFINITY, |p| p.x)
+                .ceil()
+                .min(f64::from(width) - 1.0);
+            let v0 = fold(f64::min, f64::INFINITY, |p| p.y).floor().max(0.0);
+            let v1 = fold(f64::max, f64::NEG_INFINITY, |p| p.y)
+                .ceil()
+                .min(f64::from(height) - 1.0);
+            if u0 > u1 || v0 > v1 {
+                continue;
+            }
+            rows = (rows.0.min(v0 as u32), rows.1.max(v1 as u32 + 1));
+            for v in v0 as usize..=v1 as usize {
+                // The row's run inside the convex quad, from its edges' crossings; the exact
+                // test then settles the run's end pixels.
+                let y = v as f64;
+                let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+                for i in 0..4 {
+                    let (a, b) = (c[i], c[(i + 1) % 4]);
+                    if (a.y <= y && y <= b.y) || (b.y <= y && y <= a.y) {
+                        let x = if (b.y - a.y).abs() < 1e-12 {
+                            lo = lo.min(a.x.min(b.x));
+                            hi = hi.max(a.x.max(b.x));
+                            continue;
+                        } else {
+                            a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y)
+                        };
+                        lo = lo.min(x);
+                        hi = hi.max(x);
+                    }
+                }
+                if lo > hi {
+                    continue;
+                }
+                let first = (lo.floor() - 1.0).max(u0) as usize;
+                let last = (hi.ceil() + 1.0).min(u1) as usize;
+                if first > last {
+                    continue;
+                }
+                let row = &mut labels[v * width as usize..(v + 1) * width as usize];
+                for (u, cell) in row.iter_mut().enumerate().take(last + 1).skip(first) {
+                    let interior = (u as f64) > lo + 1.0 && (u as f64) < hi - 1.0;
+                    if interior || inside_quad(&c, &Point2::new(u as f64, y)) {
+                        *cell = t.part as u8;
+                    }
+                }
+            }
+        }
+        Ok(LabelImage {
+            width,
+            height,
+            labels,
+            rows,
+        })
+    }
+
+    /// The keypart at `(u, v)`, if any (and `None` outside the image).
+    pub fn get(&self, u: u32, v: u32) -> Option<Keypart> {
+        if u >= self.width || v >= self.height {
+            return None;
+        }
+        Keypart::from_index(usize::from(
+            self.labels[v as usize * self.width as usize + u as usize],
+        ))
+    }
+
+    /// The raw labels, row-major.
+    pub fn labels(&self) -> &[u8] {
+        &self.labels
+    }
+}
+
+/// Per-keypart world-frame clouds, merged across cameras.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct KeypartClouds {
+    /// Indexed by [`Keypart::index`].
+    pub clouds: [Vec<Point3<f64>>; Keypart::COUNT],
+}
+
+impl KeypartClouds {
+    /// The cloud of one keypart.
+    pub fn get(&self, part: Keypart) -> &[Point3<f64>] {
+        &self.clouds[part.index()]
+    }
+
+    /// Empties every cloud, keeping the allocations.
+    pub fn clear(&mut self) {
+        self.clouds.iter_mut().for_each(Vec::clear);
+    }
+}
+
+/// One pass over a camera's depth and label images (Algorithm 1, lines 14–21): every
+/// labelled pixel with a valid depth in `[min_depth, max_depth]` (the depth pass-through) is
+/// back-projected, moved to the world and appended to its keypart's cloud.
+///
+/// Errors when the images' sizes differ from the camera's.
+pub fn extract_clouds(
+    camera: &Camera,
+    depth: &DepthImage,
+    labels: &LabelImage,
+    depth_range: (f64, f64),
+    out: &mut KeypartClouds,
+) -> Result<()> {
+    let k = camera.intrinsics();
+    for (what, w, h) in [
+        ("depth image size", depth.width(), depth.height()),
+        ("label image size", labels.width, labels.height),
+    ] {
+        if w != k.width || h != k.height {
+            return Err(HctError::DimensionMismatch {
+                what,
+                expected: k.width as usize * k.height as usize,
+                got: w as usize * h as usize,
+            });
+        }
+    }
+    let (lo, hi) = depth_range;
+    let rot = camera.pose().rotation.to_rotation_matrix().into_inner();
+    let t = camera.pose().translation.vector;
+    let xs: Vec<f64> = (0..k.width).map(|u| (f64::from(u) - k.cx) / k.fx).collect();
+    let w = k.width as usize;
+    let (r0, r1) = (labels.rows.0 as usize, labels.rows.1 as usize);
+    for (v, (drow, lrow)) in depth
+        .data()
+        .chunks_exact(w)
+        .zip(labels.labels.chunks_exact(w))
+        .enumerate()
+        .take(r1)
+        .skip(r0)
+    {
+        let y = (v as f64 - k.cy) / k.fy;
+        for ((&d, &l), &x) in drow.iter().zip(lrow).zip(&xs) {
+            if l == NO_PART || !is_valid_depth(d) {
+                continue;
+            }
+            let d = f64::from(d);
+            if d < lo || d > hi {
+                continue;
+            }
+            let p = rot * nalgebra::Vector3::new(x * d, y * d, d) + t;
+            out.clouds[usize::from(l)].push(Point3::from(p));
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn trap(part: Keypart, u: f64, depth: f64) -> Trapezoid {
+        Trapezoid {
+            part,
+            upper: Point2::new(u, 10.0),
+            lower: Point2::new(u, 40.0),
+            upper_half_width: 5.0,
+            lower_half_width: 3.0,
+            depth,
+        }
+    }
+
+    #[test]
+    fn nearer_parts_win_overlaps() {
+        let far = trap(Keypart::Torso, 20.0, 3.0);
+        let near = trap(Keypart::LeftLowerArm, 24.0, 2.0);
+        for order in [[far, near], [near, far]] {
+            let img = LabelImage::draw(50, 50, &order).unwrap();
+            assert_eq!(img.get(23, 20), Some(Keypart::LeftLowerArm));
+            assert_eq!(img.get(17, 20), Some(Keypart::Torso));
+            assert_eq!(img.get(45, 45), None);
+        }
+    }
+
+    #[test]
+    fn trapezoid_contains_its_axis_and_not_beyond_its_width() {
+        let t = trap(Keypart::Head, 20.0, 1.0);
+        assert!(t.contains(&Point2::new(20.0, 25.0)));
+        assert!(t.contains(&Point2::new(24.5, 10.5)));
+        assert!(!t.contains(&Point2::new(26.0, 11.0)));
+        assert!(!t.contains(&Point2::new(20.0, 41.0)));
+        assert!(LabelImage::draw(0, 5, &[t]).is_err());
+    }
+}

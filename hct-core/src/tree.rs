@@ -1,0 +1,774 @@
+//! The hierarchically connected tree (paper section 4.1, Algorithm 1 lines 22–28):
+//! supplementation of missing nodes, then estimation in tree order with the joints as rigid
+//! constraints.
+//!
+//! * [`supplement`]: a keypart present in some camera is *observed*; every ancestor of an
+//!   observed keypart that is not observed itself is *supplemented* (the root from its
+//!   adjacent keypoints, an internal node from its parent's and child's joint keypoints), so
+//!   the observed set plus the supplemented set is a tree rooted at the torso.
+//! * [`estimate_tree`]: the torso (6 DOF) is initialised from shoulders and hips and refined
+//!   by ICP; each child is initialised from its keypoints with its base pinned to the
+//!   parent's joint and refined over its two joint angles (no roll) by Gauss–Newton on the
+//!   point-to-surface distance within its joint limits. Each step is a bound-constrained
+//!   least-squares problem in two variables, solved exactly (the convex QP's minimum is the
+//!   unconstrained one, one on an edge, or a corner). The final state's forward kinematics
+//!   updates every keypart and keypoint (constraint maintenance).
+
+use nalgebra::{
+    Isometry3, Matrix2, Point3, Rotation3, Translation3, UnitQuaternion, Vector2, Vector3,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::body::{
+    joint_angles_for_direction, joint_rotation, BodyModel, BodyPose, BodyState, Keypart, Keypoint,
+};
+use crate::error::{HctError, Result};
+use crate::icp::{closest_with_normal, register_cylinder, IcpSettings, IcpStatus};
+use crate::keypart::KeypartClouds;
+
+/// A node's role in this frame's tree.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum NodeStatus {
+    /// Present in at least one camera.
+    Observed,
+    /// Not observed, but an ancestor of an observed node: estimated from keypoints so the
+    /// tree stays connected.
+    Supplemented,
+    /// Neither.
+    Absent,
+}
+
+/// Supplementation: observed nodes, plus every ancestor of one, form a tree rooted at the
+/// torso. Nothing observed leaves every node absent.
+pub fn supplement(observed: &[bool; Keypart::COUNT]) -> [NodeStatus; Keypart::COUNT] {
+    let mut out = [NodeStatus::Absent; Keypart::COUNT];
+    for part in Keypart::ALL {
+        if observed[part.index()] {
+            out[part.index()] = NodeStatus::Observed;
+            let mut p = part.parent();
+            while let Some(a) = p {
+                if out[a.index()] == NodeStatus::Absent && !observed[a.index()] {
+                    out[a.index()] = NodeStatus::Supplemented;
+                }
+                p = a.parent();
+            }
+        }
+    }
+    out
+}
+
+/// Joint-angle limits `[θx range, θy range]` for every non-root keypart (index − 1).
+///
+/// Defaults (radians), for the frames of [`crate::body`] (x forward, y left; a limb hangs
+/// along −z; `θy < 0` swings it forward, `θx > 0` towards +y): shoulders θx −0.8..3.1 away
+/// from the body (mirrored for the right), θy −3.1..1.0; elbows θx ±0.35, θy −2.6..0.05
+/// (flexion forward only); hips θx −0.5..0.8 away from the body, θy −2.2..0.5; knees θx ±0.2,
+/// θy −0.05..2.5 (flexion backward only); head ±0.7 tilt, ±0.9 turn.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BodyJointLimits {
+    /// `[[(lo, hi) of θx, (lo, hi) of θy]; 9]`, head first.
+    pub limits: [[(f64, f64); 2]; Keypart::COUNT - 1],
+}
+
+impl Default for BodyJointLimits {
+    fn default() -> Self {
+        let head = [(-0.7, 0.7), (-0.9, 0.9)];
+        let l_shoulder = [(-0.8, 3.1), (-3.1, 1.0)];
+        let r_shoulder = [(-3.1, 0.8), (-3.1, 1.0)];
+        let elbow = [(-0.35, 0.35), (-2.6, 0.05)];
+        let l_hip = [(-0.5, 0.8), (-2.2, 0.5)];
+        let r_hip = [(-0.8, 0.5), (-2.2, 0.5)];
+        let knee = [(-0.2, 0.2), (-0.05, 2.5)];
+        BodyJointLimits {
+            limits: [
+                head, l_shoulder, elbow, r_shoulder, elbow, l_hip, knee, r_hip, knee,
+            ],
+        }
+    }
+}
+
+impl BodyJointLimits {
+    /// The limits of a non-root keypart (`None` for the torso).
+    pub fn of(&self, part: Keypart) -> Option<[(f64, f64); 2]> {
+        part.index().checked_sub(1).map(|i| self.limits[i])
+    }
+
+    fn clamp(&self, part: Keypart, a: [f64; 2]) -> [f64; 2] {
+        self.of(part).map_or(a, |l| {
+            [a[0].clamp(l[0].0, l[0].1), a[1].clamp(l[1].0, l[1].1)]
+        })
+    }
+
+    /// Errors unless every range is finite with `lo <= hi`.
+    pub fn validate(&self) -> Result<()> {
+        for r in self.limits.iter().flatten() {
+            if !(r.0.is_finite() && r.1.is_finite() && r.0 <= r.1) {
+                return Err(HctError::InvalidSetting {
+                    name: "limits",
+                    reason: format!("joint range {r:?} is not finite with lo <= hi"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Settings of hierarchical estimation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct TreeSettings {
+    /// ICP of the torso, and iteration limit, tolerance and minimum points for the children.
+    pub icp: IcpSettings,
+    /// Joint limits.
+    pub limits: BodyJointLimits,
+    /// Refine the torso's roll from the upper limbs' clouds (extension; see
+    /// `refine_torso_roll` in the source). Default on.
+    pub refine_torso_roll: bool,
+    /// Scale `c` of the Cauchy weights `1 / (1 + (r/c)²)` in the children's registration,
+    /// metres (0.01). Large values give plain least squares.
+    pub robust_scale: f64,
+    /// Rounds of limb-chain re-segmentation (extension; see `resegment_chains` in the
+    /// source); 0 turns it off. Default 2.
+    pub chain_rounds: usize,
+}
+
+impl Default for TreeSettings {
+    fn default() -> Self {
+        TreeSettings {
+            icp: IcpSettings::default(),
+            limits: BodyJointLimits::default(),
+            refine_torso_roll: true,
+            robust_scale: 0.01,
+            chain_rounds: 2,
+        }
+    }
+}
+
+/// How one keypart's estimate ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PartStatus {
+    /// Registration converged.
+    Converged,
+    /// Registration hit its iteration limit.
+    IterationLimit,
+    /// Observed, but its cloud had too few points: placed from keypoints only.
+    TooFewPoints,
+    /// Registration could not fix the pose: placed from keypoints only.
+    Degenerate,
+    /// Supplemented: placed from keypoints only.
+    Supplemented,
+    /// Not estimated this frame (previous or rest angles kept).
+    Absent,
+}
+
+/// One keypart's outcome.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PartOutcome {
+    /// Status.
+    pub status: PartStatus,
+    /// RMS point-to-surface residual after registration (NaN if none ran), metres.
+    pub rms: f64,
+    /// Points registered.
+    pub points: usize,
+    /// Iterations run.
+    pub iterations: usize,
+}
+
+impl PartOutcome {
+    fn without_registration(status: PartStatus, points: usize) -> Self {
+        PartOutcome {
+            status,
+            rms: f64::NAN,
+            points,
+            iterations: 0,
+        }
+    }
+}
+
+/// The tree's estimate for one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TreeEstimate {
+    /// The 24-DOF state.
+    pub state: BodyState,
+    /// Its forward kinematics: keypart cylinders and keypoints (the updated keypoints).
+    pub pose: BodyPose,
+    /// Each node's role.
+    pub nodes: [NodeStatus; Keypart::COUNT],
+    /// Each keypart's outcome.
+    pub parts: [PartOutcome; Keypart::COUNT],
+}
+
+fn mid(a: Option<Point3<f64>>, b: Option<Point3<f64>>) -> Option<Point3<f64>> {
+    match (a, b) {
+        (Some(a), Some(b)) => Some(nalgebra::center(&a, &b)),
+        (a, b) => a.or(b),
+    }
+}
+
+/// The torso frame (origin at the cylinder's centre, z up the spine, y to the left) from
+/// shoulders and hips; `None` without at least one shoulder and one hip.
+fn torso_from_keypoints(
+    kp: &[Option<Point3<f64>>; Keypoint::COUNT],
+    previous: &BodyState,
+) -> Option<Isometry3<f64>> {
+    use Keypoint::*;
+    let g = |k: Keypoint| kp[k.index()];
+    let top = mid(g(LeftShoulder), g(RightShoulder))?;
+    let bottom = mid(g(LeftHip), g(RightHip))?;
+    let up = top - bottom;
+    if up.norm() < 1e-6 {
+        return None;
+    }
+    let z = up.normalize();
+    let prev_rot = crate::body::torso_rotation(previous.torso_rotation);
+    let mut left = Vector3::zeros();
+    for (l, r) in [(LeftShoulder, RightShoulder), (LeftHip, RightHip)] {
+        if let (Some(l), Some(r)) = (g(l), g(r)) {
+            left += l - r;
+        }
+    }
+    let mut y = left - z * left.dot(&z);
+    if y.norm() < 1e-6 {
+        // No left-right pair: keep the previous heading.
+        let py = prev_rot * Vector3::y();
+        y = py - z * py.dot(&z);
+        if y.norm() < 1e-6 {
+            y = z.cross(&Vector3::x());
+        }
+    }
+    let y = y.normalize();
+    let x = y.cross(&z);
+    let rot = Rotation3::from_basis_unchecked(&[x, y, z]);
+    let centre = bottom + up * 0.5;
+    Some(Isometry3::from_parts(
+        Translation3::from(centre.coords),
+        UnitQuaternion::from_rotation_matrix(&rot),
+    ))
+}
+
+/// Where the keypoints say a child's axis points (world), if they say.
+fn child_direction(
+    part: Keypart,
+    kp: &[Option<Point3<f64>>; Keypoint::COUNT],
+    joint: &Point3<f64>,
+) -> Option<Vector3<f64>> {
+    let target = if part == Keypart::Head {
+        mid(
+            kp[Keypoint::LeftEar.index()],
+            kp[Keypoint::RightEar.index()],
+        )
+        .or(kp[Keypoint::Nose.index()])?
+    } else {
+        kp[part.end_keypoint()?.index()]?
+    };
+    let d = target - joint;
+    (d.norm() > 1e-6).then_some(d)
+}
+
+/// Model-to-world pose of a child's cylinder for joint angles `a`, given the parent frame.
+fn child_cylinder_pose(
+    model: &BodyModel,
+    part: Keypart,
+    parent: &Isometry3<f64>,
+    a: [f64; 2],
+) -> Isometry3<f64> {
+    let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+    let frame =
+        parent * Isometry3::from_parts(Translation3::from(offset), joint_rotation(a[0], a[1]));
+    if part == Keypart::Head {
+        frame * Isometry3::translation(0.0, 0.0, model.neck_length)
+    } else {
+        // A limb runs along the frame's −z: flip the model's +z with a half turn about x.
+        frame
+            * Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI),
+            )
+    }
+}
+
+/// The minimiser of `½ΔᵀAΔ + gᵀΔ` over the box `lo ≤ Δ ≤ hi` (A positive definite).
+fn box_qp_2(
+    a: &Matrix2<f64>,
+    g: &Vector2<f64>,
+    lo: &Vector2<f64>,
+    hi: &Vector2<f64>,
+) -> Vector2<f64> {
+    let f = |d: &Vector2<f64>| 0.5 * d.dot(&(a * d)) + g.dot(d);
+    let mut cands = Vec::with_capacity(9);
+    if let Some(inv) = a.try_inverse() {
+        cands.push(-(inv * g));
+    }
+    for i in 0..2 {
+        let j = 1 - i;
+        for b in [lo[i], hi[i]] {
+            // Fix Δ_i = b, minimise over Δ_j: a_jj Δ_j + a_ij b + g_j = 0.
+            let dj = if a[(j, j)] > 0.0 {
+                (-(a[(i, j)] * b + g[j]) / a[(j, j)]).clamp(lo[j], hi[j])
+            } else {
+                0.0f64.clamp(lo[j], hi[j])
+            };
+            let mut d = Vector2::zeros();
+            d[i] = b;
+            d[j] = dj;
+            cands.push(d);
+        }
+    }
+    cands
+        .into_iter()
+        .filter(|d| (0..2).all(|k| d[k] >= lo[k] - 1e-15 && d[k] <= hi[k] + 1e-15))
+        .min_by(|x, y| f(x).total_cmp(&f(y)))
+        .unwrap_or_else(Vector2::zeros)
+}
+
+/// Gauss–Newton over a child's two joint angles, base pinned at the joint, within limits.
+fn register_child(
+    model: &BodyModel,
+    part: Keypart,
+    parent: &Isometry3<f64>,
+    start: [f64; 2],
+    cloud: &[Point3<f64>],
+    settings: &TreeSettings,
+) -> ([f64; 2], PartOutcome) {
+    let dims = model.part(part);
+    let limits = settings.limits.of(part).unwrap_or([(-1e9, 1e9); 2]);
+    let mut a = settings.limits.clamp(part, start);
+    let mut prev_rms = f64::INFINITY;
+    let mut outcome = PartOutcome {
+        status: PartStatus::IterationLimit,
+        rms: f64::NAN,
+        points: cloud.len(),
+        iterations: 0,
+    };
+    let mut pairs = Vec::with_capacity(cloud.len());
+    for it in 0..settings.icp.max_iterations {
+        outcome.iterations = it + 1;
+        let pose = child_cylinder_pose(model, part, parent, a);
+        let rot = pose.rotation.to_rotation_matrix().into_inner();
+        let (rt, t) = (rot.transpose(), pose.translation.vector);
+        pairs.clear();
+        let mut sq = 0.0;
+        for y in cloud {
+            let q = Point3::from(rt * (y.coords - t));
+            let (m, n) = closest_with_normal(&q, &dims);
+            sq += (q - m).norm_squared();
+            pairs.push((m, n));
+        }
+        let rms = (sq / cloud.len() as f64).sqrt();
+        outcome.rms = rms;
+        if (prev_rms - rms).abs() <= settings.icp.tolerance {
+            outcome.status = PartStatus::Converged;
+            break;
+        }
+        prev_rms = rms;
+        // A change of θx turns the child about the parent's x axis through the joint; of θy,
+        // about the child's intermediate y axis (after Rx): ∂p/∂θ = axis × (p − joint).
+        let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+        let joint = parent * Point3::from(offset);
+        let ax = parent.rotation * Vector3::x();
+        let ay = parent.rotation
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a[0])
+            * Vector3::y();
+        let mut jtj = Matrix2::zeros();
+        let mut jtr = Vector2::zeros();
+        for ((m, n), y) in pairs.iter().zip(cloud) {
+            let p = Point3::from(rot * m.coords + t);
+            let nw = rot * n;
+            let r = nw.dot(&(y - p));
+            let lever = p - joint;
+            let j = Vector2::new(-nw.dot(&ax.cross(&lever)), -nw.dot(&ay.cross(&lever)));
+            // Cauchy weights (IRLS): points far from the model — another keypart's pixels
+            // inside this one's trapezoid — pull little.
+            let w = 1.0 / (1.0 + (r / settings.robust_scale).powi(2));
+            jtj += j * j.transpose() * w;
+            jtr += j * (r * w);
+        }
+        jtj += Matrix2::identity() * (1e-9 * jtj.trace()).max(1e-12);
+        let lo = Vector2::new(limits[0].0 - a[0], limits[1].0 - a[1]);
+        let hi = Vector2::new(limits[0].1 - a[0], limits[1].1 - a[1]);
+        // Minimise ‖J Δ + r‖²: gradient term g = Jᵀr.
+        let step = box_qp_2(&jtj, &jtr, &lo, &hi);
+        a = settings
+            .limits
+            .clamp(part, [a[0] + step[0], a[1] + step[1]]);
+    }
+    (a, outcome)
+}
+
+/// Extension: the torso's roll about its own axis is invisible to its cylinder, and the
+/// shoulder and hip keypoints that set it are lifted from depth at the torso's silhouette,
+/// where the depth slice is least reliable. The upper limbs hang from joints that move with
+/// that roll, so try rolls in ±0.4 rad (0.05 rad grid, then ±0.025 and ±0.0125 around the
+/// best) and keep the one under which the upper limbs' clouds lie closest to cylinders
+/// pinned at their joints and pointing at their fused end keypoints (at most 200 points per
+/// limb).
+fn refine_torso_roll(
+    model: &BodyModel,
+    torso: &Isometry3<f64>,
+    keypoints: &[Option<Point3<f64>>; Keypoint::COUNT],
+    clouds: &KeypartClouds,
+    nodes: &[NodeStatus; Keypart::COUNT],
+    settings: &TreeSettings,
+) -> Isometry3<f64> {
+    let limbs: Vec<(Keypart, Vec<Point3<f64>>, Point3<f64>)> = [
+        Keypart::LeftUpperArm,
+        Keypart::RightUpperArm,
+        Keypart::LeftUpperLeg,
+        Keypart::RightUpperLeg,
+    ]
+    .into_iter()
+    .filter(|p| nodes[p.index()] == NodeStatus::Observed)
+    .filter_map(|p| {
+        let cloud = clouds.get(p);
+        let end = keypoints[p.end_keypoint()?.index()]?;
+        (cloud.len() >= settings.icp.min_points).then(|| {
+            let step = cloud.len().div_ceil(200);
+            (p, cloud.iter().step_by(step).copied().collect(), end)
+        })
+    })
+    .collect();
+    if limbs.len() < 2 {
+        return *torso;
+    }
+    let rolled = |psi: f64| {
+        *torso
+            * Isometry3::from_parts(
+                Translation3::identity(),
+                UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi),
+            )
+    };
+    let cost = |psi: f64| -> f64 {
+        let frame = rolled(psi);
+        let mut total = 0.0;
+        for (part, pts, end) in &limbs {
+            let joint =
+                frame * Point3::from(model.joint_offset(*part).unwrap_or_else(Vector3::zeros));
+            let axis = end - joint;
+            if axis.norm() < 1e-6 {
+                continue;
+            }
+            let dims = model.part(*part);
+            // Model frame: base at the joint, +z along the limb.
+            let rot = UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
+                UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
+            });
+            let inv = Isometry3::from_parts(Translation3::from(joint.coords), rot).inverse();
+            for y in pts {
+                let q = inv * y;
+                total += (q - closest_with_normal(&q, &dims).0).norm_squared() / pts.len() as f64;
+            }
+        }
+        total
+    };
+    let mut best = (0.0, cost(0.0));
+    for k in -8..=8 {
+        let psi = 0.05 * f64::from(k);
+        let c = cost(psi);
+        if c < best.1 {
+            best = (psi, c);
+        }
+    }
+    for h in [0.025, 0.0125] {
+        for psi in [best.0 - h, best.0 + h] {
+            let c = cost(psi);
+            if c < best.1 {
+                best = (psi, c);
+            }
+        }
+    }
+    rolled(best.0)
+}
+
+/// Extension: a two-bone multi-start for a limb chain. With the shoulder (hip) fixed by the
+/// torso and the wrist (ankle) keypoint `end`, the elbow (knee) lies on a circle; 16 points
+/// on it, plus the current estimate, are scored by the pooled chain cloud's mean squared
+/// distance to the nearer segment (at most 300 points), and the best configuration (within
+/// joint limits) replaces the current one. A wrist beyond reach straightens the chain
+/// towards it.
+fn ik_multistart(
+    model: &BodyModel,
+    state: &mut BodyState,
+    upper: Keypart,
+    lower: Keypart,
+    end: &Point3<f64>,
+    pooled: &[Point3<f64>],
+    settings: &TreeSettings,
+) -> Result<()> {
+    if pooled.is_empty() {
+        return Ok(());
+    }
+    let step = pooled.len().div_ceil(300);
+    let sample: Vec<_> = pooled.iter().step_by(step).copied().collect();
+    let score = |st: &BodyState| -> Result<f64> {
+        let pose = model.forward_kinematics(st)?;
+        let (cu, cl) = (pose.cylinder(upper), pose.cylinder(lower));
+        Ok(sample
+            .iter()
+            .map(|p| {
+                cu.signed_distance(p)
+                    .abs()
+                    .min(cl.signed_distance(p).abs())
+                    .powi(2)
+            })
+            .sum::<f64>()
+            / sample.len() as f64)
+    };
+    let frames = model.forward_kinematics(state)?.frames;
+    let parent = frames[upper.parent().map_or(0, Keypart::index)];
+    let shoulder = parent * Point3::from(model.joint_offset(upper).unwrap_or_else(Vector3::zeros));
+    let (lu, ll) = (model.part(upper).length, model.part(lower).length);
+    let sw = end - shoulder;
+    let dist = sw.norm();
+    if dist < 1e-6 {
+        return Ok(());
+    }
+    let axis = sw / dist;
+    let reach = dist.clamp((lu - ll).abs() + 1e-6, lu + ll - 1e-6);
+    let a = (lu * lu - ll * ll + reach * reach) / (2.0 * reach);
+    let h = (lu * lu - a * a).max(0.0).sqrt();
+    let centre = shoulder + axis * a;
+    let helper = if axis.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = axis.cross(&helper).normalize();
+    let e2 = axis.cross(&e1);
+    let mut best = (state.clone(), score(state)?);
+    for k in 0..16 {
+        let phi = std::f64::consts::TAU * f64::from(k) / 16.0;
+        let elbow = centre + (e1 * phi.cos() + e2 * phi.sin()) * h;
+        let mut cand = state.clone();
+        let au = joint_angles_for_direction(upper, &parent.rotation, &(elbow - shoulder))?;
+        cand.set_angles(upper, settings.limits.clamp(upper, au))?;
+        let f = model.forward_kinematics(&cand)?.frames[upper.index()];
+        let wrist = shoulder + axis * reach;
+        let al = joint_angles_for_direction(lower, &f.rotation, &(wrist - elbow))?;
+        cand.set_angles(lower, settings.limits.clamp(lower, al))?;
+        let c = score(&cand)?;
+        if c < best.1 {
+            best = (cand, c);
+        }
+    }
+    *state = best.0;
+    Ok(())
+}
+
+/// Extension: 3D re-segmentation of each limb chain. The image masks split a limb at its
+/// projected elbow or knee, so a mis-lifted joint keypoint leaks forearm points into the
+/// upper arm's cloud (and back). For each chain with both segments observed, pool the two
+/// clouds, give every point to the nearer of the two current cylinders, and re-register the
+/// upper segment, then the lower, from their current angles; `chain_rounds` times.
+fn resegment_chains(
+    model: &BodyModel,
+    state: &mut BodyState,
+    keypoints: &[Option<Point3<f64>>; Keypoint::COUNT],
+    clouds: &KeypartClouds,
+    nodes: &[NodeStatus; Keypart::COUNT],
+    parts: &mut [PartOutcome; Keypart::COUNT],
+    settings: &TreeSettings,
+) -> Result<()> {
+    use Keypart::*;
+    for (upper, lower) in [
+        (LeftUpperArm, LeftLowerArm),
+        (RightUpperArm, RightLowerArm),
+        (LeftUpperLeg, LeftLowerLeg),
+        (RightUpperLeg, RightLowerLeg),
+    ] {
+        if nodes[upper.index()] != NodeStatus::Observed
+            || nodes[lower.index()] != NodeStatus::Observed
+        {
+            continue;
+        }
+        let pooled: Vec<Point3<f64>> = clouds
+            .get(upper)
+            .iter()
+            .chain(clouds.get(lower))
+            .copied()
+            .collect();
+        if let Some(end) = lower.end_keypoint().and_then(|k| keypoints[k.index()]) {
+            ik_multistart(model, state, upper, lower, &end, &pooled, settings)?;
+        }
+        for _ in 0..settings.chain_rounds {
+            let pose = model.forward_kinematics(state)?;
+            let (cu, cl) = (pose.cylinder(upper), pose.cylinder(lower));
+            let (mut pu, mut pl) = (Vec::new(), Vec::new());
+            for p in &pooled {
+                if cu.signed_distance(p).abs() <= cl.signed_distance(p).abs() {
+                    pu.push(*p);
+                } else {
+                    pl.push(*p);
+                }
+            }
+            for (part, pts) in [(upper, &pu), (lower, &pl)] {
+                if pts.len() < settings.icp.min_points {
+                    continue;
+                }
+                let frames = model.forward_kinematics(state)?.frames;
+                let parent = frames[part.parent().map_or(0, Keypart::index)];
+                let start = state.angles(part).unwrap_or([0.0; 2]);
+                let (angles, outcome) = register_child(model, part, &parent, start, pts, settings);
+                state.set_angles(part, angles)?;
+                parts[part.index()] = outcome;
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Hierarchical estimation of the whole tree for one frame.
+///
+/// `keypoints`: fused world keypoints (`None` for absent ones); `clouds`: preprocessed
+/// keypart clouds; `observed`: keypart presence in any camera; `previous`: last frame's state
+/// (the rest pose for the first), used for angles nothing this frame determines.
+///
+/// Returns `Ok(None)` when no keypart is observed or the torso cannot be placed (no
+/// shoulder or no hip keypoint). Errors on invalid settings or model.
+pub fn estimate_tree(
+    model: &BodyModel,
+    keypoints: &[Option<Point3<f64>>; Keypoint::COUNT],
+    clouds: &KeypartClouds,
+    observed: &[bool; Keypart::COUNT],
+    previous: &BodyState,
+    settings: &TreeSettings,
+) -> Result<Option<TreeEstimate>> {
+    model.validate()?;
+    settings.icp.validate()?;
+    settings.limits.validate()?;
+    previous.validate()?;
+    let nodes = supplement(observed);
+    if nodes[0] == NodeStatus::Absent {
+        return Ok(None);
+    }
+    let Some(torso0) = torso_from_keypoints(keypoints, previous) else {
+        return Ok(None);
+    };
+    let mut state = previous.clone();
+    let mut parts = [PartOutcome::without_registration(PartStatus::Absent, 0); Keypart::COUNT];
+
+    // Root: 6-DOF ICP of the torso cloud from the keypoint frame.
+    let half = 0.5 * model.part(Keypart::Torso).length;
+    let to_base = Isometry3::translation(0.0, 0.0, -half);
+    let torso_cloud = clouds.get(Keypart::Torso);
+    let torso = if nodes[0] == NodeStatus::Observed {
+        let r = register_cylinder(
+            torso_cloud,
+            &model.part(Keypart::Torso),
+            &(torso0 * to_base),
+            &settings.icp,
+        )?;
+        parts[0] = PartOutcome {
+            status: match r.status {
+                IcpStatus::Converged => PartStatus::Converged,
+                IcpStatus::IterationLimit => PartStatus::IterationLimit,
+                IcpStatus::TooFewPoints => PartStatus::TooFewPoints,
+                IcpStatus::Degenerate => PartStatus::Degenerate,
+            },
+            rms: r.rms,
+            points: r.points,
+            iterations: r.iterations,
+        };
+        match r.status {
+            IcpStatus::Converged | IcpStatus::IterationLimit => r.pose * to_base.inverse(),
+            _ => torso0,
+        }
+    } else {
+        parts[0] = PartOutcome::without_registration(PartStatus::Supplemented, 0);
+        torso0
+    };
+    let torso = if settings.refine_torso_roll {
+        refine_torso_roll(model, &torso, keypoints, clouds, &nodes, settings)
+    } else {
+        torso
+    };
+    state.torso_position = torso.translation.vector;
+    let (rx, ry, rz) = torso.rotation.euler_angles();
+    state.torso_rotation = Vector3::new(rx, ry, rz);
+
+    // Children in tree order; each parent's frame comes from the state so far.
+    for part in Keypart::ALL.into_iter().skip(1) {
+        let i = part.index();
+        if nodes[i] == NodeStatus::Absent {
+            continue;
+        }
+        let frames = model.forward_kinematics(&state)?.frames;
+        let parent = frames[part.parent().map_or(0, Keypart::index)];
+        let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+        let joint = parent * Point3::from(offset);
+        let start = match child_direction(part, keypoints, &joint) {
+            Some(d) => joint_angles_for_direction(part, &parent.rotation, &d)?,
+            None => state.angles(part).unwrap_or([0.0; 2]),
+        };
+        let start = settings.limits.clamp(part, start);
+        let cloud = clouds.get(part);
+        let (angles, outcome) = if nodes[i] == NodeStatus::Supplemented {
+            (
+                start,
+                PartOutcome::without_registration(PartStatus::Supplemented, 0),
+            )
+        } else if cloud.len() < settings.icp.min_points {
+            (
+                start,
+                PartOutcome::without_registration(PartStatus::TooFewPoints, cloud.len()),
+            )
+        } else {
+            register_child(model, part, &parent, start, cloud, settings)
+        };
+        state.set_angles(part, angles)?;
+        parts[i] = outcome;
+    }
+    if settings.chain_rounds > 0 {
+        resegment_chains(
+            model, &mut state, keypoints, clouds, &nodes, &mut parts, settings,
+        )?;
+    }
+    let pose = model.forward_kinematics(&state)?;
+    Ok(Some(TreeEstimate {
+        state,
+        pose,
+        nodes,
+        parts,
+    }))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn supplementation_fills_ancestors() {
+        let mut obs = [false; Keypart::COUNT];
+        obs[Keypart::LeftLowerArm.index()] = true;
+        let n = supplement(&obs);
+        assert_eq!(n[Keypart::LeftLowerArm.index()], NodeStatus::Observed);
+        assert_eq!(n[Keypart::LeftUpperArm.index()], NodeStatus::Supplemented);
+        assert_eq!(n[Keypart::Torso.index()], NodeStatus::Supplemented);
+        assert_eq!(n[Keypart::Head.index()], NodeStatus::Absent);
+        assert!(supplement(&[false; 10])
+            .iter()
+            .all(|s| *s == NodeStatus::Absent));
+    }
+
+    #[test]
+    fn box_qp_matches_the_unconstrained_minimum_inside_and_clamps_outside() {
+        let a = Matrix2::new(2.0, 0.5, 0.5, 1.0);
+        let g = Vector2::new(-1.0, 0.3);
+        let free = -(a.try_inverse().unwrap() * g);
+        let big = Vector2::new(10.0, 10.0);
+        assert!((box_qp_2(&a, &g, &-big, &big) - free).norm() < 1e-12);
+        let d = box_qp_2(&a, &g, &Vector2::new(-1.0, -1.0), &Vector2::new(0.1, 1.0));
+        assert!((d[0] - 0.1).abs() < 1e-12);
+        // Brute force over a grid never beats it.
+        let f = |d: &Vector2<f64>| 0.5 * d.dot(&(a * d)) + g.dot(d);
+        for i in 0..=100 {
+            for j in 0..=100 {
+                let c = Vector2::new(
+                    -1.0 + 1.1 * f64::from(i) / 100.0,
+                    -1.0 + 2.0 * f64::from(j) / 100.0,
+                );
+                assert!(f(&c) >= f(&d) - 1e-12);
+            }
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! End to end on seeded synthetic frames: keypoints → masks → clouds → preprocessing →
+//! hierarchical tree, against the ground-truth cylinder person.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_core::body::{BodyModel, BodyState, Keypart};
+use hct_core::depth::DiscMean;
+use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+use hct_core::synth;
+use hct_core::tree::{NodeStatus, PartStatus};
+
+struct Errors {
+    axis_deg: [f64; Keypart::COUNT],
+    end_mm: [f64; Keypart::COUNT],
+    statuses: [PartStatus; Keypart::COUNT],
+    points: [usize; Keypart::COUNT],
+}
+
+fn run(seed: u64, cameras: usize) -> Errors {
+    let model = BodyModel::default();
+    let mut rng = synth::SplitMix64::new(seed);
+    let cams = synth::camera_rig(cameras).unwrap();
+    let truth = synth::random_person(&mut rng);
+    let pose = model.forward_kinematics(&truth).unwrap();
+    let depth: Vec<_> = cams
+        .iter()
+        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
+        .collect();
+    let mut est = KeypointEstimator::paper(cameras).unwrap();
+    let mut out = None;
+    let mut dets = Vec::new();
+    for _ in 0..5 {
+        dets = cams
+            .iter()
+            .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
+            .collect();
+        let views: Vec<_> = (0..cameras)
+            .map(|i| CameraView {
+                camera: &cams[i],
+                depth: &depth[i],
+                detections: &dets[i],
+            })
+            .collect();
+        out = Some(est.estimate(&views).unwrap());
+    }
+    let kf = out.unwrap();
+    let views: Vec<_> = (0..cameras)
+        .map(|i| CameraView {
+            camera: &cams[i],
+            depth: &depth[i],
+            detections: &dets[i],
+        })
+        .collect();
+    let body = sense_body(
+        &model,
+        &views,
+        &kf,
+        &DiscMean::default(),
+        &[],
+        &BodyState::default(),
+        &BodySettings::default(),
+    )
+    .unwrap();
+    let e = body.estimate.expect("the torso is seen");
+    let mut errors = Errors {
+        axis_deg: [0.0; 10],
+        end_mm: [0.0; 10],
+        statuses: [PartStatus::Absent; 10],
+        points: [0; 10],
+    };
+    for part in Keypart::ALL {
+        let (a, b) = (e.pose.cylinder(part), pose.cylinder(part));
+        errors.axis_deg[part.index()] = a.axis.dot(&b.axis).clamp(-1.0, 1.0).acos().to_degrees();
+        errors.end_mm[part.index()] = (a.end() - b.end()).norm() * 1e3;
+        errors.statuses[part.index()] = e.parts[part.index()].status;
+        errors.points[part.index()] = e.parts[part.index()].points;
+        // Constraint maintenance: every child starts where its parent's joint is.
+        if let Some(j) = part.joint() {
+            let joint = j.position(&e.pose.keypoints);
+            let expected = if part == Keypart::Head {
+                // The head cylinder starts a neck length above its joint.
+                joint + a.axis.into_inner() * model.neck_length
+            } else {
+                joint
+            };
+            assert!((a.base - expected).norm() < 1e-9, "{part:?} detached");
+        }
+        assert_ne!(e.nodes[part.index()], NodeStatus::Absent);
+    }
+    errors
+}
+
+#[test]
+fn hierarchical_estimate_matches_the_synthetic_person() {
+    let mut all = Vec::new();
+    for seed in 1..=8 {
+        let e = run(seed, 2);
+        for part in Keypart::ALL {
+            let i = part.index();
+            eprintln!(
+                "seed {seed} {:16} {:?} pts {:5} axis {:6.2} deg end {:6.1} mm",
+                part.name(),
+                e.statuses[i],
+                e.points[i],
+                e.axis_deg[i],
+                e.end_mm[i]
+            );
+            assert!(matches!(
+                e.statuses[i],
+                PartStatus::Converged | PartStatus::IterationLimit
+            ));
+            // About twice the worst seen over these seeds (cylinder person, exact depth,
+            // 1 px detector noise): axis 6.2 deg, end 24 mm.
+            assert!(
+                e.axis_deg[i] < 12.0,
+                "seed {seed} {part:?} axis {}",
+                e.axis_deg[i]
+            );
+            assert!(
+                e.end_mm[i] < 50.0,
+                "seed {seed} {part:?} end {}",
+                e.end_mm[i]
+            );
+            all.push(e.axis_deg[i]);
+        }
+    }
+    all.sort_by(f64::total_cmp);
+    let median = all[all.len() / 2];
+    eprintln!(
+        "median axis error {median:.2} deg over {} keyparts",
+        all.len()
+    );
+    assert!(median < 3.0, "median axis error {median}");
+}
+
+#[test]
+fn robot_points_never_reach_registration() {
+    let model = BodyModel::default();
+    let mut rng = synth::SplitMix64::new(3);
+    let cams = synth::camera_rig(2).unwrap();
+    let truth = synth::random_person(&mut rng);
+    let pose = model.forward_kinematics(&truth).unwrap();
+    let depth: Vec<_> = cams
+        .iter()
+        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
+        .collect();
+    let dets: Vec<_> = cams
+        .iter()
+        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
+        .collect();
+    let views: Vec<_> = (0..2)
+        .map(|i| CameraView {
+            camera: &cams[i],
+            depth: &depth[i],
+            detections: &dets[i],
+        })
+        .collect();
+    let mut est = KeypointEstimator::paper(2).unwrap();
+    let mut kf = est.estimate(&views).unwrap();
+    for _ in 0..4 {
+        kf = est.estimate(&views).unwrap();
+    }
+    // A "link" straight through the torso's front.
+    let c = pose.cylinder(Keypart::Torso).center();
+    let link = hct_core::geometry::Capsule::new(
+        c + nalgebra::Vector3::new(0.3, -0.3, 0.0),
+        c + nalgebra::Vector3::new(0.0, 0.3, 0.1),
+        0.06,
+    )
+    .unwrap();
+    let settings = BodySettings::default();
+    let body = sense_body(
+        &model,
+        &views,
+        &kf,
+        &DiscMean::default(),
+        &[link],
+        &BodyState::default(),
+        &settings,
+    )
+    .unwrap();
+    let padded = link.padded(settings.preprocess.robot_padding);
+    let mut total = 0;
+    for part in Keypart::ALL {
+        for p in body.clouds.get(part) {
+            assert!(!padded.contains(p), "{part:?} kept a robot point");
+            total += 1;
+        }
+    }
+    let without = sense_body(
+        &model,
+        &views,
+        &kf,
+        &DiscMean::default(),
+        &[],
+        &BodyState::default(),
+        &settings,
+    )
+    .unwrap();
+    let before: usize = Keypart::ALL
+        .iter()
+        .map(|p| without.clouds.get(*p).len())
+        .sum();
+    assert!(
+        total < before,
+        "the capsule removed nothing ({total} vs {before})"
+    );
+}

@@ -210,6 +210,8 @@ pub struct LabelImage {
     labels: Vec<u8>,
     /// Rows `rows.0..rows.1` may hold labels; the others are all `NO_PART`.
     rows: (u32, u32),
+    /// Likewise for columns.
+    cols: (u32, u32),
 }
 
 impl LabelImage {
@@ -225,6 +227,7 @@ impl LabelImage {
         order.sort_by(|a, b| b.depth.total_cmp(&a.depth));
         let mut labels = vec![NO_PART; width as usize * height as usize];
         let mut rows = (height, 0);
+        let mut cols = (width, 0);
         for t in order {
             let c = t.corners();
             if c.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
@@ -245,6 +248,7 @@ impl LabelImage {
                 continue;
             }
             rows = (rows.0.min(v0 as u32), rows.1.max(v1 as u32 + 1));
+            cols = (cols.0.min(u0 as u32), cols.1.max(u1 as u32 + 1));
             for v in v0 as usize..=v1 as usize {
                 // The row's run inside the convex quad, from its edges' crossings; the exact
                 // test then settles the run's end pixels.
@@ -286,6 +290,7 @@ impl LabelImage {
             height,
             labels,
             rows,
+            cols,
         })
     }
 
@@ -364,7 +369,9 @@ pub fn extract_clouds(
         .skip(r0)
     {
         let y = (v as f64 - k.cy) / k.fy;
-        for ((&d, &l), &x) in drow.iter().zip(lrow).zip(&xs) {
+        let c1 = labels.cols.1 as usize;
+        let c0 = (labels.cols.0 as usize).min(c1);
+        for ((&d, &l), &x) in drow[c0..c1].iter().zip(&lrow[c0..c1]).zip(&xs[c0..c1]) {
             if l == NO_PART || !is_valid_depth(d) {
                 continue;
             }
@@ -404,6 +411,31 @@ mod tests {
             assert_eq!(img.get(17, 20), Some(Keypart::Torso));
             assert_eq!(img.get(45, 45), None);
         }
+    }
+
+    #[test]
+    fn extraction_checks_sizes_and_handles_empty_labels() {
+        let cam = Camera::new(
+            crate::camera::Intrinsics::new(50.0, 50.0, 10.0, 8.0, 20, 16).unwrap(),
+            nalgebra::Isometry3::identity(),
+        )
+        .unwrap();
+        let depth = DepthImage::filled(20, 16, 1.0).unwrap();
+        let mut out = KeypartClouds::default();
+        let none = LabelImage::draw(20, 16, &[]).unwrap();
+        extract_clouds(&cam, &depth, &none, (0.2, 6.0), &mut out).unwrap();
+        assert!(out.clouds.iter().all(Vec::is_empty));
+        let one = LabelImage::draw(20, 16, &[trap(Keypart::Head, 10.0, 1.0)]).unwrap();
+        extract_clouds(&cam, &depth, &one, (0.2, 6.0), &mut out).unwrap();
+        assert!(!out.get(Keypart::Head).is_empty());
+        assert!(out
+            .get(Keypart::Head)
+            .iter()
+            .all(|p| (p.z - 1.0).abs() < 1e-12));
+        let small = LabelImage::draw(10, 16, &[]).unwrap();
+        assert!(extract_clouds(&cam, &depth, &small, (0.2, 6.0), &mut out).is_err());
+        let bad = DepthImage::filled(20, 15, 1.0).unwrap();
+        assert!(extract_clouds(&cam, &bad, &none, (0.2, 6.0), &mut out).is_err());
     }
 
     #[test]

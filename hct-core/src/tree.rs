@@ -130,6 +130,11 @@ pub struct TreeSettings {
     /// Rounds of limb-chain re-segmentation (extension; see `resegment_chains` in the
     /// source); 0 turns it off. Default 2.
     pub chain_rounds: usize,
+    /// Registration uses at most this many points per keypart, an even stride through its
+    /// (voxel-ordered) cloud; 0 means all. Default 400: a keypart has 2 (torso 6) parameters,
+    /// and the fit's accuracy stops improving long before the 1–3 thousand points a keypart
+    /// has at 1 cm.
+    pub max_points: usize,
 }
 
 impl Default for TreeSettings {
@@ -140,6 +145,7 @@ impl Default for TreeSettings {
             refine_torso_roll: true,
             robust_scale: 0.01,
             chain_rounds: 2,
+            max_points: 400,
         }
     }
 }
@@ -641,6 +647,19 @@ pub fn estimate_tree(
     if nodes[0] == NodeStatus::Absent {
         return Ok(None);
     }
+    let thinned;
+    let clouds =
+        if settings.max_points > 0 && clouds.clouds.iter().any(|c| c.len() > settings.max_points) {
+            let mut t = KeypartClouds::default();
+            for (out, c) in t.clouds.iter_mut().zip(&clouds.clouds) {
+                let step = c.len().div_ceil(settings.max_points).max(1);
+                *out = c.iter().step_by(step).copied().collect();
+            }
+            thinned = t;
+            &thinned
+        } else {
+            clouds
+        };
     let Some(torso0) = torso_from_keypoints(keypoints, previous) else {
         return Ok(None);
     };

@@ -205,3 +205,109 @@ fn robot_points_never_reach_registration() {
         "the capsule removed nothing ({total} vs {before})"
     );
 }
+
+#[test]
+fn bad_input_and_nothing_to_see() {
+    use hct_core::keypart::KeypartClouds;
+    use hct_core::tree::{estimate_tree, TreeSettings};
+    let model = BodyModel::default();
+    let mut rng = synth::SplitMix64::new(1);
+    let cams = synth::camera_rig(2).unwrap();
+    let pose = model
+        .forward_kinematics(&synth::random_person(&mut rng))
+        .unwrap();
+    let depth: Vec<_> = cams
+        .iter()
+        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
+        .collect();
+    let dets: Vec<_> = cams
+        .iter()
+        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
+        .collect();
+    let views: Vec<_> = (0..2)
+        .map(|i| CameraView {
+            camera: &cams[i],
+            depth: &depth[i],
+            detections: &dets[i],
+        })
+        .collect();
+    let kf = KeypointEstimator::paper(2)
+        .unwrap()
+        .estimate(&views)
+        .unwrap();
+    // One view for a two-camera keypoint frame.
+    let e = sense_body(
+        &model,
+        &views[..1],
+        &kf,
+        &DiscMean::default(),
+        &[],
+        &BodyState::default(),
+        &BodySettings::default(),
+    );
+    assert!(matches!(
+        e,
+        Err(hct_core::HctError::DimensionMismatch { .. })
+    ));
+    // A first frame: nothing is present yet (the window needs more than one frame).
+    let b = sense_body(
+        &model,
+        &views,
+        &kf,
+        &DiscMean::default(),
+        &[],
+        &BodyState::default(),
+        &BodySettings::default(),
+    )
+    .unwrap();
+    assert!(b.observed.iter().all(|o| !o) && b.estimate.is_none());
+    // Observed parts but no shoulder or hip keypoint: the torso cannot be placed.
+    let none = [None; hct_core::body::Keypoint::COUNT];
+    let clouds = KeypartClouds::default();
+    let r = estimate_tree(
+        &model,
+        &none,
+        &clouds,
+        &[true; Keypart::COUNT],
+        &BodyState::default(),
+        &TreeSettings::default(),
+    )
+    .unwrap();
+    assert!(r.is_none());
+    // Non-finite cloud points are an error.
+    let mut kp = [None; hct_core::body::Keypoint::COUNT];
+    for k in [
+        hct_core::body::Keypoint::LeftShoulder,
+        hct_core::body::Keypoint::RightShoulder,
+        hct_core::body::Keypoint::LeftHip,
+        hct_core::body::Keypoint::RightHip,
+    ] {
+        kp[k.index()] = Some(pose.keypoint(k));
+    }
+    let mut bad = KeypartClouds::default();
+    bad.clouds[0] = vec![nalgebra::Point3::new(f64::NAN, 0.0, 0.0); 20];
+    assert!(estimate_tree(
+        &model,
+        &kp,
+        &bad,
+        &[true; Keypart::COUNT],
+        &BodyState::default(),
+        &TreeSettings::default()
+    )
+    .is_err());
+    // Torso only from keypoints, nothing else observed: every other node absent.
+    let mut obs = [false; Keypart::COUNT];
+    obs[0] = true;
+    let t = estimate_tree(
+        &model,
+        &kp,
+        &KeypartClouds::default(),
+        &obs,
+        &BodyState::default(),
+        &TreeSettings::default(),
+    )
+    .unwrap()
+    .unwrap();
+    assert_eq!(t.parts[0].status, PartStatus::TooFewPoints);
+    assert!(t.parts[1..].iter().all(|p| p.status == PartStatus::Absent));
+}

@@ -625,7 +625,7 @@ mod tests {
         let r = Robot::jaka_zu7().unwrap();
         assert_eq!(r.dof(), 6);
         assert_eq!(r.links().len(), 7);
-        assert_eq!(r.disabled_pairs().len(), 6);
+        assert_eq!(r.disabled_pairs().len(), 9);
         assert!(!r.pair_checked(1, 2));
         assert!(r.pair_checked(1, 3));
         assert_eq!(r.joint_index("joint_4"), Some(3));

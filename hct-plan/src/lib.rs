@@ -1,6 +1,53 @@
 //! # hct-plan
 //!
-//! Motion planning for hct: collision world, occupancy map, planner interface and native Bi-RRT.
+//! Motion planning for hct, in OMPL's shape (see `../shared/style.md`):
 //!
-//! **Not implemented yet.** This crate reserves its place in the workspace; it exports
-//! nothing. Its work is tracked as issue 6. Nothing here pretends to work.
+//! * a [`Problem`] (joint bounds, start, goals), validated into an [`Err`](PlanError) when
+//!   malformed;
+//! * validity injected as a [`StateValidator`] and a [`MotionValidator`]
+//!   ([`DiscreteMotion`] checks a segment to a resolution), so any checker — the
+//!   [`CollisionWorld`] of capsules here, a mesh checker, a closure — plugs into any planner;
+//! * composable [`Termination`] conditions (time, iterations, first solution, a cancel
+//!   flag), combined with [`Termination::or`];
+//! * an outcome [`PlanStatus`] (invalid start / invalid goal / timeout / approximate / exact
+//!   / infeasible / crash) beside the path and [`PlanStats`];
+//! * planners behind one [`Planner`] trait, built by name with named parameters
+//!   ([`planner_by_name`]); native [`RrtConnect`] with shortcutting. OMPL's planners join
+//!   from hct-ffi behind the same trait.
+//!
+//! Still to come (issue 6): MoveIt scene loading, parry3d for meshes, the occupancy map,
+//! the MotionBenchMaker benchmark.
+
+pub mod error;
+pub mod nn;
+pub mod problem;
+pub mod registry;
+pub mod rrt_connect;
+pub mod validity;
+pub mod world;
+
+pub use error::{PlanError, Result};
+pub use problem::{
+    Cancel, Either, IterationLimit, OnSolution, PlanResult, PlanStats, PlanStatus, Problem,
+    Progress, Termination, TimeLimit,
+};
+pub use registry::planner_by_name;
+pub use rrt_connect::{path_length, RrtConnect, RrtConnectParams};
+pub use validity::{DiscreteMotion, FnState, MotionValidator, StateValidator, Validity};
+pub use world::{CollisionWorld, Obstacle};
+
+/// A motion planner (OMPL's `base::Planner`): `solve` answers a problem under injected
+/// validity until the termination condition says stop.
+pub trait Planner {
+    /// The name it is registered under.
+    fn name(&self) -> &str;
+
+    /// Plans. Errors on a malformed problem or parameters; every outcome, success or not, is
+    /// an `Ok` with a [`PlanStatus`].
+    fn solve(
+        &mut self,
+        problem: &Problem,
+        validity: &Validity<'_>,
+        stop: &dyn Termination,
+    ) -> Result<PlanResult>;
+}

@@ -1,0 +1,75 @@
+//! Plans the JAKA Zu7 around a box with native RRT-Connect and prints the outcome.
+//!
+//! ```text
+//! cargo run --release -p hct-plan --example jaka_plan -- [--seed N]
+//! ```
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_core::robot::Robot;
+use hct_plan::{
+    planner_by_name, CollisionWorld, DiscreteMotion, IterationLimit, Obstacle, OnSolution, Problem,
+    Termination, Validity,
+};
+use nalgebra::{Isometry3, Vector3};
+
+fn main() -> Result<(), hct_plan::PlanError> {
+    let args: Vec<String> = std::env::args().collect();
+    let seed: f64 = args
+        .iter()
+        .position(|a| a == "--seed")
+        .and_then(|i| args.get(i + 1))
+        .map_or(1.0, |s| s.parse().expect("--seed takes a whole number"));
+    let mut world = CollisionWorld::new(Robot::jaka_zu7()?, 0.01)?;
+    world.add_obstacle(Obstacle::Box {
+        pose: Isometry3::translation(0.45, 0.0, 0.35),
+        half: Vector3::new(0.08, 0.25, 0.08),
+    })?;
+    let bounds: Vec<(f64, f64)> = world
+        .robot()
+        .active_joints()
+        .map(|j| (j.limits.lower.max(-3.2), j.limits.upper.min(3.2)))
+        .collect();
+    // Seeded search for poses with the tool in front of the arm on either side of the box.
+    let tip = world.robot().link_index("Link_6").expect("JAKA has Link_6");
+    let mut rng = hct_core::synth::SplitMix64::new(seed as u64);
+    let mut pick = |side: f64| -> Result<Vec<f64>, hct_plan::PlanError> {
+        loop {
+            let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
+            let t = world.robot().link_poses(&q)?[tip].translation.vector;
+            if t.x > 0.3 && side * t.y > 0.3 && t.z > 0.2 && world.clearance(&q)? > 0.03 {
+                return Ok(q);
+            }
+        }
+    };
+    let (start, goal) = (pick(1.0)?, pick(-1.0)?);
+    for (name, q) in [("start", &start), ("goal", &goal)] {
+        println!("{name} clearance: {:.1} mm", world.clearance(q)? * 1e3);
+    }
+    let problem = Problem {
+        bounds,
+        start,
+        goals: vec![goal],
+    };
+    let motion = DiscreteMotion {
+        state: &world,
+        resolution: 0.02,
+    };
+    let validity = Validity {
+        state: &world,
+        motion: &motion,
+    };
+    let mut planner = planner_by_name("rrt_connect", &[("seed", seed)])?;
+    let r = planner.solve(&problem, &validity, &IterationLimit(100_000).or(OnSolution))?;
+    println!(
+        "{}: {:?} after {} iterations, {} states, {:.2} ms; path {} waypoints, length {:.3} rad (raw {:.3})",
+        planner.name(),
+        r.status,
+        r.stats.iterations,
+        r.stats.states,
+        r.stats.seconds * 1e3,
+        r.path.len(),
+        r.stats.length,
+        r.stats.raw_length
+    );
+    Ok(())
+}

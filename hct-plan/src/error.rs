@@ -1,0 +1,46 @@
+//! Errors for bad input to the planners (outcomes are [`crate::PlanStatus`]).
+
+use thiserror::Error;
+
+/// Every way hct-plan rejects its input.
+#[derive(Debug, Clone, PartialEq, Error)]
+#[non_exhaustive]
+pub enum PlanError {
+    /// The problem is malformed (wrong dimension, NaN, start outside its bounds, ...).
+    #[error("invalid problem: {field}: {reason}")]
+    InvalidProblem {
+        /// Which part of the problem.
+        field: &'static str,
+        /// What is wrong.
+        reason: String,
+    },
+    /// No planner of that name is registered.
+    #[error("unknown planner `{0}` (known: {1})")]
+    UnknownPlanner(String, String),
+    /// The planner has no parameter of that name.
+    #[error("planner `{planner}` has no parameter `{name}` (known: {known})")]
+    UnknownParameter {
+        /// The planner.
+        planner: String,
+        /// The parameter asked for.
+        name: String,
+        /// The parameters it has.
+        known: String,
+    },
+    /// A parameter value is out of its range.
+    #[error("parameter `{name}` = {value}: {reason}")]
+    InvalidParameter {
+        /// The parameter.
+        name: String,
+        /// The value given.
+        value: f64,
+        /// Its valid range.
+        reason: String,
+    },
+    /// An error from hct-core (robot model, geometry).
+    #[error(transparent)]
+    Core(#[from] hct_core::HctError),
+}
+
+/// `Result` with [`PlanError`].
+pub type Result<T> = std::result::Result<T, PlanError>;

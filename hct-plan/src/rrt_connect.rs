@@ -1,0 +1,310 @@
+//! Native RRT-Connect (Kuffner & LaValle 2000) with goal bias, k-d-tree nearest neighbours,
+//! seeded shortcutting and a final re-check of every segment.
+
+use std::time::Instant;
+
+use hct_core::synth::SplitMix64;
+
+use crate::error::{PlanError, Result};
+use crate::nn::KdTree;
+use crate::problem::{PlanResult, PlanStats, PlanStatus, Problem, Progress, Termination};
+use crate::validity::Validity;
+use crate::Planner;
+
+/// RRT-Connect's parameters.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RrtConnectParams {
+    /// Longest extension step, radians (joint-space Euclidean); 0 means 0.2 × the bounds'
+    /// diagonal, OMPL's default.
+    pub range: f64,
+    /// Probability of growing the start tree towards a goal rather than a random sample.
+    pub goal_bias: f64,
+    /// Random shortcut attempts after a solution (0: keep the raw path).
+    pub shortcut_attempts: u32,
+    /// Seed; the same seed (and an iteration-based termination) gives the same run.
+    pub seed: u64,
+}
+
+impl Default for RrtConnectParams {
+    fn default() -> Self {
+        RrtConnectParams {
+            range: 0.0,
+            goal_bias: 0.05,
+            shortcut_attempts: 100,
+            seed: 1,
+        }
+    }
+}
+
+/// The RRT-Connect planner.
+#[derive(Debug, Clone, Default)]
+pub struct RrtConnect {
+    /// Parameters.
+    pub params: RrtConnectParams,
+}
+
+struct Tree {
+    nodes: Vec<f64>,
+    parents: Vec<usize>,
+    index: KdTree,
+    dim: usize,
+}
+
+impl Tree {
+    fn new(dim: usize) -> Self {
+        Tree {
+            nodes: Vec::new(),
+            parents: Vec::new(),
+            index: KdTree::new(dim),
+            dim,
+        }
+    }
+    fn add(&mut self, q: &[f64], parent: usize) -> usize {
+        self.nodes.extend_from_slice(q);
+        self.parents.push(parent);
+        self.index.insert(q)
+    }
+    fn q(&self, i: usize) -> &[f64] {
+        &self.nodes[i * self.dim..(i + 1) * self.dim]
+    }
+    fn path_to_root(&self, mut i: usize) -> Vec<Vec<f64>> {
+        let mut out = vec![self.q(i).to_vec()];
+        while self.parents[i] != usize::MAX {
+            i = self.parents[i];
+            out.push(self.q(i).to_vec());
+        }
+        out
+    }
+}
+
+#[derive(PartialEq)]
+enum Grow {
+    Trapped,
+    Advanced(usize),
+    Reached(usize),
+}
+
+fn dist(a: &[f64], b: &[f64]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y) * (x - y))
+        .sum::<f64>()
+        .sqrt()
+}
+
+/// Joint-space length of a path.
+pub fn path_length(path: &[Vec<f64>]) -> f64 {
+    path.windows(2).map(|w| dist(&w[0], &w[1])).sum()
+}
+
+fn extend(tree: &mut Tree, target: &[f64], range: f64, v: &Validity<'_>, checks: &mut u64) -> Grow {
+    let Some((near, d2)) = tree.index.nearest(target) else {
+        return Grow::Trapped;
+    };
+    let d = d2.sqrt();
+    let from = tree.q(near).to_vec();
+    let (new, reached) = if d <= range {
+        (target.to_vec(), true)
+    } else {
+        let s = range / d;
+        (
+            from.iter()
+                .zip(target)
+                .map(|(a, b)| a + (b - a) * s)
+                .collect(),
+            false,
+        )
+    };
+    *checks += 1;
+    if !v.state.is_valid(&new) || !v.motion.is_valid_motion(&from, &new) {
+        return Grow::Trapped;
+    }
+    let id = tree.add(&new, near);
+    if reached {
+        Grow::Reached(id)
+    } else {
+        Grow::Advanced(id)
+    }
+}
+
+/// Random shortcutting: pick two waypoints, or points on two segments, and splice in the
+/// straight motion between them when it is valid. Seeded.
+pub fn shortcut(path: &mut Vec<Vec<f64>>, v: &Validity<'_>, attempts: u32, rng: &mut SplitMix64) {
+    for _ in 0..attempts {
+        if path.len() < 3 {
+            return;
+        }
+        let n = path.len();
+        let i = (rng.next_u64() % (n as u64 - 1)) as usize;
+        let j = (rng.next_u64() % (n as u64 - 1)) as usize;
+        let (i, j) = (i.min(j), i.max(j));
+        if j <= i + 1 {
+            continue;
+        }
+        // Points a fraction along segments i→i+1 and j→j+1.
+        let (ti, tj) = (rng.uniform(), rng.uniform());
+        let lerp = |a: &[f64], b: &[f64], t: f64| -> Vec<f64> {
+            a.iter().zip(b).map(|(x, y)| x + (y - x) * t).collect()
+        };
+        let a = lerp(&path[i], &path[i + 1], ti);
+        let b = lerp(&path[j], &path[j + 1], tj);
+        let before = path_length(&[&[a.clone()][..], &path[i + 1..=j], &[b.clone()][..]].concat());
+        if dist(&a, &b) + 1e-12 < before && v.motion.is_valid_motion(&a, &b) {
+            let mut next = path[..=i].to_vec();
+            if ti > 0.0 {
+                next.push(a);
+            }
+            next.push(b);
+            next.extend_from_slice(&path[j + 1..]);
+            *path = next;
+        }
+    }
+}
+
+impl Planner for RrtConnect {
+    fn name(&self) -> &str {
+        "rrt_connect"
+    }
+
+    fn solve(
+        &mut self,
+        problem: &Problem,
+        v: &Validity<'_>,
+        stop: &dyn Termination,
+    ) -> Result<PlanResult> {
+        problem.validate()?;
+        let p = self.params;
+        let params_ok = (0.0..=1.0).contains(&p.goal_bias) && p.range.is_finite() && p.range >= 0.0;
+        if !params_ok {
+            return Err(PlanError::InvalidParameter {
+                name: "goal_bias/range".to_owned(),
+                value: p.goal_bias,
+                reason: "goal_bias must be in [0, 1] and range >= 0".to_owned(),
+            });
+        }
+        let started = Instant::now();
+        let dim = problem.dim();
+        let mut stats = PlanStats::default();
+        let done = |status, path: Vec<Vec<f64>>, mut stats: PlanStats| {
+            stats.seconds = started.elapsed().as_secs_f64();
+            Ok(PlanResult {
+                status,
+                path,
+                stats,
+            })
+        };
+        stats.state_checks += 1;
+        if !v.state.is_valid(&problem.start) {
+            return done(PlanStatus::InvalidStart, Vec::new(), stats);
+        }
+        let goals: Vec<&Vec<f64>> = problem
+            .goals
+            .iter()
+            .filter(|g| {
+                stats.state_checks += 1;
+                v.state.is_valid(g)
+            })
+            .collect();
+        if goals.is_empty() {
+            return done(PlanStatus::InvalidGoal, Vec::new(), stats);
+        }
+        let diag = problem
+            .bounds
+            .iter()
+            .map(|(lo, hi)| (hi - lo) * (hi - lo))
+            .sum::<f64>()
+            .sqrt();
+        let range = if p.range > 0.0 {
+            p.range
+        } else {
+            0.2 * diag.max(1e-9)
+        };
+        let mut rng = SplitMix64::new(p.seed);
+        let mut start_tree = Tree::new(dim);
+        start_tree.add(&problem.start, usize::MAX);
+        let mut goal_tree = Tree::new(dim);
+        for g in &goals {
+            goal_tree.add(g, usize::MAX);
+        }
+        // A direct connection first: many queries need nothing else.
+        let mut solution: Option<Vec<Vec<f64>>> = None;
+        for g in &goals {
+            stats.state_checks += 1;
+            if v.motion.is_valid_motion(&problem.start, g) {
+                solution = Some(vec![problem.start.clone(), g.to_vec()]);
+                break;
+            }
+        }
+        let mut a_is_start = true;
+        let mut sample = vec![0.0; dim];
+        while solution.is_none() {
+            let progress = Progress {
+                iterations: stats.iterations,
+                started,
+                solved: false,
+            };
+            if stop.should_stop(&progress) {
+                stats.states = start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
+                return done(PlanStatus::Timeout, Vec::new(), stats);
+            }
+            stats.iterations += 1;
+            if a_is_start && rng.uniform() < p.goal_bias {
+                let g = goals[(rng.next_u64() % goals.len() as u64) as usize];
+                sample.copy_from_slice(g);
+            } else {
+                for (s, &(lo, hi)) in sample.iter_mut().zip(&problem.bounds) {
+                    *s = rng.range(lo, hi);
+                }
+            }
+            let (ta, tb) = if a_is_start {
+                (&mut start_tree, &mut goal_tree)
+            } else {
+                (&mut goal_tree, &mut start_tree)
+            };
+            let new = match extend(ta, &sample, range, v, &mut stats.state_checks) {
+                Grow::Trapped => None,
+                Grow::Advanced(i) | Grow::Reached(i) => Some(i),
+            };
+            if let Some(new) = new {
+                let target = ta.q(new).to_vec();
+                // Connect: grow the other tree towards the new state until it is reached or
+                // trapped.
+                loop {
+                    match extend(tb, &target, range, v, &mut stats.state_checks) {
+                        Grow::Trapped => break,
+                        Grow::Advanced(_) => continue,
+                        Grow::Reached(j) => {
+                            let mut from_a = ta.path_to_root(new);
+                            from_a.reverse();
+                            let to_b = tb.path_to_root(j);
+                            let mut path = from_a;
+                            path.extend(to_b.into_iter().skip(1));
+                            if !a_is_start {
+                                path.reverse();
+                            }
+                            solution = Some(path);
+                            break;
+                        }
+                    }
+                }
+            }
+            a_is_start = !a_is_start;
+        }
+        let mut path = solution.unwrap_or_default();
+        stats.states = start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
+        stats.raw_length = path_length(&path);
+        shortcut(&mut path, v, p.shortcut_attempts, &mut rng);
+        stats.length = path_length(&path);
+        // Final re-check of every segment of what is returned.
+        let ok = path.iter().all(|q| v.state.is_valid(q))
+            && path
+                .windows(2)
+                .all(|w| v.motion.is_valid_motion(&w[0], &w[1]));
+        let status = if ok {
+            PlanStatus::ExactSolution
+        } else {
+            PlanStatus::Crash
+        };
+        done(status, if ok { path } else { Vec::new() }, stats)
+    }
+}

@@ -1,0 +1,333 @@
+//! A collision world for a robot of capsules (hct-core's envelopes): obstacles, self
+//! collision minus the SRDF's disabled pairs, joint limits. The robot–obstacle pairs are
+//! closed-form distances (segment–point, segment–segment, segment–box).
+
+use hct_core::geometry::Capsule;
+use hct_core::robot::Robot;
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{PlanError, Result};
+use crate::validity::StateValidator;
+
+/// A static obstacle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum Obstacle {
+    /// A ball.
+    Sphere {
+        /// Centre.
+        centre: Point3<f64>,
+        /// Radius.
+        radius: f64,
+    },
+    /// A capsule (a person's keypart cylinder grown to a capsule is one).
+    Capsule(Capsule),
+    /// An oriented box with these half extents, centred at `pose`.
+    Box {
+        /// Centre and orientation.
+        pose: Isometry3<f64>,
+        /// Half extents.
+        half: Vector3<f64>,
+    },
+}
+
+impl Obstacle {
+    /// Distance between the obstacle's surface and the capsule's (≤ 0: they touch or overlap;
+    /// for a box the overlap depth is not measured and reported as 0 − radius).
+    pub fn distance_to(&self, c: &Capsule) -> f64 {
+        match self {
+            Obstacle::Sphere { centre, radius } => {
+                (centre - c.closest_on_axis(centre)).norm() - radius - c.radius
+            }
+            Obstacle::Capsule(o) => {
+                segment_segment_distance(&c.a, &c.b, &o.a, &o.b) - c.radius - o.radius
+            }
+            Obstacle::Box { pose, half } => {
+                let (a, b) = (
+                    pose.inverse_transform_point(&c.a),
+                    pose.inverse_transform_point(&c.b),
+                );
+                segment_box_distance(&a, &b, half) - c.radius
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<()> {
+        let ok = match self {
+            Obstacle::Sphere { centre, radius } => {
+                centre.coords.iter().all(|v| v.is_finite()) && radius.is_finite() && *radius >= 0.0
+            }
+            Obstacle::Capsule(c) => {
+                c.a.coords
+                    .iter()
+                    .chain(c.b.coords.iter())
+                    .all(|v| v.is_finite())
+                    && c.radius >= 0.0
+            }
+            Obstacle::Box { pose, half } => {
+                pose.translation
+                    .vector
+                    .iter()
+                    .chain(pose.rotation.coords.iter())
+                    .all(|v| v.is_finite())
+                    && half.iter().all(|h| h.is_finite() && *h >= 0.0)
+            }
+        };
+        if ok {
+            Ok(())
+        } else {
+            Err(PlanError::InvalidProblem {
+                field: "obstacle",
+                reason: format!("non-finite or negative dimensions: {self:?}"),
+            })
+        }
+    }
+}
+
+/// Distance between segments `p1 q1` and `p2 q2` (Ericson, *Real-Time Collision Detection*
+/// §5.1.9).
+pub fn segment_segment_distance(
+    p1: &Point3<f64>,
+    q1: &Point3<f64>,
+    p2: &Point3<f64>,
+    q2: &Point3<f64>,
+) -> f64 {
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.norm_squared(), d2.norm_squared(), d2.dot(&r));
+    let eps = 1e-18;
+    let (s, t);
+    if a <= eps && e <= eps {
+        return r.norm();
+    }
+    if a <= eps {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(&r);
+        if e <= eps {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > eps * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
+}
+
+/// Distance from segment `a b` to the axis-aligned box `[-half, half]` (0 if they meet),
+/// exactly: along the segment the squared distance is a convex piecewise quadratic whose
+/// pieces change where a coordinate crosses a face plane; each piece is minimised in closed
+/// form.
+pub fn segment_box_distance(a: &Point3<f64>, b: &Point3<f64>, half: &Vector3<f64>) -> f64 {
+    let d = b - a;
+    let mut cuts = [0.0f64; 8];
+    let mut n = 0;
+    cuts[n] = 0.0;
+    n += 1;
+    for i in 0..3 {
+        if d[i].abs() > 1e-18 {
+            for s in [-1.0, 1.0] {
+                let t = (s * half[i] - a[i]) / d[i];
+                if t > 0.0 && t < 1.0 {
+                    cuts[n] = t;
+                    n += 1;
+                }
+            }
+        }
+    }
+    cuts[n] = 1.0;
+    n += 1;
+    let cuts = &mut cuts[..n];
+    cuts.sort_by(f64::total_cmp);
+    let g = |t: f64| -> f64 {
+        (0..3)
+            .map(|i| {
+                let p = a[i] + d[i] * t;
+                let o = (p.abs() - half[i]).max(0.0);
+                o * o
+            })
+            .sum()
+    };
+    let mut best = g(0.0).min(g(1.0));
+    for w in cuts.windows(2) {
+        let (t0, t1) = (w[0], w[1]);
+        if t1 <= t0 {
+            continue;
+        }
+        let tm = 0.5 * (t0 + t1);
+        // On this piece each axis is below, inside or above its slab: a fixed quadratic.
+        let (mut qa, mut qb) = (0.0, 0.0);
+        for i in 0..3 {
+            let p = a[i] + d[i] * tm;
+            let s = if p > half[i] {
+                1.0
+            } else if p < -half[i] {
+                -1.0
+            } else {
+                continue;
+            };
+            qa += d[i] * d[i];
+            qb += 2.0 * d[i] * (a[i] - s * half[i]);
+        }
+        let t = if qa > 0.0 {
+            (-qb / (2.0 * qa)).clamp(t0, t1)
+        } else {
+            t0
+        };
+        best = best.min(g(t));
+    }
+    best.sqrt()
+}
+
+/// A robot, its padded capsules, and static obstacles.
+#[derive(Debug, Clone)]
+pub struct CollisionWorld {
+    robot: Robot,
+    padding: f64,
+    obstacles: Vec<Obstacle>,
+    /// `(link, capsule)` in the link frame, padded.
+    capsules: Vec<(usize, Capsule)>,
+    /// Capsule index pairs checked for self collision.
+    self_pairs: Vec<(usize, usize)>,
+    /// Links that may touch the obstacles (e.g. a base on its pedestal).
+    exempt_links: Vec<usize>,
+}
+
+impl CollisionWorld {
+    /// A world for `robot` with its envelopes grown by `padding` metres. Self collision is
+    /// checked between capsules of different links whose pair the SRDF does not disable.
+    pub fn new(robot: Robot, padding: f64) -> Result<Self> {
+        if !(padding.is_finite() && padding >= 0.0) {
+            return Err(PlanError::InvalidParameter {
+                name: "padding".to_owned(),
+                value: padding,
+                reason: "must be finite and >= 0".to_owned(),
+            });
+        }
+        let capsules: Vec<(usize, Capsule)> = robot
+            .envelopes()
+            .iter()
+            .enumerate()
+            .flat_map(|(l, caps)| caps.iter().map(move |c| (l, c.padded(padding))))
+            .collect();
+        let mut self_pairs = Vec::new();
+        for i in 0..capsules.len() {
+            for j in i + 1..capsules.len() {
+                if robot.pair_checked(capsules[i].0, capsules[j].0) {
+                    self_pairs.push((i, j));
+                }
+            }
+        }
+        Ok(CollisionWorld {
+            robot,
+            padding,
+            obstacles: Vec::new(),
+            capsules,
+            self_pairs,
+            exempt_links: Vec::new(),
+        })
+    }
+
+    /// The robot.
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+
+    /// The envelope padding, metres.
+    pub fn padding(&self) -> f64 {
+        self.padding
+    }
+
+    /// Adds an obstacle. Errors on non-finite or negative dimensions.
+    pub fn add_obstacle(&mut self, o: Obstacle) -> Result<()> {
+        o.validate()?;
+        self.obstacles.push(o);
+        Ok(())
+    }
+
+    /// The obstacles.
+    pub fn obstacles(&self) -> &[Obstacle] {
+        &self.obstacles
+    }
+
+    /// Lets a link touch obstacles (a base standing on its pedestal). Errors on an unknown
+    /// link.
+    pub fn exempt_link(&mut self, name: &str) -> Result<()> {
+        let l = self.robot.link_index(name).ok_or_else(|| {
+            PlanError::Core(hct_core::HctError::Unknown {
+                what: "link",
+                name: name.to_owned(),
+            })
+        })?;
+        self.exempt_links.push(l);
+        Ok(())
+    }
+
+    /// The smallest surface distance at `q` over robot–obstacle and checked self pairs
+    /// (negative: in collision), or `+∞` with nothing to hit. Errors on a bad configuration.
+    pub fn clearance(&self, q: &[f64]) -> Result<f64> {
+        let poses = self.robot.link_poses(q)?;
+        let world: Vec<Capsule> = self
+            .capsules
+            .iter()
+            .map(|(l, c)| c.transformed(&poses[*l]))
+            .collect();
+        let mut best = f64::INFINITY;
+        for ((l, _), c) in self.capsules.iter().zip(&world) {
+            if self.exempt_links.contains(l) {
+                continue;
+            }
+            for o in &self.obstacles {
+                best = best.min(o.distance_to(c));
+            }
+        }
+        for &(i, j) in &self.self_pairs {
+            let (a, b) = (&world[i], &world[j]);
+            best = best.min(segment_segment_distance(&a.a, &a.b, &b.a, &b.b) - a.radius - b.radius);
+        }
+        Ok(best)
+    }
+}
+
+impl StateValidator for CollisionWorld {
+    /// Valid: right length, finite, within limits, and no capsule touching an obstacle or a
+    /// checked capsule of another link.
+    fn is_valid(&self, q: &[f64]) -> bool {
+        if !self.robot.within_limits(q) {
+            return false;
+        }
+        let Ok(poses) = self.robot.link_poses(q) else {
+            return false;
+        };
+        let mut world = Vec::with_capacity(self.capsules.len());
+        for (l, c) in &self.capsules {
+            let wc = c.transformed(&poses[*l]);
+            if !self.exempt_links.contains(l)
+                && self.obstacles.iter().any(|o| o.distance_to(&wc) <= 0.0)
+            {
+                return false;
+            }
+            world.push(wc);
+        }
+        self.self_pairs.iter().all(|&(i, j)| {
+            let (a, b) = (&world[i], &world[j]);
+            segment_segment_distance(&a.a, &a.b, &b.a, &b.b) > a.radius + b.radius
+        })
+    }
+}

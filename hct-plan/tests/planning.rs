@@ -1,0 +1,226 @@
+//! RRT-Connect on a 2D wall with a gap and on the JAKA Zu7 around a box; statuses, bad
+//! input, determinism, the registry.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_core::robot::Robot;
+use hct_plan::{
+    planner_by_name, CollisionWorld, DiscreteMotion, FnState, IterationLimit, Obstacle, OnSolution,
+    PlanError, PlanStatus, Problem, Termination, TimeLimit, Validity,
+};
+use nalgebra::{Isometry3, Vector3};
+
+/// The unit square with a wall at x = 0.5 and a gap at y ∈ [0.8, 0.9].
+fn wall(q: &[f64]) -> bool {
+    !(0.45..=0.55).contains(&q[0]) || (0.8..=0.9).contains(&q[1])
+}
+
+fn square(start: [f64; 2], goal: [f64; 2]) -> Problem {
+    Problem {
+        bounds: vec![(0.0, 1.0); 2],
+        start: start.to_vec(),
+        goals: vec![goal.to_vec()],
+    }
+}
+
+fn solve(p: &Problem, seed: f64, stop: &dyn Termination) -> hct_plan::PlanResult {
+    let motion = DiscreteMotion {
+        state: FnState(wall),
+        resolution: 0.005,
+    };
+    let v = Validity {
+        state: &FnState(wall),
+        motion: &motion,
+    };
+    planner_by_name("rrt_connect", &[("seed", seed), ("range", 0.1)])
+        .unwrap()
+        .solve(p, &v, stop)
+        .unwrap()
+}
+
+#[test]
+fn finds_the_gap_and_shortcuts() {
+    let p = square([0.1, 0.1], [0.9, 0.1]);
+    let r = solve(&p, 3.0, &IterationLimit(100_000).or(OnSolution));
+    assert_eq!(r.status, PlanStatus::ExactSolution);
+    assert_eq!(r.path.first().unwrap(), &p.start);
+    assert_eq!(r.path.last().unwrap(), &p.goals[0]);
+    let motion = DiscreteMotion {
+        state: FnState(wall),
+        resolution: 0.001,
+    };
+    for w in r.path.windows(2) {
+        assert!(hct_plan::MotionValidator::is_valid_motion(
+            &motion, &w[0], &w[1]
+        ));
+    }
+    // Through the gap: at least 2 × the distance up to y = 0.8.
+    assert!(r.stats.length >= 2.0 * (0.8f64 - 0.1).hypot(0.4) - 1e-9);
+    assert!(r.stats.length <= r.stats.raw_length + 1e-12);
+    assert!(r.stats.iterations > 0 && r.stats.states > 2);
+}
+
+#[test]
+fn same_seed_same_path() {
+    let p = square([0.1, 0.1], [0.9, 0.2]);
+    let a = solve(&p, 7.0, &IterationLimit(100_000).or(OnSolution));
+    let b = solve(&p, 7.0, &IterationLimit(100_000).or(OnSolution));
+    let c = solve(&p, 8.0, &IterationLimit(100_000).or(OnSolution));
+    assert_eq!(a.path, b.path);
+    assert_eq!(a.stats.iterations, b.stats.iterations);
+    assert_ne!(a.path, c.path);
+}
+
+#[test]
+fn outcomes_and_bad_input() {
+    let stop = IterationLimit(2000);
+    assert_eq!(
+        solve(&square([0.5, 0.5], [0.9, 0.1]), 1.0, &stop).status,
+        PlanStatus::InvalidStart
+    );
+    assert_eq!(
+        solve(&square([0.1, 0.1], [0.5, 0.1]), 1.0, &stop).status,
+        PlanStatus::InvalidGoal
+    );
+    // A goal walled in: the budget runs out.
+    let boxed = |q: &[f64]| {
+        wall(q) && !((0.7..0.75).contains(&q[0]) || (0.7..0.75).contains(&q[1]) && q[0] > 0.7)
+    };
+    let motion = DiscreteMotion {
+        state: FnState(boxed),
+        resolution: 0.002,
+    };
+    let v = Validity {
+        state: &FnState(boxed),
+        motion: &motion,
+    };
+    let r = planner_by_name("rrt_connect", &[])
+        .unwrap()
+        .solve(&square([0.1, 0.1], [0.9, 0.9]), &v, &IterationLimit(3000))
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::Timeout);
+    assert!(r.path.is_empty());
+    // Time limits compose too.
+    let r = solve(
+        &square([0.1, 0.1], [0.9, 0.1]),
+        1.0,
+        &TimeLimit(std::time::Duration::from_secs(5)).or(OnSolution),
+    );
+    assert!(r.status.is_solved());
+
+    let mut p = square([0.1, 0.1], [0.9, 0.1]);
+    p.start = vec![0.1];
+    let motion = DiscreteMotion {
+        state: FnState(wall),
+        resolution: 0.01,
+    };
+    let v = Validity {
+        state: &FnState(wall),
+        motion: &motion,
+    };
+    let mut planner = planner_by_name("rrt_connect", &[]).unwrap();
+    assert!(matches!(
+        planner.solve(&p, &v, &stop),
+        Err(PlanError::InvalidProblem { .. })
+    ));
+    p.start = vec![f64::NAN, 0.1];
+    assert!(planner.solve(&p, &v, &stop).is_err());
+    p.start = vec![1.5, 0.1];
+    assert!(planner.solve(&p, &v, &stop).is_err());
+    p.start = vec![0.1, 0.1];
+    p.goals.clear();
+    assert!(planner.solve(&p, &v, &stop).is_err());
+
+    assert!(matches!(
+        planner_by_name("nope", &[]),
+        Err(PlanError::UnknownPlanner(..))
+    ));
+    assert!(matches!(
+        planner_by_name("rrt_connect", &[("speed", 1.0)]),
+        Err(PlanError::UnknownParameter { .. })
+    ));
+    assert!(matches!(
+        planner_by_name("rrt_connect", &[("goal_bias", 2.0)]),
+        Err(PlanError::InvalidParameter { .. })
+    ));
+    assert!(planner_by_name("rrt_connect", &[("seed", 1.5)]).is_err());
+}
+
+#[test]
+fn jaka_plans_around_a_box_and_every_state_is_valid() {
+    let robot = Robot::jaka_zu7().unwrap();
+    let mut world = CollisionWorld::new(robot, 0.01).unwrap();
+    // A box in front of the arm, between the two poses.
+    world
+        .add_obstacle(Obstacle::Box {
+            pose: Isometry3::translation(0.45, 0.0, 0.35),
+            half: Vector3::new(0.08, 0.25, 0.08),
+        })
+        .unwrap();
+    assert!(world
+        .add_obstacle(Obstacle::Sphere {
+            centre: nalgebra::Point3::origin(),
+            radius: -1.0
+        })
+        .is_err());
+    let bounds: Vec<(f64, f64)> = world
+        .robot()
+        .active_joints()
+        .map(|j| (j.limits.lower.max(-3.2), j.limits.upper.min(3.2)))
+        .collect();
+    // Seeded search for a valid pose with the tool in front of the arm on each side of the box.
+    let tip = world.robot().link_index("Link_6").unwrap();
+    let mut rng = hct_core::synth::SplitMix64::new(5);
+    let mut pick = |side: f64| loop {
+        let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
+        let t = world.robot().link_poses(&q).unwrap()[tip]
+            .translation
+            .vector;
+        if t.x > 0.3 && side * t.y > 0.3 && t.z > 0.2 && world.clearance(&q).unwrap() > 0.03 {
+            break q;
+        }
+    };
+    let (start, goal) = (pick(1.0), pick(-1.0));
+    let direct = DiscreteMotion {
+        state: &world,
+        resolution: 0.02,
+    };
+    assert!(
+        !hct_plan::MotionValidator::is_valid_motion(&direct, &start, &goal),
+        "the box must block the direct motion"
+    );
+    let p = Problem {
+        bounds,
+        start,
+        goals: vec![goal],
+    };
+    let motion = DiscreteMotion {
+        state: &world,
+        resolution: 0.02,
+    };
+    let v = Validity {
+        state: &world,
+        motion: &motion,
+    };
+    let r = planner_by_name("rrt_connect", &[("seed", 2.0)])
+        .unwrap()
+        .solve(&p, &v, &IterationLimit(50_000).or(OnSolution))
+        .unwrap();
+    assert_eq!(r.status, PlanStatus::ExactSolution, "{:?}", r.stats);
+    // Audit at 5 mrad.
+    for w in r.path.windows(2) {
+        let n = (hct_plan::path_length(w) / 0.005).ceil() as usize;
+        for k in 0..=n {
+            let t = k as f64 / n.max(1) as f64;
+            let q: Vec<f64> = w[0]
+                .iter()
+                .zip(&w[1])
+                .map(|(a, b)| a + (b - a) * t)
+                .collect();
+            assert!(
+                world.clearance(&q).unwrap() > -0.002,
+                "audit: penetrates at {q:?}"
+            );
+        }
+    }
+    assert!(world.clearance(&[0.0; 5]).is_err());
+}

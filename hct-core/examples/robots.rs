@@ -1,6 +1,6 @@
-//! Prints each robot's links with their envelope capsules and how tight they are:
-//! envelope volume over the mesh's enclosed volume, and the deepest vertex (0 mm means the mesh
-//! touches the capsule's surface: it cannot shrink without leaving the mesh out).
+//! Prints each robot's links with their envelope capsules and how tight they are: the sum of
+//! the capsules' volumes (an upper bound on their union's) over the geometry's enclosed
+//! volume.
 //!
 //! ```text
 //! cargo run --release -p hct-core --example robots            # JAKA Zu7 only
@@ -25,11 +25,18 @@ fn mesh_volume(m: &hct_core::mesh::TriMesh) -> f64 {
 
 fn report(robot: &Robot) {
     println!("\n## {} ({} DOF)", robot.name(), robot.dof());
-    println!("| link | geometry | capsule radius (mm) | axis (mm) | envelope / geometry volume | nearest vertex to surface (mm) |");
-    println!("|---|---|---|---|---|---|");
+    println!(
+        "| link | geometry | capsules | largest radius (mm) | envelope volume / geometry volume |"
+    );
+    println!("|---|---|---|---|---|");
     for (link, caps) in robot.links().iter().zip(robot.envelopes()) {
-        for (col, cap) in link.collisions.iter().zip(caps) {
-            let (kind, vol) = match &col.geometry {
+        if caps.is_empty() {
+            continue;
+        }
+        let mut kinds = Vec::new();
+        let mut vol = 0.0;
+        for col in &link.collisions {
+            let (kind, v) = match &col.geometry {
                 Geometry::Box(h) => ("box".to_owned(), 8.0 * h.x * h.y * h.z),
                 Geometry::Cylinder { radius, length } => (
                     "cylinder".to_owned(),
@@ -43,20 +50,19 @@ fn report(robot: &Robot) {
                     (format!("mesh, {} tris", m.triangles.len()), mesh_volume(m))
                 }
             };
-            let nearest = col.hull_points().map_or(f64::NAN, |pts| {
-                pts.iter()
-                    .map(|p| -cap.signed_distance(p))
-                    .fold(f64::INFINITY, f64::min)
-            });
-            println!(
-                "| {} | {kind} | {:.1} | {:.1} | {:.2} | {:.2} |",
-                link.name,
-                cap.radius * 1e3,
-                (cap.b - cap.a).norm() * 1e3,
-                cap.volume() / vol,
-                nearest * 1e3
-            );
+            kinds.push(kind);
+            vol += v;
         }
+        let cap_vol: f64 = caps.iter().map(|c| c.volume()).sum();
+        let largest = caps.iter().map(|c| c.radius).fold(0.0, f64::max);
+        println!(
+            "| {} | {} | {} | {:.1} | {:.2} |",
+            link.name,
+            kinds.join(" + "),
+            caps.len(),
+            largest * 1e3,
+            cap_vol / vol
+        );
     }
     for n in robot.notes() {
         println!("note: {n}");

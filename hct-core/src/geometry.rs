@@ -298,6 +298,90 @@ pub fn fit_capsule(points: &[Point3<f64>]) -> Result<Capsule> {
     Ok(cap)
 }
 
+/// Up to `max_pieces` capsules whose union contains the triangle mesh `(vertices,
+/// triangles)`: triangles are split into `k` groups by where their centroids fall along the
+/// single fitted capsule's axis, one capsule is fitted ([`fit_capsule`]) to the vertices of
+/// each group's triangles, and the `k` with the least total volume wins. (Slicing along the
+/// other principal axes was tried and gained nothing on the UR5 and Panda meshes.) Each triangle lies in the convex
+/// hull of its own vertices, hence in its group's capsule, so the union contains the mesh.
+///
+/// Errors on an empty mesh, a bad index or non-finite vertices.
+pub fn fit_capsules(
+    vertices: &[Point3<f64>],
+    triangles: &[[u32; 3]],
+    max_pieces: usize,
+) -> Result<Vec<Capsule>> {
+    if triangles.is_empty() {
+        return Err(HctError::Empty {
+            what: "mesh to envelope",
+        });
+    }
+    if triangles
+        .iter()
+        .flatten()
+        .any(|&i| i as usize >= vertices.len())
+    {
+        return Err(HctError::DimensionMismatch {
+            what: "mesh triangle index",
+            expected: vertices.len(),
+            got: triangles
+                .iter()
+                .flatten()
+                .map(|&i| i as usize + 1)
+                .max()
+                .unwrap_or(0),
+        });
+    }
+    let single = fit_capsule(vertices)?;
+    let mut best = vec![single];
+    let mut best_volume = single.volume();
+    let axis = single.b - single.a;
+    if axis.norm() < 1e-12 {
+        return Ok(best);
+    }
+    let axis = axis.normalize();
+    let t: Vec<f64> = triangles
+        .iter()
+        .map(|tri| {
+            tri.iter()
+                .map(|&i| vertices[i as usize].coords.dot(&axis))
+                .sum::<f64>()
+                / 3.0
+        })
+        .collect();
+    let (lo, hi) = t
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &x| {
+            (a.min(x), b.max(x))
+        });
+    for k in 2..=max_pieces.max(1) {
+        let mut groups: Vec<Vec<u32>> = vec![Vec::new(); k];
+        for (tri, &ti) in triangles.iter().zip(&t) {
+            let g = (((ti - lo) / (hi - lo).max(1e-12)) * k as f64)
+                .floor()
+                .clamp(0.0, (k - 1) as f64) as usize;
+            groups[g].extend_from_slice(tri);
+        }
+        let mut caps = Vec::with_capacity(k);
+        for g in &mut groups {
+            if g.is_empty() {
+                continue;
+            }
+            // Shared vertices once each.
+            g.sort_unstable();
+            g.dedup();
+            let pts: Vec<_> = g.iter().map(|&i| vertices[i as usize]).collect();
+            caps.push(fit_capsule(&pts)?);
+        }
+        let volume: f64 = caps.iter().map(Capsule::volume).sum();
+        if volume < best_volume {
+            best_volume = volume;
+            best = caps;
+        }
+    }
+    Ok(best)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

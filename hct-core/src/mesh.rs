@@ -9,7 +9,7 @@ use crate::error::{HctError, Result};
 /// A triangle mesh: vertices and index triples.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct TriMesh {
-    /// Vertex positions (STL repeats shared vertices; they are kept as read).
+    /// Vertex positions, each once (identical STL corners are welded).
     pub vertices: Vec<Point3<f64>>,
     /// Triangles as indices into `vertices`.
     pub triangles: Vec<[u32; 3]>,
@@ -38,6 +38,7 @@ impl TriMesh {
         } else {
             parse_ascii(bytes, what)?
         };
+        let mesh = weld(mesh);
         if mesh.triangles.is_empty() {
             return Err(HctError::Parse {
                 what: what.to_owned(),
@@ -59,6 +60,32 @@ impl TriMesh {
         for v in &mut self.vertices {
             v.coords.component_mul_assign(s);
         }
+    }
+}
+
+/// Merges bit-identical vertices (STL stores each triangle's corners separately), keeping
+/// first-seen order, so the mesh is indexed and each vertex appears once.
+fn weld(mesh: TriMesh) -> TriMesh {
+    let mut index: std::collections::HashMap<[u64; 3], u32> =
+        std::collections::HashMap::with_capacity(mesh.vertices.len() / 4);
+    let mut vertices = Vec::new();
+    let mut remap = Vec::with_capacity(mesh.vertices.len());
+    for v in &mesh.vertices {
+        let key = [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+        let id = *index.entry(key).or_insert_with(|| {
+            vertices.push(*v);
+            (vertices.len() - 1) as u32
+        });
+        remap.push(id);
+    }
+    let triangles = mesh
+        .triangles
+        .iter()
+        .map(|t| t.map(|i| remap[i as usize]))
+        .collect();
+    TriMesh {
+        vertices,
+        triangles,
     }
 }
 
@@ -158,6 +185,11 @@ mod tests {
         let a = TriMesh::from_stl_bytes(ascii.as_bytes(), "a").unwrap();
         assert_eq!(a, b);
         assert_eq!(a.triangles.len(), 1);
+        // Two triangles sharing an edge weld to four vertices.
+        let t2 = [[0.0, 0.0, 0.0], [0.0, 1.0, 0.5], [-1.0, 0.0, 0.0]];
+        let m = TriMesh::from_stl_bytes(&binary(&[tri, t2]), "w").unwrap();
+        assert_eq!(m.vertices.len(), 4);
+        assert_eq!(m.triangles[1][0], m.triangles[0][0]);
     }
 
     #[test]

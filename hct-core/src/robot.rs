@@ -7,8 +7,9 @@
 //! * Mesh paths: `package://` is stripped and the rest resolved against the URDF's folder. A
 //!   mesh named `.obj` (no OBJ reader here) is read from the `.stl` file beside it, and that
 //!   substitution is recorded in [`Robot::notes`].
-//! * Envelopes: one capsule per collision element ([`Capsule::enclosing_box`],
-//!   [`Capsule::enclosing_cylinder`], a sphere, or [`fit_capsule`] over the mesh vertices).
+//! * Envelopes: capsules per collision element ([`Capsule::enclosing_box`],
+//!   [`Capsule::enclosing_cylinder`], a sphere; for a mesh up to four capsules from
+//!   [`fit_capsules`], whose union contains every triangle).
 
 use std::collections::{HashMap, HashSet};
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ensure_finite, HctError, Result};
-use crate::geometry::{fit_capsule, Capsule};
+use crate::geometry::{fit_capsule, fit_capsules, Capsule};
 use crate::mesh::TriMesh;
 
 /// How a joint moves.
@@ -113,7 +114,19 @@ impl Collision {
         }
     }
 
-    /// The capsule that contains this element.
+    /// Capsules whose union contains this element: one for a primitive, up to four for a
+    /// mesh ([`fit_capsules`]).
+    pub fn envelopes(&self) -> Result<Vec<Capsule>> {
+        match &self.geometry {
+            Geometry::Mesh(m, _) => {
+                let pts: Vec<_> = m.vertices.iter().map(|p| self.origin * p).collect();
+                fit_capsules(&pts, &m.triangles, 4)
+            }
+            _ => Ok(vec![self.envelope()?]),
+        }
+    }
+
+    /// The one capsule that contains this element.
     pub fn envelope(&self) -> Result<Capsule> {
         match &self.geometry {
             Geometry::Box(h) => Capsule::enclosing_box(&self.origin, h),
@@ -125,14 +138,7 @@ impl Collision {
                 Capsule::new(c, c, *r)
             }
             Geometry::Mesh(m, _) => {
-                // STL repeats every shared vertex; the hull only needs each once.
-                let mut seen = HashSet::with_capacity(m.vertices.len());
-                let pts: Vec<_> = m
-                    .vertices
-                    .iter()
-                    .filter(|p| seen.insert(p.coords.map(f64::to_bits)))
-                    .map(|p| self.origin * p)
-                    .collect();
+                let pts: Vec<_> = m.vertices.iter().map(|p| self.origin * p).collect();
                 fit_capsule(&pts)
             }
         }
@@ -446,7 +452,13 @@ impl Robot {
         robot.envelopes = robot
             .links
             .iter()
-            .map(|l| l.collisions.iter().map(Collision::envelope).collect())
+            .map(|l| -> Result<Vec<Capsule>> {
+                let mut caps = Vec::new();
+                for c in &l.collisions {
+                    caps.extend(c.envelopes()?);
+                }
+                Ok(caps)
+            })
             .collect::<Result<_>>()?;
         Ok(robot)
     }
@@ -587,7 +599,8 @@ impl Robot {
         Ok(poses)
     }
 
-    /// The envelope capsules of every link in its own frame (unpadded).
+    /// The envelope capsules of every link in its own frame (unpadded), all collision
+    /// elements' capsules together.
     pub fn envelopes(&self) -> &[Vec<Capsule>] {
         &self.envelopes
     }

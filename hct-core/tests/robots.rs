@@ -72,12 +72,13 @@ fn mbm_dir() -> Option<PathBuf> {
     None
 }
 
-/// Every vertex, and 20 random points on every triangle, lie inside the link's envelope.
+/// Every vertex, and 20 random points on every triangle, lie inside the link's envelope
+/// (the union of its capsules).
 fn assert_envelopes_contain_meshes(robot: &Robot) -> usize {
     let mut rng = SplitMix64::new(5);
     let mut checked = 0;
     for (link, caps) in robot.links().iter().zip(robot.envelopes()) {
-        for (col, cap) in link.collisions.iter().zip(caps) {
+        for col in &link.collisions {
             let Geometry::Mesh(mesh, path) = &col.geometry else {
                 continue;
             };
@@ -99,7 +100,11 @@ fn assert_envelopes_contain_meshes(robot: &Robot) -> usize {
                         }
                     };
                     let p = a + (b - a) * u + (c - a) * v;
-                    worst = worst.max(cap.signed_distance(&p));
+                    let inside = caps
+                        .iter()
+                        .map(|cap| cap.signed_distance(&p))
+                        .fold(f64::INFINITY, f64::min);
+                    worst = worst.max(inside);
                     checked += 1;
                 }
             }

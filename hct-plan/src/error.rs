@@ -37,6 +37,14 @@ pub enum PlanError {
         /// Its valid range.
         reason: String,
     },
+    /// A scene or request file that cannot be read or parsed.
+    #[error("cannot load `{file}`: {reason}")]
+    Load {
+        /// The file.
+        file: String,
+        /// Why.
+        reason: String,
+    },
     /// An error from hct-core (robot model, geometry).
     #[error(transparent)]
     Core(#[from] hct_core::HctError),

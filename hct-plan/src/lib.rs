@@ -15,10 +15,11 @@
 //!   ([`planner_by_name`]); native [`RrtConnect`] with shortcutting. OMPL's planners join
 //!   from hct-ffi behind the same trait.
 //!
-//! Still to come (issue 6): MoveIt scene loading, parry3d for meshes, the occupancy map,
-//! the MotionBenchMaker benchmark.
+//! MoveIt scenes and requests load from YAML ([`moveit`]). Still to come (issue 6): parry3d
+//! for meshes and the mesh audit, the occupancy map.
 
 pub mod error;
+pub mod moveit;
 pub mod nn;
 pub mod problem;
 pub mod registry;

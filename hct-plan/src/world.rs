@@ -205,8 +205,8 @@ pub struct CollisionWorld {
     capsules: Vec<(usize, Capsule)>,
     /// Capsule index pairs checked for self collision.
     self_pairs: Vec<(usize, usize)>,
-    /// Links that may touch the obstacles (e.g. a base on its pedestal).
-    exempt_links: Vec<usize>,
+    /// `(link, obstacle)` pairs allowed to touch (a base on its pedestal).
+    allowed: Vec<(usize, usize)>,
 }
 
 impl CollisionWorld {
@@ -240,7 +240,7 @@ impl CollisionWorld {
             obstacles: Vec::new(),
             capsules,
             self_pairs,
-            exempt_links: Vec::new(),
+            allowed: Vec::new(),
         })
     }
 
@@ -266,17 +266,57 @@ impl CollisionWorld {
         &self.obstacles
     }
 
-    /// Lets a link touch obstacles (a base standing on its pedestal). Errors on an unknown
-    /// link.
-    pub fn exempt_link(&mut self, name: &str) -> Result<()> {
-        let l = self.robot.link_index(name).ok_or_else(|| {
+    /// Lets a link touch one obstacle (by index in [`CollisionWorld::obstacles`]): a base
+    /// standing on its pedestal. Errors on an unknown link or obstacle.
+    pub fn allow_contact(&mut self, link: &str, obstacle: usize) -> Result<()> {
+        let l = self.robot.link_index(link).ok_or_else(|| {
             PlanError::Core(hct_core::HctError::Unknown {
                 what: "link",
-                name: name.to_owned(),
+                name: link.to_owned(),
             })
         })?;
-        self.exempt_links.push(l);
+        if obstacle >= self.obstacles.len() {
+            return Err(PlanError::InvalidProblem {
+                field: "obstacle",
+                reason: format!("no obstacle {obstacle} (have {})", self.obstacles.len()),
+            });
+        }
+        self.allowed.push((l, obstacle));
         Ok(())
+    }
+
+    fn allowed(&self, link: usize, obstacle: usize) -> bool {
+        self.allowed.contains(&(link, obstacle))
+    }
+
+    /// Every touching pair at `q`, as `(link, other, distance)` where `other` names an
+    /// obstacle (`obstacle N`) or another link: what makes a state invalid. Errors on a bad
+    /// configuration.
+    pub fn contacts(&self, q: &[f64]) -> Result<Vec<(String, String, f64)>> {
+        let poses = self.robot.link_poses(q)?;
+        let world: Vec<Capsule> = self
+            .capsules
+            .iter()
+            .map(|(l, c)| c.transformed(&poses[*l]))
+            .collect();
+        let name = |l: usize| self.robot.links()[l].name.clone();
+        let mut out = Vec::new();
+        for ((l, _), c) in self.capsules.iter().zip(&world) {
+            for (k, o) in self.obstacles.iter().enumerate() {
+                let d = o.distance_to(c);
+                if !self.allowed(*l, k) && d <= 0.0 {
+                    out.push((name(*l), format!("obstacle {k}"), d));
+                }
+            }
+        }
+        for &(i, j) in &self.self_pairs {
+            let (a, b) = (&world[i], &world[j]);
+            let d = segment_segment_distance(&a.a, &a.b, &b.a, &b.b) - a.radius - b.radius;
+            if d <= 0.0 {
+                out.push((name(self.capsules[i].0), name(self.capsules[j].0), d));
+            }
+        }
+        Ok(out)
     }
 
     /// The smallest surface distance at `q` over robot–obstacle and checked self pairs
@@ -290,11 +330,10 @@ impl CollisionWorld {
             .collect();
         let mut best = f64::INFINITY;
         for ((l, _), c) in self.capsules.iter().zip(&world) {
-            if self.exempt_links.contains(l) {
-                continue;
-            }
-            for o in &self.obstacles {
-                best = best.min(o.distance_to(c));
+            for (k, o) in self.obstacles.iter().enumerate() {
+                if !self.allowed(*l, k) {
+                    best = best.min(o.distance_to(c));
+                }
             }
         }
         for &(i, j) in &self.self_pairs {
@@ -318,9 +357,12 @@ impl StateValidator for CollisionWorld {
         let mut world = Vec::with_capacity(self.capsules.len());
         for (l, c) in &self.capsules {
             let wc = c.transformed(&poses[*l]);
-            if !self.exempt_links.contains(l)
-                && self.obstacles.iter().any(|o| o.distance_to(&wc) <= 0.0)
-            {
+            let hit = self
+                .obstacles
+                .iter()
+                .enumerate()
+                .any(|(k, o)| !self.allowed(*l, k) && o.distance_to(&wc) <= 0.0);
+            if hit {
                 return false;
             }
             world.push(wc);

@@ -80,39 +80,16 @@ fn icp(c: &mut Criterion) {
 fn body_frame(c: &mut Criterion) {
     use hct_core::body::{BodyModel, BodyState};
     use hct_core::depth::DiscMean;
-    use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+    use hct_core::pipeline::{sense_body, BodySettings};
     use hct_core::synth;
     let model = BodyModel::default();
-    let mut rng = SplitMix64::new(1);
-    let cams = synth::camera_rig(2).unwrap();
-    let pose = model
-        .forward_kinematics(&synth::random_person(&mut rng))
-        .unwrap();
-    let depth: Vec<_> = cams
-        .iter()
-        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
-        .collect();
-    let dets: Vec<_> = cams
-        .iter()
-        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
-        .collect();
-    let views: Vec<_> = (0..2)
-        .map(|i| CameraView {
-            camera: &cams[i],
-            depth: &depth[i],
-            detections: &dets[i],
-        })
-        .collect();
-    let mut est = KeypointEstimator::paper(2).unwrap();
-    let mut kf = est.estimate(&views).unwrap();
-    for _ in 0..4 {
-        kf = est.estimate(&views).unwrap();
-    }
+    let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
+    let (views, kf) = (f.views(), &f.keypoints);
     let settings = BodySettings::default();
     let sampler = DiscMean::default();
     let rest = BodyState::default();
     let points: usize = {
-        let b = sense_body(&model, &views, &kf, &sampler, &[], &rest, &settings).unwrap();
+        let b = sense_body(&model, &views, kf, &sampler, &[], &rest, &settings).unwrap();
         b.clouds.clouds.iter().map(Vec::len).sum()
     };
     eprintln!("keypart stage: {points} points after preprocessing");
@@ -123,7 +100,7 @@ fn body_frame(c: &mut Criterion) {
                 sense_body(
                     &model,
                     black_box(&views),
-                    &kf,
+                    kf,
                     &sampler,
                     &[],
                     &rest,

@@ -9,7 +9,7 @@
 
 use hct_core::body::{BodyModel, BodyState};
 use hct_core::depth::DiscMean;
-use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+use hct_core::pipeline::{sense_body, BodySettings};
 use hct_core::synth;
 
 fn main() {
@@ -17,31 +17,8 @@ fn main() {
         .nth(1)
         .map_or(20, |s| s.parse().expect("a count"));
     let model = BodyModel::default();
-    let mut rng = synth::SplitMix64::new(1);
-    let cams = synth::camera_rig(2).unwrap();
-    let pose = model
-        .forward_kinematics(&synth::random_person(&mut rng))
-        .unwrap();
-    let depth: Vec<_> = cams
-        .iter()
-        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
-        .collect();
-    let dets: Vec<_> = cams
-        .iter()
-        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
-        .collect();
-    let views: Vec<_> = (0..2)
-        .map(|i| CameraView {
-            camera: &cams[i],
-            depth: &depth[i],
-            detections: &dets[i],
-        })
-        .collect();
-    let mut est = KeypointEstimator::paper(2).unwrap();
-    let mut kf = est.estimate(&views).unwrap();
-    for _ in 0..4 {
-        kf = est.estimate(&views).unwrap();
-    }
+    let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
+    let (views, kf) = (f.views(), &f.keypoints);
     let settings = BodySettings::default();
     let t = std::time::Instant::now();
     let mut points = 0;
@@ -49,7 +26,7 @@ fn main() {
         let b = sense_body(
             &model,
             &views,
-            &kf,
+            kf,
             &DiscMean::default(),
             &[],
             &BodyState::default(),

@@ -236,6 +236,77 @@ pub fn detections(
     Detections2D::new(points)
 }
 
+/// A seeded synthetic frame: `n` cameras of [`camera_rig`], a [`random_person`] (default
+/// model), exact depth, and the keypoint estimator run for `frames` frames with detections
+/// (confidence 0.9, 1 px noise) drawn anew each frame. Tests, benches and examples that need
+/// "a person seen by two cameras" share this one.
+#[derive(Debug, Clone)]
+pub struct SyntheticFrame {
+    /// The cameras.
+    pub cameras: Vec<Camera>,
+    /// The true 24-DOF state.
+    pub truth: BodyState,
+    /// Its forward kinematics.
+    pub pose: BodyPose,
+    /// Rendered depth per camera (0 where nothing is hit).
+    pub depth: Vec<DepthImage>,
+    /// The last frame's detections per camera.
+    pub detections: Vec<Detections2D>,
+    /// The estimator's output for the last frame.
+    pub keypoints: crate::pipeline::KeypointFrame,
+}
+
+impl SyntheticFrame {
+    /// Builds the frame from `seed` (`frames` ≥ 1: presence needs a few to fill its window).
+    pub fn new(seed: u64, cameras: usize, frames: usize) -> Result<Self> {
+        let mut rng = SplitMix64::new(seed);
+        let cams = camera_rig(cameras)?;
+        let truth = random_person(&mut rng);
+        let pose = default_pose(&truth)?;
+        let depth = cams
+            .iter()
+            .map(|c| render_depth(c, &pose, 0.0))
+            .collect::<Result<Vec<_>>>()?;
+        let mut est = crate::pipeline::KeypointEstimator::paper(cameras)?;
+        let mut detections = Vec::new();
+        let mut keypoints = None;
+        for _ in 0..frames.max(1) {
+            detections = cams
+                .iter()
+                .map(|c| self::detections(c, &pose, 0.9, 1.0, &mut rng))
+                .collect::<Result<Vec<_>>>()?;
+            let views: Vec<_> = (0..cameras)
+                .map(|i| crate::pipeline::CameraView {
+                    camera: &cams[i],
+                    depth: &depth[i],
+                    detections: &detections[i],
+                })
+                .collect();
+            keypoints = Some(est.estimate(&views)?);
+        }
+        let keypoints = keypoints.ok_or(crate::HctError::Empty { what: "frames" })?;
+        Ok(SyntheticFrame {
+            cameras: cams,
+            truth,
+            pose,
+            depth,
+            detections,
+            keypoints,
+        })
+    }
+
+    /// The last frame's camera views.
+    pub fn views(&self) -> Vec<crate::pipeline::CameraView<'_>> {
+        (0..self.cameras.len())
+            .map(|i| crate::pipeline::CameraView {
+                camera: &self.cameras[i],
+                depth: &self.depth[i],
+                detections: &self.detections[i],
+            })
+            .collect()
+    }
+}
+
 /// Forward kinematics of `state` with the default adult model.
 pub fn default_pose(state: &BodyState) -> Result<BodyPose> {
     BodyModel::default().forward_kinematics(state)

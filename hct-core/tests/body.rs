@@ -4,7 +4,7 @@
 
 use hct_core::body::{BodyModel, BodyState, Keypart};
 use hct_core::depth::DiscMean;
-use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+use hct_core::pipeline::{sense_body, BodySettings};
 use hct_core::synth;
 use hct_core::tree::{NodeStatus, PartStatus};
 
@@ -17,43 +17,12 @@ struct Errors {
 
 fn run(seed: u64, cameras: usize) -> Errors {
     let model = BodyModel::default();
-    let mut rng = synth::SplitMix64::new(seed);
-    let cams = synth::camera_rig(cameras).unwrap();
-    let truth = synth::random_person(&mut rng);
-    let pose = model.forward_kinematics(&truth).unwrap();
-    let depth: Vec<_> = cams
-        .iter()
-        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
-        .collect();
-    let mut est = KeypointEstimator::paper(cameras).unwrap();
-    let mut out = None;
-    let mut dets = Vec::new();
-    for _ in 0..5 {
-        dets = cams
-            .iter()
-            .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
-            .collect();
-        let views: Vec<_> = (0..cameras)
-            .map(|i| CameraView {
-                camera: &cams[i],
-                depth: &depth[i],
-                detections: &dets[i],
-            })
-            .collect();
-        out = Some(est.estimate(&views).unwrap());
-    }
-    let kf = out.unwrap();
-    let views: Vec<_> = (0..cameras)
-        .map(|i| CameraView {
-            camera: &cams[i],
-            depth: &depth[i],
-            detections: &dets[i],
-        })
-        .collect();
+    let f = synth::SyntheticFrame::new(seed, cameras, 5).unwrap();
+    let pose = &f.pose;
     let body = sense_body(
         &model,
-        &views,
-        &kf,
+        &f.views(),
+        &f.keypoints,
         &DiscMean::default(),
         &[],
         &BodyState::default(),
@@ -135,30 +104,8 @@ fn hierarchical_estimate_matches_the_synthetic_person() {
 #[test]
 fn robot_points_never_reach_registration() {
     let model = BodyModel::default();
-    let mut rng = synth::SplitMix64::new(3);
-    let cams = synth::camera_rig(2).unwrap();
-    let truth = synth::random_person(&mut rng);
-    let pose = model.forward_kinematics(&truth).unwrap();
-    let depth: Vec<_> = cams
-        .iter()
-        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
-        .collect();
-    let dets: Vec<_> = cams
-        .iter()
-        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
-        .collect();
-    let views: Vec<_> = (0..2)
-        .map(|i| CameraView {
-            camera: &cams[i],
-            depth: &depth[i],
-            detections: &dets[i],
-        })
-        .collect();
-    let mut est = KeypointEstimator::paper(2).unwrap();
-    let mut kf = est.estimate(&views).unwrap();
-    for _ in 0..4 {
-        kf = est.estimate(&views).unwrap();
-    }
+    let f = synth::SyntheticFrame::new(3, 2, 5).unwrap();
+    let (pose, views, kf) = (&f.pose, f.views(), &f.keypoints);
     // A "link" straight through the torso's front.
     let c = pose.cylinder(Keypart::Torso).center();
     let link = hct_core::geometry::Capsule::new(
@@ -171,7 +118,7 @@ fn robot_points_never_reach_registration() {
     let body = sense_body(
         &model,
         &views,
-        &kf,
+        kf,
         &DiscMean::default(),
         &[link],
         &BodyState::default(),
@@ -189,7 +136,7 @@ fn robot_points_never_reach_registration() {
     let without = sense_body(
         &model,
         &views,
-        &kf,
+        kf,
         &DiscMean::default(),
         &[],
         &BodyState::default(),
@@ -211,35 +158,13 @@ fn bad_input_and_nothing_to_see() {
     use hct_core::keypart::KeypartClouds;
     use hct_core::tree::{estimate_tree, TreeSettings};
     let model = BodyModel::default();
-    let mut rng = synth::SplitMix64::new(1);
-    let cams = synth::camera_rig(2).unwrap();
-    let pose = model
-        .forward_kinematics(&synth::random_person(&mut rng))
-        .unwrap();
-    let depth: Vec<_> = cams
-        .iter()
-        .map(|c| synth::render_depth(c, &pose, 0.0).unwrap())
-        .collect();
-    let dets: Vec<_> = cams
-        .iter()
-        .map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap())
-        .collect();
-    let views: Vec<_> = (0..2)
-        .map(|i| CameraView {
-            camera: &cams[i],
-            depth: &depth[i],
-            detections: &dets[i],
-        })
-        .collect();
-    let kf = KeypointEstimator::paper(2)
-        .unwrap()
-        .estimate(&views)
-        .unwrap();
+    let f = synth::SyntheticFrame::new(1, 2, 1).unwrap();
+    let (pose, views, kf) = (&f.pose, f.views(), &f.keypoints);
     // One view for a two-camera keypoint frame.
     let e = sense_body(
         &model,
         &views[..1],
-        &kf,
+        kf,
         &DiscMean::default(),
         &[],
         &BodyState::default(),
@@ -253,7 +178,7 @@ fn bad_input_and_nothing_to_see() {
     let b = sense_body(
         &model,
         &views,
-        &kf,
+        kf,
         &DiscMean::default(),
         &[],
         &BodyState::default(),

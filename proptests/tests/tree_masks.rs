@@ -7,7 +7,7 @@ use hct_core::cloud::remove_robot;
 use hct_core::depth::DiscMean;
 use hct_core::geometry::Capsule;
 use hct_core::keypart::{LabelImage, Trapezoid};
-use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+use hct_core::pipeline::{sense_body, BodySettings};
 use hct_core::synth;
 use hct_core::tree::{supplement, NodeStatus};
 use hct_proptests::point;
@@ -117,20 +117,8 @@ proptest! {
     #[test]
     fn registered_tree_stays_connected(seed in 0u64..10_000) {
         let model = BodyModel::default();
-        let mut rng = synth::SplitMix64::new(seed);
-        let cams = synth::camera_rig(2).unwrap();
-        let pose = model.forward_kinematics(&synth::random_person(&mut rng)).unwrap();
-        let depth: Vec<_> = cams.iter().map(|c| synth::render_depth(c, &pose, 0.0).unwrap()).collect();
-        let mut est = KeypointEstimator::paper(2).unwrap();
-        let mut dets = Vec::new();
-        let mut frame = None;
-        for _ in 0..4 {
-            dets = cams.iter().map(|c| synth::detections(c, &pose, 0.9, 1.0, &mut rng).unwrap()).collect();
-            let views: Vec<_> = (0..2).map(|i| CameraView { camera: &cams[i], depth: &depth[i], detections: &dets[i] }).collect();
-            frame = Some(est.estimate(&views).unwrap());
-        }
-        let views: Vec<_> = (0..2).map(|i| CameraView { camera: &cams[i], depth: &depth[i], detections: &dets[i] }).collect();
-        let body = sense_body(&model, &views, &frame.unwrap(), &DiscMean::default(), &[], &BodyState::default(), &BodySettings::default()).unwrap();
+        let f = synth::SyntheticFrame::new(seed, 2, 4).unwrap();
+        let body = sense_body(&model, &f.views(), &f.keypoints, &DiscMean::default(), &[], &BodyState::default(), &BodySettings::default()).unwrap();
         let e = body.estimate.unwrap();
         for part in Keypart::ALL.into_iter().skip(1) {
             let joint = part.joint().unwrap().position(&e.pose.keypoints);

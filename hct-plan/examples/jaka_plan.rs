@@ -33,13 +33,11 @@ fn main() -> Result<(), hct_plan::PlanError> {
     let tip = world.robot().link_index("Link_6").expect("JAKA has Link_6");
     let mut rng = hct_core::synth::SplitMix64::new(seed as u64);
     let mut pick = |side: f64| -> Result<Vec<f64>, hct_plan::PlanError> {
-        loop {
-            let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
-            let t = world.robot().link_poses(&q)?[tip].translation.vector;
-            if t.x > 0.3 && side * t.y > 0.3 && t.z > 0.2 && world.clearance(&q)? > 0.03 {
-                return Ok(q);
-            }
-        }
+        let q = world.sample_valid(&bounds, &mut rng, 0.03, 1_000_000, |_, poses| {
+            let t = poses[tip].translation.vector;
+            t.x > 0.3 && side * t.y > 0.3 && t.z > 0.2
+        })?;
+        Ok(q.expect("no valid pose found in a million draws"))
     };
     let (start, goal) = (pick(1.0)?, pick(-1.0)?);
     for (name, q) in [("start", &start), ("goal", &goal)] {

@@ -2,6 +2,8 @@
 //! collision minus the SRDF's disabled pairs, joint limits. The robot–obstacle pairs are
 //! closed-form distances (segment–point, segment–segment, segment–box).
 
+use std::ops::ControlFlow;
+
 use hct_core::geometry::Capsule;
 use hct_core::robot::Robot;
 use nalgebra::{Isometry3, Point3, Vector3};
@@ -289,59 +291,108 @@ impl CollisionWorld {
         self.allowed.contains(&(link, obstacle))
     }
 
-    /// Every touching pair at `q`, as `(link, other, distance)` where `other` names an
-    /// obstacle (`obstacle N`) or another link: what makes a state invalid. Errors on a bad
-    /// configuration.
-    pub fn contacts(&self, q: &[f64]) -> Result<Vec<(String, String, f64)>> {
+    /// Visits every checked pair at `q` — each capsule against each obstacle it may not touch,
+    /// then the self-collision pairs — with `(link, other, surface distance)`; stops early when
+    /// `visit` breaks. Errors on a bad configuration.
+    fn for_each_pair(
+        &self,
+        q: &[f64],
+        mut visit: impl FnMut(usize, Other, f64) -> ControlFlow<()>,
+    ) -> Result<()> {
         let poses = self.robot.link_poses(q)?;
         let world: Vec<Capsule> = self
             .capsules
             .iter()
             .map(|(l, c)| c.transformed(&poses[*l]))
             .collect();
-        let name = |l: usize| self.robot.links()[l].name.clone();
-        let mut out = Vec::new();
         for ((l, _), c) in self.capsules.iter().zip(&world) {
             for (k, o) in self.obstacles.iter().enumerate() {
-                let d = o.distance_to(c);
-                if !self.allowed(*l, k) && d <= 0.0 {
-                    out.push((name(*l), format!("obstacle {k}"), d));
+                if !self.allowed(*l, k)
+                    && visit(*l, Other::Obstacle(k), o.distance_to(c)).is_break()
+                {
+                    return Ok(());
                 }
             }
         }
         for &(i, j) in &self.self_pairs {
             let (a, b) = (&world[i], &world[j]);
             let d = segment_segment_distance(&a.a, &a.b, &b.a, &b.b) - a.radius - b.radius;
-            if d <= 0.0 {
-                out.push((name(self.capsules[i].0), name(self.capsules[j].0), d));
+            if visit(self.capsules[i].0, Other::Link(self.capsules[j].0), d).is_break() {
+                return Ok(());
             }
         }
+        Ok(())
+    }
+
+    /// Every touching pair at `q`, as `(link, other, distance)` where `other` names an
+    /// obstacle (`obstacle N`) or another link: what makes a state invalid. Errors on a bad
+    /// configuration.
+    pub fn contacts(&self, q: &[f64]) -> Result<Vec<(String, String, f64)>> {
+        let name = |l: usize| self.robot.links()[l].name.clone();
+        let mut out = Vec::new();
+        self.for_each_pair(q, |l, other, d| {
+            if d <= 0.0 {
+                let other = match other {
+                    Other::Obstacle(k) => format!("obstacle {k}"),
+                    Other::Link(m) => name(m),
+                };
+                out.push((name(l), other, d));
+            }
+            ControlFlow::Continue(())
+        })?;
         Ok(out)
     }
 
     /// The smallest surface distance at `q` over robot–obstacle and checked self pairs
     /// (negative: in collision), or `+∞` with nothing to hit. Errors on a bad configuration.
     pub fn clearance(&self, q: &[f64]) -> Result<f64> {
-        let poses = self.robot.link_poses(q)?;
-        let world: Vec<Capsule> = self
-            .capsules
-            .iter()
-            .map(|(l, c)| c.transformed(&poses[*l]))
-            .collect();
         let mut best = f64::INFINITY;
-        for ((l, _), c) in self.capsules.iter().zip(&world) {
-            for (k, o) in self.obstacles.iter().enumerate() {
-                if !self.allowed(*l, k) {
-                    best = best.min(o.distance_to(c));
-                }
-            }
-        }
-        for &(i, j) in &self.self_pairs {
-            let (a, b) = (&world[i], &world[j]);
-            best = best.min(segment_segment_distance(&a.a, &a.b, &b.a, &b.b) - a.radius - b.radius);
-        }
+        self.for_each_pair(q, |_, _, d| {
+            best = best.min(d);
+            ControlFlow::Continue(())
+        })?;
         Ok(best)
     }
+}
+
+impl CollisionWorld {
+    /// A seeded random configuration within `bounds` whose clearance exceeds
+    /// `min_clearance` and which `accept` approves (given the configuration and the link
+    /// poses), within `tries` draws; `None` when none was found. Errors on bounds of the
+    /// wrong length.
+    pub fn sample_valid(
+        &self,
+        bounds: &[(f64, f64)],
+        rng: &mut hct_core::synth::SplitMix64,
+        min_clearance: f64,
+        tries: usize,
+        accept: impl Fn(&[f64], &[Isometry3<f64>]) -> bool,
+    ) -> Result<Option<Vec<f64>>> {
+        if bounds.len() != self.robot.dof() {
+            return Err(PlanError::InvalidProblem {
+                field: "bounds",
+                reason: format!("{} ranges for {} joints", bounds.len(), self.robot.dof()),
+            });
+        }
+        for _ in 0..tries {
+            let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
+            let poses = self.robot.link_poses(&q)?;
+            if accept(&q, &poses)
+                && self.robot.within_limits(&q)
+                && self.clearance(&q)? > min_clearance
+            {
+                return Ok(Some(q));
+            }
+        }
+        Ok(None)
+    }
+}
+
+/// What a robot capsule was checked against.
+#[derive(Debug, Clone, Copy)]
+enum Other {
+    Obstacle(usize),
+    Link(usize),
 }
 
 impl StateValidator for CollisionWorld {
@@ -351,25 +402,15 @@ impl StateValidator for CollisionWorld {
         if !self.robot.within_limits(q) {
             return false;
         }
-        let Ok(poses) = self.robot.link_poses(q) else {
-            return false;
-        };
-        let mut world = Vec::with_capacity(self.capsules.len());
-        for (l, c) in &self.capsules {
-            let wc = c.transformed(&poses[*l]);
-            let hit = self
-                .obstacles
-                .iter()
-                .enumerate()
-                .any(|(k, o)| !self.allowed(*l, k) && o.distance_to(&wc) <= 0.0);
-            if hit {
-                return false;
+        let mut free = true;
+        let checked = self.for_each_pair(q, |_, _, d| {
+            if d <= 0.0 {
+                free = false;
+                ControlFlow::Break(())
+            } else {
+                ControlFlow::Continue(())
             }
-            world.push(wc);
-        }
-        self.self_pairs.iter().all(|&(i, j)| {
-            let (a, b) = (&world[i], &world[j]);
-            segment_segment_distance(&a.a, &a.b, &b.a, &b.b) > a.radius + b.radius
-        })
+        });
+        checked.is_ok() && free
     }
 }

@@ -170,14 +170,14 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
     // Seeded search for a valid pose with the tool in front of the arm on each side of the box.
     let tip = world.robot().link_index("Link_6").unwrap();
     let mut rng = hct_core::synth::SplitMix64::new(5);
-    let mut pick = |side: f64| loop {
-        let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
-        let t = world.robot().link_poses(&q).unwrap()[tip]
-            .translation
-            .vector;
-        if t.x > 0.3 && side * t.y > 0.3 && t.z > 0.2 && world.clearance(&q).unwrap() > 0.03 {
-            break q;
-        }
+    let mut pick = |side: f64| {
+        world
+            .sample_valid(&bounds, &mut rng, 0.03, 100_000, |_, poses| {
+                let t = poses[tip].translation.vector;
+                t.x > 0.3 && side * t.y > 0.3 && t.z > 0.2
+            })
+            .unwrap()
+            .expect("a valid pose on each side")
     };
     let (start, goal) = (pick(1.0), pick(-1.0));
     let direct = DiscreteMotion {
@@ -189,7 +189,7 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
         "the box must block the direct motion"
     );
     let p = Problem {
-        bounds,
+        bounds: bounds.clone(),
         start,
         goals: vec![goal],
     };
@@ -223,4 +223,25 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
         }
     }
     assert!(world.clearance(&[0.0; 5]).is_err());
+    assert!(world
+        .sample_valid(
+            &bounds[..3],
+            &mut hct_core::synth::SplitMix64::new(1),
+            0.0,
+            10,
+            |_, _| true
+        )
+        .is_err());
+    assert_eq!(
+        world
+            .sample_valid(
+                &bounds,
+                &mut hct_core::synth::SplitMix64::new(1),
+                0.0,
+                10,
+                |_, _| false
+            )
+            .unwrap(),
+        None
+    );
 }

@@ -99,16 +99,23 @@ proptest! {
     }
 }
 
-/// The paper's point-to-point form (sampled model cloud) converges too, to within the
-/// lattice's resolution, and agrees with the analytic surface pairing.
-#[test]
-fn model_point_pairing_agrees_with_surface_pairing() {
+/// A forearm-sized cylinder at a fixed pose, `n` noise-free visible points, and a start
+/// 1–2 cm and ~4° away.
+fn forearm_case(
+    n: usize,
+    seed: u64,
+) -> (
+    CylinderDims,
+    Isometry3<f64>,
+    Vec<Point3<f64>>,
+    Isometry3<f64>,
+) {
     let d = CylinderDims {
         radius: 0.05,
         length: 0.3,
     };
     let truth = Isometry3::new(Vector3::new(0.2, -0.1, 1.0), Vector3::new(0.3, -0.4, 0.2));
-    let cloud: Vec<_> = visible_half(&d, 300, 0.0, 1)
+    let cloud = visible_half(&d, n, 0.0, seed)
         .iter()
         .map(|p| truth * p)
         .collect();
@@ -117,6 +124,14 @@ fn model_point_pairing_agrees_with_surface_pairing() {
             Vector3::new(0.01, -0.005, 0.01),
             Vector3::new(0.05, -0.04, 0.0),
         );
+    (d, truth, cloud, start)
+}
+
+/// The paper's point-to-point form (sampled model cloud) converges too, to within the
+/// lattice's resolution, and agrees with the analytic surface pairing.
+#[test]
+fn model_point_pairing_agrees_with_surface_pairing() {
+    let (d, truth, cloud, start) = forearm_case(300, 1);
     let surface = register_cylinder(&cloud, &d, &start, &IcpSettings::default()).unwrap();
     let lattice = IcpSettings {
         correspondence: Correspondence::ModelPoints {
@@ -143,20 +158,7 @@ fn model_point_pairing_agrees_with_surface_pairing() {
 /// to 1e-9 in a handful (5 on this case).
 #[test]
 fn closed_form_update_converges_slowly_but_surely() {
-    let d = CylinderDims {
-        radius: 0.05,
-        length: 0.3,
-    };
-    let truth = Isometry3::new(Vector3::new(0.2, -0.1, 1.0), Vector3::new(0.3, -0.4, 0.2));
-    let cloud: Vec<_> = visible_half(&d, 400, 0.0, 2)
-        .iter()
-        .map(|p| truth * p)
-        .collect();
-    let start = truth
-        * Isometry3::new(
-            Vector3::new(0.01, -0.005, 0.01),
-            Vector3::new(0.05, -0.04, 0.0),
-        );
+    let (d, truth, cloud, start) = forearm_case(400, 2);
     let paper = IcpSettings {
         update: hct_core::icp::Update::ClosedForm,
         max_iterations: 300,

@@ -1,7 +1,13 @@
 //! Plans the JAKA Zu7 around a box with native RRT-Connect and prints the outcome.
 //!
 //! ```text
-//! cargo run --release -p hct-plan --example jaka_plan -- [--seed N]
+//! cargo run --release -p hct-plan --example jaka_plan -- [--seed N] [--planner-seed M]
+//! ```
+//!
+//! `--seed` draws the start and goal, `--planner-seed` (default: the same) seeds the planner,
+//! `--no-box` leaves the box out (self collision and limits only).
+//!
+//! ```text
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
@@ -20,14 +26,17 @@ fn main() -> Result<(), hct_plan::PlanError> {
         .and_then(|i| args.get(i + 1))
         .map_or(1.0, |s| s.parse().expect("--seed takes a whole number"));
     let mut world = CollisionWorld::new(Robot::jaka_zu7()?, 0.01)?;
-    world.add_obstacle(Obstacle::Box {
-        pose: Isometry3::translation(0.45, 0.0, 0.35),
-        half: Vector3::new(0.08, 0.25, 0.08),
-    })?;
+    let with_box = !args.iter().any(|a| a == "--no-box");
+    if with_box {
+        world.add_obstacle(Obstacle::Box {
+            pose: Isometry3::translation(0.45, 0.0, 0.35),
+            half: Vector3::new(0.08, 0.25, 0.08),
+        })?;
+    }
     let bounds: Vec<(f64, f64)> = world
         .robot()
         .active_joints()
-        .map(|j| (j.limits.lower.max(-3.2), j.limits.upper.min(3.2)))
+        .map(|j| (j.limits.lower, j.limits.upper))
         .collect();
     // Seeded search for poses with the tool in front of the arm on either side of the box.
     let tip = world.robot().link_index("Link_6").expect("JAKA has Link_6");
@@ -56,7 +65,14 @@ fn main() -> Result<(), hct_plan::PlanError> {
         state: &world,
         motion: &motion,
     };
-    let mut planner = planner_by_name("rrt_connect", &[("seed", seed)])?;
+    let planner_seed: f64 = args
+        .iter()
+        .position(|a| a == "--planner-seed")
+        .and_then(|i| args.get(i + 1))
+        .map_or(seed, |s| {
+            s.parse().expect("--planner-seed takes a whole number")
+        });
+    let mut planner = planner_by_name("rrt_connect", &[("seed", planner_seed)])?;
     let r = planner.solve(&problem, &validity, &IterationLimit(100_000).or(OnSolution))?;
     println!(
         "{}: {:?} after {} iterations, {} states, {:.2} ms; path {} waypoints, length {:.3} rad (raw {:.3})",

@@ -245,3 +245,35 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
         None
     );
 }
+
+/// A 6-D unit hypercube with a ball in the middle, corner to corner: connected by
+/// construction, so a correct RRT-Connect solves it quickly for any seed.
+#[test]
+fn six_dimensional_ball_is_always_solved() {
+    let ball = |q: &[f64]| q.iter().map(|x| (x - 0.5) * (x - 0.5)).sum::<f64>() > 0.35 * 0.35;
+    let motion = DiscreteMotion {
+        state: FnState(ball),
+        resolution: 0.01,
+    };
+    let v = Validity {
+        state: &FnState(ball),
+        motion: &motion,
+    };
+    let p = Problem {
+        bounds: vec![(0.0, 1.0); 6],
+        start: vec![0.05; 6],
+        goals: vec![vec![0.95; 6]],
+    };
+    for seed in 1..=20 {
+        let r = planner_by_name("rrt_connect", &[("seed", f64::from(seed))])
+            .unwrap()
+            .solve(&p, &v, &IterationLimit(20_000).or(OnSolution))
+            .unwrap();
+        assert_eq!(
+            r.status,
+            PlanStatus::ExactSolution,
+            "seed {seed}: {:?}",
+            r.stats
+        );
+    }
+}

@@ -1,6 +1,8 @@
-//! Keypoint state estimation on seeded synthetic frames: a cylinder-model person seen by one
-//! or more D435-like cameras, depth ray-cast exactly, detections = projected keypoints with
-//! pixel noise. Prints the 3D error of the fused keypoints per keypoint and overall.
+//! The perception pipeline on seeded synthetic frames: a cylinder-model person seen by one or
+//! more D435-like cameras, depth ray-cast exactly, detections = projected keypoints with
+//! pixel noise. Runs keypoint state estimation (presence, depth slice, lift, fusion) and the
+//! keypart stage (masks, clouds, preprocessing, the hierarchically connected tree) and prints
+//! the fused keypoints' 3D error and each keypart's axis error.
 //!
 //! ```text
 //! cargo run --release -p hct-core --example keypoints -- [--seed N] [--frames N] [--cameras N]
@@ -14,8 +16,9 @@
 
 use std::time::Instant;
 
-use hct_core::body::Keypoint;
-use hct_core::pipeline::{CameraView, KeypointEstimator};
+use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
+use hct_core::depth::DiscMean;
+use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
 use hct_core::synth;
 
 fn arg(args: &[String], name: &str, default: u64) -> u64 {
@@ -41,6 +44,10 @@ fn main() -> Result<(), hct_core::HctError> {
     let mut errors: Vec<Vec<f64>> = vec![Vec::new(); Keypoint::COUNT];
     let mut present_frames = 0usize;
     let mut estimate_time = 0.0;
+    let mut body_time = 0.0;
+    let model = BodyModel::default();
+    let mut axis_errors: Vec<Vec<f64>> = vec![Vec::new(); Keypart::COUNT];
+    let mut previous = BodyState::default();
     let mut state = synth::random_person(&mut rng);
     for frame in 0..frames {
         // A new pose every 10 frames (1 s at the paper's 10 fps).
@@ -70,6 +77,25 @@ fn main() -> Result<(), hct_core::HctError> {
             present_frames += 1;
             errors[kp.index()].push((fused.position - pose.keypoint(kp)).norm() * 1000.0);
         }
+        let t = Instant::now();
+        let body = sense_body(
+            &model,
+            &views,
+            &out,
+            &DiscMean::default(),
+            &[],
+            &previous,
+            &BodySettings::default(),
+        )?;
+        body_time += t.elapsed().as_secs_f64();
+        if let Some(e) = body.estimate {
+            for part in Keypart::ALL {
+                let (a, b) = (e.pose.cylinder(part), pose.cylinder(part));
+                axis_errors[part.index()]
+                    .push(a.axis.dot(&b.axis).clamp(-1.0, 1.0).acos().to_degrees());
+            }
+            previous = e.state;
+        }
     }
 
     println!("hct-core keypoint estimation: seed {seed}, {frames} frames, {n_cams} camera(s)");
@@ -87,6 +113,18 @@ fn main() -> Result<(), hct_core::HctError> {
     println!(
         "estimator time: {:.2} µs per frame (presence + depth slice + lift + fusion)",
         1e6 * estimate_time / frames as f64
+    );
+    println!();
+    println!("| keypart | estimated in | mean axis error (deg) | p95 (deg) |");
+    println!("|---|---|---|---|");
+    for part in Keypart::ALL {
+        let e = &mut axis_errors[part.index()];
+        let (mean, p95) = stats(e);
+        println!("| {} | {} | {mean:.2} | {p95:.2} |", part.name(), e.len());
+    }
+    println!(
+        "keypart stage time: {:.2} ms per frame (masks + clouds + preprocessing + tree)",
+        1e3 * body_time / frames as f64
     );
     Ok(())
 }

@@ -257,15 +257,16 @@ impl LabelImage {
                 for i in 0..4 {
                     let (a, b) = (c[i], c[(i + 1) % 4]);
                     if (a.y <= y && y <= b.y) || (b.y <= y && y <= a.y) {
-                        let x = if (b.y - a.y).abs() < 1e-12 {
-                            lo = lo.min(a.x.min(b.x));
-                            hi = hi.max(a.x.max(b.x));
-                            continue;
+                        // A horizontal edge on this row spans both its ends; any other edge
+                        // crosses the row at one x.
+                        let (x0, x1) = if (b.y - a.y).abs() < 1e-12 {
+                            (a.x.min(b.x), a.x.max(b.x))
                         } else {
-                            a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y)
+                            let x = a.x + (y - a.y) * (b.x - a.x) / (b.y - a.y);
+                            (x, x)
                         };
-                        lo = lo.min(x);
-                        hi = hi.max(x);
+                        lo = lo.min(x0);
+                        hi = hi.max(x1);
                     }
                 }
                 if lo > hi {

@@ -8,6 +8,25 @@ use hct_core::pipeline::{sense_body, BodySettings};
 use hct_core::synth;
 use hct_core::tree::{NodeStatus, PartStatus};
 
+/// The keypart stage with the paper's depth sampler, a rest-pose previous state and default
+/// settings.
+fn sense(
+    model: &BodyModel,
+    views: &[hct_core::pipeline::CameraView<'_>],
+    kf: &hct_core::pipeline::KeypointFrame,
+    robot: &[hct_core::geometry::Capsule],
+) -> hct_core::Result<hct_core::pipeline::BodyFrame> {
+    sense_body(
+        model,
+        views,
+        kf,
+        &DiscMean::default(),
+        robot,
+        &BodyState::default(),
+        &BodySettings::default(),
+    )
+}
+
 struct Errors {
     axis_deg: [f64; Keypart::COUNT],
     end_mm: [f64; Keypart::COUNT],
@@ -19,16 +38,7 @@ fn run(seed: u64, cameras: usize) -> Errors {
     let model = BodyModel::default();
     let f = synth::SyntheticFrame::new(seed, cameras, 5).unwrap();
     let pose = &f.pose;
-    let body = sense_body(
-        &model,
-        &f.views(),
-        &f.keypoints,
-        &DiscMean::default(),
-        &[],
-        &BodyState::default(),
-        &BodySettings::default(),
-    )
-    .unwrap();
+    let body = sense(&model, &f.views(), &f.keypoints, &[]).unwrap();
     let e = body.estimate.expect("the torso is seen");
     let mut errors = Errors {
         axis_deg: [0.0; 10],
@@ -115,16 +125,7 @@ fn robot_points_never_reach_registration() {
     )
     .unwrap();
     let settings = BodySettings::default();
-    let body = sense_body(
-        &model,
-        &views,
-        kf,
-        &DiscMean::default(),
-        &[link],
-        &BodyState::default(),
-        &settings,
-    )
-    .unwrap();
+    let body = sense(&model, &views, kf, &[link]).unwrap();
     let padded = link.padded(settings.preprocess.robot_padding);
     let mut total = 0;
     for part in Keypart::ALL {
@@ -133,16 +134,7 @@ fn robot_points_never_reach_registration() {
             total += 1;
         }
     }
-    let without = sense_body(
-        &model,
-        &views,
-        kf,
-        &DiscMean::default(),
-        &[],
-        &BodyState::default(),
-        &settings,
-    )
-    .unwrap();
+    let without = sense(&model, &views, kf, &[]).unwrap();
     let before: usize = Keypart::ALL
         .iter()
         .map(|p| without.clouds.get(*p).len())
@@ -161,30 +153,13 @@ fn bad_input_and_nothing_to_see() {
     let f = synth::SyntheticFrame::new(1, 2, 1).unwrap();
     let (pose, views, kf) = (&f.pose, f.views(), &f.keypoints);
     // One view for a two-camera keypoint frame.
-    let e = sense_body(
-        &model,
-        &views[..1],
-        kf,
-        &DiscMean::default(),
-        &[],
-        &BodyState::default(),
-        &BodySettings::default(),
-    );
+    let e = sense(&model, &views[..1], kf, &[]);
     assert!(matches!(
         e,
         Err(hct_core::HctError::DimensionMismatch { .. })
     ));
     // A first frame: nothing is present yet (the window needs more than one frame).
-    let b = sense_body(
-        &model,
-        &views,
-        kf,
-        &DiscMean::default(),
-        &[],
-        &BodyState::default(),
-        &BodySettings::default(),
-    )
-    .unwrap();
+    let b = sense(&model, &views, kf, &[]).unwrap();
     assert!(b.observed.iter().all(|o| !o) && b.estimate.is_none());
     // Observed parts but no shoulder or hip keypoint: the torso cannot be placed.
     let none = [None; hct_core::body::Keypoint::COUNT];

@@ -50,6 +50,14 @@ pub struct IcpSettings {
     pub correspondence: Correspondence,
     /// How each iteration updates the pose.
     pub update: Update,
+    /// Trust region of one Gauss–Newton step: `(translation m, rotation rad)`. A longer step
+    /// is scaled down to it, so a direction the cloud barely constrains (a one-sided view
+    /// of a limb, a torso that is not a cylinder) cannot throw the pose away.
+    pub max_step: (f64, f64),
+    /// Largest accepted total motion from the initial pose, `(translation m, rotation
+    /// rad)`; a registration that ends farther away is [`IcpStatus::Degenerate`] (the
+    /// caller keeps its initial guess).
+    pub max_motion: (f64, f64),
 }
 
 /// The per-iteration pose update.
@@ -73,6 +81,8 @@ impl Default for IcpSettings {
             min_points: 10,
             correspondence: Correspondence::Surface,
             update: Update::GaussNewton,
+            max_step: (0.05, 0.2),
+            max_motion: (0.4, 1.2),
         }
     }
 }
@@ -95,6 +105,13 @@ impl IcpSettings {
         }
         if self.min_points < 3 {
             return bad("min_points", "a rigid fit needs at least 3 points");
+        }
+        let pos = |x: f64| x.is_finite() && x > 0.0;
+        if !(pos(self.max_step.0) && pos(self.max_step.1)) {
+            return bad("max_step", "both limits must be finite and > 0");
+        }
+        if !(pos(self.max_motion.0) && pos(self.max_motion.1)) {
+            return bad("max_motion", "both limits must be finite and > 0");
         }
         if let Correspondence::ModelPoints { rings, per_ring } = self.correspondence {
             if rings < 2 || per_ring < 3 {
@@ -276,6 +293,7 @@ fn gauss_newton_step(
     pose: &Isometry3<f64>,
     matched: &[(Point3<f64>, Vector3<f64>)],
     cloud: &[Point3<f64>],
+    max_step: (f64, f64),
 ) -> Result<Isometry3<f64>> {
     let mut jtj = nalgebra::Matrix6::<f64>::zeros();
     let mut jtr = nalgebra::Vector6::<f64>::zeros();
@@ -301,6 +319,16 @@ fn gauss_newton_step(
         })?;
     let omega = Vector3::new(step[0], step[1], step[2]);
     let v = Vector3::new(step[3], step[4], step[5]);
+    // Trust region: scale the whole twist so neither part exceeds its limit. The twist is
+    // world-side, so its translation part includes the rotation's lever arm about the
+    // origin: measure the motion of the cloud's centroid instead.
+    let centroid =
+        cloud.iter().fold(Vector3::zeros(), |a, y| a + y.coords) / cloud.len().max(1) as f64;
+    let moved = (v + omega.cross(&centroid)).norm();
+    let scale = (max_step.0 / moved.max(1e-300))
+        .min(max_step.1 / omega.norm().max(1e-300))
+        .min(1.0);
+    let (omega, v) = (omega * scale, v * scale);
     let delta = Isometry3::from_parts(
         Translation3::from(v),
         UnitQuaternion::from_scaled_axis(omega),
@@ -414,7 +442,7 @@ pub fn register_cylinder(
                 let src: Vec<_> = matched.iter().map(|m| m.0).collect();
                 rigid_fit(&src, cloud)
             }
-            Update::GaussNewton => gauss_newton_step(&pose, &matched, cloud),
+            Update::GaussNewton => gauss_newton_step(&pose, &matched, cloud, settings.max_step),
         };
         match next {
             Ok(next) => pose = next,
@@ -424,6 +452,16 @@ pub fn register_cylinder(
             }
             Err(e) => return Err(e),
         }
+    }
+    // Plausibility: a registration that wandered far from its start found something else.
+    let rel = initial.inverse() * pose;
+    let centroid = cloud.iter().fold(Vector3::zeros(), |a, y| a + y.coords) / cloud.len() as f64;
+    let shift = (pose * (initial.inverse() * Point3::from(centroid))) - Point3::from(centroid);
+    if !pose.translation.vector.iter().all(|x| x.is_finite())
+        || shift.norm() > settings.max_motion.0
+        || rel.rotation.angle() > settings.max_motion.1
+    {
+        status = IcpStatus::Degenerate;
     }
     Ok(IcpResult {
         pose,
@@ -463,6 +501,41 @@ mod tests {
         ));
         assert!(rigid_fit(&src[..2], &dst[..2]).is_err());
         assert!(rigid_fit(&src, &dst[..3]).is_err());
+    }
+
+    #[test]
+    fn one_sided_patch_stays_finite_and_a_bad_trust_region_is_rejected() {
+        // A single camera's view of a torso that is not a cylinder: the front third of an
+        // elliptic cylinder (semi-axes 0.17 × 0.11 m) against a model of radius 0.15 m.
+        // (The divergence this guards against is reproduced by tests/tree_regression.rs.)
+        let dims = CylinderDims {
+            radius: 0.15,
+            length: 0.5,
+        };
+        let mut cloud = Vec::new();
+        for i in 0..20 {
+            for j in 0..15 {
+                let a = -0.9 + 1.8 * j as f64 / 14.0;
+                cloud.push(Point3::new(
+                    0.11 * a.cos(),
+                    0.17 * a.sin(),
+                    0.025 * i as f64,
+                ));
+            }
+        }
+        let start = Isometry3::translation(0.02, 0.0, 0.0);
+        let r = register_cylinder(&cloud, &dims, &start, &IcpSettings::default()).unwrap();
+        let moved = (r.pose.translation.vector - start.translation.vector).norm();
+        match r.status {
+            IcpStatus::Degenerate => {}
+            _ => assert!(moved < 0.4, "moved {moved} m with status {:?}", r.status),
+        }
+        assert!(r.pose.translation.vector.iter().all(|x| x.is_finite()));
+        let bad = IcpSettings {
+            max_step: (0.0, 0.1),
+            ..IcpSettings::default()
+        };
+        assert!(register_cylinder(&cloud, &dims, &start, &bad).is_err());
     }
 
     #[test]

@@ -52,6 +52,7 @@ pub mod icp;
 pub mod keypart;
 pub mod math;
 pub mod mesh;
+pub mod mount;
 pub mod pipeline;
 pub mod presence;
 pub mod robot;

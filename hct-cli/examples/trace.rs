@@ -1,0 +1,103 @@
+//! Frame-by-frame trace of one trial: what each camera's detector reported, what was
+//! recognised, and where the tree put the torso against the truth. For debugging a scene.
+//!
+//! ```text
+//! cargo run --release -p hct-cli --example trace -- [SCENE 1|2|3] [SYSTEM] [FRAMES]
+//! ```
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
+use hct_core::depth::DiscMean;
+use hct_core::pipeline::{
+    sense_body, BodySettings, CameraView, HeatmapDetector, KeypointDetector, KeypointEstimator,
+};
+use hct_sim::cell::{Cell, Visibility};
+use hct_sim::detector::SimHeatmapModel;
+use hct_sim::scene::Scene;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let idx: usize = args.get(1).map_or(1, |s| s.parse().unwrap());
+    let scene = Scene::paper_scenes().unwrap()[idx - 1].clone();
+    let sys =
+        hct_cli::VisualSystem::by_name(args.get(2).map_or("single-fixed", String::as_str), &scene)
+            .unwrap();
+    let frames: usize = args.get(3).map_or(30, |s| s.parse().unwrap());
+    let scene = sys.scene_for(&scene).unwrap();
+    let mut cell = Cell::new(&scene, 1000).unwrap();
+    let n = scene.cameras.len();
+    let mut det = HeatmapDetector {
+        model: SimHeatmapModel::new(scene.detector, 1000),
+        decode: Default::default(),
+    };
+    let mut est = KeypointEstimator::paper(n).unwrap();
+    let model = BodyModel::default();
+    let mut prev = BodyState::default();
+    for _ in 0..frames {
+        let f = cell.step(&[]).unwrap();
+        det.model.set_truth(&f.truth);
+        let dets: Vec<_> = (0..n)
+            .map(|i| det.detect(i, &f.frames[i]).unwrap())
+            .collect();
+        let views: Vec<_> = (0..n)
+            .map(|i| CameraView {
+                camera: &f.frames[i].camera,
+                depth: &f.frames[i].depth,
+                detections: &dets[i],
+            })
+            .collect();
+        let kf = est.estimate(&views).unwrap();
+        let body = sense_body(
+            &model,
+            &views,
+            &kf,
+            &DiscMean::default(),
+            &f.robot_envelopes,
+            &prev,
+            &BodySettings::default(),
+        )
+        .unwrap();
+        let vis: Vec<usize> = f
+            .truth
+            .cameras
+            .iter()
+            .map(|c| {
+                c.visibility
+                    .iter()
+                    .filter(|v| **v == Visibility::Visible)
+                    .count()
+            })
+            .collect();
+        let conf: Vec<String> = dets
+            .iter()
+            .map(|d| format!("{:.2}", d.confidences().iter().sum::<f64>() / 17.0))
+            .collect();
+        let fused = kf.fused.iter().filter(|x| x.is_some()).count();
+        let kerr: Vec<String> = [
+            Keypoint::LeftShoulder,
+            Keypoint::LeftHip,
+            Keypoint::LeftWrist,
+        ]
+        .iter()
+        .map(|k| {
+            kf.fused[k.index()].map_or("-".into(), |x| {
+                format!(
+                    "{:.0}",
+                    (x.position - f.truth.pose.keypoint(*k)).norm() * 1000.0
+                )
+            })
+        })
+        .collect();
+        let torso = body.estimate.as_ref().map(|e| e.pose.cylinders[0].center());
+        let tt = f.truth.pose.cylinders[0].center();
+        println!(
+            "t={:.1} visible/cam {:?} mean conf {:?} fused {fused} err(lsh,lhip,lwr) {:?} observed {} torso est {:?} truth ({:.2},{:.2},{:.2})",
+            f.time, vis, conf, kerr, body.observed.iter().filter(|x| **x).count(),
+            torso.map(|c| format!("({:.2},{:.2},{:.2})", c.x, c.y, c.z)), tt.x, tt.y, tt.z
+        );
+        if let Some(e) = &body.estimate {
+            prev = e.state.clone();
+        }
+        let _ = Keypart::Torso;
+    }
+}

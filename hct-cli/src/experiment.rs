@@ -1,0 +1,318 @@
+//! One trial: a scene, a visual system and a seed through the whole pipeline.
+//!
+//! Per frame: the cell renders each of the system's cameras, the simulated HRNet (decoded
+//! by hct-core's [`HeatmapDetector`]) gives 2D keypoints, the keypoint estimator (presence
+//! window Eq. 5, depth slice Eq. 6, lift Eq. 7, fusion Eq. 8–10) and the keypart stage
+//! (masks Eq. 12–14, clouds, preprocessing, the hierarchically connected tree) run, and the
+//! outcome is scored against ground truth:
+//!
+//! * keypart recognition (section 5.2): keypart `j` counts as *recognised present* when
+//!   `E_j = 1` in at least one camera (Eq. 12 after the presence window) and, when the tree
+//!   placed it, its estimated centre lies in the monitored workspace grown by
+//!   [`WORKSPACE_TOLERANCE`]; it is *present in truth* when its true centre lies in the
+//!   workspace. Accuracy = (TP + TN) / N, recall = TP / (TP + FN), over all keyparts and
+//!   frames.
+//! * keypoint 3D error of the fused keypoints (Eq. 10) and of the tree's updated keypoints,
+//!   for keypoints whose part was recognised and is present, in millimetres;
+//! * keypart axis angle error of every recognised, present keypart, in degrees.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
+use hct_core::depth::DiscMean;
+use hct_core::pipeline::{
+    sense_body, BodySettings, CameraView, HeatmapDetector, KeypointDetector, KeypointEstimator,
+};
+use hct_sim::cell::Cell;
+use hct_sim::detector::SimHeatmapModel;
+use hct_sim::scene::Scene;
+
+/// Margin around the workspace for the recognised-present decision, metres.
+pub const WORKSPACE_TOLERANCE: f64 = 0.1;
+
+/// Fixed or active cameras.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SystemKind {
+    /// Mounts never move (calibrated where they stand).
+    Fixed,
+    /// Mounts pointed by a gaze scheduler.
+    Active,
+}
+
+/// A visual system: which of the scene's cameras, and how they are pointed.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+pub struct VisualSystem {
+    /// Name in reports (`single-fixed`, `multi-fixed`, …).
+    pub name: String,
+    /// Indices into the scene's cameras.
+    pub cameras: Vec<usize>,
+    /// Fixed or active.
+    pub kind: SystemKind,
+}
+
+impl VisualSystem {
+    /// The paper's "single fixed camera": the scene's first camera, fixed.
+    pub fn single_fixed() -> Self {
+        VisualSystem {
+            name: "single-fixed".into(),
+            cameras: vec![0],
+            kind: SystemKind::Fixed,
+        }
+    }
+
+    /// The paper's "multiple fixed cameras": every camera of the scene, fixed.
+    pub fn multi_fixed(scene: &Scene) -> Self {
+        VisualSystem {
+            name: "multi-fixed".into(),
+            cameras: (0..scene.cameras.len()).collect(),
+            kind: SystemKind::Fixed,
+        }
+    }
+
+    /// The systems this build can run, by name.
+    pub fn by_name(name: &str, scene: &Scene) -> Option<Self> {
+        match name {
+            "single-fixed" => Some(Self::single_fixed()),
+            "multi-fixed" => Some(Self::multi_fixed(scene)),
+            _ => None,
+        }
+    }
+
+    /// The scene restricted to this system's cameras (fixed systems get fixed mounts).
+    pub fn scene_for(&self, scene: &Scene) -> Result<Scene, hct_sim::SimError> {
+        let mut s = scene.clone();
+        s.cameras = Vec::with_capacity(self.cameras.len());
+        for &i in &self.cameras {
+            let mut c = scene
+                .cameras
+                .get(i)
+                .cloned()
+                .ok_or_else(|| hct_sim::SimError::Field {
+                    field: format!("cameras[{i}]"),
+                    reason: format!("system `{}` needs camera {i}", self.name),
+                })?;
+            if self.kind == SystemKind::Fixed {
+                c.fixed = true;
+            }
+            s.cameras.push(c);
+        }
+        Ok(s)
+    }
+}
+
+/// Counts and error samples of one trial.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Recognised present and present.
+    pub tp: usize,
+    /// Recognised absent and absent.
+    pub tn: usize,
+    /// Recognised present but absent.
+    pub fp: usize,
+    /// Recognised absent but present.
+    pub fn_: usize,
+    /// Fused keypoint (Eq. 10) errors, mm.
+    pub lifted_mm: Vec<f64>,
+    /// Tree keypoint errors, mm.
+    pub tree_mm: Vec<f64>,
+    /// Keypart axis angle errors, degrees.
+    pub axis_deg: Vec<f64>,
+    /// Per keypart: (TP + TN, N).
+    pub per_part: [(usize, usize); Keypart::COUNT],
+}
+
+impl Metrics {
+    /// (TP + TN) / N; `None` without samples.
+    pub fn accuracy(&self) -> Option<f64> {
+        let n = self.tp + self.tn + self.fp + self.fn_;
+        (n > 0).then(|| (self.tp + self.tn) as f64 / n as f64)
+    }
+
+    /// TP / (TP + FN); `None` when nothing was present.
+    pub fn recall(&self) -> Option<f64> {
+        let p = self.tp + self.fn_;
+        (p > 0).then(|| self.tp as f64 / p as f64)
+    }
+
+    /// Adds one presence decision.
+    pub fn score(&mut self, part: Keypart, recognised: bool, truth: bool) {
+        match (recognised, truth) {
+            (true, true) => self.tp += 1,
+            (false, false) => self.tn += 1,
+            (true, false) => self.fp += 1,
+            (false, true) => self.fn_ += 1,
+        }
+        let e = &mut self.per_part[part.index()];
+        e.0 += usize::from(recognised == truth);
+        e.1 += 1;
+    }
+
+    /// Merges another trial's counts and samples.
+    pub fn merge(&mut self, o: &Metrics) {
+        self.tp += o.tp;
+        self.tn += o.tn;
+        self.fp += o.fp;
+        self.fn_ += o.fn_;
+        self.lifted_mm.extend_from_slice(&o.lifted_mm);
+        self.tree_mm.extend_from_slice(&o.tree_mm);
+        self.axis_deg.extend_from_slice(&o.axis_deg);
+        for (a, b) in self.per_part.iter_mut().zip(&o.per_part) {
+            a.0 += b.0;
+            a.1 += b.1;
+        }
+    }
+}
+
+/// Mean of a sample (`None` if empty).
+pub fn mean(x: &[f64]) -> Option<f64> {
+    (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
+}
+
+/// The `q`-quantile (nearest rank) of a sample (`None` if empty).
+pub fn quantile(x: &[f64], q: f64) -> Option<f64> {
+    if x.is_empty() {
+        return None;
+    }
+    let mut v = x.to_vec();
+    v.sort_by(f64::total_cmp);
+    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    Some(v[i])
+}
+
+/// What one trial produced.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct TrialResult {
+    /// Scene name.
+    pub scene: String,
+    /// System name.
+    pub system: String,
+    /// Seed.
+    pub seed: u64,
+    /// Frames run.
+    pub frames: usize,
+    /// The person's body height, m.
+    pub height: f64,
+    /// Wall-clock seconds.
+    pub seconds: f64,
+    /// Scores.
+    pub metrics: Metrics,
+}
+
+/// A camera command source for active systems (the gaze scheduler implements it in
+/// hct-gaze); fixed systems pass `None`.
+pub type Commands<'a> =
+    Option<&'a mut dyn FnMut(&hct_sim::cell::SimFrame) -> Vec<Option<(f64, f64)>>>;
+
+/// Runs one trial of `system` on `scene` with `seed`. `progress` is called every frame with
+/// (frame, total).
+pub fn run_trial(
+    scene: &Scene,
+    system: &VisualSystem,
+    seed: u64,
+    mut commands: Commands<'_>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<TrialResult, hct_sim::SimError> {
+    let start = Instant::now();
+    let scene_sys = system.scene_for(scene)?;
+    let mut cell = Cell::new(&scene_sys, seed)?;
+    let n_cams = scene_sys.cameras.len();
+    let mut detector = HeatmapDetector {
+        model: SimHeatmapModel::new(scene_sys.detector, seed),
+        decode: Default::default(),
+    };
+    let mut estimator = KeypointEstimator::paper(n_cams)?;
+    let model = BodyModel::default();
+    let lo = scene_sys.cell.workspace_min;
+    let hi = scene_sys.cell.workspace_max;
+    let mut settings = BodySettings::default();
+    settings.preprocess.workspace = hct_core::cloud::Aabb {
+        // The floor is not part of anyone: drop the lowest 3 cm.
+        min: nalgebra::Point3::new(lo[0], lo[1], lo[2] + 0.03),
+        max: nalgebra::Point3::new(hi[0], hi[1], hi[2]),
+    };
+    let inside = |p: &nalgebra::Point3<f64>| {
+        (0..3).all(|a| p[a] >= lo[a] - WORKSPACE_TOLERANCE && p[a] <= hi[a] + WORKSPACE_TOLERANCE)
+    };
+    let mut previous = BodyState::default();
+    let mut metrics = Metrics::default();
+    let total = cell.frame_count();
+    let mut pending: Vec<Option<(f64, f64)>> = Vec::new();
+    for f in 0..total {
+        let frame = cell.step(&pending)?;
+        detector.model.set_truth(&frame.truth);
+        let dets = (0..n_cams)
+            .map(|i| detector.detect(i, &frame.frames[i]))
+            .collect::<Result<Vec<_>, _>>()?;
+        let views: Vec<CameraView<'_>> = (0..n_cams)
+            .map(|i| CameraView {
+                camera: &frame.frames[i].camera,
+                depth: &frame.frames[i].depth,
+                detections: &dets[i],
+            })
+            .collect();
+        let kf = estimator.estimate(&views)?;
+        let body = sense_body(
+            &model,
+            &views,
+            &kf,
+            &DiscMean::default(),
+            &frame.robot_envelopes,
+            &previous,
+            &settings,
+        )?;
+        let truth = &frame.truth;
+        for part in Keypart::ALL {
+            let j = part.index();
+            let placed = body.estimate.as_ref().map(|e| e.pose.cylinders[j].center());
+            let recognised = body.observed[j] && placed.is_none_or(|c| inside(&c));
+            let present = truth.in_workspace[j];
+            metrics.score(part, recognised, present);
+            if recognised && present {
+                if let Some(est) = &body.estimate {
+                    let (a, b) = (est.pose.cylinders[j].axis, truth.pose.cylinders[j].axis);
+                    metrics
+                        .axis_deg
+                        .push(a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees());
+                    for &k in part.keypoints() {
+                        let t = truth.pose.keypoint(k);
+                        metrics
+                            .tree_mm
+                            .push((est.pose.keypoint(k) - t).norm() * 1000.0);
+                    }
+                }
+            }
+        }
+        for k in Keypoint::ALL {
+            if let Some(fk) = &kf.fused[k.index()] {
+                let part_present = Keypart::ALL
+                    .iter()
+                    .any(|p| p.keypoints().contains(&k) && truth.in_workspace[p.index()]);
+                if part_present {
+                    metrics
+                        .lifted_mm
+                        .push((fk.position - truth.pose.keypoint(k)).norm() * 1000.0);
+                }
+            }
+        }
+        if let Some(est) = &body.estimate {
+            previous = est.state.clone();
+        }
+        pending = match commands.as_mut() {
+            Some(c) => c(&frame),
+            None => Vec::new(),
+        };
+        progress(f + 1, total);
+    }
+    Ok(TrialResult {
+        scene: scene.name.clone(),
+        system: system.name.clone(),
+        seed,
+        frames: total,
+        height: cell.motion().height(),
+        seconds: start.elapsed().as_secs_f64(),
+        metrics,
+    })
+}

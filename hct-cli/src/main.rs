@@ -1,0 +1,188 @@
+//! `hct`: runs the perception pipeline on the simulated cell and writes a report.
+//!
+//! ```text
+//! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
+//!     [--resolution-scale X] [--out DIR] [--quiet]
+//! ```
+//!
+//! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
+//! system this build knows (`single-fixed`, `multi-fixed`). Trial `i` of a run with seed
+//! `s` uses seed `s · 1000 + i`, the same for every system, so systems see the same person.
+
+use std::io::Write as _;
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use hct_cli::experiment::{mean, quantile, run_trial, VisualSystem};
+use hct_cli::report::{self, mean_sd, Summary};
+use hct_sim::scene::Scene;
+
+struct Args {
+    scenes: Vec<PathBuf>,
+    systems: Vec<String>,
+    seed: u64,
+    trials: usize,
+    duration: Option<f64>,
+    scale: Option<f64>,
+    out: PathBuf,
+    quiet: bool,
+}
+
+const USAGE: &str = "usage: hct [--scene FILE]... [--system single-fixed|multi-fixed]... \
+[--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--quiet]";
+
+fn parse() -> Result<Args, String> {
+    let mut a = Args {
+        scenes: Vec::new(),
+        systems: Vec::new(),
+        seed: 1,
+        trials: 1,
+        duration: None,
+        scale: None,
+        out: PathBuf::from("target/hct-report"),
+        quiet: false,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(flag) = it.next() {
+        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
+        match flag.as_str() {
+            "--scene" => a.scenes.push(PathBuf::from(value("--scene")?)),
+            "--system" => a.systems.push(value("--system")?),
+            "--seed" => {
+                a.seed = value("--seed")?
+                    .parse()
+                    .map_err(|e| format!("--seed: {e}"))?
+            }
+            "--trials" => {
+                a.trials = value("--trials")?
+                    .parse()
+                    .map_err(|e| format!("--trials: {e}"))?;
+                if a.trials == 0 {
+                    return Err("--trials must be at least 1".into());
+                }
+            }
+            "--duration" => {
+                let d: f64 = value("--duration")?
+                    .parse()
+                    .map_err(|e| format!("--duration: {e}"))?;
+                a.duration = Some(d);
+            }
+            "--resolution-scale" => {
+                let d: f64 = value("--resolution-scale")?
+                    .parse()
+                    .map_err(|e| format!("--resolution-scale: {e}"))?;
+                a.scale = Some(d);
+            }
+            "--out" => a.out = PathBuf::from(value("--out")?),
+            "--quiet" => a.quiet = true,
+            "-h" | "--help" => return Err(USAGE.into()),
+            other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
+        }
+    }
+    Ok(a)
+}
+
+fn run() -> Result<(), String> {
+    let args = parse()?;
+    let mut scenes = if args.scenes.is_empty() {
+        Scene::paper_scenes().map_err(|e| e.to_string())?
+    } else {
+        args.scenes
+            .iter()
+            .map(|p| Scene::load(p).map_err(|e| e.to_string()))
+            .collect::<Result<Vec<_>, _>>()?
+    };
+    for s in &mut scenes {
+        if let Some(d) = args.duration {
+            s.duration = d;
+        }
+        if let Some(x) = args.scale {
+            s.resolution_scale = x;
+        }
+        s.validate().map_err(|e| e.to_string())?;
+    }
+    let names: Vec<String> = if args.systems.is_empty() {
+        vec!["single-fixed".into(), "multi-fixed".into()]
+    } else {
+        args.systems.clone()
+    };
+    let mut summary = Summary {
+        scenes: scenes.iter().map(|s| s.name.clone()).collect(),
+        systems: names.clone(),
+        trials: Vec::new(),
+    };
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    for scene in &scenes {
+        for name in &names {
+            let system = VisualSystem::by_name(name, scene).ok_or(format!(
+                "unknown system `{name}` (this build has single-fixed, multi-fixed)"
+            ))?;
+            for trial in 0..args.trials {
+                let seed = args.seed * 1000 + trial as u64;
+                let quiet = args.quiet;
+                let label = format!(
+                    "{} | {} | trial {}/{}",
+                    scene.name,
+                    name,
+                    trial + 1,
+                    args.trials
+                );
+                let mut progress = |f: usize, n: usize| {
+                    if !quiet && (f.is_multiple_of(25) || f == n) {
+                        eprint!("\r[{label}] frame {f}/{n}");
+                        let _ = std::io::stderr().flush();
+                    }
+                };
+                let r = run_trial(scene, &system, seed, None, &mut progress)
+                    .map_err(|e| format!("{label}: {e}"))?;
+                if !quiet {
+                    eprintln!(" ({:.1} s)", r.seconds);
+                }
+                summary.trials.push(r);
+            }
+        }
+    }
+    // Console summary.
+    println!(
+        "{:<20} {:<14} {:>17} {:>8} {:>22} {:>22}",
+        "scene", "system", "accuracy", "recall", "keypoint 3D mm (mean/p95)", "axis deg (mean/p95)"
+    );
+    for sc in summary
+        .scenes
+        .iter()
+        .map(|s| Some(s.as_str()))
+        .chain([None])
+    {
+        for sy in &summary.systems {
+            let acc = summary.accuracies(sc, sy);
+            let m = summary.pooled(sc, sy);
+            let (am, asd) = mean_sd(&acc).unwrap_or((f64::NAN, f64::NAN));
+            println!(
+                "{:<20} {:<14} {:>8.4} ± {:<6.4} {:>8.4} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1}",
+                sc.unwrap_or("total"),
+                sy,
+                am,
+                asd,
+                m.recall().unwrap_or(f64::NAN),
+                mean(&m.tree_mm).unwrap_or(f64::NAN),
+                quantile(&m.tree_mm, 0.95).unwrap_or(f64::NAN),
+                mean(&m.axis_deg).unwrap_or(f64::NAN),
+                quantile(&m.axis_deg, 0.95).unwrap_or(f64::NAN),
+            );
+        }
+    }
+    report::write(&args.out, &summary, &command)
+        .map_err(|e| format!("cannot write the report to {}: {e}", args.out.display()))?;
+    println!("report: {}", args.out.join("report.md").display());
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run() {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("hct: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,303 @@
+//! The report folder: `report.md` (tables), `accuracy.svg` (the paper's accuracy figure:
+//! mean and standard deviation over trials per scene and system), `results.json` (every
+//! trial's counts and settings, for replay and further analysis).
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use hct_core::body::Keypart;
+
+use crate::experiment::{mean, quantile, Metrics, TrialResult};
+
+/// The paper's Table 2 (average accuracy): system, scenes 1–3, total.
+pub const PAPER_TABLE2: [(&str, [f64; 4]); 4] = [
+    ("multi-active", [0.9721, 0.9398, 0.9300, 0.9473]),
+    ("multi-fixed", [0.9413, 0.8749, 0.8477, 0.8880]),
+    ("single-active", [0.8901, 0.8651, 0.8738, 0.8763]),
+    ("single-fixed", [0.8339, 0.8024, 0.7583, 0.7982]),
+];
+
+/// Mean and (sample) standard deviation.
+pub fn mean_sd(x: &[f64]) -> Option<(f64, f64)> {
+    let m = mean(x)?;
+    let sd = if x.len() > 1 {
+        (x.iter().map(|v| (v - m).powi(2)).sum::<f64>() / (x.len() - 1) as f64).sqrt()
+    } else {
+        0.0
+    };
+    Some((m, sd))
+}
+
+/// Results grouped for the tables.
+#[derive(Debug, Clone, Default)]
+pub struct Summary {
+    /// Scene names in run order.
+    pub scenes: Vec<String>,
+    /// System names in run order.
+    pub systems: Vec<String>,
+    /// Every trial.
+    pub trials: Vec<TrialResult>,
+}
+
+impl Summary {
+    /// Trials of one scene and system.
+    pub fn cell(&self, scene: &str, system: &str) -> Vec<&TrialResult> {
+        self.trials
+            .iter()
+            .filter(|t| t.scene == scene && t.system == system)
+            .collect()
+    }
+
+    /// Per-trial accuracies of a system in a scene (`None` scene: all scenes, the per-trial
+    /// total being the mean over scenes of that trial index).
+    pub fn accuracies(&self, scene: Option<&str>, system: &str) -> Vec<f64> {
+        match scene {
+            Some(s) => self
+                .cell(s, system)
+                .iter()
+                .filter_map(|t| t.metrics.accuracy())
+                .collect(),
+            None => {
+                let per: Vec<Vec<f64>> = self
+                    .scenes
+                    .iter()
+                    .map(|s| self.accuracies(Some(s), system))
+                    .collect();
+                let n = per.iter().map(Vec::len).min().unwrap_or(0);
+                (0..n)
+                    .map(|i| per.iter().map(|v| v[i]).sum::<f64>() / per.len() as f64)
+                    .collect()
+            }
+        }
+    }
+
+    /// Pooled metrics of a system in a scene (all scenes when `None`).
+    pub fn pooled(&self, scene: Option<&str>, system: &str) -> Metrics {
+        let mut m = Metrics::default();
+        for t in self
+            .trials
+            .iter()
+            .filter(|t| t.system == system && scene.is_none_or(|s| s == t.scene))
+        {
+            m.merge(&t.metrics);
+        }
+        m
+    }
+}
+
+fn fmt_opt(x: Option<f64>, digits: usize) -> String {
+    x.map_or("–".into(), |v| format!("{v:.digits$}"))
+}
+
+/// The Markdown report.
+pub fn markdown(summary: &Summary, command: &str) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# hct on the simulated cell\n");
+    let _ = writeln!(s, "Command: `{command}`\n");
+    let trials = summary
+        .scenes
+        .first()
+        .and_then(|sc| summary.systems.first().map(|sy| summary.cell(sc, sy).len()))
+        .unwrap_or(0);
+    let _ = writeln!(
+        s,
+        "{trials} trial(s) per scene and system. Accuracy = (TP + TN) / N over keypart presence \
+         decisions against ground truth (paper section 5.2); mean ± standard deviation over trials.\n"
+    );
+    let header = |s: &mut String, first: &str| {
+        let _ = write!(s, "| {first} |");
+        for sc in &summary.scenes {
+            let _ = write!(s, " {sc} |");
+        }
+        let _ = writeln!(s, " total |");
+        let _ = write!(s, "|---|");
+        for _ in 0..=summary.scenes.len() {
+            let _ = write!(s, "---|");
+        }
+        let _ = writeln!(s);
+    };
+    let _ = writeln!(s, "## Keypart recognition accuracy (Table 2)\n");
+    header(&mut s, "system");
+    for sy in &summary.systems {
+        let _ = write!(s, "| {sy} |");
+        for sc in summary.scenes.iter().map(Some).chain([None]) {
+            let a = summary.accuracies(sc.map(String::as_str), sy);
+            let cell = mean_sd(&a).map_or("–".into(), |(m, sd)| format!("{m:.4} ± {sd:.4}"));
+            let _ = write!(s, " {cell} |");
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(
+        s,
+        "\nThe paper's Table 2 (real rig, HRNet, manual annotation):\n"
+    );
+    let _ = writeln!(
+        s,
+        "| system | scene 1 | scene 2 | scene 3 | total |\n|---|---|---|---|---|"
+    );
+    for (name, v) in PAPER_TABLE2 {
+        let _ = writeln!(
+            s,
+            "| {name} | {:.4} | {:.4} | {:.4} | {:.4} |",
+            v[0], v[1], v[2], v[3]
+        );
+    }
+    let _ = writeln!(s, "\n## Recall, TP / (TP + FN)\n");
+    header(&mut s, "system");
+    for sy in &summary.systems {
+        let _ = write!(s, "| {sy} |");
+        for sc in summary.scenes.iter().map(Some).chain([None]) {
+            let m = summary.pooled(sc.map(String::as_str), sy);
+            let _ = write!(s, " {} |", fmt_opt(m.recall(), 4));
+        }
+        let _ = writeln!(s);
+    }
+    let _ = writeln!(s, "\n## 3D errors (recognised and present keyparts)\n");
+    let _ = writeln!(
+        s,
+        "| scene | system | fused keypoints mean / p95 (mm) | tree keypoints mean / p95 (mm) | axis angle mean / p95 (°) |\n|---|---|---|---|---|"
+    );
+    for sc in &summary.scenes {
+        for sy in &summary.systems {
+            let m = summary.pooled(Some(sc), sy);
+            let _ = writeln!(
+                s,
+                "| {sc} | {sy} | {} / {} | {} / {} | {} / {} |",
+                fmt_opt(mean(&m.lifted_mm), 1),
+                fmt_opt(quantile(&m.lifted_mm, 0.95), 1),
+                fmt_opt(mean(&m.tree_mm), 1),
+                fmt_opt(quantile(&m.tree_mm, 0.95), 1),
+                fmt_opt(mean(&m.axis_deg), 1),
+                fmt_opt(quantile(&m.axis_deg, 0.95), 1),
+            );
+        }
+    }
+    let _ = writeln!(s, "\n## Accuracy per keypart (all scenes)\n");
+    let _ = write!(s, "| system |");
+    for p in Keypart::ALL {
+        let _ = write!(s, " {} |", p.name());
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---|".repeat(Keypart::COUNT));
+    for sy in &summary.systems {
+        let m = summary.pooled(None, sy);
+        let _ = write!(s, "| {sy} |");
+        for (ok, n) in m.per_part {
+            let v = (n > 0).then(|| ok as f64 / n as f64);
+            let _ = write!(s, " {} |", fmt_opt(v, 3));
+        }
+        let _ = writeln!(s);
+    }
+    let secs: f64 = summary.trials.iter().map(|t| t.seconds).sum();
+    let frames: usize = summary.trials.iter().map(|t| t.frames).sum();
+    let _ = writeln!(
+        s,
+        "\n{frames} frames in {secs:.1} s ({:.1} frames/s, simulation included).\n\n![accuracy](accuracy.svg)",
+        frames as f64 / secs.max(1e-9)
+    );
+    s
+}
+
+/// The accuracy figure: grouped bars per scene (mean ± sd per system), the paper's value as
+/// a tick where it has one.
+pub fn accuracy_svg(summary: &Summary) -> String {
+    let (w, h) = (760.0, 380.0);
+    let (left, right, top, bottom) = (60.0, 170.0, 20.0, 50.0);
+    let groups: Vec<Option<&str>> = summary
+        .scenes
+        .iter()
+        .map(|s| Some(s.as_str()))
+        .chain([None])
+        .collect();
+    let colours = [
+        "#4477aa", "#ee6677", "#228833", "#ccbb44", "#66ccee", "#aa3377",
+    ];
+    let plot_w = w - left - right;
+    let plot_h = h - top - bottom;
+    let gw = plot_w / groups.len() as f64;
+    let nsys = summary.systems.len().max(1) as f64;
+    let bw = 0.8 * gw / nsys;
+    let y = |a: f64| top + plot_h * (1.0 - a.clamp(0.0, 1.0));
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n"
+    );
+    for t in 0..=5 {
+        let a = t as f64 / 5.0;
+        let (x2, ya, xt, yt) = (left + plot_w, y(a), left - 6.0, y(a) + 4.0);
+        let _ = writeln!(
+            s,
+            "<line x1=\"{left}\" x2=\"{x2}\" y1=\"{ya:.1}\" y2=\"{ya:.1}\" stroke=\"#ddd\"/><text x=\"{xt}\" y=\"{yt:.1}\" text-anchor=\"end\">{a:.1}</text>"
+        );
+    }
+    for (g, scene) in groups.iter().enumerate() {
+        let x0 = left + g as f64 * gw + 0.1 * gw;
+        for (k, sy) in summary.systems.iter().enumerate() {
+            let acc = summary.accuracies(*scene, sy);
+            let Some((m, sd)) = mean_sd(&acc) else {
+                continue;
+            };
+            let x = x0 + k as f64 * bw;
+            let c = colours[k % colours.len()];
+            let _ = writeln!(
+                s,
+                "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{c}\"/>",
+                y(m),
+                bw * 0.9,
+                y(0.0) - y(m)
+            );
+            let xm = x + 0.45 * bw;
+            let _ = writeln!(
+                s,
+                "<line x1=\"{xm:.1}\" x2=\"{xm:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>",
+                y(m - sd),
+                y(m + sd)
+            );
+            let col = scene.map_or(Some(3), |sc| summary.scenes.iter().position(|x| x == sc));
+            if let (Some(col), Some((_, paper))) = (col, PAPER_TABLE2.iter().find(|(n, _)| n == sy))
+            {
+                if col < 4 {
+                    let (xb, yp) = (x + 0.9 * bw, y(paper[col]));
+                    let _ = writeln!(
+                        s,
+                        "<line x1=\"{x:.1}\" x2=\"{xb:.1}\" y1=\"{yp:.1}\" y2=\"{yp:.1}\" stroke=\"black\" stroke-width=\"2\" stroke-dasharray=\"3,2\"/>"
+                    );
+                }
+            }
+        }
+        let label = scene.unwrap_or("total");
+        let _ = writeln!(
+            s,
+            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{label}</text>",
+            left + (g as f64 + 0.5) * gw,
+            h - bottom + 18.0
+        );
+    }
+    for (k, sy) in summary.systems.iter().enumerate() {
+        let c = colours[k % colours.len()];
+        let yy = top + 20.0 * k as f64;
+        let _ = writeln!(
+            s,
+            "<rect x=\"{:.1}\" y=\"{yy:.1}\" width=\"12\" height=\"12\" fill=\"{c}\"/><text x=\"{:.1}\" y=\"{:.1}\">{sy}</text>",
+            w - right + 15.0,
+            w - right + 32.0,
+            yy + 10.0
+        );
+    }
+    let _ = writeln!(
+        s,
+        "<text x=\"{:.1}\" y=\"{:.1}\">dashed: paper</text>\n<text x=\"{left}\" y=\"{:.1}\">keypart recognition accuracy (mean ± sd over trials)</text>\n</svg>",
+        w - right + 15.0,
+        top + 20.0 * nsys + 10.0,
+        h - 8.0
+    );
+    s
+}
+
+/// Writes `report.md`, `accuracy.svg` and `results.json` into `dir` (created).
+pub fn write(dir: &Path, summary: &Summary, command: &str) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir)?;
+    std::fs::write(dir.join("report.md"), markdown(summary, command))?;
+    std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary))?;
+    let json = serde_json::to_string_pretty(&summary.trials).map_err(std::io::Error::other)?;
+    std::fs::write(dir.join("results.json"), json)
+}

@@ -1,0 +1,337 @@
+//! The simulated person: keyframed skeletal motion with seeded variation, and a human shape
+//! that is *not* the perception model's cylinders.
+//!
+//! The skeleton is hct-core's 24-DOF tree ([`BodyState`]) scaled to the person's height, so
+//! the ground-truth keypoints and keypart cylinders come from the same forward kinematics
+//! the pipeline estimates. The solid the cameras see is built around that skeleton from
+//! tapered capsules and ellipsoids: a torso wider than deep, a pelvis, shoulder caps, a
+//! neck, an egg-shaped head, tapering limbs, hands and feet. Dimensions are fractions of
+//! body height from standard anthropometric tables (chest depth ≈ 0.13 H, chest breadth
+//! ≈ 0.19 H, hand length 0.108 H, foot length 0.152 H).
+
+use nalgebra::{Point3, UnitQuaternion, Vector3};
+
+use hct_core::body::{BodyModel, BodyPose, BodyState, Keypart, Keypoint};
+use hct_core::synth::SplitMix64;
+
+use crate::error::{Result, SimError};
+use crate::scene::{part_by_name, PersonSpec};
+use crate::shape::Shape;
+
+/// One keyframe after variation, in radians.
+#[derive(Debug, Clone, PartialEq)]
+struct Key {
+    t: f64,
+    x: f64,
+    y: f64,
+    heading: f64,
+    lean: f64,
+    joints: [[f64; 2]; Keypart::COUNT - 1],
+    /// Floor distance walked from the first key to this one.
+    walked: f64,
+}
+
+/// A person's motion over time: keyframes blended with a smooth step, plus a walking gait
+/// wherever the torso moves over the floor.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Motion {
+    keys: Vec<Key>,
+    looped: bool,
+    model: BodyModel,
+    height: f64,
+}
+
+fn smoothstep(s: f64) -> f64 {
+    let s = s.clamp(0.0, 1.0);
+    s * s * (3.0 - 2.0 * s)
+}
+
+fn wrap_angle(a: f64) -> f64 {
+    let t = std::f64::consts::TAU;
+    a - t * ((a + std::f64::consts::PI) / t).floor()
+}
+
+impl Motion {
+    /// The motion of `spec` for one trial: body height drawn from `spec.height`, keyframe
+    /// times, positions, headings and joint angles perturbed by `spec.variation` (Gaussian),
+    /// all from `rng`.
+    pub fn from_spec(spec: &PersonSpec, rng: &mut SplitMix64) -> Result<Motion> {
+        let height = rng.range(spec.height[0], spec.height[1].max(spec.height[0] + 1e-9));
+        let model = BodyModel::for_height(height)?;
+        let v = &spec.variation;
+        let mut keys: Vec<Key> = Vec::with_capacity(spec.keyframes.len());
+        let mut t_prev_spec = 0.0;
+        let mut t_prev = 0.0;
+        for (i, k) in spec.keyframes.iter().enumerate() {
+            let mut joints = [[0.0; 2]; Keypart::COUNT - 1];
+            for (name, a) in &k.joints {
+                let part = part_by_name(name)
+                    .filter(|p| *p != Keypart::Torso)
+                    .ok_or_else(|| SimError::Field {
+                        field: format!("person.keyframes[{i}].joints.{name}"),
+                        reason: "unknown keypart".into(),
+                    })?;
+                joints[part.index() - 1] = [a[0].to_radians(), a[1].to_radians()];
+            }
+            for j in joints.iter_mut() {
+                j[0] += v.angle.to_radians() * rng.normal();
+                j[1] += v.angle.to_radians() * rng.normal();
+            }
+            let dt = k.t - t_prev_spec;
+            let t = if i == 0 {
+                k.t
+            } else {
+                t_prev + dt * (1.0 + v.time * rng.normal()).clamp(0.5, 1.5)
+            };
+            t_prev_spec = k.t;
+            t_prev = t;
+            keys.push(Key {
+                t,
+                x: k.position[0] + v.position * rng.normal(),
+                y: k.position[1] + v.position * rng.normal(),
+                heading: (k.heading + v.heading * rng.normal()).to_radians(),
+                lean: k.lean.to_radians(),
+                joints,
+                walked: 0.0,
+            });
+        }
+        // A looped motion ends where it started, so the period closes without a jump.
+        if spec.looped && keys.len() > 1 {
+            let (first, n) = (keys[0].clone(), keys.len());
+            let last = &mut keys[n - 1];
+            let t = last.t;
+            *last = Key { t, ..first };
+        }
+        for i in 1..keys.len() {
+            let d = (keys[i].x - keys[i - 1].x).hypot(keys[i].y - keys[i - 1].y);
+            keys[i].walked = keys[i - 1].walked + d;
+        }
+        Ok(Motion {
+            keys,
+            looped: spec.looped,
+            model,
+            height,
+        })
+    }
+
+    /// The person's body height, metres.
+    pub fn height(&self) -> f64 {
+        self.height
+    }
+
+    /// The person's own body model (ground truth for the cylinders).
+    pub fn model(&self) -> &BodyModel {
+        &self.model
+    }
+
+    /// The 24-DOF state at time `t`, standing on the floor at height `floor`.
+    pub fn state_at(&self, t: f64, floor: f64) -> Result<BodyState> {
+        let keys = &self.keys;
+        let n = keys.len();
+        let period = keys[n - 1].t;
+        let t = if self.looped && period > 0.0 {
+            t.rem_euclid(period)
+        } else {
+            t
+        };
+        let i = keys.partition_point(|k| k.t <= t).saturating_sub(1);
+        let (a, b) = (&keys[i], &keys[(i + 1).min(n - 1)]);
+        let span = b.t - a.t;
+        let s = if span > 1e-9 {
+            smoothstep((t - a.t) / span)
+        } else {
+            0.0
+        };
+        let lerp = |x: f64, y: f64| x + (y - x) * s;
+        let mut state = BodyState {
+            torso_position: Vector3::new(lerp(a.x, b.x), lerp(a.y, b.y), 0.0),
+            torso_rotation: Vector3::new(
+                0.0,
+                lerp(a.lean, b.lean),
+                a.heading + wrap_angle(b.heading - a.heading) * s,
+            ),
+            ..BodyState::default()
+        };
+        for j in 0..Keypart::COUNT - 1 {
+            state.joint_angles[j] = [
+                lerp(a.joints[j][0], b.joints[j][0]),
+                lerp(a.joints[j][1], b.joints[j][1]),
+            ];
+        }
+        // The lean bends at the hips: the thighs counter-rotate so they keep their angle to
+        // the vertical (keyframe leg angles are relative to upright).
+        let lean = state.torso_rotation.y;
+        for part in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
+            state.joint_angles[part.index() - 1][1] -= lean;
+        }
+        // Gait: legs and arms swing with the distance walked.
+        let seg = (b.walked - a.walked).max(0.0);
+        if seg > 0.05 && span > 1e-9 {
+            let speed = seg / span;
+            let walked = a.walked + seg * s;
+            let stride = 0.8 * self.height / 1.75;
+            let phase = std::f64::consts::TAU * walked / stride;
+            let amp = 0.4 * (speed / 0.8).min(1.0) * (4.0 * s * (1.0 - s)).min(1.0).sqrt();
+            let swing = amp * phase.sin();
+            let add = |st: &mut BodyState, part: Keypart, dy: f64| {
+                st.joint_angles[part.index() - 1][1] += dy;
+            };
+            add(&mut state, Keypart::LeftUpperLeg, -swing);
+            add(&mut state, Keypart::RightUpperLeg, swing);
+            add(
+                &mut state,
+                Keypart::LeftLowerLeg,
+                amp * (phase.sin()).max(0.0),
+            );
+            add(
+                &mut state,
+                Keypart::RightLowerLeg,
+                amp * (-phase.sin()).max(0.0),
+            );
+            add(&mut state, Keypart::LeftUpperArm, 0.6 * swing);
+            add(&mut state, Keypart::RightUpperArm, -0.6 * swing);
+        }
+        // Stand on the floor: the lower ankle at ankle height (0.039 H).
+        let pose = self.model.forward_kinematics(&state)?;
+        let ankle = pose
+            .keypoint(Keypoint::LeftAnkle)
+            .z
+            .min(pose.keypoint(Keypoint::RightAnkle).z);
+        state.torso_position.z = floor + 0.039 * self.height - ankle;
+        Ok(state)
+    }
+}
+
+/// The solids of a human body around the skeleton `pose` of a person of `height` metres.
+pub fn human_shapes(pose: &BodyPose, height: f64) -> Vec<Shape> {
+    let h = height;
+    let kp = |k: Keypoint| pose.keypoint(k);
+    let torso = &pose.frames[Keypart::Torso.index()];
+    let up = torso.rotation * Vector3::z();
+    let fwd = torso.rotation * Vector3::x();
+    let cone = |a: Point3<f64>, b: Point3<f64>, ra: f64, rb: f64| Shape::RoundCone {
+        a,
+        b,
+        ra: ra * h,
+        rb: rb * h,
+    };
+    let ell = |c: Point3<f64>, rot: UnitQuaternion<f64>, r: [f64; 3]| Shape::Ellipsoid {
+        center: c,
+        rotation: rot,
+        radii: Vector3::new(r[0] * h, r[1] * h, r[2] * h),
+    };
+    let sh_mid = nalgebra::center(&kp(Keypoint::LeftShoulder), &kp(Keypoint::RightShoulder));
+    let hip_mid = nalgebra::center(&kp(Keypoint::LeftHip), &kp(Keypoint::RightHip));
+    let chest = sh_mid + (hip_mid - sh_mid) * 0.4 - up * (0.01 * h);
+    let mut s = vec![
+        // Chest: wider than deep.
+        ell(chest, torso.rotation, [0.066, 0.098, 0.135]),
+        // Abdomen and pelvis.
+        ell(
+            hip_mid + up * (0.045 * h),
+            torso.rotation,
+            [0.062, 0.097, 0.085],
+        ),
+    ];
+    // Shoulder caps and neck.
+    let neck_base = sh_mid - up * (0.01 * h);
+    for k in [Keypoint::LeftShoulder, Keypoint::RightShoulder] {
+        s.push(cone(neck_base, kp(k), 0.034, 0.032));
+    }
+    let hc = pose.cylinder(Keypart::Head);
+    s.push(cone(neck_base, hc.base, 0.032, 0.03));
+    // Head: an egg centred on the head cylinder, a little deeper than wide, wide enough
+    // to hold the ears (the face keypoints lie on the model cylinder's surface, r = 0.054 H).
+    let head = &pose.frames[Keypart::Head.index()];
+    s.push(ell(hc.center(), head.rotation, [0.058, 0.056, 0.068]));
+    // Limbs: tapering from the proximal joint.
+    let limbs = [
+        (Keypoint::LeftShoulder, Keypoint::LeftElbow, 0.029, 0.021),
+        (Keypoint::RightShoulder, Keypoint::RightElbow, 0.029, 0.021),
+        (Keypoint::LeftElbow, Keypoint::LeftWrist, 0.022, 0.016),
+        (Keypoint::RightElbow, Keypoint::RightWrist, 0.022, 0.016),
+        (Keypoint::LeftHip, Keypoint::LeftKnee, 0.050, 0.031),
+        (Keypoint::RightHip, Keypoint::RightKnee, 0.050, 0.031),
+        (Keypoint::LeftKnee, Keypoint::LeftAnkle, 0.031, 0.019),
+        (Keypoint::RightKnee, Keypoint::RightAnkle, 0.031, 0.019),
+    ];
+    for (a, b, ra, rb) in limbs {
+        s.push(cone(kp(a), kp(b), ra, rb));
+    }
+    // Hands continue the forearm; feet point forward from the ankles.
+    for (part, wrist) in [
+        (Keypart::LeftLowerArm, Keypoint::LeftWrist),
+        (Keypart::RightLowerArm, Keypoint::RightWrist),
+    ] {
+        let f = &pose.frames[part.index()];
+        let axis = pose.cylinder(part).axis.into_inner();
+        s.push(ell(
+            kp(wrist) + axis * (0.052 * h),
+            f.rotation,
+            [0.013, 0.028, 0.054],
+        ));
+    }
+    let heading = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), fwd.y.atan2(fwd.x));
+    let flat_fwd = heading * Vector3::x();
+    for ankle in [Keypoint::LeftAnkle, Keypoint::RightAnkle] {
+        let c = kp(ankle) + flat_fwd * (0.045 * h) - Vector3::z() * (0.018 * h);
+        s.push(ell(c, heading, [0.076, 0.026, 0.02]));
+    }
+    s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scene::Scene;
+
+    #[test]
+    fn person_stands_on_the_floor_and_joints_are_inside_the_body() {
+        let scene = &Scene::paper_scenes().unwrap()[0];
+        let motion = Motion::from_spec(&scene.person, &mut SplitMix64::new(3)).unwrap();
+        for i in 0..50 {
+            let st = motion.state_at(i as f64 * 0.37, 0.0).unwrap();
+            let pose = motion.model().forward_kinematics(&st).unwrap();
+            let shapes = human_shapes(&pose, motion.height());
+            let lowest = shapes
+                .iter()
+                .map(|s| match *s {
+                    Shape::RoundCone { a, b, ra, rb } => (a.z - ra).min(b.z - rb),
+                    Shape::Ellipsoid {
+                        center,
+                        rotation,
+                        radii,
+                    } => {
+                        let m = rotation.to_rotation_matrix();
+                        let e = (0..3)
+                            .map(|j| (m[(2, j)] * radii[j]).powi(2))
+                            .sum::<f64>()
+                            .sqrt();
+                        center.z - e
+                    }
+                    Shape::Cuboid { .. } => f64::INFINITY,
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(lowest > -0.03 && lowest < 0.03, "{lowest}");
+            for k in Keypoint::ALL.iter() {
+                let p = pose.keypoint(*k);
+                let inside = shapes
+                    .iter()
+                    .map(|s| s.signed_distance(&p))
+                    .fold(f64::INFINITY, f64::min);
+                assert!(inside < 0.0, "{k:?} outside the body by {inside}");
+            }
+        }
+    }
+
+    #[test]
+    fn same_seed_same_motion_and_variation_changes_it() {
+        let scene = &Scene::paper_scenes().unwrap()[1];
+        let a = Motion::from_spec(&scene.person, &mut SplitMix64::new(5)).unwrap();
+        let b = Motion::from_spec(&scene.person, &mut SplitMix64::new(5)).unwrap();
+        let c = Motion::from_spec(&scene.person, &mut SplitMix64::new(6)).unwrap();
+        assert_eq!(a, b);
+        assert_ne!(a, c);
+        assert!((1.55..=1.95).contains(&a.height()));
+    }
+}

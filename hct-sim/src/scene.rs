@@ -1,0 +1,712 @@
+//! Scene files: the cell, the robot, the cameras, the sensor and detector models and the
+//! person's keyframed motion, as TOML.
+//!
+//! Every section but `person.keyframes` has defaults (the paper's rig, `sensors.md`'s
+//! figures), unknown keys are errors, and [`Scene::validate`] names the offending field
+//! (`cameras[1].limits.max_speed`), so a bad file fails before a frame is rendered.
+//! Angles in files are degrees; lengths metres; times seconds.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Result, SimError};
+use hct_core::body::Keypart;
+
+/// A whole scene.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scene {
+    /// Short name, used in reports.
+    pub name: String,
+    /// What happens in it.
+    #[serde(default)]
+    pub description: String,
+    /// Frames per second (the paper records at 10).
+    #[serde(default = "default_fps")]
+    pub fps: f64,
+    /// Length of one trial, seconds.
+    #[serde(default = "default_duration")]
+    pub duration: f64,
+    /// Scales every camera's resolution and focal length (0.5 gives 320×240 for long sweeps).
+    #[serde(default = "one")]
+    pub resolution_scale: f64,
+    /// Cell geometry.
+    #[serde(default)]
+    pub cell: CellSpec,
+    /// The arm and its task.
+    #[serde(default)]
+    pub robot: RobotSpec,
+    /// The cameras on their mounts.
+    #[serde(default = "default_cameras")]
+    pub cameras: Vec<CameraSpec>,
+    /// The depth error model.
+    #[serde(default)]
+    pub depth: DepthNoiseSpec,
+    /// The simulated keypoint detector.
+    #[serde(default)]
+    pub detector: DetectorSpec,
+    /// The person and its motion.
+    pub person: PersonSpec,
+    /// Where the file was read from (relative paths in it resolve against its folder).
+    #[serde(skip)]
+    pub source: Option<PathBuf>,
+}
+
+fn default_fps() -> f64 {
+    10.0
+}
+fn default_duration() -> f64 {
+    30.0
+}
+fn one() -> f64 {
+    1.0
+}
+
+/// Room, furniture and the monitored workspace.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CellSpec {
+    /// Room interior, lower corner (floor at its z).
+    pub room_min: [f64; 3],
+    /// Room interior, upper corner.
+    pub room_max: [f64; 3],
+    /// The monitored workspace (ground truth "present" means a keypart's centre is inside).
+    pub workspace_min: [f64; 3],
+    /// Upper corner of the workspace.
+    pub workspace_max: [f64; 3],
+    /// Boxes: tables, pedestals, shelves.
+    pub boxes: Vec<BoxSpec>,
+}
+
+impl Default for CellSpec {
+    fn default() -> Self {
+        CellSpec {
+            room_min: [-2.0, -3.0, 0.0],
+            room_max: [5.0, 3.0, 3.0],
+            workspace_min: [-0.6, -1.4, 0.0],
+            workspace_max: [2.1, 1.4, 2.2],
+            boxes: vec![
+                BoxSpec {
+                    name: "table".into(),
+                    center: [0.8, 0.0, 0.73],
+                    half: [0.3, 0.6, 0.02],
+                    yaw: 0.0,
+                },
+                BoxSpec {
+                    name: "pedestal".into(),
+                    center: [0.0, 0.0, 0.37],
+                    half: [0.15, 0.15, 0.37],
+                    yaw: 0.0,
+                },
+            ],
+        }
+    }
+}
+
+/// An oriented box standing upright.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct BoxSpec {
+    /// Name, for error messages.
+    pub name: String,
+    /// Centre.
+    pub center: [f64; 3],
+    /// Half extents.
+    pub half: [f64; 3],
+    /// Rotation about z, degrees.
+    #[serde(default)]
+    pub yaw: f64,
+}
+
+/// The arm: description, base, and its pick-and-place cycle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotSpec {
+    /// `"jaka_zu7"` (the built-in description) or a URDF path relative to the scene file.
+    pub description: String,
+    /// Base position in the world.
+    pub base: [f64; 3],
+    /// Base rotation about z, degrees.
+    pub yaw: f64,
+    /// Padding of the link envelopes given to perception for robot-point removal, metres.
+    pub padding: f64,
+    /// Time from one waypoint to the next, seconds.
+    pub segment_time: f64,
+    /// Joint waypoints of the repetitive task (cyclic), degrees.
+    pub waypoints: Vec<Vec<f64>>,
+}
+
+impl Default for RobotSpec {
+    fn default() -> Self {
+        RobotSpec {
+            description: "jaka_zu7".into(),
+            base: [0.0, 0.0, 0.74],
+            yaw: 0.0,
+            padding: 0.02,
+            segment_time: 1.2,
+            waypoints: vec![
+                vec![25.0, 50.0, -90.0, 130.0, 90.0, 0.0],
+                vec![25.0, 30.0, -40.0, 100.0, 90.0, 0.0],
+                vec![25.0, 50.0, -90.0, 130.0, 90.0, 0.0],
+                vec![-25.0, 50.0, -90.0, 130.0, 90.0, 0.0],
+                vec![-25.0, 30.0, -40.0, 100.0, 90.0, 0.0],
+                vec![-25.0, 50.0, -90.0, 130.0, 90.0, 0.0],
+            ],
+        }
+    }
+}
+
+/// One camera on its pan-tilt mount.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// Name.
+    pub name: String,
+    /// Mount position (the intersection of the pan and tilt axes).
+    pub position: [f64; 3],
+    /// Direction of zero pan about the world's z axis, degrees.
+    pub heading: f64,
+    /// Initial pan, degrees.
+    #[serde(default)]
+    pub pan: f64,
+    /// Initial tilt, degrees (positive looks down).
+    #[serde(default)]
+    pub tilt: f64,
+    /// Whether the mount is fixed (never moves).
+    #[serde(default)]
+    pub fixed: bool,
+    /// Intrinsics at full resolution (default: the D435 colour stream at 640×480, with
+    /// depth aligned to it, as the paper's pipeline runs HRNet on colour).
+    #[serde(default)]
+    pub intrinsics: IntrinsicsSpec,
+    /// Servo limits and errors.
+    #[serde(default)]
+    pub limits: MountSpec,
+}
+
+fn default_cameras() -> Vec<CameraSpec> {
+    vec![
+        CameraSpec {
+            name: "cam1".into(),
+            position: [-0.5, 1.3, 1.9],
+            heading: -30.0,
+            pan: 0.0,
+            tilt: 28.0,
+            fixed: false,
+            intrinsics: IntrinsicsSpec::default(),
+            limits: MountSpec::default(),
+        },
+        CameraSpec {
+            name: "cam2".into(),
+            position: [-0.5, -1.3, 1.9],
+            heading: 30.0,
+            pan: 0.0,
+            tilt: 28.0,
+            fixed: false,
+            intrinsics: IntrinsicsSpec::default(),
+            limits: MountSpec::default(),
+        },
+    ]
+}
+
+/// Pinhole intrinsics.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntrinsicsSpec {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Focal length x, pixels.
+    pub fx: f64,
+    /// Focal length y, pixels.
+    pub fy: f64,
+    /// Principal point x.
+    pub cx: f64,
+    /// Principal point y.
+    pub cy: f64,
+}
+
+impl Default for IntrinsicsSpec {
+    /// The D435 colour stream at 640×480 (`sensors.md`: fx 613.8, fy 613.9, cx 317.1,
+    /// cy 248.8; about 55° × 43°), the frame depth is aligned to.
+    fn default() -> Self {
+        IntrinsicsSpec {
+            width: 640,
+            height: 480,
+            fx: 613.8,
+            fy: 613.9,
+            cx: 317.1,
+            cy: 248.8,
+        }
+    }
+}
+
+/// Pan-tilt servo figures (FEETECH STS3215 defaults).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct MountSpec {
+    /// Pan range, degrees.
+    pub pan: [f64; 2],
+    /// Tilt range, degrees.
+    pub tilt: [f64; 2],
+    /// Speed limit, degrees/s.
+    pub max_speed: f64,
+    /// Acceleration limit, degrees/s².
+    pub max_accel: f64,
+    /// Standard deviation of the pointing error per axis (backlash and load), degrees,
+    /// drawn anew whenever the servo moves.
+    pub pointing_error: f64,
+    /// Encoder resolution, degrees (the reported angle is quantised to it).
+    pub encoder_step: f64,
+}
+
+impl Default for MountSpec {
+    fn default() -> Self {
+        MountSpec {
+            pan: [-150.0, 150.0],
+            tilt: [-60.0, 80.0],
+            max_speed: 180.0,
+            max_accel: 860.0,
+            pointing_error: 1.0,
+            encoder_step: 360.0 / 4096.0,
+        }
+    }
+}
+
+/// The D435 depth error model.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DepthNoiseSpec {
+    /// Add noise and holes at all (false gives exact depth).
+    pub enabled: bool,
+    /// Subpixel disparity error `s` in `σ_z = z² s / (f B)`.
+    pub subpixel: f64,
+    /// Stereo baseline `B`, metres.
+    pub baseline: f64,
+    /// Focal length `f` of the depth imager, pixels (382.6 for the D435's 640×480 depth
+    /// stream; the error is the stereo matcher's, whatever image depth is aligned to).
+    pub focal: f64,
+    /// Valid range, metres (outside reads 0).
+    pub range: [f64; 2],
+    /// Probability that a pixel drops out (reads 0).
+    pub dropout: f64,
+    /// Probability of a hole on the far side of a depth edge.
+    pub edge_holes: f64,
+    /// Depth jump that counts as an edge, metres.
+    pub edge_threshold: f64,
+}
+
+impl Default for DepthNoiseSpec {
+    fn default() -> Self {
+        DepthNoiseSpec {
+            enabled: true,
+            subpixel: 0.08,
+            baseline: 0.05,
+            focal: 382.6,
+            range: [0.2, 10.0],
+            dropout: 0.003,
+            edge_holes: 0.5,
+            edge_threshold: 0.06,
+        }
+    }
+}
+
+/// The simulated HRNet-like detector.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct DetectorSpec {
+    /// Heatmap size `[height, width]` (HRNet-W32 at 256×192: 64×48).
+    pub heatmap: [usize; 2],
+    /// Gaussian width of a peak, heatmap cells.
+    pub sigma: f64,
+    /// Confidence of a visible keypoint: mean and standard deviation.
+    pub visible_confidence: [f64; 2],
+    /// Probability that a self-occluded keypoint gets an informed guess.
+    pub self_occluded_guess: f64,
+    /// Probability that a keypoint occluded by the arm or furniture gets an informed guess.
+    pub external_occluded_guess: f64,
+    /// Confidence range of an informed guess.
+    pub guess_confidence: [f64; 2],
+    /// Confidence range of an occluded keypoint without a guess.
+    pub occluded_confidence: [f64; 2],
+    /// Confidence range out of view.
+    pub out_of_view_confidence: [f64; 2],
+    /// Keypoints within this many pixels of the border lose confidence linearly to the edge.
+    pub border: f64,
+    /// Pixel noise of a visible keypoint (occluded: twice it), image pixels.
+    pub pixel_sigma: f64,
+    /// Probability per camera and frame that a left/right pair is swapped.
+    pub swap_probability: f64,
+}
+
+impl Default for DetectorSpec {
+    fn default() -> Self {
+        DetectorSpec {
+            heatmap: [64, 48],
+            sigma: 2.0,
+            visible_confidence: [0.86, 0.07],
+            self_occluded_guess: 0.5,
+            external_occluded_guess: 0.3,
+            guess_confidence: [0.4, 0.75],
+            occluded_confidence: [0.03, 0.3],
+            out_of_view_confidence: [0.0, 0.05],
+            border: 10.0,
+            pixel_sigma: 2.0,
+            swap_probability: 0.02,
+        }
+    }
+}
+
+/// The person: body height, motion keyframes and their seeded variation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PersonSpec {
+    /// Body height range `[lo, hi]`, metres; each trial draws one (1.55–1.95 accepted).
+    #[serde(default = "default_height")]
+    pub height: [f64; 2],
+    /// Whether the keyframes repeat (period: the last keyframe's time).
+    #[serde(default = "yes")]
+    pub looped: bool,
+    /// Seeded per-trial variation of the keyframes.
+    #[serde(default)]
+    pub variation: VariationSpec,
+    /// The keyframes, in time order.
+    pub keyframes: Vec<KeyframeSpec>,
+}
+
+fn default_height() -> [f64; 2] {
+    [1.55, 1.95]
+}
+fn yes() -> bool {
+    true
+}
+
+/// Standard deviations of the per-trial keyframe variation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct VariationSpec {
+    /// Relative jitter of keyframe intervals.
+    pub time: f64,
+    /// Joint angles, degrees.
+    pub angle: f64,
+    /// Floor position, metres.
+    pub position: f64,
+    /// Heading, degrees.
+    pub heading: f64,
+}
+
+impl Default for VariationSpec {
+    fn default() -> Self {
+        VariationSpec {
+            time: 0.08,
+            angle: 6.0,
+            position: 0.04,
+            heading: 5.0,
+        }
+    }
+}
+
+/// One key pose.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct KeyframeSpec {
+    /// Time, seconds.
+    pub t: f64,
+    /// Torso position on the floor `[x, y]`.
+    pub position: [f64; 2],
+    /// Facing direction about z, degrees (0 faces +x).
+    pub heading: f64,
+    /// Forward lean of the torso, degrees (a bend at the hips: leg angles stay relative to
+    /// the vertical).
+    #[serde(default)]
+    pub lean: f64,
+    /// Joint angles `[θx, θy]` by keypart name (`left_upper_arm`, …), degrees; missing
+    /// joints are at rest (arms hanging, legs straight).
+    #[serde(default)]
+    pub joints: BTreeMap<String, [f64; 2]>,
+}
+
+impl Scene {
+    /// Parses a scene from TOML text. Errors name the line and key (from the parser) or the
+    /// field (from validation).
+    pub fn from_toml_str(text: &str) -> Result<Scene> {
+        let scene: Scene = toml::from_str(text).map_err(|e| SimError::Parse {
+            what: "scene".into(),
+            reason: e.to_string(),
+        })?;
+        scene.validate()?;
+        Ok(scene)
+    }
+
+    /// Reads and validates a scene file.
+    pub fn load(path: &Path) -> Result<Scene> {
+        let text = std::fs::read_to_string(path).map_err(|e| SimError::Io {
+            path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        let mut scene = Self::from_toml_str(&text).map_err(|e| match e {
+            SimError::Parse { reason, .. } => SimError::Parse {
+                what: path.display().to_string(),
+                reason,
+            },
+            other => other,
+        })?;
+        scene.source = Some(path.to_path_buf());
+        Ok(scene)
+    }
+
+    /// The three scenes of the paper's section 5, embedded in the library.
+    pub fn paper_scenes() -> Result<Vec<Scene>> {
+        [
+            include_str!("../scenes/scene1_assembly.toml"),
+            include_str!("../scenes/scene2_reach.toml"),
+            include_str!("../scenes/scene3_enter_leave.toml"),
+        ]
+        .iter()
+        .map(|t| Scene::from_toml_str(t))
+        .collect()
+    }
+
+    /// Checks every field's range, naming the first bad one.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |field: String, reason: &str| -> Result<()> {
+            Err(SimError::Field {
+                field,
+                reason: reason.to_owned(),
+            })
+        };
+        let pos = |field: &str, v: f64| -> Result<()> {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                bad(field.into(), "must be a finite number > 0")
+            }
+        };
+        let prob = |field: String, v: f64| -> Result<()> {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                bad(field, "must be a probability in [0, 1]")
+            }
+        };
+        let finite = |field: String, v: &[f64]| -> Result<()> {
+            if v.iter().all(|x| x.is_finite()) {
+                Ok(())
+            } else {
+                bad(field, "must be finite")
+            }
+        };
+        let range = |field: String, v: [f64; 2]| -> Result<()> {
+            if v[0].is_finite() && v[1].is_finite() && v[0] <= v[1] {
+                Ok(())
+            } else {
+                bad(field, "must be [lower, upper] with lower <= upper")
+            }
+        };
+        pos("fps", self.fps)?;
+        pos("duration", self.duration)?;
+        pos("resolution_scale", self.resolution_scale)?;
+        if self.resolution_scale > 4.0 {
+            bad("resolution_scale".into(), "must be <= 4")?;
+        }
+        let c = &self.cell;
+        for (name, lo, hi) in [
+            ("cell.room", c.room_min, c.room_max),
+            ("cell.workspace", c.workspace_min, c.workspace_max),
+        ] {
+            finite(format!("{name}_min"), &lo)?;
+            finite(format!("{name}_max"), &hi)?;
+            if (0..3).any(|i| lo[i] >= hi[i]) {
+                bad(
+                    format!("{name}_max"),
+                    "must exceed the lower corner on every axis",
+                )?;
+            }
+        }
+        for (i, b) in c.boxes.iter().enumerate() {
+            finite(format!("cell.boxes[{i}].center"), &b.center)?;
+            finite(format!("cell.boxes[{i}].yaw"), &[b.yaw])?;
+            if !b.half.iter().all(|h| h.is_finite() && *h > 0.0) {
+                bad(format!("cell.boxes[{i}].half"), "half extents must be > 0")?;
+            }
+        }
+        let r = &self.robot;
+        finite("robot.base".into(), &r.base)?;
+        finite("robot.yaw".into(), &[r.yaw])?;
+        if !(r.padding.is_finite() && r.padding >= 0.0) {
+            bad("robot.padding".into(), "must be >= 0")?;
+        }
+        pos("robot.segment_time", r.segment_time)?;
+        if r.waypoints.is_empty() {
+            bad("robot.waypoints".into(), "needs at least one waypoint")?;
+        }
+        for (i, w) in r.waypoints.iter().enumerate() {
+            finite(format!("robot.waypoints[{i}]"), w)?;
+        }
+        if self.cameras.is_empty() {
+            bad("cameras".into(), "needs at least one camera")?;
+        }
+        for (i, cam) in self.cameras.iter().enumerate() {
+            let f = |s: &str| format!("cameras[{i}].{s}");
+            finite(f("position"), &cam.position)?;
+            finite(f("heading"), &[cam.heading, cam.pan, cam.tilt])?;
+            let k = &cam.intrinsics;
+            if k.width == 0 || k.height == 0 {
+                bad(f("intrinsics.width"), "image size must be > 0")?;
+            }
+            pos(&f("intrinsics.fx"), k.fx)?;
+            pos(&f("intrinsics.fy"), k.fy)?;
+            finite(f("intrinsics.cx"), &[k.cx, k.cy])?;
+            let l = &cam.limits;
+            range(f("limits.pan"), l.pan)?;
+            range(f("limits.tilt"), l.tilt)?;
+            if l.tilt[0] < -90.0 || l.tilt[1] > 90.0 {
+                bad(f("limits.tilt"), "must stay within ±90°")?;
+            }
+            pos(&f("limits.max_speed"), l.max_speed)?;
+            pos(&f("limits.max_accel"), l.max_accel)?;
+            if !(l.pointing_error.is_finite() && l.pointing_error >= 0.0) {
+                bad(f("limits.pointing_error"), "must be >= 0")?;
+            }
+            if !(l.encoder_step.is_finite() && l.encoder_step >= 0.0) {
+                bad(f("limits.encoder_step"), "must be >= 0")?;
+            }
+            if cam.pan < l.pan[0] || cam.pan > l.pan[1] {
+                bad(f("pan"), "initial pan outside limits.pan")?;
+            }
+            if cam.tilt < l.tilt[0] || cam.tilt > l.tilt[1] {
+                bad(f("tilt"), "initial tilt outside limits.tilt")?;
+            }
+        }
+        let d = &self.depth;
+        pos("depth.subpixel", d.subpixel)?;
+        pos("depth.baseline", d.baseline)?;
+        pos("depth.focal", d.focal)?;
+        range("depth.range".into(), d.range)?;
+        prob("depth.dropout".into(), d.dropout)?;
+        prob("depth.edge_holes".into(), d.edge_holes)?;
+        pos("depth.edge_threshold", d.edge_threshold)?;
+        let det = &self.detector;
+        if det.heatmap[0] < 4 || det.heatmap[1] < 4 {
+            bad("detector.heatmap".into(), "needs at least 4×4 cells")?;
+        }
+        pos("detector.sigma", det.sigma)?;
+        prob(
+            "detector.visible_confidence".into(),
+            det.visible_confidence[0],
+        )?;
+        if !(det.visible_confidence[1].is_finite() && det.visible_confidence[1] >= 0.0) {
+            bad("detector.visible_confidence".into(), "sd must be >= 0")?;
+        }
+        prob(
+            "detector.self_occluded_guess".into(),
+            det.self_occluded_guess,
+        )?;
+        prob(
+            "detector.external_occluded_guess".into(),
+            det.external_occluded_guess,
+        )?;
+        for (name, v) in [
+            ("guess_confidence", det.guess_confidence),
+            ("occluded_confidence", det.occluded_confidence),
+            ("out_of_view_confidence", det.out_of_view_confidence),
+        ] {
+            range(format!("detector.{name}"), v)?;
+            prob(format!("detector.{name}"), v[0])?;
+            prob(format!("detector.{name}"), v[1])?;
+        }
+        if !(det.border.is_finite() && det.border >= 0.0) {
+            bad("detector.border".into(), "must be >= 0")?;
+        }
+        if !(det.pixel_sigma.is_finite() && det.pixel_sigma >= 0.0) {
+            bad("detector.pixel_sigma".into(), "must be >= 0")?;
+        }
+        prob("detector.swap_probability".into(), det.swap_probability)?;
+        let p = &self.person;
+        range("person.height".into(), p.height)?;
+        if p.height[0] < 1.55 || p.height[1] > 1.95 {
+            bad(
+                "person.height".into(),
+                "body height must lie in [1.55, 1.95] m",
+            )?;
+        }
+        let v = &p.variation;
+        if ![v.time, v.angle, v.position, v.heading]
+            .iter()
+            .all(|x| x.is_finite() && *x >= 0.0)
+        {
+            bad(
+                "person.variation".into(),
+                "standard deviations must be >= 0",
+            )?;
+        }
+        if v.time >= 0.5 {
+            bad("person.variation.time".into(), "must be < 0.5")?;
+        }
+        if p.keyframes.is_empty() {
+            bad("person.keyframes".into(), "needs at least one keyframe")?;
+        }
+        let mut last = f64::NEG_INFINITY;
+        for (i, k) in p.keyframes.iter().enumerate() {
+            let f = |s: &str| format!("person.keyframes[{i}].{s}");
+            finite(f("t"), &[k.t])?;
+            if k.t < 0.0 || k.t <= last {
+                bad(f("t"), "keyframe times must be >= 0 and increasing")?;
+            }
+            last = k.t;
+            finite(f("position"), &k.position)?;
+            finite(f("heading"), &[k.heading, k.lean])?;
+            for (name, a) in &k.joints {
+                let part = part_by_name(name).ok_or_else(|| SimError::Field {
+                    field: f(&format!("joints.{name}")),
+                    reason: "unknown keypart (use head, left_upper_arm, …; not torso)".into(),
+                })?;
+                if part == Keypart::Torso {
+                    bad(
+                        f("joints.torso"),
+                        "the torso is placed by position/heading/lean",
+                    )?;
+                }
+                finite(f(&format!("joints.{name}")), a)?;
+            }
+        }
+        if p.looped && p.keyframes.len() > 1 && last <= 0.0 {
+            bad(
+                "person.keyframes".into(),
+                "a looped motion needs a positive period",
+            )?;
+        }
+        Ok(())
+    }
+
+    /// The scene's cameras at the resolution scale.
+    pub fn scaled_intrinsics(&self, camera: usize) -> Result<hct_core::camera::Intrinsics> {
+        let k = self
+            .cameras
+            .get(camera)
+            .ok_or_else(|| SimError::Field {
+                field: format!("cameras[{camera}]"),
+                reason: "no such camera".into(),
+            })?
+            .intrinsics;
+        let s = self.resolution_scale;
+        let w = ((k.width as f64 * s).round() as u32).max(1);
+        let h = ((k.height as f64 * s).round() as u32).max(1);
+        Ok(hct_core::camera::Intrinsics::new(
+            k.fx * s,
+            k.fy * s,
+            (k.cx + 0.5) * s - 0.5,
+            (k.cy + 0.5) * s - 0.5,
+            w,
+            h,
+        )?)
+    }
+}
+
+/// The keypart with a file name such as `left_upper_arm`.
+pub fn part_by_name(name: &str) -> Option<Keypart> {
+    Keypart::ALL.into_iter().find(|p| p.name() == name)
+}

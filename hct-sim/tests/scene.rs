@@ -1,0 +1,111 @@
+//! Scene files: the embedded scenes load; bad files fail with the field named.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_sim::scene::Scene;
+use hct_sim::SimError;
+
+fn scene1_text() -> String {
+    std::fs::read_to_string(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenes/scene1_assembly.toml"
+    ))
+    .unwrap()
+}
+
+fn err_of(text: &str) -> String {
+    Scene::from_toml_str(text).unwrap_err().to_string()
+}
+
+#[test]
+fn shipped_scenes_load_from_files_and_match_the_embedded_ones() {
+    let embedded = Scene::paper_scenes().unwrap();
+    assert_eq!(embedded.len(), 3);
+    for (name, e) in ["scene1_assembly", "scene2_reach", "scene3_enter_leave"]
+        .iter()
+        .zip(&embedded)
+    {
+        let path = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("scenes")
+            .join(format!("{name}.toml"));
+        let mut s = Scene::load(&path).unwrap();
+        assert_eq!(s.source.as_deref(), Some(path.as_path()));
+        s.source = None;
+        assert_eq!(&s, e);
+    }
+}
+
+#[test]
+fn unknown_key_is_named() {
+    let text = scene1_text().replace("fps = 10.0", "fps = 10.0\nfsp = 3");
+    let e = err_of(&text);
+    assert!(e.contains("fsp"), "{e}");
+}
+
+#[test]
+fn out_of_range_values_name_the_field() {
+    let cases = [
+        ("fps = 10.0", "fps = -1.0", "`fps`"),
+        ("dropout = 0.003", "dropout = 1.5", "depth.dropout"),
+        (
+            "height = [1.55, 1.95]",
+            "height = [1.2, 1.95]",
+            "person.height",
+        ),
+        (
+            "name = \"cam2\"\nposition = [0.5, -1.0, 1.6]",
+            "name = \"cam2\"\nposition = [0.5, -1.0, nan]",
+            "cameras[1].position",
+        ),
+        (
+            "joints = { head = [0.0, 25.0]",
+            "joints = { nose = [0.0, 25.0]",
+            "joints.nose",
+        ),
+        (
+            "half = [0.3, 0.6, 0.02]",
+            "half = [0.3, 0.0, 0.02]",
+            "cell.boxes[0].half",
+        ),
+    ];
+    for (from, to, field) in cases {
+        let text = scene1_text().replacen(from, to, 1);
+        assert_ne!(text, scene1_text(), "{from}");
+        let e = err_of(&text);
+        assert!(e.contains(field), "expected `{field}` in: {e}");
+    }
+}
+
+#[test]
+fn missing_file_and_bad_toml_are_errors() {
+    assert!(matches!(
+        Scene::load(std::path::Path::new("/nonexistent/scene.toml")),
+        Err(SimError::Io { .. })
+    ));
+    assert!(matches!(
+        Scene::from_toml_str("name = "),
+        Err(SimError::Parse { .. })
+    ));
+    // A scene needs a person.
+    let e = err_of("name = \"x\"");
+    assert!(e.contains("person"), "{e}");
+}
+
+#[test]
+fn waypoints_must_fit_the_robot() {
+    let text = scene1_text().replacen(
+        "[25.0, 50.0, -90.0, 130.0, 90.0, 0.0],",
+        "[25.0, 50.0, -90.0, 130.0, 90.0],",
+        1,
+    );
+    let scene = Scene::from_toml_str(&text).unwrap();
+    let e = hct_sim::cell::Cell::new(&scene, 1).unwrap_err().to_string();
+    assert!(e.contains("robot.waypoints[0]"), "{e}");
+    let text = scene1_text().replacen(
+        "[25.0, 50.0, -90.0, 130.0, 90.0, 0.0],",
+        "[25.0, 50.0, -190.0, 130.0, 90.0, 0.0],",
+        1,
+    );
+    let scene = Scene::from_toml_str(&text).unwrap();
+    let e = hct_sim::cell::Cell::new(&scene, 1).unwrap_err().to_string();
+    assert!(e.contains("joint limits"), "{e}");
+}

@@ -32,6 +32,8 @@ cargo bench --workspace --locked --no-run
 echo "== examples run"
 cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >/dev/null
 cargo run --release --locked -q -p hct-core --example robots >/dev/null
+cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/snapshot >/dev/null
+cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null
 
 echo "all checks passed"
 echo "tests: ${passed} passed, ${failed} failed"

@@ -54,7 +54,10 @@ fn main() {
             &DiscMean::default(),
             &f.robot_envelopes,
             &prev,
-            &BodySettings::default(),
+            &BodySettings {
+                prior_below_confidence: Some(0.1),
+                ..BodySettings::default()
+            },
         )
         .unwrap();
         let vis: Vec<usize> = f
@@ -96,6 +99,53 @@ fn main() {
             torso.map(|c| format!("({:.2},{:.2},{:.2})", c.x, c.y, c.z)), tt.x, tt.y, tt.z
         );
         if let Some(e) = &body.estimate {
+            let errs: Vec<String> = Keypart::ALL
+                .iter()
+                .map(|p| {
+                    let j = p.index();
+                    let a = e.pose.cylinders[j]
+                        .axis
+                        .dot(&f.truth.pose.cylinders[j].axis)
+                        .clamp(-1.0, 1.0)
+                        .acos()
+                        .to_degrees();
+                    format!(
+                        "{}:{:.0}/{:?}/{}",
+                        &p.name()[..p.name().len().min(9)],
+                        a,
+                        e.parts[j].status,
+                        e.parts[j].points
+                    )
+                })
+                .collect();
+            println!("   axis err {}", errs.join(" "));
+            let ll = Keypart::LeftLowerLeg;
+            let cl = body.clouds.get(ll);
+            let cen = cl
+                .iter()
+                .fold(nalgebra::Vector3::zeros(), |a, p| a + p.coords)
+                / cl.len().max(1) as f64;
+            println!("   LLL est angles {:?} truth {:?} cloud centroid {:?} truth centre {:?} est centre {:?} n {}", e.state.angles(ll), f.truth.state.angles(ll), cen.as_slice(), f.truth.pose.cylinders[ll.index()].center().coords.as_slice(), e.pose.cylinders[ll.index()].center().coords.as_slice(), cl.len());
+            let lul = Keypart::LeftUpperLeg;
+            println!(
+                "   LUL est angles {:?} truth {:?}; torso rot est {:?} truth {:?}",
+                e.state.angles(lul),
+                f.truth.state.angles(lul),
+                e.state.torso_rotation.as_slice(),
+                f.truth.state.torso_rotation.as_slice()
+            );
+            let lifted: Vec<String> = Keypoint::ALL
+                .iter()
+                .map(|k| {
+                    kf.fused[k.index()].map_or("-".into(), |x| {
+                        format!(
+                            "{:.0}",
+                            (x.position - f.truth.pose.keypoint(*k)).norm() * 1000.0
+                        )
+                    })
+                })
+                .collect();
+            println!("   lifted mm {}", lifted.join(" "));
             prev = e.state.clone();
         }
         let _ = Keypart::Torso;

@@ -29,6 +29,23 @@ use hct_sim::cell::Cell;
 use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
 
+/// Pipeline options of a trial.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TrialOptions {
+    /// Mask keypoints below this detector confidence come from the previous estimate (see
+    /// [`BodySettings::prior_below_confidence`]); `None` runs Eq. 12 as written
+    /// (`hct --paper-masks`).
+    pub prior_below_confidence: Option<f64>,
+}
+
+impl Default for TrialOptions {
+    fn default() -> Self {
+        TrialOptions {
+            prior_below_confidence: Some(0.1),
+        }
+    }
+}
+
 /// Margin around the workspace for the recognised-present decision, metres.
 pub const WORKSPACE_TOLERANCE: f64 = 0.1;
 
@@ -212,6 +229,7 @@ pub fn run_trial(
     scene: &Scene,
     system: &VisualSystem,
     seed: u64,
+    options: &TrialOptions,
     mut commands: Commands<'_>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<TrialResult, hct_sim::SimError> {
@@ -227,7 +245,10 @@ pub fn run_trial(
     let model = BodyModel::default();
     let lo = scene_sys.cell.workspace_min;
     let hi = scene_sys.cell.workspace_max;
-    let mut settings = BodySettings::default();
+    let mut settings = BodySettings {
+        prior_below_confidence: options.prior_below_confidence,
+        ..BodySettings::default()
+    };
     settings.preprocess.workspace = hct_core::cloud::Aabb {
         // The floor is not part of anyone: drop the lowest 3 cm.
         min: nalgebra::Point3::new(lo[0], lo[1], lo[2] + 0.03),

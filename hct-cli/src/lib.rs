@@ -8,4 +8,4 @@
 pub mod experiment;
 pub mod report;
 
-pub use experiment::{run_trial, Metrics, SystemKind, TrialResult, VisualSystem};
+pub use experiment::{run_trial, Metrics, SystemKind, TrialOptions, TrialResult, VisualSystem};

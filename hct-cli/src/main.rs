@@ -2,18 +2,20 @@
 //!
 //! ```text
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
-//!     [--resolution-scale X] [--out DIR] [--quiet]
+//!     [--resolution-scale X] [--out DIR] [--paper-masks] [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
 //! system this build knows (`single-fixed`, `multi-fixed`). Trial `i` of a run with seed
 //! `s` uses seed `s · 1000 + i`, the same for every system, so systems see the same person.
+//! `--paper-masks` draws masks from Eq. 12 exactly as written (absent keypoints keep the
+//! detector's guess) instead of the previous estimate below confidence 0.1.
 
 use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use hct_cli::experiment::{mean, quantile, run_trial, VisualSystem};
+use hct_cli::experiment::{mean, quantile, run_trial, TrialOptions, VisualSystem};
 use hct_cli::report::{self, mean_sd, Summary};
 use hct_sim::scene::Scene;
 
@@ -26,10 +28,11 @@ struct Args {
     scale: Option<f64>,
     out: PathBuf,
     quiet: bool,
+    options: TrialOptions,
 }
 
 const USAGE: &str = "usage: hct [--scene FILE]... [--system single-fixed|multi-fixed]... \
-[--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--quiet]";
+[--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] [--quiet]";
 
 fn parse() -> Result<Args, String> {
     let mut a = Args {
@@ -41,6 +44,7 @@ fn parse() -> Result<Args, String> {
         scale: None,
         out: PathBuf::from("target/hct-report"),
         quiet: false,
+        options: TrialOptions::default(),
     };
     let mut it = std::env::args().skip(1);
     while let Some(flag) = it.next() {
@@ -75,6 +79,7 @@ fn parse() -> Result<Args, String> {
             }
             "--out" => a.out = PathBuf::from(value("--out")?),
             "--quiet" => a.quiet = true,
+            "--paper-masks" => a.options.prior_below_confidence = None,
             "-h" | "--help" => return Err(USAGE.into()),
             other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
         }
@@ -133,7 +138,7 @@ fn run() -> Result<(), String> {
                         let _ = std::io::stderr().flush();
                     }
                 };
-                let r = run_trial(scene, &system, seed, None, &mut progress)
+                let r = run_trial(scene, &system, seed, &args.options, None, &mut progress)
                     .map_err(|e| format!("{label}: {e}"))?;
                 if !quiet {
                     eprintln!(" ({:.1} s)", r.seconds);

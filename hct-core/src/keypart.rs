@@ -60,6 +60,41 @@ pub fn mask_keypoints(
     out
 }
 
+/// Extension of Eq. 12: as [`mask_keypoints`], but a keypoint that is neither fused nor
+/// detected with at least `min_confidence` takes the projection of `prior` (the previous
+/// frame's estimate) when it has one in front of the camera.
+///
+/// Why: a keypoint out of the image or hidden has no 2D estimate worth the name (a network
+/// reports *some* pixel, at near-zero confidence), and a trapezoid drawn towards it
+/// collects another body part's pixels; the previous estimate is a far better guess at
+/// 10 frames/s.
+pub fn mask_keypoints_with_prior(
+    camera: &Camera,
+    detections: &Detections2D,
+    fused: &[Option<FusedKeypoint>; Keypoint::COUNT],
+    prior: Option<&[Point3<f64>; Keypoint::COUNT]>,
+    min_confidence: f64,
+) -> [MaskKeypoint; Keypoint::COUNT] {
+    let mut out = mask_keypoints(camera, detections, fused);
+    let Some(prior) = prior else {
+        return out;
+    };
+    for kp in Keypoint::ALL {
+        let i = kp.index();
+        if fused[i].is_some() || detections.get(kp).confidence >= min_confidence {
+            continue;
+        }
+        let pc = camera.world_to_camera(&prior[i]);
+        if let Some(px) = camera.project_camera(&pc) {
+            out[i] = MaskKeypoint {
+                pixel: px,
+                depth: Some(pc.z),
+            };
+        }
+    }
+    out
+}
+
 /// An isosceles trapezoid in the image enveloping one keypart's projection.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Trapezoid {
@@ -400,6 +435,45 @@ mod tests {
             lower_half_width: 3.0,
             depth,
         }
+    }
+
+    #[test]
+    fn prior_replaces_only_unfused_low_confidence_keypoints() {
+        use crate::heatmap::Keypoint2D;
+        let cam = Camera::look_at(
+            crate::camera::Intrinsics::default(),
+            Point3::new(3.0, 0.0, 1.0),
+            Point3::new(0.0, 0.0, 1.0),
+            nalgebra::Vector3::z(),
+        )
+        .unwrap();
+        let mut pts = [Keypoint2D {
+            pixel: Point2::new(5.0, 5.0),
+            confidence: 0.02,
+        }; Keypoint::COUNT];
+        pts[Keypoint::LeftWrist.index()].confidence = 0.6;
+        let det = Detections2D::new(pts).unwrap();
+        let mut fused = [None; Keypoint::COUNT];
+        fused[Keypoint::Nose.index()] = Some(FusedKeypoint {
+            position: Point3::new(0.0, 0.1, 1.6),
+            confidence: 0.9,
+            views: 1,
+        });
+        let prior = [Point3::new(0.0, 0.0, 1.0); Keypoint::COUNT];
+        let centre = cam.project(&prior[0]).unwrap();
+        let m = mask_keypoints_with_prior(&cam, &det, &fused, Some(&prior), 0.1);
+        // Fused: projected fusion; confident: the detector; the rest: the prior.
+        assert!(
+            (m[Keypoint::Nose.index()].pixel - cam.project(&Point3::new(0.0, 0.1, 1.6)).unwrap())
+                .norm()
+                < 1e-9
+        );
+        assert_eq!(m[Keypoint::LeftWrist.index()].pixel, Point2::new(5.0, 5.0));
+        assert!((m[Keypoint::LeftAnkle.index()].pixel - centre).norm() < 1e-9);
+        assert!((m[Keypoint::LeftAnkle.index()].depth.unwrap() - 3.0).abs() < 1e-9);
+        // Without a prior it is Eq. 12 as written.
+        let plain = mask_keypoints_with_prior(&cam, &det, &fused, None, 0.1);
+        assert_eq!(plain, mask_keypoints(&cam, &det, &fused));
     }
 
     #[test]

@@ -348,6 +348,11 @@ pub struct BodySettings {
     pub tree: crate::tree::TreeSettings,
     /// Depth pass-through at extraction, metres (D435: 0.2–10 m; default `(0.2, 6.0)`).
     pub depth_range: Option<(f64, f64)>,
+    /// Extension: mask keypoints that are neither fused nor detected with at least this
+    /// confidence come from the previous estimate instead of the detector's guess
+    /// ([`mask_keypoints_with_prior`](crate::keypart::mask_keypoints_with_prior)); `None`
+    /// keeps the paper's Eq. 12 as written.
+    pub prior_below_confidence: Option<f64>,
 }
 
 /// The keypart stage's output for one frame.
@@ -382,7 +387,9 @@ pub fn sense_body<S: DepthSampler>(
     use crate::cloud::{
         euclidean_clusters, pass_through, remove_robot, select_cluster, voxel_filter,
     };
-    use crate::keypart::{extract_clouds, mask_keypoints, trapezoid, KeypartClouds, LabelImage};
+    use crate::keypart::{
+        extract_clouds, mask_keypoints_with_prior, trapezoid, KeypartClouds, LabelImage,
+    };
     settings.preprocess.validate()?;
     if views.len() != keypoints.cameras.len() {
         return Err(HctError::DimensionMismatch {
@@ -392,11 +399,21 @@ pub fn sense_body<S: DepthSampler>(
         });
     }
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
+    let prior = match settings.prior_below_confidence {
+        Some(_) => Some(model.forward_kinematics(previous)?.keypoints),
+        None => None,
+    };
     let mut raw = KeypartClouds::default();
     let mut labels = Vec::with_capacity(views.len());
     let mut observed = [false; Keypart::COUNT];
     for (view, ck) in views.iter().zip(&keypoints.cameras) {
-        let kps = mask_keypoints(view.camera, view.detections, &keypoints.fused);
+        let kps = mask_keypoints_with_prior(
+            view.camera,
+            view.detections,
+            &keypoints.fused,
+            prior.as_ref(),
+            settings.prior_below_confidence.unwrap_or(0.0),
+        );
         let mut traps = Vec::new();
         for part in Keypart::ALL {
             if !ck.part_present[part.index()] {

@@ -33,6 +33,7 @@ echo "== examples run"
 cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >/dev/null
 cargo run --release --locked -q -p hct-core --example robots >/dev/null
 cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/snapshot >/dev/null
+cargo run --release --locked -q -p hct-gaze --example closed_loop >/dev/null
 cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null
 
 echo "all checks passed"

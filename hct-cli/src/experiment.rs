@@ -25,6 +25,12 @@ use hct_core::depth::DiscMean;
 use hct_core::pipeline::{
     sense_body, BodySettings, CameraView, HeatmapDetector, KeypointDetector, KeypointEstimator,
 };
+use hct_core::tree::PartStatus;
+use hct_gaze::belief::{BeliefSettings, HumanBelief};
+use hct_gaze::risk::PlannedArm;
+use hct_gaze::scheduler::{
+    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon,
+};
 use hct_sim::cell::Cell;
 use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
@@ -49,6 +55,16 @@ impl Default for TrialOptions {
 /// Margin around the workspace for the recognised-present decision, metres.
 pub const WORKSPACE_TOLERANCE: f64 = 0.1;
 
+/// The gaze scheduler of an active system.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Scheduler {
+    /// [`RecedingHorizon`] (the paper's section 5.1), default settings.
+    RecedingHorizon,
+    /// [`GreedyGaze`], one step.
+    Greedy,
+}
+
 /// Fixed or active cameras.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
@@ -56,7 +72,21 @@ pub enum SystemKind {
     /// Mounts never move (calibrated where they stand).
     Fixed,
     /// Mounts pointed by a gaze scheduler.
-    Active,
+    Active(Scheduler),
+}
+
+/// What can stop a trial: the cell, perception or the scheduler got bad input.
+#[derive(Debug, thiserror::Error)]
+pub enum TrialError {
+    /// From the simulated cell (scene, rendering).
+    #[error(transparent)]
+    Sim(#[from] hct_sim::SimError),
+    /// From hct-core (perception).
+    #[error(transparent)]
+    Core(#[from] hct_core::HctError),
+    /// From the gaze scheduler.
+    #[error(transparent)]
+    Gaze(#[from] hct_gaze::GazeError),
 }
 
 /// A visual system: which of the scene's cameras, and how they are pointed.
@@ -89,14 +119,37 @@ impl VisualSystem {
         }
     }
 
-    /// The systems this build can run, by name.
+    /// The systems this build can run, by name: `{single,multi}-{fixed,active,greedy}`
+    /// (`active` is the receding-horizon scheduler; `single` is the scene's first camera).
     pub fn by_name(name: &str, scene: &Scene) -> Option<Self> {
-        match name {
-            "single-fixed" => Some(Self::single_fixed()),
-            "multi-fixed" => Some(Self::multi_fixed(scene)),
-            _ => None,
-        }
+        let (cams, kind) = name.split_once('-')?;
+        let cameras = match cams {
+            "single" => vec![0],
+            "multi" => (0..scene.cameras.len()).collect(),
+            _ => return None,
+        };
+        let kind = match kind {
+            "fixed" => SystemKind::Fixed,
+            "active" => SystemKind::Active(Scheduler::RecedingHorizon),
+            "greedy" => SystemKind::Active(Scheduler::Greedy),
+            _ => return None,
+        };
+        Some(VisualSystem {
+            name: name.to_owned(),
+            cameras,
+            kind,
+        })
     }
+
+    /// The names [`VisualSystem::by_name`] accepts.
+    pub const NAMES: [&'static str; 6] = [
+        "single-fixed",
+        "single-active",
+        "multi-fixed",
+        "multi-active",
+        "single-greedy",
+        "multi-greedy",
+    ];
 
     /// The scene restricted to this system's cameras (fixed systems get fixed mounts).
     pub fn scene_for(&self, scene: &Scene) -> Result<Scene, hct_sim::SimError> {
@@ -214,25 +267,26 @@ pub struct TrialResult {
     pub height: f64,
     /// Wall-clock seconds.
     pub seconds: f64,
+    /// Mean time of one gaze decision, milliseconds.
+    pub gaze_ms: f64,
+    /// Mean servo travel per camera, degrees per second (pan + tilt).
+    pub travel_deg_s: f64,
+    /// Mean number of keypoints visible per camera and frame (ground truth).
+    pub visible_keypoints: f64,
     /// Scores.
     pub metrics: Metrics,
 }
 
-/// A camera command source for active systems (the gaze scheduler implements it in
-/// hct-gaze); fixed systems pass `None`.
-pub type Commands<'a> =
-    Option<&'a mut dyn FnMut(&hct_sim::cell::SimFrame) -> Vec<Option<(f64, f64)>>>;
-
-/// Runs one trial of `system` on `scene` with `seed`. `progress` is called every frame with
-/// (frame, total).
+/// Runs one trial of `system` on `scene` with `seed`. Active systems point their cameras
+/// with their [`Scheduler`] from the human belief the perception keeps updating; `progress`
+/// is called every frame with (frame, total).
 pub fn run_trial(
     scene: &Scene,
     system: &VisualSystem,
     seed: u64,
     options: &TrialOptions,
-    mut commands: Commands<'_>,
     progress: &mut dyn FnMut(usize, usize),
-) -> Result<TrialResult, hct_sim::SimError> {
+) -> Result<TrialResult, TrialError> {
     let start = Instant::now();
     let scene_sys = system.scene_for(scene)?;
     let mut cell = Cell::new(&scene_sys, seed)?;
@@ -259,6 +313,25 @@ pub fn run_trial(
     };
     let mut previous = BodyState::default();
     let mut metrics = Metrics::default();
+    let centre = nalgebra::Point3::new(
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        1.0f64.clamp(lo[2], hi[2]),
+    );
+    let mut belief = HumanBelief::new(centre, &model, 0.0, BeliefSettings::default())?;
+    let mut scheduler: Box<dyn GazeScheduler> = match system.kind {
+        SystemKind::Fixed => Box::new(FixedGaze),
+        SystemKind::Active(Scheduler::RecedingHorizon) => {
+            Box::new(RecedingHorizon::new(HorizonSettings::default())?)
+        }
+        SystemKind::Active(Scheduler::Greedy) => {
+            Box::new(GreedyGaze::new(HorizonSettings::default())?)
+        }
+    };
+    let mut gaze_time = 0.0;
+    let mut travel = 0.0;
+    let mut visible = 0usize;
+    let mut last_mounts: Option<Vec<hct_core::mount::PanTiltState>> = None;
     let total = cell.frame_count();
     let mut pending: Vec<Option<(f64, f64)>> = Vec::new();
     for f in 0..total {
@@ -285,6 +358,22 @@ pub fn run_trial(
             &settings,
         )?;
         let truth = &frame.truth;
+        if let Some(prev) = &last_mounts {
+            for (a, b) in prev.iter().zip(&frame.mounts) {
+                travel += (a.pan - b.pan).abs() + (a.tilt - b.tilt).abs();
+            }
+        }
+        last_mounts = Some(frame.mounts.clone());
+        visible += truth
+            .cameras
+            .iter()
+            .map(|c| {
+                c.visibility
+                    .iter()
+                    .filter(|v| **v == hct_sim::cell::Visibility::Visible)
+                    .count()
+            })
+            .sum::<usize>();
         for part in Keypart::ALL {
             let j = part.index();
             let placed = body.estimate.as_ref().map(|e| e.pose.cylinders[j].center());
@@ -321,10 +410,39 @@ pub fn run_trial(
         if let Some(est) = &body.estimate {
             previous = est.state.clone();
         }
-        pending = match commands.as_mut() {
-            Some(c) => c(&frame),
-            None => Vec::new(),
+        // The belief: registered keyparts are observations, the rest only age.
+        let registered: [bool; Keypart::COUNT] = std::array::from_fn(|j| {
+            body.observed[j]
+                && body.estimate.as_ref().is_some_and(|e| {
+                    !matches!(
+                        e.parts[j].status,
+                        PartStatus::Supplemented | PartStatus::Absent
+                    )
+                })
+        });
+        belief.update(
+            frame.time,
+            body.estimate.as_ref().map(|e| &e.pose.cylinders),
+            &registered,
+        )?;
+        let t_gaze = Instant::now();
+        let arm = PlannedArm {
+            robot: cell.robot(),
+            base: *cell.robot_base(),
+            q_of_t: |t: f64| cell.robot_q(t),
+            padding: scene_sys.robot.padding,
         };
+        let input = GazeInput {
+            time: frame.time,
+            dt: 1.0 / scene_sys.fps,
+            mounts: cell.mounts(),
+            states: cell.mount_states(),
+            intrinsics: cell.intrinsics(),
+            belief: &belief,
+            arm: &arm,
+        };
+        pending = scheduler.decide(&input)?.commands;
+        gaze_time += t_gaze.elapsed().as_secs_f64();
         progress(f + 1, total);
     }
     Ok(TrialResult {
@@ -334,6 +452,9 @@ pub fn run_trial(
         frames: total,
         height: cell.motion().height(),
         seconds: start.elapsed().as_secs_f64(),
+        gaze_ms: 1000.0 * gaze_time / total as f64,
+        travel_deg_s: travel.to_degrees() / (n_cams as f64 * scene_sys.duration),
+        visible_keypoints: visible as f64 / (n_cams * total) as f64,
         metrics,
     })
 }

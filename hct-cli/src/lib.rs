@@ -8,4 +8,6 @@
 pub mod experiment;
 pub mod report;
 
-pub use experiment::{run_trial, Metrics, SystemKind, TrialOptions, TrialResult, VisualSystem};
+pub use experiment::{
+    run_trial, Metrics, Scheduler, SystemKind, TrialError, TrialOptions, TrialResult, VisualSystem,
+};

@@ -31,7 +31,7 @@ struct Args {
     options: TrialOptions,
 }
 
-const USAGE: &str = "usage: hct [--scene FILE]... [--system single-fixed|multi-fixed]... \
+const USAGE: &str = "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] [--quiet]";
 
 fn parse() -> Result<Args, String> {
@@ -107,7 +107,14 @@ fn run() -> Result<(), String> {
         s.validate().map_err(|e| e.to_string())?;
     }
     let names: Vec<String> = if args.systems.is_empty() {
-        vec!["single-fixed".into(), "multi-fixed".into()]
+        [
+            "single-fixed",
+            "single-active",
+            "multi-fixed",
+            "multi-active",
+        ]
+        .map(String::from)
+        .to_vec()
     } else {
         args.systems.clone()
     };
@@ -120,7 +127,8 @@ fn run() -> Result<(), String> {
     for scene in &scenes {
         for name in &names {
             let system = VisualSystem::by_name(name, scene).ok_or(format!(
-                "unknown system `{name}` (this build has single-fixed, multi-fixed)"
+                "unknown system `{name}` (known: {})",
+                VisualSystem::NAMES.join(", ")
             ))?;
             for trial in 0..args.trials {
                 let seed = args.seed * 1000 + trial as u64;
@@ -138,7 +146,7 @@ fn run() -> Result<(), String> {
                         let _ = std::io::stderr().flush();
                     }
                 };
-                let r = run_trial(scene, &system, seed, &args.options, None, &mut progress)
+                let r = run_trial(scene, &system, seed, &args.options, &mut progress)
                     .map_err(|e| format!("{label}: {e}"))?;
                 if !quiet {
                     eprintln!(" ({:.1} s)", r.seconds);

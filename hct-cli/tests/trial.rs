@@ -18,8 +18,8 @@ fn short(i: usize) -> Scene {
 fn trial_counts_every_decision_and_is_reproducible() {
     let scene = short(0);
     let sys = VisualSystem::multi_fixed(&scene);
-    let a = run_trial(&scene, &sys, 7, &Default::default(), None, &mut |_, _| {}).unwrap();
-    let b = run_trial(&scene, &sys, 7, &Default::default(), None, &mut |_, _| {}).unwrap();
+    let a = run_trial(&scene, &sys, 7, &Default::default(), &mut |_, _| {}).unwrap();
+    let b = run_trial(&scene, &sys, 7, &Default::default(), &mut |_, _| {}).unwrap();
     let m = &a.metrics;
     assert_eq!(m.tp + m.tn + m.fp + m.fn_, a.frames * Keypart::COUNT);
     assert_eq!(a.metrics, b.metrics);
@@ -39,7 +39,7 @@ fn unknown_system_and_missing_camera_are_errors() {
         cameras: vec![5],
         kind: hct_cli::SystemKind::Fixed,
     };
-    let e = run_trial(&scene, &sys, 1, &Default::default(), None, &mut |_, _| {}).unwrap_err();
+    let e = run_trial(&scene, &sys, 1, &Default::default(), &mut |_, _| {}).unwrap_err();
     assert!(e.to_string().contains("cameras[5]"), "{e}");
 }
 
@@ -57,11 +57,27 @@ fn report_has_the_tables_and_the_figure() {
     ] {
         summary
             .trials
-            .push(run_trial(&scene, &sys, 3, &Default::default(), None, &mut |_, _| {}).unwrap());
+            .push(run_trial(&scene, &sys, 3, &Default::default(), &mut |_, _| {}).unwrap());
     }
     let md = markdown(&summary, "hct --test");
     assert!(md.contains("Table 2") && md.contains("single-fixed") && md.contains("0.7982"));
     let svg = accuracy_svg(&summary);
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert_eq!(svg.matches("<rect").count(), 2 * 2 + 2); // 2 systems × (scene + total) + legend
+}
+
+#[test]
+fn active_systems_move_their_cameras_and_are_reproducible() {
+    let scene = short(1);
+    let sys = VisualSystem::by_name("multi-active", &scene).unwrap();
+    let a = run_trial(&scene, &sys, 5, &Default::default(), &mut |_, _| {}).unwrap();
+    let b = run_trial(&scene, &sys, 5, &Default::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(a.metrics, b.metrics);
+    assert!(a.travel_deg_s > 0.0, "the cameras never moved");
+    let fixed = VisualSystem::by_name("multi-fixed", &scene).unwrap();
+    let f = run_trial(&scene, &fixed, 5, &Default::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(f.travel_deg_s, 0.0);
+    for name in VisualSystem::NAMES {
+        assert!(VisualSystem::by_name(name, &scene).is_some(), "{name}");
+    }
 }

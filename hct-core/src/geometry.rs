@@ -11,6 +11,52 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ensure_finite, HctError, Result};
 
+/// Distance between segments `p1 q1` and `p2 q2` (Ericson, *Real-Time Collision Detection*
+/// §5.1.9).
+pub fn segment_segment_distance(
+    p1: &Point3<f64>,
+    q1: &Point3<f64>,
+    p2: &Point3<f64>,
+    q2: &Point3<f64>,
+) -> f64 {
+    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
+    let (a, e, f) = (d1.norm_squared(), d2.norm_squared(), d2.dot(&r));
+    let eps = 1e-18;
+    let (s, t);
+    if a <= eps && e <= eps {
+        return r.norm();
+    }
+    if a <= eps {
+        s = 0.0;
+        t = (f / e).clamp(0.0, 1.0);
+    } else {
+        let c = d1.dot(&r);
+        if e <= eps {
+            t = 0.0;
+            s = (-c / a).clamp(0.0, 1.0);
+        } else {
+            let b = d1.dot(&d2);
+            let denom = a * e - b * b;
+            let mut s0 = if denom > eps * a * e {
+                ((b * f - c * e) / denom).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            let mut t0 = (b * s0 + f) / e;
+            if t0 < 0.0 {
+                t0 = 0.0;
+                s0 = (-c / a).clamp(0.0, 1.0);
+            } else if t0 > 1.0 {
+                t0 = 1.0;
+                s0 = ((b - c) / a).clamp(0.0, 1.0);
+            }
+            s = s0;
+            t = t0;
+        }
+    }
+    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
+}
+
 /// The set of points within `radius` of the segment `a`–`b`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Capsule {
@@ -35,6 +81,12 @@ impl Capsule {
             });
         }
         Ok(Capsule { a, b, radius })
+    }
+
+    /// Distance between the two capsules' surfaces (negative when they overlap: minus the
+    /// penetration depth along the axes' closest points).
+    pub fn distance(&self, other: &Capsule) -> f64 {
+        segment_segment_distance(&self.a, &self.b, &other.a, &other.b) - self.radius - other.radius
     }
 
     /// The closest point of the axis segment to `p`.

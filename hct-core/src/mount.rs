@@ -222,6 +222,26 @@ impl PanTiltMount {
     ///
     /// Errors on a non-finite command or a non-positive `dt`.
     pub fn step(&self, state: &PanTiltState, command: (f64, f64), dt: f64) -> Result<PanTiltState> {
+        let n = (dt / 1e-3).ceil().clamp(1.0, 10_000.0) as usize;
+        self.step_with(state, command, dt, n)
+    }
+
+    /// [`PanTiltMount::step`] with `substeps` sub-steps instead of one per millisecond (a
+    /// planner's cheaper prediction; the limits hold the same way). Errors as `step`, and
+    /// on `substeps == 0`.
+    pub fn step_with(
+        &self,
+        state: &PanTiltState,
+        command: (f64, f64),
+        dt: f64,
+        substeps: usize,
+    ) -> Result<PanTiltState> {
+        if substeps == 0 {
+            return Err(HctError::InvalidSetting {
+                name: "substeps",
+                reason: "must be at least 1".to_owned(),
+            });
+        }
         ensure_finite("pan-tilt command", &[command.0, command.1, dt])?;
         if dt <= 0.0 {
             return Err(HctError::InvalidSetting {
@@ -238,8 +258,8 @@ impl PanTiltMount {
         }
         let (tp, tt) = self.limits.clamp(command.0, command.1);
         let l = &self.limits;
-        let (pan, pan_rate) = axis_step(state.pan, state.pan_rate, tp, l.pan, l, dt);
-        let (tilt, tilt_rate) = axis_step(state.tilt, state.tilt_rate, tt, l.tilt, l, dt);
+        let (pan, pan_rate) = axis_step(state.pan, state.pan_rate, tp, l.pan, l, dt, substeps);
+        let (tilt, tilt_rate) = axis_step(state.tilt, state.tilt_rate, tt, l.tilt, l, dt, substeps);
         Ok(PanTiltState {
             pan,
             tilt,
@@ -249,7 +269,7 @@ impl PanTiltMount {
     }
 }
 
-/// One servo axis over `dt`, sub-stepped at 1 ms so braking is resolved.
+/// One servo axis over `dt` in `n` sub-steps.
 fn axis_step(
     mut x: f64,
     mut v: f64,
@@ -257,26 +277,31 @@ fn axis_step(
     range: (f64, f64),
     l: &PanTiltLimits,
     dt: f64,
+    n: usize,
 ) -> (f64, f64) {
-    let n = (dt / 1e-3).ceil().clamp(1.0, 10_000.0) as usize;
     let h = dt / n as f64;
     let (vmax, amax) = (l.max_speed, l.max_accel);
     for _ in 0..n {
         let e = target - x;
-        // The speed from which braking at amax stops exactly at the target.
-        let v_stop = (2.0 * amax * e.abs()).sqrt().min(vmax);
-        let v_des = e.signum() * v_stop;
+        // The speed from which braking at amax stops exactly at the target ...
+        let mut v_des = e.signum() * (2.0 * amax * e.abs()).sqrt().min(vmax);
+        // ... and never so fast that the range's end cannot be braked for.
+        v_des = v_des.clamp(
+            -(2.0 * amax * (x - range.0).max(0.0)).sqrt(),
+            (2.0 * amax * (range.1 - x).max(0.0)).sqrt(),
+        );
         let v_new = v_des.clamp(v - amax * h, v + amax * h).clamp(-vmax, vmax);
         let step = 0.5 * (v + v_new) * h;
-        if step.abs() >= e.abs() && v_des.abs() <= amax * h + 1e-12 {
-            // Arrives within this sub-step at a speed it can shed: settle.
+        if step.abs() >= e.abs() && step * e >= 0.0 && v.abs() <= amax * h + 1e-12 {
+            // Reaches the target within this sub-step slowly enough to stop there.
             x = target;
             v = 0.0;
             continue;
         }
         x += step;
         v = v_new;
-        if x <= range.0 || x >= range.1 {
+        if x < range.0 || x > range.1 {
+            // Only reachable from a state already past its braking distance.
             x = x.clamp(range.0, range.1);
             v = 0.0;
         }

@@ -1,6 +1,24 @@
-//! # hct-gaze
+//! # hct-gaze — the active-vision scheduler
 //!
-//! Active-vision scheduler of hct: pan-tilt camera kinematics and the receding-horizon gaze optimiser (paper section 5.1).
+//! The paper's section 5.1 points each camera's 2-DOF pan-tilt mount where collision is
+//! likeliest, maximising `Σ_{m=0}^{M} γ^m ln(1 − p̂_collide^{m|m+1})` over the cameras'
+//! trajectory. This crate holds
 //!
-//! **Not implemented yet.** This crate reserves its place in the workspace; it exports
-//! nothing. Its work is tracked as issue 5. Nothing here pretends to work.
+//! * [`belief::HumanBelief`]: each keypart's capsule with a σ that grows at human speed
+//!   while unobserved and shrinks when observed;
+//! * [`risk`]: the conservative collision probability `p̂_j = Φ(−d/σ)` between the arm's
+//!   planned motion ([`risk::ArmForecast`]) and each keypart;
+//! * [`scheduler`]: the [`GazeScheduler`](scheduler::GazeScheduler) trait with
+//!   [`FixedGaze`](scheduler::FixedGaze), [`GreedyGaze`](scheduler::GreedyGaze) and the
+//!   receding-horizon beam search [`RecedingHorizon`](scheduler::RecedingHorizon).
+//!
+//! Pan-tilt kinematics and servo dynamics are [`hct_core::mount`], shared with the
+//! simulated cell, so perception always uses the pose at capture time.
+
+pub mod belief;
+pub mod error;
+pub mod risk;
+pub mod scenario;
+pub mod scheduler;
+
+pub use error::{GazeError, Result};

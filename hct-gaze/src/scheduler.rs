@@ -1,0 +1,547 @@
+//! Gaze schedulers: where each camera looks next.
+//!
+//! The paper's section 5.1 chooses the cameras' trajectory `τ` maximising
+//! `Σ_{m=0}^{M} γ^m ln(1 − p̂^{m|m+1})`. [`RecedingHorizon`] does that over `M` cycles of
+//! all cameras jointly: each camera gets a few candidate gaze targets (hold, the riskiest
+//! keyparts, the body, the arm's tool), a beam search over target sequences simulates the
+//! mounts with their speed and acceleration limits ([`PanTiltMount::step`]), predicts
+//! which keyparts each camera would see (field of view; occlusion by the arm along its
+//! planned motion and by the other keyparts), shrinks the σ of what it would see, and scores
+//! the sequence; the first step of the best sequence is executed and the search is redone
+//! every cycle. [`GreedyGaze`] is the one-step special case, [`FixedGaze`] never moves.
+
+use nalgebra::Point3;
+
+use hct_core::body::Keypart;
+use hct_core::camera::{Camera, Intrinsics};
+use hct_core::geometry::{segment_segment_distance, Capsule};
+use hct_core::mount::{PanTiltMount, PanTiltState};
+
+use crate::belief::HumanBelief;
+use crate::error::{GazeError, Result};
+use crate::risk::{interval_distances, part_collision_probability, ArmForecast};
+
+/// What a scheduler sees each cycle.
+pub struct GazeInput<'a> {
+    /// Now (the time of the last frame), seconds.
+    pub time: f64,
+    /// Cycle period (one frame), seconds.
+    pub dt: f64,
+    /// The mounts.
+    pub mounts: &'a [PanTiltMount],
+    /// Their current servo states.
+    pub states: &'a [PanTiltState],
+    /// The cameras' intrinsics.
+    pub intrinsics: &'a [Intrinsics],
+    /// The human belief, updated with the last frame.
+    pub belief: &'a HumanBelief,
+    /// The arm's planned motion.
+    pub arm: &'a dyn ArmForecast,
+}
+
+/// A scheduler's answer.
+#[derive(Debug, Clone, PartialEq)]
+pub struct GazeDecision {
+    /// Per camera, the `(pan, tilt)` target for the next cycle (`None`: hold).
+    pub commands: Vec<Option<(f64, f64)>>,
+    /// The chosen sequence's objective `Σ_{m=0}^{M} γ^m ln(1 − p̂^{m|m+1})` (≤ 0; 0 is
+    /// safe).
+    pub objective: f64,
+    /// The heuristic value to go beyond the horizon that ranked it (≥ 0): what the cameras'
+    /// targets would show once reached, discounted by the cycles that takes. Without it a
+    /// turn longer than `M` cycles scores like holding still.
+    pub value_to_go: f64,
+    /// The chosen targets per step and camera (the plan beyond the first step).
+    pub plan: Vec<Vec<(f64, f64)>>,
+}
+
+/// Decides where the cameras look next.
+pub trait GazeScheduler {
+    /// Name in reports.
+    fn name(&self) -> &str;
+    /// One decision.
+    fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision>;
+}
+
+/// Never moves (the paper's fixed systems).
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FixedGaze;
+
+impl GazeScheduler for FixedGaze {
+    fn name(&self) -> &str {
+        "fixed"
+    }
+    fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
+        Ok(GazeDecision {
+            commands: vec![None; input.mounts.len()],
+            objective: f64::NAN,
+            value_to_go: 0.0,
+            plan: Vec::new(),
+        })
+    }
+}
+
+/// Which keyparts a camera would see.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ViewModel {
+    /// A keypart's centre must project at least this far inside the image, pixels.
+    pub margin: f64,
+    /// Depth range of the sensor, metres.
+    pub depth_range: (f64, f64),
+}
+
+impl Default for ViewModel {
+    fn default() -> Self {
+        ViewModel {
+            margin: 20.0,
+            depth_range: (0.3, 6.0),
+        }
+    }
+}
+
+/// Settings of [`RecedingHorizon`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HorizonSettings {
+    /// Steps `M` after the current one.
+    pub horizon: usize,
+    /// Decay `γ ∈ (0, 1)`.
+    pub gamma: f64,
+    /// Beam width.
+    pub beam: usize,
+    /// Riskiest keyparts offered as gaze targets per camera.
+    pub risky_targets: usize,
+    /// Arm samples per interval for the distances.
+    pub arm_samples: usize,
+    /// Sub-steps of the servo simulation per cycle in the prediction.
+    pub servo_substeps: usize,
+    /// Visibility model.
+    pub view: ViewModel,
+    /// Cost per radian of a candidate target's distance from where the camera points now
+    /// (objective units): among near-equal sequences it prefers the calmer one, so the
+    /// cameras do not hunt between targets of the same value.
+    pub switch_cost: f64,
+}
+
+impl Default for HorizonSettings {
+    fn default() -> Self {
+        HorizonSettings {
+            horizon: 5,
+            gamma: 0.9,
+            beam: 8,
+            risky_targets: 3,
+            arm_samples: 3,
+            servo_substeps: 10,
+            view: ViewModel::default(),
+            switch_cost: 0.01,
+        }
+    }
+}
+
+impl HorizonSettings {
+    /// Errors on `γ ∉ (0, 1)`, a zero beam, or fewer than 2 arm samples.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, reason: &str| {
+            Err(GazeError::InvalidSetting {
+                name,
+                reason: reason.to_owned(),
+            })
+        };
+        if !(self.gamma > 0.0 && self.gamma < 1.0) {
+            return bad("gamma", "must lie in (0, 1)");
+        }
+        if self.beam == 0 {
+            return bad("beam", "must be at least 1");
+        }
+        if self.arm_samples < 2 {
+            return bad("arm_samples", "needs both ends of an interval");
+        }
+        if !(self.switch_cost.is_finite() && self.switch_cost >= 0.0) {
+            return bad("switch_cost", "must be finite and >= 0");
+        }
+        if self.servo_substeps == 0 {
+            return bad("servo_substeps", "must be at least 1");
+        }
+        let (lo, hi) = self.view.depth_range;
+        if !(self.view.margin >= 0.0 && lo >= 0.0 && lo < hi) {
+            return bad("view", "margin >= 0 and 0 <= near < far");
+        }
+        Ok(())
+    }
+}
+
+/// The receding-horizon scheduler of the paper's section 5.1.
+#[derive(Debug, Clone)]
+pub struct RecedingHorizon {
+    settings: HorizonSettings,
+    name: String,
+}
+
+/// The one-step scheduler: [`RecedingHorizon`] with `M = 0` and a beam of 1.
+#[derive(Debug, Clone)]
+pub struct GreedyGaze(RecedingHorizon);
+
+impl GreedyGaze {
+    /// A greedy scheduler with `settings`' view model and candidates.
+    pub fn new(settings: HorizonSettings) -> Result<Self> {
+        let mut r = RecedingHorizon::new(HorizonSettings {
+            horizon: 0,
+            beam: 1,
+            ..settings
+        })?;
+        r.name = "greedy".into();
+        Ok(GreedyGaze(r))
+    }
+}
+
+impl GazeScheduler for GreedyGaze {
+    fn name(&self) -> &str {
+        &self.0.name
+    }
+    fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
+        self.0.decide(input)
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Node {
+    states: Vec<PanTiltState>,
+    sigma: [f64; Keypart::COUNT],
+    objective: f64,
+    to_go: f64,
+    plan: Vec<Vec<(f64, f64)>>,
+}
+
+impl RecedingHorizon {
+    /// A scheduler; errors on invalid settings.
+    pub fn new(settings: HorizonSettings) -> Result<Self> {
+        settings.validate()?;
+        Ok(RecedingHorizon {
+            settings,
+            name: "receding-horizon".into(),
+        })
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &HorizonSettings {
+        &self.settings
+    }
+}
+
+/// Whether the segment from `eye` to `target` passes through `cap`.
+fn blocks(eye: &Point3<f64>, target: &Point3<f64>, cap: &Capsule) -> bool {
+    segment_segment_distance(eye, target, &cap.a, &cap.b) < cap.radius
+}
+
+fn adjacent(a: Keypart, b: Keypart) -> bool {
+    a == b || a.parent() == Some(b) || b.parent() == Some(a)
+}
+
+/// Whether `camera` sees `p` inside its image (with `margin`) and depth range.
+fn in_view(camera: &Camera, p: &Point3<f64>, view: &ViewModel) -> bool {
+    let c = camera.world_to_camera(p);
+    if c.z < view.depth_range.0 || c.z > view.depth_range.1 {
+        return false;
+    }
+    let k = camera.intrinsics();
+    let u = k.fx * c.x / c.z + k.cx;
+    let v = k.fy * c.y / c.z + k.cy;
+    u >= view.margin
+        && v >= view.margin
+        && u <= k.width as f64 - 1.0 - view.margin
+        && v <= k.height as f64 - 1.0 - view.margin
+}
+
+impl GazeScheduler for RecedingHorizon {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
+        let n = input.mounts.len();
+        if input.states.len() != n || input.intrinsics.len() != n {
+            return Err(GazeError::DimensionMismatch {
+                what: "mounts, states and intrinsics",
+                expected: n,
+                got: input.states.len().min(input.intrinsics.len()),
+            });
+        }
+        if !(input.dt.is_finite() && input.dt > 0.0 && input.time.is_finite()) {
+            return Err(GazeError::NonFinite {
+                what: "time or cycle period",
+            });
+        }
+        let s = &self.settings;
+        let m_steps = s.horizon;
+        let belief = input.belief;
+        let bs = belief.settings();
+        // Distances per interval m = 0..=M, independent of where the cameras look.
+        let dist = interval_distances(
+            belief,
+            input.arm,
+            input.time,
+            input.dt,
+            m_steps,
+            s.arm_samples,
+        );
+        let centres: Vec<Point3<f64>> = belief
+            .parts()
+            .iter()
+            .map(|p| nalgebra::center(&p.capsule.a, &p.capsule.b))
+            .collect();
+        // Occlusion per camera, step and keypart, from the mount's centre (the optical
+        // offset is centimetres): the arm at the step's time, the other keyparts' means.
+        let occluded: Vec<Vec<[bool; Keypart::COUNT]>> = input
+            .mounts
+            .iter()
+            .map(|mount| {
+                let eye = Point3::from(mount.base().translation.vector);
+                (1..=m_steps.max(1))
+                    .map(|m| {
+                        let arm = input.arm.envelopes(input.time + input.dt * m as f64);
+                        std::array::from_fn(|j| {
+                            let part = Keypart::ALL[j];
+                            let target = centres[j];
+                            arm.iter().any(|c| blocks(&eye, &target, c))
+                                || Keypart::ALL.iter().any(|&o| {
+                                    !adjacent(part, o) && {
+                                        let oc = &belief.part(o).capsule;
+                                        // Only keyparts nearer than this one occlude it.
+                                        (centres[o.index()] - eye).norm() < (target - eye).norm()
+                                            && blocks(&eye, &target, oc)
+                                    }
+                                })
+                        })
+                    })
+                    .collect()
+            })
+            .collect();
+        // Risk of each keypart at the end of the horizon if never seen: ranks targets.
+        let horizon_t = input.dt * (m_steps + 1) as f64;
+        let mut risk: Vec<(f64, usize)> = (0..Keypart::COUNT)
+            .map(|j| {
+                let d = dist.iter().map(|d| d[j]).fold(f64::INFINITY, f64::min);
+                let sig = bs.grown(Keypart::ALL[j], belief.parts()[j].sigma, horizon_t);
+                (part_collision_probability(d, sig), j)
+            })
+            .collect();
+        risk.sort_by(|a, b| b.0.total_cmp(&a.0));
+        // Candidate targets per camera: hold; the riskiest keyparts; the body; the
+        // risk-weighted centre of the body (keeps several risky keyparts in one view); the
+        // arm's tool and the point between it and the body.
+        let body_centre = centres[Keypart::Torso.index()];
+        let total_risk: f64 = risk.iter().map(|r| r.0).sum();
+        let weighted_centre = if total_risk > 1e-12 {
+            risk.iter().fold(Point3::origin(), |acc, &(p, j)| {
+                acc + centres[j].coords * (p / total_risk)
+            })
+        } else {
+            body_centre
+        };
+        let tool = input
+            .arm
+            .envelopes(input.time + input.dt)
+            .last()
+            .map(|c| c.b);
+        let mut candidates: Vec<Vec<(f64, f64)>> = Vec::with_capacity(n);
+        for (mount, state) in input.mounts.iter().zip(input.states) {
+            let mut c = vec![(state.pan, state.tilt)];
+            if !mount.is_fixed() {
+                let mut aims: Vec<Point3<f64>> = risk
+                    .iter()
+                    .take(s.risky_targets)
+                    .map(|&(_, j)| centres[j])
+                    .collect();
+                aims.push(body_centre);
+                aims.push(weighted_centre);
+                aims.extend(tool);
+                aims.extend(tool.map(|t| nalgebra::center(&t, &body_centre)));
+                for p in aims {
+                    if let Ok((a, _)) = mount.aim_at(&p) {
+                        if c.iter()
+                            .all(|q| (q.0 - a.0).abs() + (q.1 - a.1).abs() > 0.02)
+                        {
+                            c.push(a);
+                        }
+                    }
+                }
+            }
+            candidates.push(c);
+        }
+        // Interval 0 happens before the cameras can see anything new.
+        let sigma0: [f64; Keypart::COUNT] = std::array::from_fn(|j| belief.parts()[j].sigma);
+        let log_safe = |d: f64, sig: f64| (-part_collision_probability(d, sig)).ln_1p();
+        let mut beam = vec![Node {
+            states: input.states.to_vec(),
+            sigma: sigma0,
+            objective: (0..Keypart::COUNT)
+                .map(|j| log_safe(dist[0][j], sigma0[j]))
+                .sum(),
+            to_go: 0.0,
+            plan: Vec::new(),
+        }];
+        let combos: usize = candidates.iter().map(Vec::len).product();
+        let steps = m_steps.max(1);
+        // Terminal value: a camera still turning when the horizon ends gets credit for what
+        // its target would show (a servo may need longer than M cycles for a large turn,
+        // and without this every sequence that starts turning scores like holding).
+        let mut target_masks: Vec<Vec<u16>> = Vec::with_capacity(n);
+        for c in 0..n {
+            let mut v = Vec::with_capacity(candidates[c].len());
+            for &(pan, tilt) in &candidates[c] {
+                let cam = Camera::new(input.intrinsics[c], input.mounts[c].camera_pose(pan, tilt))?;
+                let mut mask = 0u16;
+                for j in 0..Keypart::COUNT {
+                    if !occluded[c][steps - 1][j] && in_view(&cam, &centres[j], &s.view) {
+                        mask |= 1 << j;
+                    }
+                }
+                v.push(mask);
+            }
+            target_masks.push(v);
+        }
+        for m in 1..=steps {
+            // With M = 0 the one step still scores the interval after it.
+            let d = &dist[m.min(dist.len() - 1)];
+            let weight = s.gamma.powi(m as i32);
+            // (objective, value to go, node, combination, seen mask) of every child.
+            let mut children: Vec<(f64, f64, usize, usize, u16)> =
+                Vec::with_capacity(beam.len() * combos);
+            // Per node and camera and candidate: the servo state and what it would see;
+            // the cameras only interact through "seen by any".
+            let mut moved: Vec<Vec<Vec<(PanTiltState, u16, i32)>>> = Vec::with_capacity(beam.len());
+            for (b, node) in beam.iter().enumerate() {
+                let mut per_cam = Vec::with_capacity(n);
+                for c in 0..n {
+                    let mut v = Vec::with_capacity(candidates[c].len());
+                    for &target in &candidates[c] {
+                        let st = input.mounts[c].step_with(
+                            &node.states[c],
+                            target,
+                            input.dt,
+                            s.servo_substeps,
+                        )?;
+                        let cam = Camera::new(
+                            input.intrinsics[c],
+                            input.mounts[c].camera_pose(st.pan, st.tilt),
+                        )?;
+                        let mut mask = 0u16;
+                        for j in 0..Keypart::COUNT {
+                            if !occluded[c][m - 1][j] && in_view(&cam, &centres[j], &s.view) {
+                                mask |= 1 << j;
+                            }
+                        }
+                        // Cycles still needed to reach the target after this step.
+                        let left = (target.0 - st.pan).abs().max((target.1 - st.tilt).abs());
+                        let per_cycle = input.mounts[c].limits().max_speed * input.dt;
+                        let reach = (left / per_cycle).ceil().min(1000.0) as i32;
+                        v.push((st, mask, reach));
+                    }
+                    per_cam.push(v);
+                }
+                // The step's term per keypart, seen or not, and the value of seeing it once
+                // a camera reaches its target (discounted by the cycles that takes).
+                let mut gain = [[0.0; 2]; Keypart::COUNT];
+                let mut later = [0.0; Keypart::COUNT];
+                for j in 0..Keypart::COUNT {
+                    let g = bs.grown(Keypart::ALL[j], node.sigma[j], input.dt);
+                    gain[j] = [
+                        weight * log_safe(d[j], g),
+                        weight * log_safe(d[j], bs.observed(g)),
+                    ];
+                    let g2 = bs.grown(Keypart::ALL[j], g, input.dt);
+                    later[j] =
+                        weight * s.gamma * (log_safe(d[j], bs.observed(g2)) - log_safe(d[j], g2));
+                }
+                for combo in 0..combos {
+                    let mut code = combo;
+                    let mut mask = 0u16;
+                    let mut reach = [i32::MAX; Keypart::COUNT];
+                    for c in 0..n {
+                        let k = code % candidates[c].len();
+                        code /= candidates[c].len();
+                        let (_, seen, cycles) = per_cam[c][k];
+                        mask |= seen;
+                        let tm = target_masks[c][k];
+                        for (j, r) in reach.iter_mut().enumerate() {
+                            if tm >> j & 1 == 1 {
+                                *r = (*r).min(cycles);
+                            }
+                        }
+                    }
+                    let mut obj = node.objective
+                        + (0..Keypart::COUNT)
+                            .map(|j| gain[j][usize::from(mask >> j & 1 == 1)])
+                            .sum::<f64>();
+                    if m == 1 && s.switch_cost > 0.0 {
+                        let mut code = combo;
+                        for (cands, st) in candidates.iter().zip(input.states) {
+                            let k = code % cands.len();
+                            code /= cands.len();
+                            let (p, t) = cands[k];
+                            obj -= s.switch_cost * ((p - st.pan).abs() + (t - st.tilt).abs());
+                        }
+                    }
+                    // Heuristic value to go: ranks the beam at every step (and picks the
+                    // final sequence); not part of the reported objective.
+                    let h: f64 = (0..Keypart::COUNT)
+                        .filter(|&j| mask >> j & 1 == 0 && reach[j] < i32::MAX)
+                        .map(|j| later[j] * s.gamma.powi(reach[j]))
+                        .sum();
+                    children.push((obj, h, b, combo, mask));
+                }
+                moved.push(per_cam);
+            }
+            children.sort_by(|a, b| (b.0 + b.1).total_cmp(&(a.0 + a.1)));
+            children.truncate(s.beam);
+            beam = children
+                .into_iter()
+                .map(|(objective, h, b, combo, mask)| {
+                    let node = &beam[b];
+                    let mut code = combo;
+                    let mut states = Vec::with_capacity(n);
+                    let mut targets = Vec::with_capacity(n);
+                    for c in 0..n {
+                        let k = code % candidates[c].len();
+                        code /= candidates[c].len();
+                        states.push(moved[b][c][k].0);
+                        targets.push(candidates[c][k]);
+                    }
+                    let sigma = std::array::from_fn(|j| {
+                        let g = bs.grown(Keypart::ALL[j], node.sigma[j], input.dt);
+                        if mask >> j & 1 == 1 {
+                            bs.observed(g)
+                        } else {
+                            g
+                        }
+                    });
+                    let mut plan = node.plan.clone();
+                    plan.push(targets);
+                    Node {
+                        states,
+                        sigma,
+                        objective,
+                        to_go: h,
+                        plan,
+                    }
+                })
+                .collect();
+        }
+        let best = beam.into_iter().next().ok_or(GazeError::InvalidSetting {
+            name: "beam",
+            reason: "empty".into(),
+        })?;
+        let first = best.plan.first().cloned().unwrap_or_default();
+        let commands = input
+            .mounts
+            .iter()
+            .zip(first)
+            .map(|(m, t)| (!m.is_fixed()).then_some(t))
+            .collect();
+        Ok(GazeDecision {
+            commands,
+            objective: best.objective,
+            value_to_go: best.to_go,
+            plan: best.plan,
+        })
+    }
+}

@@ -1,0 +1,145 @@
+//! The gaze scheduler: commands within the mounts' limits, a safe scene scores ~0, and an
+//! unobserved keypart near the arm draws a camera within a bounded number of cycles.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_core::body::Keypart;
+use hct_core::camera::Camera;
+use hct_core::mount::PanTiltState;
+use hct_gaze::risk::{PlannedArm, StaticArm};
+use hct_gaze::scenario::Scenario;
+use hct_gaze::scheduler::{GazeInput, GazeScheduler, HorizonSettings, RecedingHorizon};
+use proptest::prelude::*;
+
+fn arm(sc: &Scenario) -> PlannedArm<'_, fn(f64) -> Vec<f64>> {
+    PlannedArm {
+        robot: &sc.robot,
+        base: sc.base,
+        q_of_t: Scenario::arm_q,
+        padding: 0.02,
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 32, ..ProptestConfig::default() })]
+
+    #[test]
+    fn commands_and_motion_stay_within_limits(
+        x in 0.9f64..2.0, pans in prop::array::uniform2(-2.5f64..2.5), tilts in prop::array::uniform2(-1.0f64..1.3),
+        unseen in prop::collection::vec(0usize..10, 0..6), cycles in 1usize..8,
+    ) {
+        let unseen: Vec<Keypart> = unseen.into_iter().map(|i| Keypart::ALL[i]).collect();
+        let mut sc = Scenario::new(x, &unseen, 0.5).unwrap();
+        for c in 0..2 {
+            let l = sc.mounts[c].limits();
+            let (p, t) = l.clamp(pans[c], tilts[c]);
+            sc.states[c] = PanTiltState { pan: p, tilt: t, ..Default::default() };
+        }
+        let mut rh = RecedingHorizon::new(HorizonSettings::default()).unwrap();
+        let dt = 0.1;
+        for cycle in 0..cycles {
+            let forecast = arm(&sc);
+            let input = GazeInput {
+                time: cycle as f64 * dt, dt, mounts: &sc.mounts, states: &sc.states,
+                intrinsics: &sc.intrinsics, belief: &sc.belief, arm: &forecast,
+            };
+            let d = rh.decide(&input).unwrap();
+            prop_assert!(d.objective <= 1e-12);
+            for c in 0..2 {
+                let l = *sc.mounts[c].limits();
+                let (p, t) = d.commands[c].unwrap();
+                prop_assert!(p >= l.pan.0 - 1e-12 && p <= l.pan.1 + 1e-12);
+                prop_assert!(t >= l.tilt.0 - 1e-12 && t <= l.tilt.1 + 1e-12);
+                let before = sc.states[c];
+                let after = sc.mounts[c].step(&before, (p, t), dt).unwrap();
+                prop_assert!(after.pan_rate.abs() <= l.max_speed + 1e-9);
+                prop_assert!(after.tilt_rate.abs() <= l.max_speed + 1e-9);
+                prop_assert!((after.pan_rate - before.pan_rate).abs() <= l.max_accel * dt + 1e-9);
+                prop_assert!((after.pan - before.pan).abs() <= l.max_speed * dt + 1e-9);
+                sc.states[c] = after;
+            }
+            sc.belief.predict((cycle + 1) as f64 * dt);
+        }
+    }
+
+    #[test]
+    fn far_from_the_arm_the_objective_is_near_zero(x in 3.5f64..4.5) {
+        let sc = Scenario::new(x, &[], 0.0).unwrap();
+        let forecast = arm(&sc);
+        let input = GazeInput {
+            time: 0.0, dt: 0.1, mounts: &sc.mounts, states: &sc.states,
+            intrinsics: &sc.intrinsics, belief: &sc.belief, arm: &forecast,
+        };
+        let d = RecedingHorizon::new(HorizonSettings::default()).unwrap().decide(&input).unwrap();
+        prop_assert!(d.objective.abs() < 1e-6, "{}", d.objective);
+    }
+
+    #[test]
+    fn an_unobserved_keypart_near_the_arm_draws_a_camera(
+        part in prop::sample::select(vec![Keypart::LeftLowerArm, Keypart::RightLowerArm, Keypart::RightUpperArm]),
+        x in 1.0f64..1.4, away in prop::array::uniform2(1.2f64..2.5), sign in prop::array::uniform2(prop::bool::ANY),
+    ) {
+        let mut sc = Scenario::new(x, &[part], 0.3).unwrap();
+        // Both cameras look away from the cell.
+        for c in 0..2 {
+            let pan = if sign[c] { away[c] } else { -away[c] };
+            sc.states[c] = PanTiltState { pan: sc.mounts[c].limits().clamp(pan, 0.0).0, tilt: 0.0, ..Default::default() };
+        }
+        let mut rh = RecedingHorizon::new(HorizonSettings::default()).unwrap();
+        let dt = 0.1;
+        let centre = {
+            let c = &sc.belief.part(part).capsule;
+            nalgebra::center(&c.a, &c.b)
+        };
+        let mut drawn = None;
+        for cycle in 0..15 {
+            let forecast = arm(&sc);
+            let input = GazeInput {
+                time: cycle as f64 * dt, dt, mounts: &sc.mounts, states: &sc.states,
+                intrinsics: &sc.intrinsics, belief: &sc.belief, arm: &forecast,
+            };
+            let d = rh.decide(&input).unwrap();
+            for c in 0..2 {
+                sc.states[c] = sc.mounts[c].step(&sc.states[c], d.commands[c].unwrap(), dt).unwrap();
+            }
+            let sees = (0..2).any(|c| {
+                let cam = Camera::new(sc.intrinsics[c], sc.mounts[c].camera_pose(sc.states[c].pan, sc.states[c].tilt)).unwrap();
+                cam.project(&centre).is_some_and(|p| cam.intrinsics().contains(&p))
+            });
+            if sees {
+                drawn = Some(cycle + 1);
+                break;
+            }
+            sc.belief.predict((cycle + 1) as f64 * dt);
+        }
+        // 180°/s servos turn any camera onto the cell within about a second.
+        prop_assert!(drawn.is_some_and(|n| n <= 12), "not drawn within 15 cycles");
+    }
+}
+
+#[test]
+fn mismatched_inputs_and_bad_settings_are_errors() {
+    let sc = Scenario::new(1.3, &[], 0.0).unwrap();
+    let forecast = StaticArm(Vec::new());
+    let input = GazeInput {
+        time: 0.0,
+        dt: 0.1,
+        mounts: &sc.mounts,
+        states: &sc.states[..1],
+        intrinsics: &sc.intrinsics,
+        belief: &sc.belief,
+        arm: &forecast,
+    };
+    let mut rh = RecedingHorizon::new(HorizonSettings::default()).unwrap();
+    assert!(rh.decide(&input).is_err());
+    let input = GazeInput {
+        states: &sc.states,
+        dt: f64::NAN,
+        ..input
+    };
+    assert!(rh.decide(&input).is_err());
+    assert!(RecedingHorizon::new(HorizonSettings {
+        gamma: 1.0,
+        ..Default::default()
+    })
+    .is_err());
+}

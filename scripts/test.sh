@@ -11,16 +11,27 @@ for tool in cargo rustfmt cargo-clippy; do
     }
 done
 
+# OMPL (hct-ffi feature `ompl`) comes from Debian's libompl-dev; `.ci/run` installs it.
+if [ ! -f /usr/include/ompl-1.5/ompl/base/Planner.h ]; then
+    echo "error: OMPL 1.5 headers not found: install Debian's libompl-dev" \
+         "(sudo apt-get install -y libompl-dev); hct-ffi's tests need it" >&2
+    exit 1
+fi
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
 echo "== cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
+cargo clippy -p hct-ffi --features ompl,ruckig --all-targets --locked -- -D warnings
+cargo clippy -p hct-bench --features ffi --all-targets --locked -- -D warnings
 
 echo "== cargo test"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 cargo test --workspace --locked 2>&1 | tee "$log"
+echo "== cargo test: hct-ffi with OMPL and ruckig"
+cargo test -p hct-ffi --features ompl,ruckig --locked 2>&1 | tee -a "$log"
 read -r passed failed < <(awk '/^test result:/ {
     for (i = 1; i <= NF; i++) { if ($(i+1) ~ /^passed/) p += $i; if ($(i+1) ~ /^failed/) f += $i }
 } END { print p + 0, f + 0 }' "$log")
@@ -28,12 +39,14 @@ read -r passed failed < <(awk '/^test result:/ {
 
 echo "== benches compile"
 cargo bench --workspace --locked --no-run
+cargo build --release --locked -p hct-bench --features ffi --examples
 
 echo "== examples run"
 cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >/dev/null
 cargo run --release --locked -q -p hct-core --example robots >/dev/null
 cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/snapshot >/dev/null
 cargo run --release --locked -q -p hct-gaze --example closed_loop >/dev/null
+cargo run --release --locked -q -p hct-ffi --features ompl,ruckig --example ompl_planners -- RRTConnect BITstar >/dev/null
 cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null
 
 echo "all checks passed"

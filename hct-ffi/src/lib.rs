@@ -1,6 +1,34 @@
-//! # hct-ffi
+//! # hct-ffi — OMPL and ruckig behind hct-plan's interfaces
 //!
-//! Foreign planners and smoothers for hct: OMPL through a cxx bridge and ruckig retiming.
-//!
-//! **Not implemented yet.** This crate reserves its place in the workspace; it exports
-//! nothing. Its work is tracked as issue 7. Nothing here pretends to work.
+//! * feature `ompl`: [`ompl::OmplPlanner`], OMPL 1.5's geometric planners (RRTConnect,
+//!   RRTstar, PRM, BITstar, … [`ompl::ompl_planner_names`]) through a `cxx` bridge, with
+//!   hct-plan's validity checkers and termination as callbacks, OMPL's log routed into the
+//!   `log` facade and its RNG seeded per run. Needs Debian's `libompl-dev` (OMPL 1.5.2).
+//! * feature `ruckig`: [`ruckig::RuckigSmoother`], jerk-limited retiming on the official
+//!   ruckig crate (C++ via cxx), chained state-to-state, every sample collision-checked.
+//! * [`planner_by_name`]: native planners and `ompl:<Name>` in one call, so an experiment
+//!   swaps planners in one line.
+
+#[cfg(feature = "ompl")]
+pub mod ompl;
+#[cfg(feature = "ruckig")]
+pub mod ruckig;
+
+#[cfg(not(feature = "ompl"))]
+use hct_plan::PlanError;
+use hct_plan::{Planner, Result};
+
+/// A planner by name: hct-plan's native ones (`rrt_connect`, …) or `ompl:<OMPL class name>`
+/// (with feature `ompl`), with named parameters.
+pub fn planner_by_name(name: &str, params: &[(&str, f64)]) -> Result<Box<dyn Planner>> {
+    match name.strip_prefix("ompl:") {
+        #[cfg(feature = "ompl")]
+        Some(ompl_name) => Ok(Box::new(ompl::OmplPlanner::new(ompl_name, params)?)),
+        #[cfg(not(feature = "ompl"))]
+        Some(_) => Err(PlanError::UnknownPlanner(
+            name.to_owned(),
+            "hct-ffi was built without the `ompl` feature".to_owned(),
+        )),
+        None => hct_plan::planner_by_name(name, params),
+    }
+}

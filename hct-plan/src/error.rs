@@ -45,6 +45,13 @@ pub enum PlanError {
         /// Why.
         reason: String,
     },
+    /// A validity checker or termination callback panicked inside a planner (the panic is
+    /// caught at the language boundary; the planner was stopped).
+    #[error("a planning callback panicked: {0}")]
+    Callback(String),
+    /// A trajectory smoother failed on its input (limits, a path it cannot time).
+    #[error("trajectory smoothing: {0}")]
+    Smoothing(String),
     /// An error from hct-core (robot model, geometry).
     #[error(transparent)]
     Core(#[from] hct_core::HctError),

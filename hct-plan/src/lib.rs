@@ -24,6 +24,7 @@ pub mod nn;
 pub mod problem;
 pub mod registry;
 pub mod rrt_connect;
+pub mod smooth;
 pub mod validity;
 pub mod world;
 
@@ -34,6 +35,9 @@ pub use problem::{
 };
 pub use registry::planner_by_name;
 pub use rrt_connect::{path_length, RrtConnect, RrtConnectParams};
+pub use smooth::{
+    JointState, KinematicLimits, SmoothResult, SmoothStatus, TimedTrajectory, TrajectorySmoother,
+};
 pub use validity::{DiscreteMotion, FnState, MotionValidator, StateValidator, Validity};
 pub use world::{CollisionWorld, Obstacle};
 

@@ -1,0 +1,252 @@
+//! OMPL through the bridge, for real: planners by name, callbacks, statuses, seeding,
+//! cancellation, panics caught at the boundary, first-solution stops, the log route.
+#![cfg(feature = "ompl")]
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use hct_ffi::ompl::{ompl_planner_names, OmplPlanner};
+use hct_ffi::planner_by_name;
+use hct_plan::{
+    Cancel, DiscreteMotion, FnState, MotionValidator, OnSolution, PlanError, PlanStatus, Planner,
+    Problem, Termination, TimeLimit, Validity,
+};
+
+/// The unit square with a wall at x = 0.5 and a gap at y ∈ [0.8, 0.9].
+fn wall(q: &[f64]) -> bool {
+    !(0.45..=0.55).contains(&q[0]) || (0.8..=0.9).contains(&q[1])
+}
+
+fn closed(q: &[f64]) -> bool {
+    !(0.45..=0.55).contains(&q[0])
+}
+
+fn square(start: [f64; 2], goal: [f64; 2]) -> Problem {
+    Problem {
+        bounds: vec![(0.0, 1.0); 2],
+        start: start.to_vec(),
+        goals: vec![goal.to_vec()],
+    }
+}
+
+fn run(
+    planner: &mut dyn Planner,
+    p: &Problem,
+    valid: fn(&[f64]) -> bool,
+    stop: &dyn Termination,
+) -> Result<hct_plan::PlanResult, PlanError> {
+    let motion = DiscreteMotion {
+        state: FnState(valid),
+        resolution: 0.001,
+    };
+    planner.solve(
+        p,
+        &Validity {
+            state: &FnState(valid),
+            motion: &motion,
+        },
+        stop,
+    )
+}
+
+#[test]
+fn rrt_connect_finds_the_gap_and_every_segment_is_valid() {
+    let mut planner = planner_by_name("ompl:RRTConnect", &[("range", 0.1), ("seed", 3.0)]).unwrap();
+    assert_eq!(planner.name(), "ompl:RRTConnect");
+    let p = square([0.1, 0.1], [0.9, 0.1]);
+    let r = run(
+        planner.as_mut(),
+        &p,
+        wall,
+        &TimeLimit(Duration::from_secs(5)),
+    )
+    .unwrap();
+    assert_eq!(r.status, PlanStatus::ExactSolution);
+    assert!((r.path[0][0] - 0.1).abs() < 1e-12 && (r.path.last().unwrap()[0] - 0.9).abs() < 1e-6);
+    let fine = DiscreteMotion {
+        state: FnState(wall),
+        resolution: 0.001,
+    };
+    for w in r.path.windows(2) {
+        assert!(fine.is_valid_motion(&w[0], &w[1]));
+    }
+    assert!(r.stats.length >= 2.0 * (0.8f64 - 0.1).hypot(0.4) - 1e-9);
+    assert!(r.stats.length <= r.stats.raw_length + 1e-9);
+    assert!(r.stats.state_checks > 0 && r.stats.iterations > 0);
+}
+
+#[test]
+fn same_seed_same_path_in_one_process() {
+    let p = square([0.1, 0.1], [0.9, 0.2]);
+    let mut paths = Vec::new();
+    for seed in [7.0, 7.0, 8.0] {
+        let mut planner =
+            OmplPlanner::new("RRTConnect", &[("seed", seed), ("simplify", 0.0)]).unwrap();
+        paths.push(
+            run(&mut planner, &p, wall, &TimeLimit(Duration::from_secs(5)))
+                .unwrap()
+                .path,
+        );
+    }
+    assert_eq!(paths[0], paths[1]);
+    assert_ne!(paths[0], paths[2]);
+}
+
+#[test]
+fn several_planners_by_name_solve_it() {
+    let names = ompl_planner_names();
+    for name in [
+        "RRTConnect",
+        "RRTstar",
+        "PRM",
+        "BITstar",
+        "BiEST",
+        "LazyPRMstar",
+    ] {
+        assert!(
+            names.iter().any(|n| n == name),
+            "{name} missing from {names:?}"
+        );
+        let mut planner =
+            OmplPlanner::new(name, &[("seed", 2.0), ("first_solution", 1.0)]).unwrap();
+        let p = square([0.1, 0.1], [0.9, 0.1]);
+        let r = run(&mut planner, &p, wall, &TimeLimit(Duration::from_secs(10))).unwrap();
+        assert_eq!(r.status, PlanStatus::ExactSolution, "{name}");
+    }
+}
+
+#[test]
+fn statuses_map_and_approximate_is_not_success() {
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1.0)]).unwrap();
+    let stop = TimeLimit(Duration::from_millis(300));
+    let r = run(&mut planner, &square([0.5, 0.5], [0.9, 0.1]), wall, &stop).unwrap();
+    assert_eq!(r.status, PlanStatus::InvalidStart);
+    let r = run(&mut planner, &square([0.1, 0.1], [0.5, 0.1]), wall, &stop).unwrap();
+    assert_eq!(r.status, PlanStatus::InvalidGoal);
+    // A closed wall: RRTConnect times out (or reports how near it got); RRT reports an
+    // approximate solution; neither is a success.
+    let r = run(&mut planner, &square([0.1, 0.1], [0.9, 0.1]), closed, &stop).unwrap();
+    assert!(matches!(
+        r.status,
+        PlanStatus::Timeout | PlanStatus::ApproximateSolution
+    ));
+    assert!(!r.status.is_solved());
+    let mut rrt = OmplPlanner::new("RRT", &[("seed", 1.0)]).unwrap();
+    let r = run(&mut rrt, &square([0.1, 0.1], [0.9, 0.1]), closed, &stop).unwrap();
+    assert_eq!(r.status, PlanStatus::ApproximateSolution);
+    assert!(!r.status.is_solved());
+}
+
+#[test]
+fn bad_names_and_parameters_are_errors() {
+    assert!(matches!(
+        planner_by_name("ompl:NoSuchPlanner", &[]),
+        Err(PlanError::UnknownPlanner(..))
+    ));
+    match OmplPlanner::new("RRTConnect", &[("rnage", 0.1)]) {
+        Err(PlanError::UnknownParameter { known, .. }) => assert!(known.contains("range")),
+        other => panic!("{other:?}"),
+    }
+    assert!(OmplPlanner::new("RRTConnect", &[("seed", -1.0)]).is_err());
+    assert!(OmplPlanner::new("RRTConnect", &[("simplify", 0.5)]).is_err());
+    assert!(OmplPlanner::new("RRTConnect", &[("range", f64::NAN)]).is_err());
+    let mut planner = OmplPlanner::new("RRTConnect", &[]).unwrap();
+    let mut p = square([0.1, 0.1], [0.9, 0.1]);
+    p.start.push(0.0);
+    assert!(run(&mut planner, &p, wall, &TimeLimit(Duration::from_secs(1))).is_err());
+}
+
+#[test]
+fn the_cancel_flag_stops_a_hopeless_search() {
+    let flag = Arc::new(AtomicBool::new(false));
+    let f2 = flag.clone();
+    let t = std::thread::spawn(move || {
+        std::thread::sleep(Duration::from_millis(100));
+        f2.store(true, Ordering::Relaxed);
+    });
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1.0)]).unwrap();
+    let started = Instant::now();
+    let stop = Cancel(flag).or(TimeLimit(Duration::from_secs(30)));
+    let r = run(&mut planner, &square([0.1, 0.1], [0.9, 0.1]), closed, &stop).unwrap();
+    t.join().unwrap();
+    assert!(!r.status.is_solved(), "{:?}", r.status);
+    assert!(started.elapsed() < Duration::from_secs(10));
+}
+
+#[test]
+fn a_panicking_checker_is_an_error_not_an_abort() {
+    static CALLS: AtomicUsize = AtomicUsize::new(0);
+    fn boom(q: &[f64]) -> bool {
+        if CALLS.fetch_add(1, Ordering::Relaxed) == 50 {
+            panic!("checker exploded");
+        }
+        wall(q)
+    }
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1.0)]).unwrap();
+    let e = run(
+        &mut planner,
+        &square([0.1, 0.1], [0.9, 0.1]),
+        boom,
+        &TimeLimit(Duration::from_secs(5)),
+    )
+    .unwrap_err();
+    assert!(
+        matches!(&e, PlanError::Callback(m) if m.contains("exploded")),
+        "{e}"
+    );
+}
+
+#[test]
+fn optimising_planners_stop_at_the_first_solution_when_asked() {
+    let p = square([0.1, 0.1], [0.9, 0.1]);
+    let mut planner = OmplPlanner::new("RRTstar", &[("seed", 4.0)]).unwrap();
+    let started = Instant::now();
+    let r = run(
+        &mut planner,
+        &p,
+        wall,
+        &OnSolution.or(TimeLimit(Duration::from_secs(20))),
+    )
+    .unwrap();
+    assert_eq!(r.status, PlanStatus::ExactSolution);
+    assert!(
+        started.elapsed() < Duration::from_secs(10),
+        "{:?}",
+        started.elapsed()
+    );
+}
+
+struct Capture(std::sync::Mutex<Vec<String>>);
+impl log::Log for Capture {
+    fn enabled(&self, _: &log::Metadata<'_>) -> bool {
+        true
+    }
+    fn log(&self, r: &log::Record<'_>) {
+        if r.target() == "ompl" {
+            if let Ok(mut v) = self.0.lock() {
+                v.push(format!("{}", r.args()));
+            }
+        }
+    }
+    fn flush(&self) {}
+}
+
+#[test]
+fn ompl_log_reaches_the_log_facade() {
+    static LOGGER: std::sync::OnceLock<Capture> = std::sync::OnceLock::new();
+    let logger = LOGGER.get_or_init(|| Capture(std::sync::Mutex::new(Vec::new())));
+    let _ = log::set_logger(logger);
+    log::set_max_level(log::LevelFilter::Trace);
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 5.0)]).unwrap();
+    run(
+        &mut planner,
+        &square([0.1, 0.1], [0.9, 0.1]),
+        wall,
+        &TimeLimit(Duration::from_secs(5)),
+    )
+    .unwrap();
+    let lines = logger.0.lock().unwrap();
+    assert!(lines.iter().any(|l| l.contains("RRTConnect")), "{lines:?}");
+}

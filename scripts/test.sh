@@ -18,6 +18,15 @@ if [ ! -f /usr/include/ompl-1.5/ompl/base/Planner.h ]; then
     exit 1
 fi
 
+# The ONNX keypoint networks (hct-onnx): ONNX Runtime, BlazePose converted to ONNX, the
+# HRNet-shaped model and the test photograph, fetched and checked once, cached in target/models.
+if [ ! -f target/models/pose_landmark_full.onnx ] || [ ! -f target/models/hrnet_w32_shaped.onnx ] \
+    || [ ! -f target/models/libonnxruntime.so.1.31.1 ] || [ ! -f target/models/astronaut.png ]; then
+    echo "== scripts/setup_models.sh (first run: ONNX Runtime, BlazePose, tf2onnx; cached afterwards)"
+    bash scripts/setup_models.sh
+fi
+export HCT_REQUIRE_MODELS=1
+
 echo "== cargo fmt --check"
 cargo fmt --all -- --check
 
@@ -47,6 +56,7 @@ cargo run --release --locked -q -p hct-core --example robots >/dev/null
 cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/snapshot >/dev/null
 cargo run --release --locked -q -p hct-gaze --example closed_loop >/dev/null
 cargo run --release --locked -q -p hct-ffi --features ompl,ruckig --example ompl_planners -- RRTConnect BITstar >/dev/null
+cargo run --release --locked -q -p hct-onnx --example detect >/dev/null
 cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null
 
 echo "all checks passed"

@@ -72,6 +72,14 @@ pub enum HctError {
         /// The operating system's reason.
         reason: String,
     },
+    /// An external component (an inference runtime, a native library) failed.
+    #[error("{what} failed: {reason}")]
+    Backend {
+        /// Which component.
+        what: &'static str,
+        /// Its message.
+        reason: String,
+    },
     /// A name (keypoint, keypart, joint, ...) that hct does not know.
     #[error("unknown {what} `{name}`")]
     Unknown {

@@ -1,0 +1,621 @@
+//! # hct-onnx — a real keypoint network behind hct-core's [`HeatmapModel`]
+//!
+//! Any ONNX heatmap network, described by a TOML file ([`ModelDescription`]: input size,
+//! layout, normalisation, the heatmap output's name, layout and activation, and the
+//! model's channel for each COCO-17 keypoint), run by ONNX Runtime through `ort`. The
+//! runtime is a shared library loaded at run time ([`Runtime::load`]), so a missing or wrong
+//! library is an `Err`, never a download and never a panic.
+//!
+//! The person crop: the previous frame's keypoints when the caller gives them
+//! ([`OnnxHeatmapModel::set_previous`]), else the nearest depth foreground, else the whole
+//! image; widened to the input's aspect ratio; the crop's affine map sends heatmap peaks back
+//! to image pixels (Eq. 3–4 through [`CropTransform`]).
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::Point2;
+use serde::Deserialize;
+
+use hct_core::body::Keypoint;
+use hct_core::heatmap::{CropTransform, Detections2D, Heatmaps};
+use hct_core::pipeline::{ColorImage, HeatmapModel, RgbdFrame};
+use hct_core::HctError;
+
+/// What can go wrong loading a runtime, a description or a model.
+#[derive(Debug, thiserror::Error)]
+#[non_exhaustive]
+pub enum OnnxError {
+    /// The ONNX Runtime shared library is missing or not a usable ONNX Runtime.
+    #[error("ONNX Runtime library `{path}`: {reason}")]
+    Library {
+        /// The path tried.
+        path: String,
+        /// Why it failed.
+        reason: String,
+    },
+    /// A description or model file cannot be read or parsed.
+    #[error("`{path}`: {reason}")]
+    File {
+        /// The path.
+        path: String,
+        /// Why.
+        reason: String,
+    },
+    /// The model's tensors do not match its description.
+    #[error("model `{model}`: {reason}")]
+    Shape {
+        /// The model's name.
+        model: String,
+        /// What disagrees.
+        reason: String,
+    },
+    /// ONNX Runtime failed.
+    #[error("ONNX Runtime: {0}")]
+    Ort(String),
+}
+
+/// Result alias of hct-onnx.
+pub type Result<T, E = OnnxError> = std::result::Result<T, E>;
+
+/// Tensor layout.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Layout {
+    /// Batch, channels, height, width.
+    Nchw,
+    /// Batch, height, width, channels.
+    Nhwc,
+}
+
+/// Channel order of the input.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Channels {
+    /// Red, green, blue.
+    Rgb,
+    /// Blue, green, red.
+    Bgr,
+}
+
+/// The model's input.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct InputSpec {
+    /// Tensor name.
+    pub name: String,
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Layout.
+    pub layout: Layout,
+    /// Channel order.
+    pub channels: Channels,
+    /// `value = (byte · scale − mean[c]) / std[c]`.
+    pub scale: f32,
+    /// Per channel mean.
+    pub mean: [f32; 3],
+    /// Per channel standard deviation.
+    pub std: [f32; 3],
+}
+
+/// What is applied to the heatmap values to make them confidences.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Activation {
+    /// Used as they are (HRNet's heatmaps are in [0, 1] by training).
+    None,
+    /// Logistic function (logits, as BlazePose's).
+    Sigmoid,
+}
+
+/// The heatmap output.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeatmapSpec {
+    /// Tensor name.
+    pub name: String,
+    /// Layout.
+    pub layout: Layout,
+    /// Activation.
+    pub activation: Activation,
+}
+
+/// A model description file.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelDescription {
+    /// Name.
+    pub name: String,
+    /// The `.onnx` file, relative to the models folder given to [`ModelDescription::load`].
+    pub model: PathBuf,
+    /// Input.
+    pub input: InputSpec,
+    /// Heatmap output.
+    pub heatmap: HeatmapSpec,
+    /// The model's heatmap channel for each COCO-17 keypoint.
+    pub keypoints: [usize; Keypoint::COUNT],
+}
+
+/// Where hct looks for models and the runtime: `HCT_MODELS_DIR`, else `target/models` of
+/// this workspace (what `scripts/setup_models.sh` fills).
+pub fn default_models_dir() -> PathBuf {
+    std::env::var_os("HCT_MODELS_DIR").map_or_else(
+        || PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/../target/models")),
+        PathBuf::from,
+    )
+}
+
+/// The descriptions shipped with hct (`hct-onnx/models/`).
+pub fn shipped_description(name: &str) -> PathBuf {
+    PathBuf::from(concat!(env!("CARGO_MANIFEST_DIR"), "/models")).join(format!("{name}.toml"))
+}
+
+impl ModelDescription {
+    /// Reads a description; its `model` path is resolved against `models_dir`. Errors on
+    /// an unreadable file, unknown keys, zero sizes or non-positive std.
+    pub fn load(path: &Path, models_dir: &Path) -> Result<ModelDescription> {
+        let file = |reason: String| OnnxError::File {
+            path: path.display().to_string(),
+            reason,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
+        let mut d: ModelDescription = toml::from_str(&text).map_err(|e| file(e.to_string()))?;
+        if d.input.width == 0 || d.input.height == 0 {
+            return Err(file("input width and height must be > 0".into()));
+        }
+        if !(d.input.scale.is_finite() && d.input.std.iter().all(|s| s.is_finite() && *s > 0.0)) {
+            return Err(file("input scale must be finite and std > 0".into()));
+        }
+        if d.model.is_relative() {
+            d.model = models_dir.join(&d.model);
+        }
+        Ok(d)
+    }
+}
+
+/// A loaded ONNX Runtime.
+pub struct Runtime {
+    env: ort::environment::Environment,
+    path: PathBuf,
+}
+
+impl std::fmt::Debug for Runtime {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Runtime").field("path", &self.path).finish()
+    }
+}
+
+impl Runtime {
+    /// The library path hct uses: `lib`, else `HCT_ORT_LIB`, else `ORT_DYLIB_PATH`, else
+    /// `libonnxruntime.so.1.31.1` in [`default_models_dir`].
+    pub fn library_path(lib: Option<&Path>) -> PathBuf {
+        lib.map(Path::to_path_buf)
+            .or_else(|| std::env::var_os("HCT_ORT_LIB").map(PathBuf::from))
+            .or_else(|| std::env::var_os("ORT_DYLIB_PATH").map(PathBuf::from))
+            .unwrap_or_else(|| default_models_dir().join("libonnxruntime.so.1.31.1"))
+    }
+
+    /// Loads ONNX Runtime from `lib` (see [`Runtime::library_path`]). Errors when the file
+    /// is missing or is not an ONNX Runtime of a compatible version. ONNX Runtime allows one
+    /// environment per process: later calls with the same library share it, a different
+    /// library is an error.
+    pub fn load(lib: Option<&Path>) -> Result<Runtime> {
+        use std::sync::Mutex;
+        static LOADED: Mutex<Option<(PathBuf, ort::environment::Environment)>> = Mutex::new(None);
+        let path = Self::library_path(lib);
+        let bad = |reason: String| OnnxError::Library {
+            path: path.display().to_string(),
+            reason,
+        };
+        if !path.is_file() {
+            return Err(bad(
+                "not found (run scripts/setup_models.sh, or set HCT_ORT_LIB to your libonnxruntime.so)"
+                    .into(),
+            ));
+        }
+        let canonical = path.canonicalize().map_err(|e| bad(e.to_string()))?;
+        let mut loaded = LOADED
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        if let Some((p, env)) = loaded.as_ref() {
+            return if *p == canonical {
+                Ok(Runtime {
+                    env: env.clone(),
+                    path,
+                })
+            } else {
+                Err(bad(format!(
+                    "this process already runs the ONNX Runtime at {}",
+                    p.display()
+                )))
+            };
+        }
+        let builder = ort::init_from(&canonical).map_err(|e| bad(e.to_string()))?;
+        let env = builder
+            .with_name("hct")
+            .build()
+            .map_err(|e| bad(e.to_string()))?;
+        *loaded = Some((canonical, env.clone()));
+        Ok(Runtime { env, path })
+    }
+
+    /// The library this runtime came from.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+}
+
+fn ort_err(e: impl std::fmt::Display) -> OnnxError {
+    OnnxError::Ort(e.to_string())
+}
+
+/// How the person crop is found when there are no previous keypoints.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Region {
+    /// The whole image.
+    FullImage,
+    /// The nearest depth foreground: pixels within `band` metres of the 5th-percentile
+    /// depth; the whole image when the depth has no data.
+    DepthForeground {
+        /// Depth band, metres.
+        band: f64,
+    },
+}
+
+/// An ONNX heatmap network as a [`HeatmapModel`].
+pub struct OnnxHeatmapModel {
+    session: ort::session::Session,
+    desc: ModelDescription,
+    heat: (usize, usize, usize),
+    /// Fallback crop source.
+    pub region: Region,
+    /// Crop margin around the person box (1.25: a quarter more on each axis).
+    pub margin: f64,
+    previous: Vec<Option<Detections2D>>,
+    input: Vec<f32>,
+}
+
+impl std::fmt::Debug for OnnxHeatmapModel {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnnxHeatmapModel")
+            .field("model", &self.desc.name)
+            .finish()
+    }
+}
+
+fn dims(outlet: &ort::value::Outlet) -> Option<Vec<i64>> {
+    outlet
+        .dtype()
+        .tensor_shape()
+        .map(|s| s.iter().copied().collect())
+}
+
+impl OnnxHeatmapModel {
+    /// Loads `desc`'s model into `runtime` (one intra-op thread: the pipeline runs one
+    /// crop per camera). Errors on a missing file or tensors that disagree with `desc`.
+    pub fn new(runtime: &Runtime, desc: ModelDescription) -> Result<Self> {
+        if !desc.model.is_file() {
+            return Err(OnnxError::File {
+                path: desc.model.display().to_string(),
+                reason: "model file not found (run scripts/setup_models.sh)".into(),
+            });
+        }
+        let session = ort::session::Session::builder(&runtime.env)
+            .map_err(ort_err)?
+            .with_intra_threads(1)
+            .map_err(ort_err)?
+            .commit_from_file(&desc.model)
+            .map_err(ort_err)?;
+        let shape_err = |reason: String| OnnxError::Shape {
+            model: desc.name.clone(),
+            reason,
+        };
+        let input = session
+            .inputs()
+            .iter()
+            .find(|o| o.name() == desc.input.name)
+            .ok_or_else(|| {
+                shape_err(format!(
+                    "no input `{}` (inputs: {})",
+                    desc.input.name,
+                    session
+                        .inputs()
+                        .iter()
+                        .map(|o| o.name())
+                        .collect::<Vec<_>>()
+                        .join(", ")
+                ))
+            })?;
+        let (w, h) = (i64::from(desc.input.width), i64::from(desc.input.height));
+        let want = match desc.input.layout {
+            Layout::Nchw => [1, 3, h, w],
+            Layout::Nhwc => [1, h, w, 3],
+        };
+        let got = dims(input).unwrap_or_default();
+        let matches = got.len() == 4 && got.iter().zip(&want).all(|(g, w)| *g < 0 || g == w);
+        if !matches {
+            return Err(shape_err(format!(
+                "input `{}` is {got:?}, the description says {want:?}",
+                desc.input.name
+            )));
+        }
+        let out = session
+            .outputs()
+            .iter()
+            .find(|o| o.name() == desc.heatmap.name)
+            .ok_or_else(|| shape_err(format!("no output `{}`", desc.heatmap.name)))?;
+        let od = dims(out).unwrap_or_default();
+        if od.len() != 4 || od.iter().skip(1).any(|d| *d <= 0) {
+            return Err(shape_err(format!(
+                "heatmap output `{}` is {od:?}, not a fixed 4-D tensor",
+                desc.heatmap.name
+            )));
+        }
+        let heat = match desc.heatmap.layout {
+            Layout::Nchw => (od[1] as usize, od[2] as usize, od[3] as usize),
+            Layout::Nhwc => (od[3] as usize, od[1] as usize, od[2] as usize),
+        };
+        if let Some(k) = desc.keypoints.iter().find(|k| **k >= heat.0) {
+            return Err(shape_err(format!(
+                "keypoint channel {k} but the heatmap has {} channels",
+                heat.0
+            )));
+        }
+        let n = (desc.input.width * desc.input.height * 3) as usize;
+        Ok(OnnxHeatmapModel {
+            session,
+            desc,
+            heat,
+            region: Region::DepthForeground { band: 1.0 },
+            margin: 1.25,
+            previous: Vec::new(),
+            input: vec![0.0; n],
+        })
+    }
+
+    /// The description.
+    pub fn description(&self) -> &ModelDescription {
+        &self.desc
+    }
+
+    /// Heatmap channels, height, width of the model's output.
+    pub fn heatmap_shape(&self) -> (usize, usize, usize) {
+        self.heat
+    }
+
+    /// The previous frame's detections for `camera`: the next crop is their box.
+    pub fn set_previous(&mut self, camera: usize, detections: Option<Detections2D>) {
+        if self.previous.len() <= camera {
+            self.previous.resize(camera + 1, None);
+        }
+        self.previous[camera] = detections;
+    }
+
+    /// The crop box `(left, top, width, height)` for this frame.
+    fn crop(&self, camera: usize, frame: &RgbdFrame, w: f64, h: f64) -> (f64, f64, f64, f64) {
+        let mut bbox: Option<(f64, f64, f64, f64)> = None;
+        fn grow(bbox: &mut Option<(f64, f64, f64, f64)>, x: f64, y: f64) {
+            *bbox = Some(match *bbox {
+                None => (x, y, x, y),
+                Some((a, b, c, d)) => (a.min(x), b.min(y), c.max(x), d.max(y)),
+            });
+        }
+        if let Some(Some(prev)) = self.previous.get(camera) {
+            for p in prev.points() {
+                if p.confidence > 0.3 && p.pixel.x.is_finite() && p.pixel.y.is_finite() {
+                    grow(&mut bbox, p.pixel.x, p.pixel.y);
+                }
+            }
+        }
+        if bbox.is_none() {
+            if let Region::DepthForeground { band } = self.region {
+                let d = frame.depth.data();
+                let mut valid: Vec<f32> = d
+                    .iter()
+                    .copied()
+                    .filter(|v| *v > 0.0 && v.is_finite())
+                    .collect();
+                if valid.len() > 100 {
+                    let k = valid.len() / 20;
+                    let (_, near, _) = valid.select_nth_unstable_by(k, f32::total_cmp);
+                    let near = *near as f64;
+                    let width = frame.depth.width() as usize;
+                    for (i, v) in d.iter().enumerate() {
+                        let v = *v as f64;
+                        if v > 0.0 && v <= near + band {
+                            grow(&mut bbox, (i % width) as f64, (i / width) as f64);
+                        }
+                    }
+                }
+            }
+        }
+        let (x0, y0, x1, y1) = bbox.unwrap_or((0.0, 0.0, w - 1.0, h - 1.0));
+        let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
+        let mut bw = ((x1 - x0) * self.margin).max(16.0);
+        let mut bh = ((y1 - y0) * self.margin).max(16.0);
+        let aspect = f64::from(self.desc.input.width) / f64::from(self.desc.input.height);
+        if bw / bh > aspect {
+            bh = bw / aspect;
+        } else {
+            bw = bh * aspect;
+        }
+        (cx - 0.5 * bw, cy - 0.5 * bh, bw, bh)
+    }
+
+    /// Fills the input tensor from `img` over the crop box (bilinear; outside the image: 0).
+    fn fill_input(&mut self, img: &ColorImage, crop: (f64, f64, f64, f64)) {
+        let spec = &self.desc.input;
+        let (iw, ih) = (spec.width as usize, spec.height as usize);
+        let (w, h) = (img.width() as usize, img.height() as usize);
+        let data = img.data();
+        let (left, top, bw, bh) = crop;
+        let order: [usize; 3] = match spec.channels {
+            Channels::Rgb => [0, 1, 2],
+            Channels::Bgr => [2, 1, 0],
+        };
+        for y in 0..ih {
+            // Input pixel centres map to the centres of the crop regions they cover.
+            let v = top + (y as f64 + 0.5) * bh / ih as f64 - 0.5;
+            for x in 0..iw {
+                let u = left + (x as f64 + 0.5) * bw / iw as f64 - 0.5;
+                let mut px = [0f32; 3];
+                if u > -1.0 && v > -1.0 && u < w as f64 && v < h as f64 {
+                    let (u0, v0) = (u.floor(), v.floor());
+                    let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+                    for (dy, wy) in [(0i64, 1.0 - fv), (1, fv)] {
+                        for (dx, wx) in [(0i64, 1.0 - fu), (1, fu)] {
+                            let (xx, yy) = (u0 as i64 + dx, v0 as i64 + dy);
+                            if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+                                let o = 3 * (yy as usize * w + xx as usize);
+                                for c in 0..3 {
+                                    px[c] += wx * wy * f32::from(data[o + c]);
+                                }
+                            }
+                        }
+                    }
+                }
+                for (k, &c) in order.iter().enumerate() {
+                    let val = (px[c] * spec.scale - spec.mean[k]) / spec.std[k];
+                    let idx = match spec.layout {
+                        Layout::Nchw => k * ih * iw + y * iw + x,
+                        Layout::Nhwc => (y * iw + x) * 3 + k,
+                    };
+                    self.input[idx] = val;
+                }
+            }
+        }
+    }
+
+    /// Runs the network on the crop and returns the COCO-17 heatmaps (activation applied).
+    pub fn run_crop(&mut self, img: &ColorImage, crop: (f64, f64, f64, f64)) -> Result<Heatmaps> {
+        self.fill_input(img, crop);
+        self.run_input()
+    }
+
+    /// The input tensor as last filled (row-major in the description's layout).
+    pub fn input_tensor(&self) -> &[f32] {
+        &self.input
+    }
+
+    /// Only `Session::run` on the input tensor as it is, returning the heatmap output's
+    /// length (benchmarks compare this with Python's `InferenceSession.run`).
+    pub fn run_session(&mut self) -> Result<usize> {
+        let spec = &self.desc.input;
+        let shape: Vec<i64> = match spec.layout {
+            Layout::Nchw => vec![1, 3, i64::from(spec.height), i64::from(spec.width)],
+            Layout::Nhwc => vec![1, i64::from(spec.height), i64::from(spec.width), 3],
+        };
+        let tensor = ort::value::TensorRef::from_array_view((shape, self.input.as_slice()))
+            .map_err(ort_err)?;
+        let outputs = self
+            .session
+            .run(ort::inputs![spec.name.as_str() => tensor])
+            .map_err(ort_err)?;
+        let value = outputs
+            .get(&self.desc.heatmap.name)
+            .ok_or_else(|| OnnxError::Ort(format!("no output `{}`", self.desc.heatmap.name)))?;
+        Ok(value.try_extract_tensor::<f32>().map_err(ort_err)?.1.len())
+    }
+
+    /// Runs the network on the input tensor as it is (what [`OnnxHeatmapModel::run_crop`]
+    /// does after filling it; separate so benchmarks can time the runtime alone).
+    pub fn run_input(&mut self) -> Result<Heatmaps> {
+        let spec = &self.desc.input;
+        let shape: Vec<i64> = match spec.layout {
+            Layout::Nchw => vec![1, 3, i64::from(spec.height), i64::from(spec.width)],
+            Layout::Nhwc => vec![1, i64::from(spec.height), i64::from(spec.width), 3],
+        };
+        let tensor = ort::value::TensorRef::from_array_view((shape, self.input.as_slice()))
+            .map_err(ort_err)?;
+        let outputs = self
+            .session
+            .run(ort::inputs![spec.name.as_str() => tensor])
+            .map_err(ort_err)?;
+        let value = outputs
+            .get(&self.desc.heatmap.name)
+            .ok_or_else(|| OnnxError::Ort(format!("no output `{}`", self.desc.heatmap.name)))?;
+        let (_, raw) = value.try_extract_tensor::<f32>().map_err(ort_err)?;
+        let (c, hh, ww) = self.heat;
+        if raw.len() != c * hh * ww {
+            return Err(OnnxError::Shape {
+                model: self.desc.name.clone(),
+                reason: format!("heatmap has {} values, expected {}", raw.len(), c * hh * ww),
+            });
+        }
+        let act = self.desc.heatmap.activation;
+        let mut out = vec![0f32; Keypoint::COUNT * hh * ww];
+        for (k, &ch) in self.desc.keypoints.iter().enumerate() {
+            for y in 0..hh {
+                for x in 0..ww {
+                    let v = match self.desc.heatmap.layout {
+                        Layout::Nchw => raw[ch * hh * ww + y * ww + x],
+                        Layout::Nhwc => raw[(y * ww + x) * c + ch],
+                    };
+                    out[k * hh * ww + y * ww + x] = match act {
+                        Activation::None => v,
+                        Activation::Sigmoid => 1.0 / (1.0 + (-v).exp()),
+                    };
+                }
+            }
+        }
+        Heatmaps::new(Keypoint::COUNT, hh, ww, out).map_err(|e| OnnxError::Ort(e.to_string()))
+    }
+}
+
+impl HeatmapModel for OnnxHeatmapModel {
+    fn infer(
+        &mut self,
+        camera: usize,
+        frame: &RgbdFrame,
+    ) -> hct_core::Result<(Heatmaps, CropTransform)> {
+        let img = frame.color.as_ref().ok_or(HctError::Empty {
+            what: "colour image (an ONNX keypoint network needs one)",
+        })?;
+        let (w, h) = (f64::from(img.width()), f64::from(img.height()));
+        let crop = self.crop(camera, frame, w, h);
+        let heat = self.run_crop(img, crop).map_err(|e| HctError::Backend {
+            what: "ONNX keypoint network",
+            reason: e.to_string(),
+        })?;
+        let (_, hh, ww) = self.heat;
+        let transform = CropTransform::from_box(crop.0, crop.1, crop.2, crop.3, ww, hh)?;
+        Ok((heat, transform))
+    }
+}
+
+/// Decodes a PNG file (8-bit RGB or RGBA, or grey) into a [`ColorImage`].
+pub fn load_png(path: &Path) -> Result<ColorImage> {
+    let file_err = |reason: String| OnnxError::File {
+        path: path.display().to_string(),
+        reason,
+    };
+    let f = std::fs::File::open(path).map_err(|e| file_err(e.to_string()))?;
+    let mut decoder = png::Decoder::new(std::io::BufReader::new(f));
+    decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
+    let mut reader = decoder.read_info().map_err(|e| file_err(e.to_string()))?;
+    let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
+    let info = reader
+        .next_frame(&mut buf)
+        .map_err(|e| file_err(e.to_string()))?;
+    let px = (info.width * info.height) as usize;
+    let rgb: Vec<u8> = match info.color_type {
+        png::ColorType::Rgb => buf[..3 * px].to_vec(),
+        png::ColorType::Rgba => buf[..4 * px]
+            .chunks(4)
+            .flat_map(|c| [c[0], c[1], c[2]])
+            .collect(),
+        png::ColorType::Grayscale => buf[..px].iter().flat_map(|g| [*g, *g, *g]).collect(),
+        png::ColorType::GrayscaleAlpha => buf[..2 * px]
+            .chunks(2)
+            .flat_map(|c| [c[0], c[0], c[0]])
+            .collect(),
+        other => return Err(file_err(format!("unsupported PNG colour type {other:?}"))),
+    };
+    ColorImage::new(info.width, info.height, rgb).map_err(|e| file_err(e.to_string()))
+}
+
+/// The image's pixel of a detected keypoint, for tests and examples.
+pub fn pixel(d: &Detections2D, k: Keypoint) -> Point2<f64> {
+    d.get(k).pixel
+}

@@ -12,21 +12,11 @@
 
 use std::time::Duration;
 
+use hct_bench::arg;
 use hct_bench::mbm::{data_dir, pct, Suite};
 use hct_plan::{
     planner_by_name, DiscreteMotion, OnSolution, PlanStatus, Termination, TimeLimit, Validity,
 };
-
-fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| {
-            v.parse()
-                .unwrap_or_else(|_| panic!("bad value for {name}: {v}"))
-        })
-        .unwrap_or(default)
-}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();

@@ -16,23 +16,13 @@
 
 use std::time::Duration;
 
+use hct_bench::arg;
 use hct_bench::mbm::{data_dir, pct, Suite};
 use hct_ffi::ruckig::RuckigSmoother;
 use hct_plan::{
     DiscreteMotion, JointState, KinematicLimits, OnSolution, PlanStatus, SmoothStatus, Termination,
     TimeLimit, TrajectorySmoother, Validity,
 };
-
-fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| {
-            v.parse()
-                .unwrap_or_else(|_| panic!("bad value for {name}: {v}"))
-        })
-        .unwrap_or(default)
-}
 
 #[derive(Default)]
 struct Row {

@@ -28,6 +28,21 @@ pub fn hrnet_heatmaps(seed: u64) -> Heatmaps {
     hm
 }
 
+/// The value after `name` in `args`, parsed, else `default` (examples' flag parsing).
+///
+/// # Panics
+/// On a value that does not parse (examples only).
+pub fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
+    args.iter()
+        .position(|a| a == name)
+        .and_then(|i| args.get(i + 1))
+        .map(|v| {
+            v.parse()
+                .unwrap_or_else(|_| panic!("bad value for {name}: {v}"))
+        })
+        .unwrap_or(default)
+}
+
 /// MotionBenchMaker problems (`../shared/data/mbm`, or `HCT_MBM_DIR`): robots, scene
 /// families, and one problem's collision world, shared by the `mbm` and `planner_swap`
 /// examples.

@@ -498,29 +498,12 @@ impl OnnxHeatmapModel {
         &self.input
     }
 
-    /// Only `Session::run` on the input tensor as it is, returning the heatmap output's
-    /// length (benchmarks compare this with Python's `InferenceSession.run`).
-    pub fn run_session(&mut self) -> Result<usize> {
-        let spec = &self.desc.input;
-        let shape: Vec<i64> = match spec.layout {
-            Layout::Nchw => vec![1, 3, i64::from(spec.height), i64::from(spec.width)],
-            Layout::Nhwc => vec![1, i64::from(spec.height), i64::from(spec.width), 3],
-        };
-        let tensor = ort::value::TensorRef::from_array_view((shape, self.input.as_slice()))
-            .map_err(ort_err)?;
-        let outputs = self
-            .session
-            .run(ort::inputs![spec.name.as_str() => tensor])
-            .map_err(ort_err)?;
-        let value = outputs
-            .get(&self.desc.heatmap.name)
-            .ok_or_else(|| OnnxError::Ort(format!("no output `{}`", self.desc.heatmap.name)))?;
-        Ok(value.try_extract_tensor::<f32>().map_err(ort_err)?.1.len())
-    }
-
-    /// Runs the network on the input tensor as it is (what [`OnnxHeatmapModel::run_crop`]
-    /// does after filling it; separate so benchmarks can time the runtime alone).
-    pub fn run_input(&mut self) -> Result<Heatmaps> {
+    /// Runs the session on the input tensor as it is and hands the heatmap output's values
+    /// to `f`.
+    fn with_heatmap<R>(
+        &mut self,
+        f: impl FnOnce(&ModelDescription, (usize, usize, usize), &[f32]) -> R,
+    ) -> Result<R> {
         let spec = &self.desc.input;
         let shape: Vec<i64> = match spec.layout {
             Layout::Nchw => vec![1, 3, i64::from(spec.height), i64::from(spec.width)],
@@ -536,31 +519,53 @@ impl OnnxHeatmapModel {
             .get(&self.desc.heatmap.name)
             .ok_or_else(|| OnnxError::Ort(format!("no output `{}`", self.desc.heatmap.name)))?;
         let (_, raw) = value.try_extract_tensor::<f32>().map_err(ort_err)?;
-        let (c, hh, ww) = self.heat;
-        if raw.len() != c * hh * ww {
-            return Err(OnnxError::Shape {
-                model: self.desc.name.clone(),
-                reason: format!("heatmap has {} values, expected {}", raw.len(), c * hh * ww),
-            });
-        }
-        let act = self.desc.heatmap.activation;
-        let mut out = vec![0f32; Keypoint::COUNT * hh * ww];
-        for (k, &ch) in self.desc.keypoints.iter().enumerate() {
-            for y in 0..hh {
-                for x in 0..ww {
-                    let v = match self.desc.heatmap.layout {
-                        Layout::Nchw => raw[ch * hh * ww + y * ww + x],
-                        Layout::Nhwc => raw[(y * ww + x) * c + ch],
-                    };
-                    out[k * hh * ww + y * ww + x] = match act {
-                        Activation::None => v,
-                        Activation::Sigmoid => 1.0 / (1.0 + (-v).exp()),
-                    };
-                }
+        Ok(f(&self.desc, self.heat, raw))
+    }
+
+    /// Only `Session::run` on the input tensor as it is, returning the heatmap output's
+    /// length (benchmarks compare this with Python's `InferenceSession.run`).
+    pub fn run_session(&mut self) -> Result<usize> {
+        self.with_heatmap(|_, _, raw| raw.len())
+    }
+
+    /// Runs the network on the input tensor as it is (what [`OnnxHeatmapModel::run_crop`]
+    /// does after filling it; separate so benchmarks can time the runtime alone).
+    pub fn run_input(&mut self) -> Result<Heatmaps> {
+        self.with_heatmap(to_heatmaps)?
+    }
+}
+
+/// The COCO-17 channels of a raw heatmap output of shape `heat` (channels, height, width),
+/// activation applied.
+fn to_heatmaps(
+    desc: &ModelDescription,
+    heat: (usize, usize, usize),
+    raw: &[f32],
+) -> Result<Heatmaps> {
+    let (c, hh, ww) = heat;
+    if raw.len() != c * hh * ww {
+        return Err(OnnxError::Shape {
+            model: desc.name.clone(),
+            reason: format!("heatmap has {} values, expected {}", raw.len(), c * hh * ww),
+        });
+    }
+    let act = desc.heatmap.activation;
+    let mut out = vec![0f32; Keypoint::COUNT * hh * ww];
+    for (k, &ch) in desc.keypoints.iter().enumerate() {
+        for y in 0..hh {
+            for x in 0..ww {
+                let v = match desc.heatmap.layout {
+                    Layout::Nchw => raw[ch * hh * ww + y * ww + x],
+                    Layout::Nhwc => raw[(y * ww + x) * c + ch],
+                };
+                out[k * hh * ww + y * ww + x] = match act {
+                    Activation::None => v,
+                    Activation::Sigmoid => 1.0 / (1.0 + (-v).exp()),
+                };
             }
         }
-        Heatmaps::new(Keypoint::COUNT, hh, ww, out).map_err(|e| OnnxError::Ort(e.to_string()))
     }
+    Heatmaps::new(Keypoint::COUNT, hh, ww, out).map_err(|e| OnnxError::Ort(e.to_string()))
 }
 
 impl HeatmapModel for OnnxHeatmapModel {

@@ -164,54 +164,10 @@ impl Shape {
         }
     }
 
-    /// The first hit `t > 0` of the ray `o + t·d` (`d` a unit vector).
+    /// The first hit `t > 0` of the ray `o + t·d` (`d` a unit vector). One ray: for many
+    /// from the same origin, prepare a [`RayCaster`] once.
     pub fn ray_hit(&self, o: &Point3<f64>, d: &Vector3<f64>) -> Option<f64> {
-        match *self {
-            Shape::RoundCone { a, b, ra, rb } => round_cone_hit(o, d, &a, &b, ra, rb),
-            Shape::Ellipsoid {
-                center,
-                rotation,
-                radii,
-            } => {
-                let lo = rotation
-                    .inverse_transform_vector(&(o - center))
-                    .component_div(&radii);
-                let ld = rotation.inverse_transform_vector(d).component_div(&radii);
-                let qa = ld.norm_squared();
-                let qb = lo.dot(&ld);
-                let qc = lo.norm_squared() - 1.0;
-                let disc = qb * qb - qa * qc;
-                if disc < 0.0 {
-                    return None;
-                }
-                let sq = disc.sqrt();
-                first_positive((-qb - sq) / qa, (-qb + sq) / qa)
-            }
-            Shape::Cuboid { pose, half } => {
-                let lo = pose.inverse_transform_point(o);
-                let ld = pose.inverse_transform_vector(d);
-                let (mut t0, mut t1) = (f64::NEG_INFINITY, f64::INFINITY);
-                for i in 0..3 {
-                    if ld[i].abs() < 1e-15 {
-                        if lo[i].abs() > half[i] {
-                            return None;
-                        }
-                        continue;
-                    }
-                    let inv = 1.0 / ld[i];
-                    let (mut ta, mut tb) = ((-half[i] - lo[i]) * inv, (half[i] - lo[i]) * inv);
-                    if ta > tb {
-                        std::mem::swap(&mut ta, &mut tb);
-                    }
-                    t0 = t0.max(ta);
-                    t1 = t1.min(tb);
-                }
-                if t0 > t1 {
-                    return None;
-                }
-                first_positive(t0, t1)
-            }
-        }
+        RayCaster::new(self, o).hit(d)
     }
 }
 
@@ -222,64 +178,6 @@ fn first_positive(t0: f64, t1: f64) -> Option<f64> {
         Some(t1)
     } else {
         None
-    }
-}
-
-fn sphere_hit(o: &Point3<f64>, d: &Vector3<f64>, c: &Point3<f64>, r: f64) -> Option<f64> {
-    let oc = o - c;
-    let b = oc.dot(d);
-    let h = b * b - oc.norm_squared() + r * r;
-    if h < 0.0 {
-        return None;
-    }
-    let sq = h.sqrt();
-    first_positive(-b - sq, -b + sq)
-}
-
-/// Ray against a round cone (after Quílez, "intersectors"), `d` a unit vector.
-fn round_cone_hit(
-    o: &Point3<f64>,
-    d: &Vector3<f64>,
-    a: &Point3<f64>,
-    b: &Point3<f64>,
-    ra: f64,
-    rb: f64,
-) -> Option<f64> {
-    let ba = b - a;
-    let rr = ra - rb;
-    let m0 = ba.norm_squared();
-    let d2 = m0 - rr * rr;
-    if d2 <= 1e-12 {
-        // One sphere contains the other.
-        return if ra >= rb {
-            sphere_hit(o, d, a, ra)
-        } else {
-            sphere_hit(o, d, b, rb)
-        };
-    }
-    let oa = o - a;
-    let m1 = ba.dot(&oa);
-    let m2 = ba.dot(d);
-    let m3 = d.dot(&oa);
-    let m5 = oa.norm_squared();
-    let k2 = d2 - m2 * m2;
-    let k1 = d2 * m3 - m1 * m2 + m2 * rr * ra;
-    let k0 = d2 * m5 - m1 * m1 + m1 * rr * ra * 2.0 - m0 * ra * ra;
-    let h = k1 * k1 - k0 * k2;
-    if h < 0.0 {
-        return None;
-    }
-    if k2.abs() > 1e-14 {
-        let t = (-h.sqrt() - k1) / k2;
-        let y = m1 - ra * rr + t * m2;
-        if t > 0.0 && y > 0.0 && y < d2 {
-            return Some(t);
-        }
-    }
-    // The caps: the first hit of either end sphere (the body was missed on the near side).
-    match (sphere_hit(o, d, a, ra), sphere_hit(o, d, b, rb)) {
-        (Some(x), Some(y)) => Some(x.min(y)),
-        (x, y) => x.or(y),
     }
 }
 
@@ -333,6 +231,13 @@ mod tests {
                 b: Point3::new(0.1, 0.0, 0.0),
                 ra: 0.05,
                 rb: 0.05,
+            },
+            // One end sphere swallows the other: a sphere.
+            Shape::RoundCone {
+                a: Point3::new(0.0, -0.1, 0.0),
+                b: Point3::new(0.0, -0.1, 0.01),
+                ra: 0.06,
+                rb: 0.03,
             },
             Shape::Ellipsoid {
                 center: Point3::new(0.0, 0.1, 0.0),
@@ -598,50 +503,4 @@ fn sphere_quadratic(b: f64, c: f64) -> Option<f64> {
     }
     let sq = h.sqrt();
     first_positive(-b - sq, -b + sq)
-}
-
-#[cfg(test)]
-mod caster_tests {
-    use super::*;
-
-    #[test]
-    fn prepared_caster_agrees_with_the_direct_intersection() {
-        let o = Point3::new(1.5, -0.4, 0.8);
-        let shapes = [
-            Shape::RoundCone {
-                a: Point3::new(0.0, 0.0, 0.0),
-                b: Point3::new(0.0, 0.3, 0.1),
-                ra: 0.06,
-                rb: 0.03,
-            },
-            Shape::RoundCone {
-                a: Point3::new(0.0, 0.0, 0.0),
-                b: Point3::new(0.0, 0.0, 0.01),
-                ra: 0.06,
-                rb: 0.03,
-            },
-            Shape::Ellipsoid {
-                center: Point3::new(0.0, 0.1, 0.0),
-                rotation: UnitQuaternion::from_euler_angles(0.3, 0.2, 0.1),
-                radii: Vector3::new(0.1, 0.2, 0.3),
-            },
-            Shape::Cuboid {
-                pose: Isometry3::new(Vector3::new(0.0, 0.0, 0.1), Vector3::new(0.0, 0.0, 0.4)),
-                half: Vector3::new(0.2, 0.1, 0.02),
-            },
-        ];
-        for s in &shapes {
-            let caster = RayCaster::new(s, &o);
-            for i in 0..500 {
-                let j = i as f64;
-                let target = Point3::new((j * 0.37).sin(), (j * 0.73).cos(), (j * 1.1).sin()) * 0.3;
-                let d = (target - o).normalize();
-                match (s.ray_hit(&o, &d), caster.hit(&d)) {
-                    (Some(a), Some(b)) => assert!((a - b).abs() < 1e-9),
-                    (None, None) => {}
-                    other => panic!("{s:?}: {other:?}"),
-                }
-            }
-        }
-    }
 }

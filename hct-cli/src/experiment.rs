@@ -31,6 +31,7 @@ use hct_gaze::risk::PlannedArm;
 use hct_gaze::scheduler::{
     FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon,
 };
+use hct_gaze::smooth::{SmoothSettings, Smoothed};
 use hct_sim::cell::Cell;
 use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
@@ -59,9 +60,10 @@ pub const WORKSPACE_TOLERANCE: f64 = 0.1;
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Scheduler {
-    /// [`RecedingHorizon`] (the paper's section 5.1), default settings.
+    /// [`RecedingHorizon`] (the paper's section 5.1), default settings, its targets turned
+    /// into set-points by the command QP ([`Smoothed`]).
     RecedingHorizon,
-    /// [`GreedyGaze`], one step.
+    /// [`GreedyGaze`], one step, through the same QP.
     Greedy,
 }
 
@@ -321,12 +323,14 @@ pub fn run_trial(
     let mut belief = HumanBelief::new(centre, &model, 0.0, BeliefSettings::default())?;
     let mut scheduler: Box<dyn GazeScheduler> = match system.kind {
         SystemKind::Fixed => Box::new(FixedGaze),
-        SystemKind::Active(Scheduler::RecedingHorizon) => {
-            Box::new(RecedingHorizon::new(HorizonSettings::default())?)
-        }
-        SystemKind::Active(Scheduler::Greedy) => {
-            Box::new(GreedyGaze::new(HorizonSettings::default())?)
-        }
+        SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
+            RecedingHorizon::new(HorizonSettings::default())?,
+            SmoothSettings::default(),
+        )),
+        SystemKind::Active(Scheduler::Greedy) => Box::new(Smoothed::new(
+            GreedyGaze::new(HorizonSettings::default())?,
+            SmoothSettings::default(),
+        )),
     };
     let mut gaze_time = 0.0;
     let mut travel = 0.0;

@@ -37,6 +37,13 @@ fn bench(c: &mut Criterion) {
     c.bench_function("receding horizon, 2 cameras, M = 5, beam 8", |b| {
         b.iter(|| std::hint::black_box(rh.decide(&input).unwrap()))
     });
+    let mut qp = hct_gaze::smooth::Smoothed::new(
+        RecedingHorizon::new(HorizonSettings::default()).unwrap(),
+        hct_gaze::smooth::SmoothSettings::default(),
+    );
+    c.bench_function("receding horizon + command QP (clarabel), 2 cameras", |b| {
+        b.iter(|| std::hint::black_box(qp.decide(&input).unwrap()))
+    });
     let mut g = GreedyGaze::new(HorizonSettings::default()).unwrap();
     c.bench_function("greedy one-step, 2 cameras", |b| {
         b.iter(|| std::hint::black_box(g.decide(&input).unwrap()))

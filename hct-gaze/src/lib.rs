@@ -20,5 +20,6 @@ pub mod error;
 pub mod risk;
 pub mod scenario;
 pub mod scheduler;
+pub mod smooth;
 
 pub use error::{GazeError, Result};

@@ -34,7 +34,12 @@ proptest! {
             let (p, t) = l.clamp(pans[c], tilts[c]);
             sc.states[c] = PanTiltState { pan: p, tilt: t, ..Default::default() };
         }
-        let mut rh = RecedingHorizon::new(HorizonSettings::default()).unwrap();
+        let mut plain = RecedingHorizon::new(HorizonSettings::default()).unwrap();
+        let mut smoothed = hct_gaze::smooth::Smoothed::new(
+            RecedingHorizon::new(HorizonSettings::default()).unwrap(),
+            hct_gaze::smooth::SmoothSettings::default(),
+        );
+        let rh: &mut dyn GazeScheduler = if cycles % 2 == 0 { &mut plain } else { &mut smoothed };
         let dt = 0.1;
         for cycle in 0..cycles {
             let forecast = arm(&sc);

@@ -1,0 +1,314 @@
+//! A smooth command profile within the servo limits: the QP (solved by Clarabel) that turns a
+//! scheduler's gaze target into the next cycle's set-point.
+//!
+//! Per axis, over `cycles` cycles of `substeps` constant-acceleration pieces each, choose the
+//! accelerations `a` minimising
+//!
+//! `Σ_k (θ_k − θ*)² + w_j Σ_k ((a_k − a_{k−1}) h)² + w_v ω_K²`
+//!
+//! subject to `|a_k| ≤ a_max`, `|ω_k| ≤ v_max` and `θ_lo ≤ θ_k ≤ θ_hi` at every piece end,
+//! from the axis's current angle and rate, with `θ_k = θ_0 + k h ω_0 + h² Σ_{i<k} (k − i − ½) a_i`
+//! and `ω_k = ω_0 + h Σ_{i<k} a_i` (exact for piecewise-constant acceleration). The command is
+//! `θ` after one cycle: reachable within the limits by construction, and a jerk-penalised
+//! approach instead of a jump to a far target. Receding horizon: re-solved every cycle.
+
+use clarabel::algebra::CscMatrix;
+use clarabel::solver::{
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+};
+
+use hct_core::mount::{PanTiltMount, PanTiltState};
+
+use crate::error::{GazeError, Result};
+use crate::scheduler::{GazeDecision, GazeInput, GazeScheduler};
+
+/// Settings of the command QP.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SmoothSettings {
+    /// Cycles of look-ahead.
+    pub cycles: usize,
+    /// Constant-acceleration pieces per cycle.
+    pub substeps: usize,
+    /// Weight of the jerk term.
+    pub jerk_weight: f64,
+    /// Weight of the final rate (arrive at rest).
+    pub rest_weight: f64,
+}
+
+impl Default for SmoothSettings {
+    fn default() -> Self {
+        SmoothSettings {
+            cycles: 3,
+            substeps: 4,
+            jerk_weight: 1e-4,
+            rest_weight: 1e-2,
+        }
+    }
+}
+
+/// How one axis's command came out.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SmoothOutcome {
+    /// Clarabel solved the QP.
+    Solved,
+    /// The QP had no solution (a state already past its limits): the raw target, clamped to
+    /// what one cycle can reach, was used.
+    Fallback,
+}
+
+/// The next set-point of one axis: `(angle, outcome)`.
+#[allow(clippy::too_many_arguments)]
+pub fn smooth_axis(
+    angle: f64,
+    rate: f64,
+    target: f64,
+    range: (f64, f64),
+    max_speed: f64,
+    max_accel: f64,
+    dt: f64,
+    s: &SmoothSettings,
+) -> Result<(f64, SmoothOutcome)> {
+    if !(angle.is_finite() && rate.is_finite() && target.is_finite() && dt.is_finite() && dt > 0.0)
+    {
+        return Err(GazeError::NonFinite {
+            what: "command smoothing input",
+        });
+    }
+    if s.cycles == 0 || s.substeps == 0 || !(s.jerk_weight >= 0.0 && s.rest_weight >= 0.0) {
+        return Err(GazeError::InvalidSetting {
+            name: "smooth",
+            reason: "cycles, substeps >= 1 and weights >= 0".into(),
+        });
+    }
+    let target = target.clamp(range.0, range.1);
+    let n = s.cycles * s.substeps;
+    let h = dt / s.substeps as f64;
+    // θ_k = c_k + Σ_i G[k][i] a_i for k = 1..=n (row k−1).
+    let g = |k: usize, i: usize| {
+        if i < k {
+            h * h * (k as f64 - i as f64 - 0.5)
+        } else {
+            0.0
+        }
+    };
+    let c = |k: usize| angle + k as f64 * h * rate;
+    // Dense objective in the upper triangle.
+    let mut p = vec![vec![0.0; n]; n];
+    let mut q = vec![0.0; n];
+    for k in 1..=n {
+        for i in 0..k {
+            q[i] += 2.0 * g(k, i) * (c(k) - target);
+            for (j, pij) in p[i].iter_mut().enumerate().take(k).skip(i) {
+                *pij += 2.0 * g(k, i) * g(k, j);
+            }
+        }
+    }
+    let wj = s.jerk_weight * h * h;
+    for k in 1..n {
+        p[k - 1][k - 1] += 2.0 * wj;
+        p[k][k] += 2.0 * wj;
+        p[k - 1][k] -= 2.0 * wj;
+    }
+    let wv = s.rest_weight;
+    for (i, (qi, row)) in q.iter_mut().zip(p.iter_mut()).enumerate() {
+        *qi += 2.0 * wv * h * rate;
+        for pij in row.iter_mut().skip(i) {
+            *pij += 2.0 * wv * h * h;
+        }
+    }
+    let p_csc = upper_csc(&p);
+    // Constraints A a ≤ b.
+    let mut rows: Vec<Vec<f64>> = Vec::new();
+    let mut b = Vec::new();
+    for i in 0..n {
+        let mut r = vec![0.0; n];
+        r[i] = 1.0;
+        rows.push(r.clone());
+        b.push(max_accel);
+        r[i] = -1.0;
+        rows.push(r);
+        b.push(max_accel);
+    }
+    for k in 1..=n {
+        let vel: Vec<f64> = (0..n).map(|i| if i < k { h } else { 0.0 }).collect();
+        rows.push(vel.clone());
+        b.push(max_speed - rate);
+        rows.push(vel.iter().map(|x| -x).collect());
+        b.push(max_speed + rate);
+        let pos: Vec<f64> = (0..n).map(|i| g(k, i)).collect();
+        rows.push(pos.clone());
+        b.push(range.1 - c(k));
+        rows.push(pos.iter().map(|x| -x).collect());
+        b.push(c(k) - range.0);
+    }
+    let a_csc = dense_csc(&rows, n);
+    let settings = DefaultSettingsBuilder::default()
+        .verbose(false)
+        .build()
+        .map_err(|e| GazeError::InvalidSetting {
+            name: "clarabel settings",
+            reason: format!("{e:?}"),
+        })?;
+    let cones = [NonnegativeConeT(b.len())];
+    let mut solver = DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, settings).map_err(|e| {
+        GazeError::InvalidSetting {
+            name: "command QP",
+            reason: format!("{e:?}"),
+        }
+    })?;
+    solver.solve();
+    match solver.solution.status {
+        SolverStatus::Solved | SolverStatus::AlmostSolved => {
+            let a = &solver.solution.x;
+            let k = s.substeps;
+            let theta = c(k) + (0..n).map(|i| g(k, i) * a[i]).sum::<f64>();
+            Ok((theta.clamp(range.0, range.1), SmoothOutcome::Solved))
+        }
+        _ => {
+            let reach = max_speed * dt;
+            let step = (target - angle).clamp(-reach, reach);
+            Ok((
+                (angle + step).clamp(range.0, range.1),
+                SmoothOutcome::Fallback,
+            ))
+        }
+    }
+}
+
+fn upper_csc(p: &[Vec<f64>]) -> CscMatrix<f64> {
+    let n = p.len();
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+    for j in 0..n {
+        for (i, row) in p.iter().enumerate().take(j + 1) {
+            if row[j] != 0.0 {
+                rowval.push(i);
+                nzval.push(row[j]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(n, n, colptr, rowval, nzval)
+}
+
+fn dense_csc(rows: &[Vec<f64>], n: usize) -> CscMatrix<f64> {
+    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
+    for j in 0..n {
+        for (i, r) in rows.iter().enumerate() {
+            if r[j] != 0.0 {
+                rowval.push(i);
+                nzval.push(r[j]);
+            }
+        }
+        colptr.push(rowval.len());
+    }
+    CscMatrix::new(rows.len(), n, colptr, rowval, nzval)
+}
+
+/// The next set-points of a mount for a `(pan, tilt)` target.
+pub fn smooth_command(
+    mount: &PanTiltMount,
+    state: &PanTiltState,
+    target: (f64, f64),
+    dt: f64,
+    s: &SmoothSettings,
+) -> Result<((f64, f64), [SmoothOutcome; 2])> {
+    let l = mount.limits();
+    let (p, op) = smooth_axis(
+        state.pan,
+        state.pan_rate,
+        target.0,
+        l.pan,
+        l.max_speed,
+        l.max_accel,
+        dt,
+        s,
+    )?;
+    let (t, ot) = smooth_axis(
+        state.tilt,
+        state.tilt_rate,
+        target.1,
+        l.tilt,
+        l.max_speed,
+        l.max_accel,
+        dt,
+        s,
+    )?;
+    Ok(((p, t), [op, ot]))
+}
+
+/// Any scheduler with its targets turned into smooth set-points by the QP.
+#[derive(Debug, Clone)]
+pub struct Smoothed<S> {
+    /// The scheduler choosing targets.
+    pub inner: S,
+    /// QP settings.
+    pub settings: SmoothSettings,
+    name: String,
+}
+
+impl<S: GazeScheduler> Smoothed<S> {
+    /// Wraps `inner`.
+    pub fn new(inner: S, settings: SmoothSettings) -> Self {
+        let name = format!("{}+qp", inner.name());
+        Smoothed {
+            inner,
+            settings,
+            name,
+        }
+    }
+}
+
+impl<S: GazeScheduler> GazeScheduler for Smoothed<S> {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
+        let mut d = self.inner.decide(input)?;
+        for (i, cmd) in d.commands.iter_mut().enumerate() {
+            if let Some(target) = *cmd {
+                let (Some(m), Some(st)) = (input.mounts.get(i), input.states.get(i)) else {
+                    continue;
+                };
+                *cmd = Some(smooth_command(m, st, target, input.dt, &self.settings)?.0);
+            }
+        }
+        Ok(d)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn set_points_approach_the_target_within_one_cycles_reach() {
+        let s = SmoothSettings::default();
+        let (vmax, amax, dt) = (std::f64::consts::PI, 15.0, 0.1);
+        let mut angle = 0.0;
+        let mut rate: f64 = 0.0;
+        let mut last = 0.0;
+        for _ in 0..30 {
+            let (next, o) = smooth_axis(angle, rate, 1.5, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
+            assert_eq!(o, SmoothOutcome::Solved);
+            // One cycle's reach from the current rate under the acceleration limit.
+            assert!(
+                (next - angle).abs() <= vmax * dt + 1e-6,
+                "{next} from {angle}"
+            );
+            let new_rate = (next - angle) / dt;
+            assert!((new_rate - rate).abs() <= 2.0 * amax * dt + 1e-6);
+            rate = new_rate;
+            last = angle;
+            angle = next;
+        }
+        assert!(
+            (angle - 1.5).abs() < 1e-3 && (angle - last).abs() < 1e-3,
+            "{angle}"
+        );
+        // The range is respected even for a target beyond it.
+        let (next, _) = smooth_axis(1.95, 1.0, 5.0, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
+        assert!(next <= 2.0);
+        assert!(smooth_axis(f64::NAN, 0.0, 1.0, (-2.0, 2.0), vmax, amax, dt, &s).is_err());
+    }
+}

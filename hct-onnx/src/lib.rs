@@ -13,7 +13,6 @@
 
 use std::path::{Path, PathBuf};
 
-use nalgebra::Point2;
 use serde::Deserialize;
 
 use hct_core::body::Keypoint;
@@ -618,9 +617,4 @@ pub fn load_png(path: &Path) -> Result<ColorImage> {
         other => return Err(file_err(format!("unsupported PNG colour type {other:?}"))),
     };
     ColorImage::new(info.width, info.height, rgb).map_err(|e| file_err(e.to_string()))
-}
-
-/// The image's pixel of a detected keypoint, for tests and examples.
-pub fn pixel(d: &Detections2D, k: Keypoint) -> Point2<f64> {
-    d.get(k).pixel
 }

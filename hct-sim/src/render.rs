@@ -1,10 +1,10 @@
 //! Depth rendering of the cell by ray casting, with the RealSense D435 error model.
 //!
 //! The room is the inside of a box (floor, walls, ceiling); furniture, the arm's link
-//! envelopes and the person's solids are [`Shape`]s. Per camera the room is solved in closed
-//! form for every pixel (the depth to a plane is `dist / (a·u + b·v + c)`: three divisions,
-//! no square root) and each solid is only ray-cast inside the pixel rectangle of its
-//! axis-aligned bounding box in the camera frame. Noise: `σ_z = z² s / (f B)` (`sensors.md`), holes on the far side of
+//! envelopes and the person's solids are [`Shape`]s. Per camera each solid is ray-cast only
+//! inside the pixel rectangle of its axis-aligned bounding box in the camera frame, front to
+//! back; the room is then solved in closed form for the pixels no solid covers (the nearest
+//! wall is `1 / max_i(den_i / num_i)` with `den_i` affine in the pixel: one division). Noise: `σ_z = z² s / (f B)` (`sensors.md`), holes on the far side of
 //! depth edges, random dropouts, and 0 outside the valid range.
 
 use nalgebra::{Point3, Vector3};
@@ -121,44 +121,15 @@ pub fn render(
     let r = rot.matrix();
     let o = pose.translation.vector;
     let mut z = vec![f32::INFINITY; w * h];
+    // Normalised image coordinates of every column and row (no division per pixel).
+    let xs: Vec<f64> = (0..w).map(|u| (u as f64 - k.cx) / k.fx).collect();
+    let ys: Vec<f64> = (0..h).map(|v| (v as f64 - k.cy) / k.fy).collect();
+    // 1 / |(x, y, 1)| per pixel, once: solids overlap, so most pixels are cast several times.
+    let inv_norm: Vec<f64> = ys
+        .iter()
+        .flat_map(|y| xs.iter().map(move |x| 1.0 / (x * x + y * y + 1.0).sqrt()))
+        .collect();
     let mut labels = vec![Surface::Room as u8; w * h];
-
-    // Room (the inside of a box, camera inside): along world axis i the ray leaves through
-    // the wall it heads for at depth num_i / den_i, with den_i = a_i·x + b_i·y + c_i affine
-    // in the pixel and num_i the signed distance to that wall. The nearest wall is
-    // 1 / max_i(den_i / num_i): one division per pixel.
-    let mut planes = [[0.0f64; 3]; 3];
-    let mut inv_num = [(0.0f64, 0.0f64); 3];
-    for i in 0..3 {
-        planes[i] = [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
-        let (lo, hi) = (world.room_min[i] - o[i], world.room_max[i] - o[i]);
-        let inv = |x: f64| if x.abs() > 1e-12 { 1.0 / x } else { 0.0 };
-        inv_num[i] = (inv(lo), inv(hi));
-    }
-    for v in 0..h {
-        let y = (v as f64 - k.cy) / k.fy;
-        let row = &mut z[v * w..(v + 1) * w];
-        let base: [f64; 3] = std::array::from_fn(|i| planes[i][1] * y + planes[i][2]);
-        for (u, cell) in row.iter_mut().enumerate() {
-            let x = (u as f64 - k.cx) / k.fx;
-            let mut best = 0.0f64;
-            for i in 0..3 {
-                let den = planes[i][0] * x + base[i];
-                let q = den
-                    * if den > 0.0 {
-                        inv_num[i].1
-                    } else {
-                        inv_num[i].0
-                    };
-                best = best.max(q);
-            }
-            *cell = if best > 0.0 {
-                (1.0 / best) as f32
-            } else {
-                f32::INFINITY
-            };
-        }
-    }
 
     // Solids, in the camera frame, inside their bounding rectangles.
     let origin = Point3::origin();
@@ -180,17 +151,15 @@ pub fn render(
             continue;
         };
         let zmin = (c.z - half.z) as f32;
-        for v in v0..=v1 {
-            let y = (v as f64 - k.cy) / k.fy;
+        for (v, &y) in ys.iter().enumerate().take(v1 + 1).skip(v0) {
             let row = v * w;
-            for u in u0..=u1 {
+            for (u, &x) in xs.iter().enumerate().take(u1 + 1).skip(u0) {
                 let i = row + u;
                 // Something nearer than the whole shape is already there.
                 if z[i] <= zmin {
                     continue;
                 }
-                let x = (u as f64 - k.cx) / k.fx;
-                let inv_n = 1.0 / (x * x + y * y + 1.0).sqrt();
+                let inv_n = inv_norm[i];
                 let d = Vector3::new(x * inv_n, y * inv_n, inv_n);
                 if let Some(t) = caster.hit(&d) {
                     let depth = (t * inv_n) as f32;
@@ -202,6 +171,46 @@ pub fn render(
             }
         }
     }
+    // Room, last and only where no solid is (the inside of a box, camera inside): along world axis i the ray leaves through
+    // the wall it heads for at depth num_i / den_i, with den_i = a_i·x + b_i·y + c_i affine
+    // in the pixel and num_i the signed distance to that wall. The nearest wall is
+    // 1 / max_i(den_i / num_i): one division per pixel.
+    let mut planes = [[0.0f64; 3]; 3];
+    let mut inv_num = [(0.0f64, 0.0f64); 3];
+    for i in 0..3 {
+        planes[i] = [r[(i, 0)], r[(i, 1)], r[(i, 2)]];
+        let (lo, hi) = (world.room_min[i] - o[i], world.room_max[i] - o[i]);
+        let inv = |x: f64| if x.abs() > 1e-12 { 1.0 / x } else { 0.0 };
+        inv_num[i] = (inv(lo), inv(hi));
+    }
+    for v in 0..h {
+        let y = ys[v];
+        let row = &mut z[v * w..(v + 1) * w];
+        let base: [f64; 3] = std::array::from_fn(|i| planes[i][1] * y + planes[i][2]);
+        for (cell, &x) in row.iter_mut().zip(&xs) {
+            // A solid is already nearer than any wall.
+            if cell.is_finite() {
+                continue;
+            }
+            let mut best = 0.0f64;
+            for i in 0..3 {
+                let den = planes[i][0] * x + base[i];
+                let q = den
+                    * if den > 0.0 {
+                        inv_num[i].1
+                    } else {
+                        inv_num[i].0
+                    };
+                best = best.max(q);
+            }
+            *cell = if best > 0.0 {
+                1.0 / best as f32
+            } else {
+                f32::INFINITY
+            };
+        }
+    }
+
     for d in z.iter_mut() {
         if !d.is_finite() {
             *d = 0.0;
@@ -262,16 +271,19 @@ fn apply_noise(z: &mut [f32], w: usize, h: usize, spec: &DepthNoiseSpec, rng: &m
     // Holes on the far side of depth edges, decided on the true depth.
     let mut hole = vec![false; w * h];
     if p_edge > 0 {
+        let mut edge = |i: usize, j: usize, rng: &mut SplitMix64| {
+            if (z[i] - z[j]).abs() > thr && (rng.next_u64() >> 44) < p_edge {
+                hole[if z[i] > z[j] { i } else { j }] = true;
+            }
+        };
         for v in 0..h {
             for u in 0..w {
                 let i = v * w + u;
-                for j in [(u + 1 < w).then_some(i + 1), (v + 1 < h).then_some(i + w)]
-                    .into_iter()
-                    .flatten()
-                {
-                    if (z[i] - z[j]).abs() > thr && (rng.next_u64() >> 44) < p_edge {
-                        hole[if z[i] > z[j] { i } else { j }] = true;
-                    }
+                if u + 1 < w {
+                    edge(i, i + 1, rng);
+                }
+                if v + 1 < h {
+                    edge(i, i + w, rng);
                 }
             }
         }

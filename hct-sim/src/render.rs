@@ -171,10 +171,10 @@ pub fn render(
             }
         }
     }
-    // Room, last and only where no solid is (the inside of a box, camera inside): along world axis i the ray leaves through
-    // the wall it heads for at depth num_i / den_i, with den_i = a_i·x + b_i·y + c_i affine
-    // in the pixel and num_i the signed distance to that wall. The nearest wall is
-    // 1 / max_i(den_i / num_i): one division per pixel.
+    // Room, last and only where no solid is (the inside of a box, camera inside): along
+    // world axis i the ray leaves through the wall it heads for at depth num_i / den_i, with
+    // den_i = a_i·x + b_i·y + c_i affine in the pixel and num_i the signed distance to that
+    // wall. The nearest wall is 1 / max_i(den_i / num_i): one division per pixel.
     let mut planes = [[0.0f64; 3]; 3];
     let mut inv_num = [(0.0f64, 0.0f64); 3];
     for i in 0..3 {

@@ -80,7 +80,10 @@ fn parse() -> Result<Args, String> {
             "--out" => a.out = PathBuf::from(value("--out")?),
             "--quiet" => a.quiet = true,
             "--paper-masks" => a.options.prior_below_confidence = None,
-            "-h" | "--help" => return Err(USAGE.into()),
+            "-h" | "--help" => {
+                println!("{USAGE}");
+                std::process::exit(0);
+            }
             other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
         }
     }

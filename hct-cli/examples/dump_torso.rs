@@ -2,27 +2,20 @@
 //! trust region throws the torso away, and prints that frame's tree input as JSON (the
 //! fixture of hct-core's `tree_regression` test).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
-use hct_core::body::{BodyModel, BodyState, Keypart};
-use hct_core::depth::DiscMean;
+use hct_cli::experiment::{Perceived, Perception};
+use hct_core::body::{BodyState, Keypart};
 use hct_core::icp::IcpSettings;
-use hct_core::pipeline::{
-    sense_body, BodySettings, CameraView, HeatmapDetector, KeypointDetector, KeypointEstimator,
-};
+use hct_core::pipeline::BodySettings;
 use hct_core::tree::{estimate_tree, TreeSettings};
 use hct_sim::cell::Cell;
-use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
 fn main() {
     let scene = Scene::paper_scenes().unwrap()[0].clone();
     let sys = hct_cli::VisualSystem::single_fixed();
     let scene = sys.scene_for(&scene).unwrap();
     let mut cell = Cell::new(&scene, 1000).unwrap();
-    let mut det = HeatmapDetector {
-        model: SimHeatmapModel::new(scene.detector, 1000),
-        decode: Default::default(),
-    };
-    let mut est = KeypointEstimator::paper(1).unwrap();
-    let model = BodyModel::default();
+    // Default keypart settings: the fixture was made with them.
+    let mut perception = Perception::new(&scene, 1000, BodySettings::default()).unwrap();
     let loose = TreeSettings {
         icp: IcpSettings {
             max_step: (1e9, 1e9),
@@ -33,27 +26,14 @@ fn main() {
     };
     for _ in 0..100 {
         let f = cell.step(&[]).unwrap();
-        det.model.set_truth(&f.truth);
-        let d = det.detect(0, &f.frames[0]).unwrap();
-        let views = [CameraView {
-            camera: &f.frames[0].camera,
-            depth: &f.frames[0].depth,
-            detections: &d,
-        }];
-        let kf = est.estimate(&views).unwrap();
-        let body = sense_body(
-            &model,
-            &views,
-            &kf,
-            &DiscMean::default(),
-            &f.robot_envelopes,
-            &BodyState::default(),
-            &BodySettings::default(),
-        )
-        .unwrap();
+        let Perceived {
+            keypoints: kf,
+            body,
+            ..
+        } = perception.step(&f, &BodyState::default()).unwrap();
         let fused = kf.fused.map(|x| x.map(|x| x.position));
         let Some(e) = estimate_tree(
-            &model,
+            &perception.model,
             &fused,
             &body.clouds,
             &body.observed,

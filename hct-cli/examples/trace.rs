@@ -6,13 +6,9 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
-use hct_core::depth::DiscMean;
-use hct_core::pipeline::{
-    sense_body, BodySettings, CameraView, HeatmapDetector, KeypointDetector, KeypointEstimator,
-};
+use hct_cli::experiment::{Perceived, Perception};
+use hct_core::body::{BodyState, Keypart, Keypoint};
 use hct_sim::cell::{Cell, Visibility};
-use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
 
 fn main() {
@@ -25,41 +21,26 @@ fn main() {
     let frames: usize = args.get(3).map_or(30, |s| s.parse().unwrap());
     let scene = sys.scene_for(&scene).unwrap();
     let mut cell = Cell::new(&scene, 1000).unwrap();
-    let n = scene.cameras.len();
-    let mut det = HeatmapDetector {
-        model: SimHeatmapModel::new(scene.detector, 1000),
-        decode: Default::default(),
-    };
-    let mut est = KeypointEstimator::paper(n).unwrap();
-    let model = BodyModel::default();
+    // The settings of `run_trial`, so the trace shows what the experiment runs.
+    let settings = Perception::trial_settings(&scene, &Default::default());
+    let mut perception = Perception::new(&scene, 1000, settings).unwrap();
     let mut prev = BodyState::default();
     for _ in 0..frames {
         let f = cell.step(&[]).unwrap();
-        det.model.set_truth(&f.truth);
-        let dets: Vec<_> = (0..n)
-            .map(|i| det.detect(i, &f.frames[i]).unwrap())
-            .collect();
-        let views: Vec<_> = (0..n)
-            .map(|i| CameraView {
-                camera: &f.frames[i].camera,
-                depth: &f.frames[i].depth,
-                detections: &dets[i],
+        let Perceived {
+            detections: dets,
+            keypoints: kf,
+            body,
+        } = perception.step(&f, &prev).unwrap();
+        // Fused keypoint error in mm, "-" when not fused.
+        let fused_mm = |k: &Keypoint| {
+            kf.fused[k.index()].map_or("-".into(), |x| {
+                format!(
+                    "{:.0}",
+                    (x.position - f.truth.pose.keypoint(*k)).norm() * 1000.0
+                )
             })
-            .collect();
-        let kf = est.estimate(&views).unwrap();
-        let body = sense_body(
-            &model,
-            &views,
-            &kf,
-            &DiscMean::default(),
-            &f.robot_envelopes,
-            &prev,
-            &BodySettings {
-                prior_below_confidence: Some(0.1),
-                ..BodySettings::default()
-            },
-        )
-        .unwrap();
+        };
         let vis: Vec<usize> = f
             .truth
             .cameras
@@ -82,14 +63,7 @@ fn main() {
             Keypoint::LeftWrist,
         ]
         .iter()
-        .map(|k| {
-            kf.fused[k.index()].map_or("-".into(), |x| {
-                format!(
-                    "{:.0}",
-                    (x.position - f.truth.pose.keypoint(*k)).norm() * 1000.0
-                )
-            })
-        })
+        .map(fused_mm)
         .collect();
         let torso = body.estimate.as_ref().map(|e| e.pose.cylinders[0].center());
         let tt = f.truth.pose.cylinders[0].center();
@@ -134,20 +108,9 @@ fn main() {
                 e.state.torso_rotation.as_slice(),
                 f.truth.state.torso_rotation.as_slice()
             );
-            let lifted: Vec<String> = Keypoint::ALL
-                .iter()
-                .map(|k| {
-                    kf.fused[k.index()].map_or("-".into(), |x| {
-                        format!(
-                            "{:.0}",
-                            (x.position - f.truth.pose.keypoint(*k)).norm() * 1000.0
-                        )
-                    })
-                })
-                .collect();
+            let lifted: Vec<String> = Keypoint::ALL.iter().map(fused_mm).collect();
             println!("   lifted mm {}", lifted.join(" "));
             prev = e.state.clone();
         }
-        let _ = Keypart::Torso;
     }
 }

@@ -279,6 +279,98 @@ pub struct TrialResult {
     pub metrics: Metrics,
 }
 
+/// The perception of one simulated frame: the simulated HRNet decoded by hct-core, the
+/// keypoint estimator, then the keypart stage. `run_trial` and the debugging examples share
+/// it, so they run the same pipeline.
+pub struct Perception {
+    /// The simulated detector (told each frame's truth).
+    pub detector: HeatmapDetector<SimHeatmapModel>,
+    /// Presence, depth slice, lift, fusion.
+    pub estimator: KeypointEstimator,
+    /// The body model perception assumes (the adult default: it does not know the
+    /// person's height).
+    pub model: BodyModel,
+    /// Keypart-stage settings.
+    pub settings: BodySettings,
+}
+
+/// What [`Perception::step`] produced for one frame.
+pub struct Perceived {
+    /// Per camera, the 2D detections.
+    pub detections: Vec<hct_core::heatmap::Detections2D>,
+    /// The keypoint stage.
+    pub keypoints: hct_core::pipeline::KeypointFrame,
+    /// The keypart stage.
+    pub body: hct_core::pipeline::BodyFrame,
+}
+
+impl Perception {
+    /// Perception for `scene`'s cameras with the detector seeded by `seed`.
+    pub fn new(scene: &Scene, seed: u64, settings: BodySettings) -> Result<Self, TrialError> {
+        Ok(Perception {
+            detector: HeatmapDetector {
+                model: SimHeatmapModel::new(scene.detector, seed),
+                decode: Default::default(),
+            },
+            estimator: KeypointEstimator::paper(scene.cameras.len())?,
+            model: BodyModel::default(),
+            settings,
+        })
+    }
+
+    /// The settings `run_trial` uses for `scene`: the workspace as pass-through box, less
+    /// the lowest 3 cm (the floor is not part of anyone), and `options`' mask prior.
+    pub fn trial_settings(scene: &Scene, options: &TrialOptions) -> BodySettings {
+        let (lo, hi) = (scene.cell.workspace_min, scene.cell.workspace_max);
+        let mut settings = BodySettings {
+            prior_below_confidence: options.prior_below_confidence,
+            ..BodySettings::default()
+        };
+        settings.preprocess.workspace = hct_core::cloud::Aabb {
+            min: nalgebra::Point3::new(lo[0], lo[1], lo[2] + 0.03),
+            max: nalgebra::Point3::new(hi[0], hi[1], hi[2]),
+        };
+        settings
+    }
+
+    /// Detects, estimates and registers one frame; `previous` seeds the tree.
+    pub fn step(
+        &mut self,
+        frame: &hct_sim::cell::SimFrame,
+        previous: &BodyState,
+    ) -> Result<Perceived, TrialError> {
+        self.detector.model.set_truth(&frame.truth);
+        let detections = (0..frame.frames.len())
+            .map(|i| self.detector.detect(i, &frame.frames[i]))
+            .collect::<Result<Vec<_>, _>>()?;
+        let views: Vec<CameraView<'_>> = frame
+            .frames
+            .iter()
+            .zip(&detections)
+            .map(|(f, d)| CameraView {
+                camera: &f.camera,
+                depth: &f.depth,
+                detections: d,
+            })
+            .collect();
+        let keypoints = self.estimator.estimate(&views)?;
+        let body = sense_body(
+            &self.model,
+            &views,
+            &keypoints,
+            &DiscMean::default(),
+            &frame.robot_envelopes,
+            previous,
+            &self.settings,
+        )?;
+        Ok(Perceived {
+            detections,
+            keypoints,
+            body,
+        })
+    }
+}
+
 /// Runs one trial of `system` on `scene` with `seed`. Active systems point their cameras
 /// with their [`Scheduler`] from the human belief the perception keeps updating; `progress`
 /// is called every frame with (frame, total).
@@ -293,23 +385,10 @@ pub fn run_trial(
     let scene_sys = system.scene_for(scene)?;
     let mut cell = Cell::new(&scene_sys, seed)?;
     let n_cams = scene_sys.cameras.len();
-    let mut detector = HeatmapDetector {
-        model: SimHeatmapModel::new(scene_sys.detector, seed),
-        decode: Default::default(),
-    };
-    let mut estimator = KeypointEstimator::paper(n_cams)?;
-    let model = BodyModel::default();
+    let settings = Perception::trial_settings(&scene_sys, options);
+    let mut perception = Perception::new(&scene_sys, seed, settings)?;
     let lo = scene_sys.cell.workspace_min;
     let hi = scene_sys.cell.workspace_max;
-    let mut settings = BodySettings {
-        prior_below_confidence: options.prior_below_confidence,
-        ..BodySettings::default()
-    };
-    settings.preprocess.workspace = hct_core::cloud::Aabb {
-        // The floor is not part of anyone: drop the lowest 3 cm.
-        min: nalgebra::Point3::new(lo[0], lo[1], lo[2] + 0.03),
-        max: nalgebra::Point3::new(hi[0], hi[1], hi[2]),
-    };
     let inside = |p: &nalgebra::Point3<f64>| {
         (0..3).all(|a| p[a] >= lo[a] - WORKSPACE_TOLERANCE && p[a] <= hi[a] + WORKSPACE_TOLERANCE)
     };
@@ -320,7 +399,7 @@ pub fn run_trial(
         0.5 * (lo[1] + hi[1]),
         1.0f64.clamp(lo[2], hi[2]),
     );
-    let mut belief = HumanBelief::new(centre, &model, 0.0, BeliefSettings::default())?;
+    let mut belief = HumanBelief::new(centre, &perception.model, 0.0, BeliefSettings::default())?;
     let mut scheduler: Box<dyn GazeScheduler> = match system.kind {
         SystemKind::Fixed => Box::new(FixedGaze),
         SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
@@ -340,27 +419,11 @@ pub fn run_trial(
     let mut pending: Vec<Option<(f64, f64)>> = Vec::new();
     for f in 0..total {
         let frame = cell.step(&pending)?;
-        detector.model.set_truth(&frame.truth);
-        let dets = (0..n_cams)
-            .map(|i| detector.detect(i, &frame.frames[i]))
-            .collect::<Result<Vec<_>, _>>()?;
-        let views: Vec<CameraView<'_>> = (0..n_cams)
-            .map(|i| CameraView {
-                camera: &frame.frames[i].camera,
-                depth: &frame.frames[i].depth,
-                detections: &dets[i],
-            })
-            .collect();
-        let kf = estimator.estimate(&views)?;
-        let body = sense_body(
-            &model,
-            &views,
-            &kf,
-            &DiscMean::default(),
-            &frame.robot_envelopes,
-            &previous,
-            &settings,
-        )?;
+        let Perceived {
+            keypoints: kf,
+            body,
+            ..
+        } = perception.step(&frame, &previous)?;
         let truth = &frame.truth;
         if let Some(prev) = &last_mounts {
             for (a, b) in prev.iter().zip(&frame.mounts) {

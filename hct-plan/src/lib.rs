@@ -15,12 +15,14 @@
 //!   ([`planner_by_name`]); native [`RrtConnect`] with shortcutting. OMPL's planners join
 //!   from hct-ffi behind the same trait.
 //!
-//! MoveIt scenes and requests load from YAML ([`moveit`]). Still to come (issue 6): parry3d
-//! for meshes and the mesh audit, the occupancy map.
+//! MoveIt scenes and requests load from YAML ([`moveit`]). The person's points go into an
+//! [`OccupancyMap`] (OctoMap's log-odds semantics on a sparse block grid) that the
+//! [`CollisionWorld`] checks the arm against.
 
 pub mod error;
 pub mod moveit;
 pub mod nn;
+pub mod occupancy;
 pub mod problem;
 pub mod registry;
 pub mod rrt_connect;
@@ -29,6 +31,7 @@ pub mod validity;
 pub mod world;
 
 pub use error::{PlanError, Result};
+pub use occupancy::{CellState, InsertStats, OccupancyMap, OccupancySettings};
 pub use problem::{
     Cancel, Either, IterationLimit, OnSolution, PlanResult, PlanStats, PlanStatus, Problem,
     Progress, Termination, TimeLimit,

@@ -3,6 +3,7 @@
 //! closed-form distances (segment–point, segment–segment, segment–box).
 
 use std::ops::ControlFlow;
+use std::sync::Arc;
 
 use hct_core::geometry::Capsule;
 use hct_core::robot::Robot;
@@ -10,6 +11,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PlanError, Result};
+use crate::occupancy::OccupancyMap;
 use crate::validity::StateValidator;
 
 /// A static obstacle.
@@ -165,7 +167,13 @@ pub struct CollisionWorld {
     self_pairs: Vec<(usize, usize)>,
     /// `(link, obstacle)` pairs allowed to touch (a base on its pedestal).
     allowed: Vec<(usize, usize)>,
+    /// The occupancy map of the person's points, shared with whoever updates it.
+    occupancy: Option<Arc<OccupancyMap>>,
 }
+
+/// How far [`CollisionWorld::clearance`] looks for occupied map cells beyond a capsule's
+/// surface, metres; farther cells read as `+∞`.
+pub const MAP_CLEARANCE_CUTOFF: f64 = 0.5;
 
 impl CollisionWorld {
     /// A world for `robot` with its envelopes grown by `padding` metres. Self collision is
@@ -199,6 +207,7 @@ impl CollisionWorld {
             capsules,
             self_pairs,
             allowed: Vec::new(),
+            occupancy: None,
         })
     }
 
@@ -243,16 +252,30 @@ impl CollisionWorld {
         Ok(())
     }
 
+    /// Checks the robot against this occupancy map too (its occupied cells as cubes), or no
+    /// map with `None`. The map is shared: a perception loop builds the next map while
+    /// planners hold this one.
+    pub fn set_occupancy(&mut self, map: Option<Arc<OccupancyMap>>) {
+        self.occupancy = map;
+    }
+
+    /// The occupancy map checked, if any.
+    pub fn occupancy(&self) -> Option<&Arc<OccupancyMap>> {
+        self.occupancy.as_ref()
+    }
+
     fn allowed(&self, link: usize, obstacle: usize) -> bool {
         self.allowed.contains(&(link, obstacle))
     }
 
     /// Visits every checked pair at `q` — each capsule against each obstacle it may not touch,
-    /// then the self-collision pairs — with `(link, other, surface distance)`; stops early when
-    /// `visit` breaks. Errors on a bad configuration.
+    /// then against the occupancy map (cells within `map_cutoff` of it), then the
+    /// self-collision pairs — with `(link, other, surface distance)`; stops early when `visit`
+    /// breaks. Errors on a bad configuration.
     fn for_each_pair(
         &self,
         q: &[f64],
+        map_cutoff: f64,
         mut visit: impl FnMut(usize, Other, f64) -> ControlFlow<()>,
     ) -> Result<()> {
         let poses = self.robot.link_poses(q)?;
@@ -266,6 +289,12 @@ impl CollisionWorld {
                 if !self.allowed(*l, k)
                     && visit(*l, Other::Obstacle(k), o.distance_to(c)).is_break()
                 {
+                    return Ok(());
+                }
+            }
+            if let Some(map) = &self.occupancy {
+                let d = map.capsule_distance(c, map_cutoff);
+                if d.is_finite() && visit(*l, Other::Map, d).is_break() {
                     return Ok(());
                 }
             }
@@ -286,10 +315,11 @@ impl CollisionWorld {
     pub fn contacts(&self, q: &[f64]) -> Result<Vec<(String, String, f64)>> {
         let name = |l: usize| self.robot.links()[l].name.clone();
         let mut out = Vec::new();
-        self.for_each_pair(q, |l, other, d| {
+        self.for_each_pair(q, 0.0, |l, other, d| {
             if d <= 0.0 {
                 let other = match other {
                     Other::Obstacle(k) => format!("obstacle {k}"),
+                    Other::Map => "occupancy map".to_owned(),
                     Other::Link(m) => name(m),
                 };
                 out.push((name(l), other, d));
@@ -299,11 +329,12 @@ impl CollisionWorld {
         Ok(out)
     }
 
-    /// The smallest surface distance at `q` over robot–obstacle and checked self pairs
-    /// (negative: in collision), or `+∞` with nothing to hit. Errors on a bad configuration.
+    /// The smallest surface distance at `q` over robot–obstacle, robot–map (up to
+    /// [`MAP_CLEARANCE_CUTOFF`]) and checked self pairs (negative: in collision), or `+∞` with
+    /// nothing to hit. Errors on a bad configuration.
     pub fn clearance(&self, q: &[f64]) -> Result<f64> {
         let mut best = f64::INFINITY;
-        self.for_each_pair(q, |_, _, d| {
+        self.for_each_pair(q, MAP_CLEARANCE_CUTOFF, |_, _, d| {
             best = best.min(d);
             ControlFlow::Continue(())
         })?;
@@ -348,18 +379,19 @@ impl CollisionWorld {
 #[derive(Debug, Clone, Copy)]
 enum Other {
     Obstacle(usize),
+    Map,
     Link(usize),
 }
 
 impl StateValidator for CollisionWorld {
-    /// Valid: right length, finite, within limits, and no capsule touching an obstacle or a
-    /// checked capsule of another link.
+    /// Valid: right length, finite, within limits, and no capsule touching an obstacle, an
+    /// occupied map cell or a checked capsule of another link.
     fn is_valid(&self, q: &[f64]) -> bool {
         if !self.robot.within_limits(q) {
             return false;
         }
         let mut free = true;
-        let checked = self.for_each_pair(q, |_, _, d| {
+        let checked = self.for_each_pair(q, 0.0, |_, _, d| {
             if d <= 0.0 {
                 free = false;
                 ControlFlow::Break(())

@@ -1,9 +1,19 @@
 //! Native RRT-Connect on the MotionBenchMaker problems (UR5 and Panda, 7 scene families):
-//! per family, problems whose start or goal the capsule model rejects, solved count, median
-//! and 95th-percentile planning time, and path length before and after shortcutting.
+//! per family, problems whose start or goal the collision model rejects, solved count,
+//! median and 95th-percentile planning time, path length before and after shortcutting,
+//! and the audit: every returned path re-checked, untimed, against the collision meshes
+//! (parry3d, states every 0.005 rad along each segment), counting the paths that collide.
+//!
+//! `--check capsules` plans with the capsule envelopes alone (conservative: they contain
+//! the meshes); `--check meshes` (default) re-checks the pairs the capsules say touch on
+//! the meshes (exact, as the problems were generated).
+//!
+//! `--motion certified` (default) checks segments by conservative advancement
+//! ([`CertifiedMotion`]: every state between the checked ones is certified free);
+//! `--motion discrete` checks states 0.01 rad apart.
 //!
 //! ```text
-//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T]
+//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--check meshes|capsules] [--motion certified|discrete]
 //! ```
 //!
 //! Finds the data through `HCT_MBM_DIR` (default `../shared/data/mbm`) and extracts each
@@ -14,8 +24,10 @@ use std::time::Duration;
 
 use hct_bench::arg;
 use hct_bench::mbm::{data_dir, pct, Suite};
+use hct_plan::mesh::audit_path;
 use hct_plan::{
-    planner_by_name, DiscreteMotion, OnSolution, PlanStatus, Termination, TimeLimit, Validity,
+    planner_by_name, CertifiedMotion, DiscreteMotion, MotionValidator, OnSolution, PlanStatus,
+    Termination, TimeLimit, Validity,
 };
 
 fn main() {
@@ -24,29 +36,49 @@ fn main() {
     let per_family: usize = arg(&args, "--per-family", 10);
     let seed: u64 = arg(&args, "--seed", 1);
     let seconds: f64 = arg(&args, "--seconds", 2.0);
+    let check: String = arg(&args, "--check", "meshes".to_owned());
+    let motion_kind: String = arg(&args, "--motion", "certified".to_owned());
+    assert!(
+        motion_kind == "certified" || motion_kind == "discrete",
+        "--motion certified|discrete"
+    );
+    assert!(
+        check == "meshes" || check == "capsules",
+        "--check meshes|capsules"
+    );
     let suite = Suite::load(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
     });
-    println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, capsule envelopes (no padding)");
-    println!("| family | problems | start/goal rejected by the capsules | solved | median ms | p95 ms | median length raw → shortcut (rad) |");
-    println!("|---|---|---|---|---|---|---|");
+    println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, checked with {check} (no padding), motions {motion_kind} (discrete: every 0.01 rad); audit on the meshes every 0.005 rad");
+    println!("| family | problems | start/goal rejected | solved | median ms | p95 ms | median length raw → shortcut (rad) | paths colliding in the audit |");
+    println!("|---|---|---|---|---|---|---|---|");
+    let (mut all_solved, mut all_n, mut all_rejected, mut all_bad) = (0, 0, 0, 0);
+    let mut all_times = Vec::new();
     for fam in &suite.families {
         let name = fam.file_name().unwrap().to_string_lossy().to_string();
-        let (mut rejected, mut solved, mut n) = (0, 0, 0);
+        let (mut rejected, mut solved, mut n, mut bad) = (0, 0, 0, 0);
         let (mut times, mut raw, mut short) = (Vec::new(), Vec::new(), Vec::new());
         for k in 1..=per_family {
-            let Some((world, problem)) = suite.problem(fam, k).unwrap() else {
+            let Some((capsules, problem)) = suite.problem(fam, k).unwrap() else {
                 break;
             };
+            let exact = suite.mesh.exact(&capsules);
+            let world = if check == "meshes" { &exact } else { &capsules };
             n += 1;
-            let motion = DiscreteMotion {
-                state: &world,
+            let discrete = DiscreteMotion {
+                state: world,
                 resolution: 0.01,
             };
+            let certified = CertifiedMotion::new(world);
+            let motion: &dyn MotionValidator = if motion_kind == "certified" {
+                &certified
+            } else {
+                &discrete
+            };
             let v = Validity {
-                state: &world,
-                motion: &motion,
+                state: world,
+                motion,
             };
             let mut planner =
                 planner_by_name("rrt_connect", &[("seed", (seed + k as u64) as f64)]).unwrap();
@@ -78,16 +110,33 @@ fn main() {
                     times.push(r.stats.seconds * 1e3);
                     raw.push(r.stats.raw_length);
                     short.push(r.stats.length);
+                    let audit = audit_path(&exact, &r.path, 0.005).unwrap();
+                    if audit.colliding > 0 {
+                        bad += 1;
+                        if std::env::var_os("HCT_MBM_CONTACTS").is_some() {
+                            eprintln!("{name} {k} audit: {audit:?}");
+                        }
+                    }
                 }
                 _ => times.push(r.stats.seconds * 1e3),
             }
         }
         println!(
-            "| {name} | {n} | {rejected} | {solved} | {:.2} | {:.2} | {:.2} → {:.2} |",
+            "| {name} | {n} | {rejected} | {solved} | {:.2} | {:.2} | {:.2} → {:.2} | {bad} |",
             pct(&mut times.clone(), 0.5),
-            pct(&mut times, 0.95),
+            pct(&mut times.clone(), 0.95),
             pct(&mut raw, 0.5),
             pct(&mut short, 0.5)
         );
+        all_n += n;
+        all_solved += solved;
+        all_rejected += rejected;
+        all_bad += bad;
+        all_times.extend(times);
     }
+    println!(
+        "| all | {all_n} | {all_rejected} | {all_solved} | {:.2} | {:.2} | | {all_bad} |",
+        pct(&mut all_times.clone(), 0.5),
+        pct(&mut all_times, 0.95)
+    );
 }

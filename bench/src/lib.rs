@@ -48,8 +48,10 @@ pub fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
 /// examples.
 pub mod mbm {
     use std::path::{Path, PathBuf};
+    use std::sync::Arc;
 
     use hct_core::robot::Robot;
+    use hct_plan::mesh::MeshModel;
     use hct_plan::moveit::{load_request, load_scene};
     use hct_plan::{CollisionWorld, Obstacle, PlanError, Problem};
     use nalgebra::{Isometry3, Vector3};
@@ -73,6 +75,9 @@ pub mod mbm {
         pub bounds: Vec<(f64, f64)>,
         /// Scene-family folders, sorted.
         pub families: Vec<PathBuf>,
+        /// The robot's collision meshes and primitives (parry3d), for the exact narrow
+        /// phase and the path audit.
+        pub mesh: Arc<MeshModel>,
     }
 
     impl Suite {
@@ -115,8 +120,10 @@ pub mod mbm {
                 .filter_map(|e| e.ok().map(|e| e.path()))
                 .collect();
             families.sort();
+            let mesh = Arc::new(MeshModel::new(&robot).map_err(|e| e.to_string())?);
             Ok(Suite {
                 robot_name: robot_name.to_owned(),
+                mesh,
                 robot,
                 bounds,
                 families,

@@ -19,7 +19,10 @@
 //! [`OccupancyMap`] (OctoMap's log-odds semantics on a sparse block grid) that the
 //! [`CollisionWorld`] checks the arm against.
 
+pub mod certified;
 pub mod error;
+#[cfg(feature = "mesh")]
+pub mod mesh;
 pub mod moveit;
 pub mod nn;
 pub mod occupancy;
@@ -30,6 +33,7 @@ pub mod smooth;
 pub mod validity;
 pub mod world;
 
+pub use certified::{Certified, CertifiedMotion, MotionBound};
 pub use error::{PlanError, Result};
 pub use occupancy::{CellState, InsertStats, OccupancyMap, OccupancySettings};
 pub use problem::{
@@ -42,7 +46,7 @@ pub use smooth::{
     JointState, KinematicLimits, SmoothResult, SmoothStatus, TimedTrajectory, TrajectorySmoother,
 };
 pub use validity::{DiscreteMotion, FnState, MotionValidator, StateValidator, Validity};
-pub use world::{CollisionWorld, Obstacle};
+pub use world::{CollisionWorld, NarrowPhase, Obstacle};
 
 /// A motion planner (OMPL's `base::Planner`): `solve` answers a problem under injected
 /// validity until the termination condition says stop.

@@ -6,12 +6,11 @@
 //! primitive's `primitive_pose`; box `dimensions` are full side lengths; cylinder
 //! `dimensions` are `[height, radius]`; joint values match by name.
 //!
-//! A cylinder becomes the capsule that encloses it (the world has no cylinder pair yet):
-//! conservative, never optimistic, but it rounds off the cylinder's rims.
+//! A cylinder is an [`Obstacle::Cylinder`]: the capsule broad phase checks the capsule that
+//! encloses it (conservative), a mesh narrow phase the cylinder itself.
 
 use std::path::Path;
 
-use hct_core::geometry::Capsule;
 use hct_core::robot::Robot;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
@@ -157,10 +156,17 @@ pub fn parse_scene(text: &str) -> std::result::Result<Vec<(String, Obstacle)>, S
                 }
                 "cylinder" => {
                     need(2)?;
-                    Obstacle::Capsule(
-                        Capsule::enclosing_cylinder(&pose, dims[1], dims[0])
-                            .map_err(|e| e.to_string())?,
-                    )
+                    if !(dims[0] >= 0.0 && dims[1] >= 0.0) {
+                        return Err(format!(
+                            "object `{}`: negative cylinder dimensions {dims:?}",
+                            o.id
+                        ));
+                    }
+                    Obstacle::Cylinder {
+                        pose,
+                        radius: dims[1],
+                        half_length: 0.5 * dims[0],
+                    }
                 }
                 other => {
                     return Err(format!(
@@ -237,9 +243,16 @@ mod tests {
         assert_eq!(half, Vector3::new(0.1, 0.2, 0.3));
         // A quarter turn about z (x, y, z, w order).
         assert!((pose.rotation * Vector3::x() - Vector3::y()).norm() < 1e-9);
-        let Obstacle::Capsule(c) = s[1].1 else {
+        let Obstacle::Cylinder {
+            radius,
+            half_length,
+            ..
+        } = s[1].1
+        else {
             panic!()
         };
+        assert!((radius - 0.1).abs() < 1e-12 && (half_length - 0.25).abs() < 1e-12);
+        let c = s[1].1.broad_phase_capsule().unwrap();
         assert!((c.radius - 0.1).abs() < 1e-12 && ((c.b - c.a).norm() - 0.5).abs() < 1e-12);
         assert!(parse_scene("world: {collision_objects: [{id: x, primitives: [{type: cone, dimensions: [1]}], primitive_poses: [{position: [0,0,0], orientation: [0,0,0,1]}]}]}").is_err());
         assert!(parse_scene("world: {collision_objects: [{id: x, primitives: [{type: box, dimensions: [1]}], primitive_poses: [{position: [0,0,0], orientation: [0,0,0,1]}]}]}").is_err());

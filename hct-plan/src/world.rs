@@ -33,13 +33,42 @@ pub enum Obstacle {
         /// Half extents.
         half: Vector3<f64>,
     },
+    /// A solid cylinder along the local z axis of `pose`, centred there (MoveIt's
+    /// cylinder). The capsule broad phase checks the capsule that encloses it; a
+    /// [`NarrowPhase`] checks the cylinder itself.
+    Cylinder {
+        /// Centre and orientation (axis = local z).
+        pose: Isometry3<f64>,
+        /// Radius.
+        radius: f64,
+        /// Half its length.
+        half_length: f64,
+    },
 }
 
 impl Obstacle {
+    /// The capsule the broad phase checks for a cylinder (the smallest one along its axis
+    /// that encloses it); `None` for the other shapes, which it checks exactly.
+    pub fn broad_phase_capsule(&self) -> Option<Capsule> {
+        match self {
+            Obstacle::Cylinder {
+                pose,
+                radius,
+                half_length,
+            } => Capsule::enclosing_cylinder(pose, *radius, 2.0 * half_length).ok(),
+            _ => None,
+        }
+    }
+
     /// Distance between the obstacle's surface and the capsule's (≤ 0: they touch or overlap;
-    /// for a box the overlap depth is not measured and reported as 0 − radius).
+    /// for a box the overlap depth is not measured and reported as 0 − radius). For a
+    /// cylinder, the distance to its enclosing capsule: a lower bound.
     pub fn distance_to(&self, c: &Capsule) -> f64 {
         match self {
+            Obstacle::Cylinder { .. } => match self.broad_phase_capsule() {
+                Some(o) => segment_segment_distance(&c.a, &c.b, &o.a, &o.b) - c.radius - o.radius,
+                None => f64::NEG_INFINITY,
+            },
             Obstacle::Sphere { centre, radius } => {
                 (centre - c.closest_on_axis(centre)).norm() - radius - c.radius
             }
@@ -76,6 +105,21 @@ impl Obstacle {
                     .all(|v| v.is_finite())
                     && half.iter().all(|h| h.is_finite() && *h >= 0.0)
             }
+            Obstacle::Cylinder {
+                pose,
+                radius,
+                half_length,
+            } => {
+                pose.translation
+                    .vector
+                    .iter()
+                    .chain(pose.rotation.coords.iter())
+                    .all(|v| v.is_finite())
+                    && radius.is_finite()
+                    && *radius >= 0.0
+                    && half_length.is_finite()
+                    && *half_length >= 0.0
+            }
         };
         if ok {
             Ok(())
@@ -89,6 +133,51 @@ impl Obstacle {
 }
 
 pub use hct_core::geometry::segment_segment_distance;
+
+/// An exact second opinion on the pairs the capsule envelopes say touch (parry3d meshes in
+/// `hct_plan::mesh`, feature `mesh`; any other exact model plugs in here). The capsules
+/// contain the links' geometry, so a pair they keep apart is apart; a pair they say touches
+/// is asked here.
+pub trait NarrowPhase: std::fmt::Debug + Send + Sync {
+    /// Whether robot links `a` and `b`, at these world poses, come within `margin` metres
+    /// of each other (`margin = 0`: intersect).
+    fn links_touch(
+        &self,
+        a: usize,
+        pose_a: &Isometry3<f64>,
+        b: usize,
+        pose_b: &Isometry3<f64>,
+        margin: f64,
+    ) -> bool;
+
+    /// Whether robot link `link` at world pose `pose` comes within `margin` of `obstacle`.
+    fn link_touches_obstacle(
+        &self,
+        link: usize,
+        pose: &Isometry3<f64>,
+        obstacle: &Obstacle,
+        margin: f64,
+    ) -> bool;
+
+    /// The separation of links `a` and `b` (0 when they intersect; never more than the
+    /// truth: certified motion checking steps by it).
+    fn links_distance(
+        &self,
+        a: usize,
+        pose_a: &Isometry3<f64>,
+        b: usize,
+        pose_b: &Isometry3<f64>,
+    ) -> f64;
+
+    /// The separation of link `link` and `obstacle` (0 when they intersect; never more than
+    /// the truth).
+    fn link_obstacle_distance(
+        &self,
+        link: usize,
+        pose: &Isometry3<f64>,
+        obstacle: &Obstacle,
+    ) -> f64;
+}
 
 /// Distance from segment `a b` to the axis-aligned box `[-half, half]` (0 if they meet),
 /// exactly: along the segment the squared distance is a convex piecewise quadratic whose
@@ -158,17 +247,21 @@ pub fn segment_box_distance(a: &Point3<f64>, b: &Point3<f64>, half: &Vector3<f64
 /// A robot, its padded capsules, and static obstacles.
 #[derive(Debug, Clone)]
 pub struct CollisionWorld {
-    robot: Robot,
-    padding: f64,
-    obstacles: Vec<Obstacle>,
+    pub(crate) robot: Robot,
+    pub(crate) padding: f64,
+    pub(crate) obstacles: Vec<Obstacle>,
     /// `(link, capsule)` in the link frame, padded.
-    capsules: Vec<(usize, Capsule)>,
+    pub(crate) capsules: Vec<(usize, Capsule)>,
     /// Capsule index pairs checked for self collision.
-    self_pairs: Vec<(usize, usize)>,
+    pub(crate) self_pairs: Vec<(usize, usize)>,
     /// `(link, obstacle)` pairs allowed to touch (a base on its pedestal).
-    allowed: Vec<(usize, usize)>,
+    pub(crate) allowed: Vec<(usize, usize)>,
     /// The occupancy map of the person's points, shared with whoever updates it.
-    occupancy: Option<Arc<OccupancyMap>>,
+    pub(crate) occupancy: Option<Arc<OccupancyMap>>,
+    /// The exact check of pairs the capsules say touch.
+    pub(crate) narrow: Option<Arc<dyn NarrowPhase>>,
+    /// Speed bounds for certified motion checking.
+    pub(crate) bound: crate::certified::MotionBound,
 }
 
 /// How far [`CollisionWorld::clearance`] looks for occupied map cells beyond a capsule's
@@ -201,13 +294,15 @@ impl CollisionWorld {
             }
         }
         Ok(CollisionWorld {
-            robot,
             padding,
             obstacles: Vec::new(),
             capsules,
             self_pairs,
             allowed: Vec::new(),
             occupancy: None,
+            narrow: None,
+            bound: crate::certified::MotionBound::new(&robot, padding),
+            robot,
         })
     }
 
@@ -264,7 +359,34 @@ impl CollisionWorld {
         self.occupancy.as_ref()
     }
 
-    fn allowed(&self, link: usize, obstacle: usize) -> bool {
+    /// Re-checks robot–obstacle and self pairs whose capsules touch with this exact model
+    /// (`None`: the capsules decide, conservatively). The envelope padding becomes the
+    /// narrow phase's margin. Occupancy-map cells stay checked against the capsules.
+    pub fn set_narrow_phase(&mut self, narrow: Option<Arc<dyn NarrowPhase>>) {
+        self.narrow = narrow;
+    }
+
+    /// The narrow phase, if any.
+    pub fn narrow_phase(&self) -> Option<&Arc<dyn NarrowPhase>> {
+        self.narrow.as_ref()
+    }
+
+    /// Whether the pair the capsules say touches really does (the narrow phase's answer, or
+    /// `true` without one).
+    fn confirm(&self, link: usize, other: Other, poses: &[Isometry3<f64>]) -> bool {
+        let Some(n) = &self.narrow else {
+            return true;
+        };
+        match other {
+            Other::Obstacle(k) => {
+                n.link_touches_obstacle(link, &poses[link], &self.obstacles[k], self.padding)
+            }
+            Other::Link(m) => n.links_touch(link, &poses[link], m, &poses[m], self.padding),
+            Other::Map => true,
+        }
+    }
+
+    pub(crate) fn allowed(&self, link: usize, obstacle: usize) -> bool {
         self.allowed.contains(&(link, obstacle))
     }
 
@@ -274,11 +396,10 @@ impl CollisionWorld {
     /// breaks. Errors on a bad configuration.
     fn for_each_pair(
         &self,
-        q: &[f64],
+        poses: &[Isometry3<f64>],
         map_cutoff: f64,
         mut visit: impl FnMut(usize, Other, f64) -> ControlFlow<()>,
     ) -> Result<()> {
-        let poses = self.robot.link_poses(q)?;
         let world: Vec<Capsule> = self
             .capsules
             .iter()
@@ -309,14 +430,18 @@ impl CollisionWorld {
         Ok(())
     }
 
-    /// Every touching pair at `q`, as `(link, other, distance)` where `other` names an
-    /// obstacle (`obstacle N`) or another link: what makes a state invalid. Errors on a bad
+    /// Every touching pair at `q`, as `(link, other, capsule distance)` where `other` names
+    /// an obstacle (`obstacle N`), the occupancy map or another link: what makes a state
+    /// invalid (with a narrow phase, only the pairs it confirms). Errors on a bad
     /// configuration.
     pub fn contacts(&self, q: &[f64]) -> Result<Vec<(String, String, f64)>> {
         let name = |l: usize| self.robot.links()[l].name.clone();
         let mut out = Vec::new();
-        self.for_each_pair(q, 0.0, |l, other, d| {
-            if d <= 0.0 {
+        let poses = self.robot.link_poses(q)?;
+        let mut seen = Vec::new();
+        self.for_each_pair(&poses, 0.0, |l, other, d| {
+            if d <= 0.0 && !seen.contains(&(l, other)) && self.confirm(l, other, &poses) {
+                seen.push((l, other));
                 let other = match other {
                     Other::Obstacle(k) => format!("obstacle {k}"),
                     Other::Map => "occupancy map".to_owned(),
@@ -329,12 +454,14 @@ impl CollisionWorld {
         Ok(out)
     }
 
-    /// The smallest surface distance at `q` over robot–obstacle, robot–map (up to
-    /// [`MAP_CLEARANCE_CUTOFF`]) and checked self pairs (negative: in collision), or `+∞` with
-    /// nothing to hit. Errors on a bad configuration.
+    /// The smallest capsule surface distance at `q` over robot–obstacle, robot–map (up to
+    /// [`MAP_CLEARANCE_CUTOFF`]) and checked self pairs (negative: the capsules touch), or
+    /// `+∞` with nothing to hit: a lower bound on the true clearance (the narrow phase is not
+    /// asked). Errors on a bad configuration.
     pub fn clearance(&self, q: &[f64]) -> Result<f64> {
         let mut best = f64::INFINITY;
-        self.for_each_pair(q, MAP_CLEARANCE_CUTOFF, |_, _, d| {
+        let poses = self.robot.link_poses(q)?;
+        self.for_each_pair(&poses, MAP_CLEARANCE_CUTOFF, |_, _, d| {
             best = best.min(d);
             ControlFlow::Continue(())
         })?;
@@ -376,7 +503,7 @@ impl CollisionWorld {
 }
 
 /// What a robot capsule was checked against.
-#[derive(Debug, Clone, Copy)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Other {
     Obstacle(usize),
     Map,
@@ -385,19 +512,28 @@ enum Other {
 
 impl StateValidator for CollisionWorld {
     /// Valid: right length, finite, within limits, and no capsule touching an obstacle, an
-    /// occupied map cell or a checked capsule of another link.
+    /// occupied map cell or a checked capsule of another link — unless the narrow phase,
+    /// when set, finds that pair apart.
     fn is_valid(&self, q: &[f64]) -> bool {
         if !self.robot.within_limits(q) {
             return false;
         }
+        let Ok(poses) = self.robot.link_poses(q) else {
+            return false;
+        };
         let mut free = true;
-        let checked = self.for_each_pair(q, 0.0, |_, _, d| {
-            if d <= 0.0 {
-                free = false;
-                ControlFlow::Break(())
-            } else {
-                ControlFlow::Continue(())
+        // Link pairs already confirmed free by the narrow phase (a link has several capsules).
+        let mut cleared: Vec<(usize, Other)> = Vec::new();
+        let checked = self.for_each_pair(&poses, 0.0, |l, other, d| {
+            if d > 0.0 || cleared.contains(&(l, other)) {
+                return ControlFlow::Continue(());
             }
+            if self.narrow.is_some() && !self.confirm(l, other, &poses) {
+                cleared.push((l, other));
+                return ControlFlow::Continue(());
+            }
+            free = false;
+            ControlFlow::Break(())
         });
         checked.is_ok() && free
     }

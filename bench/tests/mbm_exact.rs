@@ -1,0 +1,44 @@
+//! The mesh model agrees with the MotionBenchMaker generator: every start and goal of the
+//! first problems of each family (UR5 and Panda) is collision-free under the capsule broad
+//! phase + mesh narrow phase, as the problems were generated with mesh checking; and the
+//! capsules alone (conservative) reject some, which is why the narrow phase exists.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_bench::mbm::{data_dir, Suite};
+use hct_plan::StateValidator;
+
+#[test]
+fn starts_and_goals_are_valid_on_the_meshes() {
+    let dir = data_dir();
+    if !dir.is_dir() {
+        let msg = format!(
+            "MotionBenchMaker data not found at {} (set HCT_MBM_DIR)",
+            dir.display()
+        );
+        assert!(std::env::var_os("HCT_REQUIRE_MBM").is_none(), "{msg}");
+        eprintln!("SKIPPED: {msg}");
+        return;
+    }
+    for robot in ["ur5", "panda"] {
+        let suite = Suite::load(&dir, robot).unwrap();
+        let (mut n, mut capsule_rejects) = (0, 0);
+        for fam in &suite.families {
+            for k in 1..=4 {
+                let (caps, problem) = suite.problem(fam, k).unwrap().unwrap();
+                let exact = suite.mesh.exact(&caps);
+                for q in std::iter::once(&problem.start).chain(&problem.goals) {
+                    assert!(
+                        exact.is_valid(q),
+                        "{robot} {} {k}: {:?}",
+                        fam.display(),
+                        exact.contacts(q).unwrap()
+                    );
+                    capsule_rejects += usize::from(!caps.is_valid(q));
+                    n += 1;
+                }
+            }
+        }
+        eprintln!("{robot}: {n} states valid on the meshes, {capsule_rejects} rejected by the capsules alone");
+        assert!(capsule_rejects > 0);
+    }
+}

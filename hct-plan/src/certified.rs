@@ -1,0 +1,319 @@
+//! Certified motion checking by conservative advancement (Schwarzer, Saha & Latombe, "Exact
+//! collision checking of robot paths", 2005): along a straight joint-space segment no point
+//! of a link moves faster than a bound computed from the kinematic chain, so at a state
+//! whose pairs are `d` apart the next `d / speed` of the segment is free. Stepping by that
+//! certifies the whole segment — nothing between two checked states is left to chance, as
+//! it is with [`crate::DiscreteMotion`]'s fixed resolution.
+//!
+//! Speed bound (configuration independent): for a revolute joint `i` above link `l`, a
+//! point of `l` is no farther from `i`'s axis than the sum of the joint-origin offsets from
+//! `i` down to `l`, plus `l`'s extent (its capsules' farthest point from its frame), plus
+//! the travel of any prismatic joint between; a prismatic joint moves it by its own
+//! displacement. For a pair of links only the joints above one and not the other move them
+//! relative to each other.
+//!
+//! Distances: capsule distances where the capsules are apart (a lower bound: they contain
+//! the geometry); where they touch, the narrow phase's exact distance, or — without one —
+//! the state counts as colliding, as it does for [`StateValidator`].
+
+use hct_core::robot::{JointKind, Robot};
+use nalgebra::Isometry3;
+
+use crate::validity::{MotionValidator, StateValidator};
+use crate::world::CollisionWorld;
+
+/// Per link, the movable joints above it as `(configuration index, speed bound per unit of
+/// that joint)`.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct MotionBound {
+    per_link: Vec<Vec<(usize, f64)>>,
+}
+
+impl MotionBound {
+    /// The bounds for `robot` with its envelopes grown by `padding`.
+    pub fn new(robot: &Robot, padding: f64) -> Self {
+        let n = robot.links().len();
+        // Per link: (joint's configuration index, kind is prismatic, path length from the
+        // joint's axis point to this link's frame origin).
+        let mut chain: Vec<Vec<(usize, bool, f64)>> = vec![Vec::new(); n];
+        let mut qi = 0;
+        for j in robot.joints() {
+            let mut step = j.origin.translation.vector.norm();
+            let mut list = chain[j.parent].clone();
+            match j.kind {
+                JointKind::Fixed => {}
+                JointKind::Revolute | JointKind::Continuous => {}
+                JointKind::Prismatic => {
+                    step += j.limits.lower.abs().max(j.limits.upper.abs());
+                }
+            }
+            for e in &mut list {
+                e.2 += step;
+            }
+            match j.kind {
+                JointKind::Fixed => {}
+                JointKind::Revolute | JointKind::Continuous => {
+                    list.push((qi, false, 0.0));
+                    qi += 1;
+                }
+                JointKind::Prismatic => {
+                    // Its own travel is already in `step` for the joints above; for itself
+                    // the speed is 1 (added below).
+                    list.push((qi, true, 0.0));
+                    qi += 1;
+                }
+            }
+            chain[j.child] = list;
+        }
+        let per_link = (0..n)
+            .map(|l| {
+                let extent = robot.envelopes()[l]
+                    .iter()
+                    .map(|c| c.a.coords.norm().max(c.b.coords.norm()) + c.radius + padding)
+                    .fold(0.0, f64::max);
+                chain[l]
+                    .iter()
+                    .map(|&(q, prismatic, len)| (q, if prismatic { 1.0 } else { len + extent }))
+                    .collect()
+            })
+            .collect();
+        MotionBound { per_link }
+    }
+
+    /// A bound on how fast any point of `link` moves per unit of segment parameter along
+    /// `dq` (the segment's joint displacement).
+    pub fn link_speed(&self, link: usize, dq: &[f64]) -> f64 {
+        self.per_link[link]
+            .iter()
+            .map(|&(q, r)| r * dq[q].abs())
+            .sum()
+    }
+
+    /// A bound on how fast the separation of links `a` and `b` can shrink per unit of
+    /// segment parameter: the joints above one but not the other.
+    pub fn pair_speed(&self, a: usize, b: usize, dq: &[f64]) -> f64 {
+        let (la, lb) = (&self.per_link[a], &self.per_link[b]);
+        let only = |x: &[(usize, f64)], y: &[(usize, f64)]| -> f64 {
+            x.iter()
+                .filter(|(q, _)| !y.iter().any(|(p, _)| p == q))
+                .map(|&(q, r)| r * dq[q].abs())
+                .sum()
+        };
+        only(la, lb) + only(lb, la)
+    }
+}
+
+/// What stopped a certified check.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Certified {
+    /// Every state of the segment is free.
+    Free,
+    /// A checked state is in collision (or out of limits).
+    Collides,
+    /// Steps became smaller than the minimum fraction, or too many: treated as colliding.
+    Inconclusive,
+}
+
+/// A motion validator that certifies whole segments by conservative advancement (see the
+/// module docs). `min_fraction` (default 1e-5) is the smallest step, as a fraction of the
+/// segment, and `max_steps` (default 20,000) the most steps before giving up (either
+/// counts as invalid). Before the walk, states `prefilter` radians apart (default 0.05;
+/// 0 = none) are checked in bisection order, so that a segment through an obstacle fails
+/// at the cost of a few state checks, as with [`crate::DiscreteMotion`].
+#[derive(Debug, Clone, Copy)]
+pub struct CertifiedMotion<'a> {
+    /// The world (with a narrow phase, the check is exact; without, capsule-conservative).
+    pub world: &'a CollisionWorld,
+    /// Smallest step, as a fraction of the segment.
+    pub min_fraction: f64,
+    /// Most steps per segment.
+    pub max_steps: usize,
+    /// Spacing of the quick state checks before the walk, radians (0: none).
+    pub prefilter: f64,
+}
+
+impl<'a> CertifiedMotion<'a> {
+    /// Defaults for `world`.
+    pub fn new(world: &'a CollisionWorld) -> Self {
+        CertifiedMotion {
+            world,
+            min_fraction: 1e-5,
+            max_steps: 20_000,
+            prefilter: 0.05,
+        }
+    }
+
+    /// Checks the segment `a`–`b`, with the reason when it is not free.
+    pub fn check(&self, a: &[f64], b: &[f64]) -> Certified {
+        let w = self.world;
+        if !(w.robot.within_limits(a) && w.robot.within_limits(b)) {
+            return Certified::Collides;
+        }
+        if self.prefilter > 0.0
+            && !(crate::validity::DiscreteMotion {
+                state: w,
+                resolution: self.prefilter,
+            })
+            .is_valid_motion(a, b)
+        {
+            return Certified::Collides;
+        }
+        let dq: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+        let link_speed: Vec<f64> = (0..w.robot.links().len())
+            .map(|l| w.bound.link_speed(l, &dq))
+            .collect();
+        let mut t = 0.0;
+        let mut q = a.to_vec();
+        let mut cache = Vec::new();
+        for _ in 0..self.max_steps {
+            for ((qi, x), d) in q.iter_mut().zip(a).zip(&dq) {
+                *qi = x + d * t;
+            }
+            let Ok(poses) = w.robot.link_poses(&q) else {
+                return Certified::Collides;
+            };
+            let Some(step) = self.free_step(&poses, &dq, &link_speed, t, &mut cache) else {
+                return Certified::Collides;
+            };
+            if t + step >= 1.0 {
+                return Certified::Free;
+            }
+            if step < self.min_fraction {
+                return Certified::Inconclusive;
+            }
+            t += step;
+        }
+        Certified::Inconclusive
+    }
+
+    /// How far along the segment (as a fraction) the state at `poses` (at fraction `t`)
+    /// certifies free, or `None` if it collides. Pairs whose capsules touch need the narrow
+    /// phase's (costly) distance; `cache` keeps each one's last value `(pair, d, t)`, whose
+    /// bound `d − speed·(t_now − t)` is reused while it does not limit the step.
+    fn free_step(
+        &self,
+        poses: &[Isometry3<f64>],
+        dq: &[f64],
+        link_speed: &[f64],
+        t: f64,
+        cache: &mut Vec<(Pair, f64, f64)>,
+    ) -> Option<f64> {
+        let w = self.world;
+        let nl = w.robot.links().len();
+        let no = w.obstacles.len();
+        let remaining = 1.0 - t;
+        // Least capsule distance per (link, obstacle) and per checked link pair.
+        let mut lo = vec![f64::INFINITY; nl * no];
+        let mut map = vec![f64::INFINITY; nl];
+        let world_caps: Vec<_> = w
+            .capsules
+            .iter()
+            .map(|(l, c)| (*l, c.transformed(&poses[*l])))
+            .collect();
+        for (l, c) in &world_caps {
+            for (k, o) in w.obstacles.iter().enumerate() {
+                if !w.allowed(*l, k) {
+                    let d = o.distance_to(c);
+                    let e = &mut lo[l * no + k];
+                    *e = e.min(d);
+                }
+            }
+            if let Some(m) = &w.occupancy {
+                // Cells farther than the link can travel in the rest of the segment cannot
+                // be reached.
+                let reach = link_speed[*l] * remaining;
+                let d = m.capsule_distance(c, reach);
+                map[*l] = map[*l].min(d);
+            }
+        }
+        let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
+        for &(i, j) in &w.self_pairs {
+            let (la, a) = &world_caps[i];
+            let (lb, b) = &world_caps[j];
+            let d = a.distance(b);
+            match pairs.iter_mut().find(|p| p.0 == *la && p.1 == *lb) {
+                Some(p) => p.2 = p.2.min(d),
+                None => pairs.push((*la, *lb, d)),
+            }
+        }
+        // First the pairs the capsules keep apart (cheap), collecting those that touch.
+        let mut step = f64::INFINITY;
+        let mut touching: Vec<(Pair, f64)> = Vec::new();
+        for l in 0..nl {
+            for k in 0..no {
+                let d = lo[l * no + k];
+                if d <= 0.0 {
+                    w.narrow.as_ref()?;
+                    touching.push((Pair::Obstacle(l, k), link_speed[l]));
+                } else if link_speed[l] > 0.0 {
+                    step = step.min(d / link_speed[l]);
+                }
+            }
+            // Map cells have no narrow phase: touching collides.
+            if map[l] <= 0.0 {
+                return None;
+            }
+            if link_speed[l] > 0.0 {
+                step = step.min(map[l] / link_speed[l]);
+            }
+        }
+        for (a, b, d) in pairs {
+            let v = w.bound.pair_speed(a, b, dq);
+            if d <= 0.0 {
+                w.narrow.as_ref()?;
+                touching.push((Pair::Links(a, b), v));
+            } else if v > 0.0 {
+                step = step.min(d / v);
+            }
+        }
+        let narrow = w.narrow.as_ref();
+        for (p, v) in touching {
+            let n = narrow?;
+            let slot = cache.iter().position(|c| c.0 == p);
+            if let Some(i) = slot {
+                let (_, d, t0) = cache[i];
+                let bound = d - v * (t - t0);
+                if bound > 0.0 && (v == 0.0 || bound / v >= step) {
+                    if v > 0.0 {
+                        step = step.min(bound / v);
+                    }
+                    continue;
+                }
+            }
+            let d = match p {
+                Pair::Obstacle(l, k) => n.link_obstacle_distance(l, &poses[l], &w.obstacles[k]),
+                Pair::Links(a, b) => n.links_distance(a, &poses[a], b, &poses[b]),
+            } - w.padding;
+            if d <= 0.0 {
+                return None;
+            }
+            match slot {
+                Some(i) => cache[i] = (p, d, t),
+                None => cache.push((p, d, t)),
+            }
+            if v > 0.0 {
+                step = step.min(d / v);
+            }
+        }
+        Some(step)
+    }
+}
+
+/// A pair the narrow phase measures: `(link, obstacle)` or `(link, link)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Pair {
+    Obstacle(usize, usize),
+    Links(usize, usize),
+}
+
+impl MotionValidator for CertifiedMotion<'_> {
+    fn is_valid_motion(&self, a: &[f64], b: &[f64]) -> bool {
+        self.check(a, b) == Certified::Free
+    }
+}
+
+impl StateValidator for CertifiedMotion<'_> {
+    fn is_valid(&self, q: &[f64]) -> bool {
+        self.world.is_valid(q)
+    }
+}

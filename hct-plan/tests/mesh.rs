@@ -1,0 +1,206 @@
+//! The mesh narrow phase (parry3d) and certified motion checking: the narrow phase only
+//! ever clears pairs the capsules flag (never the reverse), clears the ones whose geometry
+//! is apart, and certified segments hold no colliding state at any resolution.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::sync::Arc;
+
+use hct_core::robot::Robot;
+use hct_core::synth::SplitMix64;
+use hct_plan::mesh::{audit_path, MeshModel};
+use hct_plan::{
+    Certified, CertifiedMotion, CollisionWorld, DiscreteMotion, MotionValidator, Obstacle,
+    StateValidator,
+};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+fn jaka() -> (CollisionWorld, Arc<MeshModel>) {
+    let robot = Robot::jaka_zu7().unwrap();
+    let mesh = Arc::new(MeshModel::new(&robot).unwrap());
+    (CollisionWorld::new(robot, 0.0).unwrap(), mesh)
+}
+
+/// A 1 mm plate across the path of the last link's middle as joint 1 turns through 0 at
+/// `[0, 1.2, -1.0, 0.5, 1.57, 0]`, 6 cm square.
+fn plate(world: &CollisionWorld) -> Obstacle {
+    let q = [0.0, 1.2, -1.0, 0.5, 1.57, 0.0];
+    let poses = world.robot().link_poses(&q).unwrap();
+    let last = world.robot().links().len() - 1;
+    let c = world.robot().envelopes()[last][0];
+    let mid = poses[last] * Point3::from((c.a.coords + c.b.coords) * 0.5);
+    let tangent = Vector3::z().cross(&mid.coords).normalize();
+    let rot = nalgebra::UnitQuaternion::rotation_between(&Vector3::y(), &tangent).unwrap();
+    Obstacle::Box {
+        pose: Isometry3::from_parts(mid.coords.into(), rot),
+        half: Vector3::new(0.03, 0.0005, 0.03),
+    }
+}
+
+fn random_q(world: &CollisionWorld, rng: &mut SplitMix64) -> Vec<f64> {
+    world
+        .robot()
+        .active_joints()
+        .map(|j| rng.range(j.limits.lower.max(-3.0), j.limits.upper.min(3.0)))
+        .collect()
+}
+
+#[test]
+fn the_narrow_phase_only_clears_pairs_and_clears_some() {
+    let (mut caps, mesh) = jaka();
+    caps.add_obstacle(Obstacle::Box {
+        pose: Isometry3::translation(0.45, 0.0, 0.3),
+        half: Vector3::new(0.1, 0.3, 0.3),
+    })
+    .unwrap();
+    let exact = mesh.exact(&caps);
+    let mut rng = SplitMix64::new(3);
+    let (mut both, mut cleared, mut n) = (0, 0, 0);
+    for _ in 0..400 {
+        let q = random_q(&caps, &mut rng);
+        let (c, e) = (caps.is_valid(&q), exact.is_valid(&q));
+        assert!(!c || e, "capsule-valid but mesh-invalid at {q:?}");
+        both += usize::from(c);
+        cleared += usize::from(e && !c);
+        n += 1;
+        // Contacts agree with validity.
+        assert_eq!(exact.contacts(&q).unwrap().is_empty(), e, "{q:?}");
+    }
+    assert!(both > 20, "{both} of {n} capsule-valid");
+    assert!(
+        cleared > 10,
+        "only {cleared} of {n} cleared by the boxes themselves"
+    );
+}
+
+#[test]
+fn a_ball_in_a_capsule_cap_but_clear_of_the_link_is_cleared() {
+    let (mut caps, mesh) = jaka();
+    let q = [0.0, 1.2, -1.0, 0.5, 1.57, 0.0];
+    assert!(caps.is_valid(&q));
+    // A 2 mm ball past the end of the last link's capsule axis: inside the capsule's cap.
+    let poses = caps.robot().link_poses(&q).unwrap();
+    let last = caps.robot().links().len() - 1;
+    let env = caps.robot().envelopes()[last][0];
+    let end = poses[last] * env.b;
+    let out = (poses[last] * env.b - poses[last] * env.a).normalize();
+    let centre = end + out * (0.5 * env.radius);
+    let small = Obstacle::Sphere {
+        centre,
+        radius: 0.002,
+    };
+    caps.add_obstacle(small).unwrap();
+    let exact = mesh.exact(&caps);
+    assert!(!caps.is_valid(&q), "the capsule cap covers the sphere");
+    // The exact answer follows the link's own boxes.
+    let d = hct_plan::NarrowPhase::link_obstacle_distance(&*mesh, last, &poses[last], &small);
+    assert_eq!(exact.is_valid(&q), d > 0.0, "distance {d}");
+    assert!(d > 0.0, "the sphere sits in the cap, off the box: {d}");
+}
+
+#[test]
+fn certified_segments_have_no_colliding_state_and_catch_what_coarse_steps_miss() {
+    let (mut caps, mesh) = jaka();
+    // A thin plate the arm sweeps through.
+    caps.add_obstacle(plate(&caps)).unwrap();
+    let exact = mesh.exact(&caps);
+    let a = [-0.5, 1.2, -1.0, 0.5, 1.57, 0.0];
+    let b = [0.5, 1.2, -1.0, 0.5, 1.57, 0.0];
+    assert!(
+        exact.is_valid(&a) && exact.is_valid(&b),
+        "{:?} {:?}",
+        exact.contacts(&a).unwrap(),
+        exact.contacts(&b).unwrap()
+    );
+    let fine = DiscreteMotion {
+        state: &exact,
+        resolution: 0.001,
+    };
+    let cert = CertifiedMotion {
+        prefilter: 0.0,
+        ..CertifiedMotion::new(&exact)
+    };
+    assert!(!fine.is_valid_motion(&a, &b), "the plate is in the way");
+    // States 1/3 rad apart straddle the plate.
+    let coarse = DiscreteMotion {
+        state: &exact,
+        resolution: 0.34,
+    };
+    assert!(
+        coarse.is_valid_motion(&a, &b),
+        "coarse steps straddle the plate"
+    );
+    // Approaching the plate the steps shrink towards zero: `Inconclusive`, i.e. invalid.
+    assert_ne!(cert.check(&a, &b), Certified::Free);
+    assert!(!cert.is_valid_motion(&a, &b));
+    // Random short segments: whatever is certified free is free at 0.5 mrad.
+    let mut rng = SplitMix64::new(11);
+    let (mut free, mut n) = (0, 0);
+    while n < 60 {
+        let a = random_q(&exact, &mut rng);
+        if !exact.is_valid(&a) {
+            continue;
+        }
+        let b: Vec<f64> = a.iter().map(|x| x + rng.range(-0.4, 0.4)).collect();
+        if !exact.robot().within_limits(&b) || !exact.is_valid(&b) {
+            continue;
+        }
+        n += 1;
+        if cert.check(&a, &b) == Certified::Free {
+            free += 1;
+            let finer = DiscreteMotion {
+                state: &exact,
+                resolution: 0.0005,
+            };
+            assert!(finer.is_valid_motion(&a, &b), "{a:?} -> {b:?}");
+        }
+    }
+    assert!(free > 20, "only {free} of {n} certified");
+}
+
+#[test]
+fn the_audit_finds_a_path_through_an_obstacle_and_rejects_bad_input() {
+    let (mut caps, mesh) = jaka();
+    caps.add_obstacle(plate(&caps)).unwrap();
+    let exact = mesh.exact(&caps);
+    let path = vec![
+        vec![-0.5, 1.2, -1.0, 0.5, 1.57, 0.0],
+        vec![0.5, 1.2, -1.0, 0.5, 1.57, 0.0],
+    ];
+    assert_eq!(audit_path(&exact, &path[..1], 0.005).unwrap().colliding, 0);
+    let r = audit_path(&exact, &path, 0.005).unwrap();
+    assert!(r.colliding > 0 && r.states > 200, "{r:?}");
+    let hit = r.first.unwrap();
+    assert_eq!(hit.segment, 0);
+    assert!(hit.contacts.iter().any(|(_, o)| o == "obstacle 0"));
+    let free = vec![path[0].clone(), vec![-0.2, 1.2, -1.0, 0.5, 1.57, 0.0]];
+    assert_eq!(audit_path(&exact, &free, 0.005).unwrap().colliding, 0);
+    assert!(audit_path(&caps, &free, 0.005).is_err(), "no narrow phase");
+    assert!(audit_path(&exact, &free, 0.0).is_err());
+    assert!(audit_path(&exact, &[vec![0.0; 3]], 0.005).is_err());
+}
+
+#[test]
+fn speed_bounds_cover_the_motion_of_every_envelope_point() {
+    let (world, _) = jaka();
+    let bound = hct_plan::MotionBound::new(world.robot(), 0.0);
+    let mut rng = SplitMix64::new(5);
+    for _ in 0..200 {
+        let a = random_q(&world, &mut rng);
+        let b: Vec<f64> = a.iter().map(|x| x + rng.range(-0.5, 0.5)).collect();
+        let dq: Vec<f64> = a.iter().zip(&b).map(|(x, y)| y - x).collect();
+        let (pa, pb) = (
+            world.robot().link_poses(&a).unwrap(),
+            world.robot().link_poses(&b).unwrap(),
+        );
+        for (l, caps) in world.robot().envelopes().iter().enumerate() {
+            let v = bound.link_speed(l, &dq);
+            for c in caps {
+                for p in [c.a, c.b] {
+                    // The straight-line displacement is at most the path's length.
+                    let moved = (pa[l] * p - pb[l] * p).norm();
+                    assert!(moved <= v + 1e-9, "link {l}: moved {moved} > bound {v}");
+                }
+            }
+        }
+    }
+}

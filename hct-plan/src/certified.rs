@@ -143,8 +143,19 @@ impl<'a> CertifiedMotion<'a> {
         }
     }
 
-    /// Checks the segment `a`–`b`, with the reason when it is not free.
+    /// Checks the segment `a`–`b`, with the reason when it is not free. The walk starts
+    /// from the lexicographically smaller end, so `check(a, b) == check(b, a)` (planners
+    /// test a segment in one direction and re-check it in the other).
     pub fn check(&self, a: &[f64], b: &[f64]) -> Certified {
+        let (a, b) = match a
+            .iter()
+            .zip(b)
+            .map(|(x, y)| x.total_cmp(y))
+            .find(|o| o.is_ne())
+        {
+            Some(std::cmp::Ordering::Greater) => (b, a),
+            _ => (a, b),
+        };
         let w = self.world;
         if !(w.robot.within_limits(a) && w.robot.within_limits(b)) {
             return Certified::Collides;

@@ -145,6 +145,8 @@ fn certified_segments_have_no_colliding_state_and_catch_what_coarse_steps_miss()
             continue;
         }
         n += 1;
+        // One answer whichever way the segment is given.
+        assert_eq!(cert.check(&a, &b), cert.check(&b, &a));
         if cert.check(&a, &b) == Certified::Free {
             free += 1;
             let finer = DiscreteMotion {

@@ -45,7 +45,14 @@ fn main() {
     // The arm reaching forward; the person stands where its tool is.
     let q = [0.0, 1.2, -1.0, 0.5, 1.57, 0.0];
     assert!(world.is_valid(&q));
-    let tool = world.robot().world_envelopes(&q, 0.0).unwrap().last().unwrap().1.b;
+    let tool = world
+        .robot()
+        .world_envelopes(&q, 0.0)
+        .unwrap()
+        .last()
+        .unwrap()
+        .1
+        .b;
     let mut map = OccupancyMap::new(settings).unwrap();
     let probe = Point3::new(tool.x, 0.0, 0.5);
     println!("scan | person | occupied cells | cell at the person | arm state valid");

@@ -46,7 +46,7 @@ pub use smooth::{
     JointState, KinematicLimits, SmoothResult, SmoothStatus, TimedTrajectory, TrajectorySmoother,
 };
 pub use validity::{DiscreteMotion, FnState, MotionValidator, StateValidator, Validity};
-pub use world::{CollisionWorld, NarrowPhase, Obstacle};
+pub use world::{person_obstacles, CollisionWorld, NarrowPhase, Obstacle};
 
 /// A motion planner (OMPL's `base::Planner`): `solve` answers a problem under injected
 /// validity until the termination condition says stop.

@@ -134,6 +134,42 @@ impl Obstacle {
 
 pub use hct_core::geometry::segment_segment_distance;
 
+/// The person's keypart cylinders (hct-core's registered [`BodyPose`]) as obstacles, each
+/// grown by `padding` metres in radius and at both ends: solid cylinders (the broad phase
+/// checks their enclosing capsules, a narrow phase the cylinders). Errors on a negative or
+/// non-finite padding or a degenerate cylinder.
+///
+/// [`BodyPose`]: hct_core::body::BodyPose
+pub fn person_obstacles(pose: &hct_core::body::BodyPose, padding: f64) -> Result<Vec<Obstacle>> {
+    if !(padding.is_finite() && padding >= 0.0) {
+        return Err(PlanError::InvalidParameter {
+            name: "padding".to_owned(),
+            value: padding,
+            reason: "must be finite and >= 0".to_owned(),
+        });
+    }
+    pose.cylinders
+        .iter()
+        .map(|c| {
+            let centre = c.base + c.axis.into_inner() * (0.5 * c.length);
+            let rot = nalgebra::UnitQuaternion::rotation_between(&Vector3::z(), &c.axis)
+                .unwrap_or_else(|| {
+                    // Anti-parallel: a half turn about x.
+                    nalgebra::UnitQuaternion::from_axis_angle(
+                        &Vector3::x_axis(),
+                        std::f64::consts::PI,
+                    )
+                });
+            let o = Obstacle::Cylinder {
+                pose: Isometry3::from_parts(centre.coords.into(), rot),
+                radius: c.radius + padding,
+                half_length: 0.5 * c.length + padding,
+            };
+            o.validate().map(|()| o)
+        })
+        .collect()
+}
+
 /// An exact second opinion on the pairs the capsule envelopes say touch (parry3d meshes in
 /// `hct_plan::mesh`, feature `mesh`; any other exact model plugs in here). The capsules
 /// contain the links' geometry, so a pair they keep apart is apart; a pair they say touches

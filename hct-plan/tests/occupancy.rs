@@ -215,9 +215,11 @@ fn the_collision_world_sees_occupied_cells() {
 fn the_person_becomes_padded_cylinders_the_arm_is_checked_against() {
     use hct_core::body::{BodyModel, BodyState};
     let model = BodyModel::default();
-    let mut state = BodyState::default();
     // Standing 0.6 m in front of the JAKA's base.
-    state.torso_position = nalgebra::Vector3::new(0.6, 0.0, 1.0);
+    let state = BodyState {
+        torso_position: nalgebra::Vector3::new(0.6, 0.0, 1.0),
+        ..BodyState::default()
+    };
     let pose = model.forward_kinematics(&state).unwrap();
     let obstacles = hct_plan::person_obstacles(&pose, 0.05).unwrap();
     assert_eq!(obstacles.len(), 10);
@@ -232,6 +234,6 @@ fn the_person_becomes_padded_cylinders_the_arm_is_checked_against() {
     }
     // Reaching forward into the person is invalid; pointing away is fine.
     assert!(!world.is_valid(&[0.0, 1.2, -1.0, 0.5, 1.57, 0.0]));
-    assert!(world.is_valid(&[3.14, 1.2, -1.0, 0.5, 1.57, 0.0]));
+    assert!(world.is_valid(&[3.0, 1.2, -1.0, 0.5, 1.57, 0.0]));
     assert!(hct_plan::person_obstacles(&pose, -1.0).is_err());
 }

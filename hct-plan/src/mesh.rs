@@ -39,20 +39,82 @@ pub fn to_pose(iso: &Isometry3<f64>) -> Pose {
     )
 }
 
-/// One collision element: its pose in the link frame, its exact shape and, for a mesh, the
-/// mesh's convex hull (a fast first test: apart hulls mean apart meshes).
+/// One collision element: its pose in the link frame and its shape at levels of detail,
+/// coarse to exact, each containing the next: a primitive is one level; a mesh is its
+/// convex hull and the TriMesh, with a polytope of few faces around the hull first when the
+/// hull has many vertices (a GJK query costs in proportion to them). Apart at one level
+/// means apart at all finer ones.
 #[derive(Clone)]
 struct Element {
     origin: Isometry3<f64>,
-    exact: SharedShape,
-    hull: Option<SharedShape>,
+    levels: Vec<SharedShape>,
 }
 
 impl Element {
-    /// The hull if there is one, else the (convex) shape itself.
-    fn outer(&self) -> &dyn Shape {
-        self.hull.as_ref().unwrap_or(&self.exact).as_ref()
+    fn level(&self, i: usize) -> &dyn Shape {
+        self.levels[i.min(self.levels.len() - 1)].as_ref()
     }
+}
+
+/// Hulls with more vertices than this get a coarser polytope in front.
+const COARSE_ABOVE: usize = 256;
+
+/// The polytope bounded by the supporting planes of `points` in 62 fixed directions (a
+/// Fibonacci sphere plus the six axes): it contains the points' hull, with a few dozen
+/// vertices. `None` if it cannot be built.
+fn coarse_polytope(points: &[Vector]) -> Option<SharedShape> {
+    let mut dirs: Vec<Vector3<f64>> = vec![
+        Vector3::x(),
+        -Vector3::x(),
+        Vector3::y(),
+        -Vector3::y(),
+        Vector3::z(),
+        -Vector3::z(),
+    ];
+    let n = 56;
+    let golden = std::f64::consts::PI * (3.0 - 5f64.sqrt());
+    for i in 0..n {
+        let z = 1.0 - 2.0 * (f64::from(i) + 0.5) / f64::from(n);
+        let r = (1.0 - z * z).sqrt();
+        let phi = golden * f64::from(i);
+        dirs.push(Vector3::new(r * phi.cos(), r * phi.sin(), z));
+    }
+    let h: Vec<f64> = dirs
+        .iter()
+        .map(|d| {
+            points
+                .iter()
+                .map(|p| d.x * p.x + d.y * p.y + d.z * p.z)
+                .fold(f64::NEG_INFINITY, f64::max)
+        })
+        .collect();
+    let scale = h.iter().fold(0.0f64, |a, v| a.max(v.abs())).max(1e-9);
+    let mut verts = Vec::new();
+    for i in 0..dirs.len() {
+        for j in i + 1..dirs.len() {
+            for k in j + 1..dirs.len() {
+                let m = nalgebra::Matrix3::from_rows(&[
+                    dirs[i].transpose(),
+                    dirs[j].transpose(),
+                    dirs[k].transpose(),
+                ]);
+                if m.determinant().abs() < 1e-6 {
+                    continue;
+                }
+                let Some(x) = m.lu().solve(&Vector3::new(h[i], h[j], h[k])) else {
+                    continue;
+                };
+                if dirs
+                    .iter()
+                    .zip(&h)
+                    .all(|(d, hm)| d.dot(&x) <= hm + 1e-9 * scale)
+                {
+                    verts.push(Vector::new(x.x, x.y, x.z));
+                }
+            }
+        }
+    }
+    SharedShape::convex_hull(&verts)
 }
 
 /// One link's collision elements.
@@ -123,7 +185,16 @@ impl MeshModel {
                     }
                     Geometry::Mesh(m, path) => {
                         let verts: Vec<Vector> = m.vertices.iter().map(point).collect();
-                        let hull = SharedShape::convex_hull(&verts);
+                        let mut levels = Vec::new();
+                        if let Some(hull) = SharedShape::convex_hull(&verts) {
+                            let many = hull
+                                .as_convex_polyhedron()
+                                .is_some_and(|h| h.points().len() > COARSE_ABOVE);
+                            if many {
+                                levels.extend(coarse_polytope(&verts));
+                            }
+                            levels.push(hull);
+                        }
                         let shape = SharedShape::trimesh_with_flags(
                             verts,
                             m.triangles.clone(),
@@ -131,23 +202,36 @@ impl MeshModel {
                         )
                         .map_err(|e| bad(format!("mesh {}: {e:?}", path.display())))?;
                         triangles += m.triangles.len();
+                        levels.push(shape);
                         shapes.push(Element {
                             origin: c.origin,
-                            exact: shape,
-                            hull,
+                            levels,
                         });
                         continue;
                     }
                 };
                 shapes.push(Element {
                     origin,
-                    exact: shape,
-                    hull: None,
+                    levels: vec![shape],
                 });
             }
             links.push(LinkShapes(shapes));
         }
         Ok(MeshModel { links, triangles })
+    }
+
+    /// Vertices of each mesh element's coarsest convex level (for diagnosis).
+    pub fn outer_vertices(&self) -> Vec<usize> {
+        self.links
+            .iter()
+            .flat_map(|l| &l.0)
+            .filter(|e| e.levels.len() > 1)
+            .map(|e| {
+                e.levels[0]
+                    .as_convex_polyhedron()
+                    .map_or(0, |h| h.points().len())
+            })
+            .collect()
     }
 
     /// Collision elements over all links.
@@ -178,26 +262,25 @@ fn touch(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape, margin: f64) -> b
     }
 }
 
-/// Whether two elements come within `margin`: their hulls first, the meshes only if the
-/// hulls do.
+/// Whether two elements come within `margin`: level by level, coarse to exact, stopping
+/// at the first level that keeps them apart.
 fn elements_touch(pa: &Pose, a: &Element, pb: &Pose, b: &Element, margin: f64) -> bool {
-    if !touch(pa, a.outer(), pb, b.outer(), margin) {
-        return false;
-    }
-    if a.hull.is_none() && b.hull.is_none() {
-        return true;
-    }
-    touch(pa, a.exact.as_ref(), pb, b.exact.as_ref(), margin)
+    let n = a.levels.len().max(b.levels.len());
+    (0..n).all(|i| touch(pa, a.level(i), pb, b.level(i), margin))
 }
 
-/// A lower bound on the separation of two elements: the hulls' distance when they are
-/// apart, else the exact distance (0 when unsupported: the conservative answer).
+/// A lower bound on the separation of two elements: the distance at the coarsest level that
+/// keeps them apart, else the exact distance (0 when unsupported: the conservative answer).
 fn element_distance(pa: &Pose, a: &Element, pb: &Pose, b: &Element) -> f64 {
-    let d = query::distance(pa, a.outer(), pb, b.outer()).unwrap_or(0.0);
-    if d > 0.0 || (a.hull.is_none() && b.hull.is_none()) {
-        return d;
+    let n = a.levels.len().max(b.levels.len());
+    let mut d = 0.0;
+    for i in 0..n {
+        d = query::distance(pa, a.level(i), pb, b.level(i)).unwrap_or(0.0);
+        if d > 0.0 {
+            return d;
+        }
     }
-    query::distance(pa, a.exact.as_ref(), pb, b.exact.as_ref()).unwrap_or(0.0)
+    d
 }
 
 /// An obstacle as an element (convex: no hull).
@@ -207,8 +290,7 @@ fn obstacle_element(obstacle: &Obstacle) -> (Pose, Element) {
         pose,
         Element {
             origin: Isometry3::identity(),
-            exact,
-            hull: None,
+            levels: vec![exact],
         },
     )
 }

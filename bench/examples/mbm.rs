@@ -51,14 +51,17 @@ fn main() {
         std::process::exit(2);
     });
     println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, checked with {check} (no padding), motions {motion_kind} (discrete: every 0.01 rad); audit on the meshes every 0.005 rad");
-    println!("| family | problems | start/goal rejected | solved | median ms | p95 ms | median length raw → shortcut (rad) | paths colliding in the audit |");
-    println!("|---|---|---|---|---|---|---|---|");
+    println!("(times: median and p95 over every planned problem, a timeout counting as the limit; and the median over the solved ones)");
+    println!("| family | problems | start/goal rejected | solved | median ms | p95 ms | median ms solved | median length raw → shortcut (rad) | paths colliding in the audit |");
+    println!("|---|---|---|---|---|---|---|---|---|");
     let (mut all_solved, mut all_n, mut all_rejected, mut all_bad) = (0, 0, 0, 0);
     let mut all_times = Vec::new();
+    let mut all_solved_times = Vec::new();
     for fam in &suite.families {
         let name = fam.file_name().unwrap().to_string_lossy().to_string();
         let (mut rejected, mut solved, mut n, mut bad) = (0, 0, 0, 0);
         let (mut times, mut raw, mut short) = (Vec::new(), Vec::new(), Vec::new());
+        let mut solved_times = Vec::new();
         for k in 1..=per_family {
             let Some((capsules, problem)) = suite.problem(fam, k).unwrap() else {
                 break;
@@ -108,6 +111,7 @@ fn main() {
                 PlanStatus::ExactSolution => {
                     solved += 1;
                     times.push(r.stats.seconds * 1e3);
+                    solved_times.push(r.stats.seconds * 1e3);
                     raw.push(r.stats.raw_length);
                     short.push(r.stats.length);
                     let audit = audit_path(&exact, &r.path, 0.005).unwrap();
@@ -122,9 +126,10 @@ fn main() {
             }
         }
         println!(
-            "| {name} | {n} | {rejected} | {solved} | {:.2} | {:.2} | {:.2} → {:.2} | {bad} |",
+            "| {name} | {n} | {rejected} | {solved} | {:.2} | {:.2} | {:.2} | {:.2} → {:.2} | {bad} |",
             pct(&mut times.clone(), 0.5),
             pct(&mut times.clone(), 0.95),
+            pct(&mut solved_times.clone(), 0.5),
             pct(&mut raw, 0.5),
             pct(&mut short, 0.5)
         );
@@ -133,10 +138,12 @@ fn main() {
         all_rejected += rejected;
         all_bad += bad;
         all_times.extend(times);
+        all_solved_times.extend(solved_times);
     }
     println!(
-        "| all | {all_n} | {all_rejected} | {all_solved} | {:.2} | {:.2} | | {all_bad} |",
+        "| all | {all_n} | {all_rejected} | {all_solved} | {:.2} | {:.2} | {:.2} | | {all_bad} |",
         pct(&mut all_times.clone(), 0.5),
-        pct(&mut all_times, 0.95)
+        pct(&mut all_times, 0.95),
+        pct(&mut all_solved_times, 0.5)
     );
 }

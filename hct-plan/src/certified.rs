@@ -89,6 +89,14 @@ impl MotionBound {
             .sum()
     }
 
+    /// Whether a movable joint lies between links `a` and `b` (else their relative pose is
+    /// fixed).
+    pub fn moves_relative(&self, a: usize, b: usize) -> bool {
+        let (la, lb) = (&self.per_link[a], &self.per_link[b]);
+        la.iter().any(|(q, _)| !lb.iter().any(|(p, _)| p == q))
+            || lb.iter().any(|(q, _)| !la.iter().any(|(p, _)| p == q))
+    }
+
     /// A bound on how fast the separation of links `a` and `b` can shrink per unit of
     /// segment parameter: the joints above one but not the other.
     pub fn pair_speed(&self, a: usize, b: usize, dq: &[f64]) -> f64 {
@@ -221,14 +229,48 @@ impl<'a> CertifiedMotion<'a> {
             .iter()
             .map(|(l, c)| (*l, c.transformed(&poses[*l])))
             .collect();
-        for (l, c) in &world_caps {
-            for (k, o) in w.obstacles.iter().enumerate() {
+        // Bounding-ball bounds first; exact distances only where a bound could limit the step
+        // (a bound is itself a valid distance to step by).
+        let mut bounds: Vec<(usize, usize, usize, f64)> = Vec::new();
+        for (ci, (l, c)) in world_caps.iter().enumerate() {
+            for k in 0..no {
                 if !w.allowed(*l, k) {
-                    let d = o.distance_to(c);
-                    let e = &mut lo[l * no + k];
-                    *e = e.min(d);
+                    let lb = w.obstacles[k].distance_lower_bound(c, &w.balls[k]);
+                    bounds.push((ci, *l, k, lb));
                 }
             }
+        }
+        let exact =
+            |b: &(usize, usize, usize, f64)| w.obstacles[b.2].distance_to(&world_caps[b.0].1);
+        let step_of = |b: &(usize, usize, usize, f64), d: f64| {
+            let v = link_speed[b.1];
+            if v > 0.0 {
+                d / v
+            } else {
+                f64::INFINITY
+            }
+        };
+        // Overlapping balls need the distance; then any bound within twice the step so far
+        // is refined, the rest stand.
+        let mut ds: Vec<f64> = bounds
+            .iter()
+            .map(|b| if b.3 <= 0.0 { exact(b) } else { b.3 })
+            .collect();
+        let step0 = bounds
+            .iter()
+            .zip(&ds)
+            .map(|(b, &d)| step_of(b, d))
+            .fold(f64::INFINITY, f64::min);
+        for (b, d) in bounds.iter().zip(ds.iter_mut()) {
+            if b.3 > 0.0 && step_of(b, *d) < 2.0 * step0 {
+                *d = exact(b);
+            }
+        }
+        for (b, d) in bounds.iter().zip(&ds) {
+            let e = &mut lo[b.1 * no + b.2];
+            *e = e.min(*d);
+        }
+        for (l, c) in &world_caps {
             if let Some(m) = &w.occupancy {
                 // Cells farther than the link can travel in the rest of the segment cannot
                 // be reached.

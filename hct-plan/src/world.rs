@@ -47,6 +47,30 @@ pub enum Obstacle {
 }
 
 impl Obstacle {
+    /// A ball containing the obstacle: `(centre, radius)`.
+    pub fn bounding_ball(&self) -> (Point3<f64>, f64) {
+        match self {
+            Obstacle::Sphere { centre, radius } => (*centre, *radius),
+            Obstacle::Capsule(c) => (
+                Point3::from((c.a.coords + c.b.coords) * 0.5),
+                0.5 * (c.b - c.a).norm() + c.radius,
+            ),
+            Obstacle::Box { pose, half } => (pose * Point3::origin(), half.norm()),
+            Obstacle::Cylinder {
+                pose,
+                radius,
+                half_length,
+            } => (pose * Point3::origin(), radius.hypot(*half_length)),
+        }
+    }
+
+    /// A lower bound on [`Obstacle::distance_to`] from bounding balls: a few flops, used to
+    /// skip the exact distance where it cannot matter.
+    pub fn distance_lower_bound(&self, c: &Capsule, ball: &(Point3<f64>, f64)) -> f64 {
+        let mid = Point3::from((c.a.coords + c.b.coords) * 0.5);
+        (mid - ball.0).norm() - ball.1 - 0.5 * (c.b - c.a).norm() - c.radius
+    }
+
     /// The capsule the broad phase checks for a cylinder (the smallest one along its axis
     /// that encloses it); `None` for the other shapes, which it checks exactly.
     pub fn broad_phase_capsule(&self) -> Option<Capsule> {
@@ -286,6 +310,8 @@ pub struct CollisionWorld {
     pub(crate) robot: Robot,
     pub(crate) padding: f64,
     pub(crate) obstacles: Vec<Obstacle>,
+    /// Each obstacle's bounding ball.
+    pub(crate) balls: Vec<(Point3<f64>, f64)>,
     /// `(link, capsule)` in the link frame, padded.
     pub(crate) capsules: Vec<(usize, Capsule)>,
     /// Capsule index pairs checked for self collision.
@@ -306,7 +332,8 @@ pub const MAP_CLEARANCE_CUTOFF: f64 = 0.5;
 
 impl CollisionWorld {
     /// A world for `robot` with its envelopes grown by `padding` metres. Self collision is
-    /// checked between capsules of different links whose pair the SRDF does not disable.
+    /// checked between capsules of different links whose pair the SRDF does not disable and
+    /// that a movable joint separates (rigidly attached links never change their overlap).
     pub fn new(robot: Robot, padding: f64) -> Result<Self> {
         if !(padding.is_finite() && padding >= 0.0) {
             return Err(PlanError::InvalidParameter {
@@ -321,10 +348,15 @@ impl CollisionWorld {
             .enumerate()
             .flat_map(|(l, caps)| caps.iter().map(move |c| (l, c.padded(padding))))
             .collect();
+        let bound = crate::certified::MotionBound::new(&robot, padding);
         let mut self_pairs = Vec::new();
         for i in 0..capsules.len() {
             for j in i + 1..capsules.len() {
-                if robot.pair_checked(capsules[i].0, capsules[j].0) {
+                let (a, b) = (capsules[i].0, capsules[j].0);
+                // Links with no movable joint between them keep their relative pose: they
+                // touch in every configuration (a model error, which MoveIt's SRDF marks
+                // "Always" and disables) or in none, so checking them tells nothing.
+                if robot.pair_checked(a, b) && bound.moves_relative(a, b) {
                     self_pairs.push((i, j));
                 }
             }
@@ -332,12 +364,13 @@ impl CollisionWorld {
         Ok(CollisionWorld {
             padding,
             obstacles: Vec::new(),
+            balls: Vec::new(),
             capsules,
             self_pairs,
             allowed: Vec::new(),
             occupancy: None,
             narrow: None,
-            bound: crate::certified::MotionBound::new(&robot, padding),
+            bound,
             robot,
         })
     }
@@ -355,6 +388,7 @@ impl CollisionWorld {
     /// Adds an obstacle. Errors on non-finite or negative dimensions.
     pub fn add_obstacle(&mut self, o: Obstacle) -> Result<()> {
         o.validate()?;
+        self.balls.push(o.bounding_ball());
         self.obstacles.push(o);
         Ok(())
     }
@@ -426,14 +460,16 @@ impl CollisionWorld {
         self.allowed.contains(&(link, obstacle))
     }
 
-    /// Visits every checked pair at `q` — each capsule against each obstacle it may not touch,
-    /// then against the occupancy map (cells within `map_cutoff` of it), then the
-    /// self-collision pairs — with `(link, other, surface distance)`; stops early when `visit`
-    /// breaks. Errors on a bad configuration.
+    /// Visits every checked pair at `poses` — each capsule against each obstacle it may not
+    /// touch, then against the occupancy map (cells within `map_cutoff` of it), then the
+    /// self-collision pairs — with `(link, other, surface distance)`; an obstacle whose
+    /// bounding-ball bound exceeds `exact_above` is reported with that lower bound instead of
+    /// its distance. Stops early when `visit` breaks.
     fn for_each_pair(
         &self,
         poses: &[Isometry3<f64>],
         map_cutoff: f64,
+        exact_above: f64,
         mut visit: impl FnMut(usize, Other, f64) -> ControlFlow<()>,
     ) -> Result<()> {
         let world: Vec<Capsule> = self
@@ -443,9 +479,17 @@ impl CollisionWorld {
             .collect();
         for ((l, _), c) in self.capsules.iter().zip(&world) {
             for (k, o) in self.obstacles.iter().enumerate() {
-                if !self.allowed(*l, k)
-                    && visit(*l, Other::Obstacle(k), o.distance_to(c)).is_break()
-                {
+                if self.allowed(*l, k) {
+                    continue;
+                }
+                // Far apart by the bounding balls: the bound stands in for the distance.
+                let lb = o.distance_lower_bound(c, &self.balls[k]);
+                let d = if lb > exact_above {
+                    lb
+                } else {
+                    o.distance_to(c)
+                };
+                if visit(*l, Other::Obstacle(k), d).is_break() {
                     return Ok(());
                 }
             }
@@ -475,7 +519,7 @@ impl CollisionWorld {
         let mut out = Vec::new();
         let poses = self.robot.link_poses(q)?;
         let mut seen = Vec::new();
-        self.for_each_pair(&poses, 0.0, |l, other, d| {
+        self.for_each_pair(&poses, 0.0, 0.0, |l, other, d| {
             if d <= 0.0 && !seen.contains(&(l, other)) && self.confirm(l, other, &poses) {
                 seen.push((l, other));
                 let other = match other {
@@ -497,7 +541,7 @@ impl CollisionWorld {
     pub fn clearance(&self, q: &[f64]) -> Result<f64> {
         let mut best = f64::INFINITY;
         let poses = self.robot.link_poses(q)?;
-        self.for_each_pair(&poses, MAP_CLEARANCE_CUTOFF, |_, _, d| {
+        self.for_each_pair(&poses, MAP_CLEARANCE_CUTOFF, f64::INFINITY, |_, _, d| {
             best = best.min(d);
             ControlFlow::Continue(())
         })?;
@@ -560,7 +604,7 @@ impl StateValidator for CollisionWorld {
         let mut free = true;
         // Link pairs already confirmed free by the narrow phase (a link has several capsules).
         let mut cleared: Vec<(usize, Other)> = Vec::new();
-        let checked = self.for_each_pair(&poses, 0.0, |l, other, d| {
+        let checked = self.for_each_pair(&poses, 0.0, 0.0, |l, other, d| {
             if d > 0.0 || cleared.contains(&(l, other)) {
                 return ControlFlow::Continue(());
             }

@@ -4,7 +4,8 @@
 //! room, table, arm and person), back-projects every valid pixel to the world frame, writes
 //! the cloud to `bench/out/occupancy_cloud.bin` (little-endian f64: origin, then N × 3) and
 //! times hct's [`OccupancyMap::insert_cloud`] on it at 2 cm, with free-space rays and
-//! without (median of repeats, one thread, a new map each time as OctoMap's timing does).
+//! without (median of repeats, one thread, a new map each time as OctoMap's timing does),
+//! and with rays on two threads.
 //! With `--compare FILE` it reads OctoMap's occupied cell centres (written by the C++ half)
 //! and prints how many cells the two maps share.
 //!
@@ -62,10 +63,11 @@ fn main() {
 
     let mut rows = Vec::new();
     let mut last = None;
-    for free_space in [true, false] {
+    for (free_space, threads) in [(true, 1), (false, 1), (true, 2)] {
         let s = OccupancySettings {
             resolution,
             free_space,
+            threads,
             ..Default::default()
         };
         let mut times = Vec::new();
@@ -75,20 +77,21 @@ fn main() {
             let stats = map.insert_cloud(&origin, &pts, 0.0).unwrap();
             times.push(t.elapsed().as_secs_f64() * 1e3);
             std::hint::black_box(&stats);
-            if free_space {
+            if free_space && threads == 1 {
                 last = Some((map, stats));
             }
         }
         times.sort_by(f64::total_cmp);
-        rows.push((free_space, times[reps / 2]));
+        rows.push(times[reps / 2]);
     }
     let (map, stats) = last.unwrap();
     println!(
-        "{{\"points\": {}, \"mean_range_m\": {:.3}, \"resolution\": {resolution}, \"rays_ms\": {:.2}, \"no_rays_ms\": {:.2}, \"hits\": {}, \"misses\": {}, \"occupied\": {}, \"blocks\": {}, \"cloud\": \"{}\"}}",
+        "{{\"points\": {}, \"mean_range_m\": {:.3}, \"resolution\": {resolution}, \"rays_ms\": {:.2}, \"no_rays_ms\": {:.2}, \"rays_2_threads_ms\": {:.2}, \"hits\": {}, \"misses\": {}, \"occupied\": {}, \"blocks\": {}, \"cloud\": \"{}\"}}",
         pts.len(),
         mean_range,
-        rows[0].1,
-        rows[1].1,
+        rows[0],
+        rows[1],
+        rows[2],
         stats.hits,
         stats.misses,
         map.occupied().len(),

@@ -22,4 +22,5 @@ print(f"| insertion of {h['points']} points at {h['resolution']} m | hct ms | Oc
 print("|---|---|---|---|")
 print(f"| with free-space rays | {h['rays_ms']:.1f} | {o['rays_ms']:.1f} | {o['rays_ms']/h['rays_ms']:.1f}x |")
 print(f"| end points only | {h['no_rays_ms']:.1f} | {o['no_rays_ms']:.1f} | {o['no_rays_ms']/h['no_rays_ms']:.1f}x |")
+print(f"| with free-space rays, hct on 2 threads | {h['rays_2_threads_ms']:.1f} | {o['rays_ms']:.1f} (1 thread) | {o['rays_ms']/h['rays_2_threads_ms']:.1f}x |")
 PY

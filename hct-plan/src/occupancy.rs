@@ -58,6 +58,8 @@ pub struct OccupancySettings {
     /// A cell not hit for longer than this (seconds) no longer counts as occupied; `None` =
     /// never (OctoMap). Default `None`.
     pub max_age: Option<f64>,
+    /// Threads walking the free-space rays (the result does not depend on it). Default 1.
+    pub threads: usize,
 }
 
 impl Default for OccupancySettings {
@@ -72,6 +74,7 @@ impl Default for OccupancySettings {
             max_range: None,
             free_space: true,
             max_age: None,
+            threads: 1,
         }
     }
 }
@@ -114,6 +117,9 @@ impl OccupancySettings {
             if !(a.is_finite() && a > 0.0) {
                 return bad("occupancy.max_age", "must be finite and > 0 s");
             }
+        }
+        if !(1..=64).contains(&self.threads) {
+            return bad("occupancy.threads", "must be 1 to 64");
         }
         Ok(())
     }
@@ -471,125 +477,76 @@ impl OccupancyMap {
             }
         }
         // Pass 2: rays; cells already updated in this scan (hits) are skipped.
-        for &(k, end) in &ends {
-            stats.misses += self.ray(origin, ko, &end, k, t);
+        let threads = self.settings.threads.max(1).min(ends.len().max(1));
+        if threads == 1 {
+            for &(k, end) in &ends {
+                stats.misses += self.ray(origin, ko, &end, k);
+            }
+        } else {
+            // Each worker walks a share of the rays into its own visited set; the union is
+            // then applied here. Each cell is still updated once, hits first: the result
+            // is the serial one, bit for bit.
+            let r = self.settings.resolution;
+            let chunk = ends.len().div_ceil(threads);
+            let sets: Vec<VisitSet> = std::thread::scope(|scope| {
+                let workers: Vec<_> = ends
+                    .chunks(chunk)
+                    .map(|part| {
+                        scope.spawn(move || {
+                            let mut set = VisitSet::default();
+                            for &(k, end) in part {
+                                walk(&mut set, origin, ko, &end, k, r);
+                            }
+                            set
+                        })
+                    })
+                    .collect();
+                workers.into_iter().filter_map(|w| w.join().ok()).collect()
+            });
+            if sets.len() != ends.len().div_ceil(chunk) {
+                return Err(PlanError::Callback(
+                    "an occupancy ray worker panicked".to_owned(),
+                ));
+            }
+            for set in &sets {
+                for (bk, mask) in set.keys.iter().zip(&set.masks) {
+                    let b = self.block_of([bk[0] << SHIFT, bk[1] << SHIFT, bk[2] << SHIFT]);
+                    for (w, &m) in mask.iter().enumerate() {
+                        let mut fresh = m & !self.visited[b][w];
+                        self.visited[b][w] |= m;
+                        while fresh != 0 {
+                            let i = w * 64 + fresh.trailing_zeros() as usize;
+                            fresh &= fresh - 1;
+                            self.miss_at(b, i);
+                            stats.misses += 1;
+                        }
+                    }
+                }
+            }
         }
         Ok(stats)
     }
 
-    /// Misses along the ray from `origin` (cell `ko`) to `end` (cell `ke`), excluding `ke`:
-    /// OctoMap's `computeRayKeys` (3-D DDA, Amanatides & Woo), axis choice and end guard
-    /// included. The walk keeps its block and the cell's index in it, so a hash lookup
-    /// happens only when the ray crosses into another block.
-    fn ray(&mut self, origin: &Point3<f64>, ko: Key, end: &Point3<f64>, ke: Key, t: f32) -> usize {
-        if ko == ke {
-            return 0;
-        }
-        let mut n = usize::from(self.update(ko, false, t));
-        let d = end - origin;
-        let length = d.norm();
+    /// Misses along the ray from `origin` (cell `ko`) to `end` (cell `ke`), excluding `ke`.
+    fn ray(&mut self, origin: &Point3<f64>, ko: Key, end: &Point3<f64>, ke: Key) -> usize {
         let r = self.settings.resolution;
-        let mut step = [0i32; 3];
-        let mut t_max = [f64::INFINITY; 3];
-        let mut t_delta = [f64::INFINITY; 3];
-        // The local index moves by these per step; a step onto this cell coordinate (mod 8)
-        // enters a new block.
-        let mut stride = [0isize; 3];
-        let mut wrap = [0i32; 3];
-        let mut slot = [0usize; 3];
-        for i in 0..3 {
-            let di = d[i] / length;
-            if di > 0.0 {
-                step[i] = 1;
-            } else if di < 0.0 {
-                step[i] = -1;
-            }
-            if step[i] != 0 {
-                let border = (f64::from(ko[i]) + 0.5) * r + f64::from(step[i]) * 0.5 * r;
-                t_max[i] = (border - origin[i]) / di;
-                t_delta[i] = r / di.abs();
-            }
-            stride[i] = (step[i] as isize) << (3 * i);
-            wrap[i] = if step[i] > 0 { 0 } else { B - 1 };
-            slot[i] = 2 * i + usize::from(step[i] > 0);
+        walk(self, origin, ko, end, ke, r)
+    }
+
+    /// Applies a miss to cell `i` of block `b` (first visit in this scan).
+    #[inline]
+    fn miss_at(&mut self, b: usize, i: usize) {
+        let (w, bit) = (i >> 6, 1u64 << (i & 63));
+        // A miss never raises the value, so no upper clamp and no hit time.
+        let blk = &mut *self.blocks[b];
+        let v = (blk.log_odds[i] + self.miss).max(self.lo);
+        blk.log_odds[i] = v;
+        blk.known[w] |= bit;
+        if v >= self.thresh {
+            blk.occupied[w] |= bit;
+        } else {
+            blk.occupied[w] &= !bit;
         }
-        let (miss, lo, thresh) = (self.miss, self.lo, self.thresh);
-        let mut bi = self.block_of(ko);
-        let mut li = local(ko) as isize;
-        // The current block's visited mask, held locally and written back on leaving it.
-        let mut vis = self.visited[bi];
-        // Scalars rather than arrays indexed by the axis: the walk is the map's hot loop.
-        let [mut cx, mut cy, mut cz] = ko;
-        let [mut tx, mut ty, mut tz] = t_max;
-        let [dx, dy, dz] = t_delta;
-        let [sx, sy, sz] = step;
-        let [wx, wy, wz] = wrap;
-        let [gx, gy, gz] = stride;
-        let [ox, oy, oz] = slot;
-        // A cell entered before `safe` ends before `length` (a chord is at most r√3), so
-        // neither the end-cell test nor the guard can fire there.
-        let safe = length - 1.75 * r;
-        macro_rules! visit {
-            () => {{
-                let i = (li as usize) & (CELLS - 1);
-                let (w, bit) = (i >> 6, 1u64 << (i & 63));
-                if vis[w] & bit == 0 {
-                    vis[w] |= bit;
-                    // A miss never raises the value, so no upper clamp and no hit time.
-                    let blk = &mut *self.blocks[bi];
-                    let v = (blk.log_odds[i] + miss).max(lo);
-                    blk.log_odds[i] = v;
-                    blk.known[w] |= bit;
-                    if v >= thresh {
-                        blk.occupied[w] |= bit;
-                    } else {
-                        blk.occupied[w] &= !bit;
-                    }
-                    n += 1;
-                }
-            }};
-        }
-        macro_rules! advance {
-            ($c:ident, $t:ident, $d:ident, $s:ident, $w:ident, $g:ident, $o:ident) => {{
-                let entry = $t;
-                $c += $s;
-                $t += $d;
-                if entry >= safe {
-                    if [cx, cy, cz] == ke {
-                        break;
-                    }
-                    // OctoMap's guard: the walk can step past the end cell by rounding.
-                    if tx.min(ty).min(tz) > length {
-                        break;
-                    }
-                }
-                if ($c & (B - 1)) == $w {
-                    self.visited[bi] = vis;
-                    bi = self.neighbour(bi, $o, [cx, cy, cz]);
-                    vis = self.visited[bi];
-                    li = local([cx, cy, cz]) as isize;
-                } else {
-                    li += $g;
-                }
-            }};
-        }
-        loop {
-            // OctoMap's choice of axis, ties included.
-            if tx < ty {
-                if tx < tz {
-                    advance!(cx, tx, dx, sx, wx, gx, ox)
-                } else {
-                    advance!(cz, tz, dz, sz, wz, gz, oz)
-                }
-            } else if ty < tz {
-                advance!(cy, ty, dy, sy, wy, gy, oy)
-            } else {
-                advance!(cz, tz, dz, sz, wz, gz, oz)
-            }
-            visit!();
-        }
-        self.visited[bi] = vis;
-        n
     }
 
     /// The log-odds of the cell holding `p` (`None` if never observed).
@@ -736,6 +693,219 @@ impl OccupancyMap {
             best
         }
     }
+}
+
+/// Where a ray walk records the cells it visits: the map itself (a first visit applies a
+/// miss) or a worker's [`VisitSet`] (a first visit is only recorded).
+trait Sink {
+    /// The block holding cell `k` (created if needed) and its visited mask.
+    fn start(&mut self, k: Key) -> (usize, [u64; CELLS / 64]);
+    /// Stores block `b`'s mask and moves to its neighbour across face `slot`, which holds
+    /// cell `k`.
+    fn cross(
+        &mut self,
+        b: usize,
+        mask: [u64; CELLS / 64],
+        slot: usize,
+        k: Key,
+    ) -> (usize, [u64; CELLS / 64]);
+    /// Cell `i` of block `b` is visited for the first time in this scan.
+    fn first(&mut self, b: usize, i: usize);
+    /// Stores block `b`'s mask at the end of the walk.
+    fn finish(&mut self, b: usize, mask: [u64; CELLS / 64]);
+}
+
+impl Sink for OccupancyMap {
+    #[inline]
+    fn start(&mut self, k: Key) -> (usize, [u64; CELLS / 64]) {
+        let b = self.block_of(k);
+        (b, self.visited[b])
+    }
+    #[inline]
+    fn cross(
+        &mut self,
+        b: usize,
+        mask: [u64; CELLS / 64],
+        slot: usize,
+        k: Key,
+    ) -> (usize, [u64; CELLS / 64]) {
+        self.visited[b] = mask;
+        let n = self.neighbour(b, slot, k);
+        (n, self.visited[n])
+    }
+    #[inline]
+    fn first(&mut self, b: usize, i: usize) {
+        self.miss_at(b, i);
+    }
+    #[inline]
+    fn finish(&mut self, b: usize, mask: [u64; CELLS / 64]) {
+        self.visited[b] = mask;
+    }
+}
+
+/// The cells a share of a scan's rays visit, per 8³ block (a worker's, see
+/// [`OccupancySettings::threads`]).
+#[derive(Default)]
+struct VisitSet {
+    index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
+    keys: Vec<[i32; 3]>,
+    masks: Vec<[u64; CELLS / 64]>,
+    neighbours: Vec<[u32; 6]>,
+}
+
+impl VisitSet {
+    fn block_of(&mut self, k: Key) -> usize {
+        let bk = [k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT];
+        let n = self.keys.len() as u32;
+        let i = *self.index.entry(pack(bk)).or_insert(n);
+        if i == n {
+            self.keys.push(bk);
+            self.masks.push([0; CELLS / 64]);
+            self.neighbours.push([NONE; 6]);
+        }
+        i as usize
+    }
+}
+
+impl Sink for VisitSet {
+    #[inline]
+    fn start(&mut self, k: Key) -> (usize, [u64; CELLS / 64]) {
+        let b = self.block_of(k);
+        (b, self.masks[b])
+    }
+    #[inline]
+    fn cross(
+        &mut self,
+        b: usize,
+        mask: [u64; CELLS / 64],
+        slot: usize,
+        k: Key,
+    ) -> (usize, [u64; CELLS / 64]) {
+        self.masks[b] = mask;
+        let mut n = self.neighbours[b][slot];
+        if n == NONE {
+            n = self.block_of(k) as u32;
+            self.neighbours[b][slot] = n;
+            self.neighbours[n as usize][slot ^ 1] = b as u32;
+        }
+        (n as usize, self.masks[n as usize])
+    }
+    #[inline]
+    fn first(&mut self, _b: usize, _i: usize) {}
+    #[inline]
+    fn finish(&mut self, b: usize, mask: [u64; CELLS / 64]) {
+        self.masks[b] = mask;
+    }
+}
+
+/// The cells of the ray from `origin` (cell `ko`) to `end` (cell `ke`), excluding `ke`, into
+/// `sink`: OctoMap's `computeRayKeys` (3-D DDA, Amanatides & Woo) with its axis choice and
+/// end guard, origin cell included. Returns the cells visited for the first time. The walk
+/// keeps its block and the cell's index in it, so a block lookup happens only when it
+/// crosses into another block (by a neighbour link, after the first time).
+fn walk<S: Sink>(
+    sink: &mut S,
+    origin: &Point3<f64>,
+    ko: Key,
+    end: &Point3<f64>,
+    ke: Key,
+    r: f64,
+) -> usize {
+    if ko == ke {
+        return 0;
+    }
+    let d = end - origin;
+    let length = d.norm();
+    let mut step = [0i32; 3];
+    let mut t_max = [f64::INFINITY; 3];
+    let mut t_delta = [f64::INFINITY; 3];
+    // The local index moves by these per step; a step onto this cell coordinate (mod 8)
+    // enters a new block.
+    let mut stride = [0isize; 3];
+    let mut wrap = [0i32; 3];
+    let mut slot = [0usize; 3];
+    for i in 0..3 {
+        let di = d[i] / length;
+        if di > 0.0 {
+            step[i] = 1;
+        } else if di < 0.0 {
+            step[i] = -1;
+        }
+        if step[i] != 0 {
+            let border = (f64::from(ko[i]) + 0.5) * r + f64::from(step[i]) * 0.5 * r;
+            t_max[i] = (border - origin[i]) / di;
+            t_delta[i] = r / di.abs();
+        }
+        stride[i] = (step[i] as isize) << (3 * i);
+        wrap[i] = if step[i] > 0 { 0 } else { B - 1 };
+        slot[i] = 2 * i + usize::from(step[i] > 0);
+    }
+    let mut n = 0;
+    let (mut bi, mut vis) = sink.start(ko);
+    let mut li = local(ko) as isize;
+    // Scalars rather than arrays indexed by the axis: the walk is the map's hot loop.
+    let [mut cx, mut cy, mut cz] = ko;
+    let [mut tx, mut ty, mut tz] = t_max;
+    let [dx, dy, dz] = t_delta;
+    let [sx, sy, sz] = step;
+    let [wx, wy, wz] = wrap;
+    let [gx, gy, gz] = stride;
+    let [ox, oy, oz] = slot;
+    // A cell entered before `safe` ends before `length` (a chord is at most r√3), so
+    // neither the end-cell test nor the guard can fire there.
+    let safe = length - 1.75 * r;
+    macro_rules! visit {
+        () => {{
+            let i = (li as usize) & (CELLS - 1);
+            let (w, bit) = (i >> 6, 1u64 << (i & 63));
+            if vis[w] & bit == 0 {
+                vis[w] |= bit;
+                sink.first(bi, i);
+                n += 1;
+            }
+        }};
+    }
+    macro_rules! advance {
+        ($c:ident, $t:ident, $d:ident, $s:ident, $w:ident, $g:ident, $o:ident) => {{
+            let entry = $t;
+            $c += $s;
+            $t += $d;
+            if entry >= safe {
+                if [cx, cy, cz] == ke {
+                    break;
+                }
+                // OctoMap's guard: the walk can step past the end cell by rounding.
+                if tx.min(ty).min(tz) > length {
+                    break;
+                }
+            }
+            if ($c & (B - 1)) == $w {
+                (bi, vis) = sink.cross(bi, vis, $o, [cx, cy, cz]);
+                li = local([cx, cy, cz]) as isize;
+            } else {
+                li += $g;
+            }
+        }};
+    }
+    // The origin's cell.
+    visit!();
+    loop {
+        // OctoMap's choice of axis, ties included.
+        if tx < ty {
+            if tx < tz {
+                advance!(cx, tx, dx, sx, wx, gx, ox)
+            } else {
+                advance!(cz, tz, dz, sz, wz, gz, oz)
+            }
+        } else if ty < tz {
+            advance!(cy, ty, dy, sy, wy, gy, oy)
+        } else {
+            advance!(cz, tz, dz, sz, wz, gz, oz)
+        }
+        visit!();
+    }
+    sink.finish(bi, vis);
+    n
 }
 
 fn block_cell(bk: [i32; 3], i: usize) -> Key {

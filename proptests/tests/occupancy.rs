@@ -132,8 +132,9 @@ proptest! {
     fn log_odds_match_octomap_semantics(
         scans in prop::collection::vec((point(), prop::collection::vec(point(), 1..60)), 1..5),
         res in 0.03f64..0.15, free_space in any::<bool>(), range in prop::option::of(0.3f64..1.5),
+        threads in 1usize..4,
     ) {
-        let s = OccupancySettings { resolution: res, free_space, max_range: range, ..Default::default() };
+        let s = OccupancySettings { resolution: res, free_space, max_range: range, threads, ..Default::default() };
         let mut map = OccupancyMap::new(s).unwrap();
         let mut reference = HashMap::new();
         for (t, (o, pts)) in scans.iter().enumerate() {

@@ -240,8 +240,7 @@ impl<'a> CertifiedMotion<'a> {
                 }
             }
         }
-        let exact =
-            |b: &(usize, usize, usize, f64)| w.obstacles[b.2].distance_to(&world_caps[b.0].1);
+        let exact = |b: &(usize, usize, usize, f64)| w.obstacle_distance(b.2, &world_caps[b.0].1);
         let step_of = |b: &(usize, usize, usize, f64), d: f64| {
             let v = link_speed[b.1];
             if v > 0.0 {

@@ -30,6 +30,14 @@ fn point(p: &Point3<f64>) -> Vector {
     Vector::new(p.x, p.y, p.z)
 }
 
+/// A quarter turn about x: parry's cylinders lie along y, URDF's and MoveIt's along z.
+fn y_to_z() -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Default::default(),
+        UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2),
+    )
+}
+
 /// nalgebra → parry pose.
 pub fn to_pose(iso: &Isometry3<f64>) -> Pose {
     let q = iso.rotation.quaternion();
@@ -171,15 +179,8 @@ impl MeshModel {
                         if !(ok(*radius) && ok(*length)) {
                             return Err(bad(format!("cylinder {radius} × {length}")));
                         }
-                        let turn = Isometry3::from_parts(
-                            Default::default(),
-                            UnitQuaternion::from_axis_angle(
-                                &Vector3::x_axis(),
-                                std::f64::consts::FRAC_PI_2,
-                            ),
-                        );
                         (
-                            c.origin * turn,
+                            c.origin * y_to_z(),
                             SharedShape::cylinder(0.5 * length, *radius),
                         )
                     }
@@ -386,19 +387,10 @@ fn obstacle_shape(obstacle: &Obstacle) -> (Pose, SharedShape) {
                 pose,
                 radius,
                 half_length,
-            } => {
-                let turn = Isometry3::from_parts(
-                    Default::default(),
-                    UnitQuaternion::from_axis_angle(
-                        &Vector3::x_axis(),
-                        std::f64::consts::FRAC_PI_2,
-                    ),
-                );
-                (
-                    to_pose(&(pose * turn)),
-                    SharedShape::new(Cylinder::new(*half_length, *radius)),
-                )
-            }
+            } => (
+                to_pose(&(pose * y_to_z())),
+                SharedShape::new(Cylinder::new(*half_length, *radius)),
+            ),
         }
     }
 }

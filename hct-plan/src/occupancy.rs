@@ -375,17 +375,12 @@ impl OccupancyMap {
             .map(|&i| (&*self.blocks[i as usize], local(k)))
     }
 
-    /// Applies one update to a cell unless it was updated in this scan already.
+    /// Applies a hit to cell `k` unless it was updated in this scan already (misses come
+    /// from the ray walk, [`walk`] and `miss_at`).
     #[inline]
-    fn update(&mut self, k: Key, hit: bool, t: f32) -> bool {
+    fn hit(&mut self, k: Key, t: f32) -> bool {
         let b = self.block_of(k);
         let i = local(k);
-        let (delta, lo, hi, thresh) = (
-            if hit { self.hit } else { self.miss },
-            self.lo,
-            self.hi,
-            self.thresh,
-        );
         let (w, bit) = (i >> 6, 1u64 << (i & 63));
         let vis = &mut self.visited[b];
         if vis[w] & bit != 0 {
@@ -393,17 +388,15 @@ impl OccupancyMap {
         }
         vis[w] |= bit;
         let blk = &mut self.blocks[b];
-        let v = (blk.log_odds[i] + delta).clamp(lo, hi);
+        let v = (blk.log_odds[i] + self.hit).min(self.hi);
         blk.log_odds[i] = v;
         blk.known[w] |= bit;
-        if v >= thresh {
+        if v >= self.thresh {
             blk.occupied[w] |= bit;
         } else {
             blk.occupied[w] &= !bit;
         }
-        if hit {
-            blk.hit_time[i] = t;
-        }
+        blk.hit_time[i] = t;
         true
     }
 
@@ -469,7 +462,7 @@ impl OccupancyMap {
                 stats.skipped += 1;
                 continue;
             };
-            if is_hit && self.update(k, true, t) {
+            if is_hit && self.hit(k, t) {
                 stats.hits += 1;
             }
             if free_space {

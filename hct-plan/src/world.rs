@@ -312,6 +312,8 @@ pub struct CollisionWorld {
     pub(crate) obstacles: Vec<Obstacle>,
     /// Each obstacle's bounding ball.
     pub(crate) balls: Vec<(Point3<f64>, f64)>,
+    /// Each cylinder obstacle's enclosing capsule (computed once, not per query).
+    pub(crate) cylinder_caps: Vec<Option<Capsule>>,
     /// `(link, capsule)` in the link frame, padded.
     pub(crate) capsules: Vec<(usize, Capsule)>,
     /// Capsule index pairs checked for self collision.
@@ -365,6 +367,7 @@ impl CollisionWorld {
             padding,
             obstacles: Vec::new(),
             balls: Vec::new(),
+            cylinder_caps: Vec::new(),
             capsules,
             self_pairs,
             allowed: Vec::new(),
@@ -389,6 +392,7 @@ impl CollisionWorld {
     pub fn add_obstacle(&mut self, o: Obstacle) -> Result<()> {
         o.validate()?;
         self.balls.push(o.bounding_ball());
+        self.cylinder_caps.push(o.broad_phase_capsule());
         self.obstacles.push(o);
         Ok(())
     }
@@ -456,6 +460,14 @@ impl CollisionWorld {
         }
     }
 
+    /// [`Obstacle::distance_to`] for obstacle `k`, a cylinder through its cached capsule.
+    pub(crate) fn obstacle_distance(&self, k: usize, c: &Capsule) -> f64 {
+        match &self.cylinder_caps[k] {
+            Some(o) => segment_segment_distance(&c.a, &c.b, &o.a, &o.b) - c.radius - o.radius,
+            None => self.obstacles[k].distance_to(c),
+        }
+    }
+
     pub(crate) fn allowed(&self, link: usize, obstacle: usize) -> bool {
         self.allowed.contains(&(link, obstacle))
     }
@@ -487,7 +499,7 @@ impl CollisionWorld {
                 let d = if lb > exact_above {
                     lb
                 } else {
-                    o.distance_to(c)
+                    self.obstacle_distance(k, c)
                 };
                 if visit(*l, Other::Obstacle(k), d).is_break() {
                     return Ok(());

@@ -224,16 +224,12 @@ pub struct OccupancyMap {
     lo: f32,
     hi: f32,
     thresh: f32,
-    index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
+    grid: BlockIndex,
     blocks: Vec<Box<Block>>,
-    block_keys: Vec<[i32; 3]>,
     /// Per block, the cells updated in scan `visited_scan` (one cache line per block, so the
     /// ray walk's "seen in this scan?" test stays in cache).
     visited: Vec<[u64; CELLS / 64]>,
     visited_scan: Vec<u32>,
-    /// Per block, its six face neighbours (−x, +x, −y, +y, −z, +z) once looked up, or
-    /// `NONE`: a ray crossing into the next block follows a link instead of hashing.
-    neighbours: Vec<[u32; 6]>,
     scan: u32,
     /// Time of the latest insertion, seconds (for aging).
     now: f64,
@@ -266,12 +262,10 @@ impl OccupancyMap {
             lo: logit(settings.clamp_min) as f32,
             hi: logit(settings.clamp_max) as f32,
             thresh: logit(settings.occupancy_threshold) as f32,
-            index: HashMap::default(),
+            grid: BlockIndex::default(),
             blocks: Vec::new(),
-            block_keys: Vec::new(),
             visited: Vec::new(),
             visited_scan: Vec::new(),
-            neighbours: Vec::new(),
             scan: 0,
             now: f64::NEG_INFINITY,
             t0: None,
@@ -323,26 +317,28 @@ impl OccupancyMap {
     }
 
     fn block_of(&mut self, k: Key) -> usize {
-        let bk = [k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT];
-        let p = pack(bk);
+        let p = pack([k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT]);
         if let Some((ck, ci)) = self.cache {
             if ck == p {
                 return ci as usize;
             }
         }
-        let n = self.blocks.len() as u32;
-        let i = *self.index.entry(p).or_insert(n);
-        if i == n {
+        let (i, new) = self.grid.block_of(k);
+        self.prepare(i, new);
+        self.cache = Some((p, i as u32));
+        i
+    }
+
+    /// Allocates a new block's cells, or readies an old one's visited mask for this scan.
+    #[inline]
+    fn prepare(&mut self, b: usize, new: bool) {
+        if new {
             self.blocks.push(Block::new());
-            self.block_keys.push(bk);
             self.visited.push([0; CELLS / 64]);
             self.visited_scan.push(self.scan);
-            self.neighbours.push([NONE; 6]);
         } else {
-            self.enter(i as usize);
+            self.enter(b);
         }
-        self.cache = Some((p, i));
-        i as usize
     }
 
     /// Prepares block `b`'s visited mask for the current scan.
@@ -354,25 +350,18 @@ impl OccupancyMap {
         }
     }
 
-    /// The block next to `b` across face `slot` (see `neighbours`), which holds cell `k`.
+    /// The block next to `b` across face `slot`, which holds cell `k`.
     #[inline]
     fn neighbour(&mut self, b: usize, slot: usize, k: Key) -> usize {
-        let n = self.neighbours[b][slot];
-        if n != NONE {
-            self.enter(n as usize);
-            return n as usize;
-        }
-        let n = self.block_of(k);
-        self.neighbours[b][slot] = n as u32;
-        self.neighbours[n][slot ^ 1] = b as u32;
+        let (n, new) = self.grid.neighbour(b, slot, k);
+        self.prepare(n, new);
         n
     }
 
     fn find(&self, k: Key) -> Option<(&Block, usize)> {
-        let p = pack([k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT]);
-        self.index
-            .get(&p)
-            .map(|&i| (&*self.blocks[i as usize], local(k)))
+        self.grid
+            .find([k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT])
+            .map(|i| (&*self.blocks[i], local(k)))
     }
 
     /// Applies a hit to cell `k` unless it was updated in this scan already (misses come
@@ -502,7 +491,7 @@ impl OccupancyMap {
                 ));
             }
             for set in &sets {
-                for (bk, mask) in set.keys.iter().zip(&set.masks) {
+                for (bk, mask) in set.grid.keys.iter().zip(&set.masks) {
                     let b = self.block_of([bk[0] << SHIFT, bk[1] << SHIFT, bk[2] << SHIFT]);
                     for (w, &m) in mask.iter().enumerate() {
                         let mut fresh = m & !self.visited[b][w];
@@ -583,7 +572,7 @@ impl OccupancyMap {
     /// Every occupied cell now, as keys (block by block; order unspecified but fixed).
     pub fn occupied(&self) -> Vec<Key> {
         let mut out = Vec::new();
-        for (b, bk) in self.blocks.iter().zip(&self.block_keys) {
+        for (b, bk) in self.blocks.iter().zip(&self.grid.keys) {
             for (w, &mask) in b.occupied.iter().enumerate() {
                 let mut m = mask;
                 while m != 0 {
@@ -648,10 +637,10 @@ impl OccupancyMap {
         for bz in blo[2]..=bhi[2] {
             for by in blo[1]..=bhi[1] {
                 for bx in blo[0]..=bhi[0] {
-                    let Some(&bi) = self.index.get(&pack([bx, by, bz])) else {
+                    let Some(bi) = self.grid.find([bx, by, bz]) else {
                         continue;
                     };
-                    let b = &self.blocks[bi as usize];
+                    let b = &self.blocks[bi];
                     for (w, &mask) in b.occupied.iter().enumerate() {
                         let mut m = mask;
                         while m != 0 {
@@ -736,34 +725,74 @@ impl Sink for OccupancyMap {
     }
 }
 
+/// Block keys to dense block ids, with each block's face-neighbour links: the map's and
+/// every ray worker's.
+#[derive(Default, Clone)]
+struct BlockIndex {
+    index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
+    /// Each block's key (its cells' keys shifted right by 3).
+    keys: Vec<[i32; 3]>,
+    /// Per block, its six face neighbours (−x, +x, −y, +y, −z, +z) once looked up, or
+    /// `NONE`: a ray crossing into the next block follows a link instead of hashing.
+    neighbours: Vec<[u32; 6]>,
+}
+
+impl BlockIndex {
+    /// The id of the block holding cell `k`, and whether it was just added.
+    fn block_of(&mut self, k: Key) -> (usize, bool) {
+        let bk = [k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT];
+        let n = self.keys.len() as u32;
+        let i = *self.index.entry(pack(bk)).or_insert(n);
+        let new = i == n;
+        if new {
+            self.keys.push(bk);
+            self.neighbours.push([NONE; 6]);
+        }
+        (i as usize, new)
+    }
+
+    /// The block next to `b` across face `slot`, which holds cell `k`, and whether it was
+    /// just added.
+    #[inline]
+    fn neighbour(&mut self, b: usize, slot: usize, k: Key) -> (usize, bool) {
+        let n = self.neighbours[b][slot];
+        if n != NONE {
+            return (n as usize, false);
+        }
+        let (n, new) = self.block_of(k);
+        self.neighbours[b][slot] = n as u32;
+        self.neighbours[n][slot ^ 1] = b as u32;
+        (n, new)
+    }
+
+    /// The id of block `bk`, if present.
+    fn find(&self, bk: [i32; 3]) -> Option<usize> {
+        self.index.get(&pack(bk)).map(|&i| i as usize)
+    }
+}
+
 /// The cells a share of a scan's rays visit, per 8³ block (a worker's, see
 /// [`OccupancySettings::threads`]).
 #[derive(Default)]
 struct VisitSet {
-    index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
-    keys: Vec<[i32; 3]>,
+    grid: BlockIndex,
     masks: Vec<[u64; CELLS / 64]>,
-    neighbours: Vec<[u32; 6]>,
 }
 
 impl VisitSet {
-    fn block_of(&mut self, k: Key) -> usize {
-        let bk = [k[0] >> SHIFT, k[1] >> SHIFT, k[2] >> SHIFT];
-        let n = self.keys.len() as u32;
-        let i = *self.index.entry(pack(bk)).or_insert(n);
-        if i == n {
-            self.keys.push(bk);
+    fn added(&mut self, (b, new): (usize, bool)) -> usize {
+        if new {
             self.masks.push([0; CELLS / 64]);
-            self.neighbours.push([NONE; 6]);
         }
-        i as usize
+        b
     }
 }
 
 impl Sink for VisitSet {
     #[inline]
     fn start(&mut self, k: Key) -> (usize, [u64; CELLS / 64]) {
-        let b = self.block_of(k);
+        let b = self.grid.block_of(k);
+        let b = self.added(b);
         (b, self.masks[b])
     }
     #[inline]
@@ -775,13 +804,9 @@ impl Sink for VisitSet {
         k: Key,
     ) -> (usize, [u64; CELLS / 64]) {
         self.masks[b] = mask;
-        let mut n = self.neighbours[b][slot];
-        if n == NONE {
-            n = self.block_of(k) as u32;
-            self.neighbours[b][slot] = n;
-            self.neighbours[n as usize][slot ^ 1] = b as u32;
-        }
-        (n as usize, self.masks[n as usize])
+        let n = self.grid.neighbour(b, slot, k);
+        let n = self.added(n);
+        (n, self.masks[n])
     }
     #[inline]
     fn first(&mut self, _b: usize, _i: usize) {}

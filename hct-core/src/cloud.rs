@@ -28,7 +28,12 @@ fn voxel_key(p: &Point3<f64>, inv: f64) -> VoxelKey {
 
 /// Replaces the points in each cubic voxel of edge `voxel` (metres) by their centroid.
 /// Output is sorted by voxel index (x, then y, then z). Errors on a voxel that is not finite
-/// and positive, or a non-finite point.
+/// and positive, a non-finite point, or a point 2^50 voxels or more from the origin.
+///
+/// The points are ordered by voxel with a stable radix sort of their row-major index in the
+/// cloud's bounding box (a comparison sort of the index triples when that box or the cloud
+/// is too large to pack an index and a point number into 64 bits), so each centroid sums
+/// its points in input order.
 pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64>>> {
     if !(voxel.is_finite() && voxel > 0.0) {
         return Err(HctError::InvalidSetting {
@@ -37,22 +42,174 @@ pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64
         });
     }
     let inv = 1.0 / voxel;
-    let mut cells: HashMap<VoxelKey, (Vector3<f64>, u32), FxBuild> =
-        HashMap::with_capacity_and_hasher(points.len() / 8 + 1, FxBuild::default());
-    for p in points {
-        ensure_finite("point cloud", p.coords.as_slice())?;
-        let e = cells
-            .entry(voxel_key(p, inv))
-            .or_insert((Vector3::zeros(), 0));
-        e.0 += p.coords;
-        e.1 += 1;
+    let Some((lo, hi)) = float_bounds(points)? else {
+        return Ok(Vec::new());
+    };
+    check_cell_range(&lo, &hi, voxel)?;
+    let bounds = (voxel_key(&lo, inv), voxel_key(&hi, inv));
+    let packed = dense_dims(&bounds, u64::MAX).and_then(|dims| {
+        let cells = dims.0 * dims.1 * dims.2;
+        let bits = 64 - (cells - 1).leading_zeros();
+        (points.len() <= 1 << INDEX_BITS && bits <= 64 - INDEX_BITS).then_some((dims, bits))
+    });
+    let Some((dims, bits)) = packed else {
+        let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
+        let mut idx: Vec<usize> = (0..points.len()).collect();
+        idx.sort_by_key(|&i| (keys[i], i));
+        return Ok(centroids(points, &keys, idx.into_iter()));
+    };
+    // Keys are ≥ the box's corner: multiplication by `inv` and the floor are monotone.
+    let (k0, d1, d2) = (bounds.0, dims.1, dims.2);
+    let mut items: Vec<u64> = points
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let k = voxel_key(p, inv);
+            let cell =
+                (((k.0 - k0.0) as u64 * d1 + (k.1 - k0.1) as u64) * d2) + (k.2 - k0.2) as u64;
+            (cell << INDEX_BITS) | i as u64
+        })
+        .collect();
+    radix_sort_u64(&mut items, INDEX_BITS, INDEX_BITS + bits);
+    let mut out = Vec::new();
+    let mut iter = items.iter();
+    let Some(&first) = iter.next() else {
+        return Ok(out);
+    };
+    let index = |it: u64| (it & ((1 << INDEX_BITS) - 1)) as usize;
+    let (mut cell, mut sum, mut n) = (first >> INDEX_BITS, points[index(first)].coords, 1u32);
+    for &it in iter {
+        let p = &points[index(it)].coords;
+        if it >> INDEX_BITS == cell {
+            sum += p;
+            n += 1;
+        } else {
+            out.push(Point3::from(sum / f64::from(n)));
+            (cell, sum, n) = (it >> INDEX_BITS, *p, 1);
+        }
     }
-    let mut out: Vec<_> = cells.into_iter().collect();
-    out.sort_unstable_by_key(|(k, _)| *k);
-    Ok(out
-        .into_iter()
-        .map(|(_, (sum, n))| Point3::from(sum / f64::from(n)))
-        .collect())
+    out.push(Point3::from(sum / f64::from(n)));
+    Ok(out)
+}
+
+/// Errors when a point of the box `lo..hi` lies 2^50 or more cells of edge `edge` from the
+/// origin: cell indices are exact integers only below that (beyond ±2^63 they would
+/// saturate and merge points metres apart into one cell).
+fn check_cell_range(lo: &Point3<f64>, hi: &Point3<f64>, edge: f64) -> Result<()> {
+    let reach = (0..3)
+        .map(|a| lo[a].abs().max(hi[a].abs()))
+        .fold(0.0, f64::max);
+    if reach / edge >= MAX_CELL_INDEX {
+        return Err(HctError::Degenerate {
+            what: "point cloud",
+            reason: format!(
+                "a coordinate of {reach:e} m is 2^50 or more cells of {edge:e} m from the origin"
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Bits of a packed sort item that hold the point's number.
+const INDEX_BITS: u32 = 24;
+
+/// The cloud's bounding box (`None` when empty); errors on a non-finite point.
+fn float_bounds(points: &[Point3<f64>]) -> Result<Option<(Point3<f64>, Point3<f64>)>> {
+    let mut lo = [f64::INFINITY; 3];
+    let mut hi = [f64::NEG_INFINITY; 3];
+    // 0·x is 0 for finite x and NaN for an infinity or a NaN.
+    let mut poison = 0.0;
+    for p in points {
+        poison += p.x * 0.0 + p.y * 0.0 + p.z * 0.0;
+        for a in 0..3 {
+            lo[a] = lo[a].min(p[a]);
+            hi[a] = hi[a].max(p[a]);
+        }
+    }
+    if poison != 0.0 {
+        for p in points {
+            ensure_finite("point cloud", p.coords.as_slice())?;
+        }
+    }
+    Ok((!points.is_empty()).then(|| (Point3::from(lo), Point3::from(hi))))
+}
+
+/// Stable least-significant-digit radix sort of `items` by their bits `from..to`, in passes
+/// of up to 11 bits (at most 2048 buckets).
+fn radix_sort_u64(items: &mut Vec<u64>, from: u32, to: u32) {
+    let passes = (to - from).div_ceil(11);
+    if passes == 0 {
+        return;
+    }
+    let width = (to - from).div_ceil(passes);
+    let mask = (1u64 << width) - 1;
+    let mut buf = vec![0u64; items.len()];
+    let mut count = vec![0usize; 1 << width];
+    for pass in 0..passes {
+        let shift = from + pass * width;
+        count.iter_mut().for_each(|c| *c = 0);
+        for &it in items.iter() {
+            count[((it >> shift) & mask) as usize] += 1;
+        }
+        if count.iter().any(|&c| c == items.len()) {
+            continue;
+        }
+        let mut sum = 0;
+        for c in count.iter_mut() {
+            let k = *c;
+            *c = sum;
+            sum += k;
+        }
+        for &it in items.iter() {
+            let slot = &mut count[((it >> shift) & mask) as usize];
+            buf[*slot] = it;
+            *slot += 1;
+        }
+        std::mem::swap(items, &mut buf);
+    }
+}
+
+/// Centroids of the runs of equal keys in `order` (indices grouped by key).
+fn centroids(
+    points: &[Point3<f64>],
+    keys: &[VoxelKey],
+    order: impl Iterator<Item = usize>,
+) -> Vec<Point3<f64>> {
+    let mut out = Vec::new();
+    let mut run: Option<(VoxelKey, Vector3<f64>, u32)> = None;
+    for i in order {
+        match &mut run {
+            Some((k, sum, n)) if *k == keys[i] => {
+                *sum += points[i].coords;
+                *n += 1;
+            }
+            _ => {
+                if let Some((_, sum, n)) = run {
+                    out.push(Point3::from(sum / f64::from(n)));
+                }
+                run = Some((keys[i], points[i].coords, 1));
+            }
+        }
+    }
+    if let Some((_, sum, n)) = run {
+        out.push(Point3::from(sum / f64::from(n)));
+    }
+    out
+}
+
+/// The box's extent in cells per axis, when its cell count is at most `cap`.
+fn dense_dims(bounds: &(VoxelKey, VoxelKey), cap: u64) -> Option<(u64, u64, u64)> {
+    let (lo, hi) = bounds;
+    let span = |a: i64, b: i64| {
+        b.checked_sub(a)
+            .and_then(|d| d.checked_add(1))
+            .and_then(|d| u64::try_from(d).ok())
+    };
+    let (dx, dy, dz) = (span(lo.0, hi.0)?, span(lo.1, hi.1)?, span(lo.2, hi.2)?);
+    dx.checked_mul(dy)
+        .and_then(|v| v.checked_mul(dz))
+        .filter(|&n| n <= cap)
+        .map(|_| (dx, dy, dz))
 }
 
 /// A multiply–rotate hasher (the Fx hash of rustc) for voxel indices: a few cycles per key
@@ -119,8 +276,12 @@ pub fn remove_robot(points: &[Point3<f64>], envelopes: &[Capsule]) -> Vec<Point3
 /// `tolerance`. Clusters smaller than `min_size` are dropped; the rest are returned as index
 /// lists, largest first (ties by smallest first index), each sorted ascending.
 ///
-/// A uniform grid of cell `tolerance` restricts each neighbour search to 27 cells. Errors on
-/// a tolerance that is not finite and positive, or a non-finite point.
+/// Points are bucketed in cubic cells of edge just under `tolerance / √3`, so any two points
+/// of one cell are linked and a cell is one node of a union–find forest. Two cells can only
+/// hold linked points when their indices differ by at most 2 on every axis; each such pair
+/// is examined once, and only while the cells are still in different components, stopping
+/// at the first linked pair of points. Errors on a tolerance that is not finite and
+/// positive, a non-finite point, or a point 2^50 cells or more from the origin.
 pub fn euclidean_clusters(
     points: &[Point3<f64>],
     tolerance: f64,
@@ -132,117 +293,219 @@ pub fn euclidean_clusters(
             reason: format!("cluster tolerance must be finite and > 0, got {tolerance}"),
         });
     }
-    for p in points {
-        ensure_finite("point cloud", p.coords.as_slice())?;
-    }
-    let inv = 1.0 / tolerance;
-    let mut grid = CellGrid::new(points, inv);
+    let Some((lo, hi)) = float_bounds(points)? else {
+        return Ok(Vec::new());
+    };
+    let edge = CELL_FRACTION * tolerance;
+    check_cell_range(&lo, &hi, edge)?;
     let t2 = tolerance * tolerance;
-    let mut label = vec![usize::MAX; points.len()];
-    let mut clusters = Vec::new();
-    let mut stack = Vec::new();
-    let mut found = Vec::new();
-    for seed in 0..points.len() {
-        if label[seed] != usize::MAX {
-            continue;
-        }
-        let id = clusters.len();
-        label[seed] = id;
-        grid.take(seed);
-        stack.push(seed);
-        let mut members = Vec::new();
-        while let Some(i) = stack.pop() {
-            members.push(i);
-            // Only points not yet labelled are still in the grid.
-            found.clear();
-            grid.for_each_neighbour(&points[i], |j| {
-                if (points[j] - points[i]).norm_squared() < t2 {
-                    found.push(j);
-                }
-            });
-            for &j in &found {
-                label[j] = id;
-                grid.take(j);
-                stack.push(j);
+    let grid = CellGrid::new(points, edge);
+    let n_cells = grid.cell_count();
+    let mut forest = Forest::new(grid.start.windows(2).map(|w| w[1] - w[0]).collect());
+    let mut near = Vec::with_capacity(124);
+    let link = |forest: &mut Forest, c: usize, near: &[u32]| {
+        for &d in near {
+            let (rc, rd) = (forest.find(c), forest.find(d as usize));
+            if rc != rd && grid.cells_link(c, d as usize, t2) {
+                forest.union(rc, rd);
             }
         }
-        members.sort_unstable();
-        clusters.push(members);
+    };
+    // Pass 1: each cell against the 13 cells after it among its 26 neighbours.
+    for c in 0..n_cells {
+        grid.neighbours(c, Reach::Adjacent, &mut near);
+        link(&mut forest, c, &near);
+    }
+    // Pass 2: a linked pair of cells still apart has a cell outside the largest component;
+    // those cells try all 124 cells within 2 steps.
+    let largest = (0..n_cells)
+        .filter(|&c| forest.parent[c] as usize == c)
+        .max_by_key(|&c| (forest.size[c], std::cmp::Reverse(c)));
+    if let Some(largest) = largest {
+        let outside: Vec<usize> = (0..n_cells)
+            .filter(|&c| forest.find(c) != largest)
+            .collect();
+        for c in outside {
+            grid.neighbours(c, Reach::All, &mut near);
+            link(&mut forest, c, &near);
+        }
+    }
+    // Clusters in order of their first point; members ascending.
+    let mut cluster_of_root = vec![u32::MAX; n_cells];
+    let mut clusters: Vec<Vec<usize>> = Vec::new();
+    for (i, &c) in grid.cell_of.iter().enumerate() {
+        let r = forest.find(c as usize);
+        let id = &mut cluster_of_root[r];
+        if *id == u32::MAX {
+            *id = clusters.len() as u32;
+            clusters.push(Vec::with_capacity(forest.size[r] as usize));
+        }
+        clusters[*id as usize].push(i);
     }
     clusters.retain(|c| c.len() >= min_size.max(1));
-    clusters.sort_by(|a, b| b.len().cmp(&a.len()).then(a[0].cmp(&b[0])));
+    // Stable: equal sizes stay in order of their first point.
+    clusters.sort_by(|a, b| b.len().cmp(&a.len()));
     Ok(clusters)
 }
 
-/// Points bucketed in cubic cells, from which points can be taken out in O(1): each cell is
-/// a segment `start[c]..end[c]` of `items`, and a taken point is swapped past its cell's end.
-/// Cells are a dense array over the cloud's bounding box when that has at most 8 cells per
-/// point (and 2^22 in all); otherwise a hash map assigns dense ids to the occupied cells.
+/// Cell edge over tolerance: below `1/√3`, with a margin for rounding, so a cell's diagonal
+/// is shorter than the tolerance.
+const CELL_FRACTION: f64 = 0.99 / 1.732_050_807_568_877_2;
+
+/// Largest cell index (in magnitude) clustering accepts: 2^50.
+const MAX_CELL_INDEX: f64 = 1_125_899_906_842_624.0;
+
+/// Union–find over cells, with union by size and path halving; `size` counts points.
+struct Forest {
+    parent: Vec<u32>,
+    size: Vec<u32>,
+}
+
+impl Forest {
+    /// Singletons of the given sizes.
+    fn new(size: Vec<u32>) -> Self {
+        Forest {
+            parent: (0..size.len() as u32).collect(),
+            size,
+        }
+    }
+
+    fn find(&mut self, mut i: usize) -> usize {
+        while self.parent[i] as usize != i {
+            let g = self.parent[self.parent[i] as usize];
+            self.parent[i] = g;
+            i = g as usize;
+        }
+        i
+    }
+
+    /// Joins two roots.
+    fn union(&mut self, a: usize, b: usize) {
+        let (big, small) = if self.size[a] >= self.size[b] {
+            (a, b)
+        } else {
+            (b, a)
+        };
+        self.parent[small] = big as u32;
+        self.size[big] += self.size[small];
+    }
+}
+
+/// Points bucketed in cubic cells: cell `c` holds the points `order[start[c]..start[c+1]]`,
+/// whose coordinates are copied, in that order, to `xyz`. Cells are a dense array over the
+/// cloud's bounding box (padded by 2 cells, so neighbour offsets need no bounds checks) when
+/// that is small enough; otherwise a hash map from cell index triples.
 struct CellGrid {
-    inv: f64,
     layout: Layout,
     start: Vec<u32>,
-    end: Vec<u32>,
-    items: Vec<u32>,
-    /// Position of each point in `items`.
-    pos: Vec<u32>,
+    xyz: Vec<[f64; 3]>,
     /// Cell of each point.
     cell_of: Vec<u32>,
 }
 
 enum Layout {
+    /// `slot[linear index]` is the cell id (`u32::MAX` for empty); `linear[c]` is cell `c`'s
+    /// linear index; `adjacent` and `all` the linear offsets of [`Reach`]'s neighbours.
     Dense {
-        origin: (i64, i64, i64),
-        dims: (i64, i64, i64),
+        slot: Vec<u32>,
+        linear: Vec<usize>,
+        adjacent: Vec<usize>,
+        all: Vec<usize>,
     },
-    Sparse(HashMap<(i64, i64, i64), u32, FxBuild>),
+    /// Index triple per cell, and the map back.
+    Sparse {
+        keys: Vec<VoxelKey>,
+        ids: HashMap<VoxelKey, u32, FxBuild>,
+    },
+}
+
+/// Which neighbours of a cell to visit.
+#[derive(Clone, Copy)]
+enum Reach {
+    /// The 13 of its 26 adjacent cells that come after it (lexicographically).
+    Adjacent,
+    /// All 124 other cells within 2 steps on every axis.
+    All,
+}
+
+impl Reach {
+    fn offsets(self) -> impl Iterator<Item = (i64, i64, i64)> {
+        let r = match self {
+            Reach::Adjacent => 1,
+            Reach::All => 2,
+        };
+        (-r..=r)
+            .flat_map(move |x| (-r..=r).flat_map(move |y| (-r..=r).map(move |z| (x, y, z))))
+            .filter(move |&o| match self {
+                Reach::Adjacent => o > (0, 0, 0),
+                Reach::All => o != (0, 0, 0),
+            })
+    }
 }
 
 impl CellGrid {
-    fn new(points: &[Point3<f64>], inv: f64) -> Self {
-        let keys: Vec<_> = points.iter().map(|p| voxel_key(p, inv)).collect();
-        let lo = keys.iter().fold((i64::MAX, i64::MAX, i64::MAX), |a, k| {
-            (a.0.min(k.0), a.1.min(k.1), a.2.min(k.2))
+    /// Buckets `points` (finite, not empty) in cells of edge `edge`.
+    fn new(points: &[Point3<f64>], edge: f64) -> Self {
+        let inv = 1.0 / edge;
+        let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
+        let mut lo = (i64::MAX, i64::MAX, i64::MAX);
+        let mut hi = (i64::MIN, i64::MIN, i64::MIN);
+        for k in &keys {
+            lo = (lo.0.min(k.0), lo.1.min(k.1), lo.2.min(k.2));
+            hi = (hi.0.max(k.0), hi.1.max(k.1), hi.2.max(k.2));
+        }
+        let cap = (64 * points.len() as u64).clamp(1 << 12, 1 << 21);
+        let padded = lo.0.checked_sub(2).zip(hi.0.checked_add(2)).and_then(|_| {
+            let lo2 = (lo.0 - 2, lo.1.checked_sub(2)?, lo.2.checked_sub(2)?);
+            let hi2 = (hi.0 + 2, hi.1.checked_add(2)?, hi.2.checked_add(2)?);
+            dense_dims(&(lo2, hi2), cap).map(|d| (lo2, d))
         });
-        let hi = keys.iter().fold((i64::MIN, i64::MIN, i64::MIN), |a, k| {
-            (a.0.max(k.0), a.1.max(k.1), a.2.max(k.2))
-        });
-        let span = |a: i64, b: i64| b.checked_sub(a).and_then(|d| d.checked_add(1));
-        let dense = match (span(lo.0, hi.0), span(lo.1, hi.1), span(lo.2, hi.2)) {
-            (Some(dx), Some(dy), Some(dz)) => {
-                let cap = (8 * points.len() as i64).min(1 << 22);
-                dx.checked_mul(dy)
-                    .and_then(|v| v.checked_mul(dz))
-                    .filter(|&n| n > 0 && n <= cap)
-                    .map(|_| (dx, dy, dz))
-            }
-            _ => None,
-        };
-        let (layout, cell_of): (Layout, Vec<u32>) = match dense {
-            Some(dims) => {
-                let cells = keys
-                    .iter()
-                    .map(|k| {
-                        (((k.0 - lo.0) * dims.1 + (k.1 - lo.1)) * dims.2 + (k.2 - lo.2)) as u32
-                    })
-                    .collect();
-                (Layout::Dense { origin: lo, dims }, cells)
+        let mut cell_of = Vec::with_capacity(points.len());
+        let layout = match padded {
+            Some((origin, dims)) => {
+                let (dy, dz) = (dims.1 as usize, dims.2 as usize);
+                let lin = |k: &VoxelKey| {
+                    ((k.0 - origin.0) as usize * dy + (k.1 - origin.1) as usize) * dz
+                        + (k.2 - origin.2) as usize
+                };
+                let mut slot = vec![u32::MAX; (dims.0 * dims.1 * dims.2) as usize];
+                let mut linear = Vec::new();
+                for k in &keys {
+                    let l = lin(k);
+                    if slot[l] == u32::MAX {
+                        slot[l] = linear.len() as u32;
+                        linear.push(l);
+                    }
+                    cell_of.push(slot[l]);
+                }
+                let linear_offsets = |r: Reach| {
+                    r.offsets()
+                        .map(|(x, y, z)| ((x * dy as i64 + y) * dz as i64 + z) as usize)
+                        .collect()
+                };
+                Layout::Dense {
+                    slot,
+                    linear,
+                    adjacent: linear_offsets(Reach::Adjacent),
+                    all: linear_offsets(Reach::All),
+                }
             }
             None => {
-                let mut ids: HashMap<(i64, i64, i64), u32, FxBuild> = HashMap::default();
-                let cells = keys
-                    .iter()
-                    .map(|k| {
-                        let n = ids.len() as u32;
-                        *ids.entry(*k).or_insert(n)
-                    })
-                    .collect();
-                (Layout::Sparse(ids), cells)
+                let mut ids: HashMap<VoxelKey, u32, FxBuild> = HashMap::default();
+                let mut cells = Vec::new();
+                for k in &keys {
+                    let id = *ids.entry(*k).or_insert_with(|| {
+                        cells.push(*k);
+                        (cells.len() - 1) as u32
+                    });
+                    cell_of.push(id);
+                }
+                Layout::Sparse { keys: cells, ids }
             }
         };
         let n_cells = match &layout {
-            Layout::Dense { dims, .. } => (dims.0 * dims.1 * dims.2) as usize,
-            Layout::Sparse(ids) => ids.len(),
+            Layout::Dense { linear, .. } => linear.len(),
+            Layout::Sparse { keys, .. } => keys.len(),
         };
         let mut start = vec![0u32; n_cells + 1];
         for &c in &cell_of {
@@ -251,73 +514,76 @@ impl CellGrid {
         for c in 0..n_cells {
             start[c + 1] += start[c];
         }
-        let mut end = start[..n_cells].to_vec();
-        let mut items = vec![0u32; points.len()];
-        let mut pos = vec![0u32; points.len()];
-        for (i, &c) in cell_of.iter().enumerate() {
-            let slot = &mut end[c as usize];
-            items[*slot as usize] = i as u32;
-            pos[i] = *slot;
+        let mut fill = start.clone();
+        let mut xyz = vec![[0.0; 3]; points.len()];
+        for (p, &c) in points.iter().zip(&cell_of) {
+            let slot = &mut fill[c as usize];
+            xyz[*slot as usize] = [p.x, p.y, p.z];
             *slot += 1;
         }
-        start.truncate(n_cells);
         CellGrid {
-            inv,
             layout,
             start,
-            end,
-            items,
-            pos,
+            xyz,
             cell_of,
         }
     }
 
-    /// Takes point `i` out of its cell (no-op if already taken).
-    fn take(&mut self, i: usize) {
-        let c = self.cell_of[i] as usize;
-        let p = self.pos[i];
-        if p >= self.end[c] {
-            return;
-        }
-        let last = self.end[c] - 1;
-        let other = self.items[last as usize];
-        self.items.swap(p as usize, last as usize);
-        self.pos[other as usize] = p;
-        self.pos[i] = last;
-        self.end[c] = last;
+    fn cell_count(&self) -> usize {
+        self.start.len() - 1
     }
 
-    /// Calls `f(j)` for every point still in the 27 cells around `p`'s cell.
-    fn for_each_neighbour(&self, p: &Point3<f64>, mut f: impl FnMut(usize)) {
-        let k = voxel_key(p, self.inv);
-        let mut visit = |c: usize| {
-            for &j in &self.items[self.start[c] as usize..self.end[c] as usize] {
-                f(j as usize);
-            }
-        };
+    /// The occupied cells among `c`'s neighbours in `reach`, into `out`.
+    fn neighbours(&self, c: usize, reach: Reach, out: &mut Vec<u32>) {
+        out.clear();
         match &self.layout {
-            Layout::Dense { origin, dims } => {
-                let (x, y, z) = (k.0 - origin.0, k.1 - origin.1, k.2 - origin.2);
-                for ix in (x - 1).max(0)..=(x + 1).min(dims.0 - 1) {
-                    for iy in (y - 1).max(0)..=(y + 1).min(dims.1 - 1) {
-                        for iz in (z - 1).max(0)..=(z + 1).min(dims.2 - 1) {
-                            visit(((ix * dims.1 + iy) * dims.2 + iz) as usize);
-                        }
-                    }
+            Layout::Dense {
+                slot,
+                linear,
+                adjacent,
+                all,
+            } => {
+                let offsets = match reach {
+                    Reach::Adjacent => adjacent,
+                    Reach::All => all,
+                };
+                let l = linear[c];
+                // Branch-free compaction: occupancy is too irregular to predict.
+                out.resize(offsets.len(), 0);
+                let mut n = 0;
+                for &o in offsets {
+                    let d = slot[l.wrapping_add(o)];
+                    out[n] = d;
+                    n += usize::from(d != u32::MAX);
                 }
+                out.truncate(n);
             }
-            Layout::Sparse(ids) => {
-                for dx in -1..=1 {
-                    for dy in -1..=1 {
-                        for dz in -1..=1 {
-                            if let Some(&c) = ids.get(&(k.0 + dx, k.1 + dy, k.2 + dz)) {
-                                visit(c as usize);
-                            }
-                        }
+            Layout::Sparse { keys, ids } => {
+                let k = keys[c];
+                for (x, y, z) in reach.offsets() {
+                    let n = (
+                        k.0.wrapping_add(x),
+                        k.1.wrapping_add(y),
+                        k.2.wrapping_add(z),
+                    );
+                    if let Some(&d) = ids.get(&n) {
+                        out.push(d);
                     }
                 }
             }
         }
+    }
+
+    /// Whether some point of cell `a` and some point of cell `b` are closer than `√t2`.
+    fn cells_link(&self, a: usize, b: usize, t2: f64) -> bool {
+        let pa = &self.xyz[self.start[a] as usize..self.start[a + 1] as usize];
+        let pb = &self.xyz[self.start[b] as usize..self.start[b + 1] as usize];
+        pa.iter().any(|p| {
+            pb.iter().any(|q| {
+                let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);
+                dx * dx + dy * dy + dz * dz < t2
+            })
+        })
     }
 }
 
@@ -463,6 +729,18 @@ mod tests {
         assert_eq!(euclidean_clusters(&pts, 0.025, 5).unwrap().len(), 1);
         assert_eq!(euclidean_clusters(&pts, 0.015, 1).unwrap().len(), 14);
         assert!(euclidean_clusters(&pts, -1.0, 1).is_err());
+        // Finite but astronomically far: cell indices would saturate, so it is an error.
+        let far = [Point3::new(1e300, 0.0, 0.0), Point3::new(2e300, 0.0, 0.0)];
+        assert!(matches!(
+            euclidean_clusters(&far, 0.03, 1),
+            Err(HctError::Degenerate { .. })
+        ));
+        assert!(euclidean_clusters(&[Point3::new(0.0, f64::INFINITY, 0.0)], 0.03, 1).is_err());
+        assert!(euclidean_clusters(&[], 0.03, 1).unwrap().is_empty());
+        assert!(matches!(
+            voxel_filter(&far, 0.01),
+            Err(HctError::Degenerate { .. })
+        ));
         let axis =
             Capsule::new(Point3::new(1.0, 0.0, 0.0), Point3::new(1.1, 0.0, 0.0), 0.05).unwrap();
         assert_eq!(select_cluster(&pts, &c, &axis).unwrap(), c[1].as_slice());

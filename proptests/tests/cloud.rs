@@ -1,5 +1,5 @@
-//! Euclidean clustering against brute-force connected components; the voxel filter's
-//! centroids.
+//! Euclidean clustering against brute-force connected components (sparse clouds, dense
+//! surface-like clouds, clouds far apart); the voxel filter against a plain map of voxels.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_core::cloud::{euclidean_clusters, voxel_filter};
@@ -35,7 +35,112 @@ fn brute_components(pts: &[nalgebra::Point3<f64>], tol: f64) -> Vec<Vec<usize>> 
     out
 }
 
+/// Voxel centroids the plain way: a sorted map from voxel triples to the sum of the points,
+/// accumulated in input order.
+fn reference_voxels(pts: &[nalgebra::Point3<f64>], voxel: f64) -> Vec<nalgebra::Point3<f64>> {
+    let inv = 1.0 / voxel;
+    let mut cells =
+        std::collections::BTreeMap::<(i64, i64, i64), (nalgebra::Vector3<f64>, u32)>::new();
+    for p in pts {
+        let k = (
+            (p.x * inv).floor() as i64,
+            (p.y * inv).floor() as i64,
+            (p.z * inv).floor() as i64,
+        );
+        let e = cells.entry(k).or_insert((nalgebra::Vector3::zeros(), 0));
+        e.0 += p.coords;
+        e.1 += 1;
+    }
+    cells
+        .into_values()
+        .map(|(s, n)| nalgebra::Point3::from(s / f64::from(n)))
+        .collect()
+}
+
+/// Points on a few patches (planes and sphere caps) with jittered spacing near the tolerance,
+/// so links are dense, many are near the threshold and patches nearly touch.
+fn surface_cloud() -> impl Strategy<Value = (Vec<nalgebra::Point3<f64>>, f64)> {
+    (
+        prop::collection::vec(
+            (point(0.3), 0.02f64..0.12, 0.0f64..1.0, prop::bool::ANY),
+            1..5,
+        ),
+        0.01f64..0.04,
+        any::<u64>(),
+        prop::bool::ANY,
+    )
+        .prop_map(|(patches, tol, seed, far)| {
+            let mut rng = hct_core::synth::SplitMix64::new(seed);
+            let mut pts = Vec::new();
+            for (k, (c, size, tilt, sphere)) in patches.into_iter().enumerate() {
+                // A far patch puts the cloud's box beyond any dense grid.
+                let shift = if far && k == 1 { 500.0 } else { 0.0 };
+                let step = tol * 0.55;
+                let n = (size / step).ceil() as i32;
+                for i in -n..=n {
+                    for j in -n..=n {
+                        let (u, v) = (f64::from(i) * step, f64::from(j) * step);
+                        let jitter =
+                            |r: &mut hct_core::synth::SplitMix64| (r.uniform() - 0.5) * tol * 0.6;
+                        let w = if sphere {
+                            (u * u + v * v) / (2.0 * size)
+                        } else {
+                            tilt * u
+                        };
+                        pts.push(nalgebra::Point3::new(
+                            c.x + u + jitter(&mut rng) + shift,
+                            c.y + v + jitter(&mut rng),
+                            c.z + w + jitter(&mut rng),
+                        ));
+                    }
+                }
+            }
+            pts.truncate(900);
+            (pts, tol)
+        })
+}
+
 proptest! {
+    /// Dense, surface-like clouds (the keypart clouds' shape), with and without a patch far
+    /// away: the same components as brute force.
+    #[test]
+    fn surface_clusters_are_the_connected_components((pts, tol) in surface_cloud()) {
+        prop_assert_eq!(euclidean_clusters(&pts, tol, 1).unwrap(), brute_components(&pts, tol));
+    }
+
+    /// Chains of points just beyond / just within the tolerance along a random direction:
+    /// every point alone, or all one cluster (a cell too large to be "all linked" merges
+    /// some of the first).
+    #[test]
+    fn chains_at_the_tolerance(
+        start in point(1.0),
+        dir in point(1.0).prop_filter("direction", |d| d.coords.norm() > 0.1),
+        tol in 0.01f64..0.1,
+    ) {
+        let u = dir.coords.normalize();
+        let chain = |gap: f64| -> Vec<nalgebra::Point3<f64>> {
+            (0..300).map(|i| start + u * (tol * gap * f64::from(i))).collect()
+        };
+        prop_assert_eq!(euclidean_clusters(&chain(1.001), tol, 1).unwrap().len(), 300);
+        prop_assert_eq!(euclidean_clusters(&chain(0.999), tol, 1).unwrap().len(), 1);
+    }
+
+    /// Centroids and their order equal a sorted map of voxels, bit for bit, on clouds with
+    /// many points per voxel.
+    #[test]
+    fn voxel_filter_equals_a_map_of_voxels(
+        pts in prop::collection::vec(point(0.2), 1..400),
+        voxel in 0.005f64..0.1,
+        far in prop::bool::ANY,
+    ) {
+        let mut pts = pts;
+        if far {
+            // A box too large to pack: the comparison-sort path.
+            pts.push(nalgebra::Point3::new(1e9, -2e8, 1.0));
+        }
+        prop_assert_eq!(voxel_filter(&pts, voxel).unwrap(), reference_voxels(&pts, voxel));
+    }
+
     /// The grid-accelerated clustering finds exactly the connected components of the
     /// "closer than the tolerance" graph.
     #[test]

@@ -151,7 +151,7 @@ fn radix_sort_u64(items: &mut Vec<u64>, from: u32, to: u32) {
         for &it in items.iter() {
             count[((it >> shift) & mask) as usize] += 1;
         }
-        if count.iter().any(|&c| c == items.len()) {
+        if count.contains(&items.len()) {
             continue;
         }
         let mut sum = 0;
@@ -344,7 +344,7 @@ pub fn euclidean_clusters(
     }
     clusters.retain(|c| c.len() >= min_size.max(1));
     // Stable: equal sizes stay in order of their first point.
-    clusters.sort_by(|a, b| b.len().cmp(&a.len()));
+    clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
     Ok(clusters)
 }
 

@@ -750,7 +750,9 @@ impl CylinderPose {
         let radial = (d - self.axis.into_inner() * t).norm() - self.radius;
         let axial = (t - 0.5 * self.length).abs() - 0.5 * self.length;
         if radial > 0.0 && axial > 0.0 {
-            radial.hypot(axial)
+            // Not `hypot`: a libm call ten times the cost, guarding overflow that distances
+            // in a room cannot reach.
+            (radial * radial + axial * axial).sqrt()
         } else {
             radial.max(axial)
         }

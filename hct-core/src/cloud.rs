@@ -12,7 +12,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{ensure_finite, HctError, Result};
 use crate::geometry::Capsule;
-use crate::math::floor_i64;
+use crate::math::{floor_bounded, floor_i64};
 
 /// Integer voxel coordinates.
 type VoxelKey = (i64, i64, i64);
@@ -23,6 +23,16 @@ fn voxel_key(p: &Point3<f64>, inv: f64) -> VoxelKey {
         floor_i64(p.x * inv),
         floor_i64(p.y * inv),
         floor_i64(p.z * inv),
+    )
+}
+
+/// [`voxel_key`] for points within 2^50 cells of the origin ([`check_cell_range`]).
+#[inline]
+fn bounded_key(p: &Point3<f64>, inv: f64) -> VoxelKey {
+    (
+        floor_bounded(p.x * inv),
+        floor_bounded(p.y * inv),
+        floor_bounded(p.z * inv),
     )
 }
 
@@ -64,7 +74,8 @@ pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64
         .iter()
         .enumerate()
         .map(|(i, p)| {
-            let k = voxel_key(p, inv);
+            // In range: `check_cell_range` passed.
+            let k = bounded_key(p, inv);
             let cell =
                 (((k.0 - k0.0) as u64 * d1 + (k.1 - k0.1) as u64) * d2) + (k.2 - k0.2) as u64;
             (cell << INDEX_BITS) | i as u64
@@ -121,9 +132,10 @@ fn float_bounds(points: &[Point3<f64>]) -> Result<Option<(Point3<f64>, Point3<f6
     let mut poison = 0.0;
     for p in points {
         poison += p.x * 0.0 + p.y * 0.0 + p.z * 0.0;
+        // Plain selects (one min/max instruction each); NaN is caught by `poison`.
         for a in 0..3 {
-            lo[a] = lo[a].min(p[a]);
-            hi[a] = hi[a].max(p[a]);
+            lo[a] = if p[a] < lo[a] { p[a] } else { lo[a] };
+            hi[a] = if p[a] > hi[a] { p[a] } else { hi[a] };
         }
     }
     if poison != 0.0 {
@@ -444,10 +456,11 @@ impl Reach {
 }
 
 impl CellGrid {
-    /// Buckets `points` (finite, not empty) in cells of edge `edge`.
+    /// Buckets `points` (finite, not empty, within [`check_cell_range`]) in cells of edge
+    /// `edge`.
     fn new(points: &[Point3<f64>], edge: f64) -> Self {
         let inv = 1.0 / edge;
-        let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
+        let keys: Vec<VoxelKey> = points.iter().map(|p| bounded_key(p, inv)).collect();
         let mut lo = (i64::MAX, i64::MAX, i64::MAX);
         let mut hi = (i64::MIN, i64::MIN, i64::MIN);
         for k in &keys {

@@ -285,6 +285,20 @@ pub fn closest_with_normal(p: &Point3<f64>, dims: &CylinderDims) -> (Point3<f64>
     (m, normal)
 }
 
+/// Squared distance from `p` (cylinder frame) to the surface: `|p − m|²` for the `m` of
+/// [`closest_with_normal`], without the normal.
+#[inline]
+pub fn surface_distance_sq(p: &Point3<f64>, dims: &CylinderDims) -> f64 {
+    let (r, l) = (dims.radius, dims.length);
+    let rho = (p.x * p.x + p.y * p.y).sqrt();
+    let zc = p.z.clamp(0.0, l);
+    let d_lat = (rho - r) * (rho - r) + (p.z - zc) * (p.z - zc);
+    let drho = (rho - r).max(0.0);
+    let d_bot = drho * drho + p.z * p.z;
+    let d_top = drho * drho + (p.z - l) * (p.z - l);
+    d_lat.min(d_bot).min(d_top)
+}
+
 /// One damped Gauss–Newton step on `Σ (nᵢ·(yᵢ − T mᵢ))²` over a world-side twist
 /// `(ω, v)`: `T ← exp(ω, v) · T`. Rotation about the cylinder's own axis is in the normal
 /// matrix's null space (roll is unobservable); the damping `λ = 1e-9 · trace` keeps the

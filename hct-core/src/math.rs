@@ -23,9 +23,54 @@ pub fn ceil_i64(x: f64) -> i64 {
     }
 }
 
+/// `floor(x)` for `|x| < 2^51`, branch-free: adding `1.5·2^52` rounds `x` to the nearest
+/// integer exactly and leaves it in the low mantissa bits; one compare corrects the rounding
+/// to a floor. Callers guarantee the range (outside it the result is meaningless, though
+/// never undefined).
+#[inline]
+pub fn floor_bounded(x: f64) -> i64 {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let y = x + MAGIC;
+    let nearest = y - MAGIC;
+    (y.to_bits() as i64).wrapping_sub(MAGIC.to_bits() as i64) - i64::from(nearest > x)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bounded_floor_matches_libm() {
+        let mut xs = vec![
+            0.0,
+            -0.0,
+            0.5,
+            -0.5,
+            1.5,
+            -1.5,
+            2.5,
+            -2.5,
+            1e-300,
+            -1e-300,
+            1125899906842623.5,
+            -1125899906842623.5,
+            2251799813685247.0,
+            -2251799813685247.0,
+        ];
+        for k in -2000..2000 {
+            let b = f64::from(k) * 0.37;
+            xs.extend([
+                b,
+                b.next_up(),
+                b.next_down(),
+                f64::from(k),
+                f64::from(k).next_down(),
+            ]);
+        }
+        for x in xs {
+            assert_eq!(floor_bounded(x), x.floor() as i64, "{x:e}");
+        }
+    }
 
     #[test]
     fn matches_libm() {

@@ -23,7 +23,9 @@ use crate::body::{
     joint_angles_for_direction, joint_rotation, BodyModel, BodyPose, BodyState, Keypart, Keypoint,
 };
 use crate::error::{HctError, Result};
-use crate::icp::{closest_with_normal, register_cylinder, IcpSettings, IcpStatus};
+use crate::icp::{
+    closest_with_normal, register_cylinder, surface_distance_sq, IcpSettings, IcpStatus,
+};
 use crate::keypart::KeypartClouds;
 
 /// A node's role in this frame's tree.
@@ -347,19 +349,38 @@ fn register_child(
         points: cloud.len(),
         iterations: 0,
     };
-    let mut pairs = Vec::with_capacity(cloud.len());
+    let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+    let joint = parent * Point3::from(offset);
+    let ax = parent.rotation * Vector3::x();
     for it in 0..settings.icp.max_iterations {
         outcome.iterations = it + 1;
         let pose = child_cylinder_pose(model, part, parent, a);
         let rot = pose.rotation.to_rotation_matrix().into_inner();
         let (rt, t) = (rot.transpose(), pose.translation.vector);
-        pairs.clear();
+        // A change of θx turns the child about the parent's x axis through the joint; of θy,
+        // about the child's intermediate y axis (after Rx): ∂p/∂θ = axis × (p − joint), so
+        // ∂r/∂θ = −n·(axis × (p − joint)). In the cylinder's frame (p = R m + t, n = R n_m)
+        // that is −axisₘ·((m + cₘ) × n_m) with axisₘ = Rᵀ axis and cₘ = Rᵀ(t − joint).
+        let ay = parent.rotation
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a[0])
+            * Vector3::y();
+        let (axm, aym, cm) = (rt * ax, rt * ay, rt * (t - joint.coords));
         let mut sq = 0.0;
+        let mut jtj = Matrix2::zeros();
+        let mut jtr = Vector2::zeros();
         for y in cloud {
             let q = Point3::from(rt * (y.coords - t));
             let (m, n) = closest_with_normal(&q, &dims);
-            sq += (q - m).norm_squared();
-            pairs.push((m, n));
+            let dq = q - m;
+            sq += dq.norm_squared();
+            let r = n.dot(&dq);
+            let lever_n = (m.coords + cm).cross(&n);
+            let j = Vector2::new(-axm.dot(&lever_n), -aym.dot(&lever_n));
+            // Cauchy weights (IRLS): points far from the model — another keypart's pixels
+            // inside this one's trapezoid — pull little.
+            let w = 1.0 / (1.0 + (r / settings.robust_scale).powi(2));
+            jtj += j * j.transpose() * w;
+            jtr += j * (r * w);
         }
         let rms = (sq / cloud.len() as f64).sqrt();
         outcome.rms = rms;
@@ -368,28 +389,6 @@ fn register_child(
             break;
         }
         prev_rms = rms;
-        // A change of θx turns the child about the parent's x axis through the joint; of θy,
-        // about the child's intermediate y axis (after Rx): ∂p/∂θ = axis × (p − joint).
-        let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
-        let joint = parent * Point3::from(offset);
-        let ax = parent.rotation * Vector3::x();
-        let ay = parent.rotation
-            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), a[0])
-            * Vector3::y();
-        let mut jtj = Matrix2::zeros();
-        let mut jtr = Vector2::zeros();
-        for ((m, n), y) in pairs.iter().zip(cloud) {
-            let p = Point3::from(rot * m.coords + t);
-            let nw = rot * n;
-            let r = nw.dot(&(y - p));
-            let lever = p - joint;
-            let j = Vector2::new(-nw.dot(&ax.cross(&lever)), -nw.dot(&ay.cross(&lever)));
-            // Cauchy weights (IRLS): points far from the model — another keypart's pixels
-            // inside this one's trapezoid — pull little.
-            let w = 1.0 / (1.0 + (r / settings.robust_scale).powi(2));
-            jtj += j * j.transpose() * w;
-            jtr += j * (r * w);
-        }
         jtj += Matrix2::identity() * (1e-9 * jtj.trace()).max(1e-12);
         let lo = Vector2::new(limits[0].0 - a[0], limits[1].0 - a[1]);
         let hi = Vector2::new(limits[0].1 - a[0], limits[1].1 - a[1]);
@@ -459,11 +458,13 @@ fn refine_torso_roll(
             let rot = UnitQuaternion::rotation_between(&Vector3::z(), &axis).unwrap_or_else(|| {
                 UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
             });
-            let inv = Isometry3::from_parts(Translation3::from(joint.coords), rot).inverse();
+            // World → model frame: q = Rᵀ (y − joint).
+            let rt = rot.to_rotation_matrix().into_inner().transpose();
+            let mut sum = 0.0;
             for y in pts {
-                let q = inv * y;
-                total += (q - closest_with_normal(&q, &dims).0).norm_squared() / pts.len() as f64;
+                sum += surface_distance_sq(&Point3::from(rt * (y - joint)), &dims);
             }
+            total += sum / pts.len() as f64;
         }
         total
     };

@@ -40,10 +40,9 @@ fn bounded_key(p: &Point3<f64>, inv: f64) -> VoxelKey {
 /// Output is sorted by voxel index (x, then y, then z). Errors on a voxel that is not finite
 /// and positive, a non-finite point, or a point 2^50 voxels or more from the origin.
 ///
-/// The points are ordered by voxel with a stable radix sort of their row-major index in the
-/// cloud's bounding box (a comparison sort of the index triples when that box or the cloud
-/// is too large to pack an index and a point number into 64 bits), so each centroid sums
-/// its points in input order.
+/// Each voxel sums its points in input order: through a hash table and a radix sort of the
+/// occupied voxels on the fast path (`voxel_filter_packed`), by a comparison sort of the
+/// index triples otherwise (coordinates beyond ±2^20 voxels, more than 2^24 voxels).
 pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64>>> {
     if !(voxel.is_finite() && voxel > 0.0) {
         return Err(HctError::InvalidSetting {
@@ -52,55 +51,110 @@ pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64
         });
     }
     let inv = 1.0 / voxel;
+    if points.is_empty() {
+        return Ok(Vec::new());
+    }
+    if let Some(out) = voxel_filter_packed(points, inv) {
+        return Ok(out);
+    }
+    // Non-finite points, far-out coordinates, or more than 2^24 voxels: the plain way.
     let Some((lo, hi)) = float_bounds(points)? else {
         return Ok(Vec::new());
     };
     check_cell_range(&lo, &hi, voxel)?;
-    let bounds = (voxel_key(&lo, inv), voxel_key(&hi, inv));
-    let packed = dense_dims(&bounds, u64::MAX).and_then(|dims| {
-        let cells = dims.0 * dims.1 * dims.2;
-        let bits = 64 - (cells - 1).leading_zeros();
-        (points.len() <= 1 << INDEX_BITS && bits <= 64 - INDEX_BITS).then_some((dims, bits))
-    });
-    let Some((dims, bits)) = packed else {
-        let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
-        let mut idx: Vec<usize> = (0..points.len()).collect();
-        idx.sort_by_key(|&i| (keys[i], i));
-        return Ok(centroids(points, &keys, idx.into_iter()));
-    };
-    // Keys are ≥ the box's corner: multiplication by `inv` and the floor are monotone.
-    let (k0, d1, d2) = (bounds.0, dims.1, dims.2);
-    let mut items: Vec<u64> = points
+    let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
+    let mut idx: Vec<usize> = (0..points.len()).collect();
+    idx.sort_by_key(|&i| (keys[i], i));
+    Ok(centroids(points, &keys, idx.into_iter()))
+}
+
+/// Bits per axis of a packed voxel key: indices in `[-2^20, 2^20)` (±10 km at 1 cm).
+const AXIS_BITS: u32 = 21;
+
+/// The voxel filter's fast path: every point finite and within `2^20` voxels of the origin
+/// on every axis, and at most `2^24` voxels. Each point is added to its voxel's sum, in
+/// input order, through an open-addressing table on the packed voxel key (axes offset to
+/// be non-negative, so packed order is index-triple order); the occupied voxels are then
+/// ordered by a radix sort of their row-major index in their bounding box. `None` when a
+/// condition fails.
+fn voxel_filter_packed(points: &[Point3<f64>], inv: f64) -> Option<Vec<Point3<f64>>> {
+    const OFFSET: i64 = 1 << (AXIS_BITS - 1);
+    const FIELD: u64 = (1 << AXIS_BITS) - 1;
+    let table_bits = (2 * points.len())
+        .next_power_of_two()
+        .trailing_zeros()
+        .max(4);
+    let mut table = vec![u32::MAX; 1 << table_bits];
+    let mask = (1usize << table_bits) - 1;
+    let mut cells: Vec<u64> = Vec::new();
+    let mut sums: Vec<(Vector3<f64>, u32)> = Vec::new();
+    // 0·x is 0 for finite x and NaN for an infinity or a NaN; `spread` collects every
+    // offset index's bits, so one compare checks them all (a floor of a coordinate beyond
+    // ±2^51 voxels gives no valid index, but never one that passes).
+    let (mut poison, mut spread) = (0.0, 0u64);
+    for p in points {
+        poison += (p.x + p.y + p.z) * 0.0;
+        let k = bounded_key(p, inv);
+        let (x, y, z) = (
+            (k.0.wrapping_add(OFFSET)) as u64,
+            (k.1.wrapping_add(OFFSET)) as u64,
+            (k.2.wrapping_add(OFFSET)) as u64,
+        );
+        spread |= x | y | z;
+        let cell = (x << (2 * AXIS_BITS)) | ((y & FIELD) << AXIS_BITS) | (z & FIELD);
+        let mut h = (cell.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - table_bits)) as usize;
+        loop {
+            let slot = table[h];
+            if slot == u32::MAX {
+                table[h] = cells.len() as u32;
+                cells.push(cell);
+                sums.push((p.coords, 1));
+                break;
+            }
+            if cells[slot as usize] == cell {
+                let e = &mut sums[slot as usize];
+                e.0 += p.coords;
+                e.1 += 1;
+                break;
+            }
+            h = (h + 1) & mask;
+        }
+    }
+    if poison != 0.0 || spread > FIELD || cells.len() > 1 << INDEX_BITS {
+        return None;
+    }
+    // Row-major index of each occupied voxel in the voxels' bounding box.
+    let unpack = |c: u64| (c >> (2 * AXIS_BITS), (c >> AXIS_BITS) & FIELD, c & FIELD);
+    let (mut lo, mut hi) = ((FIELD, FIELD, FIELD), (0, 0, 0));
+    for &c in &cells {
+        let k = unpack(c);
+        lo = (lo.0.min(k.0), lo.1.min(k.1), lo.2.min(k.2));
+        hi = (hi.0.max(k.0), hi.1.max(k.1), hi.2.max(k.2));
+    }
+    let (dy, dz) = (hi.1 - lo.1 + 1, hi.2 - lo.2 + 1);
+    let span = (hi.0 - lo.0 + 1) * dy * dz;
+    let bits = 64 - (span - 1).leading_zeros();
+    if bits > 64 - INDEX_BITS {
+        return None;
+    }
+    let mut items: Vec<u64> = cells
         .iter()
         .enumerate()
-        .map(|(i, p)| {
-            // In range: `check_cell_range` passed.
-            let k = bounded_key(p, inv);
-            let cell =
-                (((k.0 - k0.0) as u64 * d1 + (k.1 - k0.1) as u64) * d2) + (k.2 - k0.2) as u64;
-            (cell << INDEX_BITS) | i as u64
+        .map(|(i, &c)| {
+            let k = unpack(c);
+            ((((k.0 - lo.0) * dy + (k.1 - lo.1)) * dz + (k.2 - lo.2)) << INDEX_BITS) | i as u64
         })
         .collect();
     radix_sort_u64(&mut items, INDEX_BITS, INDEX_BITS + bits);
-    let mut out = Vec::new();
-    let mut iter = items.iter();
-    let Some(&first) = iter.next() else {
-        return Ok(out);
-    };
-    let index = |it: u64| (it & ((1 << INDEX_BITS) - 1)) as usize;
-    let (mut cell, mut sum, mut n) = (first >> INDEX_BITS, points[index(first)].coords, 1u32);
-    for &it in iter {
-        let p = &points[index(it)].coords;
-        if it >> INDEX_BITS == cell {
-            sum += p;
-            n += 1;
-        } else {
-            out.push(Point3::from(sum / f64::from(n)));
-            (cell, sum, n) = (it >> INDEX_BITS, *p, 1);
-        }
-    }
-    out.push(Point3::from(sum / f64::from(n)));
-    Ok(out)
+    Some(
+        items
+            .into_iter()
+            .map(|it| {
+                let (sum, n) = sums[(it & ((1 << INDEX_BITS) - 1)) as usize];
+                Point3::from(sum / f64::from(n))
+            })
+            .collect(),
+    )
 }
 
 /// Errors when a point of the box `lo..hi` lies 2^50 or more cells of edge `edge` from the
@@ -314,19 +368,20 @@ pub fn euclidean_clusters(
     let grid = CellGrid::new(points, edge);
     let n_cells = grid.cell_count();
     let mut forest = Forest::new(grid.start.windows(2).map(|w| w[1] - w[0]).collect());
-    let mut near = Vec::with_capacity(124);
+    let mut near = [0u32; 124];
     let link = |forest: &mut Forest, c: usize, near: &[u32]| {
+        let mut rc = forest.find(c);
         for &d in near {
-            let (rc, rd) = (forest.find(c), forest.find(d as usize));
+            let rd = forest.find(d as usize);
             if rc != rd && grid.cells_link(c, d as usize, t2) {
-                forest.union(rc, rd);
+                rc = forest.union(rc, rd);
             }
         }
     };
     // Pass 1: each cell against the 13 cells after it among its 26 neighbours.
     for c in 0..n_cells {
-        grid.neighbours(c, Reach::Adjacent, &mut near);
-        link(&mut forest, c, &near);
+        let n = grid.neighbours(c, Reach::Adjacent, &mut near);
+        link(&mut forest, c, &near[..n]);
     }
     // Pass 2: a linked pair of cells still apart has a cell outside the largest component;
     // those cells try all 124 cells within 2 steps.
@@ -338,8 +393,8 @@ pub fn euclidean_clusters(
             .filter(|&c| forest.find(c) != largest)
             .collect();
         for c in outside {
-            grid.neighbours(c, Reach::All, &mut near);
-            link(&mut forest, c, &near);
+            let n = grid.neighbours(c, Reach::All, &mut near);
+            link(&mut forest, c, &near[..n]);
         }
     }
     // Clusters in order of their first point; members ascending.
@@ -391,8 +446,8 @@ impl Forest {
         i
     }
 
-    /// Joins two roots.
-    fn union(&mut self, a: usize, b: usize) {
+    /// Joins two roots; returns the new root.
+    fn union(&mut self, a: usize, b: usize) -> usize {
         let (big, small) = if self.size[a] >= self.size[b] {
             (a, b)
         } else {
@@ -400,6 +455,7 @@ impl Forest {
         };
         self.parent[small] = big as u32;
         self.size[big] += self.size[small];
+        big
     }
 }
 
@@ -546,9 +602,10 @@ impl CellGrid {
         self.start.len() - 1
     }
 
-    /// The occupied cells among `c`'s neighbours in `reach`, into `out`.
-    fn neighbours(&self, c: usize, reach: Reach, out: &mut Vec<u32>) {
-        out.clear();
+    /// The occupied cells among `c`'s neighbours in `reach`, into the front of `out`;
+    /// returns how many.
+    fn neighbours(&self, c: usize, reach: Reach, out: &mut [u32; 124]) -> usize {
+        let mut n = 0;
         match &self.layout {
             Layout::Dense {
                 slot,
@@ -562,29 +619,28 @@ impl CellGrid {
                 };
                 let l = linear[c];
                 // Branch-free compaction: occupancy is too irregular to predict.
-                out.resize(offsets.len(), 0);
-                let mut n = 0;
-                for &o in offsets {
+                for (&o, _) in offsets.iter().zip(0..124) {
                     let d = slot[l.wrapping_add(o)];
-                    out[n] = d;
+                    out[n.min(123)] = d;
                     n += usize::from(d != u32::MAX);
                 }
-                out.truncate(n);
             }
             Layout::Sparse { keys, ids } => {
                 let k = keys[c];
                 for (x, y, z) in reach.offsets() {
-                    let n = (
+                    let key = (
                         k.0.wrapping_add(x),
                         k.1.wrapping_add(y),
                         k.2.wrapping_add(z),
                     );
-                    if let Some(&d) = ids.get(&n) {
-                        out.push(d);
+                    if let Some(&d) = ids.get(&key) {
+                        out[n.min(123)] = d;
+                        n += 1;
                     }
                 }
             }
         }
+        n.min(124)
     }
 
     /// Whether some point of cell `a` and some point of cell `b` are closer than `√t2`.

@@ -20,6 +20,7 @@ use crate::depth::{is_valid_depth, DepthImage, DepthSampler};
 use crate::error::{HctError, Result};
 use crate::fusion::FusedKeypoint;
 use crate::heatmap::Detections2D;
+use crate::math::{ceil_i64, floor_i64};
 
 /// A mask keypoint (Eq. 12): where keypoint `k` lies in this camera's image, and the depth of
 /// the fused point when the position came from fusion.
@@ -247,6 +248,11 @@ pub struct LabelImage {
     rows: (u32, u32),
     /// Likewise for columns.
     cols: (u32, u32),
+    /// Per row, the columns `spans[v].0..spans[v].1` that may hold labels (empty when
+    /// `.0 >= .1`).
+    spans: Vec<(u32, u32)>,
+    /// Per keypart, the pixels drawn for it (an upper bound on its labels).
+    painted: [usize; Keypart::COUNT],
 }
 
 impl LabelImage {
@@ -263,6 +269,8 @@ impl LabelImage {
         let mut labels = vec![NO_PART; width as usize * height as usize];
         let mut rows = (height, 0);
         let mut cols = (width, 0);
+        let mut spans = vec![(width, 0u32); height as usize];
+        let mut painted = [0usize; Keypart::COUNT];
         for t in order {
             let c = t.corners();
             if c.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
@@ -313,12 +321,33 @@ impl LabelImage {
                     continue;
                 }
                 let row = &mut labels[v * width as usize..(v + 1) * width as usize];
-                for (u, cell) in row.iter_mut().enumerate().take(last + 1).skip(first) {
-                    let interior = (u as f64) > lo + 1.0 && (u as f64) < hi - 1.0;
-                    if interior || inside_quad(&c, &Point2::new(u as f64, y)) {
-                        *cell = t.part as u8;
+                // Pixels with lo + 1 < u < hi − 1 are inside; only the few at the run's ends
+                // need the exact test.
+                let (i0, i1) = (floor_i64(lo + 1.0) + 1, ceil_i64(hi - 1.0) - 1);
+                let (first, last) = (first as i64, last as i64);
+                let (i0, i1) = (i0.max(first), i1.min(last));
+                let part = t.part as u8;
+                let exact = |u: i64, cell: &mut u8| {
+                    if inside_quad(&c, &Point2::new(u as f64, y)) {
+                        *cell = part;
+                    }
+                };
+                if i0 <= i1 {
+                    for u in first..i0 {
+                        exact(u, &mut row[u as usize]);
+                    }
+                    row[i0 as usize..=i1 as usize].fill(part);
+                    for u in i1 + 1..=last {
+                        exact(u, &mut row[u as usize]);
+                    }
+                } else {
+                    for u in first..=last {
+                        exact(u, &mut row[u as usize]);
                     }
                 }
+                let span = &mut spans[v];
+                *span = (span.0.min(first as u32), span.1.max(last as u32 + 1));
+                painted[t.part.index()] += (last - first + 1) as usize;
             }
         }
         Ok(LabelImage {
@@ -327,6 +356,8 @@ impl LabelImage {
             labels,
             rows,
             cols,
+            spans,
+            painted,
         })
     }
 
@@ -395,27 +426,35 @@ pub fn extract_clouds(
     let t = camera.pose().translation.vector;
     let xs: Vec<f64> = (0..k.width).map(|u| (f64::from(u) - k.cx) / k.fx).collect();
     let w = k.width as usize;
+    for (cloud, &n) in out.clouds.iter_mut().zip(&labels.painted) {
+        cloud.reserve(n);
+    }
     let (r0, r1) = (labels.rows.0 as usize, labels.rows.1 as usize);
-    for (v, (drow, lrow)) in depth
-        .data()
-        .chunks_exact(w)
-        .zip(labels.labels.chunks_exact(w))
-        .enumerate()
-        .take(r1)
-        .skip(r0)
-    {
+    for v in r0..r1 {
+        let (c0, c1) = labels.spans[v];
+        if c0 >= c1 {
+            continue;
+        }
+        let (c0, c1) = (c0 as usize, c1 as usize);
         let y = (v as f64 - k.cy) / k.fy;
-        let c1 = labels.cols.1 as usize;
-        let c0 = (labels.cols.0 as usize).min(c1);
-        for ((&d, &l), &x) in drow[c0..c1].iter().zip(&lrow[c0..c1]).zip(&xs[c0..c1]) {
-            if l == NO_PART || !is_valid_depth(d) {
+        let row = v * w;
+        let drow = &depth.data()[row + c0..row + c1];
+        let lrow = &labels.labels[row + c0..row + c1];
+        let xrow = &xs[c0..c1];
+        for i in 0..lrow.len() {
+            let l = lrow[i];
+            if l == NO_PART {
+                continue;
+            }
+            let d = drow[i];
+            if !is_valid_depth(d) {
                 continue;
             }
             let d = f64::from(d);
             if d < lo || d > hi {
                 continue;
             }
-            let p = rot * nalgebra::Vector3::new(x * d, y * d, d) + t;
+            let p = rot * nalgebra::Vector3::new(xrow[i] * d, y * d, d) + t;
             out.clouds[usize::from(l)].push(Point3::from(p));
         }
     }

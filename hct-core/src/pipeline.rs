@@ -384,9 +384,7 @@ pub fn sense_body<S: DepthSampler>(
     previous: &crate::body::BodyState,
     settings: &BodySettings,
 ) -> Result<BodyFrame> {
-    use crate::cloud::{
-        euclidean_clusters, pass_through, remove_robot, select_cluster, voxel_filter,
-    };
+    use crate::cloud::{euclidean_clusters, select_cluster, voxel_filter};
     use crate::keypart::{
         extract_clouds, mask_keypoints_with_prior, trapezoid, KeypartClouds, LabelImage,
     };
@@ -434,9 +432,9 @@ pub fn sense_body<S: DepthSampler>(
     let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
     let mut clouds = KeypartClouds::default();
     for part in Keypart::ALL {
-        let pts = voxel_filter(raw.get(part), pre.voxel)?;
-        let pts = pass_through(&pts, &pre.workspace);
-        let pts = remove_robot(&pts, &padded);
+        let mut pts = voxel_filter(raw.get(part), pre.voxel)?;
+        // `pass_through` and `remove_robot` in place, in one pass.
+        pts.retain(|p| pre.workspace.contains(p) && !padded.iter().any(|c| c.contains(p)));
         let clusters = euclidean_clusters(&pts, pre.cluster_tolerance, pre.min_cluster)?;
         let ends: Vec<_> = part
             .keypoints()

@@ -20,7 +20,8 @@ use nalgebra::{
 use serde::{Deserialize, Serialize};
 
 use crate::body::{
-    joint_angles_for_direction, joint_rotation, BodyModel, BodyPose, BodyState, Keypart, Keypoint,
+    joint_angles_for_direction, joint_rotation, BodyModel, BodyPose, BodyState, CylinderPose,
+    Keypart, Keypoint,
 };
 use crate::error::{HctError, Result};
 use crate::icp::{
@@ -274,6 +275,30 @@ fn child_direction(
     (d.norm() > 1e-6).then_some(d)
 }
 
+/// A limb's frame for joint angles `a` given its parent's frame, computed as
+/// [`BodyModel::forward_kinematics`] does (same operations, same values).
+fn limb_frame(
+    model: &BodyModel,
+    part: Keypart,
+    parent: &Isometry3<f64>,
+    a: [f64; 2],
+) -> Isometry3<f64> {
+    let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+    parent * Isometry3::from_parts(Translation3::from(offset), joint_rotation(a[0], a[1]))
+}
+
+/// A limb's cylinder in its frame (base at the joint, along the frame's −z), as forward
+/// kinematics places it.
+fn limb_cylinder(model: &BodyModel, part: Keypart, frame: &Isometry3<f64>) -> CylinderPose {
+    let dims = model.part(part);
+    CylinderPose {
+        base: frame * Point3::origin(),
+        axis: nalgebra::UnitVector3::new_unchecked(frame.rotation * -Vector3::z()),
+        radius: dims.radius,
+        length: dims.length,
+    }
+}
+
 /// Model-to-world pose of a child's cylinder for joint angles `a`, given the parent frame.
 fn child_cylinder_pose(
     model: &BodyModel,
@@ -352,6 +377,7 @@ fn register_child(
     let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
     let joint = parent * Point3::from(offset);
     let ax = parent.rotation * Vector3::x();
+    let inv_scale = 1.0 / settings.robust_scale;
     for it in 0..settings.icp.max_iterations {
         outcome.iterations = it + 1;
         let pose = child_cylinder_pose(model, part, parent, a);
@@ -368,17 +394,32 @@ fn register_child(
         let mut sq = 0.0;
         let mut jtj = Matrix2::zeros();
         let mut jtr = Vector2::zeros();
+        let (radius, length) = (dims.radius, dims.length);
         for y in cloud {
             let q = Point3::from(rt * (y.coords - t));
-            let (m, n) = closest_with_normal(&q, &dims);
-            let dq = q - m;
-            sq += dq.norm_squared();
-            let r = n.dot(&dq);
-            let lever_n = (m.coords + cm).cross(&n);
+            let rho = (q.x * q.x + q.y * q.y).sqrt();
+            let (r, lever_n) = if q.z >= 0.0
+                && q.z <= length
+                && rho > 1e-15
+                && (rho >= radius || radius - rho <= q.z.min(length - q.z))
+            {
+                // The lateral surface is nearest (the common case): m = (R u, z), n = (u, 0)
+                // with u = (x, y)/ρ, and r = ρ − R — what `closest_with_normal` gives.
+                let (ux, uy) = (q.x / rho, q.y / rho);
+                let r = rho - radius;
+                sq += r * r;
+                let h = q.z + cm.z;
+                (r, Vector3::new(-h * uy, h * ux, cm.x * uy - cm.y * ux))
+            } else {
+                let (m, n) = closest_with_normal(&q, &dims);
+                let dq = q - m;
+                sq += dq.norm_squared();
+                (n.dot(&dq), (m.coords + cm).cross(&n))
+            };
             let j = Vector2::new(-axm.dot(&lever_n), -aym.dot(&lever_n));
             // Cauchy weights (IRLS): points far from the model — another keypart's pixels
             // inside this one's trapezoid — pull little.
-            let w = 1.0 / (1.0 + (r / settings.robust_scale).powi(2));
+            let w = 1.0 / (1.0 + (r * inv_scale) * (r * inv_scale));
             jtj += j * j.transpose() * w;
             jtr += j * (r * w);
         }
@@ -507,10 +548,16 @@ fn ik_multistart(
     }
     let step = pooled.len().div_ceil(300);
     let sample: Vec<_> = pooled.iter().step_by(step).copied().collect();
-    let score = |st: &BodyState| -> Result<f64> {
-        let pose = model.forward_kinematics(st)?;
-        let (cu, cl) = (pose.cylinder(upper), pose.cylinder(lower));
-        Ok(sample
+    let frames = model.forward_kinematics(state)?.frames;
+    let parent = frames[upper.parent().map_or(0, Keypart::index)];
+    // The chain's two cylinders for its angles, as forward kinematics places them.
+    let score = |au: [f64; 2], al: [f64; 2]| -> f64 {
+        let fu = limb_frame(model, upper, &parent, au);
+        let (cu, cl) = (
+            limb_cylinder(model, upper, &fu),
+            limb_cylinder(model, lower, &limb_frame(model, lower, &fu, al)),
+        );
+        sample
             .iter()
             .map(|p| {
                 cu.signed_distance(p)
@@ -519,10 +566,8 @@ fn ik_multistart(
                     .powi(2)
             })
             .sum::<f64>()
-            / sample.len() as f64)
+            / sample.len() as f64
     };
-    let frames = model.forward_kinematics(state)?.frames;
-    let parent = frames[upper.parent().map_or(0, Keypart::index)];
     let shoulder = parent * Point3::from(model.joint_offset(upper).unwrap_or_else(Vector3::zeros));
     let (lu, ll) = (model.part(upper).length, model.part(lower).length);
     let sw = end - shoulder;
@@ -542,23 +587,27 @@ fn ik_multistart(
     };
     let e1 = axis.cross(&helper).normalize();
     let e2 = axis.cross(&e1);
-    let mut best = (state.clone(), score(state)?);
+    let current = (
+        state.angles(upper).unwrap_or([0.0; 2]),
+        state.angles(lower).unwrap_or([0.0; 2]),
+    );
+    let mut best = (current, score(current.0, current.1));
     for k in 0..16 {
         let phi = std::f64::consts::TAU * f64::from(k) / 16.0;
         let elbow = centre + (e1 * phi.cos() + e2 * phi.sin()) * h;
-        let mut cand = state.clone();
         let au = joint_angles_for_direction(upper, &parent.rotation, &(elbow - shoulder))?;
-        cand.set_angles(upper, settings.limits.clamp(upper, au))?;
-        let f = model.forward_kinematics(&cand)?.frames[upper.index()];
+        let au = settings.limits.clamp(upper, au);
+        let f = limb_frame(model, upper, &parent, au);
         let wrist = shoulder + axis * reach;
         let al = joint_angles_for_direction(lower, &f.rotation, &(wrist - elbow))?;
-        cand.set_angles(lower, settings.limits.clamp(lower, al))?;
-        let c = score(&cand)?;
+        let al = settings.limits.clamp(lower, al);
+        let c = score(au, al);
         if c < best.1 {
-            best = (cand, c);
+            best = ((au, al), c);
         }
     }
-    *state = best.0;
+    state.set_angles(upper, best.0 .0)?;
+    state.set_angles(lower, best.0 .1)?;
     Ok(())
 }
 
@@ -597,10 +646,23 @@ fn resegment_chains(
         if let Some(end) = lower.end_keypoint().and_then(|k| keypoints[k.index()]) {
             ik_multistart(model, state, upper, lower, &end, &pooled, settings)?;
         }
+        // The chain's root frame (the torso's) does not move here; the upper segment's
+        // frame follows its angles, as forward kinematics would place it.
+        let root =
+            model.forward_kinematics(state)?.frames[upper.parent().map_or(0, Keypart::index)];
+        let (mut pu, mut pl) = (
+            Vec::with_capacity(pooled.len()),
+            Vec::with_capacity(pooled.len()),
+        );
         for _ in 0..settings.chain_rounds {
-            let pose = model.forward_kinematics(state)?;
-            let (cu, cl) = (pose.cylinder(upper), pose.cylinder(lower));
-            let (mut pu, mut pl) = (Vec::new(), Vec::new());
+            let fu = limb_frame(model, upper, &root, state.angles(upper).unwrap_or([0.0; 2]));
+            let fl = limb_frame(model, lower, &fu, state.angles(lower).unwrap_or([0.0; 2]));
+            let (cu, cl) = (
+                limb_cylinder(model, upper, &fu),
+                limb_cylinder(model, lower, &fl),
+            );
+            pu.clear();
+            pl.clear();
             for p in &pooled {
                 if cu.signed_distance(p).abs() <= cl.signed_distance(p).abs() {
                     pu.push(*p);
@@ -612,8 +674,11 @@ fn resegment_chains(
                 if pts.len() < settings.icp.min_points {
                     continue;
                 }
-                let frames = model.forward_kinematics(state)?.frames;
-                let parent = frames[part.parent().map_or(0, Keypart::index)];
+                let parent = if part == upper {
+                    root
+                } else {
+                    limb_frame(model, upper, &root, state.angles(upper).unwrap_or([0.0; 2]))
+                };
                 let start = state.angles(part).unwrap_or([0.0; 2]);
                 let (angles, outcome) = register_child(model, part, &parent, start, pts, settings);
                 state.set_angles(part, angles)?;

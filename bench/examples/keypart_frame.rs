@@ -9,7 +9,7 @@
 
 use hct_core::body::{BodyModel, BodyState};
 use hct_core::depth::DiscMean;
-use hct_core::pipeline::{sense_body, BodySettings};
+use hct_core::pipeline::{sense_body_with, BodySettings, BodyWorkspace};
 use hct_core::synth;
 
 fn main() {
@@ -20,10 +20,14 @@ fn main() {
     let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
     let (views, kf) = (f.views(), &f.keypoints);
     let settings = BodySettings::default();
-    let t = std::time::Instant::now();
+    // Working memory kept across frames, as a frame loop keeps it.
+    let mut workspace = BodyWorkspace::default();
+    let mut times = Vec::with_capacity(n);
     let mut points = 0;
     for _ in 0..n {
-        let b = sense_body(
+        let t = std::time::Instant::now();
+        let b = sense_body_with(
+            &mut workspace,
             &model,
             &views,
             kf,
@@ -33,10 +37,16 @@ fn main() {
             &settings,
         )
         .unwrap();
+        times.push(t.elapsed().as_secs_f64() * 1e3);
         points = b.clouds.clouds.iter().map(Vec::len).sum();
     }
+    times.sort_by(f64::total_cmp);
+    let q = |f: f64| times[((n - 1) as f64 * f) as usize];
     println!(
-        "{n} frames, {points} points after preprocessing, {:.3} ms per frame",
-        t.elapsed().as_secs_f64() * 1e3 / n as f64
+        "{n} frames, {points} points after preprocessing, ms per frame: min {:.3} p10 {:.3} median {:.3} mean {:.3}",
+        q(0.0),
+        q(0.1),
+        q(0.5),
+        times.iter().sum::<f64>() / n as f64
     );
 }

@@ -44,6 +44,21 @@ fn bounded_key(p: &Point3<f64>, inv: f64) -> VoxelKey {
 /// occupied voxels on the fast path (`voxel_filter_packed`), by a comparison sort of the
 /// index triples otherwise (coordinates beyond ±2^20 voxels, more than 2^24 voxels).
 pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64>>> {
+    let mut out = Vec::new();
+    voxel_filter_with(points, voxel, &mut CloudScratch::default(), &mut out)?;
+    Ok(out)
+}
+
+/// [`voxel_filter`] into `out` (cleared first), with its working memory in `scratch`: a
+/// caller that filters clouds frame after frame keeps both and allocates nothing once they
+/// have grown.
+pub fn voxel_filter_with(
+    points: &[Point3<f64>],
+    voxel: f64,
+    scratch: &mut CloudScratch,
+    out: &mut Vec<Point3<f64>>,
+) -> Result<()> {
+    out.clear();
     if !(voxel.is_finite() && voxel > 0.0) {
         return Err(HctError::InvalidSetting {
             name: "voxel",
@@ -51,21 +66,41 @@ pub fn voxel_filter(points: &[Point3<f64>], voxel: f64) -> Result<Vec<Point3<f64
         });
     }
     let inv = 1.0 / voxel;
-    if points.is_empty() {
-        return Ok(Vec::new());
-    }
-    if let Some(out) = voxel_filter_packed(points, inv) {
-        return Ok(out);
+    if points.is_empty() || voxel_filter_packed(points, inv, scratch, out) {
+        return Ok(());
     }
     // Non-finite points, far-out coordinates, or more than 2^24 voxels: the plain way.
     let Some((lo, hi)) = float_bounds(points)? else {
-        return Ok(Vec::new());
+        return Ok(());
     };
     check_cell_range(&lo, &hi, voxel)?;
     let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
     let mut idx: Vec<usize> = (0..points.len()).collect();
     idx.sort_by_key(|&i| (keys[i], i));
-    Ok(centroids(points, &keys, idx.into_iter()))
+    *out = centroids(points, &keys, idx.into_iter());
+    Ok(())
+}
+
+/// Working memory of [`voxel_filter_with`] and [`euclidean_clusters_with`].
+#[derive(Debug, Default)]
+pub struct CloudScratch {
+    table: Vec<u32>,
+    cells: Vec<u64>,
+    sums: Vec<(Vector3<f64>, u32)>,
+    items: Vec<u64>,
+    radix: RadixBuffers,
+    grid: GridBuffers,
+    parent: Vec<u32>,
+    size: Vec<u32>,
+    cluster_of_root: Vec<u32>,
+    outside: Vec<usize>,
+}
+
+/// A radix sort's second buffer and bucket counts.
+#[derive(Debug, Default)]
+struct RadixBuffers {
+    buf: Vec<u64>,
+    count: Vec<usize>,
 }
 
 /// Bits per axis of a packed voxel key: indices in `[-2^20, 2^20)` (±10 km at 1 cm).
@@ -77,17 +112,31 @@ const AXIS_BITS: u32 = 21;
 /// be non-negative, so packed order is index-triple order); the occupied voxels are then
 /// ordered by a radix sort of their row-major index in their bounding box. `None` when a
 /// condition fails.
-fn voxel_filter_packed(points: &[Point3<f64>], inv: f64) -> Option<Vec<Point3<f64>>> {
+fn voxel_filter_packed(
+    points: &[Point3<f64>],
+    inv: f64,
+    scratch: &mut CloudScratch,
+    out: &mut Vec<Point3<f64>>,
+) -> bool {
     const OFFSET: i64 = 1 << (AXIS_BITS - 1);
     const FIELD: u64 = (1 << AXIS_BITS) - 1;
     let table_bits = (2 * points.len())
         .next_power_of_two()
         .trailing_zeros()
         .max(4);
-    let mut table = vec![u32::MAX; 1 << table_bits];
+    let CloudScratch {
+        table,
+        cells,
+        sums,
+        items,
+        radix,
+        ..
+    } = scratch;
+    table.clear();
+    table.resize(1 << table_bits, u32::MAX);
     let mask = (1usize << table_bits) - 1;
-    let mut cells: Vec<u64> = Vec::new();
-    let mut sums: Vec<(Vector3<f64>, u32)> = Vec::new();
+    cells.clear();
+    sums.clear();
     // 0·x is 0 for finite x and NaN for an infinity or a NaN; `spread` collects every
     // offset index's bits, so one compare checks them all (a floor of a coordinate beyond
     // ±2^51 voxels gives no valid index, but never one that passes).
@@ -121,12 +170,12 @@ fn voxel_filter_packed(points: &[Point3<f64>], inv: f64) -> Option<Vec<Point3<f6
         }
     }
     if poison != 0.0 || spread > FIELD || cells.len() > 1 << INDEX_BITS {
-        return None;
+        return false;
     }
     // Row-major index of each occupied voxel in the voxels' bounding box.
     let unpack = |c: u64| (c >> (2 * AXIS_BITS), (c >> AXIS_BITS) & FIELD, c & FIELD);
     let (mut lo, mut hi) = ((FIELD, FIELD, FIELD), (0, 0, 0));
-    for &c in &cells {
+    for &c in cells.iter() {
         let k = unpack(c);
         lo = (lo.0.min(k.0), lo.1.min(k.1), lo.2.min(k.2));
         hi = (hi.0.max(k.0), hi.1.max(k.1), hi.2.max(k.2));
@@ -135,26 +184,19 @@ fn voxel_filter_packed(points: &[Point3<f64>], inv: f64) -> Option<Vec<Point3<f6
     let span = (hi.0 - lo.0 + 1) * dy * dz;
     let bits = 64 - (span - 1).leading_zeros();
     if bits > 64 - INDEX_BITS {
-        return None;
+        return false;
     }
-    let mut items: Vec<u64> = cells
-        .iter()
-        .enumerate()
-        .map(|(i, &c)| {
-            let k = unpack(c);
-            ((((k.0 - lo.0) * dy + (k.1 - lo.1)) * dz + (k.2 - lo.2)) << INDEX_BITS) | i as u64
-        })
-        .collect();
-    radix_sort_u64(&mut items, INDEX_BITS, INDEX_BITS + bits);
-    Some(
-        items
-            .into_iter()
-            .map(|it| {
-                let (sum, n) = sums[(it & ((1 << INDEX_BITS) - 1)) as usize];
-                Point3::from(sum / f64::from(n))
-            })
-            .collect(),
-    )
+    items.clear();
+    items.extend(cells.iter().enumerate().map(|(i, &c)| {
+        let k = unpack(c);
+        ((((k.0 - lo.0) * dy + (k.1 - lo.1)) * dz + (k.2 - lo.2)) << INDEX_BITS) | i as u64
+    }));
+    radix_sort_u64(items, INDEX_BITS, INDEX_BITS + bits, radix);
+    out.extend(items.iter().map(|&it| {
+        let (sum, n) = sums[(it & ((1 << INDEX_BITS) - 1)) as usize];
+        Point3::from(sum / f64::from(n))
+    }));
+    true
 }
 
 /// Errors when a point of the box `lo..hi` lies 2^50 or more cells of edge `edge` from the
@@ -202,15 +244,18 @@ fn float_bounds(points: &[Point3<f64>]) -> Result<Option<(Point3<f64>, Point3<f6
 
 /// Stable least-significant-digit radix sort of `items` by their bits `from..to`, in passes
 /// of up to 11 bits (at most 2048 buckets).
-fn radix_sort_u64(items: &mut Vec<u64>, from: u32, to: u32) {
+fn radix_sort_u64(items: &mut Vec<u64>, from: u32, to: u32, buffers: &mut RadixBuffers) {
     let passes = (to - from).div_ceil(11);
     if passes == 0 {
         return;
     }
     let width = (to - from).div_ceil(passes);
     let mask = (1u64 << width) - 1;
-    let mut buf = vec![0u64; items.len()];
-    let mut count = vec![0usize; 1 << width];
+    let RadixBuffers { buf, count } = buffers;
+    buf.clear();
+    buf.resize(items.len(), 0);
+    count.clear();
+    count.resize(1 << width, 0);
     for pass in 0..passes {
         let shift = from + pass * width;
         count.iter_mut().for_each(|c| *c = 0);
@@ -231,7 +276,7 @@ fn radix_sort_u64(items: &mut Vec<u64>, from: u32, to: u32) {
             buf[*slot] = it;
             *slot += 1;
         }
-        std::mem::swap(items, &mut buf);
+        std::mem::swap(items, buf);
     }
 }
 
@@ -353,6 +398,16 @@ pub fn euclidean_clusters(
     tolerance: f64,
     min_size: usize,
 ) -> Result<Vec<Vec<usize>>> {
+    euclidean_clusters_with(points, tolerance, min_size, &mut CloudScratch::default())
+}
+
+/// [`euclidean_clusters`] with its working memory in `scratch` (see [`voxel_filter_with`]).
+pub fn euclidean_clusters_with(
+    points: &[Point3<f64>],
+    tolerance: f64,
+    min_size: usize,
+    scratch: &mut CloudScratch,
+) -> Result<Vec<Vec<usize>>> {
     if !(tolerance.is_finite() && tolerance > 0.0) {
         return Err(HctError::InvalidSetting {
             name: "tolerance",
@@ -365,9 +420,13 @@ pub fn euclidean_clusters(
     let edge = CELL_FRACTION * tolerance;
     check_cell_range(&lo, &hi, edge)?;
     let t2 = tolerance * tolerance;
-    let grid = CellGrid::new(points, edge);
+    let grid = CellGrid::new(points, edge, std::mem::take(&mut scratch.grid));
     let n_cells = grid.cell_count();
-    let mut forest = Forest::new(grid.start.windows(2).map(|w| w[1] - w[0]).collect());
+    let mut forest = Forest::new(
+        std::mem::take(&mut scratch.parent),
+        std::mem::take(&mut scratch.size),
+        grid.b.start.windows(2).map(|w| w[1] - w[0]),
+    );
     let mut near = [0u32; 124];
     let link = |forest: &mut Forest, c: usize, near: &[u32]| {
         let mut rc = forest.find(c);
@@ -388,19 +447,21 @@ pub fn euclidean_clusters(
     let largest = (0..n_cells)
         .filter(|&c| forest.parent[c] as usize == c)
         .max_by_key(|&c| (forest.size[c], std::cmp::Reverse(c)));
+    let mut outside = std::mem::take(&mut scratch.outside);
+    outside.clear();
     if let Some(largest) = largest {
-        let outside: Vec<usize> = (0..n_cells)
-            .filter(|&c| forest.find(c) != largest)
-            .collect();
-        for c in outside {
+        outside.extend((0..n_cells).filter(|&c| forest.find(c) != largest));
+        for &c in &outside {
             let n = grid.neighbours(c, Reach::All, &mut near);
             link(&mut forest, c, &near[..n]);
         }
     }
     // Clusters in order of their first point; members ascending.
-    let mut cluster_of_root = vec![u32::MAX; n_cells];
+    let mut cluster_of_root = std::mem::take(&mut scratch.cluster_of_root);
+    cluster_of_root.clear();
+    cluster_of_root.resize(n_cells, u32::MAX);
     let mut clusters: Vec<Vec<usize>> = Vec::new();
-    for (i, &c) in grid.cell_of.iter().enumerate() {
+    for (i, &c) in grid.b.cell_of.iter().enumerate() {
         let r = forest.find(c as usize);
         let id = &mut cluster_of_root[r];
         if *id == u32::MAX {
@@ -412,6 +473,10 @@ pub fn euclidean_clusters(
     clusters.retain(|c| c.len() >= min_size.max(1));
     // Stable: equal sizes stay in order of their first point.
     clusters.sort_by_key(|c| std::cmp::Reverse(c.len()));
+    scratch.grid = grid.into_buffers();
+    (scratch.parent, scratch.size) = (forest.parent, forest.size);
+    scratch.outside = outside;
+    scratch.cluster_of_root = cluster_of_root;
     Ok(clusters)
 }
 
@@ -429,12 +494,13 @@ struct Forest {
 }
 
 impl Forest {
-    /// Singletons of the given sizes.
-    fn new(size: Vec<u32>) -> Self {
-        Forest {
-            parent: (0..size.len() as u32).collect(),
-            size,
-        }
+    /// Singletons of the given sizes, in the given (cleared) buffers.
+    fn new(mut parent: Vec<u32>, mut size: Vec<u32>, sizes: impl Iterator<Item = u32>) -> Self {
+        size.clear();
+        size.extend(sizes);
+        parent.clear();
+        parent.extend(0..size.len() as u32);
+        Forest { parent, size }
     }
 
     fn find(&mut self, mut i: usize) -> usize {
@@ -459,30 +525,41 @@ impl Forest {
     }
 }
 
-/// Points bucketed in cubic cells: cell `c` holds the points `order[start[c]..start[c+1]]`,
-/// whose coordinates are copied, in that order, to `xyz`. Cells are a dense array over the
-/// cloud's bounding box (padded by 2 cells, so neighbour offsets need no bounds checks) when
-/// that is small enough; otherwise a hash map from cell index triples.
+/// Points bucketed in cubic cells: cell `c` holds the points whose coordinates are
+/// `xyz[start[c]..start[c+1]]`. Cells are a dense array over the cloud's bounding box
+/// (padded by 2 cells, so neighbour offsets need no bounds checks) when that is small
+/// enough; otherwise a hash map from cell index triples.
 struct CellGrid {
     layout: Layout,
-    start: Vec<u32>,
-    xyz: Vec<[f64; 3]>,
+    b: GridBuffers,
+}
+
+/// A [`CellGrid`]'s arrays, kept between calls in [`CloudScratch`].
+#[derive(Debug, Default)]
+struct GridBuffers {
+    /// Cell index triple of each point.
+    keys: Vec<VoxelKey>,
+    /// Sparse layout: index triple of each cell.
+    cell_keys: Vec<VoxelKey>,
+    /// Dense layout: `slot[linear index]` is the cell id (`u32::MAX` for empty).
+    slot: Vec<u32>,
+    /// Dense layout: each cell's linear index.
+    linear: Vec<usize>,
     /// Cell of each point.
     cell_of: Vec<u32>,
+    start: Vec<u32>,
+    fill: Vec<u32>,
+    xyz: Vec<[f64; 3]>,
 }
 
 enum Layout {
-    /// `slot[linear index]` is the cell id (`u32::MAX` for empty); `linear[c]` is cell `c`'s
-    /// linear index; `adjacent` and `all` the linear offsets of [`Reach`]'s neighbours.
+    /// The linear offsets of [`Reach`]'s neighbours.
     Dense {
-        slot: Vec<u32>,
-        linear: Vec<usize>,
         adjacent: Vec<usize>,
         all: Vec<usize>,
     },
-    /// Index triple per cell, and the map back.
+    /// From index triples to cells.
     Sparse {
-        keys: Vec<VoxelKey>,
         ids: HashMap<VoxelKey, u32, FxBuild>,
     },
 }
@@ -513,13 +590,14 @@ impl Reach {
 
 impl CellGrid {
     /// Buckets `points` (finite, not empty, within [`check_cell_range`]) in cells of edge
-    /// `edge`.
-    fn new(points: &[Point3<f64>], edge: f64) -> Self {
+    /// `edge`, in the buffers `b`.
+    fn new(points: &[Point3<f64>], edge: f64, mut b: GridBuffers) -> Self {
         let inv = 1.0 / edge;
-        let keys: Vec<VoxelKey> = points.iter().map(|p| bounded_key(p, inv)).collect();
+        b.keys.clear();
+        b.keys.extend(points.iter().map(|p| bounded_key(p, inv)));
         let mut lo = (i64::MAX, i64::MAX, i64::MAX);
         let mut hi = (i64::MIN, i64::MIN, i64::MIN);
-        for k in &keys {
+        for k in &b.keys {
             lo = (lo.0.min(k.0), lo.1.min(k.1), lo.2.min(k.2));
             hi = (hi.0.max(k.0), hi.1.max(k.1), hi.2.max(k.2));
         }
@@ -529,7 +607,9 @@ impl CellGrid {
             let hi2 = (hi.0 + 2, hi.1.checked_add(2)?, hi.2.checked_add(2)?);
             dense_dims(&(lo2, hi2), cap).map(|d| (lo2, d))
         });
-        let mut cell_of = Vec::with_capacity(points.len());
+        b.cell_of.clear();
+        b.linear.clear();
+        b.cell_keys.clear();
         let layout = match padded {
             Some((origin, dims)) => {
                 let (dy, dz) = (dims.1 as usize, dims.2 as usize);
@@ -537,15 +617,15 @@ impl CellGrid {
                     ((k.0 - origin.0) as usize * dy + (k.1 - origin.1) as usize) * dz
                         + (k.2 - origin.2) as usize
                 };
-                let mut slot = vec![u32::MAX; (dims.0 * dims.1 * dims.2) as usize];
-                let mut linear = Vec::new();
-                for k in &keys {
+                b.slot.clear();
+                b.slot.resize((dims.0 * dims.1 * dims.2) as usize, u32::MAX);
+                for k in &b.keys {
                     let l = lin(k);
-                    if slot[l] == u32::MAX {
-                        slot[l] = linear.len() as u32;
-                        linear.push(l);
+                    if b.slot[l] == u32::MAX {
+                        b.slot[l] = b.linear.len() as u32;
+                        b.linear.push(l);
                     }
-                    cell_of.push(slot[l]);
+                    b.cell_of.push(b.slot[l]);
                 }
                 let linear_offsets = |r: Reach| {
                     r.offsets()
@@ -553,53 +633,53 @@ impl CellGrid {
                         .collect()
                 };
                 Layout::Dense {
-                    slot,
-                    linear,
                     adjacent: linear_offsets(Reach::Adjacent),
                     all: linear_offsets(Reach::All),
                 }
             }
             None => {
                 let mut ids: HashMap<VoxelKey, u32, FxBuild> = HashMap::default();
-                let mut cells = Vec::new();
-                for k in &keys {
+                for k in &b.keys {
                     let id = *ids.entry(*k).or_insert_with(|| {
-                        cells.push(*k);
-                        (cells.len() - 1) as u32
+                        b.cell_keys.push(*k);
+                        (b.cell_keys.len() - 1) as u32
                     });
-                    cell_of.push(id);
+                    b.cell_of.push(id);
                 }
-                Layout::Sparse { keys: cells, ids }
+                Layout::Sparse { ids }
             }
         };
         let n_cells = match &layout {
-            Layout::Dense { linear, .. } => linear.len(),
-            Layout::Sparse { keys, .. } => keys.len(),
+            Layout::Dense { .. } => b.linear.len(),
+            Layout::Sparse { .. } => b.cell_keys.len(),
         };
-        let mut start = vec![0u32; n_cells + 1];
-        for &c in &cell_of {
-            start[c as usize + 1] += 1;
+        b.start.clear();
+        b.start.resize(n_cells + 1, 0);
+        for &c in &b.cell_of {
+            b.start[c as usize + 1] += 1;
         }
         for c in 0..n_cells {
-            start[c + 1] += start[c];
+            b.start[c + 1] += b.start[c];
         }
-        let mut fill = start.clone();
-        let mut xyz = vec![[0.0; 3]; points.len()];
-        for (p, &c) in points.iter().zip(&cell_of) {
-            let slot = &mut fill[c as usize];
-            xyz[*slot as usize] = [p.x, p.y, p.z];
+        b.fill.clear();
+        b.fill.extend_from_slice(&b.start);
+        b.xyz.clear();
+        b.xyz.resize(points.len(), [0.0; 3]);
+        for (p, &c) in points.iter().zip(&b.cell_of) {
+            let slot = &mut b.fill[c as usize];
+            b.xyz[*slot as usize] = [p.x, p.y, p.z];
             *slot += 1;
         }
-        CellGrid {
-            layout,
-            start,
-            xyz,
-            cell_of,
-        }
+        CellGrid { layout, b }
+    }
+
+    /// Gives the buffers back.
+    fn into_buffers(self) -> GridBuffers {
+        self.b
     }
 
     fn cell_count(&self) -> usize {
-        self.start.len() - 1
+        self.b.start.len() - 1
     }
 
     /// The occupied cells among `c`'s neighbours in `reach`, into the front of `out`;
@@ -607,17 +687,12 @@ impl CellGrid {
     fn neighbours(&self, c: usize, reach: Reach, out: &mut [u32; 124]) -> usize {
         let mut n = 0;
         match &self.layout {
-            Layout::Dense {
-                slot,
-                linear,
-                adjacent,
-                all,
-            } => {
+            Layout::Dense { adjacent, all } => {
                 let offsets = match reach {
                     Reach::Adjacent => adjacent,
                     Reach::All => all,
                 };
-                let l = linear[c];
+                let (slot, l) = (&self.b.slot, self.b.linear[c]);
                 // Branch-free compaction: occupancy is too irregular to predict.
                 for (&o, _) in offsets.iter().zip(0..124) {
                     let d = slot[l.wrapping_add(o)];
@@ -625,8 +700,8 @@ impl CellGrid {
                     n += usize::from(d != u32::MAX);
                 }
             }
-            Layout::Sparse { keys, ids } => {
-                let k = keys[c];
+            Layout::Sparse { ids } => {
+                let k = self.b.cell_keys[c];
                 for (x, y, z) in reach.offsets() {
                     let key = (
                         k.0.wrapping_add(x),
@@ -645,8 +720,9 @@ impl CellGrid {
 
     /// Whether some point of cell `a` and some point of cell `b` are closer than `√t2`.
     fn cells_link(&self, a: usize, b: usize, t2: f64) -> bool {
-        let pa = &self.xyz[self.start[a] as usize..self.start[a + 1] as usize];
-        let pb = &self.xyz[self.start[b] as usize..self.start[b + 1] as usize];
+        let (xyz, start) = (&self.b.xyz, &self.b.start);
+        let pa = &xyz[start[a] as usize..start[a + 1] as usize];
+        let pb = &xyz[start[b] as usize..start[b + 1] as usize];
         pa.iter().any(|p| {
             pb.iter().any(|q| {
                 let (dx, dy, dz) = (p[0] - q[0], p[1] - q[1], p[2] - q[2]);

@@ -243,13 +243,15 @@ pub const NO_PART: u8 = u8::MAX;
 pub struct LabelImage {
     width: u32,
     height: u32,
-    labels: Vec<u8>,
-    /// Rows `rows.0..rows.1` may hold labels; the others are all `NO_PART`.
+    /// Rows `rows.0..rows.1` and columns `cols.0..cols.1` (the union of the trapezoids'
+    /// boxes, clipped to the image) may hold labels; every pixel outside is `NO_PART`.
     rows: (u32, u32),
     /// Likewise for columns.
     cols: (u32, u32),
-    /// Per row, the columns `spans[v].0..spans[v].1` that may hold labels (empty when
-    /// `.0 >= .1`).
+    /// The window's labels, row-major, `cols.1 − cols.0` a row.
+    labels: Vec<u8>,
+    /// Per window row, the image columns `spans[i].0..spans[i].1` that may hold labels
+    /// (empty when `.0 >= .1`).
     spans: Vec<(u32, u32)>,
     /// Per keypart, the pixels drawn for it (an upper bound on its labels).
     painted: [usize; Keypart::COUNT],
@@ -257,7 +259,8 @@ pub struct LabelImage {
 
 impl LabelImage {
     /// Draws `trapezoids` from the farthest to the nearest (painter's order), so each pixel
-    /// ends up with the nearest keypart that covers it — at most one.
+    /// ends up with the nearest keypart that covers it — at most one. Only the window that
+    /// the trapezoids cover is stored.
     pub fn draw(width: u32, height: u32, trapezoids: &[Trapezoid]) -> Result<Self> {
         if width == 0 || height == 0 {
             return Err(HctError::Empty {
@@ -266,11 +269,9 @@ impl LabelImage {
         }
         let mut order: Vec<&Trapezoid> = trapezoids.iter().collect();
         order.sort_by(|a, b| b.depth.total_cmp(&a.depth));
-        let mut labels = vec![NO_PART; width as usize * height as usize];
-        let mut rows = (height, 0);
-        let mut cols = (width, 0);
-        let mut spans = vec![(width, 0u32); height as usize];
-        let mut painted = [0usize; Keypart::COUNT];
+        // Each trapezoid's corners and pixel box (clipped), then the window of them all.
+        let mut boxes = Vec::with_capacity(order.len());
+        let (mut rows, mut cols) = ((height, 0), (width, 0));
         for t in order {
             let c = t.corners();
             if c.iter().any(|p| !p.x.is_finite() || !p.y.is_finite()) {
@@ -292,6 +293,17 @@ impl LabelImage {
             }
             rows = (rows.0.min(v0 as u32), rows.1.max(v1 as u32 + 1));
             cols = (cols.0.min(u0 as u32), cols.1.max(u1 as u32 + 1));
+            boxes.push((t, c, (u0, u1, v0, v1)));
+        }
+        if boxes.is_empty() {
+            rows = (0, 0);
+            cols = (0, 0);
+        }
+        let ww = (cols.1 - cols.0) as usize;
+        let mut labels = vec![NO_PART; ww * (rows.1 - rows.0) as usize];
+        let mut spans = vec![(width, 0u32); (rows.1 - rows.0) as usize];
+        let mut painted = [0usize; Keypart::COUNT];
+        for (t, c, (u0, u1, v0, v1)) in boxes {
             for v in v0 as usize..=v1 as usize {
                 // The row's run inside the convex quad, from its edges' crossings; the exact
                 // test then settles the run's end pixels.
@@ -320,32 +332,34 @@ impl LabelImage {
                 if first > last {
                     continue;
                 }
-                let row = &mut labels[v * width as usize..(v + 1) * width as usize];
+                let wv = v - rows.0 as usize;
+                let row = &mut labels[wv * ww..(wv + 1) * ww];
+                let c0 = cols.0 as i64;
                 // Pixels with lo + 1 < u < hi − 1 are inside; only the few at the run's ends
                 // need the exact test.
                 let (i0, i1) = (floor_i64(lo + 1.0) + 1, ceil_i64(hi - 1.0) - 1);
                 let (first, last) = (first as i64, last as i64);
                 let (i0, i1) = (i0.max(first), i1.min(last));
                 let part = t.part as u8;
-                let exact = |u: i64, cell: &mut u8| {
+                let exact = |u: i64, row: &mut [u8]| {
                     if inside_quad(&c, &Point2::new(u as f64, y)) {
-                        *cell = part;
+                        row[(u - c0) as usize] = part;
                     }
                 };
                 if i0 <= i1 {
                     for u in first..i0 {
-                        exact(u, &mut row[u as usize]);
+                        exact(u, row);
                     }
-                    row[i0 as usize..=i1 as usize].fill(part);
+                    row[(i0 - c0) as usize..=(i1 - c0) as usize].fill(part);
                     for u in i1 + 1..=last {
-                        exact(u, &mut row[u as usize]);
+                        exact(u, row);
                     }
                 } else {
                     for u in first..=last {
-                        exact(u, &mut row[u as usize]);
+                        exact(u, row);
                     }
                 }
-                let span = &mut spans[v];
+                let span = &mut spans[wv];
                 *span = (span.0.min(first as u32), span.1.max(last as u32 + 1));
                 painted[t.part.index()] += (last - first + 1) as usize;
             }
@@ -353,9 +367,9 @@ impl LabelImage {
         Ok(LabelImage {
             width,
             height,
-            labels,
             rows,
             cols,
+            labels,
             spans,
             painted,
         })
@@ -363,17 +377,28 @@ impl LabelImage {
 
     /// The keypart at `(u, v)`, if any (and `None` outside the image).
     pub fn get(&self, u: u32, v: u32) -> Option<Keypart> {
-        if u >= self.width || v >= self.height {
+        if u < self.cols.0 || u >= self.cols.1 || v < self.rows.0 || v >= self.rows.1 {
             return None;
         }
+        let ww = (self.cols.1 - self.cols.0) as usize;
         Keypart::from_index(usize::from(
-            self.labels[v as usize * self.width as usize + u as usize],
+            self.labels[(v - self.rows.0) as usize * ww + (u - self.cols.0) as usize],
         ))
     }
 
-    /// The raw labels, row-major.
-    pub fn labels(&self) -> &[u8] {
-        &self.labels
+    /// The stored window: its rows, its columns and its labels, row-major (every pixel
+    /// outside it has no keypart; [`Keypart::index`] values, 255 for none).
+    pub fn window(&self) -> (std::ops::Range<u32>, std::ops::Range<u32>, &[u8]) {
+        (
+            self.rows.0..self.rows.1,
+            self.cols.0..self.cols.1,
+            &self.labels,
+        )
+    }
+
+    /// Image size, pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
     }
 }
 
@@ -430,16 +455,21 @@ pub fn extract_clouds(
         cloud.reserve(n);
     }
     let (r0, r1) = (labels.rows.0 as usize, labels.rows.1 as usize);
+    let (wc0, ww) = (
+        labels.cols.0 as usize,
+        (labels.cols.1 - labels.cols.0) as usize,
+    );
     for v in r0..r1 {
-        let (c0, c1) = labels.spans[v];
+        let (c0, c1) = labels.spans[v - r0];
         if c0 >= c1 {
             continue;
         }
         let (c0, c1) = (c0 as usize, c1 as usize);
         let y = (v as f64 - k.cy) / k.fy;
         let row = v * w;
+        let lrow_start = (v - r0) * ww + (c0 - wc0);
         let drow = &depth.data()[row + c0..row + c1];
-        let lrow = &labels.labels[row + c0..row + c1];
+        let lrow = &labels.labels[lrow_start..lrow_start + (c1 - c0)];
         let xrow = &xs[c0..c1];
         for i in 0..lrow.len() {
             let l = lrow[i];

@@ -375,6 +375,9 @@ pub struct BodyFrame {
 /// `views` and `keypoints` are the same frame's keypoint-stage input and output;
 /// `robot` holds the robot's link envelopes at its current joint state (already padded, or
 /// padded here by `preprocess.robot_padding`).
+///
+/// Allocates its working memory afresh; a loop over frames should keep a [`BodyWorkspace`]
+/// and call [`sense_body_with`].
 pub fn sense_body<S: DepthSampler>(
     model: &crate::body::BodyModel,
     views: &[CameraView<'_>],
@@ -384,7 +387,41 @@ pub fn sense_body<S: DepthSampler>(
     previous: &crate::body::BodyState,
     settings: &BodySettings,
 ) -> Result<BodyFrame> {
-    use crate::cloud::{euclidean_clusters, select_cluster, voxel_filter};
+    sense_body_with(
+        &mut BodyWorkspace::default(),
+        model,
+        views,
+        keypoints,
+        sampler,
+        robot,
+        previous,
+        settings,
+    )
+}
+
+/// Working memory of the keypart stage (raw keypart clouds, the voxel filter's and the
+/// clustering's buffers), kept from frame to frame so a steady stream of frames does not
+/// allocate, and free, megabytes each frame. Holds no state that changes a result.
+#[derive(Debug, Default)]
+pub struct BodyWorkspace {
+    raw: crate::keypart::KeypartClouds,
+    voxels: Vec<Point3<f64>>,
+    scratch: crate::cloud::CloudScratch,
+}
+
+/// [`sense_body`] with its working memory in `workspace`.
+#[allow(clippy::too_many_arguments)]
+pub fn sense_body_with<S: DepthSampler>(
+    workspace: &mut BodyWorkspace,
+    model: &crate::body::BodyModel,
+    views: &[CameraView<'_>],
+    keypoints: &KeypointFrame,
+    sampler: &S,
+    robot: &[crate::geometry::Capsule],
+    previous: &crate::body::BodyState,
+    settings: &BodySettings,
+) -> Result<BodyFrame> {
+    use crate::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
     use crate::keypart::{
         extract_clouds, mask_keypoints_with_prior, trapezoid, KeypartClouds, LabelImage,
     };
@@ -401,7 +438,12 @@ pub fn sense_body<S: DepthSampler>(
         Some(_) => Some(model.forward_kinematics(previous)?.keypoints),
         None => None,
     };
-    let mut raw = KeypartClouds::default();
+    let BodyWorkspace {
+        raw,
+        voxels: pts,
+        scratch,
+    } = workspace;
+    raw.clear();
     let mut labels = Vec::with_capacity(views.len());
     let mut observed = [false; Keypart::COUNT];
     for (view, ck) in views.iter().zip(&keypoints.cameras) {
@@ -424,7 +466,7 @@ pub fn sense_body<S: DepthSampler>(
         }
         let k = view.camera.intrinsics();
         let img = LabelImage::draw(k.width, k.height, &traps)?;
-        extract_clouds(view.camera, view.depth, &img, depth_range, &mut raw)?;
+        extract_clouds(view.camera, view.depth, &img, depth_range, raw)?;
         labels.push(img);
     }
     let pre = &settings.preprocess;
@@ -432,10 +474,11 @@ pub fn sense_body<S: DepthSampler>(
     let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
     let mut clouds = KeypartClouds::default();
     for part in Keypart::ALL {
-        let mut pts = voxel_filter(raw.get(part), pre.voxel)?;
+        voxel_filter_with(raw.get(part), pre.voxel, scratch, pts)?;
         // `pass_through` and `remove_robot` in place, in one pass.
         pts.retain(|p| pre.workspace.contains(p) && !padded.iter().any(|c| c.contains(p)));
-        let clusters = euclidean_clusters(&pts, pre.cluster_tolerance, pre.min_cluster)?;
+        let clusters =
+            euclidean_clusters_with(pts, pre.cluster_tolerance, pre.min_cluster, scratch)?;
         let ends: Vec<_> = part
             .keypoints()
             .iter()
@@ -449,7 +492,7 @@ pub fn sense_body<S: DepthSampler>(
             }
         };
         let chosen: Option<&[usize]> = match &axis {
-            Some(axis) => select_cluster(&pts, &clusters, axis),
+            Some(axis) => select_cluster(pts, &clusters, axis),
             None => clusters.first().map(Vec::as_slice),
         };
         clouds.clouds[part.index()] =

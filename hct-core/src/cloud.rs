@@ -84,7 +84,9 @@ pub fn voxel_filter_with(
 /// Working memory of [`voxel_filter_with`] and [`euclidean_clusters_with`].
 #[derive(Debug, Default)]
 pub struct CloudScratch {
-    table: Vec<u32>,
+    /// (generation, voxel number) per hash slot.
+    table: Vec<(u32, u32)>,
+    generation: u32,
     cells: Vec<u64>,
     sums: Vec<(Vector3<f64>, u32)>,
     items: Vec<u64>,
@@ -126,14 +128,23 @@ fn voxel_filter_packed(
         .max(4);
     let CloudScratch {
         table,
+        generation,
         cells,
         sums,
         items,
         radix,
         ..
     } = scratch;
-    table.clear();
-    table.resize(1 << table_bits, u32::MAX);
+    // Entries of earlier calls are stale by their generation, so the table is cleared only
+    // when it grows or the generation counter wraps.
+    *generation = generation.wrapping_add(1);
+    if table.len() < 1 << table_bits || *generation == 0 {
+        table.clear();
+        table.resize(table.len().max(1 << table_bits), (0, 0));
+        *generation = 1;
+    }
+    let gen = *generation;
+    let table_bits = table.len().trailing_zeros();
     let mask = (1usize << table_bits) - 1;
     cells.clear();
     sums.clear();
@@ -153,9 +164,9 @@ fn voxel_filter_packed(
         let cell = (x << (2 * AXIS_BITS)) | ((y & FIELD) << AXIS_BITS) | (z & FIELD);
         let mut h = (cell.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - table_bits)) as usize;
         loop {
-            let slot = table[h];
-            if slot == u32::MAX {
-                table[h] = cells.len() as u32;
+            let (g, slot) = table[h];
+            if g != gen {
+                table[h] = (gen, cells.len() as u32);
                 cells.push(cell);
                 sums.push((p.coords, 1));
                 break;
@@ -732,6 +743,13 @@ impl CellGrid {
     }
 }
 
+/// Whether `p` lies within `c` (its distance to the axis at most the radius), by squared
+/// distances: no square root per point.
+#[inline]
+fn within(c: &Capsule, p: &Point3<f64>) -> bool {
+    (p - c.closest_on_axis(p)).norm_squared() <= c.radius * c.radius
+}
+
 /// The cluster that belongs to a keypart: the one with the most points within `reach` of the
 /// keypart's expected axis (the segment between its keypoints); the largest cluster when no
 /// cluster has a point within reach. `None` when there are no clusters.
@@ -740,15 +758,19 @@ pub fn select_cluster<'a>(
     clusters: &'a [Vec<usize>],
     axis: &Capsule,
 ) -> Option<&'a [usize]> {
-    let near = |c: &Vec<usize>| c.iter().filter(|&&i| axis.contains(&points[i])).count();
-    let best = clusters
+    let near: Vec<usize> = clusters
+        .iter()
+        .map(|c| c.iter().filter(|&&i| within(axis, &points[i])).count())
+        .collect();
+    // The most points near the axis; ties to the earlier (larger) cluster.
+    let (best, &count) = near
         .iter()
         .enumerate()
-        .max_by(|(ia, a), (ib, b)| near(a).cmp(&near(b)).then(ib.cmp(ia)))?;
-    if near(best.1) == 0 {
+        .max_by(|(ia, a), (ib, b)| a.cmp(b).then(ib.cmp(ia)))?;
+    if count == 0 {
         clusters.first().map(Vec::as_slice)
     } else {
-        Some(best.1.as_slice())
+        Some(clusters[best].as_slice())
     }
 }
 

@@ -449,7 +449,12 @@ pub fn extract_clouds(
     let (lo, hi) = depth_range;
     let rot = camera.pose().rotation.to_rotation_matrix().into_inner();
     let t = camera.pose().translation.vector;
-    let xs: Vec<f64> = (0..k.width).map(|u| (f64::from(u) - k.cx) / k.fx).collect();
+    // The world direction of pixel (u, v)'s ray at unit depth is R·(x_u, y_v, 1): a column
+    // term R·(x_u, 0, 0), tabulated, plus a row term R·(0, y_v, 1).
+    let col0 = rot.column(0).into_owned();
+    let xs: Vec<nalgebra::Vector3<f64>> = (0..k.width)
+        .map(|u| col0 * ((f64::from(u) - k.cx) / k.fx))
+        .collect();
     let w = k.width as usize;
     for (cloud, &n) in out.clouds.iter_mut().zip(&labels.painted) {
         cloud.reserve(n);
@@ -466,6 +471,7 @@ pub fn extract_clouds(
         }
         let (c0, c1) = (c0 as usize, c1 as usize);
         let y = (v as f64 - k.cy) / k.fy;
+        let row_dir = rot * nalgebra::Vector3::new(0.0, y, 1.0);
         let row = v * w;
         let lrow_start = (v - r0) * ww + (c0 - wc0);
         let drow = &depth.data()[row + c0..row + c1];
@@ -484,7 +490,7 @@ pub fn extract_clouds(
             if d < lo || d > hi {
                 continue;
             }
-            let p = rot * nalgebra::Vector3::new(xrow[i] * d, y * d, d) + t;
+            let p = (xrow[i] + row_dir) * d + t;
             out.clouds[usize::from(l)].push(Point3::from(p));
         }
     }

@@ -87,6 +87,8 @@ pub struct CloudScratch {
     /// (generation, voxel number) per hash slot.
     table: Vec<(u32, u32)>,
     generation: u32,
+    /// Packed voxel key of each point.
+    keys: Vec<u64>,
     cells: Vec<u64>,
     sums: Vec<(Vector3<f64>, u32)>,
     items: Vec<u64>,
@@ -129,6 +131,7 @@ fn voxel_filter_packed(
     let CloudScratch {
         table,
         generation,
+        keys,
         cells,
         sums,
         items,
@@ -151,8 +154,10 @@ fn voxel_filter_packed(
     // 0·x is 0 for finite x and NaN for an infinity or a NaN; `spread` collects every
     // offset index's bits, so one compare checks them all (a floor of a coordinate beyond
     // ±2^51 voxels gives no valid index, but never one that passes).
+    // Keys first, in a loop of its own that the compiler can vectorise.
     let (mut poison, mut spread) = (0.0, 0u64);
-    for p in points {
+    keys.clear();
+    keys.extend(points.iter().map(|p| {
         poison += (p.x + p.y + p.z) * 0.0;
         let k = bounded_key(p, inv);
         let (x, y, z) = (
@@ -161,7 +166,9 @@ fn voxel_filter_packed(
             (k.2.wrapping_add(OFFSET)) as u64,
         );
         spread |= x | y | z;
-        let cell = (x << (2 * AXIS_BITS)) | ((y & FIELD) << AXIS_BITS) | (z & FIELD);
+        (x << (2 * AXIS_BITS)) | ((y & FIELD) << AXIS_BITS) | (z & FIELD)
+    }));
+    for (p, &cell) in points.iter().zip(keys.iter()) {
         let mut h = (cell.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - table_bits)) as usize;
         loop {
             let (g, slot) = table[h];

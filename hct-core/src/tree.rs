@@ -484,7 +484,9 @@ fn refine_torso_roll(
                 UnitQuaternion::from_axis_angle(&Vector3::z_axis(), psi),
             )
     };
-    let cost = |psi: f64| -> f64 {
+    // `None` once the running total (non-negative terms) shows it cannot beat `bound`.
+    let cost = |psi: f64, bound: f64| -> Option<f64> {
+        let cut = bound * (1.0 + 1e-9);
         let frame = rolled(psi);
         let mut total = 0.0;
         for (part, pts, end) in &limbs {
@@ -501,28 +503,35 @@ fn refine_torso_roll(
             });
             // World → model frame: q = Rᵀ (y − joint).
             let rt = rot.to_rotation_matrix().into_inner().transpose();
+            let n = pts.len() as f64;
             let mut sum = 0.0;
-            for y in pts {
-                sum += surface_distance_sq(&Point3::from(rt * (y - joint)), &dims);
+            for chunk in pts.chunks(32) {
+                for y in chunk {
+                    sum += surface_distance_sq(&Point3::from(rt * (y - joint)), &dims);
+                }
+                if total + sum / n > cut {
+                    return None;
+                }
             }
-            total += sum / pts.len() as f64;
+            total += sum / n;
         }
-        total
+        Some(total)
     };
-    let mut best = (0.0, cost(0.0));
-    for k in -8..=8 {
-        let psi = 0.05 * f64::from(k);
-        let c = cost(psi);
-        if c < best.1 {
-            best = (psi, c);
+    let mut best = (0.0, cost(0.0, f64::INFINITY).unwrap_or(f64::INFINITY));
+    let consider = |psi: f64, best: &mut (f64, f64)| {
+        if let Some(c) = cost(psi, best.1) {
+            if c < best.1 {
+                *best = (psi, c);
+            }
         }
+    };
+    for k in -8..=8 {
+        consider(0.05 * f64::from(k), &mut best);
     }
     for h in [0.025, 0.0125] {
-        for psi in [best.0 - h, best.0 + h] {
-            let c = cost(psi);
-            if c < best.1 {
-                best = (psi, c);
-            }
+        let centre = best.0;
+        for psi in [centre - h, centre + h] {
+            consider(psi, &mut best);
         }
     }
     rolled(best.0)
@@ -551,22 +560,31 @@ fn ik_multistart(
     let frames = model.forward_kinematics(state)?.frames;
     let parent = frames[upper.parent().map_or(0, Keypart::index)];
     // The chain's two cylinders for its angles, as forward kinematics places them.
-    let score = |au: [f64; 2], al: [f64; 2]| -> f64 {
+    // The mean over the sample; `None` as soon as the running sum shows it cannot beat
+    // `bound` (terms are non-negative, so the sum only grows; the margin keeps rounding
+    // from cutting a candidate that would tie).
+    let score = |au: [f64; 2], al: [f64; 2], bound: f64| -> Option<f64> {
         let fu = limb_frame(model, upper, &parent, au);
         let (cu, cl) = (
             limb_cylinder(model, upper, &fu),
             limb_cylinder(model, lower, &limb_frame(model, lower, &fu, al)),
         );
-        sample
-            .iter()
-            .map(|p| {
-                cu.signed_distance(p)
+        let n = sample.len() as f64;
+        let cut = bound * n * (1.0 + 1e-9);
+        let mut sum = 0.0;
+        for chunk in sample.chunks(32) {
+            for p in chunk {
+                sum += cu
+                    .signed_distance(p)
                     .abs()
                     .min(cl.signed_distance(p).abs())
-                    .powi(2)
-            })
-            .sum::<f64>()
-            / sample.len() as f64
+                    .powi(2);
+            }
+            if sum > cut {
+                return None;
+            }
+        }
+        Some(sum / n)
     };
     let shoulder = parent * Point3::from(model.joint_offset(upper).unwrap_or_else(Vector3::zeros));
     let (lu, ll) = (model.part(upper).length, model.part(lower).length);
@@ -591,7 +609,10 @@ fn ik_multistart(
         state.angles(upper).unwrap_or([0.0; 2]),
         state.angles(lower).unwrap_or([0.0; 2]),
     );
-    let mut best = (current, score(current.0, current.1));
+    let mut best = (
+        current,
+        score(current.0, current.1, f64::INFINITY).unwrap_or(f64::INFINITY),
+    );
     for k in 0..16 {
         let phi = std::f64::consts::TAU * f64::from(k) / 16.0;
         let elbow = centre + (e1 * phi.cos() + e2 * phi.sin()) * h;
@@ -601,9 +622,10 @@ fn ik_multistart(
         let wrist = shoulder + axis * reach;
         let al = joint_angles_for_direction(lower, &f.rotation, &(wrist - elbow))?;
         let al = settings.limits.clamp(lower, al);
-        let c = score(au, al);
-        if c < best.1 {
-            best = ((au, al), c);
+        if let Some(c) = score(au, al, best.1) {
+            if c < best.1 {
+                best = ((au, al), c);
+            }
         }
     }
     state.set_angles(upper, best.0 .0)?;

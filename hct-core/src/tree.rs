@@ -392,8 +392,8 @@ fn register_child(
             * Vector3::y();
         let (axm, aym, cm) = (rt * ax, rt * ay, rt * (t - joint.coords));
         let mut sq = 0.0;
-        let mut jtj = Matrix2::zeros();
-        let mut jtr = Vector2::zeros();
+        // JᵀWJ and JᵀWr, entry by entry.
+        let (mut a00, mut a01, mut a11, mut b0, mut b1) = (0.0, 0.0, 0.0, 0.0, 0.0);
         let (radius, length) = (dims.radius, dims.length);
         for y in cloud {
             let q = Point3::from(rt * (y.coords - t));
@@ -405,7 +405,8 @@ fn register_child(
             {
                 // The lateral surface is nearest (the common case): m = (R u, z), n = (u, 0)
                 // with u = (x, y)/ρ, and r = ρ − R — what `closest_with_normal` gives.
-                let (ux, uy) = (q.x / rho, q.y / rho);
+                let inv_rho = 1.0 / rho;
+                let (ux, uy) = (q.x * inv_rho, q.y * inv_rho);
                 let r = rho - radius;
                 sq += r * r;
                 let h = q.z + cm.z;
@@ -416,13 +417,19 @@ fn register_child(
                 sq += dq.norm_squared();
                 (n.dot(&dq), (m.coords + cm).cross(&n))
             };
-            let j = Vector2::new(-axm.dot(&lever_n), -aym.dot(&lever_n));
+            let (j0, j1) = (-axm.dot(&lever_n), -aym.dot(&lever_n));
             // Cauchy weights (IRLS): points far from the model — another keypart's pixels
             // inside this one's trapezoid — pull little.
             let w = 1.0 / (1.0 + (r * inv_scale) * (r * inv_scale));
-            jtj += j * j.transpose() * w;
-            jtr += j * (r * w);
+            let (wj0, wj1) = (w * j0, w * j1);
+            a00 += wj0 * j0;
+            a01 += wj0 * j1;
+            a11 += wj1 * j1;
+            b0 += wj0 * r;
+            b1 += wj1 * r;
         }
+        let mut jtj = Matrix2::new(a00, a01, a01, a11);
+        let jtr = Vector2::new(b0, b1);
         let rms = (sq / cloud.len() as f64).sqrt();
         outcome.rms = rms;
         if (prev_rms - rms).abs() <= settings.icp.tolerance {

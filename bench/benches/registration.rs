@@ -80,7 +80,7 @@ fn icp(c: &mut Criterion) {
 fn body_frame(c: &mut Criterion) {
     use hct_core::body::{BodyModel, BodyState};
     use hct_core::depth::DiscMean;
-    use hct_core::pipeline::{sense_body, BodySettings};
+    use hct_core::pipeline::{sense_body, sense_body_with, BodySettings, BodyWorkspace};
     use hct_core::synth;
     let model = BodyModel::default();
     let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
@@ -93,11 +93,14 @@ fn body_frame(c: &mut Criterion) {
         b.clouds.clouds.iter().map(Vec::len).sum()
     };
     eprintln!("keypart stage: {points} points after preprocessing");
+    // As a frame loop runs it: one workspace kept across frames.
+    let mut workspace = BodyWorkspace::default();
     c.bench_function(
         "keypart stage 2 cams 640x480 (masks+extraction+preprocessing+tree)",
         |b| {
             b.iter(|| {
-                sense_body(
+                sense_body_with(
+                    &mut workspace,
                     &model,
                     black_box(&views),
                     kf,
@@ -110,6 +113,21 @@ fn body_frame(c: &mut Criterion) {
             })
         },
     );
+    // A fresh workspace every frame (`sense_body`): the allocations included.
+    c.bench_function("keypart stage, fresh workspace each frame", |b| {
+        b.iter(|| {
+            sense_body(
+                &model,
+                black_box(&views),
+                kf,
+                &sampler,
+                &[],
+                &rest,
+                &settings,
+            )
+            .unwrap()
+        })
+    });
 }
 
 criterion_group!(benches, icp, body_frame);

@@ -238,6 +238,11 @@ pub fn trapezoid<S: DepthSampler>(
 /// Label of a pixel with no keypart.
 pub const NO_PART: u8 = u8::MAX;
 
+/// Half-width, pixels, of the band around a trapezoid row's crossings where pixel centres
+/// are settled by the exact inside test: far wider than the crossings' rounding, far
+/// narrower than a pixel.
+const EDGE_BAND: f64 = 1e-6;
+
 /// One keypart label per pixel (`NO_PART` for none).
 #[derive(Debug, Clone, PartialEq)]
 pub struct LabelImage {
@@ -335,11 +340,20 @@ impl LabelImage {
                 let wv = v - rows.0 as usize;
                 let row = &mut labels[wv * ww..(wv + 1) * ww];
                 let c0 = cols.0 as i64;
-                // Pixels with lo + 1 < u < hi − 1 are inside; only the few at the run's ends
-                // need the exact test.
-                let (i0, i1) = (floor_i64(lo + 1.0) + 1, ceil_i64(hi - 1.0) - 1);
-                let (first, last) = (first as i64, last as i64);
-                let (i0, i1) = (i0.max(first), i1.min(last));
+                // The row meets the convex quad in [lo, hi]: pixels more than `EDGE_BAND`
+                // inside are in, those more than `EDGE_BAND` outside are out, and only the
+                // (rare) pixel centres within the band take the exact test.
+                let (first, last) = (
+                    ceil_i64(lo - EDGE_BAND).max(first as i64),
+                    floor_i64(hi + EDGE_BAND).min(last as i64),
+                );
+                if first > last {
+                    continue;
+                }
+                let (i0, i1) = (
+                    (floor_i64(lo + EDGE_BAND) + 1).max(first),
+                    (ceil_i64(hi - EDGE_BAND) - 1).min(last),
+                );
                 let part = t.part as u8;
                 let exact = |u: i64, row: &mut [u8]| {
                     if inside_quad(&c, &Point2::new(u as f64, y)) {

@@ -23,7 +23,8 @@ use serde::Serialize;
 use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
 use hct_core::pipeline::{
-    sense_body, BodySettings, CameraView, HeatmapDetector, KeypointDetector, KeypointEstimator,
+    sense_body_with, BodySettings, BodyWorkspace, CameraView, HeatmapDetector, KeypointDetector,
+    KeypointEstimator,
 };
 use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
@@ -292,6 +293,8 @@ pub struct Perception {
     pub model: BodyModel,
     /// Keypart-stage settings.
     pub settings: BodySettings,
+    /// The keypart stage's working memory, kept from frame to frame.
+    pub workspace: BodyWorkspace,
 }
 
 /// What [`Perception::step`] produced for one frame.
@@ -315,6 +318,7 @@ impl Perception {
             estimator: KeypointEstimator::paper(scene.cameras.len())?,
             model: BodyModel::default(),
             settings,
+            workspace: BodyWorkspace::default(),
         })
     }
 
@@ -354,7 +358,8 @@ impl Perception {
             })
             .collect();
         let keypoints = self.estimator.estimate(&views)?;
-        let body = sense_body(
+        let body = sense_body_with(
+            &mut self.workspace,
             &self.model,
             &views,
             &keypoints,

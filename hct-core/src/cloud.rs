@@ -407,10 +407,12 @@ pub fn remove_robot(points: &[Point3<f64>], envelopes: &[Capsule]) -> Vec<Point3
 ///
 /// Points are bucketed in cubic cells of edge just under `tolerance / √3`, so any two points
 /// of one cell are linked and a cell is one node of a union–find forest. Two cells can only
-/// hold linked points when their indices differ by at most 2 on every axis; each such pair
-/// is examined once, and only while the cells are still in different components, stopping
-/// at the first linked pair of points. Errors on a tolerance that is not finite and
-/// positive, a non-finite point, or a point 2^50 cells or more from the origin.
+/// hold linked points when their indices differ by at most 2 on every axis. First each
+/// cell is joined to the face neighbours it links to; then every cell still outside the
+/// largest component tries all cells within 2 steps (a linked pair left apart always has
+/// such a cell). Pairs already in one component are skipped, and a pair test stops at the
+/// first linked pair of points. Errors on a tolerance that is not finite and positive, a
+/// non-finite point, or a point 2^50 cells or more from the origin.
 pub fn euclidean_clusters(
     points: &[Point3<f64>],
     tolerance: f64,
@@ -455,13 +457,14 @@ pub fn euclidean_clusters_with(
             }
         }
     };
-    // Pass 1: each cell against the 13 cells after it among its 26 neighbours.
+    // Pass 1: each cell against its 3 face neighbours after it (most links of a surface).
     for c in 0..n_cells {
-        let n = grid.neighbours(c, Reach::Adjacent, &mut near);
+        let n = grid.neighbours(c, Reach::Face, &mut near);
         link(&mut forest, c, &near[..n]);
     }
     // Pass 2: a linked pair of cells still apart has a cell outside the largest component;
-    // those cells try all 124 cells within 2 steps.
+    // those cells try all 124 cells within 2 steps (any first pass of valid unions would do;
+    // the face pass leaves about one cell in six outside).
     let largest = (0..n_cells)
         .filter(|&c| forest.parent[c] as usize == c)
         .max_by_key(|&c| (forest.size[c], std::cmp::Reverse(c)));
@@ -470,6 +473,11 @@ pub fn euclidean_clusters_with(
     if let Some(largest) = largest {
         outside.extend((0..n_cells).filter(|&c| forest.find(c) != largest));
         for &c in &outside {
+            // Joined to the largest since: its links to the largest need no test, and any
+            // other cell it links to is outside too and tests the pair itself.
+            if forest.find(c) == forest.find(largest) {
+                continue;
+            }
             let n = grid.neighbours(c, Reach::All, &mut near);
             link(&mut forest, c, &near[..n]);
         }
@@ -572,10 +580,7 @@ struct GridBuffers {
 
 enum Layout {
     /// The linear offsets of [`Reach`]'s neighbours.
-    Dense {
-        adjacent: Vec<usize>,
-        all: Vec<usize>,
-    },
+    Dense { face: Vec<usize>, all: Vec<usize> },
     /// From index triples to cells.
     Sparse {
         ids: HashMap<VoxelKey, u32, FxBuild>,
@@ -585,8 +590,8 @@ enum Layout {
 /// Which neighbours of a cell to visit.
 #[derive(Clone, Copy)]
 enum Reach {
-    /// The 13 of its 26 adjacent cells that come after it (lexicographically).
-    Adjacent,
+    /// The 3 face neighbours after it (+x, +y, +z).
+    Face,
     /// All 124 other cells within 2 steps on every axis.
     All,
 }
@@ -594,13 +599,13 @@ enum Reach {
 impl Reach {
     fn offsets(self) -> impl Iterator<Item = (i64, i64, i64)> {
         let r = match self {
-            Reach::Adjacent => 1,
+            Reach::Face => 1,
             Reach::All => 2,
         };
         (-r..=r)
             .flat_map(move |x| (-r..=r).flat_map(move |y| (-r..=r).map(move |z| (x, y, z))))
             .filter(move |&o| match self {
-                Reach::Adjacent => o > (0, 0, 0),
+                Reach::Face => matches!(o, (1, 0, 0) | (0, 1, 0) | (0, 0, 1)),
                 Reach::All => o != (0, 0, 0),
             })
     }
@@ -651,7 +656,7 @@ impl CellGrid {
                         .collect()
                 };
                 Layout::Dense {
-                    adjacent: linear_offsets(Reach::Adjacent),
+                    face: linear_offsets(Reach::Face),
                     all: linear_offsets(Reach::All),
                 }
             }
@@ -705,9 +710,9 @@ impl CellGrid {
     fn neighbours(&self, c: usize, reach: Reach, out: &mut [u32; 124]) -> usize {
         let mut n = 0;
         match &self.layout {
-            Layout::Dense { adjacent, all } => {
+            Layout::Dense { face, all } => {
                 let offsets = match reach {
-                    Reach::Adjacent => adjacent,
+                    Reach::Face => face,
                     Reach::All => all,
                 };
                 let (slot, l) = (&self.b.slot, self.b.linear[c]);

@@ -2,7 +2,9 @@
 //! surface-like clouds, clouds far apart); the voxel filter against a plain map of voxels.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_core::cloud::{euclidean_clusters, voxel_filter};
+use hct_core::cloud::{
+    euclidean_clusters, euclidean_clusters_with, voxel_filter, voxel_filter_with, CloudScratch,
+};
 use hct_proptests::point;
 use proptest::prelude::*;
 
@@ -123,6 +125,24 @@ proptest! {
         };
         prop_assert_eq!(euclidean_clusters(&chain(1.001), tol, 1).unwrap().len(), 300);
         prop_assert_eq!(euclidean_clusters(&chain(0.999), tol, 1).unwrap().len(), 1);
+    }
+
+    /// One scratch kept across a run of clouds of varied size and extent (stale hash slots,
+    /// stale grid cells, buffers larger than needed) gives exactly what fresh memory gives.
+    #[test]
+    fn a_kept_scratch_changes_nothing(
+        clouds in prop::collection::vec((surface_cloud(), 0.005f64..0.05), 1..6),
+    ) {
+        let mut scratch = CloudScratch::default();
+        let mut out = Vec::new();
+        for ((pts, tol), voxel) in &clouds {
+            voxel_filter_with(pts, *voxel, &mut scratch, &mut out).unwrap();
+            prop_assert_eq!(&out, &voxel_filter(pts, *voxel).unwrap());
+            prop_assert_eq!(
+                euclidean_clusters_with(pts, *tol, 1, &mut scratch).unwrap(),
+                brute_components(pts, *tol)
+            );
+        }
     }
 
     /// Centroids and their order equal a sorted map of voxels, bit for bit, on clouds with

@@ -124,10 +124,6 @@ fn voxel_filter_packed(
 ) -> bool {
     const OFFSET: i64 = 1 << (AXIS_BITS - 1);
     const FIELD: u64 = (1 << AXIS_BITS) - 1;
-    let table_bits = (2 * points.len())
-        .next_power_of_two()
-        .trailing_zeros()
-        .max(4);
     let CloudScratch {
         table,
         generation,
@@ -138,19 +134,6 @@ fn voxel_filter_packed(
         radix,
         ..
     } = scratch;
-    // Entries of earlier calls are stale by their generation, so the table is cleared only
-    // when it grows or the generation counter wraps.
-    *generation = generation.wrapping_add(1);
-    if table.len() < 1 << table_bits || *generation == 0 {
-        table.clear();
-        table.resize(table.len().max(1 << table_bits), (0, 0));
-        *generation = 1;
-    }
-    let gen = *generation;
-    let table_bits = table.len().trailing_zeros();
-    let mask = (1usize << table_bits) - 1;
-    cells.clear();
-    sums.clear();
     // 0·x is 0 for finite x and NaN for an infinity or a NaN; `spread` collects every
     // offset index's bits, so one compare checks them all (a floor of a coordinate beyond
     // ±2^51 voxels gives no valid index, but never one that passes).
@@ -168,6 +151,29 @@ fn voxel_filter_packed(
         spread |= x | y | z;
         (x << (2 * AXIS_BITS)) | ((y & FIELD) << AXIS_BITS) | (z & FIELD)
     }));
+    if poison != 0.0 || spread > FIELD {
+        return false;
+    }
+    if points.len() > SORT_ALL_ABOVE {
+        return voxel_by_sorting_points(points, keys, items, radix, out);
+    }
+    let table_bits = (2 * points.len())
+        .next_power_of_two()
+        .trailing_zeros()
+        .max(4);
+    // Entries of earlier calls are stale by their generation, so the table is cleared only
+    // when it grows or the generation counter wraps.
+    *generation = generation.wrapping_add(1);
+    if table.len() < 1 << table_bits || *generation == 0 {
+        table.clear();
+        table.resize(table.len().max(1 << table_bits), (0, 0));
+        *generation = 1;
+    }
+    let gen = *generation;
+    let table_bits = table.len().trailing_zeros();
+    let mask = (1usize << table_bits) - 1;
+    cells.clear();
+    sums.clear();
     for (p, &cell) in points.iter().zip(keys.iter()) {
         let mut h = (cell.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - table_bits)) as usize;
         loop {
@@ -187,7 +193,7 @@ fn voxel_filter_packed(
             h = (h + 1) & mask;
         }
     }
-    if poison != 0.0 || spread > FIELD || cells.len() > 1 << INDEX_BITS {
+    if cells.len() > 1 << INDEX_BITS {
         return false;
     }
     // Row-major index of each occupied voxel in the voxels' bounding box.
@@ -214,6 +220,66 @@ fn voxel_filter_packed(
         let (sum, n) = sums[(it & ((1 << INDEX_BITS) - 1)) as usize];
         Point3::from(sum / f64::from(n))
     }));
+    true
+}
+
+/// Above this many points the voxel filter sorts the points themselves rather than hashing
+/// them: a hash table for a whole frame outgrows the caches, a radix sort streams.
+const SORT_ALL_ABOVE: usize = 1 << 16;
+
+/// The voxel filter for large clouds: `(voxel index, point number)` radix-sorted (stable, so
+/// each voxel's points stay in input order), then each run of one voxel averaged. `keys` are
+/// the points' packed voxel keys. `false` when the index and the number do not fit 64 bits.
+fn voxel_by_sorting_points(
+    points: &[Point3<f64>],
+    keys: &[u64],
+    items: &mut Vec<u64>,
+    radix: &mut RadixBuffers,
+    out: &mut Vec<Point3<f64>>,
+) -> bool {
+    const FIELD: u64 = (1 << AXIS_BITS) - 1;
+    if points.len() > 1 << INDEX_BITS {
+        return false;
+    }
+    let unpack = |c: u64| (c >> (2 * AXIS_BITS), (c >> AXIS_BITS) & FIELD, c & FIELD);
+    let (mut lo, mut hi) = ((FIELD, FIELD, FIELD), (0, 0, 0));
+    for &c in keys {
+        let k = unpack(c);
+        lo = (lo.0.min(k.0), lo.1.min(k.1), lo.2.min(k.2));
+        hi = (hi.0.max(k.0), hi.1.max(k.1), hi.2.max(k.2));
+    }
+    let (dy, dz) = (hi.1 - lo.1 + 1, hi.2 - lo.2 + 1);
+    let span = (hi.0 - lo.0 + 1) * dy * dz;
+    let bits = 64 - (span - 1).leading_zeros();
+    if bits > 64 - INDEX_BITS {
+        return false;
+    }
+    items.clear();
+    items.extend(keys.iter().enumerate().map(|(i, &c)| {
+        let k = unpack(c);
+        ((((k.0 - lo.0) * dy + (k.1 - lo.1)) * dz + (k.2 - lo.2)) << INDEX_BITS) | i as u64
+    }));
+    radix_sort_u64(items, INDEX_BITS, INDEX_BITS + bits, radix);
+    let index = |it: u64| (it & ((1 << INDEX_BITS) - 1)) as usize;
+    let mut run: Option<(u64, Vector3<f64>, u32)> = None;
+    for &it in items.iter() {
+        let p = &points[index(it)].coords;
+        match &mut run {
+            Some((cell, sum, n)) if *cell == it >> INDEX_BITS => {
+                *sum += p;
+                *n += 1;
+            }
+            _ => {
+                if let Some((_, sum, n)) = run {
+                    out.push(Point3::from(sum / f64::from(n)));
+                }
+                run = Some((it >> INDEX_BITS, *p, 1));
+            }
+        }
+    }
+    if let Some((_, sum, n)) = run {
+        out.push(Point3::from(sum / f64::from(n)));
+    }
     true
 }
 
@@ -407,12 +473,14 @@ pub fn remove_robot(points: &[Point3<f64>], envelopes: &[Capsule]) -> Vec<Point3
 ///
 /// Points are bucketed in cubic cells of edge just under `tolerance / √3`, so any two points
 /// of one cell are linked and a cell is one node of a union–find forest. Two cells can only
-/// hold linked points when their indices differ by at most 2 on every axis. First each
-/// cell is joined to the face neighbours it links to; then every cell still outside the
-/// largest component tries all cells within 2 steps (a linked pair left apart always has
-/// such a cell). Pairs already in one component are skipped, and a pair test stops at the
-/// first linked pair of points. Errors on a tolerance that is not finite and positive, a
-/// non-finite point, or a point 2^50 cells or more from the origin.
+/// hold linked points when their indices differ by at most 2 on every axis. In a dense
+/// grid each cell is first joined to the face neighbours it links to; then, while one
+/// component holds three cells in four, every cell still outside it tries all cells within
+/// 2 steps (a linked pair left apart always has such a cell), else every cell tries the 62
+/// cells after it. A hashed grid (a cloud spanning a room) does the latter directly. Pairs
+/// already in one component are skipped, and a pair test stops at the first linked pair of
+/// points. Errors on a tolerance that is not finite and positive, a non-finite point, or a
+/// point 2^50 cells or more from the origin.
 pub fn euclidean_clusters(
     points: &[Point3<f64>],
     tolerance: f64,
@@ -457,29 +525,48 @@ pub fn euclidean_clusters_with(
             }
         }
     };
-    // Pass 1: each cell against its 3 face neighbours after it (most links of a surface).
-    for c in 0..n_cells {
-        let n = grid.neighbours(c, Reach::Face, &mut near);
-        link(&mut forest, c, &near[..n]);
-    }
-    // Pass 2: a linked pair of cells still apart has a cell outside the largest component;
-    // those cells try all 124 cells within 2 steps (any first pass of valid unions would do;
-    // the face pass leaves about one cell in six outside).
-    let largest = (0..n_cells)
-        .filter(|&c| forest.parent[c] as usize == c)
-        .max_by_key(|&c| (forest.size[c], std::cmp::Reverse(c)));
     let mut outside = std::mem::take(&mut scratch.outside);
     outside.clear();
-    if let Some(largest) = largest {
-        outside.extend((0..n_cells).filter(|&c| forest.find(c) != largest));
-        for &c in &outside {
-            // Joined to the largest since: its links to the largest need no test, and any
-            // other cell it links to is outside too and tests the pair itself.
-            if forest.find(c) == forest.find(largest) {
-                continue;
+    let forward_pass = |forest: &mut Forest, near: &mut [u32; 124]| {
+        for c in 0..n_cells {
+            let n = grid.neighbours(c, Reach::Forward, near);
+            link(forest, c, &near[..n]);
+        }
+    };
+    match grid.layout {
+        // Hashed cells (a whole room): every probe is a lookup; one pass over the 62 cells
+        // after each cell, each pair once.
+        Layout::Sparse { .. } => forward_pass(&mut forest, &mut near),
+        Layout::Dense { .. } => {
+            // Pass 1: each cell against its 3 face neighbours after it (most links of a
+            // surface).
+            for c in 0..n_cells {
+                let n = grid.neighbours(c, Reach::Face, &mut near);
+                link(&mut forest, c, &near[..n]);
             }
-            let n = grid.neighbours(c, Reach::All, &mut near);
-            link(&mut forest, c, &near[..n]);
+            // Pass 2: a linked pair of cells still apart has a cell outside the largest
+            // component; those cells try all 124 cells within 2 steps. Worth it while one
+            // component holds most cells (a keypart's cloud); otherwise the forward pass.
+            let largest = (0..n_cells)
+                .filter(|&c| forest.parent[c] as usize == c)
+                .max_by_key(|&c| (forest.size[c], std::cmp::Reverse(c)));
+            if let Some(largest) = largest {
+                outside.extend((0..n_cells).filter(|&c| forest.find(c) != largest));
+                if 4 * outside.len() > n_cells {
+                    forward_pass(&mut forest, &mut near);
+                } else {
+                    for &c in &outside {
+                        // Joined to the largest since: its links to the largest need no
+                        // test, and any other cell it links to is outside too and tests the
+                        // pair itself.
+                        if forest.find(c) == forest.find(largest) {
+                            continue;
+                        }
+                        let n = grid.neighbours(c, Reach::All, &mut near);
+                        link(&mut forest, c, &near[..n]);
+                    }
+                }
+            }
         }
     }
     // Clusters in order of their first point; members ascending.
@@ -582,10 +669,15 @@ struct GridBuffers {
 
 enum Layout {
     /// The linear offsets of [`Reach`]'s neighbours.
-    Dense { face: Vec<usize>, all: Vec<usize> },
-    /// From index triples to cells.
+    Dense {
+        face: Vec<usize>,
+        forward: Vec<usize>,
+        all: Vec<usize>,
+    },
+    /// From index triples to cells, and [`Reach::Forward`]'s offsets.
     Sparse {
         ids: HashMap<VoxelKey, u32, FxBuild>,
+        forward: Vec<VoxelKey>,
     },
 }
 
@@ -594,6 +686,8 @@ enum Layout {
 enum Reach {
     /// The 3 face neighbours after it (+x, +y, +z).
     Face,
+    /// The 62 cells within 2 steps that come after it (lexicographically).
+    Forward,
     /// All 124 other cells within 2 steps on every axis.
     All,
 }
@@ -602,12 +696,13 @@ impl Reach {
     fn offsets(self) -> impl Iterator<Item = (i64, i64, i64)> {
         let r = match self {
             Reach::Face => 1,
-            Reach::All => 2,
+            Reach::Forward | Reach::All => 2,
         };
         (-r..=r)
             .flat_map(move |x| (-r..=r).flat_map(move |y| (-r..=r).map(move |z| (x, y, z))))
             .filter(move |&o| match self {
                 Reach::Face => matches!(o, (1, 0, 0) | (0, 1, 0) | (0, 0, 1)),
+                Reach::Forward => o > (0, 0, 0),
                 Reach::All => o != (0, 0, 0),
             })
     }
@@ -672,6 +767,7 @@ impl CellGrid {
                 };
                 Layout::Dense {
                     face: linear_offsets(Reach::Face),
+                    forward: linear_offsets(Reach::Forward),
                     all: linear_offsets(Reach::All),
                 }
             }
@@ -684,7 +780,10 @@ impl CellGrid {
                     });
                     b.cell_of.push(id);
                 }
-                Layout::Sparse { ids }
+                Layout::Sparse {
+                    ids,
+                    forward: Reach::Forward.offsets().collect(),
+                }
             }
         };
         let n_cells = match &layout {
@@ -725,9 +824,10 @@ impl CellGrid {
     fn neighbours(&self, c: usize, reach: Reach, out: &mut [u32; 124]) -> usize {
         let mut n = 0;
         match &self.layout {
-            Layout::Dense { face, all } => {
+            Layout::Dense { face, forward, all } => {
                 let offsets = match reach {
                     Reach::Face => face,
+                    Reach::Forward => forward,
                     Reach::All => all,
                 };
                 let (slot, l) = (&self.b.slot, self.b.linear[c]);
@@ -739,9 +839,11 @@ impl CellGrid {
                     n += usize::from(d >> 32 == gen);
                 }
             }
-            Layout::Sparse { ids } => {
+            Layout::Sparse { ids, forward } => {
+                // A hashed grid is only asked for its forward cells.
+                debug_assert!(matches!(reach, Reach::Forward));
                 let k = self.b.cell_keys[c];
-                for (x, y, z) in reach.offsets() {
+                for &(x, y, z) in forward {
                     let key = (
                         k.0.wrapping_add(x),
                         k.1.wrapping_add(y),

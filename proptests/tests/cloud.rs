@@ -183,3 +183,29 @@ proptest! {
         prop_assert_eq!(centroid_cells, cells);
     }
 }
+
+/// Clouds above 2^16 points take the voxel filter's sort-the-points path, smaller ones its
+/// hash path: both give the map of voxels' centroids, bit for bit.
+#[test]
+fn large_clouds_sort_their_points() {
+    let mut rng = hct_core::synth::SplitMix64::new(11);
+    let pts: Vec<nalgebra::Point3<f64>> = (0..90_000)
+        .map(|_| {
+            nalgebra::Point3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-0.5, 0.5),
+                rng.range(0.0, 0.2),
+            )
+        })
+        .collect();
+    for voxel in [0.01, 0.05] {
+        let got = voxel_filter(&pts, voxel).unwrap();
+        assert_eq!(got, reference_voxels(&pts, voxel));
+        // Fewer than 2^16 points: the hash path, same answer for that part of the cloud.
+        let small = &pts[..60_000];
+        assert_eq!(
+            voxel_filter(small, voxel).unwrap(),
+            reference_voxels(small, voxel)
+        );
+    }
+}

@@ -134,14 +134,13 @@ fn voxel_filter_packed(
         radix,
         ..
     } = scratch;
-    // 0·x is 0 for finite x and NaN for an infinity or a NaN; `spread` collects every
-    // offset index's bits, so one compare checks them all (a floor of a coordinate beyond
-    // ±2^51 voxels gives no valid index, but never one that passes).
-    // Keys first, in a loop of its own that the compiler can vectorise.
-    let (mut poison, mut spread) = (0.0, 0u64);
+    // Keys first, in a loop of its own that the compiler can vectorise. `spread` collects
+    // every offset index's bits, so one compare checks them all: a coordinate beyond ±2^51
+    // voxels, an infinity or a NaN gives no valid index through `floor_bounded`, but never
+    // one that passes (the plain path then reports the bad point).
+    let mut spread = 0u64;
     keys.clear();
     keys.extend(points.iter().map(|p| {
-        poison += (p.x + p.y + p.z) * 0.0;
         let k = bounded_key(p, inv);
         let (x, y, z) = (
             (k.0.wrapping_add(OFFSET)) as u64,
@@ -151,7 +150,7 @@ fn voxel_filter_packed(
         spread |= x | y | z;
         (x << (2 * AXIS_BITS)) | ((y & FIELD) << AXIS_BITS) | (z & FIELD)
     }));
-    if poison != 0.0 || spread > FIELD {
+    if spread > FIELD {
         return false;
     }
     if points.len() > SORT_ALL_ABOVE {
@@ -995,6 +994,14 @@ mod tests {
         assert!((v[1] - Point3::new(0.005, 0.005, 0.005)).norm() < 1e-12);
         assert!(voxel_filter(&pts, 0.0).is_err());
         assert!(voxel_filter(&[Point3::new(f64::NAN, 0.0, 0.0)], 0.1).is_err());
+        for bad in [f64::INFINITY, f64::NEG_INFINITY, f64::NAN] {
+            let mut cloud = pts.to_vec();
+            cloud.push(Point3::new(0.0, bad, 0.0));
+            assert!(matches!(
+                voxel_filter(&cloud, 0.01),
+                Err(HctError::NonFinite { .. })
+            ));
+        }
         assert!(voxel_filter(&[], 0.1).unwrap().is_empty());
     }
 

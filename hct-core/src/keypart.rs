@@ -16,7 +16,7 @@ use nalgebra::{Point2, Point3, Vector2};
 
 use crate::body::{BodyModel, Keypart, Keypoint};
 use crate::camera::Camera;
-use crate::depth::{is_valid_depth, DepthImage, DepthSampler};
+use crate::depth::{DepthImage, DepthSampler};
 use crate::error::{HctError, Result};
 use crate::fusion::FusedKeypoint;
 use crate::heatmap::Detections2D;
@@ -496,12 +496,9 @@ pub fn extract_clouds(
             if l == NO_PART {
                 continue;
             }
-            let d = drow[i];
-            if !is_valid_depth(d) {
-                continue;
-            }
-            let d = f64::from(d);
-            if d < lo || d > hi {
+            // `is_valid_depth` (finite, > 0) and the depth pass-through in one test.
+            let d = f64::from(drow[i]);
+            if !(d.is_finite() && d > 0.0 && d >= lo && d <= hi) {
                 continue;
             }
             let p = (xrow[i] + row_dir) * d + t;

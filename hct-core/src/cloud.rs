@@ -195,26 +195,9 @@ fn voxel_filter_packed(
     if cells.len() > 1 << INDEX_BITS {
         return false;
     }
-    // Row-major index of each occupied voxel in the voxels' bounding box.
-    let unpack = |c: u64| (c >> (2 * AXIS_BITS), (c >> AXIS_BITS) & FIELD, c & FIELD);
-    let (mut lo, mut hi) = ((FIELD, FIELD, FIELD), (0, 0, 0));
-    for &c in cells.iter() {
-        let k = unpack(c);
-        lo = (lo.0.min(k.0), lo.1.min(k.1), lo.2.min(k.2));
-        hi = (hi.0.max(k.0), hi.1.max(k.1), hi.2.max(k.2));
-    }
-    let (dy, dz) = (hi.1 - lo.1 + 1, hi.2 - lo.2 + 1);
-    let span = (hi.0 - lo.0 + 1) * dy * dz;
-    let bits = 64 - (span - 1).leading_zeros();
-    if bits > 64 - INDEX_BITS {
+    if !sort_by_voxel(cells, items, radix) {
         return false;
     }
-    items.clear();
-    items.extend(cells.iter().enumerate().map(|(i, &c)| {
-        let k = unpack(c);
-        ((((k.0 - lo.0) * dy + (k.1 - lo.1)) * dz + (k.2 - lo.2)) << INDEX_BITS) | i as u64
-    }));
-    radix_sort_u64(items, INDEX_BITS, INDEX_BITS + bits, radix);
     out.extend(items.iter().map(|&it| {
         let (sum, n) = sums[(it & ((1 << INDEX_BITS) - 1)) as usize];
         Point3::from(sum / f64::from(n))
@@ -222,24 +205,11 @@ fn voxel_filter_packed(
     true
 }
 
-/// Above this many points the voxel filter sorts the points themselves rather than hashing
-/// them: a hash table for a whole frame outgrows the caches, a radix sort streams.
-const SORT_ALL_ABOVE: usize = 1 << 16;
-
-/// The voxel filter for large clouds: `(voxel index, point number)` radix-sorted (stable, so
-/// each voxel's points stay in input order), then each run of one voxel averaged. `keys` are
-/// the points' packed voxel keys. `false` when the index and the number do not fit 64 bits.
-fn voxel_by_sorting_points(
-    points: &[Point3<f64>],
-    keys: &[u64],
-    items: &mut Vec<u64>,
-    radix: &mut RadixBuffers,
-    out: &mut Vec<Point3<f64>>,
-) -> bool {
+/// Fills `items` with `(voxel index) << INDEX_BITS | i` for each packed voxel key `keys[i]`,
+/// the index row-major in the keys' bounding box, sorted by a stable radix sort (so equal
+/// keys stay in order). `false` when the index does not fit beside the number.
+fn sort_by_voxel(keys: &[u64], items: &mut Vec<u64>, radix: &mut RadixBuffers) -> bool {
     const FIELD: u64 = (1 << AXIS_BITS) - 1;
-    if points.len() > 1 << INDEX_BITS {
-        return false;
-    }
     let unpack = |c: u64| (c >> (2 * AXIS_BITS), (c >> AXIS_BITS) & FIELD, c & FIELD);
     let (mut lo, mut hi) = ((FIELD, FIELD, FIELD), (0, 0, 0));
     for &c in keys {
@@ -259,6 +229,26 @@ fn voxel_by_sorting_points(
         ((((k.0 - lo.0) * dy + (k.1 - lo.1)) * dz + (k.2 - lo.2)) << INDEX_BITS) | i as u64
     }));
     radix_sort_u64(items, INDEX_BITS, INDEX_BITS + bits, radix);
+    true
+}
+
+/// Above this many points the voxel filter sorts the points themselves rather than hashing
+/// them: a hash table for a whole frame outgrows the caches, a radix sort streams.
+const SORT_ALL_ABOVE: usize = 1 << 16;
+
+/// The voxel filter for large clouds: `(voxel index, point number)` radix-sorted (stable, so
+/// each voxel's points stay in input order), then each run of one voxel averaged. `keys` are
+/// the points' packed voxel keys. `false` when the index and the number do not fit 64 bits.
+fn voxel_by_sorting_points(
+    points: &[Point3<f64>],
+    keys: &[u64],
+    items: &mut Vec<u64>,
+    radix: &mut RadixBuffers,
+    out: &mut Vec<Point3<f64>>,
+) -> bool {
+    if points.len() > 1 << INDEX_BITS || !sort_by_voxel(keys, items, radix) {
+        return false;
+    }
     let index = |it: u64| (it & ((1 << INDEX_BITS) - 1)) as usize;
     let mut run: Option<(u64, Vector3<f64>, u32)> = None;
     for &it in items.iter() {

@@ -275,9 +275,9 @@ fn child_direction(
     (d.norm() > 1e-6).then_some(d)
 }
 
-/// A limb's frame for joint angles `a` given its parent's frame, computed as
+/// A child's frame for joint angles `a` given its parent's frame, computed as
 /// [`BodyModel::forward_kinematics`] does (same operations, same values).
-fn limb_frame(
+fn child_frame(
     model: &BodyModel,
     part: Keypart,
     parent: &Isometry3<f64>,
@@ -306,9 +306,7 @@ fn child_cylinder_pose(
     parent: &Isometry3<f64>,
     a: [f64; 2],
 ) -> Isometry3<f64> {
-    let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
-    let frame =
-        parent * Isometry3::from_parts(Translation3::from(offset), joint_rotation(a[0], a[1]));
+    let frame = child_frame(model, part, parent, a);
     if part == Keypart::Head {
         frame * Isometry3::translation(0.0, 0.0, model.neck_length)
     } else {
@@ -571,10 +569,10 @@ fn ik_multistart(
     // `bound` (terms are non-negative, so the sum only grows; the margin keeps rounding
     // from cutting a candidate that would tie).
     let score = |au: [f64; 2], al: [f64; 2], bound: f64| -> Option<f64> {
-        let fu = limb_frame(model, upper, &parent, au);
+        let fu = child_frame(model, upper, &parent, au);
         let (cu, cl) = (
             limb_cylinder(model, upper, &fu),
-            limb_cylinder(model, lower, &limb_frame(model, lower, &fu, al)),
+            limb_cylinder(model, lower, &child_frame(model, lower, &fu, al)),
         );
         let n = sample.len() as f64;
         let cut = bound * n * (1.0 + 1e-9);
@@ -625,7 +623,7 @@ fn ik_multistart(
         let elbow = centre + (e1 * phi.cos() + e2 * phi.sin()) * h;
         let au = joint_angles_for_direction(upper, &parent.rotation, &(elbow - shoulder))?;
         let au = settings.limits.clamp(upper, au);
-        let f = limb_frame(model, upper, &parent, au);
+        let f = child_frame(model, upper, &parent, au);
         let wrist = shoulder + axis * reach;
         let al = joint_angles_for_direction(lower, &f.rotation, &(wrist - elbow))?;
         let al = settings.limits.clamp(lower, al);
@@ -684,8 +682,8 @@ fn resegment_chains(
             Vec::with_capacity(pooled.len()),
         );
         for _ in 0..settings.chain_rounds {
-            let fu = limb_frame(model, upper, &root, state.angles(upper).unwrap_or([0.0; 2]));
-            let fl = limb_frame(model, lower, &fu, state.angles(lower).unwrap_or([0.0; 2]));
+            let fu = child_frame(model, upper, &root, state.angles(upper).unwrap_or([0.0; 2]));
+            let fl = child_frame(model, lower, &fu, state.angles(lower).unwrap_or([0.0; 2]));
             let (cu, cl) = (
                 limb_cylinder(model, upper, &fu),
                 limb_cylinder(model, lower, &fl),
@@ -706,7 +704,7 @@ fn resegment_chains(
                 let parent = if part == upper {
                     root
                 } else {
-                    limb_frame(model, upper, &root, state.angles(upper).unwrap_or([0.0; 2]))
+                    child_frame(model, upper, &root, state.angles(upper).unwrap_or([0.0; 2]))
                 };
                 let start = state.angles(part).unwrap_or([0.0; 2]);
                 let (angles, outcome) = register_child(model, part, &parent, start, pts, settings);

@@ -643,10 +643,8 @@ struct GridBuffers {
     keys: Vec<VoxelKey>,
     /// Sparse layout: index triple of each cell.
     cell_keys: Vec<VoxelKey>,
-    /// Dense layout: `slot[linear index]` is `generation << 32 | cell id`; slots of other
-    /// generations are empty, so the array is not cleared between calls.
-    slot: Vec<u64>,
-    generation: u32,
+    /// Dense layout: `slot[linear index]` is the cell id (`u32::MAX` for empty).
+    slot: Vec<u32>,
     /// Dense layout: each cell's linear index.
     linear: Vec<usize>,
     /// Cell of each point.
@@ -726,28 +724,15 @@ impl CellGrid {
                     ((k.0 - origin.0) as usize * dy + (k.1 - origin.1) as usize) * dz
                         + (k.2 - origin.2) as usize
                 };
-                let size = (dims.0 * dims.1 * dims.2) as usize;
-                b.generation = b.generation.wrapping_add(1);
-                if b.generation == 0 {
-                    b.slot.clear();
-                    b.generation = 1;
-                }
-                if b.slot.len() < size {
-                    b.slot.resize(size, 0);
-                }
-                let gen = u64::from(b.generation) << 32;
+                b.slot.clear();
+                b.slot.resize((dims.0 * dims.1 * dims.2) as usize, u32::MAX);
                 for k in &b.keys {
                     let l = lin(k);
-                    let v = b.slot[l];
-                    let id = if v >> 32 == gen >> 32 {
-                        v as u32
-                    } else {
-                        let id = b.linear.len() as u32;
-                        b.slot[l] = gen | u64::from(id);
+                    if b.slot[l] == u32::MAX {
+                        b.slot[l] = b.linear.len() as u32;
                         b.linear.push(l);
-                        id
-                    };
-                    b.cell_of.push(id);
+                    }
+                    b.cell_of.push(b.slot[l]);
                 }
                 let linear_offsets = |r: Reach| {
                     r.offsets()
@@ -820,12 +805,11 @@ impl CellGrid {
                     Reach::All => all,
                 };
                 let (slot, l) = (&self.b.slot, self.b.linear[c]);
-                let gen = u64::from(self.b.generation);
                 // Branch-free compaction: occupancy is too irregular to predict.
                 for (&o, _) in offsets.iter().zip(0..124) {
                     let d = slot[l.wrapping_add(o)];
-                    out[n.min(123)] = d as u32;
-                    n += usize::from(d >> 32 == gen);
+                    out[n.min(123)] = d;
+                    n += usize::from(d != u32::MAX);
                 }
             }
             Layout::Sparse { ids, forward } => {

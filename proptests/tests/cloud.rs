@@ -128,7 +128,7 @@ proptest! {
     }
 
     /// One scratch kept across a run of clouds of varied size and extent (stale hash slots,
-    /// stale grid cells, buffers larger than needed) gives exactly what fresh memory gives.
+    /// buffers larger than needed) gives exactly what fresh memory gives.
     #[test]
     fn a_kept_scratch_changes_nothing(
         clouds in prop::collection::vec((surface_cloud(), 0.005f64..0.05), 1..6),

@@ -310,8 +310,7 @@ impl LabelImage {
         let mut painted = [0usize; Keypart::COUNT];
         for (t, c, (u0, u1, v0, v1)) in boxes {
             for v in v0 as usize..=v1 as usize {
-                // The row's run inside the convex quad, from its edges' crossings; the exact
-                // test then settles the run's end pixels.
+                // The row's run inside the convex quad, from its edges' crossings.
                 let y = v as f64;
                 let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
                 for i in 0..4 {
@@ -332,24 +331,19 @@ impl LabelImage {
                 if lo > hi {
                     continue;
                 }
-                let first = (lo.floor() - 1.0).max(u0) as usize;
-                let last = (hi.ceil() + 1.0).min(u1) as usize;
+                // The row meets the convex quad in [lo, hi]: pixels more than `EDGE_BAND`
+                // inside are in, those more than `EDGE_BAND` outside are out, and only the
+                // (rare) pixel centres within the band take the exact test.
+                let (first, last) = (
+                    ceil_i64(lo - EDGE_BAND).max(u0 as i64),
+                    floor_i64(hi + EDGE_BAND).min(u1 as i64),
+                );
                 if first > last {
                     continue;
                 }
                 let wv = v - rows.0 as usize;
                 let row = &mut labels[wv * ww..(wv + 1) * ww];
                 let c0 = cols.0 as i64;
-                // The row meets the convex quad in [lo, hi]: pixels more than `EDGE_BAND`
-                // inside are in, those more than `EDGE_BAND` outside are out, and only the
-                // (rare) pixel centres within the band take the exact test.
-                let (first, last) = (
-                    ceil_i64(lo - EDGE_BAND).max(first as i64),
-                    floor_i64(hi + EDGE_BAND).min(last as i64),
-                );
-                if first > last {
-                    continue;
-                }
                 let (i0, i1) = (
                     (floor_i64(lo + EDGE_BAND) + 1).max(first),
                     (ceil_i64(hi - EDGE_BAND) - 1).min(last),

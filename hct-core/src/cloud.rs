@@ -77,7 +77,7 @@ pub fn voxel_filter_with(
     let keys: Vec<VoxelKey> = points.iter().map(|p| voxel_key(p, inv)).collect();
     let mut idx: Vec<usize> = (0..points.len()).collect();
     idx.sort_by_key(|&i| (keys[i], i));
-    *out = centroids(points, &keys, idx.into_iter());
+    centroids(points, &keys, idx.into_iter(), out);
     Ok(())
 }
 
@@ -250,25 +250,7 @@ fn voxel_by_sorting_points(
         return false;
     }
     let index = |it: u64| (it & ((1 << INDEX_BITS) - 1)) as usize;
-    let mut run: Option<(u64, Vector3<f64>, u32)> = None;
-    for &it in items.iter() {
-        let p = &points[index(it)].coords;
-        match &mut run {
-            Some((cell, sum, n)) if *cell == it >> INDEX_BITS => {
-                *sum += p;
-                *n += 1;
-            }
-            _ => {
-                if let Some((_, sum, n)) = run {
-                    out.push(Point3::from(sum / f64::from(n)));
-                }
-                run = Some((it >> INDEX_BITS, *p, 1));
-            }
-        }
-    }
-    if let Some((_, sum, n)) = run {
-        out.push(Point3::from(sum / f64::from(n)));
-    }
+    centroids(points, keys, items.iter().map(|&it| index(it)), out);
     true
 }
 
@@ -353,14 +335,15 @@ fn radix_sort_u64(items: &mut Vec<u64>, from: u32, to: u32, buffers: &mut RadixB
     }
 }
 
-/// Centroids of the runs of equal keys in `order` (indices grouped by key).
-fn centroids(
+/// Appends to `out` the centroids of the runs of equal keys in `order` (point indices
+/// grouped by key), each summed in the order given.
+fn centroids<K: PartialEq + Copy>(
     points: &[Point3<f64>],
-    keys: &[VoxelKey],
+    keys: &[K],
     order: impl Iterator<Item = usize>,
-) -> Vec<Point3<f64>> {
-    let mut out = Vec::new();
-    let mut run: Option<(VoxelKey, Vector3<f64>, u32)> = None;
+    out: &mut Vec<Point3<f64>>,
+) {
+    let mut run: Option<(K, Vector3<f64>, u32)> = None;
     for i in order {
         match &mut run {
             Some((k, sum, n)) if *k == keys[i] => {
@@ -378,7 +361,6 @@ fn centroids(
     if let Some((_, sum, n)) = run {
         out.push(Point3::from(sum / f64::from(n)));
     }
-    out
 }
 
 /// The box's extent in cells per axis, when its cell count is at most `cap`.

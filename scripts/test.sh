@@ -52,7 +52,7 @@ cargo build --release --locked -p hct-bench --features ffi --examples
 
 echo "== examples run"
 cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >/dev/null
-cargo run --release --locked -q -p hct-core --example robots >/dev/null
+cargo run --release --locked -q -p hct-geom --example robots >/dev/null
 cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/snapshot >/dev/null
 cargo run --release --locked -q -p hct-gaze --example closed_loop >/dev/null
 cargo run --release --locked -q -p hct-bench --example occupancy -- --reps 1 >/dev/null

@@ -11,7 +11,7 @@ use std::hint::black_box;
 use criterion::{criterion_group, criterion_main, Criterion};
 use hct_core::body::CylinderDims;
 use hct_core::icp::{register_cylinder, Correspondence, IcpSettings, Update};
-use hct_core::synth::SplitMix64;
+use hct_core::rng::SplitMix64;
 use nalgebra::{Isometry3, Point3, Vector3};
 
 fn cloud(dims: &CylinderDims, n: usize, sigma: f64, truth: &Isometry3<f64>) -> Vec<Point3<f64>> {

@@ -2,7 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic)]
 
 use hct_core::heatmap::Heatmaps;
-use hct_core::synth::SplitMix64;
+use hct_core::rng::SplitMix64;
 use nalgebra::Point2;
 
 /// HRNet-W32's output size: 17 × 64 × 48.

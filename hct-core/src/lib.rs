@@ -1,33 +1,29 @@
 //! # hct-core
 //!
 //! The perception core of **hct** (hierarchically connected tree): the COCO-17 body model and
-//! its 24-DOF tree of cylinder keyparts, cameras, and keypoint state estimation from RGB-D
-//! frames seen by several cameras, after Ying, Huang & Dong, *Multi-View Active Sensing for
-//! Human-Robot Interaction via Hierarchically Connected Tree*.
+//! its 24-DOF tree of cylinder keyparts, and the estimation of that body from RGB-D frames
+//! seen by several cameras, after Ying, Huang & Dong, *Multi-View Active Sensing for
+//! Human-Robot Interaction via Hierarchically Connected Tree*. Geometry, the robot and the
+//! camera hardware are `hct-geom`'s, re-exported here at their usual paths.
+//!
+//! The folders follow Algorithm 1 and the layers go one way (each uses only those above it):
 //!
 //! | module | paper |
 //! |---|---|
 //! | [`body`] | section 3.1, Table 1: keypoints, keyparts, the tree, body model, forward kinematics |
-//! | [`camera`] | Eq. 7 (back-projection), projection, field of view |
-//! | [`heatmap`] | Eq. 2–4: heatmap argmax and confidence, crop transform |
-//! | [`presence`] | Eq. 5 and 11: sliding-window presence |
-//! | [`depth`] | Eq. 6: depth slice |
-//! | [`fusion`] | Eq. 8–10: confidence-weighted multi-camera fusion |
-//! | [`keypart`] | Eq. 11–13: mask keypoints, trapezoids, depth-ordered label images, cloud extraction |
-//! | [`cloud`] | voxel filter, pass-through, Euclidean clustering, robot-point removal |
-//! | [`pipeline`] | Algorithm 1, lines 1–13: composable stages behind traits |
-//! | [`icp`] | Eq. 1: ICP of a keypart cloud to its cylinder, closed-form rigid update |
-//! | [`robot`] | URDF/SRDF robots: kinematic tree, limits, forward kinematics, capsule envelopes |
-//! | [`geometry`], [`mesh`] | capsules and bounding-capsule fitting; STL meshes |
-//! | [`tree`] | section 4.1: supplementation, hierarchical estimation with joint constraints and limits |
-//! | [`synth`] | seeded synthetic frames for examples, tests and benches |
+//! | [`keypoints`] | section 4.2, lines 1–13: [`heatmap`] (Eq. 2–4), [`presence`] (Eq. 5, 11), [`depth`] (Eq. 6), lift (Eq. 7), [`fusion`] (Eq. 8–10), the detector seam and the estimator |
+//! | [`keyparts`] | sections 3.3, 4.3, lines 14–21: masks (Eq. 12–13), label images and clouds, [`cloud`] preprocessing, [`icp`] (Eq. 1) |
+//! | [`tree`] | section 4.1, lines 22–28: supplementation, hierarchical estimation with joint constraints and limits, the keypart stage of a frame |
+//! | [`pipeline`] | the stages' seams and drivers in one place |
+//! | `synth` (feature `synth`) | seeded synthetic frames for examples, tests and benches |
+//! | [`camera`], [`mount`], [`robot`], [`shape`], [`query`], [`fit`], [`mesh`], [`math`], [`rng`], [`error`] | hct-geom's modules, re-exported |
 //!
 //! Equation numbers follow the paper's LaTeX source order; `spec/equations.md` maps each to
 //! its function and property test, and gives the issues' numbering (one higher) beside it.
 //!
 //! ```
 //! use hct_core::{pipeline::{CameraView, KeypointEstimator}, synth};
-//! let mut rng = synth::SplitMix64::new(1);
+//! let mut rng = hct_core::rng::SplitMix64::new(1);
 //! let cameras = synth::camera_rig(2)?;
 //! let pose = synth::default_pose(&synth::random_person(&mut rng))?;
 //! let depth: Vec<_> = cameras.iter().map(|c| synth::render_depth(c, &pose, 0.0)).collect::<Result<_, _>>()?;
@@ -41,22 +37,30 @@
 //! ```
 
 pub mod body;
-pub mod camera;
-pub mod cloud;
-pub mod depth;
-pub mod error;
-pub mod fusion;
-pub mod geometry;
-pub mod heatmap;
-pub mod icp;
-pub mod keypart;
-pub mod math;
-pub mod mesh;
-pub mod mount;
+pub mod keyparts;
+pub mod keypoints;
 pub mod pipeline;
-pub mod presence;
-pub mod robot;
+#[cfg(feature = "synth")]
 pub mod synth;
 pub mod tree;
+
+pub use hct_geom::{camera, error, fit, math, mesh, mount, query, rng, robot, shape};
+pub use keyparts::{cloud, icp};
+pub use keypoints::{depth, fusion, heatmap, presence};
+
+/// The former home of the capsule and its queries, re-exported from hct-geom
+/// ([`shape`], [`query`], [`fit`]).
+pub mod geometry {
+    pub use hct_geom::fit::{fit_capsule, fit_capsules};
+    pub use hct_geom::query::segment_segment_distance;
+    pub use hct_geom::shape::Capsule;
+}
+
+/// The former home of the keypart masks, label images and cloud extraction, re-exported from
+/// [`keyparts::masks`] and [`keyparts::labels`].
+pub mod keypart {
+    pub use crate::keyparts::labels::*;
+    pub use crate::keyparts::masks::*;
+}
 
 pub use error::{HctError, Result};

@@ -9,47 +9,12 @@
 use nalgebra::{Point2, Point3, Vector3};
 
 use crate::body::{BodyModel, BodyPose, BodyState, CylinderPose, Keypart, Keypoint};
-use crate::camera::{Camera, Intrinsics};
-use crate::depth::{is_valid_depth, DepthImage};
-use crate::error::Result;
-use crate::heatmap::{Detections2D, Keypoint2D};
-
-/// SplitMix64: a small, fast, seedable generator (Steele, Lea & Flood 2014).
-#[derive(Debug, Clone)]
-pub struct SplitMix64(u64);
-
-impl SplitMix64 {
-    /// A generator from a seed; the same seed gives the same sequence.
-    pub fn new(seed: u64) -> Self {
-        SplitMix64(seed)
-    }
-
-    /// The next 64 random bits.
-    pub fn next_u64(&mut self) -> u64 {
-        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-        let mut z = self.0;
-        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-        z ^ (z >> 31)
-    }
-
-    /// Uniform in `[0, 1)`.
-    pub fn uniform(&mut self) -> f64 {
-        (self.next_u64() >> 11) as f64 * (1.0 / (1u64 << 53) as f64)
-    }
-
-    /// Uniform in `[lo, hi)`.
-    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
-        lo + (hi - lo) * self.uniform()
-    }
-
-    /// Standard normal (Box–Muller).
-    pub fn normal(&mut self) -> f64 {
-        let u1 = 1.0 - self.uniform(); // (0, 1]
-        let u2 = self.uniform();
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
-    }
-}
+use crate::keypoints::depth::{is_valid_depth, DepthImage};
+use crate::keypoints::heatmap::{Detections2D, Keypoint2D};
+use hct_geom::camera::{Camera, Intrinsics};
+use hct_geom::error::Result;
+use hct_geom::query::ray_capped_cylinder;
+pub use hct_geom::rng::SplitMix64;
 
 /// `n` D435 cameras (640×480) on a circle of radius 2.5 m at 1.8 m height, spread over the
 /// half-plane in front of a person at the origin, all looking at `(0, 0, 1.0)`.
@@ -104,43 +69,7 @@ pub fn ray_cylinder_depth(
 ) -> Option<f64> {
     let k = camera.intrinsics();
     let d = Vector3::new((pixel.x - k.cx) / k.fx, (pixel.y - k.cy) / k.fy, 1.0);
-    hit(&d, cylinder)
-}
-
-/// Ray `t·d` (origin at the camera, `d.z = 1`, so `t` is depth) against a capped cylinder in
-/// the camera frame.
-fn hit(d: &Vector3<f64>, c: &CylinderPose) -> Option<f64> {
-    let a = c.axis.into_inner();
-    let w = -c.base.coords; // origin − base
-    let (da, wa) = (d.dot(&a), w.dot(&a));
-    let dp = d - a * da;
-    let wp = w - a * wa;
-    let r2 = c.radius * c.radius;
-    let mut best = f64::INFINITY;
-    let qa = dp.norm_squared();
-    if qa > 1e-18 {
-        let qb = 2.0 * wp.dot(&dp);
-        let qc = wp.norm_squared() - r2;
-        let disc = qb * qb - 4.0 * qa * qc;
-        if disc >= 0.0 {
-            let sq = disc.sqrt();
-            for t in [(-qb - sq) / (2.0 * qa), (-qb + sq) / (2.0 * qa)] {
-                let s = wa + t * da;
-                if t > 0.0 && (0.0..=c.length).contains(&s) && t < best {
-                    best = t;
-                }
-            }
-        }
-    }
-    if da.abs() > 1e-18 {
-        for s in [0.0, c.length] {
-            let t = (s - wa) / da;
-            if t > 0.0 && t < best && (wp + dp * t).norm_squared() <= r2 {
-                best = t;
-            }
-        }
-    }
-    best.is_finite().then_some(best)
+    ray_capped_cylinder(&d, cylinder)
 }
 
 /// Renders the depth image of the cylinder body in front of a flat background at
@@ -188,7 +117,7 @@ pub fn render_depth(camera: &Camera, pose: &BodyPose, background: f32) -> Result
             let dy = (v as f64 - k.cy) / k.fy;
             for u in u0..=u1 {
                 let d = Vector3::new((u as f64 - k.cx) / k.fx, dy, 1.0);
-                if let Some(t) = hit(&d, &c) {
+                if let Some(t) = ray_capped_cylinder(&d, &c) {
                     let cell = &mut data[v * w + u];
                     let t = t as f32;
                     // Keep the nearest surface; a cell without data (0 or NaN) takes any hit.
@@ -253,7 +182,7 @@ pub struct SyntheticFrame {
     /// The last frame's detections per camera.
     pub detections: Vec<Detections2D>,
     /// The estimator's output for the last frame.
-    pub keypoints: crate::pipeline::KeypointFrame,
+    pub keypoints: crate::keypoints::estimator::KeypointFrame,
 }
 
 impl SyntheticFrame {
@@ -267,7 +196,7 @@ impl SyntheticFrame {
             .iter()
             .map(|c| render_depth(c, &pose, 0.0))
             .collect::<Result<Vec<_>>>()?;
-        let mut est = crate::pipeline::KeypointEstimator::paper(cameras)?;
+        let mut est = crate::keypoints::estimator::KeypointEstimator::paper(cameras)?;
         let mut detections = Vec::new();
         let mut keypoints = None;
         for _ in 0..frames.max(1) {
@@ -276,7 +205,7 @@ impl SyntheticFrame {
                 .map(|c| self::detections(c, &pose, 0.9, 1.0, &mut rng))
                 .collect::<Result<Vec<_>>>()?;
             let views: Vec<_> = (0..cameras)
-                .map(|i| crate::pipeline::CameraView {
+                .map(|i| crate::keypoints::estimator::CameraView {
                     camera: &cams[i],
                     depth: &depth[i],
                     detections: &detections[i],
@@ -296,9 +225,9 @@ impl SyntheticFrame {
     }
 
     /// The last frame's camera views.
-    pub fn views(&self) -> Vec<crate::pipeline::CameraView<'_>> {
+    pub fn views(&self) -> Vec<crate::keypoints::estimator::CameraView<'_>> {
         (0..self.cameras.len())
-            .map(|i| crate::pipeline::CameraView {
+            .map(|i| crate::keypoints::estimator::CameraView {
                 camera: &self.cameras[i],
                 depth: &self.depth[i],
                 detections: &self.detections[i],

@@ -180,7 +180,7 @@ fn rest_to_rest_segments_are_straight_whatever_the_limits() {
         acceleration: vec![5.0; 7],
         jerk: vec![50.0; 7],
     };
-    let mut rng = hct_core::synth::SplitMix64::new(3);
+    let mut rng = hct_geom::rng::SplitMix64::new(3);
     for _ in 0..50 {
         let a: Vec<f64> = (0..7).map(|_| rng.range(-2.0, 2.0)).collect();
         let b: Vec<f64> = (0..7).map(|_| rng.range(-2.0, 2.0)).collect();

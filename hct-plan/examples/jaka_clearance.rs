@@ -2,7 +2,7 @@
 //! under the capsule envelopes, and which link pairs collide most.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
 use hct_plan::world::segment_segment_distance;
 
 fn main() {
@@ -13,7 +13,7 @@ fn main() {
         .enumerate()
         .flat_map(|(l, c)| c.iter().map(move |c| (l, *c)))
         .collect();
-    let mut rng = hct_core::synth::SplitMix64::new(1);
+    let mut rng = hct_geom::rng::SplitMix64::new(1);
     let mut counts = std::collections::BTreeMap::new();
     let n = 2000;
     let mut free = 0;

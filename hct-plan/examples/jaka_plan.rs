@@ -11,7 +11,7 @@
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
 use hct_plan::{
     planner_by_name, CollisionWorld, DiscreteMotion, IterationLimit, Obstacle, OnSolution, Problem,
     Termination, Validity,
@@ -40,7 +40,7 @@ fn main() -> Result<(), hct_plan::PlanError> {
         .collect();
     // Seeded search for poses with the tool in front of the arm on either side of the box.
     let tip = world.robot().link_index("Link_6").expect("JAKA has Link_6");
-    let mut rng = hct_core::synth::SplitMix64::new(seed as u64);
+    let mut rng = hct_geom::rng::SplitMix64::new(seed as u64);
     let mut pick = |side: f64| -> Result<Vec<f64>, hct_plan::PlanError> {
         let q = world.sample_valid(&bounds, &mut rng, 0.03, 1_000_000, |_, poses| {
             let t = poses[tip].translation.vector;

@@ -12,7 +12,7 @@
 
 use std::sync::Arc;
 
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
 use hct_plan::occupancy::{CellState, OccupancyMap, OccupancySettings};
 use hct_plan::{CollisionWorld, StateValidator};
 use nalgebra::Point3;

@@ -54,7 +54,7 @@ pub enum PlanError {
     Smoothing(String),
     /// An error from hct-core (robot model, geometry).
     #[error(transparent)]
-    Core(#[from] hct_core::HctError),
+    Core(#[from] hct_geom::HctError),
 }
 
 /// `Result` with [`PlanError`].

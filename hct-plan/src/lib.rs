@@ -1,6 +1,6 @@
 //! # hct-plan
 //!
-//! Motion planning for hct, in OMPL's shape (see `../shared/style.md`):
+//! Motion planning for hct, in OMPL's shape:
 //!
 //! * a [`Problem`] (joint bounds, start, goals), validated into an [`Err`](PlanError) when
 //!   malformed;
@@ -19,6 +19,7 @@
 //! [`OccupancyMap`] (OctoMap's log-odds semantics on a sparse block grid) that the
 //! [`CollisionWorld`] checks the arm against.
 
+pub mod bound;
 pub mod certified;
 pub mod error;
 #[cfg(feature = "mesh")]
@@ -33,7 +34,8 @@ pub mod smooth;
 pub mod validity;
 pub mod world;
 
-pub use certified::{Certified, CertifiedMotion, MotionBound};
+pub use bound::MotionBound;
+pub use certified::{Certified, CertifiedMotion};
 pub use error::{PlanError, Result};
 pub use occupancy::{CellState, InsertStats, OccupancyMap, OccupancySettings};
 pub use problem::{

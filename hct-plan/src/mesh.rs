@@ -13,7 +13,7 @@
 
 use std::sync::Arc;
 
-use hct_core::robot::{Geometry, Robot};
+use hct_geom::robot::{Geometry, Robot};
 use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 use parry3d_f64::math::{Pose, Rotation, Vector};
 use parry3d_f64::query;

@@ -11,7 +11,7 @@
 
 use std::path::Path;
 
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
 use nalgebra::{Isometry3, Point3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use serde::Deserialize;
 

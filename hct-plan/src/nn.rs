@@ -98,7 +98,7 @@ impl KdTree {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use hct_core::synth::SplitMix64;
+    use hct_geom::rng::SplitMix64;
 
     #[test]
     fn matches_brute_force() {

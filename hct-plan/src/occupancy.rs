@@ -27,12 +27,12 @@
 use std::collections::HashMap;
 use std::hash::{BuildHasherDefault, Hasher};
 
-use hct_core::geometry::Capsule;
+use hct_geom::shape::Capsule;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{PlanError, Result};
-use crate::world::segment_box_distance;
+use hct_geom::query::segment_box_distance;
 
 /// Map settings: OctoMap's parameters and their defaults, plus the range and aging options.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -288,7 +288,7 @@ impl OccupancyMap {
             if v.is_nan() || v.abs() >= MAX_KEY {
                 return None;
             }
-            k[i] = hct_core::math::floor_i64(v) as i32;
+            k[i] = hct_geom::math::floor_i64(v) as i32;
         }
         Some(k)
     }

@@ -3,7 +3,7 @@
 
 use std::time::Instant;
 
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
 
 use crate::error::{PlanError, Result};
 use crate::nn::KdTree;

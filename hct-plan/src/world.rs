@@ -5,8 +5,8 @@
 use std::ops::ControlFlow;
 use std::sync::Arc;
 
-use hct_core::geometry::Capsule;
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
+use hct_geom::shape::{Capsule, Cylinder};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
@@ -156,15 +156,13 @@ impl Obstacle {
     }
 }
 
-pub use hct_core::geometry::segment_segment_distance;
+pub use hct_geom::query::{segment_box_distance, segment_segment_distance};
 
-/// The person's keypart cylinders (hct-core's registered [`BodyPose`]) as obstacles, each
-/// grown by `padding` metres in radius and at both ends: solid cylinders (the broad phase
-/// checks their enclosing capsules, a narrow phase the cylinders). Errors on a negative or
-/// non-finite padding or a degenerate cylinder.
-///
-/// [`BodyPose`]: hct_core::body::BodyPose
-pub fn person_obstacles(pose: &hct_core::body::BodyPose, padding: f64) -> Result<Vec<Obstacle>> {
+/// The person's keypart cylinders (the `cylinders` of hct-core's registered `BodyPose`) as
+/// obstacles, each grown by `padding` metres in radius and at both ends: solid cylinders (the
+/// broad phase checks their enclosing capsules, a narrow phase the cylinders). Errors on a
+/// negative or non-finite padding or a degenerate cylinder.
+pub fn person_obstacles(cylinders: &[Cylinder], padding: f64) -> Result<Vec<Obstacle>> {
     if !(padding.is_finite() && padding >= 0.0) {
         return Err(PlanError::InvalidParameter {
             name: "padding".to_owned(),
@@ -172,7 +170,7 @@ pub fn person_obstacles(pose: &hct_core::body::BodyPose, padding: f64) -> Result
             reason: "must be finite and >= 0".to_owned(),
         });
     }
-    pose.cylinders
+    cylinders
         .iter()
         .map(|c| {
             let centre = c.base + c.axis.into_inner() * (0.5 * c.length);
@@ -239,71 +237,6 @@ pub trait NarrowPhase: std::fmt::Debug + Send + Sync {
     ) -> f64;
 }
 
-/// Distance from segment `a b` to the axis-aligned box `[-half, half]` (0 if they meet),
-/// exactly: along the segment the squared distance is a convex piecewise quadratic whose
-/// pieces change where a coordinate crosses a face plane; each piece is minimised in closed
-/// form.
-pub fn segment_box_distance(a: &Point3<f64>, b: &Point3<f64>, half: &Vector3<f64>) -> f64 {
-    let d = b - a;
-    let mut cuts = [0.0f64; 8];
-    let mut n = 0;
-    cuts[n] = 0.0;
-    n += 1;
-    for i in 0..3 {
-        if d[i].abs() > 1e-18 {
-            for s in [-1.0, 1.0] {
-                let t = (s * half[i] - a[i]) / d[i];
-                if t > 0.0 && t < 1.0 {
-                    cuts[n] = t;
-                    n += 1;
-                }
-            }
-        }
-    }
-    cuts[n] = 1.0;
-    n += 1;
-    let cuts = &mut cuts[..n];
-    cuts.sort_by(f64::total_cmp);
-    let g = |t: f64| -> f64 {
-        (0..3)
-            .map(|i| {
-                let p = a[i] + d[i] * t;
-                let o = (p.abs() - half[i]).max(0.0);
-                o * o
-            })
-            .sum()
-    };
-    let mut best = g(0.0).min(g(1.0));
-    for w in cuts.windows(2) {
-        let (t0, t1) = (w[0], w[1]);
-        if t1 <= t0 {
-            continue;
-        }
-        let tm = 0.5 * (t0 + t1);
-        // On this piece each axis is below, inside or above its slab: a fixed quadratic.
-        let (mut qa, mut qb) = (0.0, 0.0);
-        for i in 0..3 {
-            let p = a[i] + d[i] * tm;
-            let s = if p > half[i] {
-                1.0
-            } else if p < -half[i] {
-                -1.0
-            } else {
-                continue;
-            };
-            qa += d[i] * d[i];
-            qb += 2.0 * d[i] * (a[i] - s * half[i]);
-        }
-        let t = if qa > 0.0 {
-            (-qb / (2.0 * qa)).clamp(t0, t1)
-        } else {
-            t0
-        };
-        best = best.min(g(t));
-    }
-    best.sqrt()
-}
-
 /// A robot, its padded capsules, and static obstacles.
 #[derive(Debug, Clone)]
 pub struct CollisionWorld {
@@ -325,7 +258,7 @@ pub struct CollisionWorld {
     /// The exact check of pairs the capsules say touch.
     pub(crate) narrow: Option<Arc<dyn NarrowPhase>>,
     /// Speed bounds for certified motion checking.
-    pub(crate) bound: crate::certified::MotionBound,
+    pub(crate) bound: crate::bound::MotionBound,
 }
 
 /// How far [`CollisionWorld::clearance`] looks for occupied map cells beyond a capsule's
@@ -350,7 +283,7 @@ impl CollisionWorld {
             .enumerate()
             .flat_map(|(l, caps)| caps.iter().map(move |c| (l, c.padded(padding))))
             .collect();
-        let bound = crate::certified::MotionBound::new(&robot, padding);
+        let bound = crate::bound::MotionBound::new(&robot, padding);
         let mut self_pairs = Vec::new();
         for i in 0..capsules.len() {
             for j in i + 1..capsules.len() {
@@ -406,7 +339,7 @@ impl CollisionWorld {
     /// standing on its pedestal. Errors on an unknown link or obstacle.
     pub fn allow_contact(&mut self, link: &str, obstacle: usize) -> Result<()> {
         let l = self.robot.link_index(link).ok_or_else(|| {
-            PlanError::Core(hct_core::HctError::Unknown {
+            PlanError::Core(hct_geom::HctError::Unknown {
                 what: "link",
                 name: link.to_owned(),
             })
@@ -569,7 +502,7 @@ impl CollisionWorld {
     pub fn sample_valid(
         &self,
         bounds: &[(f64, f64)],
-        rng: &mut hct_core::synth::SplitMix64,
+        rng: &mut hct_geom::rng::SplitMix64,
         min_clearance: f64,
         tries: usize,
         accept: impl Fn(&[f64], &[Isometry3<f64>]) -> bool,

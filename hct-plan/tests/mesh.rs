@@ -5,8 +5,8 @@
 
 use std::sync::Arc;
 
-use hct_core::robot::Robot;
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
+use hct_geom::robot::Robot;
 use hct_plan::mesh::{audit_path, MeshModel};
 use hct_plan::{
     Certified, CertifiedMotion, CollisionWorld, DiscreteMotion, MotionValidator, Obstacle,

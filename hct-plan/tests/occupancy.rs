@@ -5,7 +5,7 @@
 
 use std::sync::Arc;
 
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
 use hct_plan::occupancy::{logit, CellState, OccupancyMap, OccupancySettings};
 use hct_plan::{CollisionWorld, StateValidator};
 use nalgebra::Point3;
@@ -221,7 +221,7 @@ fn the_person_becomes_padded_cylinders_the_arm_is_checked_against() {
         ..BodyState::default()
     };
     let pose = model.forward_kinematics(&state).unwrap();
-    let obstacles = hct_plan::person_obstacles(&pose, 0.05).unwrap();
+    let obstacles = hct_plan::person_obstacles(&pose.cylinders, 0.05).unwrap();
     assert_eq!(obstacles.len(), 10);
     // Each cylinder's enclosing capsule contains the keypart's axis end points.
     for (o, c) in obstacles.iter().zip(&pose.cylinders) {
@@ -235,5 +235,5 @@ fn the_person_becomes_padded_cylinders_the_arm_is_checked_against() {
     // Reaching forward into the person is invalid; pointing away is fine.
     assert!(!world.is_valid(&[0.0, 1.2, -1.0, 0.5, 1.57, 0.0]));
     assert!(world.is_valid(&[3.0, 1.2, -1.0, 0.5, 1.57, 0.0]));
-    assert!(hct_plan::person_obstacles(&pose, -1.0).is_err());
+    assert!(hct_plan::person_obstacles(&pose.cylinders, -1.0).is_err());
 }

@@ -2,7 +2,7 @@
 //! input, determinism, the registry.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_core::robot::Robot;
+use hct_geom::robot::Robot;
 use hct_plan::{
     planner_by_name, CollisionWorld, DiscreteMotion, FnState, IterationLimit, Obstacle, OnSolution,
     PlanError, PlanStatus, Problem, Termination, TimeLimit, Validity,
@@ -169,7 +169,7 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
         .collect();
     // Seeded search for a valid pose with the tool in front of the arm on each side of the box.
     let tip = world.robot().link_index("Link_6").unwrap();
-    let mut rng = hct_core::synth::SplitMix64::new(5);
+    let mut rng = hct_geom::rng::SplitMix64::new(5);
     let mut pick = |side: f64| {
         world
             .sample_valid(&bounds, &mut rng, 0.03, 100_000, |_, poses| {
@@ -226,7 +226,7 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
     assert!(world
         .sample_valid(
             &bounds[..3],
-            &mut hct_core::synth::SplitMix64::new(1),
+            &mut hct_geom::rng::SplitMix64::new(1),
             0.0,
             10,
             |_, _| true
@@ -236,7 +236,7 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
         world
             .sample_valid(
                 &bounds,
-                &mut hct_core::synth::SplitMix64::new(1),
+                &mut hct_geom::rng::SplitMix64::new(1),
                 0.0,
                 10,
                 |_, _| false

@@ -2,7 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
 use hct_sim::cell::Cell;
 use hct_sim::render::render;
 use hct_sim::scene::Scene;

@@ -10,17 +10,17 @@ use nalgebra::{Isometry3, Point2, Point3, Translation3, UnitQuaternion, Vector3}
 
 use hct_core::body::{BodyPose, BodyState, Keypart, Keypoint};
 use hct_core::camera::{Camera, Intrinsics};
-use hct_core::geometry::Capsule;
 use hct_core::mount::{PanTiltLimits, PanTiltMount, PanTiltState};
 use hct_core::pipeline::RgbdFrame;
 use hct_core::robot::Robot;
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
+use hct_geom::shape::Capsule;
 
 use crate::error::{Result, SimError};
 use crate::person::{human_shapes, Motion};
 use crate::render::{render, Surface, World};
 use crate::scene::Scene;
-use crate::shape::Shape;
+use hct_geom::shape::Solid;
 
 /// How a keypoint appears to one camera.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -89,7 +89,7 @@ pub struct Cell {
     intrinsics: Vec<Intrinsics>,
     states: Vec<PanTiltState>,
     errors: Vec<(f64, f64)>,
-    furniture: Vec<Shape>,
+    furniture: Vec<Solid>,
     motion: Motion,
     rng: SplitMix64,
     frame: usize,
@@ -165,7 +165,7 @@ impl Cell {
             .cell
             .boxes
             .iter()
-            .map(|b| Shape::Cuboid {
+            .map(|b| Solid::Cuboid {
                 pose: Isometry3::from_parts(
                     Translation3::new(b.center[0], b.center[1], b.center[2]),
                     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), b.yaw.to_radians()),
@@ -261,14 +261,14 @@ impl Cell {
     /// The solid world at time `t` with the person in `state` (for rendering and queries).
     pub fn world(&self, q: &[f64], pose: &BodyPose) -> Result<World> {
         let c = &self.scene.cell;
-        let mut solids: Vec<(Shape, Surface)> = self
+        let mut solids: Vec<(Solid, Surface)> = self
             .furniture
             .iter()
             .map(|s| (*s, Surface::Furniture))
             .collect();
         for cap in self.robot_envelopes(q, 0.0)? {
             solids.push((
-                Shape::RoundCone {
+                Solid::RoundCone {
                     a: cap.a,
                     b: cap.b,
                     ra: cap.radius,

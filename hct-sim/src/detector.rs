@@ -14,8 +14,8 @@ use nalgebra::Point2;
 use hct_core::body::Keypoint;
 use hct_core::heatmap::{CropTransform, Heatmaps};
 use hct_core::pipeline::{HeatmapModel, RgbdFrame};
-use hct_core::synth::SplitMix64;
 use hct_core::{HctError, Result};
+use hct_geom::rng::SplitMix64;
 
 use crate::cell::{CameraTruth, FrameTruth, Visibility};
 use crate::scene::DetectorSpec;

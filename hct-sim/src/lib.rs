@@ -25,6 +25,6 @@ pub mod error;
 pub mod person;
 pub mod render;
 pub mod scene;
-pub mod shape;
+pub use hct_geom::shape;
 
 pub use error::{Result, SimError};

@@ -12,11 +12,11 @@
 use nalgebra::{Point3, UnitQuaternion, Vector3};
 
 use hct_core::body::{BodyModel, BodyPose, BodyState, Keypart, Keypoint};
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
 
 use crate::error::{Result, SimError};
 use crate::scene::{part_by_name, PersonSpec};
-use crate::shape::Shape;
+use hct_geom::shape::Solid;
 
 /// One keyframe after variation, in radians.
 #[derive(Debug, Clone, PartialEq)]
@@ -203,19 +203,19 @@ impl Motion {
 }
 
 /// The solids of a human body around the skeleton `pose` of a person of `height` metres.
-pub fn human_shapes(pose: &BodyPose, height: f64) -> Vec<Shape> {
+pub fn human_shapes(pose: &BodyPose, height: f64) -> Vec<Solid> {
     let h = height;
     let kp = |k: Keypoint| pose.keypoint(k);
     let torso = &pose.frames[Keypart::Torso.index()];
     let up = torso.rotation * Vector3::z();
     let fwd = torso.rotation * Vector3::x();
-    let cone = |a: Point3<f64>, b: Point3<f64>, ra: f64, rb: f64| Shape::RoundCone {
+    let cone = |a: Point3<f64>, b: Point3<f64>, ra: f64, rb: f64| Solid::RoundCone {
         a,
         b,
         ra: ra * h,
         rb: rb * h,
     };
-    let ell = |c: Point3<f64>, rot: UnitQuaternion<f64>, r: [f64; 3]| Shape::Ellipsoid {
+    let ell = |c: Point3<f64>, rot: UnitQuaternion<f64>, r: [f64; 3]| Solid::Ellipsoid {
         center: c,
         rotation: rot,
         radii: Vector3::new(r[0] * h, r[1] * h, r[2] * h),
@@ -296,8 +296,8 @@ mod tests {
             let lowest = shapes
                 .iter()
                 .map(|s| match *s {
-                    Shape::RoundCone { a, b, ra, rb } => (a.z - ra).min(b.z - rb),
-                    Shape::Ellipsoid {
+                    Solid::RoundCone { a, b, ra, rb } => (a.z - ra).min(b.z - rb),
+                    Solid::Ellipsoid {
                         center,
                         rotation,
                         radii,
@@ -309,7 +309,7 @@ mod tests {
                             .sqrt();
                         center.z - e
                     }
-                    Shape::Cuboid { .. } => f64::INFINITY,
+                    Solid::Cuboid { .. } => f64::INFINITY,
                 })
                 .fold(f64::INFINITY, f64::min);
             assert!(lowest > -0.03 && lowest < 0.03, "{lowest}");

@@ -1,7 +1,7 @@
 //! Depth rendering of the cell by ray casting, with the RealSense D435 error model.
 //!
 //! The room is the inside of a box (floor, walls, ceiling); furniture, the arm's link
-//! envelopes and the person's solids are [`Shape`]s. Per camera each solid is ray-cast only
+//! envelopes and the person's solids are [`Solid`]s. Per camera each solid is ray-cast only
 //! inside the pixel rectangle of its axis-aligned bounding box in the camera frame, front to
 //! back; the room is then solved in closed form for the pixels no solid covers (the nearest
 //! wall is `1 / max_i(den_i / num_i)` with `den_i` affine in the pixel: one division). Noise: `σ_z = z² s / (f B)` (`sensors.md`), holes on the far side of
@@ -11,11 +11,11 @@ use nalgebra::{Point3, Vector3};
 
 use hct_core::camera::Camera;
 use hct_core::depth::DepthImage;
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
 
 use crate::error::Result;
 use crate::scene::DepthNoiseSpec;
-use crate::shape::{RayCaster, Shape};
+use hct_geom::shape::{RayCaster, Solid};
 
 /// What a pixel or a ray hit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
@@ -39,7 +39,7 @@ pub struct World {
     /// Room interior, upper corner.
     pub room_max: Point3<f64>,
     /// The solids and what they are.
-    pub solids: Vec<(Shape, Surface)>,
+    pub solids: Vec<(Solid, Surface)>,
 }
 
 impl World {
@@ -133,7 +133,7 @@ pub fn render(
 
     // Solids, in the camera frame, inside their bounding rectangles.
     let origin = Point3::origin();
-    let mut solids: Vec<(Shape, Surface, Point3<f64>, Vector3<f64>)> = world
+    let mut solids: Vec<(Solid, Surface, Point3<f64>, Vector3<f64>)> = world
         .solids
         .iter()
         .map(|(shape, kind)| {

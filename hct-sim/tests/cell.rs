@@ -28,7 +28,7 @@ fn depth_noise_grows_with_the_square_of_range() {
         .camera(cell.intrinsics()[0], s.pan, s.tilt)
         .unwrap();
     let truth = render(&cam, &world, None).unwrap().depth;
-    let mut rng = hct_core::synth::SplitMix64::new(9);
+    let mut rng = hct_geom::rng::SplitMix64::new(9);
     let spec = noisy.depth;
     let n = render(&cam, &world, Some((&spec, &mut rng))).unwrap().depth;
     // Binned relative error: var(dz) / z^4 is the model's constant (s / (f B))^2.

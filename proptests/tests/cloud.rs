@@ -72,7 +72,7 @@ fn surface_cloud() -> impl Strategy<Value = (Vec<nalgebra::Point3<f64>>, f64)> {
         prop::bool::ANY,
     )
         .prop_map(|(patches, tol, seed, far)| {
-            let mut rng = hct_core::synth::SplitMix64::new(seed);
+            let mut rng = hct_core::rng::SplitMix64::new(seed);
             let mut pts = Vec::new();
             for (k, (c, size, tilt, sphere)) in patches.into_iter().enumerate() {
                 // A far patch puts the cloud's box beyond any dense grid.
@@ -83,7 +83,7 @@ fn surface_cloud() -> impl Strategy<Value = (Vec<nalgebra::Point3<f64>>, f64)> {
                     for j in -n..=n {
                         let (u, v) = (f64::from(i) * step, f64::from(j) * step);
                         let jitter =
-                            |r: &mut hct_core::synth::SplitMix64| (r.uniform() - 0.5) * tol * 0.6;
+                            |r: &mut hct_core::rng::SplitMix64| (r.uniform() - 0.5) * tol * 0.6;
                         let w = if sphere {
                             (u * u + v * v) / (2.0 * size)
                         } else {
@@ -188,7 +188,7 @@ proptest! {
 /// hash path: both give the map of voxels' centroids, bit for bit.
 #[test]
 fn large_clouds_sort_their_points() {
-    let mut rng = hct_core::synth::SplitMix64::new(11);
+    let mut rng = hct_core::rng::SplitMix64::new(11);
     let pts: Vec<nalgebra::Point3<f64>> = (0..90_000)
         .map(|_| {
             nalgebra::Point3::new(

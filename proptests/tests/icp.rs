@@ -3,7 +3,7 @@
 
 use hct_core::body::CylinderDims;
 use hct_core::icp::{register_cylinder, rigid_fit, Correspondence, IcpSettings, IcpStatus};
-use hct_core::synth::SplitMix64;
+use hct_core::rng::SplitMix64;
 use hct_proptests::{isometry, unit_vector};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use proptest::prelude::*;

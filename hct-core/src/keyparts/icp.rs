@@ -19,7 +19,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Rotation3, Translation3, UnitQuaterni
 use serde::{Deserialize, Serialize};
 
 use crate::body::CylinderDims;
-use crate::error::{ensure_finite, HctError, Result};
+use hct_geom::error::{ensure_finite, HctError, Result};
 
 /// How data points are paired with the model.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

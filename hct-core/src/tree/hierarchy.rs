@@ -23,11 +23,11 @@ use crate::body::{
     joint_angles_for_direction, joint_rotation, BodyModel, BodyPose, BodyState, CylinderPose,
     Keypart, Keypoint,
 };
-use crate::error::{HctError, Result};
-use crate::icp::{
+use crate::keyparts::icp::{
     closest_with_normal, register_cylinder, surface_distance_sq, IcpSettings, IcpStatus,
 };
-use crate::keypart::KeypartClouds;
+use crate::keyparts::labels::KeypartClouds;
+use hct_geom::error::{HctError, Result};
 
 /// A node's role in this frame's tree.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

@@ -1,4 +1,5 @@
-//! Solid primitives of the simulated cell, with exact ray intersection and signed distance.
+//! Solids: round cones, ellipsoids and boxes (the simulated cell's bodies), with exact ray
+//! intersection and signed distance.
 //!
 //! Rays are `o + t·d` with a *unit* direction, so `t` is the distance along the ray. Every
 //! primitive reports its first hit with `t > 0` (the cameras are never inside a solid) and a
@@ -10,7 +11,7 @@ use nalgebra::{Isometry3, Point3, UnitQuaternion, Vector3};
 
 /// A solid.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub enum Shape {
+pub enum Solid {
     /// Two spheres joined by the cone tangent to both (a tapered capsule; a capsule when the
     /// radii are equal, a sphere when the ends coincide).
     RoundCone {
@@ -41,26 +42,26 @@ pub enum Shape {
     },
 }
 
-impl Shape {
+impl Solid {
     /// The shape moved by `iso`.
-    pub fn transformed(&self, iso: &Isometry3<f64>) -> Shape {
+    pub fn transformed(&self, iso: &Isometry3<f64>) -> Solid {
         match *self {
-            Shape::RoundCone { a, b, ra, rb } => Shape::RoundCone {
+            Solid::RoundCone { a, b, ra, rb } => Solid::RoundCone {
                 a: iso * a,
                 b: iso * b,
                 ra,
                 rb,
             },
-            Shape::Ellipsoid {
+            Solid::Ellipsoid {
                 center,
                 rotation,
                 radii,
-            } => Shape::Ellipsoid {
+            } => Solid::Ellipsoid {
                 center: iso * center,
                 rotation: iso.rotation * rotation,
                 radii,
             },
-            Shape::Cuboid { pose, half } => Shape::Cuboid {
+            Solid::Cuboid { pose, half } => Solid::Cuboid {
                 pose: iso * pose,
                 half,
             },
@@ -70,21 +71,21 @@ impl Shape {
     /// A sphere `(centre, radius)` containing the shape.
     pub fn bounding_sphere(&self) -> (Point3<f64>, f64) {
         match *self {
-            Shape::RoundCone { a, b, ra, rb } => {
+            Solid::RoundCone { a, b, ra, rb } => {
                 let c = nalgebra::center(&a, &b);
                 (c, 0.5 * (b - a).norm() + ra.max(rb))
             }
-            Shape::Ellipsoid { center, radii, .. } => (center, radii.max()),
-            Shape::Cuboid { pose, half } => (pose.translation.vector.into(), half.norm()),
+            Solid::Ellipsoid { center, radii, .. } => (center, radii.max()),
+            Solid::Cuboid { pose, half } => (pose.translation.vector.into(), half.norm()),
         }
     }
 
     /// A capsule `(a, b, radius)` containing the shape (for frustum culling).
     pub fn bounding_capsule(&self) -> (Point3<f64>, Point3<f64>, f64) {
         match *self {
-            Shape::RoundCone { a, b, ra, rb } => (a, b, ra.max(rb)),
-            Shape::Ellipsoid { center, radii, .. } => (center, center, radii.max()),
-            Shape::Cuboid { pose, half } => {
+            Solid::RoundCone { a, b, ra, rb } => (a, b, ra.max(rb)),
+            Solid::Ellipsoid { center, radii, .. } => (center, center, radii.max()),
+            Solid::Cuboid { pose, half } => {
                 let c = pose.translation.vector.into();
                 (c, c, half.norm())
             }
@@ -94,12 +95,12 @@ impl Shape {
     /// The axis-aligned box `(centre, half extents)` containing the shape in its frame.
     pub fn aabb(&self) -> (Point3<f64>, Vector3<f64>) {
         match *self {
-            Shape::RoundCone { a, b, ra, rb } => {
+            Solid::RoundCone { a, b, ra, rb } => {
                 let lo = (a.coords - Vector3::repeat(ra)).inf(&(b.coords - Vector3::repeat(rb)));
                 let hi = (a.coords + Vector3::repeat(ra)).sup(&(b.coords + Vector3::repeat(rb)));
                 (((lo + hi) * 0.5).into(), (hi - lo) * 0.5)
             }
-            Shape::Ellipsoid {
+            Solid::Ellipsoid {
                 center,
                 rotation,
                 radii,
@@ -114,7 +115,7 @@ impl Shape {
                 });
                 (center, half)
             }
-            Shape::Cuboid { pose, half } => {
+            Solid::Cuboid { pose, half } => {
                 let m = pose.rotation.to_rotation_matrix();
                 let m = m.matrix();
                 let h = Vector3::from_fn(|i, _| (0..3).map(|j| m[(i, j)].abs() * half[j]).sum());
@@ -126,8 +127,8 @@ impl Shape {
     /// Signed distance from `p` (negative inside).
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
         match *self {
-            Shape::RoundCone { a, b, ra, rb } => round_cone_sdf(p, &a, &b, ra, rb),
-            Shape::Ellipsoid {
+            Solid::RoundCone { a, b, ra, rb } => round_cone_sdf(p, &a, &b, ra, rb),
+            Solid::Ellipsoid {
                 center,
                 rotation,
                 radii,
@@ -141,7 +142,7 @@ impl Shape {
                     k0 * (k0 - 1.0) / k1
                 }
             }
-            Shape::Cuboid { pose, half } => {
+            Solid::Cuboid { pose, half } => {
                 let q = pose.inverse_transform_point(p).coords.abs() - half;
                 let outside = q.map(|v| v.max(0.0)).norm();
                 outside + q.max().min(0.0)
@@ -152,7 +153,7 @@ impl Shape {
     /// Whether `p` is inside or on the shape.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         match *self {
-            Shape::Ellipsoid {
+            Solid::Ellipsoid {
                 center,
                 rotation,
                 radii,
@@ -218,33 +219,33 @@ fn round_cone_sdf(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>, r1: f64, r2
 mod tests {
     use super::*;
 
-    fn shapes() -> Vec<Shape> {
+    fn shapes() -> Vec<Solid> {
         vec![
-            Shape::RoundCone {
+            Solid::RoundCone {
                 a: Point3::new(0.0, 0.0, 0.0),
                 b: Point3::new(0.0, 0.3, 0.1),
                 ra: 0.06,
                 rb: 0.03,
             },
-            Shape::RoundCone {
+            Solid::RoundCone {
                 a: Point3::new(0.1, 0.0, 0.0),
                 b: Point3::new(0.1, 0.0, 0.0),
                 ra: 0.05,
                 rb: 0.05,
             },
             // One end sphere swallows the other: a sphere.
-            Shape::RoundCone {
+            Solid::RoundCone {
                 a: Point3::new(0.0, -0.1, 0.0),
                 b: Point3::new(0.0, -0.1, 0.01),
                 ra: 0.06,
                 rb: 0.03,
             },
-            Shape::Ellipsoid {
+            Solid::Ellipsoid {
                 center: Point3::new(0.0, 0.1, 0.0),
                 rotation: UnitQuaternion::from_euler_angles(0.3, 0.2, 0.1),
                 radii: Vector3::new(0.1, 0.2, 0.3),
             },
-            Shape::Cuboid {
+            Solid::Cuboid {
                 pose: Isometry3::new(Vector3::new(0.0, 0.0, 0.1), Vector3::new(0.0, 0.0, 0.4)),
                 half: Vector3::new(0.2, 0.1, 0.02),
             },
@@ -297,7 +298,7 @@ mod tests {
                 if s.contains(&p) {
                     assert!((p - c).norm() <= r + 1e-12);
                     let (a, b, cr) = s.bounding_capsule();
-                    let cap = hct_core::geometry::Capsule::new(a, b, cr).unwrap();
+                    let cap = crate::shape::Capsule::new(a, b, cr).unwrap();
                     assert!(cap.signed_distance(&p) <= 1e-12);
                     assert!(((p - bc).abs() - bh).max() <= 1e-12);
                 }
@@ -310,7 +311,7 @@ mod tests {
 /// direction is computed once, which is what makes per-pixel ray casting cheap.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum RayCaster {
-    /// A round cone (see [`Shape::RoundCone`]).
+    /// A round cone (see [`Solid::RoundCone`]).
     RoundCone {
         /// `b − a`.
         ba: Vector3<f64>,
@@ -362,9 +363,9 @@ pub enum RayCaster {
 
 impl RayCaster {
     /// Prepares `shape` for rays from `o`.
-    pub fn new(shape: &Shape, o: &Point3<f64>) -> RayCaster {
+    pub fn new(shape: &Solid, o: &Point3<f64>) -> RayCaster {
         match *shape {
-            Shape::RoundCone { a, b, ra, rb } => {
+            Solid::RoundCone { a, b, ra, rb } => {
                 let ba = b - a;
                 let rr = ra - rb;
                 let m0 = ba.norm_squared();
@@ -394,7 +395,7 @@ impl RayCaster {
                     cb: ob.norm_squared() - rb * rb,
                 }
             }
-            Shape::Ellipsoid {
+            Solid::Ellipsoid {
                 center,
                 rotation,
                 radii,
@@ -408,7 +409,7 @@ impl RayCaster {
                     c: lo.norm_squared() - 1.0,
                 }
             }
-            Shape::Cuboid { pose, half } => {
+            Solid::Cuboid { pose, half } => {
                 let rt = pose.rotation.to_rotation_matrix().matrix().transpose();
                 RayCaster::Cuboid {
                     rt,
@@ -419,7 +420,7 @@ impl RayCaster {
         }
     }
 
-    /// The first hit `t > 0` along the unit direction `d` (same as [`Shape::ray_hit`]).
+    /// The first hit `t > 0` along the unit direction `d` (same as [`Solid::ray_hit`]).
     #[inline]
     pub fn hit(&self, d: &Vector3<f64>) -> Option<f64> {
         match *self {

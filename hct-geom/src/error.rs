@@ -6,7 +6,8 @@
 
 use thiserror::Error;
 
-/// Every way an hct-core call can reject its input.
+/// Every way an hct call can reject its input (the error of hct-geom and hct-core; hct-plan,
+/// hct-gaze and hct-sim wrap it in their own).
 #[derive(Debug, Clone, PartialEq, Error)]
 #[non_exhaustive]
 pub enum HctError {
@@ -94,7 +95,7 @@ pub enum HctError {
 pub type Result<T> = std::result::Result<T, HctError>;
 
 /// Err with [`HctError::NonFinite`] unless every value is finite.
-pub(crate) fn ensure_finite(what: &'static str, values: &[f64]) -> Result<()> {
+pub fn ensure_finite(what: &'static str, values: &[f64]) -> Result<()> {
     if values.iter().all(|v| v.is_finite()) {
         Ok(())
     } else {
@@ -103,7 +104,7 @@ pub(crate) fn ensure_finite(what: &'static str, values: &[f64]) -> Result<()> {
 }
 
 /// Err with [`HctError::ConfidenceOutOfRange`] unless `value` is in `[0, 1]`.
-pub(crate) fn ensure_confidence(what: &'static str, value: f64) -> Result<()> {
+pub fn ensure_confidence(what: &'static str, value: f64) -> Result<()> {
     if (0.0..=1.0).contains(&value) {
         Ok(())
     } else {

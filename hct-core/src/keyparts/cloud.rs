@@ -10,9 +10,9 @@ use std::collections::HashMap;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ensure_finite, HctError, Result};
-use crate::geometry::Capsule;
-use crate::math::{floor_bounded, floor_i64};
+use hct_geom::error::{ensure_finite, HctError, Result};
+use hct_geom::math::{floor_bounded, floor_i64};
+use hct_geom::shape::Capsule;
 
 /// Integer voxel coordinates.
 type VoxelKey = (i64, i64, i64);

@@ -18,10 +18,10 @@
 //! its frame's -z; the head's along +z. A child's rotation is its parent's times
 //! `Rx(θx)·Ry(θy)`; the torso's is `Rz(θz)·Ry(θy)·Rx(θx)`.
 
-use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, UnitVector3, Vector3};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, UnitVector3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ensure_finite, HctError, Result};
+use hct_geom::error::{ensure_finite, HctError, Result};
 
 /// The 17 COCO keypoints, in COCO order.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
@@ -515,7 +515,7 @@ impl BodyModel {
             frames[part.index()] = frames[parent] * local;
         }
 
-        let mut cylinders = [CylinderPose::placeholder(); Keypart::COUNT];
+        let mut cylinders = [CylinderPose::default(); Keypart::COUNT];
         for part in Keypart::ALL {
             let frame = &frames[part.index()];
             let dims = self.part(part);
@@ -710,62 +710,7 @@ impl BodyState {
     }
 }
 
-/// A keypart cylinder placed in the world.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct CylinderPose {
-    /// Centre of the base disc (the joint end for limbs).
-    pub base: Point3<f64>,
-    /// Unit axis from base to end.
-    pub axis: UnitVector3<f64>,
-    /// Radius, metres.
-    pub radius: f64,
-    /// Length, metres.
-    pub length: f64,
-}
-
-impl CylinderPose {
-    fn placeholder() -> Self {
-        CylinderPose {
-            base: Point3::origin(),
-            axis: Vector3::z_axis(),
-            radius: 0.0,
-            length: 0.0,
-        }
-    }
-
-    /// Centre of the far disc.
-    pub fn end(&self) -> Point3<f64> {
-        self.base + self.axis.into_inner() * self.length
-    }
-
-    /// Midpoint of the axis.
-    pub fn center(&self) -> Point3<f64> {
-        self.base + self.axis.into_inner() * (0.5 * self.length)
-    }
-
-    /// Distance from `p` to the cylinder's surface, negative inside (exact, capped cylinder).
-    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
-        let d = p - self.base;
-        let t = d.dot(&self.axis);
-        let radial = (d - self.axis.into_inner() * t).norm() - self.radius;
-        let axial = (t - 0.5 * self.length).abs() - 0.5 * self.length;
-        if radial > 0.0 && axial > 0.0 {
-            // Not `hypot`: a libm call ten times the cost, guarding overflow that distances
-            // in a room cannot reach.
-            (radial * radial + axial * axial).sqrt()
-        } else {
-            radial.max(axial)
-        }
-    }
-
-    /// A rotation taking the world z axis onto the cylinder's axis (roll left at zero).
-    pub fn axis_rotation(&self) -> Rotation3<f64> {
-        Rotation3::rotation_between(&Vector3::z(), &self.axis).unwrap_or_else(|| {
-            // Axis is -z: rotate π about x.
-            Rotation3::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI)
-        })
-    }
-}
+pub use hct_geom::shape::Cylinder as CylinderPose;
 
 /// Result of forward kinematics.
 #[derive(Debug, Clone, PartialEq)]

@@ -13,7 +13,7 @@ use nalgebra::{Matrix2, Point2, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::body::Keypoint;
-use crate::error::{ensure_confidence, ensure_finite, HctError, Result};
+use hct_geom::error::{ensure_confidence, ensure_finite, HctError, Result};
 
 /// `K` heatmaps of `height × width` cells, row-major, channel-major (`K × H' × W'`).
 #[derive(Debug, Clone, PartialEq)]

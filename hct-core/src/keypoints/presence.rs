@@ -12,7 +12,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ensure_confidence, HctError, Result};
+use hct_geom::error::{ensure_confidence, HctError, Result};
 
 /// Settings of the presence window.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -14,7 +14,7 @@
 use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{ensure_confidence, ensure_finite, Result};
+use hct_geom::error::{ensure_confidence, ensure_finite, Result};
 
 /// One camera's lifted keypoint, already in the world frame (`T_{C_i}^W p̄_k^{C_i}`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

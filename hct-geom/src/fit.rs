@@ -1,167 +1,14 @@
-//! Convex primitives for robot envelopes: capsules, and the tightest-we-can bounding capsule
-//! of a point set (a collision mesh's vertices).
+//! The tightest-we-can bounding capsule of a point set (a collision mesh's vertices).
 //!
 //! Containment argument: a capsule is convex, and a triangle mesh's surface lies in the convex
 //! hull of its vertices, so a capsule that contains every vertex contains the whole mesh.
 //! [`fit_capsule`] enforces vertex containment by a final exact check, not by construction
 //! alone, so rounding cannot break it.
 
-use nalgebra::{Isometry3, Point2, Point3, SymmetricEigen, Vector3};
-use serde::{Deserialize, Serialize};
+use nalgebra::{Point2, Point3, SymmetricEigen, Vector3};
 
 use crate::error::{ensure_finite, HctError, Result};
-
-/// Distance between segments `p1 q1` and `p2 q2` (Ericson, *Real-Time Collision Detection*
-/// §5.1.9).
-pub fn segment_segment_distance(
-    p1: &Point3<f64>,
-    q1: &Point3<f64>,
-    p2: &Point3<f64>,
-    q2: &Point3<f64>,
-) -> f64 {
-    let (d1, d2, r) = (q1 - p1, q2 - p2, p1 - p2);
-    let (a, e, f) = (d1.norm_squared(), d2.norm_squared(), d2.dot(&r));
-    let eps = 1e-18;
-    let (s, t);
-    if a <= eps && e <= eps {
-        return r.norm();
-    }
-    if a <= eps {
-        s = 0.0;
-        t = (f / e).clamp(0.0, 1.0);
-    } else {
-        let c = d1.dot(&r);
-        if e <= eps {
-            t = 0.0;
-            s = (-c / a).clamp(0.0, 1.0);
-        } else {
-            let b = d1.dot(&d2);
-            let denom = a * e - b * b;
-            let mut s0 = if denom > eps * a * e {
-                ((b * f - c * e) / denom).clamp(0.0, 1.0)
-            } else {
-                0.0
-            };
-            let mut t0 = (b * s0 + f) / e;
-            if t0 < 0.0 {
-                t0 = 0.0;
-                s0 = (-c / a).clamp(0.0, 1.0);
-            } else if t0 > 1.0 {
-                t0 = 1.0;
-                s0 = ((b - c) / a).clamp(0.0, 1.0);
-            }
-            s = s0;
-            t = t0;
-        }
-    }
-    ((p1 + d1 * s) - (p2 + d2 * t)).norm()
-}
-
-/// The set of points within `radius` of the segment `a`–`b`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct Capsule {
-    /// One end of the axis segment.
-    pub a: Point3<f64>,
-    /// The other end (equal to `a` for a sphere).
-    pub b: Point3<f64>,
-    /// Radius, metres.
-    pub radius: f64,
-}
-
-impl Capsule {
-    /// A capsule. Errors on non-finite input or a negative radius.
-    pub fn new(a: Point3<f64>, b: Point3<f64>, radius: f64) -> Result<Self> {
-        ensure_finite("capsule", a.coords.as_slice())?;
-        ensure_finite("capsule", b.coords.as_slice())?;
-        ensure_finite("capsule radius", &[radius])?;
-        if radius < 0.0 {
-            return Err(HctError::InvalidSetting {
-                name: "radius",
-                reason: format!("capsule radius must be >= 0, got {radius}"),
-            });
-        }
-        Ok(Capsule { a, b, radius })
-    }
-
-    /// Distance between the two capsules' surfaces (negative when they overlap: minus the
-    /// penetration depth along the axes' closest points).
-    pub fn distance(&self, other: &Capsule) -> f64 {
-        segment_segment_distance(&self.a, &self.b, &other.a, &other.b) - self.radius - other.radius
-    }
-
-    /// The closest point of the axis segment to `p`.
-    pub fn closest_on_axis(&self, p: &Point3<f64>) -> Point3<f64> {
-        let ab = self.b - self.a;
-        let len2 = ab.norm_squared();
-        if len2 <= 0.0 {
-            return self.a;
-        }
-        let t = ((p - self.a).dot(&ab) / len2).clamp(0.0, 1.0);
-        self.a + ab * t
-    }
-
-    /// Signed distance from `p` to the surface (negative inside).
-    pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
-        (p - self.closest_on_axis(p)).norm() - self.radius
-    }
-
-    /// Whether `p` is inside or on the capsule.
-    pub fn contains(&self, p: &Point3<f64>) -> bool {
-        self.signed_distance(p) <= 0.0
-    }
-
-    /// The capsule moved by `iso`.
-    pub fn transformed(&self, iso: &Isometry3<f64>) -> Capsule {
-        Capsule {
-            a: iso * self.a,
-            b: iso * self.b,
-            radius: self.radius,
-        }
-    }
-
-    /// The capsule grown by `padding` metres.
-    pub fn padded(&self, padding: f64) -> Capsule {
-        Capsule {
-            radius: self.radius + padding,
-            ..*self
-        }
-    }
-
-    /// Volume, m³.
-    pub fn volume(&self) -> f64 {
-        let r = self.radius;
-        std::f64::consts::PI * r * r * ((self.b - self.a).norm() + 4.0 / 3.0 * r)
-    }
-
-    /// The capsule containing a box of half extents `half` centred at `pose`: its axis runs
-    /// along the box's longest side, its radius is the half-diagonal of the other two sides.
-    pub fn enclosing_box(pose: &Isometry3<f64>, half: &Vector3<f64>) -> Result<Capsule> {
-        ensure_finite("box half extents", half.as_slice())?;
-        if half.iter().any(|&h| h < 0.0) {
-            return Err(HctError::InvalidSetting {
-                name: "size",
-                reason: "box sizes must be >= 0".to_owned(),
-            });
-        }
-        let long = half.imax();
-        let (i, j) = ((long + 1) % 3, (long + 2) % 3);
-        let radius = half[i].hypot(half[j]);
-        let mut axis = Vector3::zeros();
-        axis[long] = half[long];
-        Capsule::new(
-            pose * Point3::from(-axis),
-            pose * Point3::from(axis),
-            radius,
-        )
-    }
-
-    /// The capsule containing a cylinder (radius `r`, length `l`, axis along local z, centred
-    /// at `pose`, as in URDF).
-    pub fn enclosing_cylinder(pose: &Isometry3<f64>, r: f64, l: f64) -> Result<Capsule> {
-        let h = Point3::new(0.0, 0.0, 0.5 * l);
-        Capsule::new(pose * Point3::from(-h.coords), pose * h, r)
-    }
-}
+use crate::shape::Capsule;
 
 /// The smallest circle containing `pts` (Welzl's algorithm, iterative, with a fixed
 /// deterministic order); returns centre and radius. `pts` must be non-empty.
@@ -273,7 +120,7 @@ fn capsule_along(
 /// A bounding capsule of `points`, as tight as this method gets: start from each of the three
 /// principal axes, refine the best axis by a pattern search over directions (steps from 0.1
 /// down to 0.0005 rad), and for each direction take the least-volume capsule of
-/// [`capsule_along`]. Every point is finally checked against the result and the radius grown
+/// `capsule_along`. Every point is finally checked against the result and the radius grown
 /// by the largest excess, so containment is exact, not just intended.
 ///
 /// Errors on an empty or non-finite point set.
@@ -288,7 +135,7 @@ pub fn fit_capsule(points: &[Point3<f64>]) -> Result<Capsule> {
     }
     // Welzl's bound is for a random order: shuffle (seeded, so the fit is reproducible).
     let mut pts = points.to_vec();
-    let mut rng = crate::synth::SplitMix64::new(0x5EED);
+    let mut rng = crate::rng::SplitMix64::new(0x5EED);
     for i in (1..pts.len()).rev() {
         let j = (rng.next_u64() % (i as u64 + 1)) as usize;
         pts.swap(i, j);
@@ -437,7 +284,8 @@ pub fn fit_capsules(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::synth::SplitMix64;
+    use crate::rng::SplitMix64;
+    use nalgebra::Isometry3;
 
     #[test]
     fn fitted_capsule_contains_and_is_tight_for_a_cylinder() {

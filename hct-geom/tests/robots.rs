@@ -6,8 +6,8 @@
 use std::f64::consts::PI;
 use std::path::PathBuf;
 
-use hct_core::robot::{Geometry, Robot};
-use hct_core::synth::SplitMix64;
+use hct_geom::rng::SplitMix64;
+use hct_geom::robot::{Geometry, Robot};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 fn dh(a: f64, d: f64, alpha: f64, theta: f64) -> Isometry3<f64> {

@@ -18,8 +18,9 @@ use nalgebra::{Isometry3, Point3, Translation3, Unit, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{ensure_finite, HctError, Result};
-use crate::geometry::{fit_capsule, fit_capsules, Capsule};
+use crate::fit::{fit_capsule, fit_capsules};
 use crate::mesh::TriMesh;
+use crate::shape::Capsule;
 
 /// How a joint moves.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

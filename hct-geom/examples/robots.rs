@@ -10,9 +10,9 @@
 
 use std::path::PathBuf;
 
-use hct_core::robot::{Geometry, Robot};
+use hct_geom::robot::{Geometry, Robot};
 
-fn mesh_volume(m: &hct_core::mesh::TriMesh) -> f64 {
+fn mesh_volume(m: &hct_geom::mesh::TriMesh) -> f64 {
     m.triangles
         .iter()
         .map(|t| {
@@ -69,7 +69,7 @@ fn report(robot: &Robot) {
     }
 }
 
-fn main() -> Result<(), hct_core::HctError> {
+fn main() -> Result<(), hct_geom::HctError> {
     report(&Robot::jaka_zu7()?);
     let dir = std::env::var_os("HCT_MBM_DIR").map_or_else(
         || PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/mbm"),

@@ -10,8 +10,8 @@
 
 use nalgebra::Point2;
 
-use crate::error::{ensure_finite, HctError, Result};
-use crate::math::{ceil_i64, floor_i64};
+use hct_geom::error::{ensure_finite, HctError, Result};
+use hct_geom::math::{ceil_i64, floor_i64};
 
 /// A depth image in metres, row-major. Zero, negative, NaN and infinite values mean "no data".
 #[derive(Debug, Clone, PartialEq)]

@@ -1,0 +1,179 @@
+//! The keypart stage of one frame (Algorithm 1, lines 14–28): masks, label images and clouds
+//! per camera, preprocessing per keypart, then the hierarchical tree.
+
+use nalgebra::Point3;
+
+use crate::body::{Keypart, Keypoint};
+use crate::keypoints::depth::DepthSampler;
+use crate::keypoints::estimator::{CameraView, KeypointFrame};
+use hct_geom::error::{HctError, Result};
+
+/// Settings of the keypart stage ([`sense_body`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct BodySettings {
+    /// Voxel, pass-through, clustering and robot-removal settings.
+    pub preprocess: crate::keyparts::cloud::PreprocessSettings,
+    /// Hierarchical estimation settings.
+    pub tree: crate::tree::TreeSettings,
+    /// Depth pass-through at extraction, metres (D435: 0.2–10 m; default `(0.2, 6.0)`).
+    pub depth_range: Option<(f64, f64)>,
+    /// Extension: mask keypoints that are neither fused nor detected with at least this
+    /// confidence come from the previous estimate instead of the detector's guess
+    /// ([`mask_keypoints_with_prior`](crate::keyparts::masks::mask_keypoints_with_prior)); `None`
+    /// keeps the paper's Eq. 12 as written.
+    pub prior_below_confidence: Option<f64>,
+}
+
+/// The keypart stage's output for one frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BodyFrame {
+    /// Per camera, its label image.
+    pub labels: Vec<crate::keyparts::labels::LabelImage>,
+    /// Keypart clouds after preprocessing (what registration saw).
+    pub clouds: crate::keyparts::labels::KeypartClouds,
+    /// `E_j = 1` in at least one camera.
+    pub observed: [bool; Keypart::COUNT],
+    /// The tree estimate, `None` when the torso could not be placed.
+    pub estimate: Option<crate::tree::TreeEstimate>,
+}
+
+/// Algorithm 1, lines 14–28: mask keypoints and trapezoids per camera (Eq. 12–13), label
+/// images in depth order, cloud extraction, preprocessing (voxel, pass-through, robot
+/// removal, the keypart's Euclidean cluster) and hierarchical estimation of the tree.
+///
+/// `views` and `keypoints` are the same frame's keypoint-stage input and output;
+/// `robot` holds the robot's link envelopes at its current joint state (already padded, or
+/// padded here by `preprocess.robot_padding`).
+///
+/// Allocates its working memory afresh; a loop over frames should keep a [`BodyWorkspace`]
+/// and call [`sense_body_with`].
+pub fn sense_body<S: DepthSampler>(
+    model: &crate::body::BodyModel,
+    views: &[CameraView<'_>],
+    keypoints: &KeypointFrame,
+    sampler: &S,
+    robot: &[hct_geom::shape::Capsule],
+    previous: &crate::body::BodyState,
+    settings: &BodySettings,
+) -> Result<BodyFrame> {
+    sense_body_with(
+        &mut BodyWorkspace::default(),
+        model,
+        views,
+        keypoints,
+        sampler,
+        robot,
+        previous,
+        settings,
+    )
+}
+
+/// Working memory of the keypart stage (raw keypart clouds, the voxel filter's and the
+/// clustering's buffers), kept from frame to frame so a steady stream of frames does not
+/// allocate, and free, megabytes each frame. Holds no state that changes a result.
+#[derive(Debug, Default)]
+pub struct BodyWorkspace {
+    raw: crate::keyparts::labels::KeypartClouds,
+    voxels: Vec<Point3<f64>>,
+    scratch: crate::keyparts::cloud::CloudScratch,
+}
+
+/// [`sense_body`] with its working memory in `workspace`.
+#[allow(clippy::too_many_arguments)]
+pub fn sense_body_with<S: DepthSampler>(
+    workspace: &mut BodyWorkspace,
+    model: &crate::body::BodyModel,
+    views: &[CameraView<'_>],
+    keypoints: &KeypointFrame,
+    sampler: &S,
+    robot: &[hct_geom::shape::Capsule],
+    previous: &crate::body::BodyState,
+    settings: &BodySettings,
+) -> Result<BodyFrame> {
+    use crate::keyparts::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
+    use crate::keyparts::labels::{extract_clouds, KeypartClouds, LabelImage};
+    use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
+    settings.preprocess.validate()?;
+    if views.len() != keypoints.cameras.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "camera views vs keypoint frame",
+            expected: keypoints.cameras.len(),
+            got: views.len(),
+        });
+    }
+    let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
+    let prior = match settings.prior_below_confidence {
+        Some(_) => Some(model.forward_kinematics(previous)?.keypoints),
+        None => None,
+    };
+    let BodyWorkspace {
+        raw,
+        voxels: pts,
+        scratch,
+    } = workspace;
+    raw.clear();
+    let mut labels = Vec::with_capacity(views.len());
+    let mut observed = [false; Keypart::COUNT];
+    for (view, ck) in views.iter().zip(&keypoints.cameras) {
+        let kps = mask_keypoints_with_prior(
+            view.camera,
+            view.detections,
+            &keypoints.fused,
+            prior.as_ref(),
+            settings.prior_below_confidence.unwrap_or(0.0),
+        );
+        let mut traps = Vec::new();
+        for part in Keypart::ALL {
+            if !ck.part_present[part.index()] {
+                continue;
+            }
+            observed[part.index()] = true;
+            if let Some(t) = trapezoid(part, view.camera, model, &kps, view.depth, sampler)? {
+                traps.push(t);
+            }
+        }
+        let k = view.camera.intrinsics();
+        let img = LabelImage::draw(k.width, k.height, &traps)?;
+        extract_clouds(view.camera, view.depth, &img, depth_range, raw)?;
+        labels.push(img);
+    }
+    let pre = &settings.preprocess;
+    let padded: Vec<_> = robot.iter().map(|c| c.padded(pre.robot_padding)).collect();
+    let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
+    let mut clouds = KeypartClouds::default();
+    for part in Keypart::ALL {
+        voxel_filter_with(raw.get(part), pre.voxel, scratch, pts)?;
+        // `pass_through` and `remove_robot` in place, in one pass.
+        pts.retain(|p| pre.workspace.contains(p) && !padded.iter().any(|c| c.contains(p)));
+        let clusters =
+            euclidean_clusters_with(pts, pre.cluster_tolerance, pre.min_cluster, scratch)?;
+        let ends: Vec<_> = part
+            .keypoints()
+            .iter()
+            .filter_map(|&k| fused_at(k))
+            .collect();
+        let axis = match ends.as_slice() {
+            [] => None,
+            [a, rest @ ..] => {
+                let b = rest.last().copied().unwrap_or(*a);
+                hct_geom::shape::Capsule::new(*a, b, model.part(part).radius + pre.axis_reach).ok()
+            }
+        };
+        let chosen: Option<&[usize]> = match &axis {
+            Some(axis) => select_cluster(pts, &clusters, axis),
+            None => clusters.first().map(Vec::as_slice),
+        };
+        clouds.clouds[part.index()] =
+            chosen.map_or_else(Vec::new, |c| c.iter().map(|&i| pts[i]).collect());
+    }
+    let fused: [Option<Point3<f64>>; Keypoint::COUNT] =
+        keypoints.fused.map(|f| f.map(|f| f.position));
+    let estimate =
+        crate::tree::estimate_tree(model, &fused, &clouds, &observed, previous, &settings.tree)?;
+    Ok(BodyFrame {
+        labels,
+        clouds,
+        observed,
+        estimate,
+    })
+}

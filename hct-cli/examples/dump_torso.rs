@@ -15,7 +15,8 @@ fn main() {
     let scene = sys.scene_for(&scene).unwrap();
     let mut cell = Cell::new(&scene, 1000).unwrap();
     // Default keypart settings: the fixture was made with them.
-    let mut perception = Perception::new(&scene, 1000, BodySettings::default()).unwrap();
+    let mut perception = Perception::new(&scene, 1000, &Default::default()).unwrap();
+    perception.settings = BodySettings::default();
     let loose = TreeSettings {
         icp: IcpSettings {
             max_step: (1e9, 1e9),

@@ -22,8 +22,7 @@ fn main() {
     let scene = sys.scene_for(&scene).unwrap();
     let mut cell = Cell::new(&scene, 1000).unwrap();
     // The settings of `run_trial`, so the trace shows what the experiment runs.
-    let settings = Perception::trial_settings(&scene, &Default::default());
-    let mut perception = Perception::new(&scene, 1000, settings).unwrap();
+    let mut perception = Perception::new(&scene, 1000, &Default::default()).unwrap();
     let mut prev = BodyState::default();
     for _ in 0..frames {
         let f = cell.step(&[]).unwrap();

@@ -20,7 +20,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
+use hct_core::body::{BodyModel, BodyShapeEstimator, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
 use hct_core::pipeline::{
     sense_body_with, BodySettings, BodyWorkspace, CameraView, HeatmapDetector, KeypointDetector,
@@ -44,12 +44,26 @@ pub struct TrialOptions {
     /// [`BodySettings::prior_below_confidence`]); `None` runs Eq. 12 as written
     /// (`hct --paper-masks`).
     pub prior_below_confidence: Option<f64>,
+    /// Lift keypoints to the joints, a limb radius past the surface the depth reads
+    /// ([`KeypointEstimator::with_surface_depths`]); `false` is Eq. 7 as written
+    /// (`hct --paper-lift`).
+    pub surface_lift: bool,
+    /// Estimate the person's body model from the fused keypoints
+    /// ([`BodyShapeEstimator`]); `false` fits everyone with the 1.75 m default, as the paper
+    /// does (`hct --fixed-model`).
+    pub person_model: bool,
+    /// Refine all 24 DOF jointly after the hierarchical pass
+    /// ([`BodySettings::refine`]); `false` keeps the hierarchical estimate (`hct --no-refine`).
+    pub refine: bool,
 }
 
 impl Default for TrialOptions {
     fn default() -> Self {
         TrialOptions {
             prior_below_confidence: Some(0.1),
+            surface_lift: true,
+            person_model: true,
+            refine: true,
         }
     }
 }
@@ -295,6 +309,9 @@ pub struct Perception {
     pub settings: BodySettings,
     /// The keypart stage's working memory, kept from frame to frame.
     pub workspace: BodyWorkspace,
+    /// The person's body model, estimated from the fused keypoints (`None`: the fixed
+    /// default model throughout, the paper's).
+    pub shape: Option<BodyShapeEstimator>,
 }
 
 /// What [`Perception::step`] produced for one frame.
@@ -308,17 +325,29 @@ pub struct Perceived {
 }
 
 impl Perception {
-    /// Perception for `scene`'s cameras with the detector seeded by `seed`.
-    pub fn new(scene: &Scene, seed: u64, settings: BodySettings) -> Result<Self, TrialError> {
+    /// Perception for `scene`'s cameras with the detector seeded by `seed`, set up as
+    /// `options` say (settings from [`Perception::trial_settings`]).
+    pub fn new(scene: &Scene, seed: u64, options: &TrialOptions) -> Result<Self, TrialError> {
+        let settings = Self::trial_settings(scene, options);
+        let model = BodyModel::default();
+        let mut estimator = KeypointEstimator::paper(scene.cameras.len())?;
+        if options.surface_lift {
+            estimator = estimator.with_surface_depths(model.keypoint_surface_depths())?;
+        }
         Ok(Perception {
             detector: HeatmapDetector {
                 model: SimHeatmapModel::new(scene.detector, seed),
                 decode: Default::default(),
             },
-            estimator: KeypointEstimator::paper(scene.cameras.len())?,
-            model: BodyModel::default(),
+            estimator,
+            model,
             settings,
             workspace: BodyWorkspace::default(),
+            shape: if options.person_model {
+                Some(BodyShapeEstimator::new(Default::default())?)
+            } else {
+                None
+            },
         })
     }
 
@@ -330,6 +359,9 @@ impl Perception {
             prior_below_confidence: options.prior_below_confidence,
             ..BodySettings::default()
         };
+        if !options.refine {
+            settings.refine.iterations = 0;
+        }
         settings.preprocess.workspace = hct_core::cloud::Aabb {
             min: nalgebra::Point3::new(lo[0], lo[1], lo[2] + 0.03),
             max: nalgebra::Point3::new(hi[0], hi[1], hi[2]),
@@ -358,6 +390,10 @@ impl Perception {
             })
             .collect();
         let keypoints = self.estimator.estimate(&views)?;
+        if let Some(shape) = &mut self.shape {
+            shape.observe(&keypoints.fused.map(|f| f.map(|f| f.position)));
+            self.model = shape.model();
+        }
         let body = sense_body_with(
             &mut self.workspace,
             &self.model,
@@ -390,8 +426,7 @@ pub fn run_trial(
     let scene_sys = system.scene_for(scene)?;
     let mut cell = Cell::new(&scene_sys, seed)?;
     let n_cams = scene_sys.cameras.len();
-    let settings = Perception::trial_settings(&scene_sys, options);
-    let mut perception = Perception::new(&scene_sys, seed, settings)?;
+    let mut perception = Perception::new(&scene_sys, seed, options)?;
     let lo = scene_sys.cell.workspace_min;
     let hi = scene_sys.cell.workspace_max;
     let inside = |p: &nalgebra::Point3<f64>| {

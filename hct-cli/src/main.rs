@@ -2,14 +2,18 @@
 //!
 //! ```text
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
-//!     [--resolution-scale X] [--out DIR] [--paper-masks] [--quiet]
+//!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift] [--fixed-model]
+//!     [--no-refine] [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
 //! system this build knows (`single-fixed`, `multi-fixed`). Trial `i` of a run with seed
 //! `s` uses seed `s · 1000 + i`, the same for every system, so systems see the same person.
 //! `--paper-masks` draws masks from Eq. 12 exactly as written (absent keypoints keep the
-//! detector's guess) instead of the previous estimate below confidence 0.1.
+//! detector's guess) instead of the previous estimate below confidence 0.1. `--paper-lift`
+//! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it;
+//! `--fixed-model` fits the 1.75 m default body instead of the person's estimated one;
+//! `--no-refine` keeps the hierarchical estimate without the joint 24-DOF refinement.
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -31,8 +35,10 @@ struct Args {
     options: TrialOptions,
 }
 
-const USAGE: &str = "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
-[--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] [--quiet]";
+const USAGE: &str =
+    "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
+[--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
+[--paper-lift] [--fixed-model] [--no-refine] [--quiet]";
 
 fn parse() -> Result<Args, String> {
     let mut a = Args {
@@ -80,6 +86,9 @@ fn parse() -> Result<Args, String> {
             "--out" => a.out = PathBuf::from(value("--out")?),
             "--quiet" => a.quiet = true,
             "--paper-masks" => a.options.prior_below_confidence = None,
+            "--paper-lift" => a.options.surface_lift = false,
+            "--fixed-model" => a.options.person_model = false,
+            "--no-refine" => a.options.refine = false,
             "-h" | "--help" => {
                 println!("{USAGE}");
                 std::process::exit(0);

@@ -181,7 +181,8 @@ pub struct SyntheticFrame {
     pub depth: Vec<DepthImage>,
     /// The last frame's detections per camera.
     pub detections: Vec<Detections2D>,
-    /// The estimator's output for the last frame.
+    /// The estimator's output for the last frame (keypoints lifted past the surface by the
+    /// default model's radii: `KeypointEstimator::with_surface_depths`).
     pub keypoints: crate::keypoints::estimator::KeypointFrame,
 }
 
@@ -196,7 +197,9 @@ impl SyntheticFrame {
             .iter()
             .map(|c| render_depth(c, &pose, 0.0))
             .collect::<Result<Vec<_>>>()?;
-        let mut est = crate::keypoints::estimator::KeypointEstimator::paper(cameras)?;
+        // Keypoints lifted to the joints, as the simulated cell's experiment lifts them.
+        let mut est = crate::keypoints::estimator::KeypointEstimator::paper(cameras)?
+            .with_surface_depths(BodyModel::default().keypoint_surface_depths())?;
         let mut detections = Vec::new();
         let mut keypoints = None;
         for _ in 0..frames.max(1) {

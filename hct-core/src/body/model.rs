@@ -469,6 +469,25 @@ impl BodyModel {
         Ok(())
     }
 
+    /// How far each keypoint lies behind the body surface a camera sees over it, metres: the
+    /// larger radius of the limb cylinders that meet at a joint keypoint (shoulders and hips
+    /// their upper limb's, elbows and knees the larger of the two segments', wrists and
+    /// ankles their lower limb's); 0 for the face keypoints, which the model places on the
+    /// head's surface. Used to lift keypoints to the joint, not the skin
+    /// ([`KeypointEstimator::with_surface_depths`](crate::keypoints::estimator::KeypointEstimator::with_surface_depths)).
+    pub fn keypoint_surface_depths(&self) -> [f64; Keypoint::COUNT] {
+        let mut out = [0.0; Keypoint::COUNT];
+        for k in Keypoint::ALL {
+            let r = Keypart::ALL
+                .iter()
+                .filter(|p| p.depth() > 0 && **p != Keypart::Head && p.keypoints().contains(&k))
+                .map(|p| self.part(*p).radius)
+                .fold(0.0, f64::max);
+            out[k.index()] = r;
+        }
+        out
+    }
+
     /// The joint's position in the parent keypart's frame (`None` for the torso).
     pub fn joint_offset(&self, part: Keypart) -> Option<Vector3<f64>> {
         let half_torso = 0.5 * self.part(Keypart::Torso).length;

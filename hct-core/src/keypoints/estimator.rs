@@ -85,6 +85,8 @@ pub struct KeypointEstimator<S = DiscMean, F = ConfidenceWeightedFusion> {
     /// `cameras × 10` keypart windows (Eq. 11), camera-major.
     part_windows: Vec<PresenceWindow>,
     scratch: Vec<KeypointObservation>,
+    /// Per keypoint, how far behind the visible surface it lies, metres (0: Eq. 7 as written).
+    surface_depths: [f64; Keypoint::COUNT],
 }
 
 impl KeypointEstimator {
@@ -113,7 +115,37 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
             part_windows: vec![window.clone(); cameras * Keypart::COUNT],
             windows: vec![window; cameras * Keypoint::COUNT],
             scratch: Vec::with_capacity(cameras),
+            surface_depths: [0.0; Keypoint::COUNT],
         })
+    }
+
+    /// Extension (issue 14): lift each keypoint `depths[k]` metres beyond the surface the
+    /// depth slice reads, along its viewing ray. A keypoint of the body model is a joint
+    /// centre inside a limb, the depth under it is the limb's near surface, so Eq. 7 as
+    /// written lifts every joint about a limb radius towards the camera
+    /// ([`BodyModel::keypoint_surface_depths`](crate::body::BodyModel::keypoint_surface_depths)
+    /// gives those radii). All zeros (the default) is the paper's lift. Errors on a negative
+    /// or non-finite depth.
+    pub fn with_surface_depths(mut self, depths: [f64; Keypoint::COUNT]) -> Result<Self> {
+        if let Some(d) = depths.iter().find(|d| !(d.is_finite() && **d >= 0.0)) {
+            return Err(HctError::InvalidSetting {
+                name: "surface_depths",
+                reason: format!("every depth must be finite and >= 0, got {d}"),
+            });
+        }
+        self.surface_depths = depths;
+        Ok(self)
+    }
+
+    /// The depths behind the surface at which keypoints are lifted (see
+    /// [`KeypointEstimator::with_surface_depths`]).
+    pub fn surface_depths(&self) -> &[f64; Keypoint::COUNT] {
+        &self.surface_depths
+    }
+
+    /// The depth sampler (Eq. 6's stage).
+    pub fn sampler(&self) -> &S {
+        &self.sampler
     }
 
     /// Number of cameras.
@@ -191,7 +223,15 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
                 }
                 if let Some(d) = self.sampler.sample(view.depth, &det.pixel)? {
                     ck.depth[kp.index()] = Some(d);
-                    ck.lifted[kp.index()] = Some(view.camera.back_project(&det.pixel, d)?);
+                    let surface = view.camera.back_project(&det.pixel, d)?;
+                    let behind = self.surface_depths[kp.index()];
+                    let lifted = if behind > 0.0 {
+                        // d > 0 (a valid depth), so the ray's length is positive.
+                        surface + surface.coords.normalize() * behind
+                    } else {
+                        surface
+                    };
+                    ck.lifted[kp.index()] = Some(lifted);
                 }
             }
             cameras.push(ck);

@@ -275,6 +275,46 @@ fn child_direction(
     (d.norm() > 1e-6).then_some(d)
 }
 
+/// The state this frame's fused keypoints imply before any cloud is registered: the torso
+/// from shoulders and hips (the previous torso without them), each child's angles from its
+/// keypoints, and for a child its keypoints do not place, the previous frame's angles for
+/// the head and the upper limbs and a straight joint for a lower limb (a forearm or shank
+/// whose wrist or ankle is out of view continues its upper segment).
+///
+/// Extension (issue 14): the masks of keypoints that are neither fused nor detected come
+/// from this state ([`sense_body_with`](crate::tree::sense::sense_body_with) with
+/// `prior_below_confidence`), anchored to this frame's torso. Holding a lower limb's last
+/// angles instead lets a wrong fit feed itself: its mask covers the upper segment, whose
+/// points it then fits folded alongside it (measured: shanks at the 2.5 rad knee limit in
+/// every paper scene, 120° median axis error).
+pub fn predict_state(
+    model: &BodyModel,
+    keypoints: &[Option<Point3<f64>>; Keypoint::COUNT],
+    previous: &BodyState,
+    limits: &BodyJointLimits,
+) -> Result<BodyState> {
+    let mut state = previous.clone();
+    if let Some(torso) = torso_from_keypoints(keypoints, previous) {
+        state.torso_position = torso.translation.vector;
+        let (rx, ry, rz) = torso.rotation.euler_angles();
+        state.torso_rotation = Vector3::new(rx, ry, rz);
+    }
+    let mut frames = model.forward_kinematics(&state)?.frames;
+    for part in Keypart::ALL.into_iter().skip(1) {
+        let parent = frames[part.parent().map_or(0, Keypart::index)];
+        let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+        let joint = parent * Point3::from(offset);
+        let angles = match child_direction(part, keypoints, &joint) {
+            Some(d) => joint_angles_for_direction(part, &parent.rotation, &d)?,
+            None if part.depth() == 2 => [0.0; 2],
+            None => state.angles(part).unwrap_or([0.0; 2]),
+        };
+        state.set_angles(part, limits.clamp(part, angles))?;
+        frames[part.index()] = child_frame(model, part, &parent, limits.clamp(part, angles));
+    }
+    Ok(state)
+}
+
 /// A child's frame for joint angles `a` given its parent's frame, computed as
 /// [`BodyModel::forward_kinematics`] does (same operations, same values).
 fn child_frame(

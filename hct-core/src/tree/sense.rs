@@ -22,6 +22,9 @@ pub struct BodySettings {
     /// ([`mask_keypoints_with_prior`](crate::keyparts::masks::mask_keypoints_with_prior)); `None`
     /// keeps the paper's Eq. 12 as written.
     pub prior_below_confidence: Option<f64>,
+    /// Extension (issue 14): the joint refinement of all 24 DOF after the hierarchical pass
+    /// ([`refine_state`](crate::tree::refine::refine_state)); `iterations = 0` turns it off.
+    pub refine: crate::tree::refine::RefineSettings,
 }
 
 /// The keypart stage's output for one frame.
@@ -102,8 +105,11 @@ pub fn sense_body_with<S: DepthSampler>(
         });
     }
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
+    let fused_positions = keypoints.fused.map(|f| f.map(|f| f.position));
+    let predicted =
+        crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
     let prior = match settings.prior_below_confidence {
-        Some(_) => Some(model.forward_kinematics(previous)?.keypoints),
+        Some(_) => Some(model.forward_kinematics(&predicted)?.keypoints),
         None => None,
     };
     let BodyWorkspace {
@@ -166,10 +172,34 @@ pub fn sense_body_with<S: DepthSampler>(
         clouds.clouds[part.index()] =
             chosen.map_or_else(Vec::new, |c| c.iter().map(|&i| pts[i]).collect());
     }
-    let fused: [Option<Point3<f64>>; Keypoint::COUNT] =
-        keypoints.fused.map(|f| f.map(|f| f.position));
-    let estimate =
-        crate::tree::estimate_tree(model, &fused, &clouds, &observed, previous, &settings.tree)?;
+    let mut estimate = crate::tree::estimate_tree(
+        model,
+        &fused_positions,
+        &clouds,
+        &observed,
+        previous,
+        &settings.tree,
+    )?;
+    if let Some(est) = estimate.as_mut().filter(|_| settings.refine.iterations > 0) {
+        let fused_with_confidence = keypoints
+            .fused
+            .map(|f| f.map(|f| (f.position, f.confidence)));
+        let input = crate::tree::refine::RefineInput {
+            keypoints: &fused_with_confidence,
+            clouds: &clouds,
+            nodes: &est.nodes,
+            prior: &predicted,
+        };
+        let refined = crate::tree::refine::refine_state(
+            model,
+            &input,
+            &est.state,
+            &settings.tree.limits,
+            &settings.refine,
+        )?;
+        est.state = refined.state;
+        est.pose = model.forward_kinematics(&est.state)?;
+    }
     Ok(BodyFrame {
         labels,
         clouds,

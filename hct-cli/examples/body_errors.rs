@@ -1,0 +1,181 @@
+//! Where the body estimate goes wrong: per keypoint the fused (Eq. 10) and the tree's error,
+//! per keypart the axis error, median and p95 over a trial, for one scene and system. With
+//! `--true-model` perception is given the person's own body model (an oracle: what the
+//! fixed 1.75 m model costs).
+//!
+//! ```text
+//! cargo run --release -p hct-cli --example body_errors -- [SCENE 1|2|3] [SYSTEM] [--seed N] [--true-model] [--scale X]
+//! ```
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_cli::experiment::{quantile, Perceived, Perception};
+use hct_core::body::{BodyState, Keypart, Keypoint};
+use hct_sim::cell::Cell;
+use hct_sim::scene::Scene;
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let pos: Vec<&String> = args
+        .iter()
+        .skip(1)
+        .filter(|a| !a.starts_with("--"))
+        .collect();
+    let flag = |name: &str| args.iter().position(|a| a == name);
+    let value = |name: &str| flag(name).and_then(|i| args.get(i + 1));
+    let idx: usize = pos.first().map_or(1, |s| s.parse().unwrap());
+    let seed: u64 = value("--seed").map_or(1000, |s| s.parse().unwrap());
+    let mut scene = Scene::paper_scenes().unwrap()[idx - 1].clone();
+    if let Some(s) = value("--scale") {
+        let x: f64 = s.parse().unwrap();
+        for c in &mut scene.cameras {
+            c.intrinsics.width = (c.intrinsics.width as f64 * x) as u32;
+            c.intrinsics.height = (c.intrinsics.height as f64 * x) as u32;
+            c.intrinsics.fx *= x;
+            c.intrinsics.fy *= x;
+            c.intrinsics.cx *= x;
+            c.intrinsics.cy *= x;
+        }
+    }
+    let sys =
+        hct_cli::VisualSystem::by_name(pos.get(1).map_or("multi-fixed", |s| s.as_str()), &scene)
+            .unwrap();
+    let scene = sys.scene_for(&scene).unwrap();
+    let mut cell = Cell::new(&scene, seed).unwrap();
+    let mut options = hct_cli::experiment::TrialOptions::default();
+    if flag("--paper-masks").is_some() {
+        options.prior_below_confidence = None;
+    }
+    options.surface_lift = flag("--paper-lift").is_none();
+    options.person_model = flag("--fixed-model").is_none();
+    options.refine = flag("--no-refine").is_none();
+    let mut perception = Perception::new(&scene, seed, &options).unwrap();
+    if let Some(n) = value("--kp-sigma") {
+        perception.settings.refine.keypoint_sigma = n.parse().unwrap();
+    }
+    if let Some(n) = value("--neff") {
+        perception.settings.refine.effective_points = n.parse().unwrap();
+    }
+    if let Some(n) = value("--angle-sigma") {
+        perception.settings.refine.angle_sigma = n.parse().unwrap();
+    }
+    if let Some(n) = value("--refine-iterations") {
+        perception.settings.refine.iterations = n.parse().unwrap();
+    }
+    if let Some(n) = value("--chain-rounds") {
+        perception.settings.tree.chain_rounds = n.parse().unwrap();
+    }
+    if flag("--true-model").is_some() {
+        perception.model = cell.motion().model().clone();
+    }
+    println!("height {:.3} m", cell.motion().height());
+    let mut prev = BodyState::default();
+    let mut fused = vec![Vec::new(); Keypoint::COUNT];
+    let mut tree = vec![Vec::new(); Keypoint::COUNT];
+    let mut axis = vec![Vec::new(); Keypart::COUNT];
+    for _ in 0..cell.frame_count() {
+        let f = cell.step(&[]).unwrap();
+        let Perceived {
+            keypoints, body, ..
+        } = perception.step(&f, &prev).unwrap();
+        let truth = &f.truth;
+        let Some(est) = &body.estimate else { continue };
+        for part in Keypart::ALL {
+            let j = part.index();
+            if !(body.observed[j] && truth.in_workspace[j]) {
+                continue;
+            }
+            let (a, b) = (est.pose.cylinders[j].axis, truth.pose.cylinders[j].axis);
+            axis[j].push(a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees());
+            for &k in part.keypoints() {
+                let t = truth.pose.keypoint(k);
+                tree[k.index()].push((est.pose.keypoint(k) - t).norm() * 1000.0);
+                if let Some(fk) = keypoints.fused[k.index()] {
+                    fused[k.index()].push((fk.position - t).norm() * 1000.0);
+                }
+            }
+        }
+        if flag("--dump").is_some() {
+            let c = body.clouds.get(Keypart::LeftLowerLeg);
+            let (ts, tt) = (
+                truth.pose.cylinder(Keypart::LeftLowerLeg),
+                truth.pose.cylinder(Keypart::LeftUpperLeg),
+            );
+            let near_shank = c
+                .iter()
+                .filter(|p| ts.signed_distance(p).abs() < tt.signed_distance(p).abs())
+                .count();
+            let along: Vec<f64> = c.iter().map(|p| (p - ts.base).dot(&ts.axis)).collect();
+            let e = est.pose.cylinder(Keypart::LeftLowerLeg);
+            println!(
+                "t {:.2} cloud {} near true shank {} along shank p10/p50/p90 {:.2}/{:.2}/{:.2} (len {:.2}); est knee err {:.0} mm; est axis . true {:.2}",
+                f.time,
+                c.len(),
+                near_shank,
+                quantile(&along, 0.1).unwrap_or(f64::NAN),
+                quantile(&along, 0.5).unwrap_or(f64::NAN),
+                quantile(&along, 0.9).unwrap_or(f64::NAN),
+                ts.length,
+                (e.base - ts.base).norm() * 1000.0,
+                e.axis.dot(&ts.axis)
+            );
+        }
+        if flag("--trace").is_some() {
+            let j = Keypart::LeftLowerLeg.index();
+            let o = &est.parts[j];
+            println!(
+                "t {:.2} LLL {:?} pts {} rms {:.3} angles {:?} truth {:?} err {:.0} ankle fused {}",
+                f.time,
+                o.status,
+                o.points,
+                o.rms,
+                est.state.angles(Keypart::LeftLowerLeg),
+                truth.state.angles(Keypart::LeftLowerLeg),
+                axis[j].last().copied().unwrap_or(f64::NAN),
+                keypoints.fused[Keypoint::LeftAnkle.index()].is_some()
+            );
+        }
+        prev = est.state.clone();
+    }
+    let q = |v: &[f64], p: f64| quantile(v, p).unwrap_or(f64::NAN);
+    println!(
+        "{:<16} {:>6} {:>8} {:>8} {:>8} {:>8}",
+        "keypoint", "n", "fus p50", "fus p95", "tree p50", "tree p95"
+    );
+    for k in Keypoint::ALL {
+        let (fu, tr) = (&fused[k.index()], &tree[k.index()]);
+        println!(
+            "{:<16} {:>6} {:>8.0} {:>8.0} {:>8.0} {:>8.0}",
+            k.name(),
+            tr.len(),
+            q(fu, 0.5),
+            q(fu, 0.95),
+            q(tr, 0.5),
+            q(tr, 0.95)
+        );
+    }
+    println!(
+        "{:<16} {:>6} {:>8} {:>8}",
+        "keypart", "n", "axis p50", "axis p95"
+    );
+    for p in Keypart::ALL {
+        let a = &axis[p.index()];
+        println!(
+            "{:<16} {:>6} {:>8.1} {:>8.1}",
+            p.name(),
+            a.len(),
+            q(a, 0.5),
+            q(a, 0.95)
+        );
+    }
+    let all = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<_>>();
+    let (fa, ta, aa) = (all(&fused), all(&tree), all(&axis));
+    println!(
+        "ALL fused {:.0}/{:.0} mm  tree {:.0}/{:.0} mm  axis {:.1}/{:.1} deg (p50/p95)",
+        q(&fa, 0.5),
+        q(&fa, 0.95),
+        q(&ta, 0.5),
+        q(&ta, 0.95),
+        q(&aa, 0.5),
+        q(&aa, 0.95)
+    );
+}

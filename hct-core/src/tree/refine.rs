@@ -1,0 +1,435 @@
+//! Extension (issue 14): a joint refinement of all 24 DOF after the hierarchical pass.
+//!
+//! The hierarchical pass fixes each keypart in turn with its parent held, so an error high in
+//! the tree (the torso, a thigh) is carried to everything below it, and a keypart whose cloud
+//! has little leverage (a shank seen only near the knee) can turn freely about its joint.
+//! This refinement moves every DOF at once to minimise, by Levenberg–Marquardt with the joint
+//! limits as bounds (an active set: a variable at a bound whose step points out of the box is
+//! held there),
+//!
+//! ```text
+//! E(x) = Σ_j (n_eff / N_j) Σ_{y ∈ C_j} ρ(r(y, cyl_j(x)) / σ_c)        clouds
+//!      + Σ_k c*_k ρ(‖FK_k(x) − p̄*_k‖ / σ_k)                         fused keypoints
+//!      + Σ_i ((x_i − x̂_i) / σ_a)²                                        prior on the angles
+//! ```
+//!
+//! with `ρ(s) = log(1 + s²)` (Cauchy), `r` the signed point-to-surface distance of a keypart
+//! cloud point to its cylinder, `p̄*_k` and `c*_k` the fused keypoints and confidences
+//! (Eq. 9–10), and `x̂` the predicted state ([`predict_state`](super::predict_state)): the
+//! angles this frame's keypoints imply, the previous frame's for the head and upper limbs,
+//! a straight joint for a lower limb whose end keypoint is not fused. Each cloud is counted as
+//! `n_eff` points whatever its size, because its points are not independent evidence (the
+//! person is not a cylinder, and every point of a limb shares its modelling error).
+//!
+//! Derivatives are analytic: a DOF that turns the chain about the world axis `ω` through `o`
+//! moves a point `p` of every keypart below it by `ω × (p − o)` per radian; the torso's
+//! translation moves everything by the identity. The normal equations are 24 × 24 and dense,
+//! solved by Cholesky (nalgebra's fixed-size matrices: no allocation, and at this size a
+//! general dense library brings nothing but build time).
+
+use nalgebra::{Point3, SMatrix, SVector, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::hierarchy::{BodyJointLimits, NodeStatus};
+use crate::body::{BodyModel, BodyState, Keypart, Keypoint, BODY_DOF};
+use crate::keyparts::icp::closest_with_normal;
+use crate::keyparts::labels::KeypartClouds;
+use hct_geom::error::{HctError, Result};
+
+type Mat = SMatrix<f64, BODY_DOF, BODY_DOF>;
+type Vect = SVector<f64, BODY_DOF>;
+
+/// Settings of the joint refinement.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RefineSettings {
+    /// Levenberg–Marquardt iterations at most (0 turns the refinement off).
+    pub iterations: usize,
+    /// Points per keypart cloud used (an even stride through it).
+    pub points_per_part: usize,
+    /// Each cloud counts as this many independent points, `n_eff`.
+    pub effective_points: f64,
+    /// Cloud residual scale `σ_c`, metres.
+    pub cloud_sigma: f64,
+    /// Fused keypoint scale `σ_k`, metres (their error: lifting at the surface, not the joint).
+    pub keypoint_sigma: f64,
+    /// Prior scale of the joint angles about the predicted state, `σ_a`, radians.
+    pub angle_sigma: f64,
+}
+
+impl Default for RefineSettings {
+    fn default() -> Self {
+        RefineSettings {
+            iterations: 12,
+            points_per_part: 120,
+            effective_points: 5.0,
+            cloud_sigma: 0.01,
+            keypoint_sigma: 0.02,
+            angle_sigma: 0.6,
+        }
+    }
+}
+
+impl RefineSettings {
+    /// Errors unless the scales are finite and positive.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("refine.effective_points", self.effective_points),
+            ("refine.cloud_sigma", self.cloud_sigma),
+            ("refine.keypoint_sigma", self.keypoint_sigma),
+            ("refine.angle_sigma", self.angle_sigma),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(HctError::InvalidSetting {
+                    name,
+                    reason: format!("must be finite and > 0, got {v}"),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The keypart whose frame carries keypoint `k` in forward kinematics.
+pub fn keypoint_part(k: Keypoint) -> Keypart {
+    use Keypoint::*;
+    match k {
+        Nose | LeftEye | RightEye | LeftEar | RightEar => Keypart::Head,
+        LeftShoulder | RightShoulder | LeftHip | RightHip => Keypart::Torso,
+        LeftElbow => Keypart::LeftUpperArm,
+        RightElbow => Keypart::RightUpperArm,
+        LeftWrist => Keypart::LeftLowerArm,
+        RightWrist => Keypart::RightLowerArm,
+        LeftKnee => Keypart::LeftUpperLeg,
+        RightKnee => Keypart::RightUpperLeg,
+        LeftAnkle => Keypart::LeftLowerLeg,
+        RightAnkle => Keypart::RightLowerLeg,
+    }
+}
+
+/// One rotational DOF: its index in the state vector, its world axis, a point on the axis.
+#[derive(Debug, Clone, Copy)]
+struct Dof {
+    index: usize,
+    axis: Vector3<f64>,
+    origin: Point3<f64>,
+}
+
+/// Per keypart, its own two rotational DOFs (the torso's entry unused).
+type ChainDofs = [[Dof; 2]; Keypart::COUNT];
+
+/// The rotational DOFs above and of a keypart: per DOF its index in the state vector, its
+/// world axis and the point the axis passes through, for the state whose frames are given.
+fn rotational_dofs(
+    model: &BodyModel,
+    state: &BodyState,
+    frames: &[nalgebra::Isometry3<f64>; Keypart::COUNT],
+) -> ChainDofs {
+    let none = Dof {
+        index: 0,
+        axis: Vector3::zeros(),
+        origin: Point3::origin(),
+    };
+    let mut out = [[none; 2]; Keypart::COUNT];
+    for part in Keypart::ALL.into_iter().skip(1) {
+        let parent = frames[part.parent().map_or(0, Keypart::index)];
+        let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
+        let joint = parent * Point3::from(offset);
+        let [ax, _] = state.joint_angles[part.index() - 1];
+        let wx = parent.rotation * Vector3::x();
+        let wy = parent.rotation
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), ax)
+            * Vector3::y();
+        let i = 6 + 2 * (part.index() - 1);
+        out[part.index()] = [
+            Dof {
+                index: i,
+                axis: wx,
+                origin: joint,
+            },
+            Dof {
+                index: i + 1,
+                axis: wy,
+                origin: joint,
+            },
+        ];
+    }
+    out
+}
+
+/// `J_i` for a point `p` of keypart `part` moving with `v(p) = Σ_i J_i δx_i`: the
+/// translational and rotational velocities, as a 3 × 24 block (columns off the chain zero).
+fn point_jacobian(
+    p: &Point3<f64>,
+    part: Keypart,
+    torso_axes: &[Vector3<f64>; 3],
+    centre: &Point3<f64>,
+    dofs: &ChainDofs,
+    out: &mut [Vector3<f64>; BODY_DOF],
+) {
+    for v in out.iter_mut() {
+        *v = Vector3::zeros();
+    }
+    out[0] = Vector3::x();
+    out[1] = Vector3::y();
+    out[2] = Vector3::z();
+    for (a, w) in torso_axes.iter().enumerate() {
+        out[3 + a] = w.cross(&(p - centre));
+    }
+    let mut q = Some(part);
+    while let Some(k) = q {
+        if k == Keypart::Torso {
+            break;
+        }
+        for d in &dofs[k.index()] {
+            out[d.index] = d.axis.cross(&(p - d.origin));
+        }
+        q = k.parent();
+    }
+}
+
+/// The torso rotation's world axes for `(θx, θy, θz)`, `R = Rz·Ry·Rx`: `∂R/∂θz` turns
+/// about `z`, `∂R/∂θy` about `Rz·y`, `∂R/∂θx` about `Rz·Ry·x`.
+fn torso_axes(theta: &Vector3<f64>) -> [Vector3<f64>; 3] {
+    let rz = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), theta.z);
+    let ry = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), theta.y);
+    [rz * ry * Vector3::x(), rz * Vector3::y(), Vector3::z()]
+}
+
+/// What the refinement uses of a frame.
+pub struct RefineInput<'a> {
+    /// Fused keypoints and their confidences (`None`: not in `K_E`).
+    pub keypoints: &'a [Option<(Point3<f64>, f64)>; Keypoint::COUNT],
+    /// Preprocessed keypart clouds.
+    pub clouds: &'a KeypartClouds,
+    /// Each node's role: only observed keyparts' clouds are used.
+    pub nodes: &'a [NodeStatus; Keypart::COUNT],
+    /// The predicted state `x̂` (the angles' prior).
+    pub prior: &'a BodyState,
+}
+
+/// Robust cost and, with `grad`, the Gauss–Newton normal equations of `E` at `state`.
+fn evaluate(
+    model: &BodyModel,
+    input: &RefineInput<'_>,
+    state: &BodyState,
+    settings: &RefineSettings,
+    mut grad: Option<(&mut Mat, &mut Vect)>,
+) -> Result<f64> {
+    let pose = model.forward_kinematics(state)?;
+    let dofs = rotational_dofs(model, state, &pose.frames);
+    let axes = torso_axes(&state.torso_rotation);
+    let centre = Point3::from(state.torso_position);
+    let mut jac = [Vector3::zeros(); BODY_DOF];
+    let mut cost = 0.0;
+    let accumulate =
+        |jrow: &[f64; BODY_DOF], r: f64, w: f64, grad: &mut Option<(&mut Mat, &mut Vect)>| {
+            if let Some((h, g)) = grad.as_mut() {
+                for a in 0..BODY_DOF {
+                    if jrow[a] == 0.0 {
+                        continue;
+                    }
+                    g[a] += w * jrow[a] * r;
+                    for b in a..BODY_DOF {
+                        h[(a, b)] += w * jrow[a] * jrow[b];
+                    }
+                }
+            }
+        };
+    // Clouds.
+    let sc = settings.cloud_sigma;
+    for part in Keypart::ALL {
+        let cloud = input.clouds.get(part);
+        if input.nodes[part.index()] != NodeStatus::Observed || cloud.is_empty() {
+            continue;
+        }
+        let step = cloud.len().div_ceil(settings.points_per_part.max(1)).max(1);
+        let n = cloud.len().div_ceil(step) as f64;
+        let scale = settings.effective_points / n;
+        let cyl = &pose.cylinders[part.index()];
+        let rot = cyl.axis_rotation();
+        let dims = model.part(part);
+        for y in cloud.iter().step_by(step) {
+            let q = Point3::from(rot.transpose() * (y - cyl.base));
+            let (m, nrm) = closest_with_normal(&q, &dims);
+            let r = nrm.dot(&(q - m));
+            let s = r / sc;
+            cost += scale * (1.0 + s * s).ln();
+            if grad.is_some() {
+                let mw = cyl.base + rot * m.coords;
+                let nw = rot * nrm;
+                point_jacobian(&mw, part, &axes, &centre, &dofs, &mut jac);
+                let mut row = [0.0; BODY_DOF];
+                for (a, j) in jac.iter().enumerate() {
+                    row[a] = -nw.dot(j) / sc;
+                }
+                // IRLS weight of the Cauchy loss.
+                let w = scale / (1.0 + s * s);
+                accumulate(&row, s, w, &mut grad);
+            }
+        }
+    }
+    // Fused keypoints.
+    let sk = settings.keypoint_sigma;
+    for k in Keypoint::ALL {
+        let Some((p, c)) = input.keypoints[k.index()] else {
+            continue;
+        };
+        let part = keypoint_part(k);
+        let fk = pose.keypoints[k.index()];
+        let e = fk - p;
+        let s2 = e.norm_squared() / (sk * sk);
+        cost += c * (1.0 + s2).ln();
+        if grad.is_some() {
+            point_jacobian(&fk, part, &axes, &centre, &dofs, &mut jac);
+            let w = c / (1.0 + s2);
+            for d in 0..3 {
+                let mut row = [0.0; BODY_DOF];
+                for (a, j) in jac.iter().enumerate() {
+                    row[a] = j[d] / sk;
+                }
+                accumulate(&row, e[d] / sk, w, &mut grad);
+            }
+        }
+    }
+    // Prior on the angles.
+    let wa = 1.0 / (settings.angle_sigma * settings.angle_sigma);
+    let (x, xp) = (state.to_vector(), input.prior.to_vector());
+    for i in 6..BODY_DOF {
+        let d = x[i] - xp[i];
+        cost += wa * d * d;
+        if let Some((h, g)) = grad.as_mut() {
+            h[(i, i)] += wa;
+            g[i] += wa * d;
+        }
+    }
+    if let Some((h, _)) = grad.as_mut() {
+        for a in 0..BODY_DOF {
+            for b in 0..a {
+                h[(a, b)] = h[(b, a)];
+            }
+        }
+    }
+    Ok(cost)
+}
+
+/// The state's angles clamped into the limits.
+fn clamp_state(x: &mut [f64; BODY_DOF], limits: &BodyJointLimits) {
+    for part in Keypart::ALL.into_iter().skip(1) {
+        if let Some(l) = limits.of(part) {
+            let i = 6 + 2 * (part.index() - 1);
+            x[i] = x[i].clamp(l[0].0, l[0].1);
+            x[i + 1] = x[i + 1].clamp(l[1].0, l[1].1);
+        }
+    }
+}
+
+/// Lower and upper bounds of every DOF (the torso's unbounded).
+fn bounds(limits: &BodyJointLimits) -> ([f64; BODY_DOF], [f64; BODY_DOF]) {
+    let mut lo = [f64::NEG_INFINITY; BODY_DOF];
+    let mut hi = [f64::INFINITY; BODY_DOF];
+    for part in Keypart::ALL.into_iter().skip(1) {
+        if let Some(l) = limits.of(part) {
+            let i = 6 + 2 * (part.index() - 1);
+            (lo[i], hi[i]) = l[0];
+            (lo[i + 1], hi[i + 1]) = l[1];
+        }
+    }
+    (lo, hi)
+}
+
+/// The outcome of [`refine_state`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refined {
+    /// The refined state.
+    pub state: BodyState,
+    /// `E` at the start and at the end.
+    pub cost: (f64, f64),
+    /// Iterations run.
+    pub iterations: usize,
+}
+
+/// Levenberg–Marquardt on `E` from `start`, angles within `limits`. The result never costs
+/// more than the start. Errors on invalid settings or a non-finite state.
+pub fn refine_state(
+    model: &BodyModel,
+    input: &RefineInput<'_>,
+    start: &BodyState,
+    limits: &BodyJointLimits,
+    settings: &RefineSettings,
+) -> Result<Refined> {
+    settings.validate()?;
+    let (lo, hi) = bounds(limits);
+    let mut x = start.to_vector();
+    clamp_state(&mut x, limits);
+    let mut state = BodyState::from_vector(&x)?;
+    let mut h = Mat::zeros();
+    let mut g = Vect::zeros();
+    let mut cost = evaluate(model, input, &state, settings, Some((&mut h, &mut g)))?;
+    let start_cost = cost;
+    let mut lambda = 1e-3;
+    let mut iterations = 0;
+    for _ in 0..settings.iterations {
+        iterations += 1;
+        // Active set: a variable at a bound whose descent direction leaves the box is held.
+        let held: [bool; BODY_DOF] = std::array::from_fn(|i| {
+            (x[i] <= lo[i] + 1e-12 && g[i] > 0.0) || (x[i] >= hi[i] - 1e-12 && g[i] < 0.0)
+        });
+        let mut accepted = false;
+        for _ in 0..6 {
+            let mut a = h;
+            let mut b = -g;
+            for i in 0..BODY_DOF {
+                a[(i, i)] += lambda * (h[(i, i)] + 1e-9);
+                if held[i] {
+                    for j in 0..BODY_DOF {
+                        a[(i, j)] = 0.0;
+                        a[(j, i)] = 0.0;
+                    }
+                    a[(i, i)] = 1.0;
+                    b[i] = 0.0;
+                }
+            }
+            let Some(chol) = a.cholesky() else {
+                lambda *= 10.0;
+                continue;
+            };
+            let step = chol.solve(&b);
+            let mut xn = x;
+            for i in 0..BODY_DOF {
+                xn[i] = (x[i] + step[i]).clamp(lo[i], hi[i]);
+            }
+            let Ok(sn) = BodyState::from_vector(&xn) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let cn = evaluate(model, input, &sn, settings, None)?;
+            if cn < cost {
+                x = xn;
+                state = sn;
+                lambda = (lambda * 0.3).max(1e-7);
+                accepted = true;
+                let improvement = cost - cn;
+                h = Mat::zeros();
+                g = Vect::zeros();
+                cost = evaluate(model, input, &state, settings, Some((&mut h, &mut g)))?;
+                if improvement < 1e-9 * cost.max(1e-12) {
+                    return Ok(Refined {
+                        state,
+                        cost: (start_cost, cost),
+                        iterations,
+                    });
+                }
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !accepted {
+            break;
+        }
+    }
+    Ok(Refined {
+        state,
+        cost: (start_cost, cost),
+        iterations,
+    })
+}

@@ -61,6 +61,16 @@ fn main() {
     if let Some(n) = value("--refine-iterations") {
         perception.settings.refine.iterations = n.parse().unwrap();
     }
+    if let (Some(a), Some(b)) = (value("--pad-q"), value("--pad-m")) {
+        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
+            hct_core::tree::uncertainty::PaddingSettings {
+                cloud_quantile: a.parse().unwrap(),
+                margin_quantile: b.parse().unwrap(),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    }
     if let Some(n) = value("--chain-rounds") {
         perception.settings.tree.chain_rounds = n.parse().unwrap();
     }
@@ -72,6 +82,10 @@ fn main() {
     let mut fused = vec![Vec::new(); Keypoint::COUNT];
     let mut tree = vec![Vec::new(); Keypoint::COUNT];
     let mut axis = vec![Vec::new(); Keypart::COUNT];
+    let mut need = vec![Vec::new(); Keypart::COUNT];
+    let mut sep = Vec::new();
+    let mut cov = Vec::new();
+    let mut pads = Vec::new();
     for _ in 0..cell.frame_count() {
         let f = cell.step(&[]).unwrap();
         let Perceived {
@@ -79,6 +93,72 @@ fn main() {
         } = perception.step(&f, &prev).unwrap();
         let truth = &f.truth;
         let Some(est) = &body.estimate else { continue };
+        let solids = hct_sim::person::human_shapes(&truth.pose, cell.motion().height());
+        let links = cell.robot_envelopes(&f.robot_q, 0.0).unwrap();
+        let d_true = hct_cli::safety::true_separation(&links, &solids);
+        if d_true <= 1.0 {
+            let e = (hct_cli::safety::estimated_separation(&links, est) - d_true) * 1000.0;
+            sep.push(e);
+            if flag("--sep-debug").is_some() && e > 50.0 {
+                // The true solid nearest the arm, and the estimate's nearest cylinder.
+                let (si, _) = solids
+                    .iter()
+                    .enumerate()
+                    .map(|(i, s)| {
+                        (
+                            i,
+                            links
+                                .iter()
+                                .map(|l| hct_core::query::capsule_solid_distance(l, s))
+                                .fold(f64::INFINITY, f64::min),
+                        )
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap();
+                let cyls = hct_cli::safety::padded_cylinders(est);
+                let (ci, cd) = cyls
+                    .iter()
+                    .enumerate()
+                    .map(|(i, (c, p))| {
+                        (
+                            i,
+                            links
+                                .iter()
+                                .map(|l| hct_core::query::capsule_cylinder_distance(l, c, *p))
+                                .fold(f64::INFINITY, f64::min),
+                        )
+                    })
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .unwrap();
+                let th = truth.pose.extremities[1];
+                let dth = links
+                    .iter()
+                    .map(|l| hct_core::query::capsule_cylinder_distance(l, &th, 0.0))
+                    .fold(f64::INFINITY, f64::min);
+                let eh = est.pose.extremities[1];
+                println!("  true-hand cylinder d {:.3}; est hand base err {:.0} mm axis dot {:.3}; true hand cyl {:?}", dth, (eh.base - th.base).norm() * 1e3, eh.axis.dot(&th.axis), th);
+                let rw = Keypoint::RightWrist;
+                println!("  right wrist tree err {:.0} mm fused {:?} mm; lower-arm padding {:.0} mm; est RLA status {:?}",
+                    (est.pose.keypoint(rw) - truth.pose.keypoint(rw)).norm() * 1e3,
+                    keypoints.fused[rw.index()].map(|f| ((f.position - truth.pose.keypoint(rw)).norm() * 1e3).round()),
+                    est.padding[Keypart::RightLowerArm.index()] * 1e3, est.parts[Keypart::RightLowerArm.index()].status);
+                println!("t {:.1} err {:.0} d_true {:.3} nearest solid #{si} {:?}; est nearest cyl #{ci} d {:.3}", f.time, e, d_true, solids[si], cd);
+            }
+        }
+        let mut rng = hct_core::rng::SplitMix64::new(f.index as u64);
+        let samples =
+            hct_cli::safety::surface_samples(&solids, hct_cli::safety::SAMPLES_PER_M2, &mut rng);
+        cov.push(hct_cli::safety::coverage(&samples, est));
+        let needed = hct_cli::safety::needed_padding(&samples, &truth.pose, &est.pose);
+        for part in Keypart::ALL {
+            let j = part.index();
+            if let Some(n) = needed[j] {
+                if truth.in_workspace[j] {
+                    need[j].push((n * 1000.0, est.padding[j] * 1000.0, est.parts[j].status));
+                }
+            }
+            pads.push(est.padding[j] * 1000.0);
+        }
         for part in Keypart::ALL {
             let j = part.index();
             if !(body.observed[j] && truth.in_workspace[j]) {
@@ -167,6 +247,32 @@ fn main() {
             q(a, 0.95)
         );
     }
+    println!(
+        "{:<16} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "keypart", "n", "need p50", "need p95", "need p99", "pad p50", "covered"
+    );
+    for p in Keypart::ALL {
+        let v = &need[p.index()];
+        let n: Vec<f64> = v.iter().map(|x| x.0).collect();
+        let pd: Vec<f64> = v.iter().map(|x| x.1).collect();
+        let ok = v.iter().filter(|x| x.0 <= x.1).count() as f64 / v.len().max(1) as f64;
+        println!(
+            "{:<16} {:>6} {:>8.0} {:>8.0} {:>8.0} {:>8.0} {:>8.3}",
+            p.name(),
+            n.len(),
+            q(&n, 0.5),
+            q(&n, 0.95),
+            q(&n, 0.99),
+            q(&pd, 0.5),
+            ok
+        );
+    }
+    println!(
+        "SAFETY sep err p50/p95/p99/max {:.0}/{:.0}/{:.0}/{:.0} mm (n {}, >20mm {:.3})  coverage mean {:.4} p5 {:.4}  padding p50 {:.0} mm",
+        q(&sep, 0.5), q(&sep, 0.95), q(&sep, 0.99), q(&sep, 1.0), sep.len(),
+        sep.iter().filter(|e| **e > 20.0).count() as f64 / sep.len().max(1) as f64,
+        cov.iter().sum::<f64>() / cov.len().max(1) as f64, q(&cov, 0.05), q(&pads, 0.5)
+    );
     let all = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<_>>();
     let (fa, ta, aa) = (all(&fused), all(&tree), all(&axis));
     println!(

@@ -26,6 +26,7 @@ use hct_core::pipeline::{
     sense_body_with, BodySettings, BodyWorkspace, CameraView, HeatmapDetector, KeypointDetector,
     KeypointEstimator,
 };
+use hct_core::tree::uncertainty::PaddingEstimator;
 use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
 use hct_gaze::risk::PlannedArm;
@@ -209,7 +210,25 @@ pub struct Metrics {
     pub axis_deg: Vec<f64>,
     /// Per keypart: (TP + TN, N).
     pub per_part: [(usize, usize); Keypart::COUNT],
+    /// Per keypart, its tree keypoint errors, mm.
+    pub part_tree_mm: [Vec<f64>; Keypart::COUNT],
+    /// Per keypart, its axis errors, degrees.
+    pub part_axis_deg: [Vec<f64>; Keypart::COUNT],
+    /// Separation error `d_est − d_true`, mm, one per frame with the true person within
+    /// [`NEAR_ARM`] of the arm and an estimate ([`crate::safety`]).
+    pub separation_error_mm: Vec<f64>,
+    /// Frames with the true person within [`NEAR_ARM`] of the arm but no estimate (the
+    /// estimate claims no person: an unbounded separation error).
+    pub separation_missing: usize,
+    /// Coverage of the true surface by the padded estimate, one per frame with the person in
+    /// the workspace (0 where there is no estimate).
+    pub coverage: Vec<f64>,
+    /// The paddings of the recognised, present keyparts, mm.
+    pub padding_mm: Vec<f64>,
 }
+
+/// The true separation below which a frame counts for the separation error, metres.
+pub const NEAR_ARM: f64 = 1.0;
 
 impl Metrics {
     /// (TP + TN) / N; `None` without samples.
@@ -250,6 +269,25 @@ impl Metrics {
             a.0 += b.0;
             a.1 += b.1;
         }
+        for j in 0..Keypart::COUNT {
+            self.part_tree_mm[j].extend_from_slice(&o.part_tree_mm[j]);
+            self.part_axis_deg[j].extend_from_slice(&o.part_axis_deg[j]);
+        }
+        self.separation_error_mm
+            .extend_from_slice(&o.separation_error_mm);
+        self.separation_missing += o.separation_missing;
+        self.coverage.extend_from_slice(&o.coverage);
+        self.padding_mm.extend_from_slice(&o.padding_mm);
+    }
+
+    /// Fraction of near frames whose separation error exceeds `mm` (a frame without an
+    /// estimate counts as exceeding); `None` without near frames.
+    pub fn separation_exceeding(&self, mm: f64) -> Option<f64> {
+        let n = self.separation_error_mm.len() + self.separation_missing;
+        (n > 0).then(|| {
+            let over = self.separation_error_mm.iter().filter(|e| **e > mm).count();
+            (over + self.separation_missing) as f64 / n as f64
+        })
     }
 }
 
@@ -312,6 +350,11 @@ pub struct Perception {
     /// The person's body model, estimated from the fused keypoints (`None`: the fixed
     /// default model throughout, the paper's).
     pub shape: Option<BodyShapeEstimator>,
+    /// Each keypart's padding (its uncertainty as a distance), from frame to frame.
+    pub padding: PaddingEstimator,
+    /// The last estimate a frame gave, and its time: a frame that gives none reports it
+    /// held ([`PaddingEstimator::hold`]).
+    pub last: Option<(f64, hct_core::tree::TreeEstimate)>,
 }
 
 /// What [`Perception::step`] produced for one frame.
@@ -348,6 +391,8 @@ impl Perception {
             } else {
                 None
             },
+            padding: PaddingEstimator::new(Default::default())?,
+            last: None,
         })
     }
 
@@ -394,7 +439,7 @@ impl Perception {
             shape.observe(&keypoints.fused.map(|f| f.map(|f| f.position)));
             self.model = shape.model();
         }
-        let body = sense_body_with(
+        let mut body = sense_body_with(
             &mut self.workspace,
             &self.model,
             &views,
@@ -404,6 +449,18 @@ impl Perception {
             previous,
             &self.settings,
         )?;
+        match body.estimate.as_mut() {
+            Some(est) => {
+                let fused = keypoints.fused.map(|f| f.map(|f| f.position));
+                self.padding.update(est, &body.clouds, &fused);
+                self.last = Some((frame.time, est.clone()));
+            }
+            None => {
+                if let Some((t, last)) = &self.last {
+                    body.estimate = Some(self.padding.hold(last, frame.time - t)?);
+                }
+            }
+        }
         Ok(Perceived {
             detections,
             keypoints,
@@ -490,14 +547,15 @@ pub fn run_trial(
             if recognised && present {
                 if let Some(est) = &body.estimate {
                     let (a, b) = (est.pose.cylinders[j].axis, truth.pose.cylinders[j].axis);
-                    metrics
-                        .axis_deg
-                        .push(a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees());
+                    let axis = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
+                    metrics.axis_deg.push(axis);
+                    metrics.part_axis_deg[j].push(axis);
+                    metrics.padding_mm.push(est.padding[j] * 1000.0);
                     for &k in part.keypoints() {
                         let t = truth.pose.keypoint(k);
-                        metrics
-                            .tree_mm
-                            .push((est.pose.keypoint(k) - t).norm() * 1000.0);
+                        let e = (est.pose.keypoint(k) - t).norm() * 1000.0;
+                        metrics.tree_mm.push(e);
+                        metrics.part_tree_mm[j].push(e);
                     }
                 }
             }
@@ -513,6 +571,30 @@ pub fn run_trial(
                         .push((fk.position - truth.pose.keypoint(k)).norm() * 1000.0);
                 }
             }
+        }
+        // Safety: the estimate against the TRUE person.
+        let solids = hct_sim::person::human_shapes(&truth.pose, cell.motion().height());
+        let links = cell.robot_envelopes(&frame.robot_q, 0.0)?;
+        let d_true = crate::safety::true_separation(&links, &solids);
+        if d_true <= NEAR_ARM {
+            match &body.estimate {
+                Some(est) => metrics
+                    .separation_error_mm
+                    .push((crate::safety::estimated_separation(&links, est) - d_true) * 1000.0),
+                None => metrics.separation_missing += 1,
+            }
+        }
+        if truth.in_workspace.iter().any(|x| *x) {
+            let mut rng = hct_core::rng::SplitMix64::new(
+                seed ^ (f as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            );
+            let samples =
+                crate::safety::surface_samples(&solids, crate::safety::SAMPLES_PER_M2, &mut rng);
+            metrics.coverage.push(
+                body.estimate
+                    .as_ref()
+                    .map_or(0.0, |est| crate::safety::coverage(&samples, est)),
+            );
         }
         if let Some(est) = &body.estimate {
             previous = est.state.clone();

@@ -7,6 +7,7 @@
 
 pub mod experiment;
 pub mod report;
+pub mod safety;
 
 pub use experiment::{
     run_trial, Metrics, Scheduler, SystemKind, TrialError, TrialOptions, TrialResult, VisualSystem,

@@ -155,22 +155,82 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
     let _ = writeln!(s, "\n## 3D errors (recognised and present keyparts)\n");
     let _ = writeln!(
         s,
-        "| scene | system | fused keypoints mean / p95 (mm) | tree keypoints mean / p95 (mm) | axis angle mean / p95 (°) |\n|---|---|---|---|---|"
+        "| scene | system | fused keypoints median / p95 / mean (mm) | tree keypoints median / p95 / mean (mm) | axis angle median / p95 / mean (°) |\n|---|---|---|---|---|"
     );
+    let three = |x: &[f64], d: usize| {
+        format!(
+            "{} / {} / {}",
+            fmt_opt(quantile(x, 0.5), d),
+            fmt_opt(quantile(x, 0.95), d),
+            fmt_opt(mean(x), d)
+        )
+    };
     for sc in &summary.scenes {
         for sy in &summary.systems {
             let m = summary.pooled(Some(sc), sy);
             let _ = writeln!(
                 s,
-                "| {sc} | {sy} | {} / {} | {} / {} | {} / {} |",
-                fmt_opt(mean(&m.lifted_mm), 1),
-                fmt_opt(quantile(&m.lifted_mm, 0.95), 1),
-                fmt_opt(mean(&m.tree_mm), 1),
-                fmt_opt(quantile(&m.tree_mm, 0.95), 1),
-                fmt_opt(mean(&m.axis_deg), 1),
-                fmt_opt(quantile(&m.axis_deg, 0.95), 1),
+                "| {sc} | {sy} | {} | {} | {} |",
+                three(&m.lifted_mm, 1),
+                three(&m.tree_mm, 1),
+                three(&m.axis_deg, 1),
             );
         }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Safety: the estimate against the true person\n\nSeparation error `d_est − d_true` (mm) over the frames with the true person within {:.1} m of the arm's unpadded envelopes (positive: the estimate claims clearance that is not there; a frame without an estimate counts as above +20 mm); coverage of the true surface by the padded estimate, per frame; the paddings of the recognised keyparts.\n",
+        crate::experiment::NEAR_ARM
+    );
+    let _ = writeln!(
+        s,
+        "| scene | system | near frames | separation error median / p95 / p99 / max | > +20 mm | no estimate | coverage mean / p1 | padding median (mm) |\n|---|---|---|---|---|---|---|---|"
+    );
+    for sc in &summary.scenes {
+        for sy in &summary.systems {
+            let m = summary.pooled(Some(sc), sy);
+            let e = &m.separation_error_mm;
+            let _ = writeln!(
+                s,
+                "| {sc} | {sy} | {} | {} / {} / {} / {} | {} | {} | {} / {} | {} |",
+                e.len() + m.separation_missing,
+                fmt_opt(quantile(e, 0.5), 0),
+                fmt_opt(quantile(e, 0.95), 0),
+                fmt_opt(quantile(e, 0.99), 0),
+                fmt_opt(quantile(e, 1.0), 0),
+                fmt_opt(m.separation_exceeding(20.0), 3),
+                m.separation_missing,
+                fmt_opt(mean(&m.coverage), 4),
+                fmt_opt(quantile(&m.coverage, 0.01), 4),
+                fmt_opt(quantile(&m.padding_mm, 0.5), 0),
+            );
+        }
+    }
+    let _ = writeln!(
+        s,
+        "\n## Errors per keypart (all scenes): tree keypoints median / p95 (mm), axis median / p95 (°)\n"
+    );
+    let _ = write!(s, "| system |");
+    for p in Keypart::ALL {
+        let _ = write!(s, " {} |", p.name());
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---|".repeat(Keypart::COUNT));
+    for sy in &summary.systems {
+        let m = summary.pooled(None, sy);
+        let _ = write!(s, "| {sy} |");
+        for j in 0..Keypart::COUNT {
+            let (t, a) = (&m.part_tree_mm[j], &m.part_axis_deg[j]);
+            let _ = write!(
+                s,
+                " {} / {} mm, {} / {}° |",
+                fmt_opt(quantile(t, 0.5), 0),
+                fmt_opt(quantile(t, 0.95), 0),
+                fmt_opt(quantile(a, 0.5), 1),
+                fmt_opt(quantile(a, 0.95), 1)
+            );
+        }
+        let _ = writeln!(s);
     }
     let _ = writeln!(s, "\n## Cameras\n");
     let _ = writeln!(

@@ -384,6 +384,49 @@ pub struct BodyModel {
     pub hip_half_width: f64,
     /// Distance from the shoulder midpoint (the head's joint) to the head cylinder's base.
     pub neck_length: f64,
+    /// Extension (issue 14): the hands and feet, which the paper's ten keyparts leave out
+    /// and a safety envelope may not (see [`BodyPose::extremities`]).
+    #[serde(default = "Extremities::adult")]
+    pub extremities: Extremities,
+}
+
+/// Hands and feet as cylinders rigidly attached to the lower limbs: a hand continues its
+/// forearm beyond the wrist; a foot runs forward (the shank frame's x) from behind the
+/// ankle, below it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Extremities {
+    /// Hand: length beyond the wrist and radius, metres.
+    pub hand: CylinderDims,
+    /// Foot: length (heel to toe) and radius, metres.
+    pub foot: CylinderDims,
+    /// How far the heel lies behind the ankle, metres.
+    pub heel: f64,
+    /// How far the foot's axis lies below the ankle, metres.
+    pub foot_drop: f64,
+}
+
+impl Extremities {
+    /// Drillis & Contini's fractions of body height (hand 0.108 H, foot 0.152 H) with
+    /// typical breadths, for height `h`.
+    pub fn for_height(h: f64) -> Self {
+        Extremities {
+            hand: CylinderDims {
+                radius: 0.028 * h,
+                length: 0.108 * h,
+            },
+            foot: CylinderDims {
+                radius: 0.026 * h,
+                length: 0.152 * h,
+            },
+            heel: 0.031 * h,
+            foot_drop: 0.018 * h,
+        }
+    }
+
+    /// Those of a 1.75 m adult.
+    pub fn adult() -> Self {
+        Self::for_height(1.75)
+    }
 }
 
 impl Default for BodyModel {
@@ -430,6 +473,7 @@ impl BodyModel {
             shoulder_half_width: 0.1295 * h,
             hip_half_width: 0.0955 * h,
             neck_length: 0.052 * h,
+            extremities: Extremities::for_height(h),
         }
     }
 
@@ -572,10 +616,39 @@ impl BodyModel {
         for (kp, local) in face_layout(hd.radius, hd.length, self.neck_length) {
             keypoints[kp.index()] = head * Point3::from(local);
         }
+        let ex = &self.extremities;
+        let hand = |part: Keypart| {
+            let c = &cylinders[part.index()];
+            CylinderPose {
+                base: c.end(),
+                axis: c.axis,
+                radius: ex.hand.radius,
+                length: ex.hand.length,
+            }
+        };
+        let foot = |part: Keypart| {
+            let f = &frames[part.index()];
+            let fwd = UnitVector3::new_unchecked(f.rotation * Vector3::x());
+            let down = f.rotation * -Vector3::z();
+            let ankle = cylinders[part.index()].end();
+            CylinderPose {
+                base: ankle - fwd.into_inner() * ex.heel + down * ex.foot_drop,
+                axis: fwd,
+                radius: ex.foot.radius,
+                length: ex.foot.length,
+            }
+        };
+        let extremities = [
+            hand(Keypart::LeftLowerArm),
+            hand(Keypart::RightLowerArm),
+            foot(Keypart::LeftLowerLeg),
+            foot(Keypart::RightLowerLeg),
+        ];
         Ok(BodyPose {
             frames,
             cylinders,
             keypoints,
+            extremities,
         })
     }
 }
@@ -738,6 +811,9 @@ pub struct BodyPose {
     pub frames: [Isometry3<f64>; Keypart::COUNT],
     /// Each keypart's cylinder in the world.
     pub cylinders: [CylinderPose; Keypart::COUNT],
+    /// Extension: the hands and feet (left hand, right hand, left foot, right foot), rigid
+    /// on the lower limbs ([`Extremities`]).
+    pub extremities: [CylinderPose; 4],
     /// Each keypoint's position in the world.
     pub keypoints: [Point3<f64>; Keypoint::COUNT],
 }

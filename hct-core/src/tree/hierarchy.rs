@@ -206,6 +206,12 @@ pub struct TreeEstimate {
     pub nodes: [NodeStatus; Keypart::COUNT],
     /// Each keypart's outcome.
     pub parts: [PartOutcome; Keypart::COUNT],
+    /// Extension (issue 14): per keypart, how far its true surface may lie outside its
+    /// cylinder, metres: the cylinder grown by this (in radius and at both ends) is where the
+    /// person is. The hierarchical pass leaves it 0;
+    /// [`sense_body_with`](crate::tree::sense::sense_body_with) fills it
+    /// ([`uncertainty`](crate::tree::uncertainty)). A hand or foot takes its lower limb's.
+    pub padding: [f64; Keypart::COUNT],
 }
 
 fn mid(a: Option<Point3<f64>>, b: Option<Point3<f64>>) -> Option<Point3<f64>> {
@@ -881,6 +887,7 @@ pub fn estimate_tree(
         pose,
         nodes,
         parts,
+        padding: [0.0; Keypart::COUNT],
     }))
 }
 

@@ -433,3 +433,159 @@ pub fn refine_state(
         iterations,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::body::CylinderDims;
+
+    /// A person in a bent pose, its exact keypoints and clouds on its cylinders' surfaces.
+    type Scene = (
+        BodyModel,
+        BodyState,
+        [Option<(Point3<f64>, f64)>; Keypoint::COUNT],
+        KeypartClouds,
+    );
+
+    fn scene() -> Scene {
+        let model = BodyModel::default();
+        let mut truth = BodyState {
+            torso_position: Vector3::new(1.0, 0.2, 1.1),
+            torso_rotation: Vector3::new(0.05, -0.1, 0.7),
+            ..BodyState::default()
+        };
+        truth
+            .set_angles(Keypart::LeftUpperArm, [0.4, -0.6])
+            .unwrap();
+        truth
+            .set_angles(Keypart::LeftLowerArm, [0.1, -1.0])
+            .unwrap();
+        truth
+            .set_angles(Keypart::RightUpperLeg, [-0.2, -0.5])
+            .unwrap();
+        truth
+            .set_angles(Keypart::RightLowerLeg, [0.0, 0.8])
+            .unwrap();
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let keypoints = pose.keypoints.map(|p| Some((p, 0.9)));
+        let mut clouds = KeypartClouds::default();
+        for part in Keypart::ALL {
+            let c = pose.cylinder(part);
+            let rot = c.axis_rotation();
+            let CylinderDims { radius, length } = model.part(part);
+            for i in 0..200 {
+                let (a, z) = (i as f64 * 2.399963, (i as f64 + 0.5) / 200.0 * length);
+                let local = Vector3::new(radius * a.cos(), radius * a.sin(), z);
+                clouds.clouds[part.index()].push(c.base + rot * local);
+            }
+        }
+        (model, truth, keypoints, clouds)
+    }
+
+    #[test]
+    fn recovers_the_true_state_from_a_perturbed_start() {
+        let (model, truth, keypoints, clouds) = scene();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let mut start = truth.to_vector();
+        for (i, x) in start.iter_mut().enumerate() {
+            *x += if i < 3 { 0.03 } else { 0.12 } * if i % 2 == 0 { 1.0 } else { -1.0 };
+        }
+        let start = BodyState::from_vector(&start).unwrap();
+        let input = RefineInput {
+            keypoints: &keypoints,
+            clouds: &clouds,
+            nodes: &nodes,
+            prior: &truth,
+        };
+        let settings = RefineSettings {
+            iterations: 50,
+            ..RefineSettings::default()
+        };
+        let limits = BodyJointLimits::default();
+        let r = refine_state(&model, &input, &start, &limits, &settings).unwrap();
+        assert!(r.cost.1 < r.cost.0);
+        let (a, b) = (
+            model.forward_kinematics(&r.state).unwrap(),
+            model.forward_kinematics(&truth).unwrap(),
+        );
+        for k in Keypoint::ALL {
+            let e = (a.keypoint(k) - b.keypoint(k)).norm();
+            assert!(e < 2e-3, "{k:?} {e}");
+        }
+    }
+
+    #[test]
+    fn analytic_gradient_matches_finite_differences() {
+        let (model, truth, keypoints, clouds) = scene();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let mut x = truth.to_vector();
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 0.02 * ((i * 7 % 5) as f64 - 2.0);
+        }
+        let state = BodyState::from_vector(&x).unwrap();
+        let prior = BodyState::default();
+        let input = RefineInput {
+            keypoints: &keypoints,
+            clouds: &clouds,
+            nodes: &nodes,
+            prior: &prior,
+        };
+        // Plain least squares (huge robust scales): the cost's gradient is 2·Jᵀr.
+        let settings = RefineSettings {
+            cloud_sigma: 1e3,
+            keypoint_sigma: 1e3,
+            ..RefineSettings::default()
+        };
+        let (mut h, mut g) = (Mat::zeros(), Vect::zeros());
+        evaluate(&model, &input, &state, &settings, Some((&mut h, &mut g))).unwrap();
+        for i in 0..BODY_DOF {
+            let step = 1e-6;
+            let (mut xp, mut xm) = (x, x);
+            xp[i] += step;
+            xm[i] -= step;
+            let c = |v: &[f64; BODY_DOF]| {
+                evaluate(
+                    &model,
+                    &input,
+                    &BodyState::from_vector(v).unwrap(),
+                    &settings,
+                    None,
+                )
+                .unwrap()
+            };
+            let fd = (c(&xp) - c(&xm)) / (2.0 * step);
+            // ln(1 + s²) ≈ s² for the tiny s of these scales.
+            assert!(
+                (fd - 2.0 * g[i]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "dof {i}: fd {fd} vs {}",
+                2.0 * g[i]
+            );
+        }
+    }
+
+    #[test]
+    fn stays_within_the_joint_limits_and_rejects_bad_settings() {
+        let (model, truth, keypoints, clouds) = scene();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let input = RefineInput {
+            keypoints: &keypoints,
+            clouds: &clouds,
+            nodes: &nodes,
+            prior: &truth,
+        };
+        // Limits that exclude the truth: the result sits on them.
+        let mut limits = BodyJointLimits::default();
+        limits.limits[Keypart::LeftLowerArm.index() - 1] = [(-0.1, 0.1), (-0.5, 0.0)];
+        let r = refine_state(&model, &input, &truth, &limits, &RefineSettings::default()).unwrap();
+        let a = r.state.angles(Keypart::LeftLowerArm).unwrap();
+        assert!(
+            (-0.1..=0.1).contains(&a[0]) && (-0.5..=0.0).contains(&a[1]),
+            "{a:?}"
+        );
+        let bad = RefineSettings {
+            keypoint_sigma: 0.0,
+            ..RefineSettings::default()
+        };
+        assert!(refine_state(&model, &input, &truth, &limits, &bad).is_err());
+    }
+}

@@ -150,6 +150,46 @@ impl Solid {
         }
     }
 
+    /// Signed distance from `p` (negative inside), exact outside every solid: the
+    /// ellipsoid's by the closest point (Eberly's root of `Σ (rᵢqᵢ / (t + rᵢ²))² = 1` by
+    /// bisection) where [`Solid::signed_distance`] gives only a lower bound. Inside an
+    /// ellipsoid it is that lower bound's value (a depth, not exact).
+    pub fn exact_signed_distance(&self, p: &Point3<f64>) -> f64 {
+        match *self {
+            Solid::Ellipsoid {
+                center,
+                rotation,
+                radii,
+            } => {
+                let q = rotation.inverse_transform_vector(&(p - center)).abs();
+                if q.component_div(&radii).norm_squared() <= 1.0 {
+                    return self.signed_distance(p);
+                }
+                let f = |t: f64| {
+                    (0..3)
+                        .map(|i| (radii[i] * q[i] / (t + radii[i] * radii[i])).powi(2))
+                        .sum::<f64>()
+                        - 1.0
+                };
+                // f(0) > 0 outside and f(|r∘q|) ≤ 0: bisect.
+                let (mut lo, mut hi) = (0.0, radii.component_mul(&q).norm());
+                for _ in 0..100 {
+                    let mid = 0.5 * (lo + hi);
+                    if f(mid) > 0.0 {
+                        lo = mid;
+                    } else {
+                        hi = mid;
+                    }
+                }
+                let t = 0.5 * (lo + hi);
+                let x =
+                    Vector3::from_fn(|i, _| radii[i] * radii[i] * q[i] / (t + radii[i] * radii[i]));
+                (q - x).norm()
+            }
+            _ => self.signed_distance(p),
+        }
+    }
+
     /// Whether `p` is inside or on the shape.
     pub fn contains(&self, p: &Point3<f64>) -> bool {
         match *self {
@@ -163,6 +203,99 @@ impl Solid {
             }
             _ => self.signed_distance(p) <= 0.0,
         }
+    }
+
+    /// The surface area, m² (exact for a box; Knud Thomsen's formula, within 1.1 %, for an
+    /// ellipsoid; the lateral cone plus the two end spheres' outer halves for a round cone,
+    /// within a few per cent when the radii are alike).
+    pub fn surface_area(&self) -> f64 {
+        use std::f64::consts::PI;
+        match *self {
+            Solid::RoundCone { a, b, ra, rb } => {
+                let l = (b - a).norm();
+                let slant = (l * l + (ra - rb) * (ra - rb)).sqrt();
+                PI * (ra + rb) * slant + 2.0 * PI * (ra * ra + rb * rb)
+            }
+            Solid::Ellipsoid { radii, .. } => {
+                let p = 1.6075;
+                let (x, y, z) = (radii.x, radii.y, radii.z);
+                4.0 * PI
+                    * (((x * y).powf(p) + (x * z).powf(p) + (y * z).powf(p)) / 3.0).powf(1.0 / p)
+            }
+            Solid::Cuboid { half, .. } => {
+                8.0 * (half.x * half.y + half.x * half.z + half.y * half.z)
+            }
+        }
+    }
+
+    /// `n` seeded points on the surface (for coverage checks). An ellipsoid's are the images
+    /// of uniform points on the unit sphere; a round cone's start on the axis at a uniform
+    /// parameter, leave it in a uniform direction and are projected onto the surface along
+    /// the signed distance's gradient; a box's lie on its faces, uniform by area. Each point
+    /// is within 1e-6 m of the surface.
+    pub fn surface_samples(&self, n: usize, rng: &mut crate::rng::SplitMix64) -> Vec<Point3<f64>> {
+        let mut sphere = || loop {
+            let v = Vector3::new(
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+                rng.range(-1.0, 1.0),
+            );
+            let l = v.norm();
+            if l > 1e-3 && l <= 1.0 {
+                break (v / l, rng.uniform());
+            }
+        };
+        let mut out = Vec::with_capacity(n);
+        for _ in 0..n {
+            let (u, t) = sphere();
+            let p = match *self {
+                Solid::Ellipsoid {
+                    center,
+                    rotation,
+                    radii,
+                } => center + rotation * u.component_mul(&radii),
+                Solid::RoundCone { a, b, ra, rb } => {
+                    let mut p = a + (b - a) * t + u * (ra + (rb - ra) * t);
+                    for _ in 0..8 {
+                        let d = self.signed_distance(&p);
+                        if d.abs() < 1e-9 {
+                            break;
+                        }
+                        let h = 1e-6;
+                        let g = Vector3::new(
+                            self.signed_distance(&(p + Vector3::x() * h)) - d,
+                            self.signed_distance(&(p + Vector3::y() * h)) - d,
+                            self.signed_distance(&(p + Vector3::z() * h)) - d,
+                        ) / h;
+                        let gn = g.norm();
+                        if gn < 1e-12 {
+                            break;
+                        }
+                        p -= g * (d / (gn * gn));
+                    }
+                    p
+                }
+                Solid::Cuboid { pose, half } => {
+                    // A face chosen by area, a uniform point on it.
+                    let areas = [half.y * half.z, half.x * half.z, half.x * half.y];
+                    let total: f64 = areas.iter().sum();
+                    let mut pick = t * total;
+                    let mut axis = 2;
+                    for (i, a) in areas.iter().enumerate() {
+                        if pick < *a {
+                            axis = i;
+                            break;
+                        }
+                        pick -= a;
+                    }
+                    let mut q = Vector3::new(u.x * half.x, u.y * half.y, u.z * half.z);
+                    q[axis] = half[axis].copysign(u[axis]);
+                    pose * Point3::from(q)
+                }
+            };
+            out.push(p);
+        }
+        out
     }
 
     /// The first hit `t > 0` of the ray `o + t·d` (`d` a unit vector). One ray: for many
@@ -218,6 +351,75 @@ fn round_cone_sdf(p: &Point3<f64>, a: &Point3<f64>, b: &Point3<f64>, r1: f64, r2
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn exact_ellipsoid_distance_is_the_closest_surface_point() {
+        let e = Solid::Ellipsoid {
+            center: Point3::new(0.2, -0.1, 0.5),
+            rotation: UnitQuaternion::from_euler_angles(0.4, 0.1, -0.7),
+            radii: Vector3::new(0.02, 0.05, 0.09),
+        };
+        let mut rng = crate::rng::SplitMix64::new(2);
+        let surface = e.surface_samples(20_000, &mut rng);
+        for _ in 0..50 {
+            let p = Point3::new(
+                rng.range(-0.5, 0.9),
+                rng.range(-0.8, 0.6),
+                rng.range(0.0, 1.0),
+            );
+            let d = e.exact_signed_distance(&p);
+            let brute = surface
+                .iter()
+                .map(|s| (s - p).norm())
+                .fold(f64::INFINITY, f64::min);
+            if e.contains(&p) {
+                continue;
+            }
+            // Never above the nearest sample; close to it (the samples are 20,000).
+            assert!(d <= brute + 1e-9 && d >= brute - 3e-3, "{d} vs {brute}");
+            assert!(
+                e.signed_distance(&p) <= d + 1e-12,
+                "the fast one is a lower bound"
+            );
+        }
+        // Along an axis it is the gap to the vertex.
+        let p = Point3::new(0.2, -0.1, 0.5)
+            + UnitQuaternion::from_euler_angles(0.4, 0.1, -0.7) * Vector3::new(0.0, 0.0, 0.3);
+        assert!((e.exact_signed_distance(&p) - 0.21).abs() < 1e-9);
+    }
+
+    #[test]
+    fn surface_samples_lie_on_the_surface() {
+        let mut rng = crate::rng::SplitMix64::new(9);
+        let solids = [
+            Solid::RoundCone {
+                a: Point3::new(0.1, 0.2, 0.3),
+                b: Point3::new(0.4, -0.1, 0.9),
+                ra: 0.06,
+                rb: 0.03,
+            },
+            Solid::Ellipsoid {
+                center: Point3::new(0.0, 1.0, 1.0),
+                rotation: UnitQuaternion::from_euler_angles(0.3, -0.2, 1.0),
+                radii: Vector3::new(0.1, 0.2, 0.3),
+            },
+            Solid::Cuboid {
+                pose: Isometry3::new(Vector3::new(1.0, 0.0, 0.5), Vector3::new(0.2, 0.1, -0.3)),
+                half: Vector3::new(0.3, 0.2, 0.1),
+            },
+        ];
+        for s in solids {
+            let pts = s.surface_samples(500, &mut rng);
+            assert_eq!(pts.len(), 500);
+            for p in pts {
+                assert!(
+                    s.signed_distance(&p).abs() < 1e-6,
+                    "{s:?} {p:?} {}",
+                    s.signed_distance(&p)
+                );
+            }
+        }
+    }
 
     fn shapes() -> Vec<Solid> {
         vec![

@@ -1,0 +1,56 @@
+//! Regression of the body estimate (issue 14): one seeded multi-fixed trial of each paper
+//! scene at full resolution must keep the tree's median keypoint error within 25 mm, the
+//! p99 separation error against the TRUE person within +20 mm (a frame without an estimate
+//! counting as above it), and cover at least 98 % of the true surface on average.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use hct_cli::experiment::{quantile, run_trial, TrialOptions, VisualSystem};
+use hct_sim::scene::Scene;
+
+#[test]
+fn body_estimate_stays_within_its_targets_on_the_paper_scenes() {
+    for scene in Scene::paper_scenes().unwrap() {
+        let sys = VisualSystem::multi_fixed(&scene);
+        let r = run_trial(&scene, &sys, 1000, &TrialOptions::default(), &mut |_, _| {}).unwrap();
+        let m = &r.metrics;
+        let tree = quantile(&m.tree_mm, 0.5).unwrap();
+        let fused = quantile(&m.lifted_mm, 0.5).unwrap();
+        let sep = quantile(&m.separation_error_mm, 0.99).unwrap_or(f64::NEG_INFINITY);
+        let near = m.separation_error_mm.len() + m.separation_missing;
+        let coverage = m.coverage.iter().sum::<f64>() / m.coverage.len() as f64;
+        eprintln!(
+            "{}: tree p50 {tree:.1} mm (fused {fused:.1}), separation p99 {sep:.1} mm over {near} frames ({} without an estimate), coverage {coverage:.4}",
+            scene.name, m.separation_missing
+        );
+        assert!(tree <= 25.0, "{}: tree median {tree}", scene.name);
+        assert!(sep <= 20.0, "{}: separation p99 {sep}", scene.name);
+        assert!(
+            (m.separation_missing as f64) < 0.01 * near as f64,
+            "{}: {} of {near} near frames without an estimate",
+            scene.name,
+            m.separation_missing
+        );
+        assert!(coverage >= 0.98, "{}: coverage {coverage}", scene.name);
+    }
+}
+
+#[test]
+fn the_paper_options_turn_the_extensions_off() {
+    let mut scene = Scene::paper_scenes().unwrap()[0].clone();
+    scene.duration = 1.5;
+    scene.resolution_scale = 0.5;
+    let sys = VisualSystem::multi_fixed(&scene);
+    let ours = run_trial(&scene, &sys, 3, &TrialOptions::default(), &mut |_, _| {}).unwrap();
+    let paper = TrialOptions {
+        prior_below_confidence: None,
+        surface_lift: false,
+        person_model: false,
+        refine: false,
+    };
+    let theirs = run_trial(&scene, &sys, 3, &paper, &mut |_, _| {}).unwrap();
+    // Same frames, same recognition windows; the geometry differs.
+    assert_eq!(ours.frames, theirs.frames);
+    assert_ne!(ours.metrics.tree_mm, theirs.metrics.tree_mm);
+    let q = |v: &[f64]| quantile(v, 0.5).unwrap();
+    assert!(q(&ours.metrics.lifted_mm) < q(&theirs.metrics.lifted_mm));
+}

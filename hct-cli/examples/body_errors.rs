@@ -36,6 +36,24 @@ fn main() {
             c.intrinsics.cy *= x;
         }
     }
+    // Layouts the paper scenes do not have (the person works around x = 1.4 facing −x).
+    match value("--layout").map(String::as_str) {
+        Some("three") => {
+            let mut c = scene.cameras[0].clone();
+            c.name = "cam3".into();
+            c.position = [2.6, 0.0, 1.7];
+            c.heading = 180.0;
+            scene.cameras.push(c);
+        }
+        Some("behind") => {
+            for (c, (y, h)) in scene.cameras.iter_mut().zip([(1.0, -135.0), (-1.0, 135.0)]) {
+                c.position = [2.4, y, 1.6];
+                c.heading = h;
+            }
+        }
+        Some(other) => panic!("unknown layout {other}"),
+        None => {}
+    }
     let sys =
         hct_cli::VisualSystem::by_name(pos.get(1).map_or("multi-fixed", |s| s.as_str()), &scene)
             .unwrap();
@@ -57,6 +75,12 @@ fn main() {
     }
     if let Some(n) = value("--angle-sigma") {
         perception.settings.refine.angle_sigma = n.parse().unwrap();
+    }
+    if let Some(n) = value("--tree-points") {
+        perception.settings.tree.max_points = n.parse().unwrap();
+    }
+    if let Some(n) = value("--refine-points") {
+        perception.settings.refine.points_per_part = n.parse().unwrap();
     }
     if let Some(n) = value("--refine-iterations") {
         perception.settings.refine.iterations = n.parse().unwrap();

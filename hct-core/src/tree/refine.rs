@@ -60,7 +60,7 @@ impl Default for RefineSettings {
     fn default() -> Self {
         RefineSettings {
             iterations: 12,
-            points_per_part: 120,
+            points_per_part: 60,
             effective_points: 5.0,
             cloud_sigma: 0.01,
             keypoint_sigma: 0.02,
@@ -156,35 +156,44 @@ fn rotational_dofs(
     out
 }
 
-/// `J_i` for a point `p` of keypart `part` moving with `v(p) = Σ_i J_i δx_i`: the
-/// translational and rotational velocities, as a 3 × 24 block (columns off the chain zero).
+/// The most DOFs that move one keypart: the torso's 6 and two per keypart on its chain.
+const CHAIN: usize = 10;
+
+/// The DOFs that move a point of `part` (state-vector indices) and, for a point `p`, its
+/// velocity per unit of each: translation the identity, a rotation `ω × (p − o)`. Returns
+/// how many of the `CHAIN` entries are used.
 fn point_jacobian(
     p: &Point3<f64>,
     part: Keypart,
     torso_axes: &[Vector3<f64>; 3],
     centre: &Point3<f64>,
     dofs: &ChainDofs,
-    out: &mut [Vector3<f64>; BODY_DOF],
-) {
-    for v in out.iter_mut() {
-        *v = Vector3::zeros();
-    }
+    index: &mut [usize; CHAIN],
+    out: &mut [Vector3<f64>; CHAIN],
+) -> usize {
     out[0] = Vector3::x();
     out[1] = Vector3::y();
     out[2] = Vector3::z();
     for (a, w) in torso_axes.iter().enumerate() {
         out[3 + a] = w.cross(&(p - centre));
     }
+    for (i, slot) in index.iter_mut().take(6).enumerate() {
+        *slot = i;
+    }
+    let mut n = 6;
     let mut q = Some(part);
     while let Some(k) = q {
         if k == Keypart::Torso {
             break;
         }
         for d in &dofs[k.index()] {
-            out[d.index] = d.axis.cross(&(p - d.origin));
+            index[n] = d.index;
+            out[n] = d.axis.cross(&(p - d.origin));
+            n += 1;
         }
         q = k.parent();
     }
+    n
 }
 
 /// The torso rotation's world axes for `(θx, θy, θz)`, `R = Rz·Ry·Rx`: `∂R/∂θz` turns
@@ -219,22 +228,32 @@ fn evaluate(
     let dofs = rotational_dofs(model, state, &pose.frames);
     let axes = torso_axes(&state.torso_rotation);
     let centre = Point3::from(state.torso_position);
-    let mut jac = [Vector3::zeros(); BODY_DOF];
+    let mut jac = [Vector3::zeros(); CHAIN];
+    let mut index = [0usize; CHAIN];
     let mut cost = 0.0;
-    let accumulate =
-        |jrow: &[f64; BODY_DOF], r: f64, w: f64, grad: &mut Option<(&mut Mat, &mut Vect)>| {
-            if let Some((h, g)) = grad.as_mut() {
-                for a in 0..BODY_DOF {
-                    if jrow[a] == 0.0 {
-                        continue;
-                    }
-                    g[a] += w * jrow[a] * r;
-                    for b in a..BODY_DOF {
-                        h[(a, b)] += w * jrow[a] * jrow[b];
+    // Adds `w·jᵀj` to the upper triangle and `w·jᵀr` to the gradient for one residual `r`
+    // whose row `j` is non-zero only at the distinct indices `index[..n]` (each unordered
+    // pair once: where the second index is not below the first).
+    let accumulate = |jrow: &[f64; CHAIN],
+                      index: &[usize; CHAIN],
+                      n: usize,
+                      r: f64,
+                      w: f64,
+                      grad: &mut Option<(&mut Mat, &mut Vect)>| {
+        if let Some((h, g)) = grad.as_mut() {
+            for a in 0..n {
+                let ia = index[a];
+                g[ia] += w * jrow[a] * r;
+                let wa = w * jrow[a];
+                for b in 0..n {
+                    let ib = index[b];
+                    if ib >= ia {
+                        h[(ia, ib)] += wa * jrow[b];
                     }
                 }
             }
-        };
+        }
+    };
     // Clouds.
     let sc = settings.cloud_sigma;
     for part in Keypart::ALL {
@@ -257,14 +276,14 @@ fn evaluate(
             if grad.is_some() {
                 let mw = cyl.base + rot * m.coords;
                 let nw = rot * nrm;
-                point_jacobian(&mw, part, &axes, &centre, &dofs, &mut jac);
-                let mut row = [0.0; BODY_DOF];
-                for (a, j) in jac.iter().enumerate() {
-                    row[a] = -nw.dot(j) / sc;
+                let n = point_jacobian(&mw, part, &axes, &centre, &dofs, &mut index, &mut jac);
+                let mut row = [0.0; CHAIN];
+                for (r, j) in row.iter_mut().zip(&jac).take(n) {
+                    *r = -nw.dot(j) / sc;
                 }
                 // IRLS weight of the Cauchy loss.
                 let w = scale / (1.0 + s * s);
-                accumulate(&row, s, w, &mut grad);
+                accumulate(&row, &index, n, s, w, &mut grad);
             }
         }
     }
@@ -280,14 +299,14 @@ fn evaluate(
         let s2 = e.norm_squared() / (sk * sk);
         cost += c * (1.0 + s2).ln();
         if grad.is_some() {
-            point_jacobian(&fk, part, &axes, &centre, &dofs, &mut jac);
+            let n = point_jacobian(&fk, part, &axes, &centre, &dofs, &mut index, &mut jac);
             let w = c / (1.0 + s2);
             for d in 0..3 {
-                let mut row = [0.0; BODY_DOF];
-                for (a, j) in jac.iter().enumerate() {
-                    row[a] = j[d] / sk;
+                let mut row = [0.0; CHAIN];
+                for (r, j) in row.iter_mut().zip(&jac).take(n) {
+                    *r = j[d] / sk;
                 }
-                accumulate(&row, e[d] / sk, w, &mut grad);
+                accumulate(&row, &index, n, e[d] / sk, w, &mut grad);
             }
         }
     }
@@ -412,7 +431,7 @@ pub fn refine_state(
                 h = Mat::zeros();
                 g = Vect::zeros();
                 cost = evaluate(model, input, &state, settings, Some((&mut h, &mut g)))?;
-                if improvement < 1e-9 * cost.max(1e-12) {
+                if improvement < 1e-4 * cost.max(1e-12) {
                     return Ok(Refined {
                         state,
                         cost: (start_cost, cost),

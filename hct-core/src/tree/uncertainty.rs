@@ -6,11 +6,15 @@
 //!   the torso cylinder, a head is an egg), and where a keypart's cloud is seen its points
 //!   show by how much. Each frame the `cloud_quantile` of the cloud's distances outside its
 //!   registered cylinder is recorded; the margin is the `margin_quantile` of the last
-//!   `window` records (a ring: bounded memory). Before any record, `default_margin`.
+//!   `window` records (a ring: bounded memory). Before any record, `default_margin`. Never
+//!   less than `radius_margin` times the keypart's radius: what a cloud never shows (the back
+//!   of a head, a neck, a chest wider than its cylinder seen edge-on) it cannot teach.
 //! * this frame's **uncertainty**: for a keypart registered to its cloud, the largest
 //!   disagreement between a fused keypoint of the keypart and the same keypoint of the
-//!   tree (a misfit shows there first), plus `unseen_end` when its end keypoint was not
-//!   fused (a limb whose hand or foot end nobody saw may point anywhere its cloud allows);
+//!   tree (a misfit shows there first; the median of the head's and the torso's several
+//!   keypoints, so one bad lift does not count as a misfit), plus `unseen_end` when its end
+//!   keypoint was not fused or lies inside the torso deeper than the limb is thick (a limb
+//!   whose hand or foot end nobody saw may point anywhere its cloud allows);
 //!   for a keypart placed without registration (supplemented, too few points, absent),
 //!   `unregistered`.
 //!
@@ -39,6 +43,10 @@ pub struct PaddingSettings {
     pub window: usize,
     /// The margin before anything is recorded, metres.
     pub default_margin: f64,
+    /// The least shape margin, as a fraction of the keypart's radius: where a cloud never
+    /// shows the person's side (the back of a head, the neck between head and torso, a
+    /// chest wider than the torso cylinder seen edge-on), the learned margin cannot know it.
+    pub radius_margin: f64,
     /// Added when a keypart's end keypoint was not fused, metres.
     pub unseen_end: f64,
     /// The uncertainty of a keypart placed without registration, metres.
@@ -61,6 +69,7 @@ impl Default for PaddingSettings {
             margin_quantile: 0.5,
             window: 100,
             default_margin: 0.08,
+            radius_margin: 0.8,
             unseen_end: 0.15,
             unregistered: 0.25,
             floor: 0.01,
@@ -89,6 +98,7 @@ impl PaddingSettings {
         }
         for (name, v) in [
             ("padding.default_margin", self.default_margin),
+            ("padding.radius_margin", self.radius_margin),
             ("padding.unseen_end", self.unseen_end),
             ("padding.unregistered", self.unregistered),
             ("padding.floor", self.floor),
@@ -195,21 +205,40 @@ impl PaddingEstimator {
                 }
             }
             let uncertainty = if registered {
-                let disagreement = part
+                let mut d: Vec<f64> = part
                     .keypoints()
                     .iter()
                     .filter_map(|k| {
                         fused[k.index()].map(|p| (p - estimate.pose.keypoint(*k)).norm())
                     })
-                    .fold(0.0, f64::max);
-                let end_unseen = part
-                    .end_keypoint()
-                    .is_some_and(|k| fused[k.index()].is_none());
+                    .collect();
+                // A limb's two keypoints: the larger. The head's five and the torso's four:
+                // the median, so one keypoint lifted onto the wall (which the refinement's
+                // robust loss already discounted) does not pad the whole keypart.
+                let disagreement = if d.len() > 2 {
+                    quantile(&mut d, 0.5).unwrap_or(0.0)
+                } else {
+                    d.iter().copied().fold(0.0, f64::max)
+                };
+                // An end the cameras did not see, or one inside the torso deeper than the
+                // limb is thick: bodies do not interpenetrate, so such an end was lifted onto
+                // an occluder (an arm in front of a person seen from behind) and the limb
+                // may be anywhere its reach allows.
+                let torso = &estimate.pose.cylinders[Keypart::Torso.index()];
+                let end_unseen = part.end_keypoint().is_some_and(|k| {
+                    fused[k.index()].is_none()
+                        || (part.depth() > 0
+                            && torso.signed_distance(&estimate.pose.keypoint(k))
+                                < -estimate.pose.cylinders[j].radius)
+                });
                 disagreement + if end_unseen { s.unseen_end } else { 0.0 }
             } else {
                 s.unregistered
             };
-            estimate.padding[j] = (self.margin(part) + uncertainty).clamp(s.floor, s.max);
+            let margin = self
+                .margin(part)
+                .max(s.radius_margin * estimate.pose.cylinders[j].radius);
+            estimate.padding[j] = (margin + uncertainty).clamp(s.floor, s.max);
         }
     }
 }
@@ -254,7 +283,7 @@ mod tests {
     }
 
     #[test]
-    fn an_exact_fit_gets_the_floor_and_an_unseen_end_more() {
+    fn an_exact_fit_gets_its_radius_margin_and_an_unseen_end_more() {
         let (mut est, clouds) = estimate();
         let settings = PaddingSettings::default();
         let mut p = PaddingEstimator::new(settings).unwrap();
@@ -263,12 +292,27 @@ mod tests {
         p.update(&mut est, &clouds, &fused);
         for part in Keypart::ALL {
             let pad = est.padding[part.index()];
-            if part == Keypart::LeftLowerArm {
-                assert!((pad - settings.unseen_end).abs() < 1e-6, "{pad}");
+            // The cloud lies on the cylinder: the learned margin is 0, the radius floor rules.
+            let floor =
+                (settings.radius_margin * est.pose.cylinder(part).radius).max(settings.floor);
+            let expected = if part == Keypart::LeftLowerArm {
+                floor + settings.unseen_end
             } else {
-                assert!(pad < settings.floor + 1e-6, "{part:?} {pad}");
-            }
+                floor
+            };
+            assert!(
+                (pad - expected).abs() < 1e-6,
+                "{part:?} {pad} vs {expected}"
+            );
         }
+        // Without the radius floor an exact fit gets the least padding.
+        let bare = PaddingSettings {
+            radius_margin: 0.0,
+            ..settings
+        };
+        let mut q = PaddingEstimator::new(bare).unwrap();
+        q.update(&mut est, &clouds, &fused);
+        assert!(est.padding[Keypart::Torso.index()] < settings.floor + 1e-6);
         // A keypart placed without registration is uncertain by `unregistered`.
         est.parts[Keypart::Head.index()].status = PartStatus::Supplemented;
         p.update(&mut est, &clouds, &fused);

@@ -76,6 +76,15 @@ fn main() {
     if let Some(n) = value("--angle-sigma") {
         perception.settings.refine.angle_sigma = n.parse().unwrap();
     }
+    if flag("--rays").is_some() {
+        perception.settings.refine_rays = true;
+    }
+    if let Some(n) = value("--ray-sigma") {
+        perception.settings.refine.ray_sigma = n.parse().unwrap();
+    }
+    if let Some(n) = value("--depth-sigma") {
+        perception.settings.refine.depth_sigma = n.parse().unwrap();
+    }
     if let Some(n) = value("--tree-points") {
         perception.settings.tree.max_points = n.parse().unwrap();
     }

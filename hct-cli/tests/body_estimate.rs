@@ -1,5 +1,6 @@
 //! Regression of the body estimate (issue 14): one seeded multi-fixed trial of each paper
-//! scene at full resolution must keep the tree's median keypoint error within 25 mm, the
+//! scene at full resolution must keep the tree's median keypoint error within 25 mm and below
+//! the fused keypoints' (median and p95), the
 //! p99 separation error against the TRUE person within +20 mm (a frame without an estimate
 //! counting as above it), and cover at least 98 % of the true surface on average.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
@@ -23,6 +24,17 @@ fn body_estimate_stays_within_its_targets_on_the_paper_scenes() {
             scene.name, m.separation_missing
         );
         assert!(tree <= 25.0, "{}: tree median {tree}", scene.name);
+        // The tree improves on the fused keypoints it starts from, at the median and the p95.
+        assert!(
+            tree <= fused,
+            "{}: tree {tree} vs fused {fused}",
+            scene.name
+        );
+        let (t95, f95) = (
+            quantile(&m.tree_mm, 0.95).unwrap(),
+            quantile(&m.lifted_mm, 0.95).unwrap(),
+        );
+        assert!(t95 <= f95, "{}: p95 tree {t95} vs fused {f95}", scene.name);
         assert!(sep <= 20.0, "{}: separation p99 {sep}", scene.name);
         assert!(
             (m.separation_missing as f64) < 0.01 * near as f64,

@@ -54,6 +54,12 @@ pub struct RefineSettings {
     pub keypoint_sigma: f64,
     /// Prior scale of the joint angles about the predicted state, `σ_a`, radians.
     pub angle_sigma: f64,
+    /// With [`RefineInput::rays`], a keypoint's scale across its viewing ray, metres (the
+    /// pixel is well known).
+    pub ray_sigma: f64,
+    /// With rays, its scale along the ray, metres (the depth is the least known: a surface,
+    /// and for a hidden keypoint the occluder's).
+    pub depth_sigma: f64,
 }
 
 impl Default for RefineSettings {
@@ -65,6 +71,8 @@ impl Default for RefineSettings {
             cloud_sigma: 0.01,
             keypoint_sigma: 0.02,
             angle_sigma: 0.6,
+            ray_sigma: 0.02,
+            depth_sigma: 0.06,
         }
     }
 }
@@ -77,6 +85,8 @@ impl RefineSettings {
             ("refine.cloud_sigma", self.cloud_sigma),
             ("refine.keypoint_sigma", self.keypoint_sigma),
             ("refine.angle_sigma", self.angle_sigma),
+            ("refine.ray_sigma", self.ray_sigma),
+            ("refine.depth_sigma", self.depth_sigma),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(HctError::InvalidSetting {
@@ -204,10 +214,31 @@ fn torso_axes(theta: &Vector3<f64>) -> [Vector3<f64>; 3] {
     [rz * ry * Vector3::x(), rz * Vector3::y(), Vector3::z()]
 }
 
+/// One camera's lift of one keypoint: the ray from the camera centre through its pixel and
+/// the point Eq. 7 (with the surface lift) put on it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RayObservation {
+    /// Which keypoint.
+    pub keypoint: Keypoint,
+    /// The camera centre, world.
+    pub origin: Point3<f64>,
+    /// The unit ray direction, world.
+    pub direction: nalgebra::UnitVector3<f64>,
+    /// Distance along the ray of the lifted point, metres.
+    pub range: f64,
+    /// The detection's confidence `c_{k,i}`.
+    pub confidence: f64,
+}
+
 /// What the refinement uses of a frame.
 pub struct RefineInput<'a> {
-    /// Fused keypoints and their confidences (`None`: not in `K_E`).
+    /// Fused keypoints and their confidences (`None`: not in `K_E`). Used when `rays` is
+    /// empty.
     pub keypoints: &'a [Option<(Point3<f64>, f64)>; Keypoint::COUNT],
+    /// Per camera and keypoint, its ray: when given, the keypoint term is each ray's, with
+    /// `σ` across the ray and along it apart (`ray_sigma`, `depth_sigma`), instead of the
+    /// fused point's.
+    pub rays: &'a [RayObservation],
     /// Preprocessed keypart clouds.
     pub clouds: &'a KeypartClouds,
     /// Each node's role: only observed keyparts' clouds are used.
@@ -287,27 +318,67 @@ fn evaluate(
             }
         }
     }
-    // Fused keypoints.
-    let sk = settings.keypoint_sigma;
-    for k in Keypoint::ALL {
-        let Some((p, c)) = input.keypoints[k.index()] else {
-            continue;
-        };
-        let part = keypoint_part(k);
+    // Keypoints: per camera ray, or the fused points.
+    if input.rays.is_empty() {
+        let sk = settings.keypoint_sigma;
+        for k in Keypoint::ALL {
+            let Some((p, c)) = input.keypoints[k.index()] else {
+                continue;
+            };
+            let part = keypoint_part(k);
+            let fk = pose.keypoints[k.index()];
+            let e = fk - p;
+            let s2 = e.norm_squared() / (sk * sk);
+            cost += c * (1.0 + s2).ln();
+            if grad.is_some() {
+                let n = point_jacobian(&fk, part, &axes, &centre, &dofs, &mut index, &mut jac);
+                let w = c / (1.0 + s2);
+                for d in 0..3 {
+                    let mut row = [0.0; CHAIN];
+                    for (r, j) in row.iter_mut().zip(&jac).take(n) {
+                        *r = j[d] / sk;
+                    }
+                    accumulate(&row, &index, n, e[d] / sk, w, &mut grad);
+                }
+            }
+        }
+    }
+    let (sr, sd) = (settings.ray_sigma, settings.depth_sigma);
+    for ray in input.rays {
+        let k = ray.keypoint;
         let fk = pose.keypoints[k.index()];
-        let e = fk - p;
-        let s2 = e.norm_squared() / (sk * sk);
-        cost += c * (1.0 + s2).ln();
+        let u = ray.direction.into_inner();
+        let v = fk - ray.origin;
+        let along = v.dot(&u);
+        let across = v - u * along;
+        let (sa, sl) = (across.norm_squared() / (sr * sr), (along - ray.range) / sd);
+        let c = ray.confidence;
+        cost += c * ((1.0 + sa).ln() + (1.0 + sl * sl).ln());
         if grad.is_some() {
-            let n = point_jacobian(&fk, part, &axes, &centre, &dofs, &mut index, &mut jac);
-            let w = c / (1.0 + s2);
+            let n = point_jacobian(
+                &fk,
+                keypoint_part(k),
+                &axes,
+                &centre,
+                &dofs,
+                &mut index,
+                &mut jac,
+            );
+            // Across: the three components of (I − uuᵀ)·v; along: u·v.
+            let wa = c / (1.0 + sa);
             for d in 0..3 {
                 let mut row = [0.0; CHAIN];
                 for (r, j) in row.iter_mut().zip(&jac).take(n) {
-                    *r = j[d] / sk;
+                    *r = (j[d] - u[d] * u.dot(j)) / sr;
                 }
-                accumulate(&row, &index, n, e[d] / sk, w, &mut grad);
+                accumulate(&row, &index, n, across[d] / sr, wa, &mut grad);
             }
+            let wl = c / (1.0 + sl * sl);
+            let mut row = [0.0; CHAIN];
+            for (r, j) in row.iter_mut().zip(&jac).take(n) {
+                *r = u.dot(j) / sd;
+            }
+            accumulate(&row, &index, n, sl, wl, &mut grad);
         }
     }
     // Prior on the angles.
@@ -512,6 +583,7 @@ mod tests {
         let start = BodyState::from_vector(&start).unwrap();
         let input = RefineInput {
             keypoints: &keypoints,
+            rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &truth,
@@ -545,6 +617,7 @@ mod tests {
         let prior = BodyState::default();
         let input = RefineInput {
             keypoints: &keypoints,
+            rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &prior,
@@ -583,11 +656,90 @@ mod tests {
     }
 
     #[test]
+    fn ray_terms_have_the_right_gradient_and_pull_only_across_the_ray_hard() {
+        let (model, truth, _, clouds) = scene();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let origin = Point3::new(-1.0, 2.0, 1.8);
+        let rays: Vec<RayObservation> = Keypoint::ALL
+            .iter()
+            .map(|&k| {
+                let d = pose.keypoint(k) - origin;
+                RayObservation {
+                    keypoint: k,
+                    origin,
+                    direction: nalgebra::Unit::new_normalize(d),
+                    // A lift 5 cm short of the joint (the surface in front of it).
+                    range: d.norm() - 0.05,
+                    confidence: 0.8,
+                }
+            })
+            .collect();
+        let none = [None; Keypoint::COUNT];
+        let input = RefineInput {
+            keypoints: &none,
+            rays: &rays,
+            clouds: &clouds,
+            nodes: &nodes,
+            prior: &truth,
+        };
+        let settings = RefineSettings {
+            cloud_sigma: 1e3,
+            ray_sigma: 1e3,
+            depth_sigma: 1e3,
+            ..RefineSettings::default()
+        };
+        let mut x = truth.to_vector();
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 0.02 * ((i * 5 % 7) as f64 - 3.0);
+        }
+        let state = BodyState::from_vector(&x).unwrap();
+        let (mut h, mut g) = (Mat::zeros(), Vect::zeros());
+        evaluate(&model, &input, &state, &settings, Some((&mut h, &mut g))).unwrap();
+        for i in 0..BODY_DOF {
+            let step = 1e-6;
+            let (mut xp, mut xm) = (x, x);
+            xp[i] += step;
+            xm[i] -= step;
+            let c = |v: &[f64; BODY_DOF]| {
+                evaluate(
+                    &model,
+                    &input,
+                    &BodyState::from_vector(v).unwrap(),
+                    &settings,
+                    None,
+                )
+                .unwrap()
+            };
+            let fd = (c(&xp) - c(&xm)) / (2.0 * step);
+            assert!(
+                (fd - 2.0 * g[i]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "dof {i}"
+            );
+        }
+        // With the defaults, a 5 cm depth bias moves the truth by far less than 5 cm: the
+        // clouds and the ray's pixel hold it; the depth is the loosest term.
+        let r = refine_state(
+            &model,
+            &input,
+            &truth,
+            &BodyJointLimits::default(),
+            &RefineSettings::default(),
+        )
+        .unwrap();
+        let p = model.forward_kinematics(&r.state).unwrap();
+        for k in Keypoint::ALL {
+            assert!((p.keypoint(k) - pose.keypoint(k)).norm() < 0.02, "{k:?}");
+        }
+    }
+
+    #[test]
     fn stays_within_the_joint_limits_and_rejects_bad_settings() {
         let (model, truth, keypoints, clouds) = scene();
         let nodes = [NodeStatus::Observed; Keypart::COUNT];
         let input = RefineInput {
             keypoints: &keypoints,
+            rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &truth,

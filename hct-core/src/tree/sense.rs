@@ -9,7 +9,7 @@ use crate::keypoints::estimator::{CameraView, KeypointFrame};
 use hct_geom::error::{HctError, Result};
 
 /// Settings of the keypart stage ([`sense_body`]).
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodySettings {
     /// Voxel, pass-through, clustering and robot-removal settings.
     pub preprocess: crate::keyparts::cloud::PreprocessSettings,
@@ -25,6 +25,22 @@ pub struct BodySettings {
     /// Extension (issue 14): the joint refinement of all 24 DOF after the hierarchical pass
     /// ([`refine_state`](crate::tree::refine::refine_state)); `iterations = 0` turns it off.
     pub refine: crate::tree::refine::RefineSettings,
+    /// The refinement's keypoint term per camera ray (`σ` across and along the ray apart)
+    /// instead of per fused point. Default on.
+    pub refine_rays: bool,
+}
+
+impl Default for BodySettings {
+    fn default() -> Self {
+        BodySettings {
+            preprocess: Default::default(),
+            tree: Default::default(),
+            depth_range: None,
+            prior_below_confidence: None,
+            refine: Default::default(),
+            refine_rays: true,
+        }
+    }
 }
 
 /// The keypart stage's output for one frame.
@@ -184,7 +200,31 @@ pub fn sense_body_with<S: DepthSampler>(
         let fused_with_confidence = keypoints
             .fused
             .map(|f| f.map(|f| (f.position, f.confidence)));
+        let rays: Vec<crate::tree::refine::RayObservation> = if settings.refine_rays {
+            views
+                .iter()
+                .zip(&keypoints.cameras)
+                .flat_map(|(view, ck)| {
+                    Keypoint::ALL.into_iter().filter_map(move |k| {
+                        let p = ck.lifted[k.index()]?;
+                        let origin = view.camera.center();
+                        let w = view.camera.camera_to_world(&p);
+                        let range = (w - origin).norm();
+                        (range > 0.0).then(|| crate::tree::refine::RayObservation {
+                            keypoint: k,
+                            origin,
+                            direction: nalgebra::Unit::new_normalize(w - origin),
+                            range,
+                            confidence: view.detections.get(k).confidence,
+                        })
+                    })
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         let input = crate::tree::refine::RefineInput {
+            rays: &rays,
             keypoints: &fused_with_confidence,
             clouds: &clouds,
             nodes: &est.nodes,

@@ -572,6 +572,41 @@ mod tests {
         (model, truth, keypoints, clouds)
     }
 
+    /// The cost's finite-difference gradient at `x` is `2·Jᵀr` as `evaluate` accumulates it
+    /// (with scales so large that `ln(1 + s²) ≈ s²`).
+    fn assert_gradient(
+        model: &BodyModel,
+        input: &RefineInput<'_>,
+        settings: &RefineSettings,
+        x: &[f64; BODY_DOF],
+    ) {
+        let state = BodyState::from_vector(x).unwrap();
+        let (mut h, mut g) = (Mat::zeros(), Vect::zeros());
+        evaluate(model, input, &state, settings, Some((&mut h, &mut g))).unwrap();
+        let c = |v: &[f64; BODY_DOF]| {
+            evaluate(
+                model,
+                input,
+                &BodyState::from_vector(v).unwrap(),
+                settings,
+                None,
+            )
+            .unwrap()
+        };
+        for i in 0..BODY_DOF {
+            let step = 1e-6;
+            let (mut xp, mut xm) = (*x, *x);
+            xp[i] += step;
+            xm[i] -= step;
+            let fd = (c(&xp) - c(&xm)) / (2.0 * step);
+            assert!(
+                (fd - 2.0 * g[i]).abs() <= 1e-6 * (1.0 + fd.abs()),
+                "dof {i}: fd {fd} vs {}",
+                2.0 * g[i]
+            );
+        }
+    }
+
     #[test]
     fn recovers_the_true_state_from_a_perturbed_start() {
         let (model, truth, keypoints, clouds) = scene();
@@ -613,7 +648,6 @@ mod tests {
         for (i, v) in x.iter_mut().enumerate() {
             *v += 0.02 * ((i * 7 % 5) as f64 - 2.0);
         }
-        let state = BodyState::from_vector(&x).unwrap();
         let prior = BodyState::default();
         let input = RefineInput {
             keypoints: &keypoints,
@@ -628,31 +662,7 @@ mod tests {
             keypoint_sigma: 1e3,
             ..RefineSettings::default()
         };
-        let (mut h, mut g) = (Mat::zeros(), Vect::zeros());
-        evaluate(&model, &input, &state, &settings, Some((&mut h, &mut g))).unwrap();
-        for i in 0..BODY_DOF {
-            let step = 1e-6;
-            let (mut xp, mut xm) = (x, x);
-            xp[i] += step;
-            xm[i] -= step;
-            let c = |v: &[f64; BODY_DOF]| {
-                evaluate(
-                    &model,
-                    &input,
-                    &BodyState::from_vector(v).unwrap(),
-                    &settings,
-                    None,
-                )
-                .unwrap()
-            };
-            let fd = (c(&xp) - c(&xm)) / (2.0 * step);
-            // ln(1 + s²) ≈ s² for the tiny s of these scales.
-            assert!(
-                (fd - 2.0 * g[i]).abs() <= 1e-6 * (1.0 + fd.abs()),
-                "dof {i}: fd {fd} vs {}",
-                2.0 * g[i]
-            );
-        }
+        assert_gradient(&model, &input, &settings, &x);
     }
 
     #[test]
@@ -693,30 +703,7 @@ mod tests {
         for (i, v) in x.iter_mut().enumerate() {
             *v += 0.02 * ((i * 5 % 7) as f64 - 3.0);
         }
-        let state = BodyState::from_vector(&x).unwrap();
-        let (mut h, mut g) = (Mat::zeros(), Vect::zeros());
-        evaluate(&model, &input, &state, &settings, Some((&mut h, &mut g))).unwrap();
-        for i in 0..BODY_DOF {
-            let step = 1e-6;
-            let (mut xp, mut xm) = (x, x);
-            xp[i] += step;
-            xm[i] -= step;
-            let c = |v: &[f64; BODY_DOF]| {
-                evaluate(
-                    &model,
-                    &input,
-                    &BodyState::from_vector(v).unwrap(),
-                    &settings,
-                    None,
-                )
-                .unwrap()
-            };
-            let fd = (c(&xp) - c(&xm)) / (2.0 * step);
-            assert!(
-                (fd - 2.0 * g[i]).abs() <= 1e-6 * (1.0 + fd.abs()),
-                "dof {i}"
-            );
-        }
+        assert_gradient(&model, &input, &settings, &x);
         // With the defaults, a 5 cm depth bias moves the truth by far less than 5 cm: the
         // clouds and the ray's pixel hold it; the depth is the loosest term.
         let r = refine_state(

@@ -76,6 +76,9 @@ fn main() {
     if let Some(n) = value("--angle-sigma") {
         perception.settings.refine.angle_sigma = n.parse().unwrap();
     }
+    if flag("--no-roll").is_some() {
+        perception.settings.tree.refine_torso_roll = false;
+    }
     if flag("--rays").is_some() {
         perception.settings.refine_rays = true;
     }

@@ -89,6 +89,16 @@ fn fmt_opt(x: Option<f64>, digits: usize) -> String {
     x.map_or("–".into(), |v| format!("{v:.digits$}"))
 }
 
+/// A table header with one column per keypart after a `system` column.
+fn keypart_header(s: &mut String) {
+    let _ = write!(s, "| system |");
+    for p in Keypart::ALL {
+        let _ = write!(s, " {} |", p.name());
+    }
+    let _ = writeln!(s);
+    let _ = writeln!(s, "|---|{}", "---|".repeat(Keypart::COUNT));
+}
+
 /// The Markdown report.
 pub fn markdown(summary: &Summary, command: &str) -> String {
     let mut s = String::new();
@@ -210,12 +220,7 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
         s,
         "\n## Errors per keypart (all scenes): tree keypoints median / p95 (mm), axis median / p95 (°)\n"
     );
-    let _ = write!(s, "| system |");
-    for p in Keypart::ALL {
-        let _ = write!(s, " {} |", p.name());
-    }
-    let _ = writeln!(s);
-    let _ = writeln!(s, "|---|{}", "---|".repeat(Keypart::COUNT));
+    keypart_header(&mut s);
     for sy in &summary.systems {
         let m = summary.pooled(None, sy);
         let _ = write!(s, "| {sy} |");
@@ -252,12 +257,7 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
         }
     }
     let _ = writeln!(s, "\n## Accuracy per keypart (all scenes)\n");
-    let _ = write!(s, "| system |");
-    for p in Keypart::ALL {
-        let _ = write!(s, " {} |", p.name());
-    }
-    let _ = writeln!(s);
-    let _ = writeln!(s, "|---|{}", "---|".repeat(Keypart::COUNT));
+    keypart_header(&mut s);
     for sy in &summary.systems {
         let m = summary.pooled(None, sy);
         let _ = write!(s, "| {sy} |");

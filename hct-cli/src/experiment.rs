@@ -291,6 +291,14 @@ impl Metrics {
     }
 }
 
+/// The seed of trial `trial` of a run seeded `seed`: a SplitMix64 step from the two mixed,
+/// so every `(seed, trial)` gets its own stream (a product such as `seed · 1000 + trial`
+/// overflows for large seeds and maps different seeds onto the same trials when it wraps).
+pub fn trial_seed(seed: u64, trial: u64) -> u64 {
+    let mixed = seed ^ trial.wrapping_mul(0x9E37_79B9_7F4A_7C15).rotate_left(29);
+    hct_core::rng::SplitMix64::new(mixed).next_u64()
+}
+
 /// Mean of a sample (`None` if empty).
 pub fn mean(x: &[f64]) -> Option<f64> {
     (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)

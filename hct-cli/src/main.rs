@@ -8,7 +8,8 @@
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
 //! system this build knows (`single-fixed`, `multi-fixed`). Trial `i` of a run with seed
-//! `s` uses seed `s · 1000 + i`, the same for every system, so systems see the same person.
+//! `s` uses seed `trial_seed(s, i)` (a mixing function), the same for every system, so
+//! systems see the same person. Every scene and system name is checked before any trial runs.
 //! `--paper-masks` draws masks from Eq. 12 exactly as written (absent keypoints keep the
 //! detector's guess) instead of the previous estimate below confidence 0.1. `--paper-lift`
 //! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it;
@@ -19,7 +20,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use hct_cli::experiment::{mean, quantile, run_trial, TrialOptions, VisualSystem};
+use hct_cli::experiment::{mean, quantile, run_trial, trial_seed, TrialOptions, VisualSystem};
 use hct_cli::report::{self, mean_sd, Summary};
 use hct_sim::scene::Scene;
 
@@ -136,35 +137,41 @@ fn run() -> Result<(), String> {
         trials: Vec::new(),
     };
     let command = std::env::args().collect::<Vec<_>>().join(" ");
+    // Every name is checked before any work starts.
+    let mut runs = Vec::new();
     for scene in &scenes {
         for name in &names {
             let system = VisualSystem::by_name(name, scene).ok_or(format!(
                 "unknown system `{name}` (known: {})",
                 VisualSystem::NAMES.join(", ")
             ))?;
-            for trial in 0..args.trials {
-                let seed = args.seed * 1000 + trial as u64;
-                let quiet = args.quiet;
-                let label = format!(
-                    "{} | {} | trial {}/{}",
-                    scene.name,
-                    name,
-                    trial + 1,
-                    args.trials
-                );
-                let mut progress = |f: usize, n: usize| {
-                    if !quiet && (f.is_multiple_of(25) || f == n) {
-                        eprint!("\r[{label}] frame {f}/{n}");
-                        let _ = std::io::stderr().flush();
-                    }
-                };
-                let r = run_trial(scene, &system, seed, &args.options, &mut progress)
-                    .map_err(|e| format!("{label}: {e}"))?;
-                if !quiet {
-                    eprintln!(" ({:.1} s)", r.seconds);
+            system.scene_for(scene).map_err(|e| e.to_string())?;
+            runs.push((scene, name, system));
+        }
+    }
+    for (scene, name, system) in &runs {
+        for trial in 0..args.trials {
+            let seed = trial_seed(args.seed, trial as u64);
+            let quiet = args.quiet;
+            let label = format!(
+                "{} | {} | trial {}/{}",
+                scene.name,
+                name,
+                trial + 1,
+                args.trials
+            );
+            let mut progress = |f: usize, n: usize| {
+                if !quiet && (f.is_multiple_of(25) || f == n) {
+                    eprint!("\r[{label}] frame {f}/{n}");
+                    let _ = std::io::stderr().flush();
                 }
-                summary.trials.push(r);
+            };
+            let r = run_trial(scene, system, seed, &args.options, &mut progress)
+                .map_err(|e| format!("{label}: {e}"))?;
+            if !quiet {
+                eprintln!(" ({:.1} s)", r.seconds);
             }
+            summary.trials.push(r);
         }
     }
     // Console summary.

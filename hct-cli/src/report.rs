@@ -89,6 +89,40 @@ fn fmt_opt(x: Option<f64>, digits: usize) -> String {
     x.map_or("–".into(), |v| format!("{v:.digits$}"))
 }
 
+/// The paper's scene names, in its Table 2's column order.
+pub const PAPER_SCENES: [&str; 3] = ["scene1-assembly", "scene2-reach", "scene3-enter-leave"];
+
+/// The column of the paper's Table 2 to draw for `scene` (`None`: the total): a paper
+/// scene's own column by its name, the total only when the run holds exactly the paper's
+/// three scenes; `None` for any other scene, whatever its position in the run.
+pub fn paper_column(scene: Option<&str>, scenes: &[String]) -> Option<usize> {
+    match scene {
+        Some(sc) => PAPER_SCENES.iter().position(|p| *p == sc),
+        None => {
+            let all = scenes.len() == PAPER_SCENES.len()
+                && PAPER_SCENES.iter().all(|p| scenes.iter().any(|s| s == p));
+            all.then_some(3)
+        }
+    }
+}
+
+/// `text` with XML's five special characters escaped (scene and system names are the
+/// user's).
+pub fn xml_escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '&' => out.push_str("&amp;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c => out.push(c),
+        }
+    }
+    out
+}
+
 /// A table header with one column per keypart after a `system` column.
 fn keypart_header(s: &mut String) {
     let _ = write!(s, "| system |");
@@ -331,7 +365,7 @@ pub fn accuracy_svg(summary: &Summary) -> String {
                 y(m - sd),
                 y(m + sd)
             );
-            let col = scene.map_or(Some(3), |sc| summary.scenes.iter().position(|x| x == sc));
+            let col = paper_column(*scene, &summary.scenes);
             if let (Some(col), Some((_, paper))) = (col, PAPER_TABLE2.iter().find(|(n, _)| n == sy))
             {
                 if col < 4 {
@@ -343,7 +377,7 @@ pub fn accuracy_svg(summary: &Summary) -> String {
                 }
             }
         }
-        let label = scene.unwrap_or("total");
+        let label = xml_escape(scene.unwrap_or("total"));
         let _ = writeln!(
             s,
             "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{label}</text>",
@@ -354,6 +388,7 @@ pub fn accuracy_svg(summary: &Summary) -> String {
     for (k, sy) in summary.systems.iter().enumerate() {
         let c = colours[k % colours.len()];
         let yy = top + 20.0 * k as f64;
+        let sy = xml_escape(sy);
         let _ = writeln!(
             s,
             "<rect x=\"{:.1}\" y=\"{yy:.1}\" width=\"12\" height=\"12\" fill=\"{c}\"/><text x=\"{:.1}\" y=\"{:.1}\">{sy}</text>",

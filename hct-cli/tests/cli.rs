@@ -22,7 +22,13 @@ fn out_dir(name: &str) -> PathBuf {
 fn the_largest_seed_runs_and_trial_seeds_do_not_collide() {
     let out = out_dir("seed");
     let o = hct()
-        .args(["--seed", "18446744073709551615", "--system", "single-fixed", "--duration"])
+        .args([
+            "--seed",
+            "18446744073709551615",
+            "--system",
+            "single-fixed",
+            "--duration",
+        ])
         .args(["0.3", "--resolution-scale", "0.25", "--quiet", "--out"])
         .arg(&out)
         .output()
@@ -31,7 +37,9 @@ fn the_largest_seed_runs_and_trial_seeds_do_not_collide() {
     assert!(out.join("report.md").exists());
     // Seeds 1 and 2^61 + 1 gave the same trials with `seed * 1000 + i` (it wraps).
     let a: Vec<u64> = (0..4).map(|i| trial_seed(1, i)).collect();
-    let b: Vec<u64> = (0..4).map(|i| trial_seed(2_305_843_009_213_693_953, i)).collect();
+    let b: Vec<u64> = (0..4)
+        .map(|i| trial_seed(2_305_843_009_213_693_953, i))
+        .collect();
     assert!(a.iter().all(|x| !b.contains(x)));
     assert_eq!(trial_seed(7, 3), trial_seed(7, 3));
     assert_ne!(trial_seed(7, 3), trial_seed(7, 4));
@@ -41,7 +49,14 @@ fn the_largest_seed_runs_and_trial_seeds_do_not_collide() {
 fn a_misspelt_system_fails_before_any_trial_and_writes_no_report() {
     let out = out_dir("system");
     let o = hct()
-        .args(["--system", "single-fixed", "--system", "multi-psychic", "--duration", "0.3"])
+        .args([
+            "--system",
+            "single-fixed",
+            "--system",
+            "multi-psychic",
+            "--duration",
+            "0.3",
+        ])
         .args(["--resolution-scale", "0.25", "--out"])
         .arg(&out)
         .output()
@@ -66,7 +81,14 @@ fn scene_names_are_escaped_in_the_figure_and_custom_scenes_get_no_paper_value() 
     std::fs::write(&scene, text).unwrap();
     let out = dir.join("report");
     let o = hct()
-        .args(["--system", "single-fixed", "--duration", "0.3", "--resolution-scale", "0.25"])
+        .args([
+            "--system",
+            "single-fixed",
+            "--duration",
+            "0.3",
+            "--resolution-scale",
+            "0.25",
+        ])
         .args(["--quiet", "--scene"])
         .arg(&scene)
         .arg("--out")
@@ -75,7 +97,10 @@ fn scene_names_are_escaped_in_the_figure_and_custom_scenes_get_no_paper_value() 
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let svg = std::fs::read_to_string(out.join("accuracy.svg")).unwrap();
-    assert!(svg.contains("a&lt;b &amp; c") && !svg.contains("a<b"), "{svg}");
+    assert!(
+        svg.contains("a&lt;b &amp; c") && !svg.contains("a<b"),
+        "{svg}"
+    );
     // One custom scene in the first position is not the paper's scene 1.
     assert_eq!(paper_column(Some("a<b & c"), &["a<b & c".into()]), None);
     assert_eq!(paper_column(None, &["a<b & c".into()]), None);

@@ -443,8 +443,9 @@ impl Perception {
             })
             .collect();
         let keypoints = self.estimator.estimate(&views)?;
+        let fused = keypoints.fused_positions();
         if let Some(shape) = &mut self.shape {
-            shape.observe(&keypoints.fused.map(|f| f.map(|f| f.position)));
+            shape.observe(&fused);
             self.model = shape.model();
         }
         let mut body = sense_body_with(
@@ -459,7 +460,6 @@ impl Perception {
         )?;
         match body.estimate.as_mut() {
             Some(est) => {
-                let fused = keypoints.fused.map(|f| f.map(|f| f.position));
                 self.padding.update(est, &body.clouds, &fused);
                 self.last = Some((frame.time, est.clone()));
             }

@@ -71,6 +71,11 @@ impl KeypointFrame {
             .zip(&self.fused)
             .filter_map(|(&k, f)| f.as_ref().map(|f| (k, f)))
     }
+
+    /// The fused positions `p̄*_k` (`None` outside `K_E`).
+    pub fn fused_positions(&self) -> [Option<Point3<f64>>; Keypoint::COUNT] {
+        self.fused.map(|f| f.map(|f| f.position))
+    }
 }
 
 /// Presence, depth slice, lift and fusion for a fixed set of cameras (Algorithm 1,

@@ -315,8 +315,9 @@ pub fn predict_state(
             None if part.depth() == 2 => [0.0; 2],
             None => state.angles(part).unwrap_or([0.0; 2]),
         };
-        state.set_angles(part, limits.clamp(part, angles))?;
-        frames[part.index()] = child_frame(model, part, &parent, limits.clamp(part, angles));
+        let angles = limits.clamp(part, angles);
+        state.set_angles(part, angles)?;
+        frames[part.index()] = child_frame(model, part, &parent, angles);
     }
     Ok(state)
 }

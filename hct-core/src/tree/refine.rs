@@ -402,17 +402,6 @@ fn evaluate(
     Ok(cost)
 }
 
-/// The state's angles clamped into the limits.
-fn clamp_state(x: &mut [f64; BODY_DOF], limits: &BodyJointLimits) {
-    for part in Keypart::ALL.into_iter().skip(1) {
-        if let Some(l) = limits.of(part) {
-            let i = 6 + 2 * (part.index() - 1);
-            x[i] = x[i].clamp(l[0].0, l[0].1);
-            x[i + 1] = x[i + 1].clamp(l[1].0, l[1].1);
-        }
-    }
-}
-
 /// Lower and upper bounds of every DOF (the torso's unbounded).
 fn bounds(limits: &BodyJointLimits) -> ([f64; BODY_DOF], [f64; BODY_DOF]) {
     let mut lo = [f64::NEG_INFINITY; BODY_DOF];
@@ -450,7 +439,9 @@ pub fn refine_state(
     settings.validate()?;
     let (lo, hi) = bounds(limits);
     let mut x = start.to_vector();
-    clamp_state(&mut x, limits);
+    for i in 0..BODY_DOF {
+        x[i] = x[i].clamp(lo[i], hi[i]);
+    }
     let mut state = BodyState::from_vector(&x)?;
     let mut h = Mat::zeros();
     let mut g = Vect::zeros();

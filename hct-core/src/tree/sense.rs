@@ -121,7 +121,7 @@ pub fn sense_body_with<S: DepthSampler>(
         });
     }
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
-    let fused_positions = keypoints.fused.map(|f| f.map(|f| f.position));
+    let fused_positions = keypoints.fused_positions();
     let predicted =
         crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
     let prior = match settings.prior_below_confidence {

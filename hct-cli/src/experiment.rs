@@ -105,6 +105,15 @@ pub enum TrialError {
     /// From the gaze scheduler.
     #[error(transparent)]
     Gaze(#[from] hct_gaze::GazeError),
+    /// From the controller (the avoidance experiment).
+    #[error(transparent)]
+    Control(#[from] hct_control::ControlError),
+    /// From the planning library.
+    #[error(transparent)]
+    Plan(#[from] hct_plan::PlanError),
+    /// A scene that cannot run the avoidance experiment.
+    #[error("avoidance: {0}")]
+    Avoidance(String),
 }
 
 /// A visual system: which of the scene's cameras, and how they are pointed.

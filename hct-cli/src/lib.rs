@@ -5,6 +5,7 @@
 //! frame by frame against ground truth), the metrics of the paper's section 5.2 and the
 //! report writer. The binary (`src/main.rs`) parses arguments and prints the tables.
 
+pub mod avoid;
 pub mod experiment;
 pub mod report;
 pub mod safety;

@@ -45,7 +45,8 @@ pub use problem::{
 pub use registry::planner_by_name;
 pub use rrt_connect::{path_length, RrtConnect, RrtConnectParams};
 pub use smooth::{
-    JointState, KinematicLimits, SmoothResult, SmoothStatus, TimedTrajectory, TrajectorySmoother,
+    JointState, KinematicLimits, SepticSmoother, SmoothResult, SmoothStatus, TimedTrajectory,
+    TrajectorySmoother,
 };
 pub use validity::{DiscreteMotion, FnState, MotionValidator, StateValidator, Validity};
 pub use world::{person_obstacles, CollisionWorld, NarrowPhase, Obstacle};

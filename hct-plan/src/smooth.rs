@@ -207,3 +207,194 @@ pub fn limit_ratio(t: &TimedTrajectory, limits: &KinematicLimits) -> (f64, f64, 
     }
     r
 }
+
+/// The septic timing law `s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷` on `u ∈ [0, 1]`: zero velocity,
+/// acceleration and jerk at both ends. Returns `(s, s', s'', s''')`.
+fn septic(u: f64) -> [f64; 4] {
+    let u = u.clamp(0.0, 1.0);
+    let v = 1.0 - u;
+    let s = u.powi(4) * (35.0 - 84.0 * u + 70.0 * u * u - 20.0 * u.powi(3));
+    let d1 = 140.0 * u.powi(3) * v.powi(3);
+    let d2 = 420.0 * u * u * v * v * (1.0 - 2.0 * u);
+    let d3 = 840.0 * u * v * (5.0 * u * u - 5.0 * u + 1.0);
+    [s, d1, d2, d3]
+}
+
+/// The largest `|s'|`, `|s''|`, `|s'''|` of the septic law on `[0, 1]`.
+pub const SEPTIC_PEAKS: [f64; 3] = [2.1875, 7.513_188_404, 52.5];
+
+/// hct's native retiming: every segment of the path rest to rest along its straight line,
+/// timed by a septic polynomial (zero velocity, acceleration and jerk at both waypoints), as
+/// short as the joints' limits allow. Every sample lies on the segments the planner checked,
+/// so a valid path gives a valid trajectory; it never passes through a waypoint moving
+/// (ruckig's [`TrajectorySmoother`] in hct-ffi does, and is faster). Only a start at rest
+/// is accepted.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct SepticSmoother;
+
+impl SepticSmoother {
+    /// The duration of the straight rest-to-rest motion `a → b` within `limits`.
+    pub fn segment_duration(a: &[f64], b: &[f64], limits: &KinematicLimits) -> f64 {
+        let mut t: f64 = 0.0;
+        for j in 0..a.len() {
+            let l = (b[j] - a[j]).abs();
+            if l == 0.0 {
+                continue;
+            }
+            t = t
+                .max(SEPTIC_PEAKS[0] * l / limits.velocity[j])
+                .max((SEPTIC_PEAKS[1] * l / limits.acceleration[j]).sqrt())
+                .max((SEPTIC_PEAKS[2] * l / limits.jerk[j]).cbrt());
+        }
+        t
+    }
+}
+
+impl TrajectorySmoother for SepticSmoother {
+    fn name(&self) -> &str {
+        "septic"
+    }
+
+    fn retime(
+        &mut self,
+        path: &[Vec<f64>],
+        start: &JointState,
+        limits: &KinematicLimits,
+        period: f64,
+        check: &dyn StateValidator,
+    ) -> Result<SmoothResult> {
+        let dim = validate_retiming(path, start, limits, period)?;
+        if start
+            .velocity
+            .iter()
+            .chain(&start.acceleration)
+            .any(|x| x.abs() > 1e-9)
+        {
+            return Err(PlanError::InvalidProblem {
+                field: "retiming",
+                reason: "the septic smoother starts at rest only (use ruckig from a moving state)"
+                    .into(),
+            });
+        }
+        let durations: Vec<f64> = path
+            .windows(2)
+            .map(|w| Self::segment_duration(&w[0], &w[1], limits))
+            .collect();
+        let total: f64 = durations.iter().sum();
+        let n = (total / period).ceil() as usize;
+        let mut samples = Vec::with_capacity(n + 1);
+        let mut status = SmoothStatus::Smooth;
+        for k in 0..=n {
+            let t = (k as f64 * period).min(total);
+            let mut s = JointState::at_rest(path.last().map_or(&[][..], |q| q));
+            let mut t0 = 0.0;
+            for (i, &d) in durations.iter().enumerate() {
+                if t <= t0 + d || i + 1 == durations.len() {
+                    let (a, b) = (&path[i], &path[i + 1]);
+                    if d > 0.0 {
+                        let [p, v, acc, _] = septic((t - t0) / d);
+                        for j in 0..dim {
+                            let l = b[j] - a[j];
+                            s.position[j] = a[j] + l * p;
+                            s.velocity[j] = l * v / d;
+                            s.acceleration[j] = l * acc / (d * d);
+                        }
+                    } else {
+                        s = JointState::at_rest(b);
+                    }
+                    break;
+                }
+                t0 += d;
+            }
+            if matches!(status, SmoothStatus::Smooth) && !check.is_valid(&s.position) {
+                status = SmoothStatus::Collides { sample: k };
+            }
+            samples.push(s);
+        }
+        // The last sample is the goal, exactly.
+        if let (Some(last), Some(goal)) = (samples.last_mut(), path.last()) {
+            *last = JointState::at_rest(goal);
+        }
+        Ok(SmoothResult {
+            status,
+            trajectory: TimedTrajectory {
+                period,
+                duration: total,
+                samples,
+            },
+        })
+    }
+}
+
+#[cfg(test)]
+mod septic_tests {
+    use super::*;
+    use crate::validity::FnState;
+
+    #[test]
+    fn septic_law_peaks_and_ends() {
+        let n = 20_000;
+        let mut peak = [0.0f64; 3];
+        for i in 0..=n {
+            let d = septic(i as f64 / n as f64);
+            for k in 0..3 {
+                peak[k] = peak[k].max(d[k + 1].abs());
+            }
+        }
+        for k in 0..3 {
+            assert!(
+                (peak[k] - SEPTIC_PEAKS[k]).abs() < 1e-3 * SEPTIC_PEAKS[k],
+                "{peak:?}"
+            );
+        }
+        assert_eq!(septic(0.0), [0.0; 4]);
+        let e = septic(1.0);
+        assert!((e[0] - 1.0).abs() < 1e-12 && e[1..].iter().all(|x| x.abs() < 1e-9));
+    }
+
+    #[test]
+    fn septic_retiming_stays_within_limits_and_on_the_path() {
+        let path = vec![vec![0.0, 0.0], vec![1.0, -0.5], vec![1.2, 0.3]];
+        let limits = KinematicLimits::uniform(2, 1.0, 2.0, 20.0);
+        let free = FnState(|_: &[f64]| true);
+        let r = SepticSmoother
+            .retime(&path, &JointState::at_rest(&path[0]), &limits, 0.004, &free)
+            .unwrap();
+        assert_eq!(r.status, SmoothStatus::Smooth);
+        let (v, a, j) = limit_ratio(&r.trajectory, &limits);
+        assert!(
+            v <= 1.0 + 1e-9 && a <= 1.0 + 1e-9 && j <= 1.02,
+            "{v} {a} {j}"
+        );
+        assert!(v > 0.5, "not time-optimal to within a factor 2: {v}");
+        let last = r.trajectory.samples.last().unwrap();
+        assert_eq!(last.position, path[2]);
+        // Every sample on one of the two straight segments.
+        for s in &r.trajectory.samples {
+            let q = &s.position;
+            let on = |a: &[f64], b: &[f64]| {
+                let d = [b[0] - a[0], b[1] - a[1]];
+                let w = [q[0] - a[0], q[1] - a[1]];
+                (d[0] * w[1] - d[1] * w[0]).abs() < 1e-9
+            };
+            assert!(on(&path[0], &path[1]) || on(&path[1], &path[2]));
+        }
+    }
+
+    #[test]
+    fn septic_rejects_a_moving_start_and_reports_a_collision() {
+        let path = vec![vec![0.0], vec![1.0]];
+        let limits = KinematicLimits::uniform(1, 1.0, 2.0, 20.0);
+        let free = FnState(|_: &[f64]| true);
+        let mut moving = JointState::at_rest(&[0.0]);
+        moving.velocity[0] = 0.3;
+        assert!(SepticSmoother
+            .retime(&path, &moving, &limits, 0.01, &free)
+            .is_err());
+        let wall = FnState(|q: &[f64]| q[0] < 0.5);
+        let r = SepticSmoother
+            .retime(&path, &JointState::at_rest(&[0.0]), &limits, 0.01, &wall)
+            .unwrap();
+        assert!(!r.status.is_executable());
+    }
+}

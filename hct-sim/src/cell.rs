@@ -174,7 +174,11 @@ impl Cell {
             })
             .collect();
         let mut rng = SplitMix64::new(seed ^ 0x00C0_FFEE);
-        let motion = Motion::from_spec(&scene.person, &mut SplitMix64::new(seed))?;
+        let motion = Motion::from_spec_on_floor(
+            &scene.person,
+            scene.cell.room_min[2],
+            &mut SplitMix64::new(seed),
+        )?;
         let errors = scene
             .cameras
             .iter()
@@ -287,10 +291,51 @@ impl Cell {
         })
     }
 
+    /// The arm's task waypoints, radians.
+    pub fn waypoints(&self) -> &[Vec<f64>] {
+        &self.waypoints
+    }
+
+    /// The TRUE person's solids at time `t` (the simulator's body shapes, for contact
+    /// checks between frames).
+    pub fn person_shapes_at(&self, t: f64) -> Result<Vec<Solid>> {
+        let state = self.motion.state_at(t, self.scene.cell.room_min[2])?;
+        let pose = self.motion.model().forward_kinematics(&state)?;
+        Ok(human_shapes(&pose, self.motion.height()))
+    }
+
+    /// The time of the next frame [`Cell::step`] renders, seconds.
+    pub fn next_time(&self) -> f64 {
+        self.frame as f64 / self.scene.fps
+    }
+
     /// Advances one frame. `commands[i]` is camera `i`'s `(pan, tilt)` target in radians
     /// (`None`: hold); fixed mounts ignore commands. The first call renders time 0 without
-    /// moving the mounts.
+    /// moving the mounts. The arm plays its scripted cycle ([`Cell::robot_q`]).
     pub fn step(&mut self, commands: &[Option<(f64, f64)>]) -> Result<SimFrame> {
+        self.step_with_arm(commands, None)
+    }
+
+    /// [`Cell::step`] with the arm where a controller put it: `arm` is its joint positions at
+    /// this frame's time (`None`: the scripted cycle). Errors: a wrong joint count or
+    /// non-finite positions.
+    pub fn step_with_arm(
+        &mut self,
+        commands: &[Option<(f64, f64)>],
+        arm: Option<&[f64]>,
+    ) -> Result<SimFrame> {
+        if let Some(q) = arm {
+            if q.len() != self.robot.dof() || !q.iter().all(|x| x.is_finite()) {
+                return Err(SimError::Field {
+                    field: "arm".into(),
+                    reason: format!(
+                        "needs {} finite joint positions, got {:?}",
+                        self.robot.dof(),
+                        q
+                    ),
+                });
+            }
+        }
         let dt = 1.0 / self.scene.fps;
         if self.frame > 0 {
             for i in 0..self.mounts.len() {
@@ -314,7 +359,7 @@ impl Cell {
         let time = self.frame as f64 * dt;
         let state = self.motion.state_at(time, self.scene.cell.room_min[2])?;
         let pose = self.motion.model().forward_kinematics(&state)?;
-        let q = self.robot_q(time);
+        let q = arm.map_or_else(|| self.robot_q(time), <[f64]>::to_vec);
         let world = self.world(&q, &pose)?;
         let mut frames = Vec::with_capacity(self.mounts.len());
         let mut cameras = Vec::with_capacity(self.mounts.len());

@@ -56,6 +56,16 @@ impl Motion {
     /// times, positions, headings and joint angles perturbed by `spec.variation` (Gaussian),
     /// all from `rng`.
     pub fn from_spec(spec: &PersonSpec, rng: &mut SplitMix64) -> Result<Motion> {
+        Self::from_spec_on_floor(spec, 0.0, rng)
+    }
+
+    /// [`Motion::from_spec`] for a person standing on a floor at height `floor` (where the
+    /// keyframes' wrist targets are reached from).
+    pub fn from_spec_on_floor(
+        spec: &PersonSpec,
+        floor: f64,
+        rng: &mut SplitMix64,
+    ) -> Result<Motion> {
         let height = rng.range(spec.height[0], spec.height[1].max(spec.height[0] + 1e-9));
         let model = BodyModel::for_height(height)?;
         let v = &spec.variation;
@@ -85,7 +95,7 @@ impl Motion {
             };
             t_prev_spec = k.t;
             t_prev = t;
-            keys.push(Key {
+            let mut key = Key {
                 t,
                 x: k.position[0] + v.position * rng.normal(),
                 y: k.position[1] + v.position * rng.normal(),
@@ -93,7 +103,21 @@ impl Motion {
                 lean: k.lean.to_radians(),
                 joints,
                 walked: 0.0,
-            });
+            };
+            if let Some(reach) = &k.reach {
+                let wrist = Point3::new(
+                    reach.wrist[0] + v.position * rng.normal(),
+                    reach.wrist[1] + v.position * rng.normal(),
+                    reach.wrist[2] + 0.5 * v.position * rng.normal(),
+                );
+                let upper = if reach.arm == "left" {
+                    Keypart::LeftUpperArm
+                } else {
+                    Keypart::RightUpperArm
+                };
+                solve_reach(&model, &mut key, upper, &wrist, floor, height)?;
+            }
+            keys.push(key);
         }
         // A looped motion ends where it started, so the period closes without a jump.
         if spec.looped && keys.len() > 1 {
@@ -126,6 +150,14 @@ impl Motion {
 
     /// The 24-DOF state at time `t`, standing on the floor at height `floor`.
     pub fn state_at(&self, t: f64, floor: f64) -> Result<BodyState> {
+        let mut state = self.unplaced_state(t)?;
+        // Stand on the floor: the lower ankle at ankle height (0.039 H).
+        stand(&self.model, &mut state, floor, self.height)?;
+        Ok(state)
+    }
+
+    /// The state at `t` before it is stood on the floor (torso at z = 0).
+    fn unplaced_state(&self, t: f64) -> Result<BodyState> {
         let keys = &self.keys;
         let n = keys.len();
         let period = keys[n - 1].t;
@@ -191,15 +223,79 @@ impl Motion {
             add(&mut state, Keypart::LeftUpperArm, 0.6 * swing);
             add(&mut state, Keypart::RightUpperArm, -0.6 * swing);
         }
-        // Stand on the floor: the lower ankle at ankle height (0.039 H).
-        let pose = self.model.forward_kinematics(&state)?;
-        let ankle = pose
-            .keypoint(Keypoint::LeftAnkle)
-            .z
-            .min(pose.keypoint(Keypoint::RightAnkle).z);
-        state.torso_position.z = floor + 0.039 * self.height - ankle;
         Ok(state)
     }
+}
+
+/// Moves `state` up or down so that its lower ankle is at ankle height (0.039 H) above
+/// `floor`.
+fn stand(model: &BodyModel, state: &mut BodyState, floor: f64, height: f64) -> Result<()> {
+    state.torso_position.z = 0.0;
+    let pose = model.forward_kinematics(state)?;
+    let ankle = pose
+        .keypoint(Keypoint::LeftAnkle)
+        .z
+        .min(pose.keypoint(Keypoint::RightAnkle).z);
+    state.torso_position.z = floor + 0.039 * height - ankle;
+    Ok(())
+}
+
+/// Sets the joints of the arm whose upper arm is `upper` so that its wrist is at `wrist`
+/// (two-link inverse kinematics with the elbow bent downwards; a target out of reach gets
+/// the arm stretched towards it), with the torso of `key` standing on `floor`.
+fn solve_reach(
+    model: &BodyModel,
+    key: &mut Key,
+    upper: Keypart,
+    wrist: &Point3<f64>,
+    floor: f64,
+    height: f64,
+) -> Result<()> {
+    let lower = upper
+        .children()
+        .first()
+        .copied()
+        .ok_or_else(|| SimError::Field {
+            field: "person.keyframes.reach".into(),
+            reason: "the arm has no forearm".into(),
+        })?;
+    let mut state = BodyState {
+        torso_position: Vector3::new(key.x, key.y, 0.0),
+        torso_rotation: Vector3::new(0.0, key.lean, key.heading),
+        ..BodyState::default()
+    };
+    state.joint_angles = key.joints;
+    for part in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
+        state.joint_angles[part.index() - 1][1] -= key.lean;
+    }
+    stand(model, &mut state, floor, height)?;
+    let pose = model.forward_kinematics(&state)?;
+    let torso = pose.frames[Keypart::Torso.index()].rotation;
+    let shoulder = pose.cylinder(upper).base;
+    let (l1, l2) = (model.part(upper).length, model.part(lower).length);
+    let to = wrist - shoulder;
+    let d = to.norm().clamp((l1 - l2).abs() + 1e-3, l1 + l2 - 1e-3);
+    let u = if to.norm() > 1e-9 {
+        to / to.norm()
+    } else {
+        -Vector3::z()
+    };
+    let down = -Vector3::z();
+    let mut bend = down - u * down.dot(&u);
+    if bend.norm() < 1e-6 {
+        bend = torso * Vector3::x();
+        bend -= u * bend.dot(&u);
+    }
+    let bend = bend.normalize();
+    let cos_a = ((l1 * l1 + d * d - l2 * l2) / (2.0 * l1 * d)).clamp(-1.0, 1.0);
+    let elbow = shoulder + (u * cos_a + bend * (1.0 - cos_a * cos_a).sqrt()) * l1;
+    let target = shoulder + u * d;
+    let a_upper = hct_core::body::joint_angles_for_direction(upper, &torso, &(elbow - shoulder))?;
+    let upper_rot = torso * hct_core::body::joint_rotation(a_upper[0], a_upper[1]);
+    let a_lower = hct_core::body::joint_angles_for_direction(lower, &upper_rot, &(target - elbow))?;
+    key.joints[upper.index() - 1] = a_upper;
+    key.joints[lower.index() - 1] = a_lower;
+    Ok(())
 }
 
 /// The solids of a human body around the skeleton `pose` of a person of `height` metres.

@@ -49,6 +49,9 @@ pub struct Scene {
     pub detector: DetectorSpec,
     /// The person and its motion.
     pub person: PersonSpec,
+    /// The avoidance experiment's phases (absent: the scene is for recognition only).
+    #[serde(default)]
+    pub avoidance: Option<AvoidanceSpec>,
     /// Where the file was read from (relative paths in it resolve against its folder).
     #[serde(skip)]
     pub source: Option<PathBuf>,
@@ -136,6 +139,30 @@ pub struct RobotSpec {
     pub segment_time: f64,
     /// Joint waypoints of the repetitive task (cyclic), degrees.
     pub waypoints: Vec<Vec<f64>>,
+    /// Every joint's kinematic limits for commanded motion.
+    pub limits: JointLimitsSpec,
+}
+
+/// Per-joint kinematic limits (the same on every joint), degrees.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct JointLimitsSpec {
+    /// Velocity, °/s (the JAKA's MoveIt limit is 90 °/s).
+    pub velocity: f64,
+    /// Acceleration, °/s².
+    pub acceleration: f64,
+    /// Jerk, °/s³.
+    pub jerk: f64,
+}
+
+impl Default for JointLimitsSpec {
+    fn default() -> Self {
+        JointLimitsSpec {
+            velocity: 90.0,
+            acceleration: 240.0,
+            jerk: 2400.0,
+        }
+    }
 }
 
 impl Default for RobotSpec {
@@ -154,6 +181,7 @@ impl Default for RobotSpec {
                 vec![-25.0, 30.0, -40.0, 100.0, 90.0, 0.0],
                 vec![-25.0, 50.0, -90.0, 130.0, 90.0, 0.0],
             ],
+            limits: JointLimitsSpec::default(),
         }
     }
 }
@@ -427,6 +455,74 @@ pub struct KeyframeSpec {
     /// joints are at rest (arms hanging, legs straight).
     #[serde(default)]
     pub joints: BTreeMap<String, [f64; 2]>,
+    /// A hand held at a point: the arm's two joints are solved (two-link inverse kinematics,
+    /// elbow down) so that its wrist lies at `wrist`, or as near as the arm reaches; the
+    /// arm's entries in `joints` are ignored.
+    #[serde(default)]
+    pub reach: Option<ReachSpec>,
+}
+
+/// A wrist target of one keyframe.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ReachSpec {
+    /// `"left"` or `"right"`.
+    pub arm: String,
+    /// Wrist position in the world, metres.
+    pub wrist: [f64; 3],
+    /// The torso's forward lean while reaching, degrees (in [`Scene::phase_scene`]; absent:
+    /// the stance's).
+    #[serde(default)]
+    pub lean: Option<f64>,
+}
+
+/// The avoidance experiment of the paper's section 5.4: the arm runs one phase of its
+/// pick-and-place cycle (from one waypoint to the next) while the person reaches out and
+/// holds a forearm across its path.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct AvoidanceSpec {
+    /// The phases.
+    pub phases: Vec<PhaseSpec>,
+    /// When the reach starts and when the wrist arrives, seconds from the trial's start.
+    #[serde(default = "default_approach")]
+    pub approach: [f64; 2],
+    /// How long the forearm is held in place, seconds.
+    #[serde(default = "default_hold")]
+    pub hold: f64,
+    /// How long the withdrawal takes, seconds.
+    #[serde(default = "default_withdraw")]
+    pub withdraw: f64,
+    /// When the arm starts the phase, seconds from the trial's start.
+    #[serde(default = "default_arm_start")]
+    pub arm_start: f64,
+}
+
+fn default_approach() -> [f64; 2] {
+    [0.2, 1.0]
+}
+fn default_hold() -> f64 {
+    3.0
+}
+fn default_withdraw() -> f64 {
+    1.0
+}
+fn default_arm_start() -> f64 {
+    0.6
+}
+
+/// One phase of the task and where the person's wrist is held during it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PhaseSpec {
+    /// Name (`pick_descent`, …).
+    pub name: String,
+    /// Index of the waypoint the phase starts at.
+    pub from: usize,
+    /// Index of the waypoint it ends at.
+    pub to: usize,
+    /// The reaching arm and the wrist's position while it is held.
+    pub reach: ReachSpec,
 }
 
 impl Scene {
@@ -456,6 +552,12 @@ impl Scene {
         })?;
         scene.source = Some(path.to_path_buf());
         Ok(scene)
+    }
+
+    /// The avoidance experiment's scene (paper section 5.4), embedded in the library: the
+    /// cell of scene 2 with four phases (pick descent and ascent, place descent and ascent).
+    pub fn avoidance_scene() -> Result<Scene> {
+        Scene::from_toml_str(include_str!("../scenes/avoid_reach.toml"))
     }
 
     /// The three scenes of the paper's section 5, embedded in the library.
@@ -545,6 +647,45 @@ impl Scene {
         }
         for (i, w) in r.waypoints.iter().enumerate() {
             finite(format!("robot.waypoints[{i}]"), w)?;
+        }
+        pos("robot.limits.velocity", r.limits.velocity)?;
+        pos("robot.limits.acceleration", r.limits.acceleration)?;
+        pos("robot.limits.jerk", r.limits.jerk)?;
+        let reach = |field: String, rs: &ReachSpec| -> Result<()> {
+            if rs.arm != "left" && rs.arm != "right" {
+                bad(format!("{field}.arm"), "must be \"left\" or \"right\"")?;
+            }
+            finite(format!("{field}.wrist"), &rs.wrist)?;
+            if rs.lean.is_some_and(|l| !(-45.0..=80.0).contains(&l)) {
+                bad(format!("{field}.lean"), "must lie in [-45, 80] degrees")?;
+            }
+            Ok(())
+        };
+        if let Some(a) = &self.avoidance {
+            if a.phases.is_empty() {
+                bad("avoidance.phases".into(), "needs at least one phase")?;
+            }
+            for (i, ph) in a.phases.iter().enumerate() {
+                let f = |s: &str| format!("avoidance.phases[{i}].{s}");
+                for (name, w) in [("from", ph.from), ("to", ph.to)] {
+                    if w >= r.waypoints.len() {
+                        bad(f(name), "no such waypoint in robot.waypoints")?;
+                    }
+                }
+                if ph.from == ph.to {
+                    bad(f("to"), "a phase must move to another waypoint")?;
+                }
+                reach(f("reach"), &ph.reach)?;
+            }
+            range("avoidance.approach".into(), a.approach)?;
+            if a.approach[0] < 0.0 {
+                bad("avoidance.approach".into(), "must start at t >= 0")?;
+            }
+            pos("avoidance.hold", a.hold)?;
+            pos("avoidance.withdraw", a.withdraw)?;
+            if !(a.arm_start.is_finite() && a.arm_start >= 0.0) {
+                bad("avoidance.arm_start".into(), "must be >= 0")?;
+            }
         }
         if self.cameras.is_empty() {
             bad("cameras".into(), "needs at least one camera")?;
@@ -672,6 +813,9 @@ impl Scene {
                 }
                 finite(f(&format!("joints.{name}")), a)?;
             }
+            if let Some(rs) = &k.reach {
+                reach(f("reach"), rs)?;
+            }
         }
         if p.looped && p.keyframes.len() > 1 && last <= 0.0 {
             bad(
@@ -680,6 +824,54 @@ impl Scene {
             )?;
         }
         Ok(())
+    }
+
+    /// The scene of avoidance phase `phase`: the person's first keyframe as the stance, the
+    /// reach to the phase's wrist target over `approach`, held for `hold`, withdrawn over
+    /// `withdraw`, not looped; the duration covers the arm's start, the person's motion and
+    /// 6 s more. Errors: no `[avoidance]` table, or no such phase.
+    pub fn phase_scene(&self, phase: usize) -> Result<Scene> {
+        let no = |reason: &str| SimError::Field {
+            field: "avoidance".into(),
+            reason: reason.into(),
+        };
+        let a = self
+            .avoidance
+            .as_ref()
+            .ok_or_else(|| no("the scene has no avoidance phases"))?;
+        let ph = a
+            .phases
+            .get(phase)
+            .ok_or_else(|| no(&format!("no phase {phase} (it has {})", a.phases.len())))?;
+        let stance = self
+            .person
+            .keyframes
+            .first()
+            .cloned()
+            .ok_or_else(|| no("the person needs a keyframe to stand in"))?;
+        let key = |t: f64, reach: Option<ReachSpec>| KeyframeSpec {
+            t,
+            lean: reach.as_ref().and_then(|r| r.lean).unwrap_or(stance.lean),
+            reach,
+            ..stance.clone()
+        };
+        let [t0, t1] = a.approach;
+        let t2 = t1 + a.hold;
+        let t3 = t2 + a.withdraw;
+        let mut keyframes = vec![key(0.0, None)];
+        if t0 > 0.0 {
+            keyframes.push(key(t0, None));
+        }
+        keyframes.push(key(t1.max(t0 + 1e-3), Some(ph.reach.clone())));
+        keyframes.push(key(t2.max(t1 + 2e-3), Some(ph.reach.clone())));
+        keyframes.push(key(t3.max(t2 + 3e-3), None));
+        let mut scene = self.clone();
+        scene.name = format!("{}:{}", self.name, ph.name);
+        scene.person.looped = false;
+        scene.person.keyframes = keyframes;
+        scene.duration = t3.max(a.arm_start) + 6.0;
+        scene.validate()?;
+        Ok(scene)
     }
 
     /// The scene's cameras at the resolution scale.

@@ -19,6 +19,7 @@ const CRATES: &[(&str, &str)] = &[
     ("hct-plan", "hct-plan"),
     ("hct-gaze", "hct-gaze"),
     ("hct-sim", "hct-sim"),
+    ("hct-control", "hct-control"),
     ("hct-cli", "hct-cli"),
     ("hct-onnx", "hct-onnx"),
     ("hct-ffi", "hct-ffi"),
@@ -34,9 +35,17 @@ const ALLOWED: &[(&str, &[&str])] = &[
     ("hct-sim", &["hct-geom", "hct-core"]),
     ("hct-onnx", &["hct-core"]),
     ("hct-ffi", &["hct-geom", "hct-plan"]),
+    ("hct-control", &["hct-geom", "hct-plan"]),
     (
         "hct-cli",
-        &["hct-geom", "hct-core", "hct-sim", "hct-gaze", "hct-plan"],
+        &[
+            "hct-geom",
+            "hct-core",
+            "hct-sim",
+            "hct-gaze",
+            "hct-plan",
+            "hct-control",
+        ],
     ),
     (
         "hct-bench",

@@ -1,0 +1,39 @@
+//! One avoidance trial per phase of the embedded avoidance scene for one visual system
+//! (the closed loop, work in progress for issue 15):
+//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED]`.
+
+use hct_cli::avoid::run_avoidance_trial;
+use hct_cli::experiment::{trial_seed, VisualSystem};
+use hct_sim::scene::Scene;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let base = Scene::avoidance_scene()?;
+    let mut args = std::env::args().skip(1);
+    let sys = args.next().unwrap_or_else(|| "multi-fixed".into());
+    let seed: u64 = args.next().map_or(Ok(1), |s| s.parse())?;
+    let system = VisualSystem::by_name(&sys, &base).ok_or(format!("unknown system `{sys}`"))?;
+    for ph in 0..hct_cli::avoid::phase_names(&base).len() {
+        let t = std::time::Instant::now();
+        let s = trial_seed(seed, ph as u64);
+        let r = run_avoidance_trial(&base, ph, &system, 0, s, &Default::default())?;
+        println!(
+            "{} {}: success {} contact {} least separation {:.3} m, nominal {:.2} s, \
+             completed {:?}, lost {:.2} s, replans {}, ee path {:.2} m, cycle {:.1}/{:.1} ms \
+             (p50/p99), {:.1} s",
+            r.system,
+            r.phase,
+            r.success,
+            r.contact,
+            r.min_true_separation_m,
+            r.nominal_s,
+            r.completed_s,
+            r.time_lost_s,
+            r.replans,
+            r.ee_path_m,
+            r.cycle_ms_p50,
+            r.cycle_ms_p99,
+            t.elapsed().as_secs_f64()
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,381 @@
+//! The avoidance experiment (the paper's section 5.4, Table 4): the closed loop.
+//!
+//! Per trial, one phase of the pick-and-place cycle: the arm rests at the phase's first
+//! waypoint and is sent to the next at `arm_start`, while the simulated person reaches out
+//! and holds a forearm across its path ([`Scene::phase_scene`]). Each camera frame:
+//!
+//! 1. the cell renders the cameras with the arm where the controller put it
+//!    ([`Cell::step_with_arm`]);
+//! 2. perception ([`Perception::step`]) gives the tree with its padding; the
+//!    [`PersonTracker`] adds each part's velocity;
+//! 3. the [`Controller`] checks the path ahead, monitors the separation (ISO/TS 15066),
+//!    replans around the person when blocked (native RRT-Connect, certified motion, the
+//!    septic retiming) and commands the arm at 100 Hz until the next frame;
+//! 4. the system's gaze scheduler points the cameras for the next frame against the
+//!    controller's *current plan*.
+//!
+//! Contact is judged against the TRUE person at every control sample: the arm's link
+//! envelopes (which contain its meshes) against the simulator's body shapes. A trial
+//! succeeds when there is no contact and the phase completes within 3× its nominal time.
+
+use std::time::Instant;
+
+use serde::Serialize;
+
+use hct_control::{
+    Controller, ControllerSettings, PersonEstimate, PersonPart, PersonTracker, SsmMonitor,
+};
+use hct_core::body::BodyState;
+use hct_gaze::belief::{BeliefSettings, HumanBelief};
+use hct_gaze::risk::PlannedArm;
+use hct_gaze::scheduler::{
+    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon,
+};
+use hct_gaze::smooth::{SmoothSettings, Smoothed};
+use hct_plan::{CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother};
+use hct_sim::cell::Cell;
+use hct_sim::scene::Scene;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+
+use crate::experiment::{
+    quantile, Perception, Scheduler, SystemKind, TrialError, TrialOptions, VisualSystem,
+};
+use crate::safety::{padded_cylinders, true_separation};
+
+/// A phase must complete within this multiple of its nominal time to succeed.
+pub const TIME_FACTOR: f64 = 3.0;
+
+/// The sensing latency budget added to the frame period for `T_r`, seconds (the report
+/// compares it with the measured cycle latency).
+pub const LATENCY_BUDGET: f64 = 0.02;
+
+/// One avoidance trial.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct AvoidanceRecord {
+    /// Visual system.
+    pub system: String,
+    /// Phase name.
+    pub phase: String,
+    /// Trial number within the phase.
+    pub trial: usize,
+    /// Seed.
+    pub seed: u64,
+    /// The person's height, m.
+    pub height: f64,
+    /// No contact and the phase completed within [`TIME_FACTOR`] × nominal.
+    pub success: bool,
+    /// Any contact with the true person.
+    pub contact: bool,
+    /// The least distance between the arm and the true person, m.
+    pub min_true_separation_m: f64,
+    /// The unobstructed phase's duration, s.
+    pub nominal_s: f64,
+    /// When the phase completed after the arm's start, s (`None`: not in the time allowed).
+    pub completed_s: Option<f64>,
+    /// Time lost against nominal, s (the time allowed less nominal when not completed).
+    pub time_lost_s: f64,
+    /// Planning calls.
+    pub replans: usize,
+    /// The end effector's path length, m.
+    pub ee_path_m: f64,
+    /// Latency of a sense-to-command cycle (perception, gaze, control), median, ms.
+    pub cycle_ms_p50: f64,
+    /// … its 99th percentile, ms.
+    pub cycle_ms_p99: f64,
+    /// Mean milliseconds per cycle by stage.
+    pub stage_ms: StageMs,
+    /// The end effector's `[y, z]` at every frame.
+    pub ee_yz: Vec<[f64; 2]>,
+    /// `[t, least true separation]` at every frame.
+    pub separation: Vec<[f64; 2]>,
+    /// The held wrist target `[x, y, z]` (the obstructing forearm's end, for the figure).
+    pub wrist: [f64; 3],
+}
+
+/// Mean milliseconds per cycle by stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageMs {
+    /// Perception (simulated detector, keypoints, keyparts, tree, padding).
+    pub perception: f64,
+    /// The tracker.
+    pub tracking: f64,
+    /// Gaze decision.
+    pub gaze: f64,
+    /// The safety monitor.
+    pub monitor: f64,
+    /// Checking the path ahead.
+    pub check: f64,
+    /// Planning.
+    pub planning: f64,
+    /// Retiming.
+    pub retiming: f64,
+}
+
+/// The phase names of `scene`.
+pub fn phase_names(scene: &Scene) -> Vec<String> {
+    scene
+        .avoidance
+        .as_ref()
+        .map(|a| a.phases.iter().map(|p| p.name.clone()).collect())
+        .unwrap_or_default()
+}
+
+/// The arm's collision world for `cell`: the scene's boxes as obstacles in the base frame.
+/// What touches at the task's first waypoint is taken as the cell's design, as MoveIt's
+/// setup assistant takes collisions in the default pose: self pairs of link envelopes
+/// overlapping there are disabled (the JAKA's capsules are fatter than its links), and
+/// links resting on an obstacle there (the base and shoulder on the pedestal) may touch it.
+pub fn cell_world(cell: &Cell) -> Result<CollisionWorld, TrialError> {
+    let robot = cell.robot().clone();
+    let inv = cell.robot_base().inverse();
+    let mut obstacles = Vec::new();
+    for b in &cell.scene().cell.boxes {
+        let pose = Isometry3::from_parts(
+            Translation3::new(b.center[0], b.center[1], b.center[2]),
+            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), b.yaw.to_radians()),
+        );
+        obstacles.push(Obstacle::Box {
+            pose: inv * pose,
+            half: Vector3::new(b.half[0], b.half[1], b.half[2]),
+        });
+    }
+    let first = cell.waypoints().first().cloned().unwrap_or_default();
+    Ok(hct_control::world_at_rest(robot, obstacles, &first)?)
+}
+
+/// The scene's joint limits for commanded motion, radians.
+pub fn cell_limits(cell: &Cell) -> KinematicLimits {
+    let l = cell.scene().robot.limits;
+    KinematicLimits::uniform(
+        cell.robot().dof(),
+        l.velocity.to_radians(),
+        l.acceleration.to_radians(),
+        l.jerk.to_radians(),
+    )
+}
+
+fn scheduler_for(system: &VisualSystem) -> Result<Box<dyn GazeScheduler>, TrialError> {
+    Ok(match system.kind {
+        SystemKind::Fixed => Box::new(FixedGaze),
+        SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
+            RecedingHorizon::new(HorizonSettings::default())?,
+            SmoothSettings::default(),
+        )),
+        SystemKind::Active(Scheduler::Greedy) => Box::new(Smoothed::new(
+            GreedyGaze::new(HorizonSettings::default())?,
+            SmoothSettings::default(),
+        )),
+    })
+}
+
+/// Runs avoidance trial `trial` of phase `phase` of `base` for `system` with `seed`.
+pub fn run_avoidance_trial(
+    base: &Scene,
+    phase: usize,
+    system: &VisualSystem,
+    trial: usize,
+    seed: u64,
+    options: &TrialOptions,
+) -> Result<AvoidanceRecord, TrialError> {
+    let spec = base
+        .avoidance
+        .as_ref()
+        .ok_or_else(|| TrialError::Avoidance(format!("scene `{}` has no phases", base.name)))?;
+    let ph = spec
+        .phases
+        .get(phase)
+        .ok_or_else(|| TrialError::Avoidance(format!("no phase {phase}")))?
+        .clone();
+    let scene = system.scene_for(&base.phase_scene(phase)?)?;
+    let mut cell = Cell::new(&scene, seed)?;
+    let dt = 1.0 / scene.fps;
+    let (from, to) = (
+        cell.waypoints()[ph.from].clone(),
+        cell.waypoints()[ph.to].clone(),
+    );
+    let limits = cell_limits(&cell);
+    let mut settings = ControllerSettings::default();
+    settings.ssm.reaction_time = dt + LATENCY_BUDGET;
+    let planner = RrtConnect {
+        params: hct_plan::RrtConnectParams {
+            seed,
+            ..Default::default()
+        },
+    };
+    let mut controller = Controller::new(
+        cell_world(&cell)?,
+        *cell.robot_base(),
+        limits.clone(),
+        &from,
+        planner,
+        SepticSmoother,
+        SsmMonitor::new(settings.ssm)?,
+        settings,
+    )?;
+    let nominal = SepticSmoother::segment_duration(&from, &to, &settings.timing.apply(&limits));
+    let deadline = spec.arm_start + TIME_FACTOR * nominal;
+    let mut perception = Perception::new(&scene, seed, options)?;
+    let mut tracker = PersonTracker::new(Default::default())?;
+    let lo = scene.cell.workspace_min;
+    let hi = scene.cell.workspace_max;
+    let centre = nalgebra::Point3::new(
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        1.0f64.clamp(lo[2], hi[2]),
+    );
+    let mut belief = HumanBelief::new(centre, &perception.model, 0.0, BeliefSettings::default())?;
+    let mut scheduler = scheduler_for(system)?;
+    let mut previous = BodyState::default();
+    let mut pending: Vec<Option<(f64, f64)>> = Vec::new();
+    let mut stage = StageMs::default();
+    let mut cycles = Vec::new();
+    let (mut contact, mut min_sep) = (false, f64::INFINITY);
+    let mut completed = None;
+    let mut goal_set = false;
+    let mut ee_yz = Vec::new();
+    let mut separation = Vec::new();
+    let mut ee_path = 0.0;
+    let mut last_ee: Option<nalgebra::Point3<f64>> = None;
+    let ee_of = |links: &[hct_geom::shape::Capsule]| links.last().map(|c| c.a);
+    while cell.next_time() <= deadline + 0.5 && cell.next_time() < scene.duration {
+        let q = controller.state().position.clone();
+        let frame = cell.step_with_arm(&pending, Some(&q))?;
+        let t_cycle = Instant::now();
+        let perceived = perception.step(&frame, &previous)?;
+        let t_perc = t_cycle.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let person = match &perceived.body.estimate {
+            Some(est) => {
+                previous = est.state.clone();
+                let cyl = padded_cylinders(est);
+                let v = tracker.update(
+                    frame.time,
+                    &cyl.iter().map(|(c, _)| Some(*c)).collect::<Vec<_>>(),
+                )?;
+                PersonEstimate {
+                    time: frame.time,
+                    parts: cyl
+                        .iter()
+                        .zip(v)
+                        .map(|((c, p), v)| PersonPart {
+                            cylinder: *c,
+                            padding: *p,
+                            velocity: v,
+                        })
+                        .collect(),
+                }
+            }
+            None => PersonEstimate {
+                time: frame.time,
+                parts: Vec::new(),
+            },
+        };
+        let t_track = t1.elapsed().as_secs_f64();
+        if !goal_set && frame.time + 1e-9 >= spec.arm_start {
+            controller.set_goal(&to)?;
+            goal_set = true;
+        }
+        let report = controller.cycle(&person, dt)?;
+        // Contact against the TRUE person at every control sample.
+        let period = controller.settings().control_period;
+        for (k, s) in report.samples.iter().enumerate() {
+            let t = frame.time + (k + 1) as f64 * period;
+            let links = controller.links_at(&s.position)?;
+            let d = true_separation(&links, &cell.person_shapes_at(t)?);
+            min_sep = f64::min(min_sep, d);
+            contact |= d <= 0.0;
+            if let Some(p) = ee_of(&links) {
+                if let Some(l) = last_ee {
+                    ee_path += (p - l).norm();
+                }
+                last_ee = Some(p);
+            }
+        }
+        let links_now = controller.links_at(&frame.robot_q)?;
+        if let Some(p) = ee_of(&links_now) {
+            ee_yz.push([p.y, p.z]);
+        }
+        separation.push([
+            frame.time,
+            true_separation(&links_now, &cell.person_shapes_at(frame.time)?),
+        ]);
+        // Gaze for the next frame, against the controller's current plan.
+        let registered: [bool; hct_core::body::Keypart::COUNT] = std::array::from_fn(|j| {
+            perceived.body.observed[j] && perceived.body.estimate.is_some()
+        });
+        belief.update(
+            frame.time,
+            perceived.body.estimate.as_ref().map(|e| &e.pose.cylinders),
+            &registered,
+        )?;
+        let t_gaze = Instant::now();
+        let now = frame.time + dt;
+        let arm = PlannedArm {
+            robot: cell.robot(),
+            base: *cell.robot_base(),
+            q_of_t: |t: f64| controller.planned_at(t - now),
+            padding: scene.robot.padding,
+        };
+        let input = GazeInput {
+            time: frame.time,
+            dt,
+            mounts: cell.mounts(),
+            states: cell.mount_states(),
+            intrinsics: cell.intrinsics(),
+            belief: &belief,
+            arm: &arm,
+        };
+        pending = scheduler.decide(&input)?.commands;
+        let t_g = t_gaze.elapsed().as_secs_f64();
+        let times = report.times;
+        let control_ms = times.monitor_ms + times.check_ms + times.plan_ms + times.retime_ms;
+        cycles.push(1e3 * (t_perc + t_track + t_g) + control_ms);
+        stage.perception += 1e3 * t_perc;
+        stage.tracking += 1e3 * t_track;
+        stage.gaze += 1e3 * t_g;
+        stage.monitor += times.monitor_ms;
+        stage.check += times.check_ms;
+        stage.planning += times.plan_ms;
+        stage.retiming += times.retime_ms;
+        if goal_set && completed.is_none() && controller.done() {
+            completed = Some(now - spec.arm_start);
+            break;
+        }
+    }
+    let n = cycles.len().max(1) as f64;
+    for v in [
+        &mut stage.perception,
+        &mut stage.tracking,
+        &mut stage.gaze,
+        &mut stage.monitor,
+        &mut stage.check,
+        &mut stage.planning,
+        &mut stage.retiming,
+    ] {
+        *v /= n;
+    }
+    let in_time = completed.is_some_and(|c| c <= TIME_FACTOR * nominal + 1e-9);
+    Ok(AvoidanceRecord {
+        system: system.name.clone(),
+        phase: ph.name.clone(),
+        trial,
+        seed,
+        height: cell.motion().height(),
+        success: !contact && in_time,
+        contact,
+        min_true_separation_m: min_sep,
+        nominal_s: nominal,
+        completed_s: completed,
+        time_lost_s: completed
+            .map_or(TIME_FACTOR * nominal, |c| c - nominal)
+            .max(0.0),
+        replans: controller.replans(),
+        ee_path_m: ee_path,
+        cycle_ms_p50: quantile(&cycles, 0.5).unwrap_or(0.0),
+        cycle_ms_p99: quantile(&cycles, 0.99).unwrap_or(0.0),
+        stage_ms: stage,
+        ee_yz,
+        separation,
+        wrist: ph.reach.wrist,
+    })
+}

@@ -1,0 +1,539 @@
+//! One control cycle per camera frame: monitor, check the path ahead, replan, execute.
+
+use std::time::{Duration, Instant};
+
+use hct_geom::shape::Capsule;
+use hct_plan::{
+    CertifiedMotion, CollisionWorld, JointState, KinematicLimits, MotionValidator, Obstacle,
+    PlanStatus, Planner, Problem, SmoothStatus, StateValidator, TimeLimit, TrajectorySmoother,
+    Validity,
+};
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{invalid, Result};
+use crate::executor::{Executor, ScaleLimits, TimingFractions};
+use crate::monitor::{Assessment, MonitorInput, SafetyMonitor};
+use crate::person::PersonEstimate;
+use crate::ssm::SsmSettings;
+
+/// The arm's collision world with `obstacles` (robot base frame), set up as MoveIt's setup
+/// assistant sets up a cell from its default pose `rest`: pairs of link envelopes that
+/// overlap there are disabled (envelopes fatter than their links touch in every pose, the
+/// JAKA's among them), and links resting on an obstacle there (a base on its pedestal) may
+/// touch that obstacle. Errors on a bad `rest`.
+pub fn world_at_rest(
+    robot: hct_geom::robot::Robot,
+    obstacles: Vec<Obstacle>,
+    rest: &[f64],
+) -> Result<CollisionWorld> {
+    let mut robot = robot;
+    let probe = CollisionWorld::new(robot.clone(), 0.01)?;
+    let names: Vec<String> = robot.links().iter().map(|l| l.name.clone()).collect();
+    let mut srdf = String::from("<robot name=\"cell\">");
+    for (a, b, _) in probe.contacts(rest)? {
+        if names.contains(&b) {
+            srdf.push_str(&format!(
+                "<disable_collisions link1=\"{a}\" link2=\"{b}\" reason=\"Default\"/>"
+            ));
+        }
+    }
+    srdf.push_str("</robot>");
+    robot.apply_srdf(&srdf)?;
+    let mut world = CollisionWorld::new(robot, 0.01)?;
+    for o in obstacles {
+        world.add_obstacle(o)?;
+    }
+    for (link, other, _) in world.contacts(rest)? {
+        if let Some(o) = other
+            .strip_prefix("obstacle ")
+            .and_then(|n| n.parse::<usize>().ok())
+        {
+            world.allow_contact(&link, o)?;
+        }
+    }
+    Ok(world)
+}
+
+/// Controller settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct ControllerSettings {
+    /// The period the arm is commanded at, seconds.
+    pub control_period: f64,
+    /// The fractions of the limits a plan is timed within.
+    pub timing: TimingFractions,
+    /// The monitor's and the path check's ISO/TS 15066 terms.
+    pub ssm: SsmSettings,
+    /// A replan's time limit, seconds.
+    pub planning_time: f64,
+    /// Extra clearance a replanned path keeps from the grown person, metres.
+    pub planning_clearance: f64,
+    /// Trajectory time between the states checked on the path ahead, seconds.
+    pub check_stride: f64,
+    /// The part speeds a path check and a replan assume at least, m/s (a held forearm is
+    /// still allowed to move this fast).
+    pub path_speed_floor: f64,
+}
+
+impl Default for ControllerSettings {
+    fn default() -> Self {
+        ControllerSettings {
+            control_period: 0.01,
+            timing: TimingFractions::default(),
+            ssm: SsmSettings::default(),
+            planning_time: 0.2,
+            planning_clearance: 0.03,
+            check_stride: 0.04,
+            path_speed_floor: 0.2,
+        }
+    }
+}
+
+impl ControllerSettings {
+    /// Errors naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        self.ssm.validate()?;
+        for (name, v) in [
+            ("control_period", self.control_period),
+            ("planning_time", self.planning_time),
+            ("check_stride", self.check_stride),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return invalid(name, format!("must be finite and > 0, got {v}"));
+            }
+        }
+        for (name, v) in [
+            ("planning_clearance", self.planning_clearance),
+            ("path_speed_floor", self.path_speed_floor),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return invalid(name, format!("must be finite and >= 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// What the arm is doing after a cycle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControlStatus {
+    /// Following its trajectory at the speed the monitor allows.
+    Moving,
+    /// The path ahead is blocked: braking along it.
+    Braking,
+    /// Stopped with no free path to the goal yet (retrying each cycle).
+    Waiting,
+    /// At the goal, at rest.
+    Done,
+    /// No goal set.
+    Idle,
+}
+
+/// Milliseconds spent in each stage of a cycle.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct StageTimes {
+    /// The safety monitor.
+    pub monitor_ms: f64,
+    /// Checking the path ahead.
+    pub check_ms: f64,
+    /// Planning (0 when no plan was made).
+    pub plan_ms: f64,
+    /// Retiming.
+    pub retime_ms: f64,
+}
+
+/// One cycle's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CycleReport {
+    /// What the arm is doing now.
+    pub status: ControlStatus,
+    /// The monitor's verdict.
+    pub assessment: Option<Assessment>,
+    /// Whether the path ahead was blocked.
+    pub blocked: bool,
+    /// A plan made this cycle and how it ended (`None`: no planning call).
+    pub plan: Option<PlanStatus>,
+    /// Whether a new trajectory started this cycle (a straight one or a replanned one).
+    pub new_trajectory: bool,
+    /// The commanded states, one per control period, over the cycle.
+    pub samples: Vec<JointState>,
+    /// Stage timings.
+    pub times: StageTimes,
+}
+
+/// The controller: a task goal, the trajectory towards it, and the stages that keep it
+/// safe, generic over the planner `P`, the smoother `S` and the monitor `M`.
+pub struct Controller<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> {
+    world: CollisionWorld,
+    base: Isometry3<f64>,
+    limits: KinematicLimits,
+    planned_limits: KinematicLimits,
+    scale: ScaleLimits,
+    bounds: Vec<(f64, f64)>,
+    /// The planner.
+    pub planner: P,
+    /// The smoother.
+    pub smoother: S,
+    /// The monitor.
+    pub monitor: M,
+    settings: ControllerSettings,
+    goal: Option<Vec<f64>>,
+    exec: Option<Executor>,
+    state: JointState,
+    replans: usize,
+}
+
+impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
+    /// A controller for the arm of `world` (its static obstacles in the robot's base frame),
+    /// whose base is at `base` in the world, at rest at `start`, commanded within `limits`.
+    /// Errors on bad settings or limits, or a start outside the joint limits.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        world: CollisionWorld,
+        base: Isometry3<f64>,
+        limits: KinematicLimits,
+        start: &[f64],
+        planner: P,
+        smoother: S,
+        monitor: M,
+        settings: ControllerSettings,
+    ) -> Result<Self> {
+        settings.validate()?;
+        let dof = world.robot().dof();
+        limits.validate(dof)?;
+        if start.len() != dof || !world.robot().within_limits(start) {
+            return invalid(
+                "start",
+                "needs one finite value per joint within its limits",
+            );
+        }
+        let scale = ScaleLimits::for_limits(&limits, &settings.timing)?;
+        let bounds = world
+            .robot()
+            .active_joints()
+            .map(|j| (j.limits.lower, j.limits.upper))
+            .collect();
+        Ok(Controller {
+            planned_limits: settings.timing.apply(&limits),
+            world,
+            base,
+            limits,
+            scale,
+            bounds,
+            planner,
+            smoother,
+            monitor,
+            settings,
+            goal: None,
+            exec: None,
+            state: JointState::at_rest(start),
+            replans: 0,
+        })
+    }
+
+    /// Sets the goal the arm works towards (a new task segment); the trajectory to it is
+    /// made in the next cycle. Errors on a goal outside the joint limits.
+    pub fn set_goal(&mut self, goal: &[f64]) -> Result<()> {
+        if goal.len() != self.state.position.len() || !self.world.robot().within_limits(goal) {
+            return invalid("goal", "needs one finite value per joint within its limits");
+        }
+        self.goal = Some(goal.to_vec());
+        if self.exec.as_ref().is_some_and(Executor::stopped) {
+            self.exec = None;
+        }
+        Ok(())
+    }
+
+    /// The arm's current state.
+    pub fn state(&self) -> &JointState {
+        &self.state
+    }
+
+    /// The commanded limits.
+    pub fn limits(&self) -> &KinematicLimits {
+        &self.limits
+    }
+
+    /// Planning calls made so far.
+    pub fn replans(&self) -> usize {
+        self.replans
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &ControllerSettings {
+        &self.settings
+    }
+
+    /// The static world (robot and obstacles, robot base frame).
+    pub fn world(&self) -> &CollisionWorld {
+        &self.world
+    }
+
+    /// The time to stop from full speed (`T_s` of the monitor).
+    pub fn full_stop_time(&self) -> f64 {
+        self.scale.stop_time(1.0)
+    }
+
+    /// Whether the arm is at its goal and at rest.
+    pub fn done(&self) -> bool {
+        self.goal.as_ref().is_some_and(|g| {
+            self.exec.as_ref().is_none_or(Executor::finished)
+                && g.iter()
+                    .zip(&self.state.position)
+                    .all(|(a, b)| (a - b).abs() < 1e-6)
+        })
+    }
+
+    /// Where the arm plans to be `ahead` seconds from now at full speed (the gaze
+    /// scheduler's forecast of the arm).
+    pub fn planned_at(&self, ahead: f64) -> Vec<f64> {
+        match &self.exec {
+            Some(e) => e.planned_at(ahead),
+            None => self.state.position.clone(),
+        }
+    }
+
+    /// The arm's link envelopes in the world at `q`, unpadded.
+    pub fn links_at(&self, q: &[f64]) -> Result<Vec<Capsule>> {
+        Ok(self
+            .world
+            .robot()
+            .world_envelopes(q, 0.0)?
+            .into_iter()
+            .map(|(_, c)| c.transformed(&self.base))
+            .collect())
+    }
+
+    /// The fastest speed of any envelope end for joint speeds `qd` at `q` (finite
+    /// difference of the forward kinematics), m/s.
+    fn point_speed(&self, q: &[f64], qd: &[f64]) -> Result<f64> {
+        let h = 1e-3;
+        let a = self.links_at(q)?;
+        let q2: Vec<f64> = q.iter().zip(qd).map(|(x, v)| x + v * h).collect();
+        let b = self.links_at(&q2)?;
+        Ok(a.iter()
+            .zip(&b)
+            .map(|(x, y)| ((y.a - x.a).norm().max((y.b - x.b).norm())) / h)
+            .fold(0.0, f64::max))
+    }
+
+    /// `v_h` of part `i` for the path check and the planner (tracked speed, at least the
+    /// path floor; ISO 13855's speed untracked).
+    fn part_speed(&self, person: &PersonEstimate, i: usize) -> f64 {
+        let tracked = person.parts[i]
+            .velocity
+            .map(|v| v.norm().max(self.settings.path_speed_floor));
+        self.settings.ssm.human_speed_of(tracked)
+    }
+
+    /// The margin around part `i` for a state reached `ahead` seconds from now: what the
+    /// part can travel until then, at most its travel over the reaction and stopping time
+    /// (later, the monitor will have seen it again), plus `C` and `Z_r`.
+    fn margin_at(&self, person: &PersonEstimate, i: usize, ahead: f64) -> f64 {
+        let s = &self.settings.ssm;
+        let horizon = s.reaction_time + self.full_stop_time();
+        self.part_speed(person, i) * ahead.clamp(0.0, horizon) + s.intrusion + s.robot_uncertainty
+    }
+
+    /// Whether the path ahead comes within the margins of the person: a state `t` seconds
+    /// ahead against where each part can be by then.
+    fn path_blocked(&self, exec: &Executor, person: &PersonEstimate) -> Result<bool> {
+        if person.parts.is_empty() {
+            return Ok(false);
+        }
+        for (ahead, q) in exec.remaining(self.settings.check_stride) {
+            let links = self.links_at(&q)?;
+            for i in 0..person.parts.len() {
+                let m = self.margin_at(person, i, ahead);
+                if person.part_clearance(i, &links, m) < 0.0 {
+                    return Ok(true);
+                }
+            }
+        }
+        Ok(false)
+    }
+
+    /// The static world plus the person grown by the margins of a state `ahead` seconds
+    /// from now and the planning clearance, in the robot's base frame.
+    fn world_with_person(&self, person: &PersonEstimate, ahead: f64) -> Result<CollisionWorld> {
+        let mut w = self.world.clone();
+        let inv = self.base.inverse();
+        let grown = person.capsules(|_| 0.0);
+        for (i, c) in grown.into_iter().enumerate() {
+            let c = Capsule {
+                radius: c.radius
+                    + self.margin_at(person, i, ahead)
+                    + self.settings.planning_clearance,
+                ..c
+            }
+            .transformed(&inv);
+            w.add_obstacle(Obstacle::Capsule(c))?;
+        }
+        Ok(w)
+    }
+
+    /// A trajectory from the current state (at rest) to the goal: the straight segment when
+    /// it is free of the grown person, else the planner's path; `None` when neither is.
+    fn make_trajectory(
+        &mut self,
+        goal: &[f64],
+        person: &PersonEstimate,
+        times: &mut StageTimes,
+        plan: &mut Option<PlanStatus>,
+    ) -> Result<Option<Executor>> {
+        // A path around where the person can get over the reaction and stopping time;
+        // when the arm's start or goal is inside that (the person came close to the
+        // stopped arm, or holds a hand near the goal), around where the person is now, the monitor keeping the speed safe.
+        let horizon = self.settings.ssm.reaction_time + self.full_stop_time();
+        let start = self.state.position.clone();
+        let mut world = self.world_with_person(person, horizon)?;
+        if !world.is_valid(&start) || !world.is_valid(goal) {
+            world = self.world_with_person(person, 0.0)?;
+        }
+        let motion = CertifiedMotion::new(&world);
+        let t0 = Instant::now();
+        let path = if world.is_valid(&start) && motion.is_valid_motion(&start, goal) {
+            vec![start.clone(), goal.to_vec()]
+        } else {
+            let problem = Problem {
+                bounds: self.bounds.clone(),
+                start: start.clone(),
+                goals: vec![goal.to_vec()],
+            };
+            let validity = Validity {
+                state: &world,
+                motion: &motion,
+            };
+            let stop = TimeLimit(Duration::from_secs_f64(self.settings.planning_time));
+            let r = self.planner.solve(&problem, &validity, &stop)?;
+            self.replans += 1;
+            *plan = Some(r.status);
+            times.plan_ms += 1e3 * t0.elapsed().as_secs_f64();
+            if !r.status.is_solved() {
+                return Ok(None);
+            }
+            r.path
+        };
+        let t1 = Instant::now();
+        let r = self.smoother.retime(
+            &path,
+            &JointState::at_rest(&start),
+            &self.planned_limits,
+            self.settings.control_period,
+            &world,
+        )?;
+        times.retime_ms += 1e3 * t1.elapsed().as_secs_f64();
+        if !r.status.is_executable() || matches!(r.status, SmoothStatus::Collides { .. }) {
+            return Ok(None);
+        }
+        Ok(Some(Executor::new(r.trajectory, self.scale)?))
+    }
+
+    /// One cycle: the person as sensed at this frame, then `duration` seconds of commanded
+    /// motion at the control period. Errors on a malformed estimate or a stage's error.
+    pub fn cycle(&mut self, person: &PersonEstimate, duration: f64) -> Result<CycleReport> {
+        person.validate()?;
+        if !(duration.is_finite() && duration >= 0.0) {
+            return invalid("duration", "must be finite and >= 0");
+        }
+        let mut times = StageTimes::default();
+        let mut plan = None;
+        let mut new_trajectory = false;
+        let Some(goal) = self.goal.clone() else {
+            return Ok(CycleReport {
+                status: ControlStatus::Idle,
+                assessment: None,
+                blocked: false,
+                plan,
+                new_trajectory,
+                samples: Vec::new(),
+                times,
+            });
+        };
+        // The path ahead against where the person can get before the arm could stop.
+        let t0 = Instant::now();
+        let mut blocked = match &self.exec {
+            Some(e) if !e.finished() => self.path_blocked(e, person)?,
+            _ => false,
+        };
+        times.check_ms = 1e3 * t0.elapsed().as_secs_f64();
+        // Stopped on a blocked path, or without a trajectory: (re)plan from rest.
+        let at_goal = self.done();
+        let needs_plan = !at_goal
+            && match &self.exec {
+                None => true,
+                Some(e) => blocked && e.stopped(),
+            };
+        if needs_plan {
+            match self.make_trajectory(&goal, person, &mut times, &mut plan)? {
+                Some(e) => {
+                    self.exec = Some(e);
+                    blocked = false;
+                    new_trajectory = true;
+                }
+                None => {
+                    if self.exec.as_ref().is_some_and(Executor::stopped) {
+                        self.exec = None;
+                    }
+                }
+            }
+        }
+        // The monitor's speed scale at the current state.
+        let t2 = Instant::now();
+        let assessment = match &self.exec {
+            Some(e) => {
+                let window = self.settings.ssm.reaction_time + self.full_stop_time();
+                let qd = e.planned_joint_speed(window);
+                let links = self.links_at(&self.state.position)?;
+                let arm_speed = self.point_speed(&self.state.position, &qd)?;
+                Some(self.monitor.assess(&MonitorInput {
+                    links: &links,
+                    arm_speed,
+                    stop_time: self.full_stop_time(),
+                    person,
+                })?)
+            }
+            None => None,
+        };
+        times.monitor_ms = 1e3 * t2.elapsed().as_secs_f64();
+        let target = if blocked {
+            0.0
+        } else {
+            assessment.map_or(0.0, |a| a.speed_scale)
+        };
+        // Execute.
+        let n = (duration / self.settings.control_period).round() as usize;
+        let mut samples = Vec::with_capacity(n);
+        for _ in 0..n {
+            match &mut self.exec {
+                Some(e) => {
+                    self.state = e.tick(self.settings.control_period, target).clone();
+                }
+                None => {
+                    self.state = JointState::at_rest(&self.state.position);
+                }
+            }
+            samples.push(self.state.clone());
+        }
+        let status = if self.done() {
+            ControlStatus::Done
+        } else if self.exec.is_none() {
+            ControlStatus::Waiting
+        } else if blocked {
+            ControlStatus::Braking
+        } else {
+            ControlStatus::Moving
+        };
+        Ok(CycleReport {
+            status,
+            assessment,
+            blocked,
+            plan,
+            new_trajectory,
+            samples,
+            times,
+        })
+    }
+}

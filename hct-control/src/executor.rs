@@ -1,0 +1,432 @@
+//! Playing a timed trajectory with a speed scale that can slow it down along its path.
+//!
+//! The arm is at `p(τ)` of the planned trajectory `p`, and the path parameter advances at
+//! `τ̇ = σ`, the speed scale the monitor allows. Slowing never leaves the path: the arm
+//! only moves slower along what the planner checked. With the plan timed within fractions
+//! `α` of the joint limits ([`TimingFractions`]) and `|σ̇| ≤ s₁`, `|σ̈| ≤ s₂`
+//! ([`ScaleLimits`]), the joints stay within their limits:
+//!
+//! * `q̇ = σ p'`, so `|q̇| ≤ α_v V`;
+//! * `q̈ = σ² p'' + σ̇ p'`, so `|q̈| ≤ α_a A + s₁ α_v V ≤ A` for `s₁ ≤ (1 − α_a) A / (α_v V)`;
+//! * `q⃛ = σ³ p''' + 3 σ σ̇ p'' + σ̈ p'`, so `|q⃛| ≤ α_j J + 3 s₁ α_a A + s₂ α_v V ≤ J` for
+//!   `s₂ ≤ ((1 − α_j) J − 3 s₁ α_a A) / (α_v V)`.
+//!
+//! Between the trajectory's samples `p` is the quintic Hermite interpolant of the samples'
+//! positions, velocities and accelerations.
+
+use hct_plan::{JointState, KinematicLimits, TimedTrajectory};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{invalid, Result};
+
+/// The fractions of the joint limits a plan is timed within; the rest is the speed scale's
+/// room to brake.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TimingFractions {
+    /// Of the velocity limit.
+    pub velocity: f64,
+    /// Of the acceleration limit.
+    pub acceleration: f64,
+    /// Of the jerk limit.
+    pub jerk: f64,
+}
+
+impl Default for TimingFractions {
+    fn default() -> Self {
+        TimingFractions {
+            velocity: 0.8,
+            acceleration: 0.4,
+            jerk: 0.3,
+        }
+    }
+}
+
+impl TimingFractions {
+    /// `limits` scaled by the fractions (what the plan is timed within).
+    pub fn apply(&self, limits: &KinematicLimits) -> KinematicLimits {
+        let scale = |v: &[f64], f: f64| v.iter().map(|x| x * f).collect();
+        KinematicLimits {
+            velocity: scale(&limits.velocity, self.velocity),
+            acceleration: scale(&limits.acceleration, self.acceleration),
+            jerk: scale(&limits.jerk, self.jerk),
+        }
+    }
+}
+
+/// The speed scale's own limits, `|σ̇| ≤ rate`, `|σ̈| ≤ accel`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ScaleLimits {
+    /// `s₁`, 1/s.
+    pub rate: f64,
+    /// `s₂`, 1/s².
+    pub accel: f64,
+}
+
+impl ScaleLimits {
+    /// The largest `s₁`, `s₂` that keep every joint within `limits` (the bounds in the
+    /// module documentation). Errors when the fractions leave no room (`s₂ ≤ 0`) or are
+    /// outside `(0, 1)`.
+    pub fn for_limits(limits: &KinematicLimits, f: &TimingFractions) -> Result<Self> {
+        for (name, v) in [
+            ("timing.velocity", f.velocity),
+            ("timing.acceleration", f.acceleration),
+            ("timing.jerk", f.jerk),
+        ] {
+            if !(v > 0.0 && v < 1.0) {
+                return invalid(name, format!("must lie in (0, 1), got {v}"));
+            }
+        }
+        limits.validate(limits.velocity.len())?;
+        let mut rate = f64::INFINITY;
+        for j in 0..limits.velocity.len() {
+            let (v, a) = (limits.velocity[j], limits.acceleration[j]);
+            rate = rate.min((1.0 - f.acceleration) * a / (f.velocity * v));
+        }
+        let mut accel = f64::INFINITY;
+        for j in 0..limits.velocity.len() {
+            let (v, a, jk) = (limits.velocity[j], limits.acceleration[j], limits.jerk[j]);
+            accel = accel
+                .min(((1.0 - f.jerk) * jk - 3.0 * rate * f.acceleration * a) / (f.velocity * v));
+        }
+        if !(accel > 0.0 && rate > 0.0) {
+            return invalid(
+                "timing",
+                "the fractions leave the speed scale no room to brake (lower the acceleration fraction)",
+            );
+        }
+        Ok(ScaleLimits { rate, accel })
+    }
+
+    /// Time to bring the scale from `sigma` (at rate 0) to 0.
+    pub fn stop_time(&self, sigma: f64) -> f64 {
+        let sigma = sigma.max(0.0);
+        if sigma >= self.rate * self.rate / self.accel {
+            sigma / self.rate + self.rate / self.accel
+        } else {
+            2.0 * (sigma / self.accel).sqrt()
+        }
+    }
+}
+
+/// A trajectory being played.
+#[derive(Debug, Clone)]
+pub struct Executor {
+    trajectory: TimedTrajectory,
+    scale: ScaleLimits,
+    tau: f64,
+    sigma: f64,
+    rate: f64,
+    state: JointState,
+}
+
+/// Position, `dp/dτ` and `d²p/dτ²` of `t` at `tau`.
+fn evaluate(t: &TimedTrajectory, tau: f64) -> [Vec<f64>; 3] {
+    let n = t.samples.len();
+    let last = &t.samples[n - 1];
+    if n == 1 || tau >= t.duration {
+        return [
+            last.position.clone(),
+            last.velocity.clone(),
+            last.acceleration.clone(),
+        ];
+    }
+    let tau = tau.max(0.0);
+    let i = ((tau / t.period).floor() as usize).min(n - 2);
+    let t0 = i as f64 * t.period;
+    let t1 = ((i + 1) as f64 * t.period).min(t.duration);
+    let h = (t1 - t0).max(1e-12);
+    let u = ((tau - t0) / h).clamp(0.0, 1.0);
+    let (a, b) = (&t.samples[i], &t.samples[i + 1]);
+    // Quintic Hermite basis on [0, 1] and its first two derivatives.
+    let (u2, u3, u4, u5) = (u * u, u * u * u, u.powi(4), u.powi(5));
+    let h00 = [
+        1.0 - 10.0 * u3 + 15.0 * u4 - 6.0 * u5,
+        -30.0 * u2 + 60.0 * u3 - 30.0 * u4,
+        -60.0 * u + 180.0 * u2 - 120.0 * u3,
+    ];
+    let h10 = [
+        u - 6.0 * u3 + 8.0 * u4 - 3.0 * u5,
+        1.0 - 18.0 * u2 + 32.0 * u3 - 15.0 * u4,
+        -36.0 * u + 96.0 * u2 - 60.0 * u3,
+    ];
+    let h20 = [
+        0.5 * (u2 - 3.0 * u3 + 3.0 * u4 - u5),
+        0.5 * (2.0 * u - 9.0 * u2 + 12.0 * u3 - 5.0 * u4),
+        0.5 * (2.0 - 18.0 * u + 36.0 * u2 - 20.0 * u3),
+    ];
+    let h01 = [
+        10.0 * u3 - 15.0 * u4 + 6.0 * u5,
+        30.0 * u2 - 60.0 * u3 + 30.0 * u4,
+        60.0 * u - 180.0 * u2 + 120.0 * u3,
+    ];
+    let h11 = [
+        -4.0 * u3 + 7.0 * u4 - 3.0 * u5,
+        -12.0 * u2 + 28.0 * u3 - 15.0 * u4,
+        -24.0 * u + 84.0 * u2 - 60.0 * u3,
+    ];
+    let h21 = [
+        0.5 * (u3 - 2.0 * u4 + u5),
+        0.5 * (3.0 * u2 - 8.0 * u3 + 5.0 * u4),
+        0.5 * (6.0 * u - 24.0 * u2 + 20.0 * u3),
+    ];
+    let dim = a.position.len();
+    let mut out = [vec![0.0; dim], vec![0.0; dim], vec![0.0; dim]];
+    for j in 0..dim {
+        for (d, o) in out.iter_mut().enumerate() {
+            let scale = h.powi(d as i32);
+            o[j] = (h00[d] * a.position[j]
+                + h10[d] * h * a.velocity[j]
+                + h20[d] * h * h * a.acceleration[j]
+                + h01[d] * b.position[j]
+                + h11[d] * h * b.velocity[j]
+                + h21[d] * h * h * b.acceleration[j])
+                / scale;
+        }
+    }
+    out
+}
+
+impl Executor {
+    /// Plays `trajectory` from its start at full speed scale with rate 0 (a trajectory
+    /// starting at rest). Errors on an empty trajectory or ragged samples.
+    pub fn new(trajectory: TimedTrajectory, scale: ScaleLimits) -> Result<Self> {
+        let Some(first) = trajectory.samples.first() else {
+            return invalid("trajectory", "has no samples");
+        };
+        let dim = first.position.len();
+        if trajectory.samples.iter().any(|s| {
+            s.position.len() != dim || s.velocity.len() != dim || s.acceleration.len() != dim
+        }) {
+            return invalid("trajectory", "samples of different dimensions");
+        }
+        if !(trajectory.period.is_finite() && trajectory.period > 0.0) {
+            return invalid("trajectory.period", "must be finite and > 0");
+        }
+        let state = first.clone();
+        Ok(Executor {
+            trajectory,
+            scale,
+            tau: 0.0,
+            sigma: 1.0,
+            rate: 0.0,
+            state,
+        })
+    }
+
+    /// Advances by `dt` seconds with the scale steered towards `target` (`[0, 1]`) within
+    /// its limits, and returns the arm's new state.
+    pub fn tick(&mut self, dt: f64, target: f64) -> &JointState {
+        let target = target.clamp(0.0, 1.0);
+        let s = self.scale;
+        let e = target - self.sigma;
+        let a = s.accel * dt;
+        // The fastest rate from which braking by `a` per step still stops at the target
+        // (steps of rate k·a, (k−1)·a, … cover dt·a·k(k+1)/2), so the scale arrives with a
+        // rate of at most `a` and stopping there changes the rate by no more than one step.
+        let k = 0.5 * ((1.0 + 8.0 * e.abs() / (a * dt)).sqrt() - 1.0);
+        let want = e.signum() * s.rate.min(k * a);
+        self.rate += (want - self.rate).clamp(-a, a);
+        let mut sigma = self.sigma + self.rate * dt;
+        let crossed = (sigma - target) * e.signum() > 0.0 && self.rate.abs() <= a + 1e-12;
+        if crossed {
+            sigma = target;
+            self.rate = 0.0;
+        } else if !(0.0..=1.0).contains(&sigma) {
+            sigma = sigma.clamp(0.0, 1.0);
+            self.rate = 0.0;
+        }
+        self.sigma = sigma;
+        self.tau = (self.tau + sigma * dt).min(self.trajectory.duration);
+        let [p, d1, d2] = evaluate(&self.trajectory, self.tau);
+        let acc = (0..p.len())
+            .map(|j| sigma * sigma * d2[j] + self.rate * d1[j])
+            .collect();
+        let vel = d1.iter().map(|v| sigma * v).collect();
+        self.state = JointState {
+            position: p,
+            velocity: vel,
+            acceleration: acc,
+        };
+        if self.finished() {
+            self.state = JointState::at_rest(&self.state.position);
+        }
+        &self.state
+    }
+
+    /// The arm's current state.
+    pub fn state(&self) -> &JointState {
+        &self.state
+    }
+
+    /// The speed scale now.
+    pub fn sigma(&self) -> f64 {
+        self.sigma
+    }
+
+    /// Whether the end of the trajectory is reached.
+    pub fn finished(&self) -> bool {
+        self.tau >= self.trajectory.duration
+    }
+
+    /// Whether the arm is stopped (scale and its rate zero, or the trajectory finished).
+    pub fn stopped(&self) -> bool {
+        self.finished() || (self.sigma <= 1e-9 && self.rate.abs() <= 1e-9)
+    }
+
+    /// The path parameter, seconds of the planned trajectory.
+    pub fn tau(&self) -> f64 {
+        self.tau
+    }
+
+    /// The trajectory.
+    pub fn trajectory(&self) -> &TimedTrajectory {
+        &self.trajectory
+    }
+
+    /// The planned position `ahead` seconds of trajectory time from now.
+    pub fn planned_at(&self, ahead: f64) -> Vec<f64> {
+        let [p, _, _] = evaluate(&self.trajectory, self.tau + ahead.max(0.0));
+        p
+    }
+
+    /// The planned positions from now to the end, every `stride` seconds of trajectory
+    /// time, with their trajectory time from now.
+    pub fn remaining(&self, stride: f64) -> Vec<(f64, Vec<f64>)> {
+        let stride = stride.max(1e-3);
+        let mut out = Vec::new();
+        let mut t = self.tau;
+        loop {
+            let [p, _, _] = evaluate(&self.trajectory, t);
+            out.push((t - self.tau, p));
+            if t >= self.trajectory.duration {
+                break;
+            }
+            t = (t + stride).min(self.trajectory.duration);
+        }
+        out
+    }
+
+    /// The time to stop from the current scale.
+    pub fn stop_time(&self) -> f64 {
+        self.scale.stop_time(self.sigma)
+    }
+
+    /// The largest joint speed along the plan over the next `window` seconds of trajectory
+    /// time at scale 1, rad/s per joint (the arm's own speed for `S_r` and `S_s`).
+    pub fn planned_joint_speed(&self, window: f64) -> Vec<f64> {
+        let dim = self.state.position.len();
+        let mut out = vec![0.0f64; dim];
+        let n = 8;
+        for k in 0..=n {
+            let t = self.tau + window * k as f64 / n as f64;
+            let [_, d1, _] = evaluate(&self.trajectory, t);
+            for j in 0..dim {
+                out[j] = out[j].max(d1[j].abs());
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hct_plan::{SepticSmoother, TrajectorySmoother};
+
+    fn plan(limits: &KinematicLimits) -> TimedTrajectory {
+        let path = vec![vec![0.0, 0.0], vec![1.0, -0.6], vec![0.2, 0.4]];
+        let free = hct_plan::FnState(|_: &[f64]| true);
+        SepticSmoother
+            .retime(
+                &path,
+                &JointState::at_rest(&path[0]),
+                &TimingFractions::default().apply(limits),
+                0.01,
+                &free,
+            )
+            .unwrap()
+            .trajectory
+    }
+
+    /// Braking and resuming at any time keeps every joint within its limits (finite
+    /// differences of the executed samples) and on the planned path.
+    #[test]
+    fn braking_and_resuming_stay_within_the_limits() {
+        let limits = KinematicLimits::uniform(2, 1.5, 4.0, 40.0);
+        let scale = ScaleLimits::for_limits(&limits, &TimingFractions::default()).unwrap();
+        let traj = plan(&limits);
+        let dt = 0.002;
+        for pattern in 0..4u32 {
+            let mut ex = Executor::new(traj.clone(), scale).unwrap();
+            let mut prev: Vec<JointState> = Vec::new();
+            let mut k = 0;
+            while !ex.finished() && k < 20_000 {
+                let t = k as f64 * dt;
+                let target = match pattern {
+                    0 => 1.0,
+                    1 => {
+                        if (0.3..1.2).contains(&t) {
+                            0.0
+                        } else {
+                            1.0
+                        }
+                    }
+                    2 => 0.5 + 0.5 * (7.0 * t).sin(),
+                    _ => {
+                        if ((t * 5.0) as u32).is_multiple_of(2) {
+                            0.2
+                        } else {
+                            1.0
+                        }
+                    }
+                };
+                let s = ex.tick(dt, target).clone();
+                if let Some(p) = prev.last() {
+                    for j in 0..2 {
+                        assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
+                        assert!(
+                            s.acceleration[j].abs() <= limits.acceleration[j] * 1.02,
+                            "pattern {pattern} t {t}: acc {}",
+                            s.acceleration[j]
+                        );
+                        let jerk = (s.acceleration[j] - p.acceleration[j]) / dt;
+                        assert!(
+                            jerk.abs() <= limits.jerk[j] * 1.05,
+                            "pattern {pattern} t {t}: jerk {jerk}"
+                        );
+                    }
+                }
+                prev.push(s);
+                k += 1;
+            }
+            assert!(ex.finished(), "pattern {pattern} never finished");
+            let end = &ex.state().position;
+            assert!((end[0] - 0.2).abs() < 1e-9 && (end[1] - 0.4).abs() < 1e-9);
+        }
+    }
+
+    #[test]
+    fn stop_time_matches_braking_and_fractions_are_checked() {
+        let limits = KinematicLimits::uniform(2, 1.5, 4.0, 40.0);
+        let scale = ScaleLimits::for_limits(&limits, &TimingFractions::default()).unwrap();
+        let traj = plan(&limits);
+        let mut ex = Executor::new(traj, scale).unwrap();
+        let expected = ex.stop_time();
+        let dt = 0.001;
+        let mut t = 0.0;
+        while !ex.stopped() {
+            ex.tick(dt, 0.0);
+            t += dt;
+        }
+        assert!(
+            (t - expected).abs() < 0.05 * expected + 0.01,
+            "{t} vs {expected}"
+        );
+        let bad = TimingFractions {
+            acceleration: 1.0,
+            ..TimingFractions::default()
+        };
+        assert!(ScaleLimits::for_limits(&limits, &bad).is_err());
+    }
+}

@@ -1,0 +1,177 @@
+//! Speed and separation monitoring after ISO/TS 15066 (clause 5.5.4).
+//!
+//! The protective separation distance at a time `t₀` is
+//! `S_p = S_h + S_r + S_s + C + Z_d + Z_r`:
+//!
+//! * `S_h = v_h (T_r + T_s)`: the person's travel while the arm reacts and stops, `v_h` the
+//!   tracked speed of the part (never below `tracked_speed_floor`) or ISO 13855's 1.6 m/s
+//!   when the part is not tracked;
+//! * `S_r = v_r T_r`: the arm's travel during the reaction time (sensing, processing and
+//!   command latency — the loop's measured latency plus a frame period);
+//! * `S_s`: the arm's travel while it stops from `v_r`, `v_r T_s / 2` for the speed scale's
+//!   symmetric ramp;
+//! * `C`: intrusion distance (what the sensing can miss past a detected part);
+//! * `Z_d`: the sensing's position uncertainty — each part's padding, which the distances
+//!   the monitor measures already subtract;
+//! * `Z_r`: the arm's position uncertainty.
+//!
+//! [`speed_scale`] inverts it: the largest fraction of the planned speed at which the
+//! separation stays above `S_p`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{invalid, Result};
+
+/// The terms that do not come from the estimate.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SsmSettings {
+    /// `v_h` of a part that is not tracked (ISO 13855's walking approach), m/s.
+    pub human_speed: f64,
+    /// The least `v_h` of a tracked part (the tracker's noise), m/s.
+    pub tracked_speed_floor: f64,
+    /// `T_r`, seconds.
+    pub reaction_time: f64,
+    /// `C`, metres.
+    pub intrusion: f64,
+    /// `Z_r`, metres.
+    pub robot_uncertainty: f64,
+}
+
+impl Default for SsmSettings {
+    fn default() -> Self {
+        SsmSettings {
+            human_speed: 1.6,
+            tracked_speed_floor: 0.2,
+            reaction_time: 0.12,
+            intrusion: 0.02,
+            robot_uncertainty: 0.005,
+        }
+    }
+}
+
+impl SsmSettings {
+    /// Errors naming the first field that is negative or not finite.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("ssm.human_speed", self.human_speed),
+            ("ssm.tracked_speed_floor", self.tracked_speed_floor),
+            ("ssm.reaction_time", self.reaction_time),
+            ("ssm.intrusion", self.intrusion),
+            ("ssm.robot_uncertainty", self.robot_uncertainty),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return invalid(name, format!("must be finite and >= 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+
+    /// `v_h` of a part with tracked speed `tracked` (`None`: not tracked).
+    pub fn human_speed_of(&self, tracked: Option<f64>) -> f64 {
+        match tracked {
+            Some(v) => v.max(self.tracked_speed_floor),
+            None => self.human_speed,
+        }
+    }
+}
+
+/// The terms of `S_p` for one part (`Z_d` is the part's padding).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct SsmTerms {
+    /// `S_h`.
+    pub s_h: f64,
+    /// `S_r`.
+    pub s_r: f64,
+    /// `S_s`.
+    pub s_s: f64,
+    /// `C`.
+    pub c: f64,
+    /// `Z_d`.
+    pub z_d: f64,
+    /// `Z_r`.
+    pub z_r: f64,
+}
+
+impl SsmTerms {
+    /// `S_p`, the sum.
+    pub fn total(&self) -> f64 {
+        self.s_h + self.s_r + self.s_s + self.c + self.z_d + self.z_r
+    }
+}
+
+/// The terms of `S_p` for a part moving at `v_h`, an arm moving at `v_r` that stops in
+/// `t_s`, and sensing uncertainty `z_d`.
+pub fn protective_distance(s: &SsmSettings, v_h: f64, v_r: f64, t_s: f64, z_d: f64) -> SsmTerms {
+    SsmTerms {
+        s_h: v_h * (s.reaction_time + t_s),
+        s_r: v_r * s.reaction_time,
+        s_s: 0.5 * v_r * t_s,
+        c: s.intrusion,
+        z_d,
+        z_r: s.robot_uncertainty,
+    }
+}
+
+/// The largest `σ ∈ [0, 1]` with `clearance ≥ S_p − Z_d` when the arm moves at `σ · v_r`
+/// (`clearance` is measured to the padded part, so `Z_d` is already in it). `S_p` is affine
+/// in `σ`: `σ = (clearance − S_h − C − Z_r) / (v_r (T_r + T_s/2))`, clamped; with the arm not
+/// moving (`v_r = 0`) it is 1 when the rest of `S_p` fits and 0 when it does not.
+pub fn speed_scale(s: &SsmSettings, clearance: f64, v_h: f64, v_r: f64, t_s: f64) -> f64 {
+    let fixed = v_h * (s.reaction_time + t_s) + s.intrusion + s.robot_uncertainty;
+    let per_speed = v_r * (s.reaction_time + 0.5 * t_s);
+    let room = clearance - fixed;
+    if room <= 0.0 {
+        return 0.0;
+    }
+    if per_speed <= 1e-12 {
+        return 1.0;
+    }
+    (room / per_speed).clamp(0.0, 1.0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    proptest! {
+        /// At the scale `speed_scale` returns, the separation is at least `S_p − Z_d`
+        /// (equality when the scale is strictly between 0 and 1), and any faster scale
+        /// breaks it.
+        #[test]
+        fn speed_scale_inverts_the_protective_distance(
+            d in -0.2f64..1.5, v_h in 0.0f64..2.0, v_r in 0.0f64..2.0, t_s in 0.0f64..1.0,
+            t_r in 0.0f64..0.3,
+        ) {
+            let s = SsmSettings { reaction_time: t_r, ..SsmSettings::default() };
+            let k = speed_scale(&s, d, v_h, v_r, t_s);
+            prop_assert!((0.0..=1.0).contains(&k));
+            let sp = protective_distance(&s, v_h, k * v_r, t_s, 0.0).total();
+            if k > 0.0 {
+                prop_assert!(d >= sp - 1e-9, "d {d} < S_p {sp} at scale {k}");
+            }
+            if k > 0.0 && k < 1.0 {
+                prop_assert!((d - sp).abs() < 1e-9);
+            }
+            if k < 1.0 && v_r > 1e-6 {
+                let faster = (k + 0.05).min(1.0);
+                let sp2 = protective_distance(&s, v_h, faster * v_r, t_s, 0.0).total();
+                prop_assert!(d < sp2 + 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn untracked_parts_use_iso_13855_speed_and_bad_settings_fail() {
+        let s = SsmSettings::default();
+        assert_eq!(s.human_speed_of(None), 1.6);
+        assert_eq!(s.human_speed_of(Some(0.05)), 0.2);
+        assert_eq!(s.human_speed_of(Some(0.9)), 0.9);
+        let bad = SsmSettings {
+            reaction_time: f64::NAN,
+            ..s
+        };
+        assert!(bad.validate().is_err());
+    }
+}

@@ -1,0 +1,255 @@
+//! Following the sensed person over frames: each keypart's velocity, and the person
+//! predicted ahead (the paper's future work: "a per-joint velocity").
+//!
+//! Each keypart's two axis ends are differenced frame to frame and the velocities smoothed
+//! exponentially; a part's velocity is the faster of its two ends' (the monitor then bounds
+//! the whole part by it). A part seen for the first time, or again after `max_gap`, has no
+//! velocity until its next frame.
+
+use hct_geom::shape::Cylinder;
+use nalgebra::{Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::{invalid, Result};
+use crate::person::{PersonEstimate, PersonPart};
+
+/// Tracker settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrackerSettings {
+    /// Weight of the newest finite difference in the smoothed velocity, (0, 1].
+    pub smoothing: f64,
+    /// A part unseen for longer than this is followed afresh, seconds.
+    pub max_gap: f64,
+    /// Speeds above this are measurement glitches and are clamped to it, m/s.
+    pub max_speed: f64,
+}
+
+impl Default for TrackerSettings {
+    fn default() -> Self {
+        TrackerSettings {
+            smoothing: 0.6,
+            max_gap: 0.35,
+            max_speed: 3.0,
+        }
+    }
+}
+
+impl TrackerSettings {
+    /// Errors naming the first field out of range.
+    pub fn validate(&self) -> Result<()> {
+        if !(self.smoothing > 0.0 && self.smoothing <= 1.0) {
+            return invalid("tracker.smoothing", "must lie in (0, 1]");
+        }
+        if !(self.max_gap.is_finite() && self.max_gap > 0.0) {
+            return invalid("tracker.max_gap", "must be finite and > 0");
+        }
+        if !(self.max_speed.is_finite() && self.max_speed > 0.0) {
+            return invalid("tracker.max_speed", "must be finite and > 0");
+        }
+        Ok(())
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Track {
+    time: f64,
+    ends: [Point3<f64>; 2],
+    velocity: Option<[Vector3<f64>; 2]>,
+}
+
+/// Per-keypart velocities of the sensed person.
+#[derive(Debug, Clone)]
+pub struct PersonTracker {
+    settings: TrackerSettings,
+    tracks: Vec<Option<Track>>,
+}
+
+impl PersonTracker {
+    /// A tracker. Errors on bad settings.
+    pub fn new(settings: TrackerSettings) -> Result<Self> {
+        settings.validate()?;
+        Ok(PersonTracker {
+            settings,
+            tracks: Vec::new(),
+        })
+    }
+
+    /// Feeds part `i`'s cylinder at `time` (`None`: not seen this frame) and returns every
+    /// part's velocity. Errors on a time that goes back or a non-finite cylinder.
+    pub fn update(
+        &mut self,
+        time: f64,
+        parts: &[Option<Cylinder>],
+    ) -> Result<Vec<Option<Vector3<f64>>>> {
+        if !time.is_finite() {
+            return invalid("tracker.time", "must be finite");
+        }
+        if self.tracks.len() != parts.len() {
+            self.tracks = vec![None; parts.len()];
+        }
+        let s = self.settings;
+        for (track, part) in self.tracks.iter_mut().zip(parts) {
+            let Some(c) = part else {
+                if track.is_some_and(|t| time - t.time > s.max_gap) {
+                    *track = None;
+                }
+                continue;
+            };
+            let ends = [c.base, c.end()];
+            if !ends.iter().all(|p| p.coords.iter().all(|x| x.is_finite())) {
+                return invalid("tracker.parts", "a cylinder is not finite");
+            }
+            *track = Some(match *track {
+                Some(t) if time < t.time => {
+                    return invalid("tracker.time", format!("{time} is before {}", t.time))
+                }
+                Some(t) if time - t.time <= s.max_gap && time > t.time => {
+                    let dt = time - t.time;
+                    let raw = [0, 1].map(|k| {
+                        let v = (ends[k] - t.ends[k]) / dt;
+                        let n = v.norm();
+                        if n > s.max_speed {
+                            v * (s.max_speed / n)
+                        } else {
+                            v
+                        }
+                    });
+                    let velocity = match t.velocity {
+                        Some(old) => [0, 1].map(|k| old[k] + (raw[k] - old[k]) * s.smoothing),
+                        None => raw,
+                    };
+                    Track {
+                        time,
+                        ends,
+                        velocity: Some(velocity),
+                    }
+                }
+                Some(t) if time == t.time => Track { ends, ..t },
+                _ => Track {
+                    time,
+                    ends,
+                    velocity: None,
+                },
+            });
+        }
+        Ok(self.velocities())
+    }
+
+    /// Every part's velocity (the faster end's), `None` where not tracked.
+    pub fn velocities(&self) -> Vec<Option<Vector3<f64>>> {
+        self.tracks
+            .iter()
+            .map(|t| {
+                t.and_then(|t| t.velocity).map(|[a, b]| {
+                    if a.norm_squared() >= b.norm_squared() {
+                        a
+                    } else {
+                        b
+                    }
+                })
+            })
+            .collect()
+    }
+
+    /// Forgets every track (the person left, or the estimate was reset).
+    pub fn reset(&mut self) {
+        self.tracks.clear();
+    }
+}
+
+/// `estimate` moved on by `dt` seconds at its parts' velocities; each part's padding grows
+/// by `speed_uncertainty · dt` (untracked parts stay where they are and grow by
+/// `untracked_speed · dt`).
+pub fn predict(
+    estimate: &PersonEstimate,
+    dt: f64,
+    speed_uncertainty: f64,
+    untracked_speed: f64,
+) -> PersonEstimate {
+    let parts = estimate
+        .parts
+        .iter()
+        .map(|p| {
+            let (shift, grow) = match p.velocity {
+                Some(v) => (v * dt, speed_uncertainty * dt.abs()),
+                None => (Vector3::zeros(), untracked_speed * dt.abs()),
+            };
+            PersonPart {
+                cylinder: Cylinder {
+                    base: p.cylinder.base + shift,
+                    ..p.cylinder
+                },
+                padding: p.padding + grow,
+                velocity: p.velocity,
+            }
+        })
+        .collect();
+    PersonEstimate {
+        time: estimate.time + dt,
+        parts,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn cyl(base: Point3<f64>) -> Cylinder {
+        Cylinder {
+            base,
+            axis: Vector3::x_axis(),
+            radius: 0.04,
+            length: 0.25,
+        }
+    }
+
+    proptest! {
+        /// On constant-velocity motion the tracked velocity is the motion's, from the
+        /// second frame on, and the prediction lands where the part will be.
+        #[test]
+        fn constant_velocity_is_followed_and_predicted(
+            vx in -1.5f64..1.5, vy in -1.5f64..1.5, vz in -1.5f64..1.5,
+            dt in 0.02f64..0.2, frames in 2usize..12,
+        ) {
+            let v = Vector3::new(vx, vy, vz);
+            prop_assume!(v.norm() < 2.9);
+            let mut tr = PersonTracker::new(TrackerSettings::default()).unwrap();
+            let p0 = Point3::new(0.5, 0.1, 1.0);
+            let mut vel = Vec::new();
+            for k in 0..frames {
+                let t = k as f64 * dt;
+                vel = tr.update(t, &[Some(cyl(p0 + v * t))]).unwrap();
+            }
+            let got = vel[0].unwrap();
+            prop_assert!((got - v).norm() < 1e-9, "{got:?} vs {v:?}");
+            let t_last = (frames - 1) as f64 * dt;
+            let est = PersonEstimate {
+                time: t_last,
+                parts: vec![PersonPart { cylinder: cyl(p0 + v * t_last), padding: 0.01, velocity: Some(got) }],
+            };
+            let ahead = predict(&est, 0.3, 0.1, 1.6);
+            let truth = p0 + v * (t_last + 0.3);
+            prop_assert!((ahead.parts[0].cylinder.base - truth).norm() < 1e-9);
+            prop_assert!((ahead.parts[0].padding - 0.04).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn first_sight_and_gaps_have_no_velocity_and_time_cannot_go_back() {
+        let mut tr = PersonTracker::new(TrackerSettings::default()).unwrap();
+        let c = cyl(Point3::origin());
+        assert_eq!(tr.update(0.0, &[Some(c)]).unwrap(), vec![None]);
+        assert!(tr.update(0.1, &[Some(c)]).unwrap()[0].is_some());
+        assert!(tr.update(0.05, &[Some(c)]).is_err());
+        tr.update(0.2, &[None]).unwrap();
+        // Seen again after a gap longer than max_gap: followed afresh.
+        assert_eq!(tr.update(1.0, &[Some(c)]).unwrap(), vec![None]);
+        let bad = TrackerSettings {
+            smoothing: 0.0,
+            ..TrackerSettings::default()
+        };
+        assert!(PersonTracker::new(bad).is_err());
+    }
+}

@@ -357,7 +357,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
 
     /// The static world plus the person grown by the margins of a state `ahead` seconds
     /// from now and the planning clearance, in the robot's base frame.
-    fn world_with_person(&self, person: &PersonEstimate, ahead: f64) -> Result<CollisionWorld> {
+    pub fn world_with_person(&self, person: &PersonEstimate, ahead: f64) -> Result<CollisionWorld> {
         let mut w = self.world.clone();
         let inv = self.base.inverse();
         let grown = person.capsules(|_| 0.0);

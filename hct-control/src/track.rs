@@ -1,10 +1,14 @@
 //! Following the sensed person over frames: each keypart's velocity, and the person
 //! predicted ahead (the paper's future work: "a per-joint velocity").
 //!
-//! Each keypart's two axis ends are differenced frame to frame and the velocities smoothed
-//! exponentially; a part's velocity is the faster of its two ends' (the monitor then bounds
-//! the whole part by it). A part seen for the first time, or again after `max_gap`, has no
-//! velocity until its next frame.
+//! Each keypart's two axis ends are followed by an alpha–beta filter (position gain `α`,
+//! velocity gain `β`): the first velocity is the first finite difference, after that the
+//! filter's prediction residual corrects both, so a constant velocity is followed exactly
+//! and the frame-to-frame jitter of an estimate (a leg behind a table moves by centimetres
+//! between frames while standing still) reaches the velocity only scaled by `β`. A part's
+//! velocity is the faster of its two ends' (the monitor then bounds the whole part by it). A
+//! part seen for the first time, or again after `max_gap`, has no velocity until its next
+//! frame.
 
 use hct_geom::shape::Cylinder;
 use nalgebra::{Point3, Vector3};
@@ -17,8 +21,10 @@ use crate::person::{PersonEstimate, PersonPart};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct TrackerSettings {
-    /// Weight of the newest finite difference in the smoothed velocity, (0, 1].
-    pub smoothing: f64,
+    /// The filter's position gain `α`, (0, 1].
+    pub alpha: f64,
+    /// The filter's velocity gain `β`, (0, 1].
+    pub beta: f64,
     /// A part unseen for longer than this is followed afresh, seconds.
     pub max_gap: f64,
     /// Speeds above this are measurement glitches and are clamped to it, m/s.
@@ -28,7 +34,8 @@ pub struct TrackerSettings {
 impl Default for TrackerSettings {
     fn default() -> Self {
         TrackerSettings {
-            smoothing: 0.6,
+            alpha: 0.5,
+            beta: 0.1,
             max_gap: 0.35,
             max_speed: 3.0,
         }
@@ -38,8 +45,10 @@ impl Default for TrackerSettings {
 impl TrackerSettings {
     /// Errors naming the first field out of range.
     pub fn validate(&self) -> Result<()> {
-        if !(self.smoothing > 0.0 && self.smoothing <= 1.0) {
-            return invalid("tracker.smoothing", "must lie in (0, 1]");
+        for (name, v) in [("tracker.alpha", self.alpha), ("tracker.beta", self.beta)] {
+            if !(v > 0.0 && v <= 1.0) {
+                return invalid(name, "must lie in (0, 1]");
+            }
         }
         if !(self.max_gap.is_finite() && self.max_gap > 0.0) {
             return invalid("tracker.max_gap", "must be finite and > 0");
@@ -106,23 +115,36 @@ impl PersonTracker {
                 }
                 Some(t) if time - t.time <= s.max_gap && time > t.time => {
                     let dt = time - t.time;
-                    let raw = [0, 1].map(|k| {
-                        let v = (ends[k] - t.ends[k]) / dt;
+                    let clamp = |v: Vector3<f64>| {
                         let n = v.norm();
                         if n > s.max_speed {
                             v * (s.max_speed / n)
                         } else {
                             v
                         }
-                    });
-                    let velocity = match t.velocity {
-                        Some(old) => [0, 1].map(|k| old[k] + (raw[k] - old[k]) * s.smoothing),
-                        None => raw,
                     };
-                    Track {
-                        time,
-                        ends,
-                        velocity: Some(velocity),
+                    match t.velocity {
+                        // Alpha–beta: predict, then correct by the residual.
+                        Some(old) => {
+                            let mut filtered = t.ends;
+                            let mut velocity = old;
+                            for k in 0..2 {
+                                let predicted = t.ends[k] + old[k] * dt;
+                                let r = ends[k] - predicted;
+                                filtered[k] = predicted + r * s.alpha;
+                                velocity[k] = clamp(old[k] + r * (s.beta / dt));
+                            }
+                            Track {
+                                time,
+                                ends: filtered,
+                                velocity: Some(velocity),
+                            }
+                        }
+                        None => Track {
+                            time,
+                            ends,
+                            velocity: Some([0, 1].map(|k| clamp((ends[k] - t.ends[k]) / dt))),
+                        },
                     }
                 }
                 Some(t) if time == t.time => Track { ends, ..t },
@@ -236,6 +258,23 @@ mod tests {
         }
     }
 
+    /// A part standing still with centimetre jitter reads as slow, not as moving.
+    #[test]
+    fn jitter_of_a_still_part_is_damped() {
+        let mut tr = PersonTracker::new(TrackerSettings::default()).unwrap();
+        let mut rng = hct_geom::rng::SplitMix64::new(3);
+        let mut worst: f64 = 0.0;
+        for k in 0..100 {
+            let p = Point3::new(0.05 * rng.normal(), 0.05 * rng.normal(), 1.0);
+            let v = tr.update(k as f64 * 0.1, &[Some(cyl(p))]).unwrap();
+            if k > 20 {
+                worst = worst.max(v[0].map_or(0.0, |v| v.norm()));
+            }
+        }
+        // Raw differences of 5 cm jitter at 10 Hz are ~0.7 m/s.
+        assert!(worst < 0.35, "{worst}");
+    }
+
     #[test]
     fn first_sight_and_gaps_have_no_velocity_and_time_cannot_go_back() {
         let mut tr = PersonTracker::new(TrackerSettings::default()).unwrap();
@@ -247,7 +286,7 @@ mod tests {
         // Seen again after a gap longer than max_gap: followed afresh.
         assert_eq!(tr.update(1.0, &[Some(c)]).unwrap(), vec![None]);
         let bad = TrackerSettings {
-            smoothing: 0.0,
+            alpha: 0.0,
             ..TrackerSettings::default()
         };
         assert!(PersonTracker::new(bad).is_err());

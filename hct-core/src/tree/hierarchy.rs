@@ -313,6 +313,7 @@ pub fn predict_state(
         let angles = match child_direction(part, keypoints, &joint) {
             Some(d) => joint_angles_for_direction(part, &parent.rotation, &d)?,
             None if part.depth() == 2 => [0.0; 2],
+            None if is_upper_leg(part) => standing_thigh(part, &parent.rotation)?,
             None => state.angles(part).unwrap_or([0.0; 2]),
         };
         let angles = limits.clamp(part, angles);
@@ -320,6 +321,17 @@ pub fn predict_state(
         frames[part.index()] = child_frame(model, part, &parent, angles);
     }
     Ok(state)
+}
+
+fn is_upper_leg(part: Keypart) -> bool {
+    matches!(part, Keypart::LeftUpperLeg | Keypart::RightUpperLeg)
+}
+
+/// The angles of a thigh nobody saw: straight down in the world, as a person stands (a
+/// thigh fixed to a leaning torso would swing forward with it, into the table and the arm;
+/// the simulated person, like a real one, counter-rotates it at the hip).
+fn standing_thigh(part: Keypart, torso: &nalgebra::UnitQuaternion<f64>) -> Result<[f64; 2]> {
+    joint_angles_for_direction(part, torso, &-Vector3::z())
 }
 
 /// A child's frame for joint angles `a` given its parent's frame, computed as
@@ -849,6 +861,13 @@ pub fn estimate_tree(
     for part in Keypart::ALL.into_iter().skip(1) {
         let i = part.index();
         if nodes[i] == NodeStatus::Absent {
+            if is_upper_leg(part) {
+                let torso = model.forward_kinematics(&state)?.frames[0].rotation;
+                let a = settings.limits.clamp(part, standing_thigh(part, &torso)?);
+                state.set_angles(part, a)?;
+            } else if part.depth() == 2 && part.parent().is_some_and(is_upper_leg) {
+                state.set_angles(part, [0.0; 2])?;
+            }
             continue;
         }
         let frames = model.forward_kinematics(&state)?.frames;
@@ -895,6 +914,33 @@ pub fn estimate_tree(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Legs nobody saw stand straight down in the world under a leaning torso (they do not
+    /// swing forward with it), in the prediction and in the tree.
+    #[test]
+    fn unseen_legs_stand_under_a_leaning_torso() {
+        let model = BodyModel::default();
+        let previous = BodyState {
+            torso_position: Vector3::new(1.2, 0.0, 1.1),
+            torso_rotation: Vector3::new(0.0, 0.7, std::f64::consts::PI),
+            ..BodyState::default()
+        };
+        let none = [None; Keypoint::COUNT];
+        let limits = BodyJointLimits::default();
+        let state = predict_state(&model, &none, &previous, &limits).unwrap();
+        let pose = model.forward_kinematics(&state).unwrap();
+        for part in [
+            Keypart::LeftUpperLeg,
+            Keypart::RightUpperLeg,
+            Keypart::LeftLowerLeg,
+        ] {
+            let axis = pose.cylinder(part).axis;
+            assert!(axis.z < -0.99, "{part:?} axis {axis:?}");
+        }
+        // The arms keep their angles relative to the torso (no standing rule for them).
+        let arm = pose.cylinder(Keypart::LeftUpperArm).axis;
+        assert!(arm.z > -0.9, "{arm:?}");
+    }
 
     #[test]
     fn supplementation_fills_ancestors() {

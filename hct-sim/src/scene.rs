@@ -827,7 +827,7 @@ impl Scene {
     }
 
     /// The scene of avoidance phase `phase`: the person's first keyframe as the stance, the
-    /// reach to the phase's wrist target over `approach`, held for `hold`, withdrawn over
+    /// reach to the phase's wrist target over `approach` (coming in over it), held for `hold`, withdrawn over
     /// `withdraw`, not looped; the duration covers the arm's start, the person's motion and
     /// 6 s more. Errors: no `[avoidance]` table, or no such phase.
     pub fn phase_scene(&self, phase: usize) -> Result<Scene> {
@@ -858,13 +858,28 @@ impl Scene {
         let [t0, t1] = a.approach;
         let t2 = t1 + a.hold;
         let t3 = t2 + a.withdraw;
+        // The hand comes in and goes out over the target, 15 cm higher and 25 cm nearer the
+        // person, as a person reaches over a table (not through what is on it).
+        let over = ReachSpec {
+            wrist: [
+                ph.reach.wrist[0] + 0.25 * (stance.position[0] - ph.reach.wrist[0]).signum(),
+                ph.reach.wrist[1],
+                ph.reach.wrist[2] + 0.15,
+            ],
+            ..ph.reach.clone()
+        };
         let mut keyframes = vec![key(0.0, None)];
         if t0 > 0.0 {
             keyframes.push(key(t0, None));
         }
-        keyframes.push(key(t1.max(t0 + 1e-3), Some(ph.reach.clone())));
-        keyframes.push(key(t2.max(t1 + 2e-3), Some(ph.reach.clone())));
-        keyframes.push(key(t3.max(t2 + 3e-3), None));
+        let t1 = t1.max(t0 + 2e-3);
+        let t2 = t2.max(t1 + 2e-3);
+        let t3 = t3.max(t2 + 2e-3);
+        keyframes.push(key(0.5 * (t0 + t1), Some(over.clone())));
+        keyframes.push(key(t1, Some(ph.reach.clone())));
+        keyframes.push(key(t2, Some(ph.reach.clone())));
+        keyframes.push(key(0.5 * (t2 + t3), Some(over)));
+        keyframes.push(key(t3, None));
         let mut scene = self.clone();
         scene.name = format!("{}:{}", self.name, ph.name);
         scene.person.looped = false;

@@ -1,5 +1,8 @@
-//! The JAKA Zu7 goes around a person's forearm held in its path (no perception: the
-//! estimate is given), controlled by the closed loop's controller.
+//! The JAKA Zu7 moves down past a person's forearm held still beside its path (no
+//! perception: the estimate is given, tracked at rest): the speed and separation monitor
+//! slows it as the separation shrinks towards the protective distance (with the forearm
+//! 15 cm away the arm crawls at a few per cent of its planned speed), and it never enters
+//! the padded forearm. Prints one line per 100 ms cycle.
 //!
 //! `cargo run --release -p hct-control --example avoid_box`
 

@@ -379,3 +379,119 @@ pub fn run_avoidance_trial(
         wrist: ph.reach.wrist,
     })
 }
+
+/// The paper's Table 4: successful trials of 12 per visual system.
+pub const PAPER_TABLE4: [(&str, usize); 4] = [
+    ("multi-active", 12),
+    ("single-active", 7),
+    ("multi-fixed", 6),
+    ("single-fixed", 2),
+];
+
+/// Writes `avoidance.md` (Table 4 beside the paper's, the loop's figures per system and
+/// phase) and `avoidance.json` (`{"command", "avoidance": [records]}`) into `dir`.
+pub fn write_report(
+    dir: &std::path::Path,
+    records: &[AvoidanceRecord],
+    command: &str,
+) -> std::io::Result<()> {
+    use std::fmt::Write as _;
+    std::fs::create_dir_all(dir)?;
+    let mut systems: Vec<&str> = Vec::new();
+    for r in records {
+        if !systems.contains(&r.system.as_str()) {
+            systems.push(&r.system);
+        }
+    }
+    let mut md = String::new();
+    let _ = writeln!(md, "# hct: avoidance (the paper's section 5.4, Table 4)\n");
+    let _ = writeln!(md, "Command: `{command}`\n");
+    let _ = writeln!(
+        md,
+        "Success: no contact with the TRUE person (the arm's envelopes against the simulator's \
+         body shapes at every 10 ms control sample) and the phase completed within {TIME_FACTOR}× \
+         its nominal time.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| system | success | paper (of 12) | contacts | least true separation (m) | time lost mean (s) | replans mean | EE path mean (m) | cycle p50 / p99 (ms) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
+    for sys in &systems {
+        let rs: Vec<&AvoidanceRecord> = records.iter().filter(|r| r.system == *sys).collect();
+        let paper = PAPER_TABLE4
+            .iter()
+            .find(|(n, _)| n == sys)
+            .map_or("—".to_owned(), |(_, k)| k.to_string());
+        let least = rs
+            .iter()
+            .map(|r| r.min_true_separation_m)
+            .fold(f64::INFINITY, f64::min);
+        let p50: Vec<f64> = rs.iter().map(|r| r.cycle_ms_p50).collect();
+        let p99 = rs.iter().map(|r| r.cycle_ms_p99).fold(0.0, f64::max);
+        let _ = writeln!(
+            md,
+            "| {sys} | {}/{} | {paper} | {} | {least:.3} | {:.2} | {:.1} | {:.2} | {:.1} / {:.1} |",
+            rs.iter().filter(|r| r.success).count(),
+            rs.len(),
+            rs.iter().filter(|r| r.contact).count(),
+            mean(&rs.iter().map(|r| r.time_lost_s).collect::<Vec<_>>()),
+            mean(&rs.iter().map(|r| r.replans as f64).collect::<Vec<_>>()),
+            mean(&rs.iter().map(|r| r.ee_path_m).collect::<Vec<_>>()),
+            mean(&p50),
+            p99,
+        );
+    }
+    let _ = writeln!(md, "\n## Trials\n");
+    let _ = writeln!(
+        md,
+        "| system | phase | trial | seed | height (m) | success | contact | least separation (m) | completed (s) | nominal (s) | replans |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|");
+    for r in records {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {:.2} | {} | {} | {:.3} | {} | {:.2} | {} |",
+            r.system,
+            r.phase,
+            r.trial,
+            r.seed,
+            r.height,
+            r.success,
+            r.contact,
+            r.min_true_separation_m,
+            r.completed_s.map_or("—".to_owned(), |c| format!("{c:.2}")),
+            r.nominal_s,
+            r.replans
+        );
+    }
+    let _ = writeln!(md, "\n## Mean milliseconds per cycle by stage\n");
+    let _ = writeln!(
+        md,
+        "| system | perception | tracking | gaze | monitor | path check | planning | retiming |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    for sys in &systems {
+        let rs: Vec<&AvoidanceRecord> = records.iter().filter(|r| r.system == *sys).collect();
+        let m =
+            |f: fn(&StageMs) -> f64| mean(&rs.iter().map(|r| f(&r.stage_ms)).collect::<Vec<_>>());
+        let _ = writeln!(
+            md,
+            "| {sys} | {:.2} | {:.3} | {:.2} | {:.3} | {:.3} | {:.2} | {:.3} |",
+            m(|s| s.perception),
+            m(|s| s.tracking),
+            m(|s| s.gaze),
+            m(|s| s.monitor),
+            m(|s| s.check),
+            m(|s| s.planning),
+            m(|s| s.retiming)
+        );
+    }
+    std::fs::write(dir.join("avoidance.md"), md)?;
+    let json = serde_json::json!({ "command": command, "avoidance": records });
+    std::fs::write(
+        dir.join("avoidance.json"),
+        serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?,
+    )
+}

@@ -15,6 +15,17 @@
 //! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it;
 //! `--fixed-model` fits the 1.75 m default body instead of the person's estimated one;
 //! `--no-refine` keeps the hierarchical estimate without the joint 24-DOF refinement.
+//! `hct recognise …` is the same run.
+//!
+//! ```text
+//! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
+//!     [--out DIR] [--quiet]
+//! ```
+//!
+//! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded
+//! avoidance scene (or `--scene`, which needs an `[avoidance]` table): every phase, `--trials`
+//! trials per phase and system, and writes `avoidance.md` (Table 4 beside the paper's) and
+//! `avoidance.json` into `--out`.
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -53,7 +64,7 @@ fn parse() -> Result<Args, String> {
         quiet: false,
         options: TrialOptions::default(),
     };
-    let mut it = std::env::args().skip(1);
+    let mut it = std::env::args().skip(1).skip_while(|a| a == "recognise");
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
         match flag.as_str() {
@@ -209,8 +220,135 @@ fn run() -> Result<(), String> {
     Ok(())
 }
 
+const AVOID_USAGE: &str = "usage: hct avoid [--system {single,multi}-{fixed,active,greedy}]... \
+[--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--out DIR] [--quiet]";
+
+/// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
+/// of the avoidance scene, `--trials` trials per phase and system.
+fn run_avoid(argv: &[String]) -> Result<(), String> {
+    let mut systems: Vec<String> = Vec::new();
+    let (mut trials, mut seed, mut quiet) = (1usize, 1u64, false);
+    let mut scene_file: Option<PathBuf> = None;
+    let mut scale: Option<f64> = None;
+    let mut out = PathBuf::from("target/hct-report");
+    let mut it = argv.iter();
+    while let Some(flag) = it.next() {
+        let mut value = |name: &str| it.next().cloned().ok_or(format!("{name} needs a value"));
+        match flag.as_str() {
+            "--system" => systems.push(value("--system")?),
+            "--trials" => {
+                trials = value("--trials")?
+                    .parse()
+                    .map_err(|e| format!("--trials: {e}"))?;
+                if trials == 0 {
+                    return Err("--trials must be at least 1".into());
+                }
+            }
+            "--seed" => {
+                seed = value("--seed")?
+                    .parse()
+                    .map_err(|e| format!("--seed: {e}"))?
+            }
+            "--scene" => scene_file = Some(PathBuf::from(value("--scene")?)),
+            "--resolution-scale" => {
+                scale = Some(
+                    value("--resolution-scale")?
+                        .parse()
+                        .map_err(|e| format!("--resolution-scale: {e}"))?,
+                )
+            }
+            "--out" => out = PathBuf::from(value("--out")?),
+            "--quiet" => quiet = true,
+            "-h" | "--help" => {
+                println!("{AVOID_USAGE}");
+                std::process::exit(0);
+            }
+            other => return Err(format!("unknown argument `{other}`\n{AVOID_USAGE}")),
+        }
+    }
+    let mut base = match &scene_file {
+        Some(p) => Scene::load(p).map_err(|e| e.to_string())?,
+        None => Scene::avoidance_scene().map_err(|e| e.to_string())?,
+    };
+    if let Some(x) = scale {
+        base.resolution_scale = x;
+    }
+    base.validate().map_err(|e| e.to_string())?;
+    let phases = hct_cli::avoid::phase_names(&base);
+    if phases.is_empty() {
+        return Err(format!("scene `{}` has no [avoidance] phases", base.name));
+    }
+    if systems.is_empty() {
+        systems = [
+            "multi-active",
+            "single-active",
+            "multi-fixed",
+            "single-fixed",
+        ]
+        .map(String::from)
+        .to_vec();
+    }
+    let mut resolved = Vec::new();
+    for name in &systems {
+        let system = VisualSystem::by_name(name, &base).ok_or(format!(
+            "unknown system `{name}` (known: {})",
+            VisualSystem::NAMES.join(", ")
+        ))?;
+        system.scene_for(&base).map_err(|e| e.to_string())?;
+        resolved.push(system);
+    }
+    let mut records = Vec::new();
+    for system in &resolved {
+        for (p, phase) in phases.iter().enumerate() {
+            for trial in 0..trials {
+                let s = trial_seed(seed, (p * trials + trial) as u64);
+                let r = hct_cli::avoid::run_avoidance_trial(
+                    &base,
+                    p,
+                    system,
+                    trial,
+                    s,
+                    &TrialOptions::default(),
+                )
+                .map_err(|e| format!("{} | {phase} | trial {trial}: {e}", system.name))?;
+                if !quiet {
+                    eprintln!(
+                        "[{} | {phase} | trial {}/{trials}] success {} contact {} least separation {:.3} m",
+                        system.name,
+                        trial + 1,
+                        r.success,
+                        r.contact,
+                        r.min_true_separation_m
+                    );
+                }
+                records.push(r);
+            }
+        }
+    }
+    for system in &resolved {
+        let rs: Vec<_> = records.iter().filter(|r| r.system == system.name).collect();
+        println!(
+            "{:<14} success {}/{}  contacts {}",
+            system.name,
+            rs.iter().filter(|r| r.success).count(),
+            rs.len(),
+            rs.iter().filter(|r| r.contact).count()
+        );
+    }
+    let command = std::env::args().collect::<Vec<_>>().join(" ");
+    hct_cli::avoid::write_report(&out, &records, &command)
+        .map_err(|e| format!("cannot write the report to {}: {e}", out.display()))?;
+    println!("report: {}", out.join("avoidance.md").display());
+    Ok(())
+}
+
 fn main() -> ExitCode {
-    match run() {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let result = match argv.first().map(String::as_str) {
+        Some("avoid") => run_avoid(&argv[1..]),
+        _ => run(),
+    };
+    match result {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("hct: {e}");

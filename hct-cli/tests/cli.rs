@@ -117,3 +117,80 @@ fn scene_names_are_escaped_in_the_figure_and_custom_scenes_get_no_paper_value() 
     assert!(!accuracy_svg(&empty).contains("a<b"));
     assert_eq!(xml_escape("<'&\">"), "&lt;&apos;&amp;&quot;&gt;");
 }
+
+#[test]
+fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
+    for bad in [
+        &["avoid", "--system", "nope"][..],
+        &["avoid", "--trials", "0"][..],
+        &["avoid", "--bogus"][..],
+        &["avoid", "--scene", "/nonexistent/scene.toml"][..],
+    ] {
+        let o = hct().args(bad).output().unwrap();
+        assert!(!o.status.success(), "{bad:?} succeeded");
+        assert!(!String::from_utf8_lossy(&o.stderr).is_empty());
+    }
+    // A recognition scene has no phases: a clear error, not an empty report.
+    let dir = out_dir("avoid-scene");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scene = dir.join("s.toml");
+    std::fs::write(
+        &scene,
+        include_str!("../../hct-sim/scenes/scene1_assembly.toml"),
+    )
+    .unwrap();
+    let o = hct()
+        .args(["avoid", "--scene"])
+        .arg(&scene)
+        .output()
+        .unwrap();
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("no [avoidance] phases"));
+    // The records' writer: Table 4 beside the paper's, and the JSON keys the issue names.
+    let base = hct_sim::scene::Scene::avoidance_scene().unwrap();
+    assert_eq!(hct_cli::avoid::phase_names(&base).len(), 4);
+    let record = hct_cli::avoid::AvoidanceRecord {
+        system: "multi-active".into(),
+        phase: "pick_descent".into(),
+        trial: 0,
+        seed: 1,
+        height: 1.7,
+        success: true,
+        contact: false,
+        min_true_separation_m: 0.2,
+        nominal_s: 2.0,
+        completed_s: Some(2.5),
+        time_lost_s: 0.5,
+        replans: 1,
+        ee_path_m: 0.6,
+        cycle_ms_p50: 3.0,
+        cycle_ms_p99: 9.0,
+        stage_ms: Default::default(),
+        ee_yz: vec![[0.0, 1.0]],
+        separation: vec![[0.0, 0.2]],
+        wrist: [0.6, 0.1, 1.2],
+    };
+    let out = out_dir("avoid-report");
+    hct_cli::avoid::write_report(&out, &[record], "hct avoid").unwrap();
+    let md = std::fs::read_to_string(out.join("avoidance.md")).unwrap();
+    assert!(md.contains("| multi-active | 1/1 | 12 | 0 |"), "{md}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("avoidance.json")).unwrap())
+            .unwrap();
+    let r = &json["avoidance"][0];
+    for key in [
+        "system",
+        "phase",
+        "trial",
+        "success",
+        "contact",
+        "min_true_separation_m",
+        "time_lost_s",
+        "replans",
+        "ee_path_m",
+        "cycle_ms_p50",
+        "cycle_ms_p99",
+    ] {
+        assert!(!r[key].is_null(), "{key} missing");
+    }
+}

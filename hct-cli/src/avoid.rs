@@ -26,19 +26,15 @@ use hct_control::{
     Controller, ControllerSettings, PersonEstimate, PersonPart, PersonTracker, SsmMonitor,
 };
 use hct_core::body::BodyState;
-use hct_gaze::belief::{BeliefSettings, HumanBelief};
 use hct_gaze::risk::PlannedArm;
-use hct_gaze::scheduler::{
-    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon,
-};
-use hct_gaze::smooth::{SmoothSettings, Smoothed};
+use hct_gaze::scheduler::GazeInput;
 use hct_plan::{CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother};
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::experiment::{
-    quantile, Perception, Scheduler, SystemKind, TrialError, TrialOptions, VisualSystem,
+    initial_belief, quantile, scheduler_for, Perception, TrialError, TrialOptions, VisualSystem,
 };
 use crate::safety::{padded_cylinders, true_separation};
 
@@ -154,20 +150,6 @@ pub fn cell_limits(cell: &Cell) -> KinematicLimits {
     )
 }
 
-fn scheduler_for(system: &VisualSystem) -> Result<Box<dyn GazeScheduler>, TrialError> {
-    Ok(match system.kind {
-        SystemKind::Fixed => Box::new(FixedGaze),
-        SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
-            RecedingHorizon::new(HorizonSettings::default())?,
-            SmoothSettings::default(),
-        )),
-        SystemKind::Active(Scheduler::Greedy) => Box::new(Smoothed::new(
-            GreedyGaze::new(HorizonSettings::default())?,
-            SmoothSettings::default(),
-        )),
-    })
-}
-
 /// Runs avoidance trial `trial` of phase `phase` of `base` for `system` with `seed`.
 pub fn run_avoidance_trial(
     base: &Scene,
@@ -216,14 +198,7 @@ pub fn run_avoidance_trial(
     let deadline = spec.arm_start + TIME_FACTOR * nominal;
     let mut perception = Perception::new(&scene, seed, options)?;
     let mut tracker = PersonTracker::new(Default::default())?;
-    let lo = scene.cell.workspace_min;
-    let hi = scene.cell.workspace_max;
-    let centre = nalgebra::Point3::new(
-        0.5 * (lo[0] + hi[0]),
-        0.5 * (lo[1] + hi[1]),
-        1.0f64.clamp(lo[2], hi[2]),
-    );
-    let mut belief = HumanBelief::new(centre, &perception.model, 0.0, BeliefSettings::default())?;
+    let mut belief = initial_belief(&scene, &perception.model)?;
     let mut scheduler = scheduler_for(system)?;
     let mut previous = BodyState::default();
     let mut pending: Vec<Option<(f64, f64)>> = Vec::new();

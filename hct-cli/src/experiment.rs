@@ -486,6 +486,39 @@ impl Perception {
     }
 }
 
+/// The human belief a trial starts from: centred in the scene's workspace at 1 m height
+/// (clamped into it), shaped by `model`.
+pub fn initial_belief(scene: &Scene, model: &BodyModel) -> Result<HumanBelief, TrialError> {
+    let (lo, hi) = (scene.cell.workspace_min, scene.cell.workspace_max);
+    let centre = nalgebra::Point3::new(
+        0.5 * (lo[0] + hi[0]),
+        0.5 * (lo[1] + hi[1]),
+        1.0f64.clamp(lo[2], hi[2]),
+    );
+    Ok(HumanBelief::new(
+        centre,
+        model,
+        0.0,
+        BeliefSettings::default(),
+    )?)
+}
+
+/// The gaze scheduler of `system`: none for a fixed one; the receding-horizon or greedy
+/// scheduler behind the command QP for an active one.
+pub fn scheduler_for(system: &VisualSystem) -> Result<Box<dyn GazeScheduler>, TrialError> {
+    Ok(match system.kind {
+        SystemKind::Fixed => Box::new(FixedGaze),
+        SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
+            RecedingHorizon::new(HorizonSettings::default())?,
+            SmoothSettings::default(),
+        )),
+        SystemKind::Active(Scheduler::Greedy) => Box::new(Smoothed::new(
+            GreedyGaze::new(HorizonSettings::default())?,
+            SmoothSettings::default(),
+        )),
+    })
+}
+
 /// Runs one trial of `system` on `scene` with `seed`. Active systems point their cameras
 /// with their [`Scheduler`] from the human belief the perception keeps updating; `progress`
 /// is called every frame with (frame, total).
@@ -508,23 +541,8 @@ pub fn run_trial(
     };
     let mut previous = BodyState::default();
     let mut metrics = Metrics::default();
-    let centre = nalgebra::Point3::new(
-        0.5 * (lo[0] + hi[0]),
-        0.5 * (lo[1] + hi[1]),
-        1.0f64.clamp(lo[2], hi[2]),
-    );
-    let mut belief = HumanBelief::new(centre, &perception.model, 0.0, BeliefSettings::default())?;
-    let mut scheduler: Box<dyn GazeScheduler> = match system.kind {
-        SystemKind::Fixed => Box::new(FixedGaze),
-        SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
-            RecedingHorizon::new(HorizonSettings::default())?,
-            SmoothSettings::default(),
-        )),
-        SystemKind::Active(Scheduler::Greedy) => Box::new(Smoothed::new(
-            GreedyGaze::new(HorizonSettings::default())?,
-            SmoothSettings::default(),
-        )),
-    };
+    let mut belief = initial_belief(&scene_sys, &perception.model)?;
+    let mut scheduler = scheduler_for(system)?;
     let mut gaze_time = 0.0;
     let mut travel = 0.0;
     let mut visible = 0usize;

@@ -27,14 +27,14 @@ use hct_control::{
 };
 use hct_core::body::BodyState;
 use hct_gaze::risk::PlannedArm;
-use hct_gaze::scheduler::GazeInput;
 use hct_plan::{CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother};
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 
 use crate::experiment::{
-    initial_belief, quantile, scheduler_for, Perception, TrialError, TrialOptions, VisualSystem,
+    decide_gaze, initial_belief, quantile, scheduler_for, Perception, TrialError, TrialOptions,
+    VisualSystem,
 };
 use crate::safety::{padded_cylinders, true_separation};
 
@@ -291,16 +291,7 @@ pub fn run_avoidance_trial(
             q_of_t: |t: f64| controller.planned_at(t - now),
             padding: scene.robot.padding,
         };
-        let input = GazeInput {
-            time: frame.time,
-            dt,
-            mounts: cell.mounts(),
-            states: cell.mount_states(),
-            intrinsics: cell.intrinsics(),
-            belief: &belief,
-            arm: &arm,
-        };
-        pending = scheduler.decide(&input)?.commands;
+        pending = decide_gaze(scheduler.as_mut(), &cell, &belief, &arm, frame.time)?;
         let t_g = t_gaze.elapsed().as_secs_f64();
         let times = report.times;
         let control_ms = times.monitor_ms + times.check_ms + times.plan_ms + times.retime_ms;

@@ -503,6 +503,27 @@ pub fn initial_belief(scene: &Scene, model: &BodyModel) -> Result<HumanBelief, T
     )?)
 }
 
+/// The mounts' commands for the cell's next frame: `scheduler` on the cell's mounts, the
+/// belief and the arm's forecast at `time` (one frame period ahead).
+pub fn decide_gaze(
+    scheduler: &mut dyn GazeScheduler,
+    cell: &Cell,
+    belief: &HumanBelief,
+    arm: &dyn hct_gaze::risk::ArmForecast,
+    time: f64,
+) -> Result<Vec<Option<(f64, f64)>>, TrialError> {
+    let input = GazeInput {
+        time,
+        dt: 1.0 / cell.scene().fps,
+        mounts: cell.mounts(),
+        states: cell.mount_states(),
+        intrinsics: cell.intrinsics(),
+        belief,
+        arm,
+    };
+    Ok(scheduler.decide(&input)?.commands)
+}
+
 /// The gaze scheduler of `system`: none for a fixed one; the receding-horizon or greedy
 /// scheduler behind the command QP for an active one.
 pub fn scheduler_for(system: &VisualSystem) -> Result<Box<dyn GazeScheduler>, TrialError> {
@@ -656,16 +677,7 @@ pub fn run_trial(
             q_of_t: |t: f64| cell.robot_q(t),
             padding: scene_sys.robot.padding,
         };
-        let input = GazeInput {
-            time: frame.time,
-            dt: 1.0 / scene_sys.fps,
-            mounts: cell.mounts(),
-            states: cell.mount_states(),
-            intrinsics: cell.intrinsics(),
-            belief: &belief,
-            arm: &arm,
-        };
-        pending = scheduler.decide(&input)?.commands;
+        pending = decide_gaze(scheduler.as_mut(), &cell, &belief, &arm, frame.time)?;
         gaze_time += t_gaze.elapsed().as_secs_f64();
         progress(f + 1, total);
     }

@@ -5,8 +5,7 @@ use std::time::{Duration, Instant};
 use hct_geom::shape::Capsule;
 use hct_plan::{
     CertifiedMotion, CollisionWorld, JointState, KinematicLimits, MotionValidator, Obstacle,
-    PlanStatus, Planner, Problem, SmoothStatus, StateValidator, TimeLimit, TrajectorySmoother,
-    Validity,
+    PlanStatus, Planner, Problem, StateValidator, TimeLimit, TrajectorySmoother, Validity,
 };
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
@@ -306,11 +305,10 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             .collect())
     }
 
-    /// The fastest speed of any envelope end for joint speeds `qd` at `q` (finite
-    /// difference of the forward kinematics), m/s.
-    fn point_speed(&self, q: &[f64], qd: &[f64]) -> Result<f64> {
+    /// The fastest speed of any envelope end for joint speeds `qd` at `q`, whose envelopes
+    /// are `a` (finite difference of the forward kinematics), m/s.
+    fn point_speed(&self, a: &[Capsule], q: &[f64], qd: &[f64]) -> Result<f64> {
         let h = 1e-3;
-        let a = self.links_at(q)?;
         let q2: Vec<f64> = q.iter().zip(qd).map(|(x, v)| x + v * h).collect();
         let b = self.links_at(&q2)?;
         Ok(a.iter()
@@ -360,7 +358,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
     pub fn world_with_person(&self, person: &PersonEstimate, ahead: f64) -> Result<CollisionWorld> {
         let mut w = self.world.clone();
         let inv = self.base.inverse();
-        let grown = person.capsules(|_| 0.0);
+        let grown = person.capsules();
         for (i, c) in grown.into_iter().enumerate() {
             let c = Capsule {
                 radius: c.radius
@@ -425,7 +423,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             &world,
         )?;
         times.retime_ms += 1e3 * t1.elapsed().as_secs_f64();
-        if !r.status.is_executable() || matches!(r.status, SmoothStatus::Collides { .. }) {
+        if !r.status.is_executable() {
             return Ok(None);
         }
         Ok(Some(Executor::new(r.trajectory, self.scale)?))
@@ -487,7 +485,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
                 let window = self.settings.ssm.reaction_time + self.full_stop_time();
                 let qd = e.planned_joint_speed(window);
                 let links = self.links_at(&self.state.position)?;
-                let arm_speed = self.point_speed(&self.state.position, &qd)?;
+                let arm_speed = self.point_speed(&links, &self.state.position, &qd)?;
                 Some(self.monitor.assess(&MonitorInput {
                     links: &links,
                     arm_speed,

@@ -63,9 +63,9 @@ impl PersonEstimate {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// Each part as a capsule containing its cylinder grown by its padding and
-    /// `grow(part)` (a planner's obstacle).
-    pub fn capsules(&self, grow: impl Fn(&PersonPart) -> f64) -> Vec<Capsule> {
+    /// Each part as a capsule containing its cylinder grown by its padding (a planner's
+    /// obstacle).
+    pub fn capsules(&self) -> Vec<Capsule> {
         self.parts
             .iter()
             .map(|p| {
@@ -73,7 +73,7 @@ impl PersonEstimate {
                 Capsule {
                     a: c.base,
                     b: c.end(),
-                    radius: c.radius + p.padding + grow(p),
+                    radius: c.radius + p.padding,
                 }
             })
             .collect()

@@ -461,3 +461,32 @@ pub fn write_report(
         serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?,
     )
 }
+
+/// Adds `records` to `dir/results.json` as its `avoidance` list and links `avoidance.md`
+/// from `dir/report.md` (plain `hct` writes one report for both experiments).
+pub fn merge_into_results(
+    dir: &std::path::Path,
+    records: &[AvoidanceRecord],
+) -> std::io::Result<()> {
+    let path = dir.join("results.json");
+    let text = std::fs::read_to_string(&path)?;
+    let mut json: serde_json::Value = serde_json::from_str(&text).map_err(std::io::Error::other)?;
+    let list = serde_json::to_value(records).map_err(std::io::Error::other)?;
+    match json.as_object_mut() {
+        Some(o) => {
+            o.insert("avoidance".into(), list);
+        }
+        None => return Err(std::io::Error::other("results.json is not an object")),
+    }
+    std::fs::write(
+        &path,
+        serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?,
+    )?;
+    let report = dir.join("report.md");
+    let mut md = std::fs::read_to_string(&report)?;
+    md.push_str(
+        "\n## Avoidance (the closed loop, Table 4)\n\nSee [avoidance.md](avoidance.md); the records are \
+         `results.json`'s `avoidance` list.\n",
+    );
+    std::fs::write(report, md)
+}

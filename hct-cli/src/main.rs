@@ -111,8 +111,13 @@ fn parse() -> Result<Args, String> {
     Ok(a)
 }
 
-fn run() -> Result<(), String> {
-    let args = parse()?;
+/// The recognition experiment; `short` (plain `hct`): the first `SHORT_DURATION` seconds of
+/// each scene unless `--duration` says otherwise.
+fn run(short: bool) -> Result<(), String> {
+    let mut args = parse()?;
+    if short && args.duration.is_none() {
+        args.duration = Some(SHORT_DURATION);
+    }
     let mut scenes = if args.scenes.is_empty() {
         Scene::paper_scenes().map_err(|e| e.to_string())?
     } else {
@@ -225,7 +230,7 @@ const AVOID_USAGE: &str = "usage: hct avoid [--system {single,multi}-{fixed,acti
 
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
-fn run_avoid(argv: &[String]) -> Result<(), String> {
+fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, String> {
     let mut systems: Vec<String> = Vec::new();
     let (mut trials, mut seed, mut quiet) = (1usize, 1u64, false);
     let mut scene_file: Option<PathBuf> = None;
@@ -339,14 +344,39 @@ fn run_avoid(argv: &[String]) -> Result<(), String> {
     hct_cli::avoid::write_report(&out, &records, &command)
         .map_err(|e| format!("cannot write the report to {}: {e}", out.display()))?;
     println!("report: {}", out.join("avoidance.md").display());
-    Ok(())
+    Ok(records)
+}
+
+/// The seconds of each scene plain `hct` runs.
+const SHORT_DURATION: f64 = 12.0;
+
+/// Plain `hct` (the README's main command): the recognition experiment on the first
+/// [`SHORT_DURATION`] seconds of each scene, then a short avoidance experiment (multi-active, one trial per phase, half
+/// resolution) into the same report, its records added to `results.json` as `avoidance`.
+fn run_both() -> Result<(), String> {
+    run(true)?;
+    let out = PathBuf::from("target/hct-report");
+    let argv: Vec<String> = [
+        "--system",
+        "multi-active",
+        "--resolution-scale",
+        "0.5",
+        "--out",
+        "target/hct-report",
+    ]
+    .map(String::from)
+    .to_vec();
+    let records = run_avoid(&argv)?;
+    hct_cli::avoid::merge_into_results(&out, &records)
+        .map_err(|e| format!("cannot add the avoidance to {}: {e}", out.display()))
 }
 
 fn main() -> ExitCode {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let result = match argv.first().map(String::as_str) {
-        Some("avoid") => run_avoid(&argv[1..]),
-        _ => run(),
+        Some("avoid") => run_avoid(&argv[1..]).map(|_| ()),
+        None => run_both(),
+        _ => run(false),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -407,11 +407,18 @@ pub fn accuracy_svg(summary: &Summary) -> String {
     s
 }
 
-/// Writes `report.md`, `accuracy.svg` and `results.json` into `dir` (created).
+/// Writes `report.md`, `accuracy.svg` and `results.json` (`{"command", "trials": [one
+/// record per recognition trial], "avoidance": []}`; plain `hct` fills `avoidance`) into
+/// `dir` (created).
 pub fn write(dir: &Path, summary: &Summary, command: &str) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.md"), markdown(summary, command))?;
     std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary))?;
-    let json = serde_json::to_string_pretty(&summary.trials).map_err(std::io::Error::other)?;
+    let json = serde_json::to_string_pretty(&serde_json::json!({
+        "command": command,
+        "trials": summary.trials,
+        "avoidance": [],
+    }))
+    .map_err(std::io::Error::other)?;
     std::fs::write(dir.join("results.json"), json)
 }

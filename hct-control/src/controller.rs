@@ -7,7 +7,7 @@ use hct_plan::{
     CertifiedMotion, CollisionWorld, JointState, KinematicLimits, MotionValidator, Obstacle,
     PlanStatus, Planner, Problem, StateValidator, TimeLimit, TrajectorySmoother, Validity,
 };
-use nalgebra::Isometry3;
+use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Result};
@@ -182,6 +182,14 @@ pub struct Controller<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> {
     exec: Option<Executor>,
     state: JointState,
     replans: usize,
+    /// How far ahead the person was predicted for the current plan (0: the person as now).
+    plan_horizon: f64,
+    /// How much each part could be grown for the current plan (empty: no cap).
+    caps: Vec<f64>,
+    /// Whether the current plan is the straight motion to the goal.
+    direct: bool,
+    /// Braking to leave an outdated detour.
+    rerouting: bool,
 }
 
 impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
@@ -229,6 +237,10 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             exec: None,
             state: JointState::at_rest(start),
             replans: 0,
+            plan_horizon: 0.0,
+            caps: Vec::new(),
+            direct: false,
+            rerouting: false,
         })
     }
 
@@ -317,59 +329,161 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             .fold(0.0, f64::max))
     }
 
-    /// `v_h` of part `i` for the path check and the planner (tracked speed, at least the
-    /// path floor; ISO 13855's speed untracked).
-    fn part_speed(&self, person: &PersonEstimate, i: usize) -> f64 {
-        let tracked = person.parts[i]
-            .velocity
-            .map(|v| v.norm().max(self.settings.path_speed_floor));
-        self.settings.ssm.human_speed_of(tracked)
+    /// The velocities of every link's axis ends at the planned speed at a few times over the
+    /// next `window` seconds (finite differences of the forward kinematics), m/s.
+    fn link_velocities(&self, e: &Executor, window: f64) -> Result<Vec<Vec<[Vector3<f64>; 2]>>> {
+        let h = 1e-3;
+        e.planned_motion(window, 4)
+            .into_iter()
+            .map(|(q, qd)| {
+                let a = self.links_at(&q)?;
+                let q2: Vec<f64> = q.iter().zip(&qd).map(|(x, v)| x + v * h).collect();
+                let b = self.links_at(&q2)?;
+                Ok(a.iter()
+                    .zip(&b)
+                    .map(|(x, y)| [(y.a - x.a) / h, (y.b - x.b) / h])
+                    .collect())
+            })
+            .collect()
     }
 
-    /// The margin around part `i` for a state reached `ahead` seconds from now: what the
-    /// part can travel until then, at most its travel over the reaction and stopping time
-    /// (later, the monitor will have seen it again), plus `C` and `Z_r`.
-    fn margin_at(&self, person: &PersonEstimate, i: usize, ahead: f64) -> f64 {
+    /// The reaction and stopping time: how far ahead the person is predicted.
+    fn horizon(&self) -> f64 {
+        self.settings.ssm.reaction_time + self.full_stop_time()
+    }
+
+    /// Where part `i` is predicted `ahead` seconds from now and how much it is grown
+    /// there: a tracked part moved on at its velocity and grown by what the path floor
+    /// allows it to deviate (a held forearm may still move that fast), an untracked one
+    /// grown at ISO 13855's speed; both grown by `C` and `Z_r`. `ahead` is clamped to the
+    /// reaction and stopping time (later, the monitor will have seen the part again).
+    fn predicted(&self, person: &PersonEstimate, i: usize, ahead: f64) -> (Vector3<f64>, f64) {
         let s = &self.settings.ssm;
-        let horizon = s.reaction_time + self.full_stop_time();
-        self.part_speed(person, i) * ahead.clamp(0.0, horizon) + s.intrusion + s.robot_uncertainty
+        let t = ahead.clamp(0.0, self.horizon());
+        let fixed = s.intrusion + s.robot_uncertainty;
+        match person.parts[i].velocity {
+            Some(v) => (v * t, self.settings.path_speed_floor * t + fixed),
+            None => (Vector3::zeros(), s.human_speed * t + fixed),
+        }
     }
 
-    /// Whether the path ahead comes within the margins of the person: a state `t` seconds
-    /// ahead against where each part can be by then.
-    fn path_blocked(&self, exec: &Executor, person: &PersonEstimate) -> Result<bool> {
-        if person.parts.is_empty() {
-            return Ok(false);
+    /// The times in `[0, ahead]` at which part `i` is put into the planning world: enough
+    /// that consecutive predictions overlap; one (the latest) for a part that does not
+    /// move.
+    fn prediction_times(&self, person: &PersonEstimate, i: usize, ahead: f64) -> Vec<f64> {
+        let ahead = ahead.clamp(0.0, self.horizon());
+        let p = &person.parts[i];
+        let travel = p.velocity.map_or(0.0, |v| v.norm()) * ahead;
+        if travel == 0.0 {
+            return vec![ahead];
         }
+        let reach = (p.cylinder.radius + p.padding).max(0.02);
+        let steps = ((2.0 * travel / reach).ceil() as usize).clamp(1, 12);
+        (0..=steps)
+            .map(|k| ahead * k as f64 / steps as f64)
+            .collect()
+    }
+
+    /// The first trajectory time ahead at which the path comes within the person's
+    /// margins (`None`: free). A state `t` ahead is checked against each part as predicted
+    /// at the planning world's time nearest `t` (so a fresh plan passes), grown by at most
+    /// the cap its plan kept from that part.
+    fn path_blocked(&self, exec: &Executor, person: &PersonEstimate) -> Result<Option<f64>> {
+        if person.parts.is_empty() {
+            return Ok(None);
+        }
+        let times: Vec<Vec<f64>> = (0..person.parts.len())
+            .map(|i| self.prediction_times(person, i, self.plan_horizon))
+            .collect();
         for (ahead, q) in exec.remaining(self.settings.check_stride) {
             let links = self.links_at(&q)?;
-            for i in 0..person.parts.len() {
-                let m = self.margin_at(person, i, ahead);
-                if person.part_clearance(i, &links, m) < 0.0 {
-                    return Ok(true);
+            for (i, ts) in times.iter().enumerate() {
+                let t = ts
+                    .iter()
+                    .copied()
+                    .min_by(|a, b| (a - ahead).abs().total_cmp(&(b - ahead).abs()))
+                    .unwrap_or(0.0);
+                let (shift, grow) = self.predicted(person, i, t);
+                let cap = self
+                    .caps
+                    .get(i)
+                    .map_or(f64::INFINITY, |c| c - self.settings.planning_clearance);
+                if person.part_clearance_moved(i, &links, &shift, grow.min(cap)) < 0.0 {
+                    return Ok(Some(ahead));
                 }
             }
         }
-        Ok(false)
+        Ok(None)
     }
 
-    /// The static world plus the person grown by the margins of a state `ahead` seconds
-    /// from now and the planning clearance, in the robot's base frame.
-    pub fn world_with_person(&self, person: &PersonEstimate, ahead: f64) -> Result<CollisionWorld> {
+    /// The static world plus the person as predicted over the next `ahead` seconds (each
+    /// part at [`prediction_times`](Self::prediction_times)), each grown by the
+    /// prediction's margin and the planning clearance, at most by `caps[i]`, in the robot's
+    /// base frame.
+    pub fn world_with_person(
+        &self,
+        person: &PersonEstimate,
+        ahead: f64,
+        caps: &[f64],
+    ) -> Result<CollisionWorld> {
         let mut w = self.world.clone();
         let inv = self.base.inverse();
-        let grown = person.capsules();
-        for (i, c) in grown.into_iter().enumerate() {
-            let c = Capsule {
-                radius: c.radius
-                    + self.margin_at(person, i, ahead)
-                    + self.settings.planning_clearance,
-                ..c
+        for (i, c) in person.capsules().into_iter().enumerate() {
+            let cap = caps.get(i).copied().unwrap_or(f64::INFINITY);
+            for t in self.prediction_times(person, i, ahead) {
+                let (shift, grow) = self.predicted(person, i, t);
+                let moved = Capsule {
+                    a: c.a + shift,
+                    b: c.b + shift,
+                    radius: (c.radius + (grow + self.settings.planning_clearance).min(cap))
+                        .max(0.0),
+                }
+                .transformed(&inv);
+                w.add_obstacle(Obstacle::Capsule(moved))?;
             }
-            .transformed(&inv);
-            w.add_obstacle(Obstacle::Capsule(c))?;
         }
         Ok(w)
+    }
+
+    /// How much each part may be grown for a plan from the arm's current state: a little
+    /// less than the state's clearance from the part's padded capsule, less the world's
+    /// padding of the arm's envelopes (a plan may not take the arm closer to a part than it
+    /// is, nor need to keep farther away than it can). Negative where the capsule, which
+    /// reaches past a short cylinder's ends, already covers the arm (a held hand's): that
+    /// capsule is shrunk, at most to nothing; the monitor keeps measuring the cylinder.
+    fn start_caps(&self, person: &PersonEstimate, start: &[f64]) -> Result<Vec<f64>> {
+        let links = self.links_at(start)?;
+        let padding = self.world.padding();
+        Ok(person
+            .capsules()
+            .iter()
+            .map(|c| {
+                let d = links
+                    .iter()
+                    .map(|l| l.distance(c))
+                    .fold(f64::INFINITY, f64::min);
+                (d - padding - 0.005).max(-c.radius)
+            })
+            .collect())
+    }
+
+    /// The world a plan from `start` to `goal` is made in, with the prediction horizon and
+    /// the caps it used: the person as predicted over the reaction and stopping time; when
+    /// `start` or `goal` is inside that (the person came close to the stopped arm, or holds
+    /// a hand near the goal), the person as now, no part grown past the clearance `start`
+    /// has from it (the monitor keeps the speed safe).
+    fn planning_world(
+        &self,
+        person: &PersonEstimate,
+        start: &[f64],
+        goal: &[f64],
+    ) -> Result<(CollisionWorld, f64, Vec<f64>)> {
+        let world = self.world_with_person(person, self.horizon(), &[])?;
+        if world.is_valid(start) && world.is_valid(goal) {
+            return Ok((world, self.horizon(), Vec::new()));
+        }
+        let caps = self.start_caps(person, start)?;
+        Ok((self.world_with_person(person, 0.0, &caps)?, 0.0, caps))
     }
 
     /// A trajectory from the current state (at rest) to the goal: the straight segment when
@@ -381,15 +495,8 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         times: &mut StageTimes,
         plan: &mut Option<PlanStatus>,
     ) -> Result<Option<Executor>> {
-        // A path around where the person can get over the reaction and stopping time;
-        // when the arm's start or goal is inside that (the person came close to the
-        // stopped arm, or holds a hand near the goal), around where the person is now, the monitor keeping the speed safe.
-        let horizon = self.settings.ssm.reaction_time + self.full_stop_time();
         let start = self.state.position.clone();
-        let mut world = self.world_with_person(person, horizon)?;
-        if !world.is_valid(&start) || !world.is_valid(goal) {
-            world = self.world_with_person(person, 0.0)?;
-        }
+        let (world, horizon, caps) = self.planning_world(person, &start, goal)?;
         let motion = CertifiedMotion::new(&world);
         let t0 = Instant::now();
         let path = if world.is_valid(&start) && motion.is_valid_motion(&start, goal) {
@@ -426,7 +533,38 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         if !r.status.is_executable() {
             return Ok(None);
         }
+        self.plan_horizon = horizon;
+        self.caps = caps;
+        self.direct = path.len() == 2;
         Ok(Some(Executor::new(r.trajectory, self.scale)?))
+    }
+
+    /// Whether the current trajectory is a detour that the straight motion to `goal` now
+    /// beats: free of the person (as predicted over the reaction and stopping time) from
+    /// where the arm would stop, and shorter, with the stop, than what remains by a fifth
+    /// of a second at least.
+    fn detour_outdated(&mut self, goal: &[f64], person: &PersonEstimate) -> Result<bool> {
+        let Some(e) = &self.exec else {
+            return Ok(false);
+        };
+        let remaining = e.trajectory().duration - e.tau();
+        let stop = self.full_stop_time();
+        if self.direct || e.finished() || remaining < 2.0 * stop {
+            return Ok(false);
+        }
+        let q = e.planned_at(0.5 * e.sigma() * stop);
+        let (world, _, _) = self.planning_world(person, &q, goal)?;
+        if !(world.is_valid(&q) && CertifiedMotion::new(&world).is_valid_motion(&q, goal)) {
+            return Ok(false);
+        }
+        let r = self.smoother.retime(
+            &[q.clone(), goal.to_vec()],
+            &JointState::at_rest(&q),
+            &self.planned_limits,
+            self.settings.control_period,
+            &world,
+        )?;
+        Ok(r.status.is_executable() && r.trajectory.duration + stop < remaining - 0.2)
     }
 
     /// One cycle: the person as sensed at this frame, then `duration` seconds of commanded
@@ -452,11 +590,21 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         };
         // The path ahead against where the person can get before the arm could stop.
         let t0 = Instant::now();
+        // Blocked within the reaction and stopping time (at full speed) ahead: brake now.
+        // Blocked farther ahead: go on (the check repeats every cycle, the monitor keeps
+        // the speed safe), so a blockage that clears, or a jittery estimate, costs nothing.
         let mut blocked = match &self.exec {
-            Some(e) if !e.finished() => self.path_blocked(e, person)?,
+            Some(e) if !e.finished() => self
+                .path_blocked(e, person)?
+                .is_some_and(|t| t <= self.horizon() + self.settings.check_stride),
             _ => false,
         };
         times.check_ms = 1e3 * t0.elapsed().as_secs_f64();
+        // On a detour the person no longer forces: brake and go straight.
+        if !blocked && !self.rerouting && self.detour_outdated(&goal, person)? {
+            self.rerouting = true;
+        }
+        blocked |= self.rerouting;
         // Stopped on a blocked path, or without a trajectory: (re)plan from rest.
         let at_goal = self.done();
         let needs_plan = !at_goal
@@ -477,18 +625,21 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
                     }
                 }
             }
+            self.rerouting = false;
         }
         // The monitor's speed scale at the current state.
         let t2 = Instant::now();
         let assessment = match &self.exec {
             Some(e) => {
-                let window = self.settings.ssm.reaction_time + self.full_stop_time();
+                let window = self.horizon();
                 let qd = e.planned_joint_speed(window);
                 let links = self.links_at(&self.state.position)?;
                 let arm_speed = self.point_speed(&links, &self.state.position, &qd)?;
+                let link_velocities = self.link_velocities(e, window)?;
                 Some(self.monitor.assess(&MonitorInput {
                     links: &links,
                     arm_speed,
+                    link_velocities: &link_velocities,
                     stop_time: self.full_stop_time(),
                     person,
                 })?)

@@ -312,6 +312,18 @@ impl Executor {
         self.scale.stop_time(self.sigma)
     }
 
+    /// The planned positions and velocities (at scale 1) at `n + 1` evenly spaced trajectory
+    /// times over the next `window` seconds (the monitor's directed arm speeds).
+    pub fn planned_motion(&self, window: f64, n: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
+        let n = n.max(1);
+        (0..=n)
+            .map(|k| {
+                let [p, v, _] = evaluate(&self.trajectory, self.tau + window * k as f64 / n as f64);
+                (p, v)
+            })
+            .collect()
+    }
+
     /// The largest joint speed along the plan over the next `window` seconds of trajectory
     /// time at scale 1, rad/s per joint (the arm's own speed for `S_r` and `S_s`).
     pub fn planned_joint_speed(&self, window: f64) -> Vec<f64> {

@@ -1,6 +1,8 @@
 //! The safety monitor: how fast the arm may move, given where the person is sensed.
 
+use hct_geom::query::{capsule_cylinder_distance, segment_segment_closest};
 use hct_geom::shape::Capsule;
+use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
@@ -13,8 +15,12 @@ pub struct MonitorInput<'a> {
     /// The arm's link envelopes in the world at its current state, unpadded.
     pub links: &'a [Capsule],
     /// The fastest any point of the arm moves at the planned speed (scale 1) over the next
-    /// reaction and stopping time, m/s.
+    /// reaction and stopping time, m/s (an undirected bound).
     pub arm_speed: f64,
+    /// The velocities of each link's two axis ends (`[a, b]` of `links[i]`, world frame,
+    /// m/s) at the planned speed, at a few times over the next reaction and stopping time:
+    /// one `Vec` per time, one entry per link. Empty: only `arm_speed` is known.
+    pub link_velocities: &'a [Vec<[Vector3<f64>; 2]>],
     /// `T_s`: the time the arm takes to stop from the planned speed, seconds.
     pub stop_time: f64,
     /// The sensed person.
@@ -44,7 +50,11 @@ pub trait SafetyMonitor {
 }
 
 /// Speed and separation monitoring (ISO/TS 15066) against every part of the estimate, each
-/// with its own padding (`Z_d`) and tracked speed (`v_h`).
+/// with its own padding (`Z_d`) and tracked speed (`v_h`), for every pair of an arm link and
+/// a part. With [`SsmSettings::directed`] the speeds are the standard's directed ones along
+/// the line between the pair's nearest axis points: the part's velocity towards the link
+/// (never below the tracked floor) and the fastest velocity of the link's nearest point
+/// towards the part over the next reaction and stopping time.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SsmMonitor {
     /// The terms not taken from the estimate.
@@ -74,15 +84,54 @@ impl SafetyMonitor for SsmMonitor {
             terms: SsmTerms::default(),
         };
         for (i, part) in input.person.parts.iter().enumerate() {
-            let d = input.person.part_clearance(i, input.links, 0.0);
-            out.clearance = out.clearance.min(d);
-            let v_h = s.human_speed_of(part.velocity.map(|v| v.norm()));
-            let k = speed_scale(s, d, v_h, input.arm_speed, input.stop_time);
-            if k < out.speed_scale || (out.binding.is_none() && k < 1.0) {
-                out.speed_scale = k;
-                out.binding = Some(i);
-                out.terms =
-                    protective_distance(s, v_h, k * input.arm_speed, input.stop_time, part.padding);
+            let cyl = &part.cylinder;
+            let (base, end) = (cyl.base, cyl.end());
+            for (l, link) in input.links.iter().enumerate() {
+                let d = capsule_cylinder_distance(link, cyl, part.padding);
+                out.clearance = out.clearance.min(d);
+                // The nearest points of the link's and the part's axes, and the unit
+                // vector from the link towards the part.
+                let (sl, tp) = segment_segment_closest(&link.a, &link.b, &base, &end);
+                let (pl, pp) = (link.a + (link.b - link.a) * sl, base + (end - base) * tp);
+                let gap = pp - pl;
+                let toward = (s.directed && gap.norm() > 1e-9).then(|| gap / gap.norm());
+                let (v_h, v_r) = match toward {
+                    Some(u) => {
+                        let v_h = s.human_speed_of(part.velocity.map(|v| -v.dot(&u)));
+                        let v_r = if input.link_velocities.is_empty() {
+                            input.arm_speed
+                        } else {
+                            input
+                                .link_velocities
+                                .iter()
+                                .filter_map(|vs| vs.get(l))
+                                .map(|[va, vb]| (va * (1.0 - sl) + vb * sl).dot(&u))
+                                .fold(f64::NEG_INFINITY, f64::max)
+                        };
+                        let v_r = if v_r.is_finite() {
+                            v_r
+                        } else {
+                            input.arm_speed
+                        };
+                        (v_h, v_r)
+                    }
+                    None => (
+                        s.human_speed_of(part.velocity.map(|v| v.norm())),
+                        input.arm_speed,
+                    ),
+                };
+                let k = speed_scale(s, d, v_h, v_r, input.stop_time);
+                if k < out.speed_scale || (out.binding.is_none() && k < 1.0) {
+                    out.speed_scale = k;
+                    out.binding = Some(i);
+                    out.terms = protective_distance(
+                        s,
+                        v_h,
+                        k * v_r.max(0.0),
+                        input.stop_time,
+                        part.padding,
+                    );
+                }
             }
         }
         Ok(out)

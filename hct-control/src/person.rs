@@ -63,6 +63,26 @@ impl PersonEstimate {
             .fold(f64::INFINITY, f64::min)
     }
 
+    /// [`part_clearance`](Self::part_clearance) of part `i` moved by `shift` (where it is
+    /// predicted to be).
+    pub fn part_clearance_moved(
+        &self,
+        i: usize,
+        links: &[Capsule],
+        shift: &Vector3<f64>,
+        grow: f64,
+    ) -> f64 {
+        let p = &self.parts[i];
+        let cylinder = Cylinder {
+            base: p.cylinder.base + shift,
+            ..p.cylinder
+        };
+        links
+            .iter()
+            .map(|l| capsule_cylinder_distance(l, &cylinder, p.padding + grow))
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Each part as a capsule containing its cylinder grown by its padding (a planner's
     /// obstacle).
     pub fn capsules(&self) -> Vec<Capsule> {

@@ -16,7 +16,10 @@
 //! * `Z_r`: the arm's position uncertainty.
 //!
 //! [`speed_scale`] inverts it: the largest fraction of the planned speed at which the
-//! separation stays above `S_p`.
+//! separation stays above `S_p`. The standard's `v_h` and `v_r` are *directed* speeds (each
+//! towards the other); with [`SsmSettings::directed`] the monitor takes them along the line
+//! between a link's and a part's nearest points, so an arm moving away from a part
+//! (`v_r < 0`) may go on while the part has not reached it.
 
 use serde::{Deserialize, Serialize};
 
@@ -36,6 +39,11 @@ pub struct SsmSettings {
     pub intrusion: f64,
     /// `Z_r`, metres.
     pub robot_uncertainty: f64,
+    /// Whether `v_h` and `v_r` are ISO/TS 15066's *directed* speeds (each part's speed
+    /// towards the arm's nearest point, the arm's towards the part) rather than the
+    /// speeds' magnitudes. Directed, a part walking away does not stop the arm, and the
+    /// arm may move away from a part closer than `S_p`.
+    pub directed: bool,
 }
 
 impl Default for SsmSettings {
@@ -46,6 +54,7 @@ impl Default for SsmSettings {
             reaction_time: 0.12,
             intrusion: 0.02,
             robot_uncertainty: 0.005,
+            directed: true,
         }
     }
 }
@@ -117,7 +126,18 @@ pub fn protective_distance(s: &SsmSettings, v_h: f64, v_r: f64, t_s: f64, z_d: f
 /// (`clearance` is measured to the padded part, so `Z_d` is already in it). `S_p` is affine
 /// in `σ`: `σ = (clearance − S_h − C − Z_r) / (v_r (T_r + T_s/2))`, clamped; with the arm not
 /// moving (`v_r = 0`) it is 1 when the rest of `S_p` fits and 0 when it does not.
+///
+/// A negative `v_r` is a directed speed *away* from the part: moving away only grows the
+/// separation, faster than stopping would, so it is allowed at full speed while the
+/// clearance exceeds `C + Z_r` (the part has not reached the arm), whatever `S_h`.
 pub fn speed_scale(s: &SsmSettings, clearance: f64, v_h: f64, v_r: f64, t_s: f64) -> f64 {
+    if v_r < 0.0 {
+        return if clearance > s.intrusion + s.robot_uncertainty {
+            1.0
+        } else {
+            0.0
+        };
+    }
     let fixed = v_h * (s.reaction_time + t_s) + s.intrusion + s.robot_uncertainty;
     let per_speed = v_r * (s.reaction_time + 0.5 * t_s);
     let room = clearance - fixed;
@@ -145,6 +165,9 @@ mod tests {
             t_r in 0.0f64..0.3,
         ) {
             let s = SsmSettings { reaction_time: t_r, ..SsmSettings::default() };
+            // Moving away: allowed exactly while the part has not reached the arm.
+            let away = speed_scale(&s, d, v_h, -v_r - 1e-6, t_s);
+            prop_assert_eq!(away, if d > s.intrusion + s.robot_uncertainty { 1.0 } else { 0.0 });
             let k = speed_scale(&s, d, v_h, v_r, t_s);
             prop_assert!((0.0..=1.0).contains(&k));
             let sp = protective_distance(&s, v_h, k * v_r, t_s, 0.0).total();

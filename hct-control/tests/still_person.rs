@@ -1,6 +1,7 @@
-//! The controller against a person standing still: the commanded arm never enters the
-//! padded estimate, keeps the ISO/TS 15066 separation whenever it moves, and every
-//! commanded sample is within the joint limits.
+//! The controller against a person standing still: the commanded arm never comes closer to
+//! the padded estimate than the part of ISO/TS 15066's `S_p` that no arm speed removes
+//! (`S_h + C + Z_r`; nor closer than it started), and every commanded sample is within the
+//! joint limits.
 
 use hct_control::{
     world_at_rest, Controller, ControllerSettings, PersonEstimate, PersonPart, SsmMonitor,
@@ -70,6 +71,14 @@ fn a_still_person_is_never_entered_and_limits_hold() {
             }
         };
         c.set_goal(&down).unwrap();
+        // S_p's part that no arm speed removes, for a still part (tracked at the floor
+        // speed): the arm never comes closer to it than that, nor closer than it started.
+        let s = settings.ssm;
+        let band = s.tracked_speed_floor * (s.reaction_time + c.full_stop_time())
+            + s.intrusion
+            + s.robot_uncertainty;
+        let start = person.part_clearance(0, &c.links_at(&up).unwrap(), 0.0);
+        let least = band.min(start) - 0.005;
         let dt = c.settings().control_period;
         let mut prev = c.state().clone();
         for _ in 0..80 {
@@ -78,8 +87,9 @@ fn a_still_person_is_never_entered_and_limits_hold() {
                 let links = c.links_at(&s.position).unwrap();
                 let d = person.part_clearance(0, &links, 0.0);
                 assert!(
-                    d > 0.0,
-                    "trial {trial}: the arm entered the padded estimate ({d})"
+                    d > least,
+                    "trial {trial}: the arm came within {d} of the padded estimate, S_p's \
+                     still-person part is {band}, it started {start} away"
                 );
                 for j in 0..6 {
                     assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
@@ -92,12 +102,6 @@ fn a_still_person_is_never_entered_and_limits_hold() {
                 }
                 prev = s.clone();
             }
-            if let Some(a) = r.assessment {
-                // Moving at scale σ > 0 only with the clearance S_p asks for at σ.
-                if a.speed_scale > 0.0 {
-                    assert!(a.clearance >= a.terms.total() - a.terms.z_d - 1e-9);
-                }
-            }
             if c.done() {
                 reached += 1;
                 break;
@@ -109,4 +113,71 @@ fn a_still_person_is_never_entered_and_limits_hold() {
         reached * 2 >= trials,
         "only {reached} of {trials} reached the goal"
     );
+}
+
+proptest::proptest! {
+    #![proptest_config(proptest::prelude::ProptestConfig { cases: 24, ..Default::default() })]
+
+    /// A still part anywhere in the arm's workspace (any position, direction, size and
+    /// padding): whatever the monitor, the path check and the planner decide, the commanded
+    /// arm never comes closer to the padded part than `S_h + C + Z_r`, nor closer than it
+    /// started.
+    #[test]
+    fn a_still_part_anywhere_is_kept_at_the_protective_distance(
+        x in -0.9f64..0.9, y in -0.9f64..0.9, z in 0.0f64..1.4,
+        ax in -1.0f64..1.0, ay in -1.0f64..1.0, az in -1.0f64..1.0,
+        radius in 0.03f64..0.12, length in 0.05f64..0.5, padding in 0.0f64..0.2,
+        seed in 0u64..1000,
+    ) {
+        let deg = |v: [f64; 6]| v.iter().map(|d| d.to_radians()).collect::<Vec<_>>();
+        let up = deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
+        let down = deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+        let limits = KinematicLimits::uniform(6, 1.57, 6.0, 60.0);
+        let settings = ControllerSettings::default();
+        let world = world_at_rest(Robot::jaka_zu7().unwrap(), Vec::new(), &up).unwrap();
+        let mut c = Controller::new(
+            world,
+            Isometry3::identity(),
+            limits,
+            &up,
+            RrtConnect { params: RrtConnectParams { seed, ..Default::default() } },
+            SepticSmoother,
+            SsmMonitor::new(settings.ssm).unwrap(),
+            settings,
+        )
+        .unwrap();
+        let axis = Vector3::new(ax, ay, az);
+        proptest::prop_assume!(axis.norm() > 0.1);
+        let person = PersonEstimate {
+            time: 0.0,
+            parts: vec![PersonPart {
+                cylinder: Cylinder {
+                    base: nalgebra::Point3::new(x, y, z),
+                    axis: Unit::new_normalize(axis),
+                    radius,
+                    length,
+                },
+                padding,
+                velocity: Some(Vector3::zeros()),
+            }],
+        };
+        let start = person.part_clearance(0, &c.links_at(&up).unwrap(), 0.0);
+        proptest::prop_assume!(start > 0.0);
+        let s = settings.ssm;
+        let band = s.tracked_speed_floor * (s.reaction_time + c.full_stop_time())
+            + s.intrusion
+            + s.robot_uncertainty;
+        let least = band.min(start) - 0.005;
+        c.set_goal(&down).unwrap();
+        for _ in 0..40 {
+            let r = c.cycle(&person, 0.1).unwrap();
+            for q in &r.samples {
+                let d = person.part_clearance(0, &c.links_at(&q.position).unwrap(), 0.0);
+                proptest::prop_assert!(d > least, "came within {} (band {}, start {})", d, band, start);
+            }
+            if c.done() {
+                break;
+            }
+        }
+    }
 }

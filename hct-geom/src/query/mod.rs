@@ -4,7 +4,7 @@
 //!
 //! | query | function |
 //! |---|---|
-//! | segment–segment distance | [`segment_segment_distance`] |
+//! | segment–segment distance, closest points | [`segment_segment_distance`], [`segment_segment_closest`] |
 //! | segment–box distance | [`segment_box_distance`] |
 //! | capsule–capsule, point–capsule | [`Capsule::distance`](crate::shape::Capsule::distance), [`Capsule::signed_distance`](crate::shape::Capsule::signed_distance) (on the segment kernels) |
 //! | capsule–solid, capsule–cylinder | [`capsule_solid_distance`], [`capsule_cylinder_distance`] (convex minimisation along the axis: [`segment_min`]) |
@@ -17,4 +17,4 @@ mod segment;
 
 pub use convex::{capsule_cylinder_distance, capsule_solid_distance, segment_min};
 pub use ray::ray_capped_cylinder;
-pub use segment::{segment_box_distance, segment_segment_distance};
+pub use segment::{segment_box_distance, segment_segment_closest, segment_segment_distance};

@@ -1,6 +1,7 @@
 //! One avoidance trial per phase of the embedded avoidance scene for one visual system
 //! (the closed loop, work in progress for issue 15):
-//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED]`.
+//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED] [PHASE]` (all
+//! phases unless `PHASE`, an index, is given).
 
 use hct_cli::avoid::run_avoidance_trial;
 use hct_cli::experiment::{trial_seed, VisualSystem};
@@ -12,7 +13,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let sys = args.next().unwrap_or_else(|| "multi-fixed".into());
     let seed: u64 = args.next().map_or(Ok(1), |s| s.parse())?;
     let system = VisualSystem::by_name(&sys, &base).ok_or(format!("unknown system `{sys}`"))?;
+    let only: Option<usize> = args.next().map(|p| p.parse()).transpose()?;
     for ph in 0..hct_cli::avoid::phase_names(&base).len() {
+        if only.is_some_and(|o| o != ph) {
+            continue;
+        }
         let t = std::time::Instant::now();
         let s = trial_seed(seed, ph as u64);
         let r = run_avoidance_trial(&base, ph, &system, 0, s, &Default::default())?;

@@ -30,6 +30,7 @@ fn main() {
             detections: dets,
             keypoints: kf,
             body,
+            ..
         } = perception.step(&f, &prev).unwrap();
         // Fused keypoint error in mm, "-" when not fused.
         let fused_mm = |k: &Keypoint| {

@@ -74,10 +74,13 @@ pub struct AvoidanceRecord {
     pub replans: usize,
     /// The end effector's path length, m.
     pub ee_path_m: f64,
-    /// Latency of a sense-to-command cycle (perception, gaze, control), median, ms.
+    /// Latency of a sense-to-command cycle (perception without the 2D keypoint detector,
+    /// tracking, gaze, monitor, path check, a replan when one happens, retiming), median, ms.
     pub cycle_ms_p50: f64,
     /// … its 99th percentile, ms.
     pub cycle_ms_p99: f64,
+    /// Every cycle's latency (as `cycle_ms_p50` counts it), ms.
+    pub cycle_ms: Vec<f64>,
     /// Mean milliseconds per cycle by stage.
     pub stage_ms: StageMs,
     /// The end effector's `[y, z]` at every frame.
@@ -91,7 +94,10 @@ pub struct AvoidanceRecord {
 /// Mean milliseconds per cycle by stage.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct StageMs {
-    /// Perception (simulated detector, keypoints, keyparts, tree, padding).
+    /// The 2D keypoint detector (the simulated network; outside the latency budget).
+    pub detector: f64,
+    /// Perception without the detector (heatmap decoding, lifting, fusion, keyparts, tree,
+    /// padding).
     pub perception: f64,
     /// The tracker.
     pub tracking: f64,
@@ -217,7 +223,8 @@ pub fn run_avoidance_trial(
         let frame = cell.step_with_arm(&pending, Some(&q))?;
         let t_cycle = Instant::now();
         let perceived = perception.step(&frame, &previous)?;
-        let t_perc = t_cycle.elapsed().as_secs_f64();
+        let t_det = perceived.detector_seconds;
+        let t_perc = t_cycle.elapsed().as_secs_f64() - t_det;
         let t1 = Instant::now();
         let person = match &perceived.body.estimate {
             Some(est) => {
@@ -296,6 +303,7 @@ pub fn run_avoidance_trial(
         let times = report.times;
         let control_ms = times.monitor_ms + times.check_ms + times.plan_ms + times.retime_ms;
         cycles.push(1e3 * (t_perc + t_track + t_g) + control_ms);
+        stage.detector += 1e3 * t_det;
         stage.perception += 1e3 * t_perc;
         stage.tracking += 1e3 * t_track;
         stage.gaze += 1e3 * t_g;
@@ -310,6 +318,7 @@ pub fn run_avoidance_trial(
     }
     let n = cycles.len().max(1) as f64;
     for v in [
+        &mut stage.detector,
         &mut stage.perception,
         &mut stage.tracking,
         &mut stage.gaze,
@@ -339,6 +348,7 @@ pub fn run_avoidance_trial(
         ee_path_m: ee_path,
         cycle_ms_p50: quantile(&cycles, 0.5).unwrap_or(0.0),
         cycle_ms_p99: quantile(&cycles, 0.99).unwrap_or(0.0),
+        cycle_ms: cycles,
         stage_ms: stage,
         ee_yz,
         separation,
@@ -409,6 +419,23 @@ pub fn write_report(
             p99,
         );
     }
+    let all: Vec<f64> = records
+        .iter()
+        .flat_map(|r| r.cycle_ms.iter().copied())
+        .collect();
+    if let (Some(p50), Some(p99)) = (quantile(&all, 0.5), quantile(&all, 0.99)) {
+        let _ = writeln!(
+            md,
+            "\nSense-to-command latency over every cycle (without the 2D keypoint detector): \
+             p50 {p50:.1} ms, p99 {p99:.1} ms (target 5 / 20 ms). At ISO 13855's 1.6 m/s \
+             (2.0 m/s for a reaching hand) that latency costs {:.0}–{:.0} mm of separation at \
+             the p50 and {:.0}–{:.0} mm at the p99.",
+            1.6 * p50,
+            2.0 * p50,
+            1.6 * p99,
+            2.0 * p99
+        );
+    }
     let _ = writeln!(md, "\n## Trials\n");
     let _ = writeln!(
         md,
@@ -435,16 +462,17 @@ pub fn write_report(
     let _ = writeln!(md, "\n## Mean milliseconds per cycle by stage\n");
     let _ = writeln!(
         md,
-        "| system | perception | tracking | gaze | monitor | path check | planning | retiming |"
+        "| system | detector (outside the budget) | perception | tracking | gaze | monitor | path check | planning | retiming |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
     for sys in &systems {
         let rs: Vec<&AvoidanceRecord> = records.iter().filter(|r| r.system == *sys).collect();
         let m =
             |f: fn(&StageMs) -> f64| mean(&rs.iter().map(|r| f(&r.stage_ms)).collect::<Vec<_>>());
         let _ = writeln!(
             md,
-            "| {sys} | {:.2} | {:.3} | {:.2} | {:.3} | {:.3} | {:.2} | {:.3} |",
+            "| {sys} | {:.2} | {:.2} | {:.3} | {:.2} | {:.3} | {:.3} | {:.2} | {:.3} |",
+            m(|s| s.detector),
             m(|s| s.perception),
             m(|s| s.tracking),
             m(|s| s.gaze),

@@ -382,6 +382,9 @@ pub struct Perceived {
     pub keypoints: hct_core::pipeline::KeypointFrame,
     /// The keypart stage.
     pub body: hct_core::pipeline::BodyFrame,
+    /// Seconds the 2D keypoint detector took (the simulated network; what the latency
+    /// budget excludes).
+    pub detector_seconds: f64,
 }
 
 impl Perception {
@@ -438,9 +441,11 @@ impl Perception {
         previous: &BodyState,
     ) -> Result<Perceived, TrialError> {
         self.detector.model.set_truth(&frame.truth);
+        let t0 = std::time::Instant::now();
         let detections = (0..frame.frames.len())
             .map(|i| self.detector.detect(i, &frame.frames[i]))
             .collect::<Result<Vec<_>, _>>()?;
+        let detector_seconds = t0.elapsed().as_secs_f64();
         let views: Vec<CameraView<'_>> = frame
             .frames
             .iter()
@@ -482,6 +487,7 @@ impl Perception {
             detections,
             keypoints,
             body,
+            detector_seconds,
         })
     }
 }

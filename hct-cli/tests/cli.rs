@@ -165,15 +165,33 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         ee_path_m: 0.6,
         cycle_ms_p50: 3.0,
         cycle_ms_p99: 9.0,
+        cycle_ms: vec![3.0, 9.0],
         stage_ms: Default::default(),
         ee_yz: vec![[0.0, 1.0]],
         separation: vec![[0.0, 0.2]],
         wrist: [0.6, 0.1, 1.2],
     };
     let out = out_dir("avoid-report");
-    hct_cli::avoid::write_report(&out, &[record], "hct avoid").unwrap();
+    hct_cli::avoid::write_report(&out, std::slice::from_ref(&record), "hct avoid").unwrap();
     let md = std::fs::read_to_string(out.join("avoidance.md")).unwrap();
     assert!(md.contains("| multi-active | 1/1 | 12 | 0 |"), "{md}");
+    assert!(md.contains("p50 3.0 ms, p99 9.0 ms"), "{md}");
+    // Plain `hct` adds the records to the recognition's results.json and report.
+    std::fs::write(
+        out.join("results.json"),
+        r#"{"command": "hct", "trials": [], "avoidance": []}"#,
+    )
+    .unwrap();
+    std::fs::write(out.join("report.md"), "# hct\n").unwrap();
+    hct_cli::avoid::merge_into_results(&out, std::slice::from_ref(&record)).unwrap();
+    let merged: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("results.json")).unwrap()).unwrap();
+    assert_eq!(merged["avoidance"][0]["phase"], "pick_descent");
+    assert!(std::fs::read_to_string(out.join("report.md"))
+        .unwrap()
+        .contains("avoidance.md"));
+    std::fs::write(out.join("results.json"), "[]").unwrap();
+    assert!(hct_cli::avoid::merge_into_results(&out, &[record]).is_err());
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("avoidance.json")).unwrap())
             .unwrap();

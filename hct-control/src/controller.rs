@@ -408,7 +408,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
                     .caps
                     .get(i)
                     .map_or(f64::INFINITY, |c| c - self.settings.planning_clearance);
-                if person.part_clearance_moved(i, &links, &shift, grow.min(cap)) < 0.0 {
+                if !person.part_clear_of(i, &links, &shift, grow.min(cap)) {
                     return Ok(Some(ahead));
                 }
             }

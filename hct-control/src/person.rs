@@ -63,24 +63,32 @@ impl PersonEstimate {
             .fold(f64::INFINITY, f64::min)
     }
 
-    /// [`part_clearance`](Self::part_clearance) of part `i` moved by `shift` (where it is
-    /// predicted to be).
-    pub fn part_clearance_moved(
+    /// Whether part `i`, moved by `shift` (where it is predicted to be) and grown by `grow`,
+    /// keeps clear of every one of `links` ([`part_clearance`](Self::part_clearance) of the
+    /// moved part ≥ 0), deciding with the closed-form distance to
+    /// the capsule that contains the grown part wherever that suffices and with the exact
+    /// cylinder distance only near it.
+    pub fn part_clear_of(
         &self,
         i: usize,
         links: &[Capsule],
         shift: &Vector3<f64>,
         grow: f64,
-    ) -> f64 {
+    ) -> bool {
         let p = &self.parts[i];
         let cylinder = Cylinder {
             base: p.cylinder.base + shift,
             ..p.cylinder
         };
-        links
-            .iter()
-            .map(|l| capsule_cylinder_distance(l, &cylinder, p.padding + grow))
-            .fold(f64::INFINITY, f64::min)
+        let pad = p.padding + grow;
+        let hull = Capsule {
+            a: cylinder.base,
+            b: cylinder.end(),
+            radius: (cylinder.radius + pad).max(0.0),
+        };
+        links.iter().all(|l| {
+            l.distance(&hull) >= 0.0 || capsule_cylinder_distance(l, &cylinder, pad) >= 0.0
+        })
     }
 
     /// Each part as a capsule containing its cylinder grown by its padding (a planner's

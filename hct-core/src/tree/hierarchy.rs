@@ -262,6 +262,43 @@ fn torso_from_keypoints(
     ))
 }
 
+/// Extension (issue 15): the torso frame when only one end of it was fused — the shoulders
+/// without a hip (hips behind a table or an arm) or the hips without a shoulder: the
+/// previous frame's orientation, placed so that the seen end is where the model puts it
+/// (the torso hangs from the shoulders it was last seen hanging from). `None` when neither
+/// end or both were fused ([`torso_from_keypoints`] decides those).
+fn torso_from_one_end(
+    model: &BodyModel,
+    kp: &[Option<Point3<f64>>; Keypoint::COUNT],
+    previous: &BodyState,
+) -> Result<Option<Isometry3<f64>>> {
+    use Keypoint::*;
+    let g = |k: Keypoint| kp[k.index()];
+    let top = mid(g(LeftShoulder), g(RightShoulder));
+    let bottom = mid(g(LeftHip), g(RightHip));
+    let (seen, pair) = match (top, bottom) {
+        (Some(t), None) => (t, [LeftShoulder, RightShoulder]),
+        (None, Some(b)) => (b, [LeftHip, RightHip]),
+        _ => return Ok(None),
+    };
+    let pose = model.forward_kinematics(previous)?;
+    let kp_prev = |k: Keypoint| pose.keypoint(k);
+    // Where the previous pose had the seen end: both keypoints of the pair if both were
+    // fused now, else the one that was.
+    let end_prev = match (g(pair[0]), g(pair[1])) {
+        (Some(_), Some(_)) => nalgebra::center(&kp_prev(pair[0]), &kp_prev(pair[1])),
+        (Some(_), None) => kp_prev(pair[0]),
+        _ => kp_prev(pair[1]),
+    };
+    let rotation = crate::body::torso_rotation(previous.torso_rotation);
+    let centre_prev = Point3::from(previous.torso_position);
+    let centre = seen - (end_prev - centre_prev);
+    Ok(Some(Isometry3::from_parts(
+        Translation3::from(centre.coords),
+        rotation,
+    )))
+}
+
 /// Where the keypoints say a child's axis points (world), if they say.
 fn child_direction(
     part: Keypart,
@@ -300,7 +337,11 @@ pub fn predict_state(
     limits: &BodyJointLimits,
 ) -> Result<BodyState> {
     let mut state = previous.clone();
-    if let Some(torso) = torso_from_keypoints(keypoints, previous) {
+    let torso = match torso_from_keypoints(keypoints, previous) {
+        Some(t) => Some(t),
+        None => torso_from_one_end(model, keypoints, previous)?,
+    };
+    if let Some(torso) = torso {
         state.torso_position = torso.translation.vector;
         let (rx, ry, rz) = torso.rotation.euler_angles();
         state.torso_rotation = Vector3::new(rx, ry, rz);
@@ -812,8 +853,12 @@ pub fn estimate_tree(
         } else {
             clouds
         };
-    let Some(torso0) = torso_from_keypoints(keypoints, previous) else {
-        return Ok(None);
+    let torso0 = match torso_from_keypoints(keypoints, previous) {
+        Some(t) => t,
+        None => match torso_from_one_end(model, keypoints, previous)? {
+            Some(t) => t,
+            None => return Ok(None),
+        },
     };
     let mut state = previous.clone();
     let mut parts = [PartOutcome::without_registration(PartStatus::Absent, 0); Keypart::COUNT];
@@ -940,6 +985,62 @@ mod tests {
         // The arms keep their angles relative to the torso (no standing rule for them).
         let arm = pose.cylinder(Keypart::LeftUpperArm).axis;
         assert!(arm.z > -0.9, "{arm:?}");
+    }
+
+    #[test]
+    fn a_torso_seen_at_one_end_hangs_from_it_at_the_previous_orientation() {
+        let model = BodyModel::default();
+        let truth = BodyState {
+            torso_position: Vector3::new(1.2, 0.1, 1.1),
+            torso_rotation: Vector3::new(0.1, 0.4, 3.0),
+            ..BodyState::default()
+        };
+        let kp = model.forward_kinematics(&truth).unwrap().keypoints;
+        // The previous frame: the same orientation, 20 cm elsewhere.
+        let previous = BodyState {
+            torso_position: truth.torso_position + Vector3::new(0.2, -0.1, 0.05),
+            ..truth.clone()
+        };
+        for (drop, keep) in [
+            (
+                [Keypoint::LeftHip, Keypoint::RightHip],
+                Keypoint::LeftShoulder,
+            ),
+            (
+                [Keypoint::LeftShoulder, Keypoint::RightShoulder],
+                Keypoint::LeftHip,
+            ),
+        ] {
+            for one in [false, true] {
+                let mut seen: [Option<Point3<f64>>; Keypoint::COUNT] =
+                    std::array::from_fn(|i| Some(kp[i]));
+                for k in drop {
+                    seen[k.index()] = None;
+                }
+                if one {
+                    // Only one keypoint of the seen end.
+                    let other = Keypoint::ALL[keep.index() + 1];
+                    seen[other.index()] = None;
+                }
+                assert!(torso_from_keypoints(&seen, &previous).is_none());
+                let t = torso_from_one_end(&model, &seen, &previous)
+                    .unwrap()
+                    .unwrap();
+                assert!((t.translation.vector - truth.torso_position).norm() < 1e-9);
+                let r = crate::body::torso_rotation(truth.torso_rotation);
+                assert!(t.rotation.angle_to(&r) < 1e-9);
+            }
+        }
+        // Neither end, or both: not this rule's case.
+        assert!(
+            torso_from_one_end(&model, &[None; Keypoint::COUNT], &previous)
+                .unwrap()
+                .is_none()
+        );
+        let all: [Option<Point3<f64>>; Keypoint::COUNT] = std::array::from_fn(|i| Some(kp[i]));
+        assert!(torso_from_one_end(&model, &all, &previous)
+            .unwrap()
+            .is_none());
     }
 
     #[test]

@@ -176,6 +176,8 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
     let md = std::fs::read_to_string(out.join("avoidance.md")).unwrap();
     assert!(md.contains("| multi-active | 1/1 | 12 | 0 |"), "{md}");
     assert!(md.contains("p50 3.0 ms, p99 9.0 ms"), "{md}");
+    let svg = std::fs::read_to_string(out.join("avoidance.svg")).unwrap();
+    assert!(svg.contains("<circle") && svg.contains("<polyline"), "{svg}");
     // Plain `hct` adds the records to the recognition's results.json and report.
     std::fs::write(
         out.join("results.json"),

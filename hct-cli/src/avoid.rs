@@ -62,6 +62,12 @@ pub struct AvoidanceRecord {
     pub success: bool,
     /// Any contact with the true person.
     pub contact: bool,
+    /// Contact while the arm moved (a joint faster than 1 µrad/s at the sample); a contact
+    /// that is not one of these is the person moving into the arm at rest, which speed and
+    /// separation monitoring permits (ISO/TS 15066 5.5.4) and the experiment still counts.
+    pub contact_moving: bool,
+    /// The largest joint speed at any contact sample, rad/s (0 without contact).
+    pub contact_joint_speed: f64,
     /// The least distance between the arm and the true person, m.
     pub min_true_separation_m: f64,
     /// The unobstructed phase's duration, s.
@@ -74,6 +80,9 @@ pub struct AvoidanceRecord {
     pub replans: usize,
     /// The end effector's path length, m.
     pub ee_path_m: f64,
+    /// The largest `|velocity|`, `|acceleration|` and `|jerk|` (finite difference) of any
+    /// joint over the executed samples, as fractions of the arm's limits.
+    pub limit_ratio: [f64; 3],
     /// Latency of a sense-to-command cycle (perception without the 2D keypoint detector,
     /// tracking, gaze, monitor, path check, a replan when one happens, retiming), median, ms.
     pub cycle_ms_p50: f64,
@@ -211,11 +220,14 @@ pub fn run_avoidance_trial(
     let mut stage = StageMs::default();
     let mut cycles = Vec::new();
     let (mut contact, mut min_sep) = (false, f64::INFINITY);
+    let (mut moving_contact, mut contact_speed) = (false, 0.0f64);
     let mut completed = None;
     let mut goal_set = false;
     let mut ee_yz = Vec::new();
     let mut separation = Vec::new();
     let mut ee_path = 0.0;
+    let mut limit_ratio = [0.0f64; 3];
+    let mut last_sample: Option<hct_plan::JointState> = None;
     let mut last_ee: Option<nalgebra::Point3<f64>> = None;
     let ee_of = |links: &[hct_geom::shape::Capsule]| links.last().map(|c| c.a);
     while cell.next_time() <= deadline + 0.5 && cell.next_time() < scene.duration {
@@ -266,6 +278,22 @@ pub fn run_avoidance_trial(
             let d = true_separation(&links, &cell.person_shapes_at(t)?);
             min_sep = f64::min(min_sep, d);
             contact |= d <= 0.0;
+            if d <= 0.0 {
+                let speed = s.velocity.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                contact_speed = contact_speed.max(speed);
+                moving_contact |= speed > 1e-6;
+            }
+            // The executed sample against the arm's limits (jerk by finite difference).
+            for j in 0..s.position.len() {
+                limit_ratio[0] = limit_ratio[0].max(s.velocity[j].abs() / limits.velocity[j]);
+                limit_ratio[1] =
+                    limit_ratio[1].max(s.acceleration[j].abs() / limits.acceleration[j]);
+                if let Some(prev) = &last_sample {
+                    let jerk = (s.acceleration[j] - prev.acceleration[j]) / period;
+                    limit_ratio[2] = limit_ratio[2].max(jerk.abs() / limits.jerk[j]);
+                }
+            }
+            last_sample = Some(s.clone());
             if let Some(p) = ee_of(&links) {
                 if let Some(l) = last_ee {
                     ee_path += (p - l).norm();
@@ -338,6 +366,8 @@ pub fn run_avoidance_trial(
         height: cell.motion().height(),
         success: !contact && in_time,
         contact,
+        contact_moving: moving_contact,
+        contact_joint_speed: contact_speed,
         min_true_separation_m: min_sep,
         nominal_s: nominal,
         completed_s: completed,
@@ -346,6 +376,7 @@ pub fn run_avoidance_trial(
             .max(0.0),
         replans: controller.replans(),
         ee_path_m: ee_path,
+        limit_ratio,
         cycle_ms_p50: quantile(&cycles, 0.5).unwrap_or(0.0),
         cycle_ms_p99: quantile(&cycles, 0.99).unwrap_or(0.0),
         cycle_ms: cycles,
@@ -390,9 +421,9 @@ pub fn write_report(
     );
     let _ = writeln!(
         md,
-        "| system | success | paper (of 12) | contacts | least true separation (m) | time lost mean (s) | replans mean | EE path mean (m) | cycle p50 / p99 (ms) |"
+        "| system | success | paper (of 12) | contacts | of which the arm moving | least true separation (m) | time lost mean (s) | replans mean | EE path mean (m) | cycle p50 / p99 (ms) |"
     );
-    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
     for sys in &systems {
         let rs: Vec<&AvoidanceRecord> = records.iter().filter(|r| r.system == *sys).collect();
@@ -408,10 +439,11 @@ pub fn write_report(
         let p99 = rs.iter().map(|r| r.cycle_ms_p99).fold(0.0, f64::max);
         let _ = writeln!(
             md,
-            "| {sys} | {}/{} | {paper} | {} | {least:.3} | {:.2} | {:.1} | {:.2} | {:.1} / {:.1} |",
+            "| {sys} | {}/{} | {paper} | {} | {} | {least:.3} | {:.2} | {:.1} | {:.2} | {:.1} / {:.1} |",
             rs.iter().filter(|r| r.success).count(),
             rs.len(),
             rs.iter().filter(|r| r.contact).count(),
+            rs.iter().filter(|r| r.contact_moving).count(),
             mean(&rs.iter().map(|r| r.time_lost_s).collect::<Vec<_>>()),
             mean(&rs.iter().map(|r| r.replans as f64).collect::<Vec<_>>()),
             mean(&rs.iter().map(|r| r.ee_path_m).collect::<Vec<_>>()),

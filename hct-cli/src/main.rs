@@ -333,11 +333,12 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     for system in &resolved {
         let rs: Vec<_> = records.iter().filter(|r| r.system == system.name).collect();
         println!(
-            "{:<14} success {}/{}  contacts {}",
+            "{:<14} success {}/{}  contacts {} (the arm moving in {})",
             system.name,
             rs.iter().filter(|r| r.success).count(),
             rs.len(),
-            rs.iter().filter(|r| r.contact).count()
+            rs.iter().filter(|r| r.contact).count(),
+            rs.iter().filter(|r| r.contact_moving).count()
         );
     }
     let command = std::env::args().collect::<Vec<_>>().join(" ");

@@ -1,7 +1,8 @@
 //! The closed loop against the TRUE person: one seeded trial per phase of the avoidance
 //! scene, multi-active, half resolution. Fails on any contact (the arm's envelopes against
-//! the simulator's body shapes at every control sample), and checks that the records are
-//! the loop's (the arm moved, the controller planned, every cycle was timed).
+//! the simulator's body shapes at every control sample) and on any executed sample outside
+//! the arm's velocity, acceleration and jerk limits, and checks that the records are the
+//! loop's (the arm moved, every cycle was timed).
 
 use hct_cli::avoid::{phase_names, run_avoidance_trial};
 use hct_cli::experiment::{trial_seed, VisualSystem};
@@ -25,6 +26,12 @@ fn no_contact_with_the_true_person_in_any_phase() {
             r.min_true_separation_m
         );
         assert!(r.cycle_ms_p50 > 0.0 && r.cycle_ms_p99 >= r.cycle_ms_p50);
+        // Every executed sample within the joint limits (jerk by finite difference).
+        let [v, a, j] = r.limit_ratio;
+        assert!(
+            v <= 1.0 + 1e-6 && a <= 1.0 + 1e-6 && j <= 1.05,
+            "{name}: limits exceeded, v {v} a {a} j {j}"
+        );
         assert!(!r.separation.is_empty() && r.separation.len() == r.ee_yz.len());
         assert!(
             r.success

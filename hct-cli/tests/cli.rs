@@ -157,12 +157,15 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         height: 1.7,
         success: true,
         contact: false,
+        contact_moving: false,
+        contact_joint_speed: 0.0,
         min_true_separation_m: 0.2,
         nominal_s: 2.0,
         completed_s: Some(2.5),
         time_lost_s: 0.5,
         replans: 1,
         ee_path_m: 0.6,
+        limit_ratio: [0.5, 0.5, 0.5],
         cycle_ms_p50: 3.0,
         cycle_ms_p99: 9.0,
         cycle_ms: vec![3.0, 9.0],
@@ -174,10 +177,13 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
     let out = out_dir("avoid-report");
     hct_cli::avoid::write_report(&out, std::slice::from_ref(&record), "hct avoid").unwrap();
     let md = std::fs::read_to_string(out.join("avoidance.md")).unwrap();
-    assert!(md.contains("| multi-active | 1/1 | 12 | 0 |"), "{md}");
+    assert!(md.contains("| multi-active | 1/1 | 12 | 0 | 0 |"), "{md}");
     assert!(md.contains("p50 3.0 ms, p99 9.0 ms"), "{md}");
     let svg = std::fs::read_to_string(out.join("avoidance.svg")).unwrap();
-    assert!(svg.contains("<circle") && svg.contains("<polyline"), "{svg}");
+    assert!(
+        svg.contains("<circle") && svg.contains("<polyline"),
+        "{svg}"
+    );
     // Plain `hct` adds the records to the recognition's results.json and report.
     std::fs::write(
         out.join("results.json"),

@@ -352,21 +352,15 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
 const SHORT_DURATION: f64 = 12.0;
 
 /// Plain `hct` (the README's main command): the recognition experiment on the first
-/// [`SHORT_DURATION`] seconds of each scene, then a short avoidance experiment (multi-active, one trial per phase, half
-/// resolution) into the same report, its records added to `results.json` as `avoidance`.
+/// [`SHORT_DURATION`] seconds of each scene, then a short avoidance experiment
+/// (multi-active, one trial per phase) into the same report, its records added to
+/// `results.json` as `avoidance`.
 fn run_both() -> Result<(), String> {
     run(true)?;
     let out = PathBuf::from("target/hct-report");
-    let argv: Vec<String> = [
-        "--system",
-        "multi-active",
-        "--resolution-scale",
-        "0.5",
-        "--out",
-        "target/hct-report",
-    ]
-    .map(String::from)
-    .to_vec();
+    let argv: Vec<String> = ["--system", "multi-active", "--out", "target/hct-report"]
+        .map(String::from)
+        .to_vec();
     let records = run_avoid(&argv)?;
     hct_cli::avoid::merge_into_results(&out, &records)
         .map_err(|e| format!("cannot add the avoidance to {}: {e}", out.display()))

@@ -284,13 +284,18 @@ pub fn run_avoidance_trial(
                 moving_contact |= speed > 1e-6;
             }
             // The executed sample against the arm's limits (jerk by finite difference).
-            for j in 0..s.position.len() {
-                limit_ratio[0] = limit_ratio[0].max(s.velocity[j].abs() / limits.velocity[j]);
-                limit_ratio[1] =
-                    limit_ratio[1].max(s.acceleration[j].abs() / limits.acceleration[j]);
-                if let Some(prev) = &last_sample {
-                    let jerk = (s.acceleration[j] - prev.acceleration[j]) / period;
-                    limit_ratio[2] = limit_ratio[2].max(jerk.abs() / limits.jerk[j]);
+            for (j, (v, a)) in s.velocity.iter().zip(&s.acceleration).enumerate() {
+                let (Some(lv), Some(la), Some(lj)) = (
+                    limits.velocity.get(j),
+                    limits.acceleration.get(j),
+                    limits.jerk.get(j),
+                ) else {
+                    break;
+                };
+                limit_ratio[0] = limit_ratio[0].max(v.abs() / lv);
+                limit_ratio[1] = limit_ratio[1].max(a.abs() / la);
+                if let Some(prev) = last_sample.as_ref().and_then(|p| p.acceleration.get(j)) {
+                    limit_ratio[2] = limit_ratio[2].max(((a - prev) / period).abs() / lj);
                 }
             }
             last_sample = Some(s.clone());

@@ -1,4 +1,5 @@
-//! One control cycle per camera frame: monitor, check the path ahead, replan, execute.
+//! One control cycle per camera frame: check the path ahead (and whether a detour is
+//! outdated), replan from rest when stopped on a blocked path, monitor, execute.
 
 use std::time::{Duration, Instant};
 
@@ -70,8 +71,9 @@ pub struct ControllerSettings {
     pub planning_clearance: f64,
     /// Trajectory time between the states checked on the path ahead, seconds.
     pub check_stride: f64,
-    /// The part speeds a path check and a replan assume at least, m/s (a held forearm is
-    /// still allowed to move this fast).
+    /// How fast a tracked part may drift from where its velocity takes it, m/s: the path
+    /// check and a replan grow the predicted part by this times the time ahead (a held
+    /// forearm may still move this fast).
     pub path_speed_floor: f64,
 }
 
@@ -120,7 +122,8 @@ impl ControllerSettings {
 pub enum ControlStatus {
     /// Following its trajectory at the speed the monitor allows.
     Moving,
-    /// The path ahead is blocked: braking along it.
+    /// Braking along the path: it is blocked within the reaction and stopping time (or
+    /// anywhere, with the arm stopped), or a detour is being left.
     Braking,
     /// Stopped with no free path to the goal yet (retrying each cycle).
     Waiting,
@@ -150,7 +153,8 @@ pub struct CycleReport {
     pub status: ControlStatus,
     /// The monitor's verdict.
     pub assessment: Option<Assessment>,
-    /// Whether the path ahead was blocked.
+    /// Whether the arm brakes to replan: the path blocked within the reaction and stopping
+    /// time (anywhere, with the arm stopped), or an outdated detour left.
     pub blocked: bool,
     /// A plan made this cycle and how it ended (`None`: no planning call).
     pub plan: Option<PlanStatus>,
@@ -368,7 +372,8 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
     }
 
     /// The times in `[0, ahead]` at which part `i` is put into the planning world: enough
-    /// that consecutive predictions overlap; one (the latest) for a part that does not
+    /// that consecutive predictions overlap (at most 12 steps: a part faster than about 24
+    /// of its own reaches over the horizon is sampled more sparsely); one (the latest) for a part that does not
     /// move.
     fn prediction_times(&self, person: &PersonEstimate, i: usize, ahead: f64) -> Vec<f64> {
         let ahead = ahead.clamp(0.0, self.horizon());
@@ -552,7 +557,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         if self.direct || e.finished() || remaining < 2.0 * stop {
             return Ok(false);
         }
-        let q = e.planned_at(0.5 * e.sigma() * stop);
+        let q = e.planned_at(0.5 * e.sigma() * e.stop_time());
         let (world, _, _) = self.planning_world(person, &q, goal)?;
         if !(world.is_valid(&q) && CertifiedMotion::new(&world).is_valid_motion(&q, goal)) {
             return Ok(false);
@@ -592,19 +597,20 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         let t0 = Instant::now();
         // Blocked within the reaction and stopping time (at full speed) ahead: brake now.
         // Blocked farther ahead: go on (the check repeats every cycle, the monitor keeps
-        // the speed safe), so a blockage that clears, or a jittery estimate, costs nothing.
+        // the speed safe), so a blockage that clears, or a jittery estimate, costs nothing
+        // — unless the arm stands still already (the monitor holds it), when it replans.
         let mut blocked = match &self.exec {
             Some(e) if !e.finished() => self
                 .path_blocked(e, person)?
-                .is_some_and(|t| t <= self.horizon() + self.settings.check_stride),
+                .is_some_and(|t| t <= self.horizon() + self.settings.check_stride || e.stopped()),
             _ => false,
         };
-        times.check_ms = 1e3 * t0.elapsed().as_secs_f64();
         // On a detour the person no longer forces: brake and go straight.
         if !blocked && !self.rerouting && self.detour_outdated(&goal, person)? {
             self.rerouting = true;
         }
         blocked |= self.rerouting;
+        times.check_ms = 1e3 * t0.elapsed().as_secs_f64();
         // Stopped on a blocked path, or without a trajectory: (re)plan from rest.
         let at_goal = self.done();
         let needs_plan = !at_goal

@@ -53,8 +53,9 @@ pub trait SafetyMonitor {
 /// with its own padding (`Z_d`) and tracked speed (`v_h`), for every pair of an arm link and
 /// a part. With [`SsmSettings::directed`] the speeds are the standard's directed ones along
 /// the line between the pair's nearest axis points: the part's velocity towards the link
-/// (never below the tracked floor) and the fastest velocity of the link's nearest point
-/// towards the part over the next reaction and stopping time.
+/// (never below the tracked floor) and the fastest velocity of either end of the link
+/// towards the part over the next reaction and stopping time (a bound on every point of
+/// the link, rotating or not). Moving away, `S_p` takes the negative `S_r` and `S_s`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SsmMonitor {
     /// The terms not taken from the estimate.
@@ -105,7 +106,7 @@ impl SafetyMonitor for SsmMonitor {
                                 .link_velocities
                                 .iter()
                                 .filter_map(|vs| vs.get(l))
-                                .map(|[va, vb]| (va * (1.0 - sl) + vb * sl).dot(&u))
+                                .map(|[va, vb]| va.dot(&u).max(vb.dot(&u)))
                                 .fold(f64::NEG_INFINITY, f64::max)
                         };
                         let v_r = if v_r.is_finite() {

@@ -68,7 +68,7 @@ impl PersonEstimate {
     /// moved part ≥ 0), deciding with the closed-form distance to
     /// the capsule that contains the grown part wherever that suffices and with the exact
     /// cylinder distance only near it.
-    pub fn part_clear_of(
+    pub(crate) fn part_clear_of(
         &self,
         i: usize,
         links: &[Capsule],

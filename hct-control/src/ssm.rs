@@ -19,7 +19,7 @@
 //! separation stays above `S_p`. The standard's `v_h` and `v_r` are *directed* speeds (each
 //! towards the other); with [`SsmSettings::directed`] the monitor takes them along the line
 //! between a link's and a part's nearest points, so an arm moving away from a part
-//! (`v_r < 0`) may go on while the part has not reached it.
+//! (`v_r < 0`, negative `S_r` and `S_s`) may go on inside the `S_p` of an arm at rest.
 
 use serde::{Deserialize, Serialize};
 
@@ -127,16 +127,17 @@ pub fn protective_distance(s: &SsmSettings, v_h: f64, v_r: f64, t_s: f64, z_d: f
 /// in `σ`: `σ = (clearance − S_h − C − Z_r) / (v_r (T_r + T_s/2))`, clamped; with the arm not
 /// moving (`v_r = 0`) it is 1 when the rest of `S_p` fits and 0 when it does not.
 ///
-/// A negative `v_r` is a directed speed *away* from the part: moving away only grows the
-/// separation, faster than stopping would, so it is allowed at full speed while the
-/// clearance exceeds `C + Z_r` (the part has not reached the arm), whatever `S_h`.
+/// A negative `v_r` is a directed speed *away* from the part: `S_r` and `S_s` are then
+/// negative (the arm's motion adds to the separation) and the standard's `S_p` at full
+/// speed decides: 1 when `clearance ≥ S_h + v_r (T_r + T_s/2) + C + Z_r`, else 0 — the same
+/// as at `v_r = 0` in the limit, so the scale does not jump there.
 pub fn speed_scale(s: &SsmSettings, clearance: f64, v_h: f64, v_r: f64, t_s: f64) -> f64 {
     if v_r < 0.0 {
-        return if clearance > s.intrusion + s.robot_uncertainty {
-            1.0
-        } else {
-            0.0
-        };
+        let sp = v_h * (s.reaction_time + t_s)
+            + v_r * (s.reaction_time + 0.5 * t_s)
+            + s.intrusion
+            + s.robot_uncertainty;
+        return if clearance >= sp { 1.0 } else { 0.0 };
     }
     let fixed = v_h * (s.reaction_time + t_s) + s.intrusion + s.robot_uncertainty;
     let per_speed = v_r * (s.reaction_time + 0.5 * t_s);
@@ -165,9 +166,13 @@ mod tests {
             t_r in 0.0f64..0.3,
         ) {
             let s = SsmSettings { reaction_time: t_r, ..SsmSettings::default() };
-            // Moving away: allowed exactly while the part has not reached the arm.
-            let away = speed_scale(&s, d, v_h, -v_r - 1e-6, t_s);
-            prop_assert_eq!(away, if d > s.intrusion + s.robot_uncertainty { 1.0 } else { 0.0 });
+            // Moving away: at full speed exactly when S_p (with the negative S_r, S_s)
+            // fits, never slower than standing still would be allowed.
+            let back = -v_r - 1e-6;
+            let away = speed_scale(&s, d, v_h, back, t_s);
+            let sp = protective_distance(&s, v_h, back, t_s, 0.0).total();
+            prop_assert_eq!(away, if d >= sp { 1.0 } else { 0.0 });
+            prop_assert!(away >= speed_scale(&s, d, v_h, 0.0, t_s));
             let k = speed_scale(&s, d, v_h, v_r, t_s);
             prop_assert!((0.0..=1.0).contains(&k));
             let sp = protective_distance(&s, v_h, k * v_r, t_s, 0.0).total();

@@ -321,26 +321,25 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             .collect())
     }
 
-    /// The fastest speed of any envelope end for joint speeds `qd` at `q`, whose envelopes
-    /// are `a` (finite difference of the forward kinematics), m/s.
-    fn point_speed(&self, a: &[Capsule], q: &[f64], qd: &[f64]) -> Result<f64> {
-        let h = 1e-3;
-        let q2: Vec<f64> = q.iter().zip(qd).map(|(x, v)| x + v * h).collect();
-        let b = self.links_at(&q2)?;
-        Ok(a.iter()
-            .zip(&b)
-            .map(|(x, y)| ((y.a - x.a).norm().max((y.b - x.b).norm())) / h)
-            .fold(0.0, f64::max))
-    }
-
     /// The velocities of every link's axis ends at the planned speed at a few times over the
-    /// next `window` seconds (finite differences of the forward kinematics), m/s.
-    fn link_velocities(&self, e: &Executor, window: f64) -> Result<Vec<Vec<[Vector3<f64>; 2]>>> {
+    /// next `window` seconds (finite differences of the forward kinematics), m/s; `now` are
+    /// the envelopes at the current state, the plan's first sample.
+    fn link_velocities(
+        &self,
+        e: &Executor,
+        window: f64,
+        now: &[Capsule],
+    ) -> Result<Vec<Vec<[Vector3<f64>; 2]>>> {
         let h = 1e-3;
         e.planned_motion(window, 4)
             .into_iter()
-            .map(|(q, qd)| {
-                let a = self.links_at(&q)?;
+            .enumerate()
+            .map(|(k, (q, qd))| {
+                let a = if k == 0 {
+                    now.to_vec()
+                } else {
+                    self.links_at(&q)?
+                };
                 let q2: Vec<f64> = q.iter().zip(&qd).map(|(x, v)| x + v * h).collect();
                 let b = self.links_at(&q2)?;
                 Ok(a.iter()
@@ -637,11 +636,15 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         let t2 = Instant::now();
         let assessment = match &self.exec {
             Some(e) => {
-                let window = self.horizon();
-                let qd = e.planned_joint_speed(window);
                 let links = self.links_at(&self.state.position)?;
-                let arm_speed = self.point_speed(&links, &self.state.position, &qd)?;
-                let link_velocities = self.link_velocities(e, window)?;
+                let link_velocities = self.link_velocities(e, self.horizon(), &links)?;
+                // The fastest point of the arm over the window: a link's point velocities
+                // are affine along it, so its ends bound them.
+                let arm_speed = link_velocities
+                    .iter()
+                    .flatten()
+                    .map(|[va, vb]| va.norm().max(vb.norm()))
+                    .fold(0.0, f64::max);
                 Some(self.monitor.assess(&MonitorInput {
                     links: &links,
                     arm_speed,

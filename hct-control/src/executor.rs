@@ -323,22 +323,6 @@ impl Executor {
             })
             .collect()
     }
-
-    /// The largest joint speed along the plan over the next `window` seconds of trajectory
-    /// time at scale 1, rad/s per joint (the arm's own speed for `S_r` and `S_s`).
-    pub fn planned_joint_speed(&self, window: f64) -> Vec<f64> {
-        let dim = self.state.position.len();
-        let mut out = vec![0.0f64; dim];
-        let n = 8;
-        for k in 0..=n {
-            let t = self.tau + window * k as f64 / n as f64;
-            let [_, d1, _] = evaluate(&self.trajectory, t);
-            for j in 0..dim {
-                out[j] = out[j].max(d1[j].abs());
-            }
-        }
-        out
-    }
 }
 
 #[cfg(test)]

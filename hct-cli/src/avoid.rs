@@ -533,6 +533,20 @@ pub fn write_report(
     )
 }
 
+/// An SVG polyline through `points` (page coordinates), one line of text.
+fn polyline(
+    points: impl Iterator<Item = (f64, f64)>,
+    colour: &str,
+    width: f64,
+    opacity: f64,
+) -> String {
+    let pts: Vec<String> = points.map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
+    format!(
+        "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"{width}\" opacity=\"{opacity}\"/>\n",
+        pts.join(" ")
+    )
+}
+
 /// The figure of `avoidance.md`: one panel per phase with the end effector's `y–z` path of
 /// every trial (a colour per system) and the held wrist as a circle of a forearm's radius,
 /// as in the paper's figure; below, the least true separation over time of every trial.
@@ -590,18 +604,12 @@ pub fn avoidance_svg(records: &[AvoidanceRecord]) -> String {
             top - 8.0
         );
         for r in &rs {
-            let pts: Vec<String> = r
+            let pts = r
                 .ee_yz
                 .iter()
                 .filter(|p| finite(p[0]) && finite(p[1]))
-                .map(|p| format!("{:.1},{:.1}", px(p[0]), py(p[1])))
-                .collect();
-            let _ = writeln!(
-                s,
-                "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"1.2\" opacity=\"0.8\"/>",
-                pts.join(" "),
-                colour(&r.system)
-            );
+                .map(|p| (px(p[0]), py(p[1])));
+            s.push_str(&polyline(pts, colour(&r.system), 1.2, 0.8));
         }
         if let Some(r) = rs.first() {
             let radius = 0.04 / span * panel;
@@ -635,18 +643,12 @@ pub fn avoidance_svg(records: &[AvoidanceRecord]) -> String {
         sep_top - 8.0
     );
     for r in records {
-        let pts: Vec<String> = r
+        let pts = r
             .separation
             .iter()
             .filter(|p| finite(p[1]))
-            .map(|p| format!("{:.1},{:.1}", sx(p[0]), sy(p[1])))
-            .collect();
-        let _ = writeln!(
-            s,
-            "<polyline points=\"{}\" fill=\"none\" stroke=\"{}\" stroke-width=\"1\" opacity=\"0.6\"/>",
-            pts.join(" "),
-            colour(&r.system)
-        );
+            .map(|p| (sx(p[0]), sy(p[1])));
+        s.push_str(&polyline(pts, colour(&r.system), 1.0, 0.6));
     }
     for (i, sys) in systems.iter().enumerate() {
         let y = top + 14.0 * i as f64;

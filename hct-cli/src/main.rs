@@ -60,7 +60,7 @@ fn parse() -> Result<Args, String> {
         trials: 1,
         duration: None,
         scale: None,
-        out: PathBuf::from("target/hct-report"),
+        out: PathBuf::from(REPORT_DIR),
         quiet: false,
         options: TrialOptions::default(),
     };
@@ -235,7 +235,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     let (mut trials, mut seed, mut quiet) = (1usize, 1u64, false);
     let mut scene_file: Option<PathBuf> = None;
     let mut scale: Option<f64> = None;
-    let mut out = PathBuf::from("target/hct-report");
+    let mut out = PathBuf::from(REPORT_DIR);
     let mut it = argv.iter();
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().cloned().ok_or(format!("{name} needs a value"));
@@ -348,6 +348,9 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     Ok(records)
 }
 
+/// Where the reports go unless `--out` says otherwise.
+const REPORT_DIR: &str = "target/hct-report";
+
 /// The seconds of each scene plain `hct` runs.
 const SHORT_DURATION: f64 = 12.0;
 
@@ -357,8 +360,8 @@ const SHORT_DURATION: f64 = 12.0;
 /// `results.json` as `avoidance`.
 fn run_both() -> Result<(), String> {
     run(true)?;
-    let out = PathBuf::from("target/hct-report");
-    let argv: Vec<String> = ["--system", "multi-active", "--out", "target/hct-report"]
+    let out = PathBuf::from(REPORT_DIR);
+    let argv: Vec<String> = ["--system", "multi-active", "--out", REPORT_DIR]
         .map(String::from)
         .to_vec();
     let records = run_avoid(&argv)?;

@@ -15,7 +15,7 @@ use crate::error::{invalid, Result};
 use crate::executor::{Executor, ScaleLimits, TimingFractions};
 use crate::monitor::{Assessment, MonitorInput, SafetyMonitor};
 use crate::person::PersonEstimate;
-use crate::ssm::SsmSettings;
+use crate::ssm::{SsmSettings, StopTime};
 
 /// The arm's collision world with `obstacles` (robot base frame), set up as MoveIt's setup
 /// assistant sets up a cell from its default pose `rest`: pairs of link envelopes that
@@ -291,6 +291,16 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         self.scale.stop_time(1.0)
     }
 
+    /// `T_s` by the speed scale: how the monitor's stopping time follows the arm's speed.
+    pub fn stop_model(&self) -> StopTime {
+        StopTime::Braking(self.scale)
+    }
+
+    /// The speed scale the arm moves at now (0 without a trajectory).
+    pub fn speed_scale(&self) -> f64 {
+        self.exec.as_ref().map_or(0.0, Executor::sigma)
+    }
+
     /// Whether the arm is at its goal and at rest.
     pub fn done(&self) -> bool {
         self.goal.as_ref().is_some_and(|g| {
@@ -475,7 +485,9 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
     /// the caps it used: the person as predicted over the reaction and stopping time; when
     /// `start` or `goal` is inside that (the person came close to the stopped arm, or holds
     /// a hand near the goal), the person as now, no part grown past the clearance `start`
-    /// has from it (the monitor keeps the speed safe).
+    /// has from it, nor past the clearance `goal` has from its padded surface (never
+    /// shrunk for the goal: a goal inside a padded part stays invalid). The monitor keeps
+    /// the speed safe wherever the plan runs inside a part's grown margin.
     fn planning_world(
         &self,
         person: &PersonEstimate,
@@ -486,7 +498,13 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         if world.is_valid(start) && world.is_valid(goal) {
             return Ok((world, self.horizon(), Vec::new()));
         }
-        let caps = self.start_caps(person, start)?;
+        let at_goal = self.start_caps(person, goal)?;
+        let caps: Vec<f64> = self
+            .start_caps(person, start)?
+            .into_iter()
+            .zip(at_goal)
+            .map(|(s, g)| s.min(g.max(0.0)))
+            .collect();
         Ok((self.world_with_person(person, 0.0, &caps)?, 0.0, caps))
     }
 
@@ -649,7 +667,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
                     links: &links,
                     arm_speed,
                     link_velocities: &link_velocities,
-                    stop_time: self.full_stop_time(),
+                    stop_time: self.stop_model(),
                     person,
                 })?)
             }

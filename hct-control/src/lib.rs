@@ -36,5 +36,5 @@ pub use error::{ControlError, Result};
 pub use executor::{Executor, ScaleLimits, TimingFractions};
 pub use monitor::{Assessment, MonitorInput, SafetyMonitor, SsmMonitor};
 pub use person::{PersonEstimate, PersonPart};
-pub use ssm::{SsmSettings, SsmTerms};
-pub use track::{PersonTracker, TrackerSettings};
+pub use ssm::{SsmSettings, SsmTerms, StopTime};
+pub use track::{BoundCarrier, PersonTracker, TrackerSettings};

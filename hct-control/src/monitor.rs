@@ -7,7 +7,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::Result;
 use crate::person::PersonEstimate;
-use crate::ssm::{protective_distance, speed_scale, SsmSettings, SsmTerms};
+use crate::ssm::{protective_distance, speed_scale_with, SsmSettings, SsmTerms, StopTime};
 
 /// What a monitor sees in one cycle.
 #[derive(Debug, Clone, Copy)]
@@ -21,8 +21,8 @@ pub struct MonitorInput<'a> {
     /// m/s) at the planned speed, at a few times over the next reaction and stopping time:
     /// one `Vec` per time, one entry per link. Empty: only `arm_speed` is known.
     pub link_velocities: &'a [Vec<[Vector3<f64>; 2]>],
-    /// `T_s`: the time the arm takes to stop from the planned speed, seconds.
-    pub stop_time: f64,
+    /// `T_s`: the time the arm takes to stop, by the speed scale it moves at.
+    pub stop_time: StopTime,
     /// The sensed person.
     pub person: &'a PersonEstimate,
 }
@@ -77,6 +77,7 @@ impl SafetyMonitor for SsmMonitor {
 
     fn assess(&mut self, input: &MonitorInput<'_>) -> Result<Assessment> {
         input.person.validate()?;
+        input.stop_time.validate()?;
         let s = &self.settings;
         let mut out = Assessment {
             speed_scale: 1.0,
@@ -121,7 +122,7 @@ impl SafetyMonitor for SsmMonitor {
                         input.arm_speed,
                     ),
                 };
-                let k = speed_scale(s, d, v_h, v_r, input.stop_time);
+                let k = speed_scale_with(s, d, v_h, v_r, &input.stop_time);
                 if k < out.speed_scale || (out.binding.is_none() && k < 1.0) {
                     out.speed_scale = k;
                     out.binding = Some(i);
@@ -129,7 +130,7 @@ impl SafetyMonitor for SsmMonitor {
                         s,
                         v_h,
                         k * v_r.max(0.0),
-                        input.stop_time,
+                        input.stop_time.at(k),
                         part.padding,
                     );
                 }

@@ -24,6 +24,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{invalid, Result};
+use crate::executor::ScaleLimits;
 
 /// The terms that do not come from the estimate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -122,33 +123,119 @@ pub fn protective_distance(s: &SsmSettings, v_h: f64, v_r: f64, t_s: f64, z_d: f
     }
 }
 
+/// `T_s`, the arm's stopping time, as a function of the speed scale `σ` it moves at.
+///
+/// ISO/TS 15066 takes `T_s` from the arm's speed at the moment of the stop: a slow arm stops
+/// sooner, so the person covers less ground meanwhile (`S_h`) and a slow arm may come closer
+/// than a fast one. [`StopTime::Constant`] is the conservative special case, the time from
+/// full speed at every speed.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum StopTime {
+    /// The same time from every speed, seconds.
+    Constant(f64),
+    /// The executor's braking of the speed scale within [`ScaleLimits`]: from a scale `σ`
+    /// reached at rest rate, [`ScaleLimits::stop_time`]`(σ)`; while the scale still ramps
+    /// up towards `σ` its rate is at most `min(s₁, √(2 s₂ σ))` and cancelling it first
+    /// takes that over `s₂` more, which is added (the scale then peaks no higher than `σ`,
+    /// as the executor arrives at its target without overshoot).
+    Braking(ScaleLimits),
+}
+
+impl StopTime {
+    /// `T_s` from scale `sigma` (clamped into `[0, 1]`), seconds.
+    pub fn at(&self, sigma: f64) -> f64 {
+        let sigma = sigma.clamp(0.0, 1.0);
+        match *self {
+            StopTime::Constant(t) => t,
+            StopTime::Braking(l) => {
+                let rate = l.rate.min((2.0 * l.accel * sigma).sqrt());
+                l.stop_time(sigma) + rate / l.accel
+            }
+        }
+    }
+
+    /// Errors on a negative or non-finite constant or limit.
+    pub fn validate(&self) -> Result<()> {
+        let ok = |v: f64| v.is_finite() && v >= 0.0;
+        match *self {
+            StopTime::Constant(t) if !ok(t) => {
+                invalid("stop_time", format!("must be finite and >= 0, got {t}"))
+            }
+            StopTime::Braking(l)
+                if !(ok(l.rate) && l.rate > 0.0 && ok(l.accel) && l.accel > 0.0) =>
+            {
+                invalid(
+                    "stop_time",
+                    "the scale's rate and acceleration must be finite and > 0",
+                )
+            }
+            _ => Ok(()),
+        }
+    }
+}
+
+/// `S_p − Z_d` for a part moving at `v_h` and an arm moving at `σ v_r`, with `T_s = stop(σ)`.
+fn protective_at(s: &SsmSettings, v_h: f64, v_r: f64, sigma: f64, stop: &StopTime) -> f64 {
+    let t_s = stop.at(sigma);
+    v_h * (s.reaction_time + t_s)
+        + sigma * v_r * (s.reaction_time + 0.5 * t_s)
+        + s.intrusion
+        + s.robot_uncertainty
+}
+
 /// The largest `σ ∈ [0, 1]` with `clearance ≥ S_p − Z_d` when the arm moves at `σ · v_r`
-/// (`clearance` is measured to the padded part, so `Z_d` is already in it). `S_p` is affine
-/// in `σ`: `σ = (clearance − S_h − C − Z_r) / (v_r (T_r + T_s/2))`, clamped; with the arm not
-/// moving (`v_r = 0`) it is 1 when the rest of `S_p` fits and 0 when it does not.
+/// and stops in `t_s` from every speed (`clearance` is measured to the padded part, so
+/// `Z_d` is already in it): [`speed_scale_with`] and [`StopTime::Constant`].
+pub fn speed_scale(s: &SsmSettings, clearance: f64, v_h: f64, v_r: f64, t_s: f64) -> f64 {
+    speed_scale_with(s, clearance, v_h, v_r, &StopTime::Constant(t_s))
+}
+
+/// The largest `σ ∈ [0, 1]` with `clearance ≥ S_p(σ) − Z_d`, where the arm moves at `σ v_r`
+/// and stops in `stop.at(σ)`. `S_p(σ)` does not decrease in `σ` for `v_r ≥ 0` (`T_s` does
+/// not), so the answer is 1 when `S_p(1)` fits, 0 when `S_p(0)` does not, else the root,
+/// found by bisection to 1e-9 (closed form for a constant `T_s`:
+/// `σ = (clearance − S_h − C − Z_r) / (v_r (T_r + T_s/2))`).
 ///
 /// A negative `v_r` is a directed speed *away* from the part: `S_r` and `S_s` are then
-/// negative (the arm's motion adds to the separation) and the standard's `S_p` at full
-/// speed decides: 1 when `clearance ≥ S_h + v_r (T_r + T_s/2) + C + Z_r`, else 0 — the same
-/// as at `v_r = 0` in the limit, so the scale does not jump there.
-pub fn speed_scale(s: &SsmSettings, clearance: f64, v_h: f64, v_r: f64, t_s: f64) -> f64 {
-    if v_r < 0.0 {
-        let sp = v_h * (s.reaction_time + t_s)
-            + v_r * (s.reaction_time + 0.5 * t_s)
-            + s.intrusion
-            + s.robot_uncertainty;
-        return if clearance >= sp { 1.0 } else { 0.0 };
-    }
-    let fixed = v_h * (s.reaction_time + t_s) + s.intrusion + s.robot_uncertainty;
-    let per_speed = v_r * (s.reaction_time + 0.5 * t_s);
-    let room = clearance - fixed;
-    if room <= 0.0 {
-        return 0.0;
-    }
-    if per_speed <= 1e-12 {
+/// negative (the arm's motion adds to the separation). At full speed, `S_p(1)` with the
+/// negative terms decides; when it does not fit, the arm is held to what it would get
+/// moving sideways (`v_r = 0`), so the scale does not jump as `v_r` crosses 0.
+pub fn speed_scale_with(
+    s: &SsmSettings,
+    clearance: f64,
+    v_h: f64,
+    v_r: f64,
+    stop: &StopTime,
+) -> f64 {
+    if v_r < 0.0 && clearance >= protective_at(s, v_h, v_r, 1.0, stop) {
         return 1.0;
     }
-    (room / per_speed).clamp(0.0, 1.0)
+    let v_r = v_r.max(0.0);
+    let fits = |sigma: f64| clearance >= protective_at(s, v_h, v_r, sigma, stop);
+    if fits(1.0) {
+        return 1.0;
+    }
+    if !fits(0.0) {
+        return 0.0;
+    }
+    if let StopTime::Constant(t_s) = *stop {
+        let room = clearance - (v_h * (s.reaction_time + t_s) + s.intrusion + s.robot_uncertainty);
+        let per_speed = v_r * (s.reaction_time + 0.5 * t_s);
+        if per_speed > 1e-12 {
+            return (room / per_speed).clamp(0.0, 1.0);
+        }
+    }
+    let (mut lo, mut hi) = (0.0, 1.0);
+    while hi - lo > 1e-9 {
+        let mid = 0.5 * (lo + hi);
+        if fits(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    lo
 }
 
 #[cfg(test)]
@@ -190,6 +277,36 @@ mod tests {
         }
     }
 
+    proptest! {
+        /// With `T_s` following the speed scale, the scale returned keeps the separation at
+        /// least `S_p(σ) − Z_d` (equality inside (0, 1)), a faster one breaks it, and it is
+        /// never slower than the constant `T_s` from full speed allows.
+        #[test]
+        fn speed_scale_with_braking_inverts_the_protective_distance(
+            d in -0.2f64..1.5, v_h in 0.0f64..2.0, v_r in -1.0f64..2.0,
+            rate in 0.5f64..5.0, accel in 2.0f64..40.0,
+        ) {
+            let s = SsmSettings::default();
+            let stop = StopTime::Braking(ScaleLimits { rate, accel });
+            let k = speed_scale_with(&s, d, v_h, v_r, &stop);
+            prop_assert!((0.0..=1.0).contains(&k));
+            let sp = |sigma: f64| {
+                protective_distance(&s, v_h, sigma * v_r.max(0.0), stop.at(sigma), 0.0).total()
+            };
+            if k > 0.0 && v_r >= 0.0 {
+                prop_assert!(d >= sp(k) - 1e-6, "d {d} < S_p {} at {k}", sp(k));
+            }
+            if k > 0.0 && k < 1.0 {
+                prop_assert!((d - sp(k)).abs() < 1e-6);
+                prop_assert!(d < sp((k + 0.01).min(1.0)) + 1e-6);
+            }
+            let constant = speed_scale(&s, d, v_h, v_r, stop.at(1.0));
+            prop_assert!(k >= constant - 1e-6, "{k} < {constant}");
+            // T_s grows with the scale and is the braking time plus the ramp's rate.
+            prop_assert!(stop.at(0.0) == 0.0 && stop.at(0.3) <= stop.at(0.6) + 1e-12);
+        }
+    }
+
     #[test]
     fn untracked_parts_use_iso_13855_speed_and_bad_settings_fail() {
         let s = SsmSettings::default();
@@ -201,5 +318,12 @@ mod tests {
             ..s
         };
         assert!(bad.validate().is_err());
+        assert!(StopTime::Constant(-1.0).validate().is_err());
+        let no_room = ScaleLimits {
+            rate: 0.0,
+            accel: 1.0,
+        };
+        assert!(StopTime::Braking(no_room).validate().is_err());
+        assert!(StopTime::Constant(0.5).validate().is_ok());
     }
 }

@@ -180,6 +180,80 @@ impl PersonTracker {
     }
 }
 
+/// Keeps every part's bound no looser than the last frame's bound allows.
+///
+/// A part's padded cylinder is a bound on where the person is. If part `i` was inside its
+/// padded cylinder at `t₀` and moves no faster than `max_speed`, it is at `t` inside that
+/// same cylinder padded by `max_speed · (t − t₀)` more — also a bound. So each frame, a part
+/// whose new padding exceeds the carried one (a one-frame misfit of the estimate: a head
+/// keypoint lifted onto the wall, a leg behind a table) is reported at its last bound,
+/// grown; by induction every reported bound is as sound as the estimates it came from, and
+/// a glitch costs the arm `max_speed · dt` of margin instead of the glitch's size. A part's
+/// velocity is kept from the new estimate.
+#[derive(Debug, Clone)]
+pub struct BoundCarrier {
+    /// The speed no part exceeds, m/s (ISO 13855's hand approach, 2.0 m/s, by default).
+    pub max_speed: f64,
+    last: Option<PersonEstimate>,
+}
+
+impl Default for BoundCarrier {
+    fn default() -> Self {
+        BoundCarrier {
+            max_speed: 2.0,
+            last: None,
+        }
+    }
+}
+
+impl BoundCarrier {
+    /// A carrier for parts no faster than `max_speed`. Errors on a speed that is not finite
+    /// and > 0.
+    pub fn new(max_speed: f64) -> Result<Self> {
+        if !(max_speed.is_finite() && max_speed > 0.0) {
+            return invalid("bound_carrier.max_speed", "must be finite and > 0");
+        }
+        Ok(BoundCarrier {
+            max_speed,
+            last: None,
+        })
+    }
+
+    /// `estimate` with each part at the tighter of its own bound and the last reported
+    /// one grown by `max_speed` times the time between them (the last one only where the
+    /// part count is the same and time went on); remembers what it returns. Errors on a
+    /// malformed estimate or a time that goes back.
+    pub fn apply(&mut self, estimate: &PersonEstimate) -> Result<PersonEstimate> {
+        estimate.validate()?;
+        let mut out = estimate.clone();
+        if let Some(last) = &self.last {
+            let dt = estimate.time - last.time;
+            if dt < 0.0 {
+                return invalid(
+                    "bound_carrier.time",
+                    format!("{} is before {}", estimate.time, last.time),
+                );
+            }
+            if last.parts.len() == out.parts.len() {
+                for (p, l) in out.parts.iter_mut().zip(&last.parts) {
+                    let carried = l.padding + self.max_speed * dt;
+                    if carried < p.padding {
+                        p.cylinder = l.cylinder;
+                        p.padding = carried;
+                    }
+                }
+            }
+        }
+        self.last = Some(out.clone());
+        Ok(out)
+    }
+
+    /// Forgets the last bound (the person left, or the estimate was reset).
+    pub fn reset(&mut self) {
+        self.last = None;
+    }
+}
+
 /// `estimate` moved on by `dt` seconds at its parts' velocities; each part's padding grows
 /// by `speed_uncertainty · dt` (untracked parts stay where they are and grow by
 /// `untracked_speed · dt`).
@@ -273,6 +347,54 @@ mod tests {
         }
         // Raw differences of 5 cm jitter at 10 Hz are ~0.7 m/s.
         assert!(worst < 0.35, "{worst}");
+    }
+
+    proptest! {
+        /// A carried bound is never looser than the new one, grows by at most
+        /// `max_speed · dt` from the last, and, where the last bound is kept, contains a
+        /// point that moved no faster than `max_speed` from inside it.
+        #[test]
+        fn carried_bounds_are_tight_and_sound(
+            pad0 in 0.0f64..0.3, pad1 in 0.0f64..0.8, dt in 0.0f64..0.3,
+            dx in -1.0f64..1.0, dy in -1.0f64..1.0, dz in -1.0f64..1.0, r in 0.0f64..1.0,
+            jump in 0.0f64..0.5,
+        ) {
+            let mut carrier = BoundCarrier::default();
+            let part = |c: Cylinder, padding| PersonPart { cylinder: c, padding, velocity: None };
+            let c0 = cyl(Point3::new(0.5, 0.0, 1.0));
+            let first = PersonEstimate { time: 1.0, parts: vec![part(c0, pad0)] };
+            prop_assert_eq!(carrier.apply(&first).unwrap(), first.clone());
+            // The new estimate, perhaps a glitch somewhere else.
+            let c1 = cyl(Point3::new(0.5 + jump, 0.0, 1.0));
+            let second = PersonEstimate { time: 1.0 + dt, parts: vec![part(c1, pad1)] };
+            let out = carrier.apply(&second).unwrap();
+            let got = out.parts[0];
+            prop_assert!(got.padding <= pad1 + 1e-12);
+            prop_assert!(got.padding <= pad0 + 2.0 * dt + 1e-12 || got.cylinder == c1);
+            // A point on the part's surface at the first frame, moved at ≤ 2 m/s.
+            let d = Vector3::new(dx, dy, dz);
+            prop_assume!(d.norm() > 1e-6);
+            let start = c0.base + Vector3::new(0.1, 0.0, c0.radius + pad0 * r);
+            let moved = start + d.normalize() * (2.0 * dt * r);
+            if got.cylinder == c0 {
+                prop_assert!(c0.signed_distance(&moved) <= got.padding + 1e-9);
+            }
+        }
+    }
+
+    #[test]
+    fn carrier_rejects_time_going_back_and_bad_speed() {
+        let mut carrier = BoundCarrier::new(1.6).unwrap();
+        let e = |t| PersonEstimate {
+            time: t,
+            parts: Vec::new(),
+        };
+        carrier.apply(&e(1.0)).unwrap();
+        assert!(carrier.apply(&e(0.5)).is_err());
+        carrier.reset();
+        assert!(carrier.apply(&e(0.5)).is_ok());
+        assert!(BoundCarrier::new(f64::NAN).is_err());
+        assert!(BoundCarrier::new(0.0).is_err());
     }
 
     #[test]

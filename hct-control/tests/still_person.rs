@@ -1,7 +1,8 @@
 //! The controller against a person standing still: the commanded arm never comes closer to
-//! the padded estimate than the part of ISO/TS 15066's `S_p` that no arm speed removes
-//! (`S_h + C + Z_r`; nor closer than it started), and every commanded sample is within the
-//! joint limits.
+//! the padded estimate than the part of ISO/TS 15066's `S_p` that no arm motion removes
+//! (`v_h T_r + C + Z_r`), and at the end of every cycle not closer than `S_h + C + Z_r` with
+//! `S_h = v_h (T_r + T_s(σ))` at the speed scale `σ` it moves at then (nor, in either case,
+//! closer than it started); every commanded sample is within the joint limits.
 
 use hct_control::{
     world_at_rest, Controller, ControllerSettings, PersonEstimate, PersonPart, SsmMonitor,
@@ -71,12 +72,12 @@ fn a_still_person_is_never_entered_and_limits_hold() {
             }
         };
         c.set_goal(&down).unwrap();
-        // S_p's part that no arm speed removes, for a still part (tracked at the floor
+        // S_p's part that no arm motion removes, for a still part (tracked at the floor
         // speed): the arm never comes closer to it than that, nor closer than it started.
         let s = settings.ssm;
-        let band = s.tracked_speed_floor * (s.reaction_time + c.full_stop_time())
-            + s.intrusion
-            + s.robot_uncertainty;
+        let fixed = s.intrusion + s.robot_uncertainty;
+        let band = s.tracked_speed_floor * s.reaction_time + fixed;
+        let stop = c.stop_model();
         let start = person.part_clearance(0, &c.links_at(&up).unwrap(), 0.0);
         let least = band.min(start) - 0.005;
         let dt = c.settings().control_period;
@@ -102,6 +103,16 @@ fn a_still_person_is_never_entered_and_limits_hold() {
                 }
                 prev = s.clone();
             }
+            // At the cycle's end, S_h at the speed the arm moves at.
+            let d = person.part_clearance(0, &c.links_at(&c.state().position).unwrap(), 0.0);
+            let s_h = settings.ssm.tracked_speed_floor
+                * (settings.ssm.reaction_time + stop.at(c.speed_scale()));
+            assert!(
+                d > (s_h + fixed).min(start) - 0.005,
+                "trial {trial}: {d} from the padded estimate at scale {}, S_h + C + Z_r is {}",
+                c.speed_scale(),
+                s_h + fixed
+            );
             if c.done() {
                 reached += 1;
                 break;
@@ -120,8 +131,9 @@ proptest::proptest! {
 
     /// A still part anywhere in the arm's workspace (any position, direction, size and
     /// padding): whatever the monitor, the path check and the planner decide, the commanded
-    /// arm never comes closer to the padded part than `S_h + C + Z_r`, nor closer than it
-    /// started.
+    /// arm never comes closer to the padded part than `v_h T_r + C + Z_r`, at the end of a
+    /// cycle not closer than `S_h + C + Z_r` at the speed scale it then moves at, and in
+    /// neither case closer than it started.
     #[test]
     fn a_still_part_anywhere_is_kept_at_the_protective_distance(
         x in -0.9f64..0.9, y in -0.9f64..0.9, z in 0.0f64..1.4,
@@ -164,10 +176,10 @@ proptest::proptest! {
         let start = person.part_clearance(0, &c.links_at(&up).unwrap(), 0.0);
         proptest::prop_assume!(start > 0.0);
         let s = settings.ssm;
-        let band = s.tracked_speed_floor * (s.reaction_time + c.full_stop_time())
-            + s.intrusion
-            + s.robot_uncertainty;
+        let fixed = s.intrusion + s.robot_uncertainty;
+        let band = s.tracked_speed_floor * s.reaction_time + fixed;
         let least = band.min(start) - 0.005;
+        let stop = c.stop_model();
         c.set_goal(&down).unwrap();
         for _ in 0..40 {
             let r = c.cycle(&person, 0.1).unwrap();
@@ -175,6 +187,12 @@ proptest::proptest! {
                 let d = person.part_clearance(0, &c.links_at(&q.position).unwrap(), 0.0);
                 proptest::prop_assert!(d > least, "came within {} (band {}, start {})", d, band, start);
             }
+            let d = person.part_clearance(0, &c.links_at(&c.state().position).unwrap(), 0.0);
+            let s_h = s.tracked_speed_floor * (s.reaction_time + stop.at(c.speed_scale()));
+            proptest::prop_assert!(
+                d > (s_h + fixed).min(start) - 0.005,
+                "{} away at scale {} (S_h + C + Z_r {}, start {})", d, c.speed_scale(), s_h + fixed, start
+            );
             if c.done() {
                 break;
             }

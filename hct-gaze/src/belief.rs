@@ -212,9 +212,31 @@ impl HumanBelief {
         Ok(())
     }
 
+    /// Moves the mean of `part` to `cylinder` without observing it: σ and `last_seen` stay.
+    /// The tree places a keypart it could not register (supplemented from its parent, or
+    /// held at its last orientation while the torso moves on); that placement, which
+    /// carries the part along with what was seen, is a better mean than where the part was
+    /// last observed, and σ keeps growing as for any unobserved part. Errors on a
+    /// non-finite cylinder.
+    pub fn place(&mut self, part: Keypart, cylinder: &CylinderPose) -> Result<()> {
+        let (a, b) = (cylinder.base, cylinder.end());
+        if !(a.iter().chain(b.iter()).all(|x| x.is_finite()) && cylinder.radius.is_finite()) {
+            return Err(GazeError::NonFinite {
+                what: "placed cylinder",
+            });
+        }
+        self.parts[part.index()].capsule = Capsule {
+            a,
+            b,
+            radius: cylinder.radius,
+        };
+        Ok(())
+    }
+
     /// The usual per-frame update: predict to `time`, then observe every keypart flagged in
-    /// `observed` from `cylinders` (a tree estimate's; supplemented keyparts are not
-    /// observations).
+    /// `observed` from `cylinders` (a tree estimate's) and [`place`](Self::place) the others
+    /// there (supplemented keyparts are not observations, but the tree's placement moves
+    /// their means).
     pub fn update(
         &mut self,
         time: f64,
@@ -226,6 +248,8 @@ impl HumanBelief {
             for part in Keypart::ALL {
                 if observed[part.index()] {
                     self.observe(part, &c[part.index()])?;
+                } else {
+                    self.place(part, &c[part.index()])?;
                 }
             }
         }
@@ -257,6 +281,16 @@ mod tests {
         assert!(arm > torso);
         b.predict(100.0);
         assert_eq!(b.part(Keypart::Torso).sigma, 2.0);
+        // An unobserved keypart placed by the tree: its mean moves there, σ stays.
+        let mut moved = pose.cylinders;
+        moved[Keypart::Head.index()].base += nalgebra::Vector3::new(0.1, 0.0, 0.05);
+        let mut seen = [true; Keypart::COUNT];
+        seen[Keypart::Head.index()] = false;
+        b.update(100.1, Some(&moved), &seen).unwrap();
+        let head = b.part(Keypart::Head);
+        assert_eq!(head.capsule.a, moved[Keypart::Head.index()].base);
+        assert_eq!(head.sigma, 2.0);
+        assert_eq!(head.last_seen, Some(0.1));
         let bad = BeliefSettings {
             growth: 0.0,
             ..Default::default()

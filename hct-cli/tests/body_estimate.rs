@@ -66,3 +66,55 @@ fn the_paper_options_turn_the_extensions_off() {
     let q = |v: &[f64]| quantile(v, 0.5).unwrap();
     assert!(q(&ours.metrics.lifted_mm) < q(&theirs.metrics.lifted_mm));
 }
+
+/// The body model's shape margins (`SHAPE_MARGINS`) contain the simulated body: at the
+/// person's own pose, at least 99 % of its surface lies within some keypart cylinder grown by
+/// its margin (hands and feet by their limb's), for persons of several heights.
+#[test]
+fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
+    use hct_core::body::Keypart;
+    use hct_core::tree::uncertainty::SHAPE_MARGINS;
+    let base = Scene::avoidance_scene().unwrap();
+    let owner = [
+        Keypart::LeftLowerArm,
+        Keypart::RightLowerArm,
+        Keypart::LeftLowerLeg,
+        Keypart::RightLowerLeg,
+    ];
+    for seed in [21u64, 22, 23] {
+        let scene = base.phase_scene(seed as usize % 4).unwrap();
+        let mut cell = hct_sim::cell::Cell::new(&scene, seed).unwrap();
+        let mut rng = hct_core::rng::SplitMix64::new(seed);
+        let (mut inside, mut total) = (0usize, 0usize);
+        for _ in 0..8 {
+            let f = cell.step_with_arm(&[], None).unwrap();
+            let pose = &f.truth.pose;
+            let solids = hct_sim::person::human_shapes(pose, cell.motion().height());
+            let grown: Vec<(hct_core::shape::Cylinder, f64)> = Keypart::ALL
+                .iter()
+                .map(|p| {
+                    let c = pose.cylinders[p.index()];
+                    (c, SHAPE_MARGINS[p.index()] * c.radius)
+                })
+                .chain(pose.extremities.iter().zip(owner).map(|(c, p)| {
+                    (
+                        *c,
+                        SHAPE_MARGINS[p.index()] * pose.cylinders[p.index()].radius,
+                    )
+                }))
+                .collect();
+            for p in hct_cli::safety::surface_samples(&solids, 900.0, &mut rng) {
+                total += 1;
+                if grown.iter().any(|(c, m)| c.signed_distance(&p) <= m + 1e-9) {
+                    inside += 1;
+                }
+            }
+        }
+        let share = inside as f64 / total as f64;
+        assert!(
+            share >= 0.99,
+            "seed {seed} ({:.2} m): {share:.4} of the surface inside",
+            cell.motion().height()
+        );
+    }
+}

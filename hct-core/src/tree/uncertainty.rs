@@ -7,14 +7,16 @@
 //!   show by how much. Each frame the `cloud_quantile` of the cloud's distances outside its
 //!   registered cylinder is recorded; the margin is the `margin_quantile` of the last
 //!   `window` records (a ring: bounded memory). Before any record, `default_margin`. Never
-//!   less than `radius_margin` times the keypart's radius: what a cloud never shows (the back
+//!   less than `radius_margin[part]` times the keypart's radius: what a cloud never shows (the back
 //!   of a head, a neck, a chest wider than its cylinder seen edge-on) it cannot teach.
 //! * this frame's **uncertainty**: for a keypart registered to its cloud, the largest
 //!   disagreement between a fused keypoint of the keypart and the same keypoint of the
 //!   tree (a misfit shows there first; the median of the head's and the torso's several
 //!   keypoints, so one bad lift does not count as a misfit), plus `unseen_end` when its end
 //!   keypoint was not fused or lies inside the torso deeper than the limb is thick (a limb
-//!   whose hand or foot end nobody saw may point anywhere its cloud allows);
+//!   whose hand or foot end nobody saw may point anywhere its cloud allows), scaled by the
+//!   share of the limb its cloud does not reach ([`cloud_reach`]: a rigid limb is pinned
+//!   where its cloud is);
 //!   for a keypart placed without registration (supplemented, too few points, absent),
 //!   `unregistered`.
 //!
@@ -32,6 +34,19 @@ use crate::body::{Keypart, Keypoint};
 use crate::keyparts::labels::KeypartClouds;
 use hct_geom::error::{HctError, Result};
 
+/// How far a body's surface reaches outside the model's keypart cylinders at the body's own
+/// pose, as fractions of each keypart's radius ([`Keypart::index`] order: torso, head, upper
+/// and lower arms, upper and lower legs): the 99th percentile over the surface of the
+/// simulated cell's bodies (`hct_sim::person::human_shapes`: a chest wider than deep,
+/// shoulder caps, an egg-shaped head, limbs tapering from their proximal joint), 12 seeded
+/// persons of 1.55–1.95 m in the avoidance scene's poses, rounded up
+/// (`cargo run --release -p hct-cli --example shape_margin` measures it; a deployment
+/// measures it on its own body-shape data). Points beyond a limb's end lie in its
+/// neighbour's cylinder (an elbow's in the upper arm's), so a forearm's or a shank's
+/// margin is small.
+pub const SHAPE_MARGINS: [f64; Keypart::COUNT] =
+    [0.42, 0.5, 1.1, 0.22, 1.1, 0.22, 0.63, 0.1, 0.63, 0.1];
+
 /// Settings of [`PaddingEstimator`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PaddingSettings {
@@ -43,10 +58,13 @@ pub struct PaddingSettings {
     pub window: usize,
     /// The margin before anything is recorded, metres.
     pub default_margin: f64,
-    /// The least shape margin, as a fraction of the keypart's radius: where a cloud never
-    /// shows the person's side (the back of a head, the neck between head and torso, a
-    /// chest wider than the torso cylinder seen edge-on), the learned margin cannot know it.
-    pub radius_margin: f64,
+    /// The least shape margin per keypart ([`Keypart::index`] order), as a fraction of the
+    /// keypart's radius: where a cloud never shows the person's side (the back of a head,
+    /// the neck between head and torso, a chest wider than the torso cylinder seen
+    /// edge-on, a shoulder's cap), the learned margin cannot know it. The defaults
+    /// ([`SHAPE_MARGINS`]) are how far a body's surface reaches outside the model's
+    /// cylinders at the body's own pose.
+    pub radius_margin: [f64; Keypart::COUNT],
     /// Added when a keypart's end keypoint was not fused, metres.
     pub unseen_end: f64,
     /// The uncertainty of a keypart placed without registration, metres.
@@ -69,7 +87,7 @@ impl Default for PaddingSettings {
             margin_quantile: 0.5,
             window: 100,
             default_margin: 0.08,
-            radius_margin: 0.8,
+            radius_margin: SHAPE_MARGINS,
             unseen_end: 0.15,
             unregistered: 0.25,
             floor: 0.01,
@@ -96,9 +114,18 @@ impl PaddingSettings {
         if self.window == 0 {
             return bad("padding.window", "must be at least 1".to_owned());
         }
+        if let Some(m) = self
+            .radius_margin
+            .iter()
+            .find(|m| !(m.is_finite() && **m >= 0.0))
+        {
+            return bad(
+                "padding.radius_margin",
+                format!("must be finite and >= 0, got {m}"),
+            );
+        }
         for (name, v) in [
             ("padding.default_margin", self.default_margin),
-            ("padding.radius_margin", self.radius_margin),
             ("padding.unseen_end", self.unseen_end),
             ("padding.unregistered", self.unregistered),
             ("padding.floor", self.floor),
@@ -118,6 +145,24 @@ impl PaddingSettings {
         }
         Ok(())
     }
+}
+
+/// The fewest cloud points that pin a limb's axis ([`cloud_reach`]).
+pub const MIN_REACH_POINTS: usize = 20;
+
+/// The share of `cylinder`'s length, in `[0, 1]`, that `cloud` reaches along its axis from the
+/// base: the 90th percentile of the points' axial coordinates over the length; 0 for fewer
+/// than [`MIN_REACH_POINTS`] points or a cylinder of no length.
+pub fn cloud_reach(cylinder: &crate::shape::Cylinder, cloud: &[Point3<f64>]) -> f64 {
+    if cloud.len() < MIN_REACH_POINTS || cylinder.length <= 0.0 {
+        return 0.0;
+    }
+    let mut t: Vec<f64> = cloud
+        .iter()
+        .map(|p| (p - cylinder.base).dot(&cylinder.axis))
+        .filter(|t| t.is_finite())
+        .collect();
+    quantile(&mut t, 0.9).map_or(0.0, |r| (r / cylinder.length).clamp(0.0, 1.0))
 }
 
 /// The keypart paddings of a stream of estimates (see the module docs).
@@ -231,13 +276,22 @@ impl PaddingEstimator {
                             && torso.signed_distance(&estimate.pose.keypoint(k))
                                 < -estimate.pose.cylinders[j].radius)
                 });
-                disagreement + if end_unseen { s.unseen_end } else { 0.0 }
+                // A rigid limb whose cloud reaches along it is pinned up to where the cloud
+                // reaches: only the rest may turn, so the unseen end's term shrinks with
+                // the share of the limb the cloud covers (its 90th-percentile reach along
+                // the axis; fewer than `MIN_REACH_POINTS` points cover nothing).
+                let unpinned = if end_unseen {
+                    1.0 - cloud_reach(&estimate.pose.cylinders[j], clouds.get(part))
+                } else {
+                    0.0
+                };
+                disagreement + s.unseen_end * unpinned
             } else {
                 s.unregistered
             };
             let margin = self
                 .margin(part)
-                .max(s.radius_margin * estimate.pose.cylinders[j].radius);
+                .max(s.radius_margin[j] * estimate.pose.cylinders[j].radius);
             estimate.padding[j] = (margin + uncertainty).clamp(s.floor, s.max);
         }
     }
@@ -293,10 +347,14 @@ mod tests {
         for part in Keypart::ALL {
             let pad = est.padding[part.index()];
             // The cloud lies on the cylinder: the learned margin is 0, the radius floor rules.
-            let floor =
-                (settings.radius_margin * est.pose.cylinder(part).radius).max(settings.floor);
+            let floor = (settings.radius_margin[part.index()] * est.pose.cylinder(part).radius)
+                .max(settings.floor);
             let expected = if part == Keypart::LeftLowerArm {
-                floor + settings.unseen_end
+                // The cloud covers the forearm: only the 10 % it does not reach may turn.
+                let reach = cloud_reach(est.pose.cylinder(part), clouds.get(part));
+                assert!((reach - 0.9).abs() < 0.02, "{reach}");
+                let margin = settings.radius_margin[part.index()] * est.pose.cylinder(part).radius;
+                (margin + settings.unseen_end * (1.0 - reach)).max(settings.floor)
             } else {
                 floor
             };
@@ -307,7 +365,7 @@ mod tests {
         }
         // Without the radius floor an exact fit gets the least padding.
         let bare = PaddingSettings {
-            radius_margin: 0.0,
+            radius_margin: [0.0; Keypart::COUNT],
             ..settings
         };
         let mut q = PaddingEstimator::new(bare).unwrap();
@@ -317,6 +375,36 @@ mod tests {
         est.parts[Keypart::Head.index()].status = PartStatus::Supplemented;
         p.update(&mut est, &clouds, &fused);
         assert!(est.padding[Keypart::Head.index()] >= settings.unregistered);
+    }
+
+    /// A limb's cloud pins it where it reaches: a cloud over the base third leaves about
+    /// two thirds of the unseen end's term, too few points or none leave all of it.
+    #[test]
+    fn an_unseen_end_is_padded_by_what_the_cloud_does_not_reach() {
+        let (mut est, mut clouds) = estimate();
+        let part = Keypart::LeftLowerArm;
+        let c = *est.pose.cylinder(part);
+        let base_third: Vec<Point3<f64>> = clouds
+            .get(part)
+            .iter()
+            .copied()
+            .filter(|p| (p - c.base).dot(&c.axis) < c.length / 3.0)
+            .collect();
+        let reach = cloud_reach(&c, &base_third);
+        assert!((reach - 0.3).abs() < 0.02, "{reach}");
+        assert_eq!(cloud_reach(&c, &base_third[..MIN_REACH_POINTS - 1]), 0.0);
+        assert_eq!(cloud_reach(&c, &[]), 0.0);
+        let settings = PaddingSettings::default();
+        let mut fused = est.pose.keypoints.map(Some);
+        fused[Keypoint::LeftWrist.index()] = None;
+        clouds.clouds[part.index()] = base_third;
+        PaddingEstimator::new(settings)
+            .unwrap()
+            .update(&mut est, &clouds, &fused);
+        let margin = settings.radius_margin[part.index()] * c.radius;
+        let pad = est.padding[part.index()];
+        let expected = (margin + settings.unseen_end * (1.0 - reach)).max(settings.floor);
+        assert!((pad - expected).abs() < 1e-6, "{pad} vs {expected}");
     }
 
     #[test]

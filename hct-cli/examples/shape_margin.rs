@@ -1,0 +1,73 @@
+//! How far the simulated person's body surface reaches outside the body model's keypart
+//! cylinders at the person's own pose: the measurement behind
+//! `hct_core::tree::uncertainty::SHAPE_MARGINS`.
+//!
+//! `cargo run --release -p hct-cli --example shape_margin -- [PERSONS] [FRAMES]` (12 and 40 by
+//! default): seeded persons (1.55–1.95 m) in the avoidance scene's phases; per frame about 900
+//! points per m² on the body's outer surface (`hct_sim::person::human_shapes`), each counted
+//! for the keypart cylinder nearest to it (points nearer a hand or foot are left to those);
+//! printed per keypart: the distance outside that cylinder as a fraction of its radius,
+//! median, p90, p99 and max.
+
+use hct_core::body::Keypart;
+use hct_core::rng::SplitMix64;
+use hct_sim::cell::Cell;
+use hct_sim::scene::Scene;
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let mut args = std::env::args().skip(1);
+    let persons: u64 = args.next().map_or(Ok(12), |s| s.parse())?;
+    let frames: usize = args.next().map_or(Ok(40), |s| s.parse())?;
+    let base = Scene::avoidance_scene()?;
+    let phases = hct_cli::avoid::phase_names(&base).len().max(1);
+    let mut outside: Vec<Vec<f64>> = vec![Vec::new(); Keypart::COUNT];
+    for seed in 1..=persons {
+        let scene = base.phase_scene(seed as usize % phases)?;
+        let mut cell = Cell::new(&scene, seed)?;
+        let mut rng = SplitMix64::new(seed);
+        for _ in 0..frames {
+            let f = cell.step_with_arm(&[], None)?;
+            let solids = hct_sim::person::human_shapes(&f.truth.pose, cell.motion().height());
+            let cylinders = &f.truth.pose.cylinders;
+            for p in hct_cli::safety::surface_samples(&solids, 900.0, &mut rng) {
+                let Some((j, d)) = cylinders
+                    .iter()
+                    .enumerate()
+                    .map(|(j, c)| (j, c.signed_distance(&p)))
+                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                else {
+                    continue;
+                };
+                let extremity = f
+                    .truth
+                    .pose
+                    .extremities
+                    .iter()
+                    .map(|c| c.signed_distance(&p))
+                    .fold(f64::INFINITY, f64::min);
+                if extremity >= d {
+                    outside[j].push(d.max(0.0) / cylinders[j].radius);
+                }
+            }
+        }
+    }
+    println!("distance outside the nearest keypart cylinder, in its radii");
+    println!("| keypart | points | median | p90 | p99 | max |");
+    println!("|---|---|---|---|---|---|");
+    for (part, v) in Keypart::ALL.iter().zip(&mut outside) {
+        if v.is_empty() {
+            continue;
+        }
+        v.sort_by(f64::total_cmp);
+        let q = |p: f64| v[(p * (v.len() - 1) as f64).round() as usize];
+        println!(
+            "| {part:?} | {} | {:.3} | {:.3} | {:.3} | {:.3} |",
+            v.len(),
+            q(0.5),
+            q(0.9),
+            q(0.99),
+            q(1.0)
+        );
+    }
+    Ok(())
+}

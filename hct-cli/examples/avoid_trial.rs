@@ -1,7 +1,9 @@
 //! One avoidance trial per phase of the embedded avoidance scene for one visual system
 //! (the closed loop, work in progress for issue 15):
-//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED] [PHASE]` (all
-//! phases unless `PHASE`, an index, is given).
+//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED] [PHASE] [--trace]`
+//! (all phases unless `PHASE`, an index, is given; `--trace` prints every frame: the
+//! controller's status, the monitor's scale, the part that set it and its padding). A `SEED`
+//! written `=N` is a trial's own seed (the `seed` column of `avoidance.md`), used as is.
 
 use hct_cli::avoid::run_avoidance_trial;
 use hct_cli::experiment::{trial_seed, VisualSystem};
@@ -9,9 +11,12 @@ use hct_sim::scene::Scene;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let base = Scene::avoidance_scene()?;
-    let mut args = std::env::args().skip(1);
+    let trace = std::env::args().any(|a| a == "--trace");
+    let mut args = std::env::args().skip(1).filter(|a| a != "--trace");
     let sys = args.next().unwrap_or_else(|| "multi-fixed".into());
-    let seed: u64 = args.next().map_or(Ok(1), |s| s.parse())?;
+    let seed_arg = args.next().unwrap_or_else(|| "1".into());
+    let raw: Option<u64> = seed_arg.strip_prefix('=').map(str::parse).transpose()?;
+    let seed: u64 = if raw.is_some() { 0 } else { seed_arg.parse()? };
     let system = VisualSystem::by_name(&sys, &base).ok_or(format!("unknown system `{sys}`"))?;
     let only: Option<usize> = args.next().map(|p| p.parse()).transpose()?;
     for ph in 0..hct_cli::avoid::phase_names(&base).len() {
@@ -19,8 +24,26 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             continue;
         }
         let t = std::time::Instant::now();
-        let s = trial_seed(seed, ph as u64);
+        let s = raw.unwrap_or_else(|| trial_seed(seed, ph as u64));
         let r = run_avoidance_trial(&base, ph, &system, 0, s, &Default::default())?;
+        if trace {
+            for c in &r.trace {
+                println!(
+                    "  t {:5.2} {:?}{} {} scale {} clearance {} binding {} true {:.3} m",
+                    c.t,
+                    c.status,
+                    if c.blocked { " (blocked)" } else { "" },
+                    c.plan.map_or(String::new(), |p| format!("plan {p:?}")),
+                    c.speed_scale.map_or("-".into(), |k| format!("{k:.2}")),
+                    c.clearance.map_or("-".into(), |d| format!("{d:.3}")),
+                    c.binding.map_or("-".into(), |(i, p)| format!(
+                        "part {i} padded {:.0} mm",
+                        p * 1e3
+                    )),
+                    c.true_separation
+                );
+            }
+        }
         println!(
             "{} {}: success {} contact {} least separation {:.3} m, nominal {:.2} s, \
              completed {:?}, lost {:.2} s, replans {}, ee path {:.2} m, cycle {:.1}/{:.1} ms \

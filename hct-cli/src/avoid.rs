@@ -23,7 +23,8 @@ use std::time::Instant;
 use serde::Serialize;
 
 use hct_control::{
-    Controller, ControllerSettings, PersonEstimate, PersonPart, PersonTracker, SsmMonitor,
+    BoundCarrier, Controller, ControllerSettings, PersonEstimate, PersonPart, PersonTracker,
+    SsmMonitor,
 };
 use hct_core::body::BodyState;
 use hct_gaze::risk::PlannedArm;
@@ -98,6 +99,30 @@ pub struct AvoidanceRecord {
     pub separation: Vec<[f64; 2]>,
     /// The held wrist target `[x, y, z]` (the obstructing forearm's end, for the figure).
     pub wrist: [f64; 3],
+    /// What the controller did at every frame (why an arm waited or crawled).
+    pub trace: Vec<CycleTrace>,
+}
+
+/// One frame of a trial as the controller saw it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct CycleTrace {
+    /// Frame time, s.
+    pub t: f64,
+    /// What the arm does after the cycle.
+    pub status: hct_control::ControlStatus,
+    /// Whether it braked for a blocked path (or to leave a detour).
+    pub blocked: bool,
+    /// A planning call's outcome this cycle, if one was made.
+    pub plan: Option<hct_plan::PlanStatus>,
+    /// The monitor's speed scale (`None`: no trajectory).
+    pub speed_scale: Option<f64>,
+    /// The least clearance to a padded part, m (`None`: no trajectory).
+    pub clearance: Option<f64>,
+    /// The part that set the scale (index into the estimate's parts: the 10 keyparts, then
+    /// hands and feet) and its padding, m.
+    pub binding: Option<(usize, f64)>,
+    /// The least distance between the arm and the TRUE person, m.
+    pub true_separation: f64,
 }
 
 /// Mean milliseconds per cycle by stage.
@@ -213,6 +238,7 @@ pub fn run_avoidance_trial(
     let deadline = spec.arm_start + TIME_FACTOR * nominal;
     let mut perception = Perception::new(&scene, seed, options)?;
     let mut tracker = PersonTracker::new(Default::default())?;
+    let mut carrier = BoundCarrier::default();
     let mut belief = initial_belief(&scene, &perception.model)?;
     let mut scheduler = scheduler_for(system)?;
     let mut previous = BodyState::default();
@@ -225,6 +251,7 @@ pub fn run_avoidance_trial(
     let mut goal_set = false;
     let mut ee_yz = Vec::new();
     let mut separation = Vec::new();
+    let mut trace = Vec::new();
     let mut ee_path = 0.0;
     let mut limit_ratio = [0.0f64; 3];
     let mut last_sample: Option<hct_plan::JointState> = None;
@@ -264,12 +291,26 @@ pub fn run_avoidance_trial(
                 parts: Vec::new(),
             },
         };
+        let person = carrier.apply(&person)?;
         let t_track = t1.elapsed().as_secs_f64();
         if !goal_set && frame.time + 1e-9 >= spec.arm_start {
             controller.set_goal(&to)?;
             goal_set = true;
         }
         let report = controller.cycle(&person, dt)?;
+        let assessed = report.assessment.as_ref();
+        let mut step = CycleTrace {
+            t: frame.time,
+            status: report.status,
+            blocked: report.blocked,
+            plan: report.plan,
+            speed_scale: assessed.map(|a| a.speed_scale),
+            clearance: assessed.map(|a| a.clearance),
+            binding: assessed
+                .and_then(|a| a.binding)
+                .and_then(|b| person.parts.get(b).map(|p| (b, p.padding))),
+            true_separation: f64::INFINITY,
+        };
         // Contact against the TRUE person at every control sample.
         let period = controller.settings().control_period;
         for (k, s) in report.samples.iter().enumerate() {
@@ -310,10 +351,9 @@ pub fn run_avoidance_trial(
         if let Some(p) = ee_of(&links_now) {
             ee_yz.push([p.y, p.z]);
         }
-        separation.push([
-            frame.time,
-            true_separation(&links_now, &cell.person_shapes_at(frame.time)?),
-        ]);
+        step.true_separation = true_separation(&links_now, &cell.person_shapes_at(frame.time)?);
+        separation.push([frame.time, step.true_separation]);
+        trace.push(step);
         // Gaze for the next frame, against the controller's current plan.
         let registered: [bool; hct_core::body::Keypart::COUNT] = std::array::from_fn(|j| {
             perceived.body.observed[j] && perceived.body.estimate.is_some()
@@ -389,6 +429,7 @@ pub fn run_avoidance_trial(
         ee_yz,
         separation,
         wrist: ph.reach.wrist,
+        trace,
     })
 }
 
@@ -471,6 +512,86 @@ pub fn write_report(
             2.0 * p50,
             1.6 * p99,
             2.0 * p99
+        );
+    }
+    let _ = writeln!(md, "\n## What held the arm\n");
+    let _ = writeln!(
+        md,
+        "Frames from the arm's start until the phase ended: the share in which the arm waited \
+         (no free path to the goal), braked for a blocked path, or was held below half speed by \
+         the monitor, and which estimated part set the monitor's scale in the last two (the \
+         10 keyparts, then hands and feet), with its median padding.\n"
+    );
+    let _ = writeln!(
+        md,
+        "| system | frames | waiting | braking | below half speed | parts that held it (share of held frames, median padding) |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|");
+    const PART_NAMES: [&str; 14] = [
+        "torso",
+        "head",
+        "l upper arm",
+        "l forearm",
+        "r upper arm",
+        "r forearm",
+        "l thigh",
+        "l shin",
+        "r thigh",
+        "r shin",
+        "l hand",
+        "r hand",
+        "l foot",
+        "r foot",
+    ];
+    for sys in &systems {
+        let (mut frames, mut waiting, mut braking, mut slow) = (0usize, 0usize, 0usize, 0usize);
+        let mut by_part: Vec<Vec<f64>> = vec![Vec::new(); PART_NAMES.len()];
+        for r in records.iter().filter(|r| r.system == *sys) {
+            for c in r.trace.iter().filter(|c| {
+                c.status != hct_control::ControlStatus::Idle
+                    && c.status != hct_control::ControlStatus::Done
+            }) {
+                frames += 1;
+                match c.status {
+                    hct_control::ControlStatus::Waiting => waiting += 1,
+                    _ if c.blocked => braking += 1,
+                    _ if c.speed_scale.is_some_and(|k| k < 0.5) => slow += 1,
+                    _ => continue,
+                }
+                if let Some((i, pad)) = c.binding {
+                    if let Some(v) = by_part.get_mut(i) {
+                        v.push(pad);
+                    }
+                }
+            }
+        }
+        let held: usize = by_part.iter().map(Vec::len).sum();
+        let mut parts: Vec<(usize, f64, &str)> = by_part
+            .iter()
+            .zip(PART_NAMES)
+            .filter(|(v, _)| !v.is_empty())
+            .map(|(v, n)| (v.len(), quantile(v, 0.5).unwrap_or(0.0), n))
+            .collect();
+        parts.sort_by_key(|p| std::cmp::Reverse(p.0));
+        let share = |k: usize| 100.0 * k as f64 / frames.max(1) as f64;
+        let list: Vec<String> = parts
+            .iter()
+            .take(6)
+            .map(|(k, pad, n)| {
+                format!(
+                    "{n} {:.0} % ({:.0} mm)",
+                    100.0 * *k as f64 / held.max(1) as f64,
+                    pad * 1e3
+                )
+            })
+            .collect();
+        let _ = writeln!(
+            md,
+            "| {sys} | {frames} | {:.0} % | {:.0} % | {:.0} % | {} |",
+            share(waiting),
+            share(braking),
+            share(slow),
+            list.join(", ")
         );
     }
     let _ = writeln!(md, "\n## Trials\n");

@@ -173,12 +173,39 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         ee_yz: vec![[0.0, 1.0]],
         separation: vec![[0.0, 0.2]],
         wrist: [0.6, 0.1, 1.2],
+        trace: vec![
+            hct_cli::avoid::CycleTrace {
+                t: 0.8,
+                status: hct_control::ControlStatus::Waiting,
+                blocked: false,
+                plan: Some(hct_plan::PlanStatus::InvalidGoal),
+                speed_scale: None,
+                clearance: None,
+                binding: None,
+                true_separation: 0.3,
+            },
+            hct_cli::avoid::CycleTrace {
+                t: 0.9,
+                status: hct_control::ControlStatus::Moving,
+                blocked: false,
+                plan: None,
+                speed_scale: Some(0.2),
+                clearance: Some(0.1),
+                binding: Some((1, 0.33)),
+                true_separation: 0.3,
+            },
+        ],
     };
     let out = out_dir("avoid-report");
     hct_cli::avoid::write_report(&out, std::slice::from_ref(&record), "hct avoid").unwrap();
     let md = std::fs::read_to_string(out.join("avoidance.md")).unwrap();
     assert!(md.contains("| multi-active | 1/1 | 12 | 0 | 0 |"), "{md}");
     assert!(md.contains("p50 3.0 ms, p99 9.0 ms"), "{md}");
+    // What held the arm: one frame waiting, one slowed by the head padded 330 mm.
+    assert!(
+        md.contains("| multi-active | 2 | 50 % | 0 % | 50 % | head 100 % (330 mm) |"),
+        "{md}"
+    );
     let svg = std::fs::read_to_string(out.join("avoidance.svg")).unwrap();
     assert!(
         svg.contains("<circle") && svg.contains("<polyline"),

@@ -10,6 +10,7 @@
 //! part seen for the first time, or again after `max_gap`, has no velocity until its next
 //! frame.
 
+use hct_geom::query::segment_segment_distance;
 use hct_geom::shape::Cylinder;
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -180,15 +181,24 @@ impl PersonTracker {
     }
 }
 
-/// Keeps every part's bound no looser than the last frame's bound allows.
+/// Keeps every part's bound no looser than the last frame's bound allows, and never one
+/// that the last bound rules out.
 ///
 /// A part's padded cylinder is a bound on where the person is. If part `i` was inside its
 /// padded cylinder at `t₀` and moves no faster than `max_speed`, it is at `t` inside that
-/// same cylinder padded by `max_speed · (t − t₀)` more — also a bound. So each frame, a part
-/// whose new padding exceeds the carried one (a one-frame misfit of the estimate: a head
-/// keypoint lifted onto the wall, a leg behind a table) is reported at its last bound,
-/// grown; by induction every reported bound is as sound as the estimates it came from, and
-/// a glitch costs the arm `max_speed · dt` of margin instead of the glitch's size. A part's
+/// same cylinder padded by `max_speed · (t − t₀)` more — also a bound. So each frame:
+///
+/// * a new bound that does not even touch the carried one (their capsules apart: a torso
+///   registered to the wrong cloud, a limb folded the wrong way, confidently) contradicts
+///   it — both cannot hold, and the carried one follows from the last by the speed limit —
+///   so the carried bound is reported; it grows every frame until it reaches the new
+///   estimate, which is then taken again (an estimate that was wrong before is left at
+///   `max_speed`);
+/// * a part whose new padding exceeds the carried one (a one-frame misfit: a head keypoint
+///   lifted onto the wall, a leg behind a table) is reported at the carried bound.
+///
+/// By induction every reported bound is as sound as the first estimate it came from, and a
+/// glitch costs the arm `max_speed · dt` of margin instead of the glitch's size. A part's
 /// velocity is kept from the new estimate.
 #[derive(Debug, Clone)]
 pub struct BoundCarrier {
@@ -220,9 +230,9 @@ impl BoundCarrier {
     }
 
     /// `estimate` with each part at the tighter of its own bound and the last reported
-    /// one grown by `max_speed` times the time between them (the last one only where the
-    /// part count is the same and time went on); remembers what it returns. Errors on a
-    /// malformed estimate or a time that goes back.
+    /// one grown by `max_speed` times the time between them, or at the latter where the two
+    /// do not touch (the last one only where the part count is the same); remembers what
+    /// it returns. Errors on a malformed estimate or a time that goes back.
     pub fn apply(&mut self, estimate: &PersonEstimate) -> Result<PersonEstimate> {
         estimate.validate()?;
         let mut out = estimate.clone();
@@ -237,7 +247,10 @@ impl BoundCarrier {
             if last.parts.len() == out.parts.len() {
                 for (p, l) in out.parts.iter_mut().zip(&last.parts) {
                     let carried = l.padding + self.max_speed * dt;
-                    if carried < p.padding {
+                    let (a, b) = (&l.cylinder, &p.cylinder);
+                    let apart = segment_segment_distance(&a.base, &a.end(), &b.base, &b.end())
+                        > a.radius + carried + b.radius + p.padding;
+                    if apart || carried < p.padding {
                         p.cylinder = l.cylinder;
                         p.padding = carried;
                     }
@@ -350,14 +363,15 @@ mod tests {
     }
 
     proptest! {
-        /// A carried bound is never looser than the new one, grows by at most
-        /// `max_speed · dt` from the last, and, where the last bound is kept, contains a
-        /// point that moved no faster than `max_speed` from inside it.
+        /// A carried bound is never looser than the new one unless the two do not touch
+        /// (then it is the last one grown), grows by at most `max_speed · dt` from the
+        /// last, and, where the last bound is kept, contains a point that moved no faster
+        /// than `max_speed` from inside it.
         #[test]
         fn carried_bounds_are_tight_and_sound(
             pad0 in 0.0f64..0.3, pad1 in 0.0f64..0.8, dt in 0.0f64..0.3,
             dx in -1.0f64..1.0, dy in -1.0f64..1.0, dz in -1.0f64..1.0, r in 0.0f64..1.0,
-            jump in 0.0f64..0.5,
+            jump in 0.0f64..1.0,
         ) {
             let mut carrier = BoundCarrier::default();
             let part = |c: Cylinder, padding| PersonPart { cylinder: c, padding, velocity: None };
@@ -369,7 +383,14 @@ mod tests {
             let second = PersonEstimate { time: 1.0 + dt, parts: vec![part(c1, pad1)] };
             let out = carrier.apply(&second).unwrap();
             let got = out.parts[0];
-            prop_assert!(got.padding <= pad1 + 1e-12);
+            let apart = segment_segment_distance(&c0.base, &c0.end(), &c1.base, &c1.end())
+                > c0.radius + pad0 + 2.0 * dt + c1.radius + pad1;
+            if apart {
+                // The new bound is ruled out by the last: the carried one is reported.
+                prop_assert!(got.cylinder == c0 && (got.padding - (pad0 + 2.0 * dt)).abs() < 1e-12);
+            } else {
+                prop_assert!(got.padding <= pad1 + 1e-12);
+            }
             prop_assert!(got.padding <= pad0 + 2.0 * dt + 1e-12 || got.cylinder == c1);
             // A point on the part's surface at the first frame, moved at ≤ 2 m/s.
             let d = Vector3::new(dx, dy, dz);
@@ -380,6 +401,39 @@ mod tests {
                 prop_assert!(c0.signed_distance(&moved) <= got.padding + 1e-9);
             }
         }
+    }
+
+    /// A confident estimate that jumps where the last bound rules it out is not taken: the
+    /// carried bound is reported and grows at `max_speed` until it reaches the new place.
+    #[test]
+    fn a_jump_the_last_bound_rules_out_is_not_taken_until_reached() {
+        let mut carrier = BoundCarrier::default();
+        let part = |c: Cylinder| PersonPart {
+            cylinder: c,
+            padding: 0.02,
+            velocity: None,
+        };
+        let here = cyl(Point3::new(0.5, 0.0, 1.0));
+        let there = cyl(Point3::new(0.5, 0.9, 1.0));
+        let at = |t: f64, c| PersonEstimate {
+            time: t,
+            parts: vec![part(c)],
+        };
+        carrier.apply(&at(0.0, here)).unwrap();
+        let mut switched = None;
+        for k in 1..10 {
+            let t = 0.1 * k as f64;
+            let got = carrier.apply(&at(t, there)).unwrap().parts[0];
+            if got.cylinder == there {
+                switched = Some(k);
+                break;
+            }
+            assert_eq!(got.cylinder, here);
+            assert!((got.padding - (0.02 + 2.0 * t)).abs() < 1e-9);
+        }
+        // 0.9 m apart, radii 0.04 each, paddings 0.02 and 0.02 + 2t: they touch once
+        // 2t ≥ 0.9 − 0.12, at t = 0.4 s.
+        assert_eq!(switched, Some(4));
     }
 
     #[test]

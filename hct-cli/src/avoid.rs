@@ -26,7 +26,7 @@ use hct_control::{
     BoundCarrier, Controller, ControllerSettings, PersonEstimate, PersonPart, PersonTracker,
     SsmMonitor,
 };
-use hct_core::body::BodyState;
+use hct_core::body::{BodyState, Keypart};
 use hct_gaze::risk::PlannedArm;
 use hct_plan::{CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother};
 use hct_sim::cell::Cell;
@@ -355,7 +355,7 @@ pub fn run_avoidance_trial(
         separation.push([frame.time, step.true_separation]);
         trace.push(step);
         // Gaze for the next frame, against the controller's current plan.
-        let registered: [bool; hct_core::body::Keypart::COUNT] = std::array::from_fn(|j| {
+        let registered: [bool; Keypart::COUNT] = std::array::from_fn(|j| {
             perceived.body.observed[j] && perceived.body.estimate.is_some()
         });
         belief.update(
@@ -431,6 +431,19 @@ pub fn run_avoidance_trial(
         wrist: ph.reach.wrist,
         trace,
     })
+}
+
+/// The hands and feet that follow the 10 keyparts in a [`PersonEstimate`] built by
+/// [`padded_cylinders`].
+const EXTREMITIES: [&str; 4] = ["left_hand", "right_hand", "left_foot", "right_foot"];
+
+/// The name of part `i` of a [`PersonEstimate`] built by [`padded_cylinders`] (the keyparts'
+/// [`Keypart::name`], then the hands and feet).
+fn estimate_part_name(i: usize) -> &'static str {
+    Keypart::from_index(i).map_or_else(
+        || EXTREMITIES.get(i - Keypart::COUNT).copied().unwrap_or("?"),
+        Keypart::name,
+    )
 }
 
 /// The paper's Table 4: successful trials of 12 per visual system.
@@ -527,25 +540,9 @@ pub fn write_report(
         "| system | frames | waiting | braking | below half speed | parts that held it (share of held frames, median padding) |"
     );
     let _ = writeln!(md, "|---|---|---|---|---|---|");
-    const PART_NAMES: [&str; 14] = [
-        "torso",
-        "head",
-        "l upper arm",
-        "l forearm",
-        "r upper arm",
-        "r forearm",
-        "l thigh",
-        "l shin",
-        "r thigh",
-        "r shin",
-        "l hand",
-        "r hand",
-        "l foot",
-        "r foot",
-    ];
     for sys in &systems {
         let (mut frames, mut waiting, mut braking, mut slow) = (0usize, 0usize, 0usize, 0usize);
-        let mut by_part: Vec<Vec<f64>> = vec![Vec::new(); PART_NAMES.len()];
+        let mut by_part: Vec<Vec<f64>> = vec![Vec::new(); Keypart::COUNT + EXTREMITIES.len()];
         for r in records.iter().filter(|r| r.system == *sys) {
             for c in r.trace.iter().filter(|c| {
                 c.status != hct_control::ControlStatus::Idle
@@ -568,9 +565,15 @@ pub fn write_report(
         let held: usize = by_part.iter().map(Vec::len).sum();
         let mut parts: Vec<(usize, f64, &str)> = by_part
             .iter()
-            .zip(PART_NAMES)
-            .filter(|(v, _)| !v.is_empty())
-            .map(|(v, n)| (v.len(), quantile(v, 0.5).unwrap_or(0.0), n))
+            .enumerate()
+            .filter(|(_, v)| !v.is_empty())
+            .map(|(i, v)| {
+                (
+                    v.len(),
+                    quantile(v, 0.5).unwrap_or(0.0),
+                    estimate_part_name(i),
+                )
+            })
             .collect();
         parts.sort_by_key(|p| std::cmp::Reverse(p.0));
         let share = |k: usize| 100.0 * k as f64 / frames.max(1) as f64;

@@ -459,14 +459,14 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         Ok(w)
     }
 
-    /// How much each part may be grown for a plan from the arm's current state: a little
-    /// less than the state's clearance from the part's padded capsule, less the world's
-    /// padding of the arm's envelopes (a plan may not take the arm closer to a part than it
-    /// is, nor need to keep farther away than it can). Negative where the capsule, which
-    /// reaches past a short cylinder's ends, already covers the arm (a held hand's): that
-    /// capsule is shrunk, at most to nothing; the monitor keeps measuring the cylinder.
-    fn start_caps(&self, person: &PersonEstimate, start: &[f64]) -> Result<Vec<f64>> {
-        let links = self.links_at(start)?;
+    /// How much each part may be grown for a plan that starts (or ends) at `q`: a little
+    /// less than the clearance of the arm at `q` from the part's padded capsule, less the
+    /// world's padding of the arm's envelopes (a plan may not take the arm closer to a part
+    /// than it is, nor need to keep farther away than it can). Negative where the capsule,
+    /// which reaches past a short cylinder's ends, already covers the arm (a held hand's):
+    /// that capsule is shrunk, at most to nothing; the monitor keeps measuring the cylinder.
+    fn clearance_caps(&self, person: &PersonEstimate, q: &[f64]) -> Result<Vec<f64>> {
+        let links = self.links_at(q)?;
         let padding = self.world.padding();
         Ok(person
             .capsules()
@@ -498,9 +498,9 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         if world.is_valid(start) && world.is_valid(goal) {
             return Ok((world, self.horizon(), Vec::new()));
         }
-        let at_goal = self.start_caps(person, goal)?;
+        let at_goal = self.clearance_caps(person, goal)?;
         let caps: Vec<f64> = self
-            .start_caps(person, start)?
+            .clearance_caps(person, start)?
             .into_iter()
             .zip(at_goal)
             .map(|(s, g)| s.min(g.max(0.0)))

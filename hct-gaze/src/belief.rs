@@ -95,6 +95,16 @@ impl BeliefSettings {
     }
 }
 
+/// The ends of `cylinder`'s axis; errors naming `what` unless they and the radius are
+/// finite.
+fn axis_ends(cylinder: &CylinderPose, what: &'static str) -> Result<(Point3<f64>, Point3<f64>)> {
+    let (a, b) = (cylinder.base, cylinder.end());
+    if !(a.iter().chain(b.iter()).all(|x| x.is_finite()) && cylinder.radius.is_finite()) {
+        return Err(GazeError::NonFinite { what });
+    }
+    Ok((a, b))
+}
+
 /// One keypart's belief.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PartBelief {
@@ -182,12 +192,7 @@ impl HumanBelief {
 
     /// Fuses one observation of `part` (its registered cylinder) at the belief's time.
     pub fn observe(&mut self, part: Keypart, cylinder: &CylinderPose) -> Result<()> {
-        let (a, b) = (cylinder.base, cylinder.end());
-        if !(a.iter().chain(b.iter()).all(|x| x.is_finite()) && cylinder.radius.is_finite()) {
-            return Err(GazeError::NonFinite {
-                what: "observed cylinder",
-            });
-        }
+        let (a, b) = axis_ends(cylinder, "observed cylinder")?;
         let s = &self.settings;
         let p = &mut self.parts[part.index()];
         let (s2, m2) = (p.sigma * p.sigma, s.measurement_sigma.powi(2));
@@ -219,12 +224,7 @@ impl HumanBelief {
     /// last observed, and σ keeps growing as for any unobserved part. Errors on a
     /// non-finite cylinder.
     pub fn place(&mut self, part: Keypart, cylinder: &CylinderPose) -> Result<()> {
-        let (a, b) = (cylinder.base, cylinder.end());
-        if !(a.iter().chain(b.iter()).all(|x| x.is_finite()) && cylinder.radius.is_finite()) {
-            return Err(GazeError::NonFinite {
-                what: "placed cylinder",
-            });
-        }
+        let (a, b) = axis_ends(cylinder, "placed cylinder")?;
         self.parts[part.index()].capsule = Capsule {
             a,
             b,
@@ -291,6 +291,9 @@ mod tests {
         assert_eq!(head.capsule.a, moved[Keypart::Head.index()].base);
         assert_eq!(head.sigma, 2.0);
         assert_eq!(head.last_seen, Some(0.1));
+        let mut bad_cylinder = moved[Keypart::Head.index()];
+        bad_cylinder.base.x = f64::NAN;
+        assert!(b.place(Keypart::Head, &bad_cylinder).is_err());
         let bad = BeliefSettings {
             growth: 0.0,
             ..Default::default()

@@ -47,6 +47,30 @@ struct Args {
     options: TrialOptions,
 }
 
+/// Prints one line on stdout. A closed pipe (`hct … | head -n1`) silences the rest of the
+/// output instead of panicking, and the run goes on (the report is still written); any other
+/// write error is said once on stderr.
+fn say_line(line: std::fmt::Arguments<'_>) {
+    use std::sync::atomic::{AtomicBool, Ordering};
+    static SILENT: AtomicBool = AtomicBool::new(false);
+    if SILENT.load(Ordering::Relaxed) {
+        return;
+    }
+    if let Err(e) = writeln!(std::io::stdout().lock(), "{line}") {
+        SILENT.store(true, Ordering::Relaxed);
+        if e.kind() != std::io::ErrorKind::BrokenPipe {
+            eprintln!("hct: cannot write to stdout: {e}");
+        }
+    }
+}
+
+/// `println!` through [`say_line`].
+macro_rules! say {
+    ($($t:tt)*) => {
+        say_line(format_args!($($t)*))
+    };
+}
+
 const USAGE: &str =
     "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
@@ -102,7 +126,7 @@ fn parse() -> Result<Args, String> {
             "--fixed-model" => a.options.person_model = false,
             "--no-refine" => a.options.refine = false,
             "-h" | "--help" => {
-                println!("{USAGE}");
+                say!("{USAGE}");
                 std::process::exit(0);
             }
             other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
@@ -191,9 +215,14 @@ fn run(short: bool) -> Result<(), String> {
         }
     }
     // Console summary.
-    println!(
+    say!(
         "{:<20} {:<14} {:>17} {:>8} {:>22} {:>22}",
-        "scene", "system", "accuracy", "recall", "keypoint 3D mm (mean/p95)", "axis deg (mean/p95)"
+        "scene",
+        "system",
+        "accuracy",
+        "recall",
+        "keypoint 3D mm (mean/p95)",
+        "axis deg (mean/p95)"
     );
     for sc in summary
         .scenes
@@ -205,7 +234,7 @@ fn run(short: bool) -> Result<(), String> {
             let acc = summary.accuracies(sc, sy);
             let m = summary.pooled(sc, sy);
             let (am, asd) = mean_sd(&acc).unwrap_or((f64::NAN, f64::NAN));
-            println!(
+            say!(
                 "{:<20} {:<14} {:>8.4} ± {:<6.4} {:>8.4} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1}",
                 sc.unwrap_or("total"),
                 sy,
@@ -221,7 +250,7 @@ fn run(short: bool) -> Result<(), String> {
     }
     report::write(&args.out, &summary, &command)
         .map_err(|e| format!("cannot write the report to {}: {e}", args.out.display()))?;
-    println!("report: {}", args.out.join("report.md").display());
+    say!("report: {}", args.out.join("report.md").display());
     Ok(())
 }
 
@@ -265,7 +294,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
             "--out" => out = PathBuf::from(value("--out")?),
             "--quiet" => quiet = true,
             "-h" | "--help" => {
-                println!("{AVOID_USAGE}");
+                say!("{AVOID_USAGE}");
                 std::process::exit(0);
             }
             other => return Err(format!("unknown argument `{other}`\n{AVOID_USAGE}")),
@@ -332,7 +361,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     }
     for system in &resolved {
         let rs: Vec<_> = records.iter().filter(|r| r.system == system.name).collect();
-        println!(
+        say!(
             "{:<14} success {}/{}  contacts {} (the arm moving in {})",
             system.name,
             rs.iter().filter(|r| r.success).count(),
@@ -344,7 +373,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     let command = std::env::args().collect::<Vec<_>>().join(" ");
     hct_cli::avoid::write_report(&out, &records, &command)
         .map_err(|e| format!("cannot write the report to {}: {e}", out.display()))?;
-    println!("report: {}", out.join("avoidance.md").display());
+    say!("report: {}", out.join("avoidance.md").display());
     Ok(records)
 }
 

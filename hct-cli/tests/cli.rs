@@ -247,3 +247,35 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         assert!(!r[key].is_null(), "{key} missing");
     }
 }
+
+/// `hct … | head -n1`: a closed stdout is a quiet exit with the report still written, not a
+/// panic (issue 19, P5).
+#[test]
+fn a_closed_stdout_is_a_quiet_exit() {
+    let out = out_dir("closed-pipe");
+    let mut child = hct()
+        .args([
+            "--duration",
+            "0.3",
+            "--resolution-scale",
+            "0.25",
+            "--quiet",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the reading end before the run prints its table.
+    drop(child.stdout.take());
+    let o = child.wait_with_output().unwrap();
+    assert!(
+        o.status.success(),
+        "exit {:?}: {}",
+        o.status.code(),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).trim().is_empty());
+    assert!(out.join("report.md").exists());
+}

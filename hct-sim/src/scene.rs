@@ -23,10 +23,10 @@ pub struct Scene {
     /// What happens in it.
     #[serde(default)]
     pub description: String,
-    /// Frames per second (the paper records at 10).
+    /// Frames per second (the paper records at 10; at most [`MAX_FPS`]).
     #[serde(default = "default_fps")]
     pub fps: f64,
-    /// Length of one trial, seconds.
+    /// Length of one trial, seconds (at most [`MAX_FRAMES`] frames at `fps`).
     #[serde(default = "default_duration")]
     pub duration: f64,
     /// Scales every camera's resolution and focal length (0.5 gives 320×240 for long sweeps).
@@ -154,6 +154,12 @@ pub struct JointLimitsSpec {
     /// Jerk, °/s³.
     pub jerk: f64,
 }
+
+/// The highest frame rate a scene may ask for, frames per second (a D435 delivers 90).
+pub const MAX_FPS: f64 = 1000.0;
+
+/// The most frames one scene may run (`duration × fps`: 27.8 hours at 10 fps).
+pub const MAX_FRAMES: f64 = 1.0e6;
 
 impl Default for JointLimitsSpec {
     fn default() -> Self {
@@ -610,6 +616,18 @@ impl Scene {
         };
         pos("fps", self.fps)?;
         pos("duration", self.duration)?;
+        if self.fps > MAX_FPS {
+            bad(
+                "fps".into(),
+                &format!("must be <= {MAX_FPS} frames per second"),
+            )?;
+        }
+        if self.duration * self.fps > MAX_FRAMES {
+            bad(
+                "duration".into(),
+                &format!("duration × fps must be <= {MAX_FRAMES} frames (run longer experiments as several scenes)"),
+            )?;
+        }
         pos("resolution_scale", self.resolution_scale)?;
         if self.resolution_scale > 4.0 {
             bad("resolution_scale".into(), "must be <= 4")?;

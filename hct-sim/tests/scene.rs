@@ -45,6 +45,10 @@ fn unknown_key_is_named() {
 fn out_of_range_values_name_the_field() {
     let cases = [
         ("fps = 10.0", "fps = -1.0", "`fps`"),
+        // Runs that would never finish (issue 19, D2): too many frames or frames too fast.
+        ("fps = 10.0", "fps = 1e9", "`fps`"),
+        ("duration = 30.0", "duration = 1e9", "`duration`"),
+        ("duration = 30.0", "duration = 1e300", "`duration`"),
         ("dropout = 0.003", "dropout = 1.5", "depth.dropout"),
         (
             "height = [1.55, 1.95]",

@@ -34,6 +34,9 @@ use serde::{Deserialize, Serialize};
 use crate::error::{PlanError, Result};
 use hct_geom::query::segment_box_distance;
 
+/// The coarsest cell an [`OccupancyMap`] accepts, metres.
+pub const MAX_RESOLUTION: f64 = 10.0;
+
 /// Map settings: OctoMap's parameters and their defaults, plus the range and aging options.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -89,8 +92,11 @@ impl OccupancySettings {
                 reason: reason.to_owned(),
             })
         };
-        if !(self.resolution.is_finite() && self.resolution >= 1e-4) {
-            return bad("occupancy.resolution", "must be finite and >= 1e-4 m");
+        if !(self.resolution.is_finite() && (1e-4..=MAX_RESOLUTION).contains(&self.resolution)) {
+            return bad(
+                "occupancy.resolution",
+                "must be finite, >= 1e-4 m and <= 10 m (a larger cell maps nothing an arm needs)",
+            );
         }
         if !(self.prob_hit > 0.5 && self.prob_hit < 1.0) {
             return bad("occupancy.prob_hit", "must be in (0.5, 1)");
@@ -954,6 +960,11 @@ mod tests {
                 resolution: 0.0,
                 ..Default::default()
             },
+            // A cell so coarse that a one-cell ray never ended (issue 19, D6).
+            OccupancySettings {
+                resolution: 1e200,
+                ..Default::default()
+            },
             OccupancySettings {
                 prob_hit: 0.4,
                 ..Default::default()
@@ -969,5 +980,17 @@ mod tests {
         ] {
             assert!(OccupancyMap::new(s).is_err(), "{s:?}");
         }
+        // The coarsest accepted cell maps a cloud and finishes.
+        let mut map = OccupancyMap::new(OccupancySettings {
+            resolution: MAX_RESOLUTION,
+            ..Default::default()
+        })
+        .unwrap();
+        map.insert_cloud(
+            &nalgebra::Point3::origin(),
+            &[nalgebra::Point3::new(3.0, 1.0, 0.5)],
+            0.0,
+        )
+        .unwrap();
     }
 }

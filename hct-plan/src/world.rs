@@ -110,16 +110,18 @@ impl Obstacle {
     }
 
     fn validate(&self) -> Result<()> {
+        // A size is finite and not negative, −0.0 included (parry3d asserts on its sign).
+        let size = |v: f64| v.is_finite() && v.is_sign_positive();
         let ok = match self {
             Obstacle::Sphere { centre, radius } => {
-                centre.coords.iter().all(|v| v.is_finite()) && radius.is_finite() && *radius >= 0.0
+                centre.coords.iter().all(|v| v.is_finite()) && size(*radius)
             }
             Obstacle::Capsule(c) => {
                 c.a.coords
                     .iter()
                     .chain(c.b.coords.iter())
                     .all(|v| v.is_finite())
-                    && c.radius >= 0.0
+                    && size(c.radius)
             }
             Obstacle::Box { pose, half } => {
                 pose.translation
@@ -127,7 +129,7 @@ impl Obstacle {
                     .iter()
                     .chain(pose.rotation.coords.iter())
                     .all(|v| v.is_finite())
-                    && half.iter().all(|h| h.is_finite() && *h >= 0.0)
+                    && half.iter().all(|h| size(*h))
             }
             Obstacle::Cylinder {
                 pose,
@@ -139,10 +141,8 @@ impl Obstacle {
                     .iter()
                     .chain(pose.rotation.coords.iter())
                     .all(|v| v.is_finite())
-                    && radius.is_finite()
-                    && *radius >= 0.0
-                    && half_length.is_finite()
-                    && *half_length >= 0.0
+                    && size(*radius)
+                    && size(*half_length)
             }
         };
         if ok {

@@ -162,6 +162,22 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
             radius: -1.0
         })
         .is_err());
+    // Sizes that passed before (issue 19): an infinite capsule (W5) and a cylinder of
+    // radius −0.0 (P3, which reached parry3d's assertion in the mesh world).
+    assert!(world
+        .add_obstacle(Obstacle::Capsule(hct_geom::shape::Capsule {
+            a: nalgebra::Point3::origin(),
+            b: nalgebra::Point3::new(0.0, 0.0, 1.0),
+            radius: f64::INFINITY,
+        }))
+        .is_err());
+    assert!(world
+        .add_obstacle(Obstacle::Cylinder {
+            pose: Isometry3::identity(),
+            radius: -0.0,
+            half_length: 0.05,
+        })
+        .is_err());
     let bounds: Vec<(f64, f64)> = world
         .robot()
         .active_joints()

@@ -56,7 +56,16 @@ impl Heatmaps {
 
     /// All-zero heatmaps.
     pub fn zeros(channels: usize, height: usize, width: usize) -> Result<Self> {
-        let n = channels.saturating_mul(height).saturating_mul(width);
+        let n = channels
+            .checked_mul(height)
+            .and_then(|n| n.checked_mul(width))
+            .filter(|n| *n <= MAX_HEATMAP_ELEMENTS)
+            .ok_or(HctError::InvalidSetting {
+                name: "heatmap size",
+                reason: format!(
+                    "{channels} × {height} × {width} exceeds {MAX_HEATMAP_ELEMENTS} values"
+                ),
+            })?;
         Self::new(channels, height, width, vec![0.0; n])
     }
 
@@ -95,7 +104,8 @@ impl Heatmaps {
     /// Adds `amplitude · exp(-|x - centre|² / 2σ²)` to channel `k` (the training target of
     /// HRNet-style networks). Used by the simulated detector, tests and benches.
     ///
-    /// Errors on an unknown channel, non-finite input or `sigma <= 0`.
+    /// Errors on an unknown channel, non-finite input or `sigma` outside
+    /// `(0, MAX_SPLAT_SIGMA]`; a centre far outside the map touches nothing.
     pub fn splat_gaussian(
         &mut self,
         k: usize,
@@ -104,10 +114,10 @@ impl Heatmaps {
         amplitude: f64,
     ) -> Result<()> {
         ensure_finite("gaussian splat", &[centre.x, centre.y, sigma, amplitude])?;
-        if sigma <= 0.0 {
+        if !(sigma > 0.0 && sigma <= MAX_SPLAT_SIGMA) {
             return Err(HctError::InvalidSetting {
                 name: "sigma",
-                reason: format!("must be > 0, got {sigma}"),
+                reason: format!("must be in (0, {MAX_SPLAT_SIGMA}] heatmap cells, got {sigma}"),
             });
         }
         let (w, h) = (self.width, self.height);
@@ -117,13 +127,15 @@ impl Heatmaps {
             got: 0,
         })?;
         let reach = 3.0 * sigma;
-        let x0 = (centre.x - reach).floor().max(0.0) as usize;
-        let y0 = (centre.y - reach).floor().max(0.0) as usize;
-        let x1 = ((centre.x + reach).ceil().max(-1.0) as i64).min(w as i64 - 1);
-        let y1 = ((centre.y + reach).ceil().max(-1.0) as i64).min(h as i64 - 1);
+        // The covered cells, clamped in floating point before any cast (a centre of 1e19 px
+        // must not wrap an index).
+        let first = |c: f64, n: usize| (c - reach).floor().clamp(0.0, n as f64) as i64;
+        let last = |c: f64, n: usize| (c + reach).ceil().clamp(-1.0, n as f64 - 1.0) as i64;
+        let (x0, x1) = (first(centre.x, w), last(centre.x, w));
+        let (y0, y1) = (first(centre.y, h), last(centre.y, h));
         let inv = 1.0 / (2.0 * sigma * sigma);
-        for y in y0 as i64..=y1 {
-            for x in x0 as i64..=x1 {
+        for y in y0..=y1 {
+            for x in x0..=x1 {
                 let d2 = (x as f64 - centre.x).powi(2) + (y as f64 - centre.y).powi(2);
                 let cell = &mut ch[y as usize * w + x as usize];
                 *cell += (amplitude * (-d2 * inv).exp()) as f32;
@@ -132,6 +144,14 @@ impl Heatmaps {
         Ok(())
     }
 }
+
+/// The widest Gaussian [`Heatmaps::splat_gaussian`] draws, heatmap cells (wider, `2σ²`
+/// is no longer a number to divide by).
+pub const MAX_SPLAT_SIGMA: f64 = 1e6;
+
+/// The most values one [`Heatmaps`] may hold (256 MB of `f32`; a 17-channel 256 × 192 stack
+/// holds 0.8 M).
+pub const MAX_HEATMAP_ELEMENTS: usize = 1 << 26;
 
 /// An affine map from heatmap coordinates to image pixels: `p_img = A · p_heat + b`.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -439,6 +459,29 @@ mod tests {
         ch[4 * 13 + 12] = 0.3;
         let p = decode_peaks(&hm, &DecodeSettings::default()).unwrap();
         assert_eq!((p[0].x, p[0].y, p[0].value), (11.0, 2.0, 0.7));
+    }
+
+    /// Issue 19, P1 and P2: a splat far outside the map touches nothing (a centre of 1e19 px
+    /// once wrapped an index), a σ too wide to divide by and a size that overflows or is
+    /// absurd are errors, not a panic or an abort.
+    #[test]
+    fn far_splats_and_huge_sizes_do_not_panic() {
+        let mut hm = Heatmaps::zeros(1, 8, 8).unwrap();
+        for c in [1e19, -1e19, 1e300, -1e300, 9.0, -4.0] {
+            hm.splat_gaussian(0, Point2::new(c, c), 2.0, 1.0).unwrap();
+            hm.splat_gaussian(0, Point2::new(c, 3.0), MAX_SPLAT_SIGMA, 1e-9)
+                .unwrap();
+            assert!(hm
+                .splat_gaussian(0, Point2::new(c, 3.0), 1e300, 1.0)
+                .is_err());
+        }
+        hm.splat_gaussian(0, Point2::new(3.0, 3.0), 1.0, 1.0)
+            .unwrap();
+        assert!(hm.data().iter().all(|v| v.is_finite()));
+        assert!(hm.channel(0).unwrap()[3 * 8 + 3] > 0.99);
+        assert!(Heatmaps::zeros(17, 1 << 62, 1).is_err());
+        assert!(Heatmaps::zeros(17, 4_294_967_295, 48).is_err());
+        assert!(Heatmaps::zeros(17, 256, 192).is_ok());
     }
 
     #[test]

@@ -155,6 +155,10 @@ pub struct JointLimitsSpec {
     pub jerk: f64,
 }
 
+/// The largest pixel noise of the simulated detector, pixels (a 640-pixel image's width:
+/// beyond it a keypoint lands anywhere, and 1e300 made every metric NaN).
+pub const MAX_PIXEL_SIGMA: f64 = 640.0;
+
 /// The highest frame rate a scene may ask for, frames per second (a D435 delivers 90).
 pub const MAX_FPS: f64 = 1000.0;
 
@@ -370,7 +374,8 @@ pub struct DetectorSpec {
     pub out_of_view_confidence: [f64; 2],
     /// Keypoints within this many pixels of the border lose confidence linearly to the edge.
     pub border: f64,
-    /// Pixel noise of a visible keypoint (occluded: twice it), image pixels.
+    /// Pixel noise of a visible keypoint (occluded: twice it), image pixels (at most
+    /// [`MAX_PIXEL_SIGMA`]).
     pub pixel_sigma: f64,
     /// Probability per camera and frame that a left/right pair is swapped.
     pub swap_probability: f64,
@@ -780,8 +785,11 @@ impl Scene {
         if !(det.border.is_finite() && det.border >= 0.0) {
             bad("detector.border".into(), "must be >= 0")?;
         }
-        if !(det.pixel_sigma.is_finite() && det.pixel_sigma >= 0.0) {
-            bad("detector.pixel_sigma".into(), "must be >= 0")?;
+        if !(det.pixel_sigma.is_finite() && (0.0..=MAX_PIXEL_SIGMA).contains(&det.pixel_sigma)) {
+            bad(
+                "detector.pixel_sigma".into(),
+                &format!("must be in [0, {MAX_PIXEL_SIGMA}] pixels"),
+            )?;
         }
         prob("detector.swap_probability".into(), det.swap_probability)?;
         let p = &self.person;

@@ -49,6 +49,11 @@ fn out_of_range_values_name_the_field() {
         ("fps = 10.0", "fps = 1e9", "`fps`"),
         ("duration = 30.0", "duration = 1e9", "`duration`"),
         ("duration = 30.0", "duration = 1e300", "`duration`"),
+        (
+            "pixel_sigma = 2.0",
+            "pixel_sigma = 1e300",
+            "detector.pixel_sigma",
+        ),
         ("dropout = 0.003", "dropout = 1.5", "depth.dropout"),
         (
             "height = [1.55, 1.95]",

@@ -32,7 +32,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 
 use hct_cli::experiment::{mean, quantile, run_trial, trial_seed, TrialOptions, VisualSystem};
-use hct_cli::report::{self, mean_sd, Summary};
+use hct_cli::report::{self, fmt_opt, mean_sd, Summary};
 use hct_sim::scene::Scene;
 
 struct Args {
@@ -233,18 +233,18 @@ fn run(short: bool) -> Result<(), String> {
         for sy in &summary.systems {
             let acc = summary.accuracies(sc, sy);
             let m = summary.pooled(sc, sy);
-            let (am, asd) = mean_sd(&acc).unwrap_or((f64::NAN, f64::NAN));
+            let (am, asd) = mean_sd(&acc).unzip();
             say!(
-                "{:<20} {:<14} {:>8.4} ± {:<6.4} {:>8.4} {:>10.1} / {:<9.1} {:>10.1} / {:<9.1}",
+                "{:<20} {:<14} {:>8} ± {:<6} {:>8} {:>10} / {:<9} {:>10} / {:<9}",
                 sc.unwrap_or("total"),
                 sy,
-                am,
-                asd,
-                m.recall().unwrap_or(f64::NAN),
-                mean(&m.tree_mm).unwrap_or(f64::NAN),
-                quantile(&m.tree_mm, 0.95).unwrap_or(f64::NAN),
-                mean(&m.axis_deg).unwrap_or(f64::NAN),
-                quantile(&m.axis_deg, 0.95).unwrap_or(f64::NAN),
+                fmt_opt(am, 4),
+                fmt_opt(asd, 4),
+                fmt_opt(m.recall(), 4),
+                fmt_opt(mean(&m.tree_mm), 1),
+                fmt_opt(quantile(&m.tree_mm, 0.95), 1),
+                fmt_opt(mean(&m.axis_deg), 1),
+                fmt_opt(quantile(&m.axis_deg, 0.95), 1),
             );
         }
     }

@@ -85,8 +85,10 @@ impl Summary {
     }
 }
 
-fn fmt_opt(x: Option<f64>, digits: usize) -> String {
-    x.map_or("–".into(), |v| format!("{v:.digits$}"))
+/// `x` with `digits` decimals, or "–" for an empty sample (never "NaN").
+pub fn fmt_opt(x: Option<f64>, digits: usize) -> String {
+    x.filter(|v| v.is_finite())
+        .map_or("–".into(), |v| format!("{v:.digits$}"))
 }
 
 /// The paper's scene names, in its Table 2's column order.

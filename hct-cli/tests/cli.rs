@@ -279,3 +279,34 @@ fn a_closed_stdout_is_a_quiet_exit() {
     assert!(String::from_utf8_lossy(&o.stderr).trim().is_empty());
     assert!(out.join("report.md").exists());
 }
+
+/// Scene 3's first half second has nobody to measure: empty samples print as "–" on the
+/// console and in the report, never as NaN (issue 19).
+#[test]
+fn empty_samples_print_as_a_dash_not_nan() {
+    let out = out_dir("empty-samples");
+    let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../hct-sim/scenes/scene3_enter_leave.toml");
+    let o = hct()
+        .args([
+            "--duration",
+            "0.5",
+            "--resolution-scale",
+            "0.25",
+            "--quiet",
+            "--scene",
+        ])
+        .arg(&scene)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let console = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        console.contains('–') && !console.contains("NaN"),
+        "{console}"
+    );
+    let report = std::fs::read_to_string(out.join("report.md")).unwrap();
+    assert!(!report.contains("NaN"), "{report}");
+}

@@ -3,13 +3,27 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use std::path::PathBuf;
-use std::process::Command;
+use std::process::{Command, Output};
 
 use hct_cli::experiment::trial_seed;
 use hct_cli::report::{accuracy_svg, paper_column, xml_escape, Summary};
 
 fn hct() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hct"))
+}
+
+/// `hct ARGS --quiet --scene SCENE --out OUT`, which must succeed.
+fn run_quietly_on(scene: &std::path::Path, out: &std::path::Path, args: &[&str]) -> Output {
+    let o = hct()
+        .args(args)
+        .args(["--quiet", "--scene"])
+        .arg(scene)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
 }
 
 fn out_dir(name: &str) -> PathBuf {
@@ -80,22 +94,18 @@ fn scene_names_are_escaped_in_the_figure_and_custom_scenes_get_no_paper_value() 
     let scene = dir.join("odd.toml");
     std::fs::write(&scene, text).unwrap();
     let out = dir.join("report");
-    let o = hct()
-        .args([
+    run_quietly_on(
+        &scene,
+        &out,
+        &[
             "--system",
             "single-fixed",
             "--duration",
             "0.3",
             "--resolution-scale",
             "0.25",
-        ])
-        .args(["--quiet", "--scene"])
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        ],
+    );
     let svg = std::fs::read_to_string(out.join("accuracy.svg")).unwrap();
     assert!(
         svg.contains("a&lt;b &amp; c") && !svg.contains("a<b"),
@@ -287,21 +297,11 @@ fn empty_samples_print_as_a_dash_not_nan() {
     let out = out_dir("empty-samples");
     let scene = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../hct-sim/scenes/scene3_enter_leave.toml");
-    let o = hct()
-        .args([
-            "--duration",
-            "0.5",
-            "--resolution-scale",
-            "0.25",
-            "--quiet",
-            "--scene",
-        ])
-        .arg(&scene)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let o = run_quietly_on(
+        &scene,
+        &out,
+        &["--duration", "0.5", "--resolution-scale", "0.25"],
+    );
     let console = String::from_utf8_lossy(&o.stdout);
     assert!(
         console.contains('–') && !console.contains("NaN"),

@@ -1,10 +1,12 @@
 //! Where the body estimate goes wrong: per keypoint the fused (Eq. 10) and the tree's error,
 //! per keypart the axis error, median and p95 over a trial, for one scene and system. With
 //! `--true-model` perception is given the person's own body model (an oracle: what the
-//! fixed 1.75 m model costs).
+//! fixed 1.75 m model costs). With `--arm-dump` it prints every frame in which a forearm's
+//! axis is more than 20° off: the fused and the tree's wrist error, the elbow's angles
+//! against the truth's, the registration's status, the cloud's size and the padding.
 //!
 //! ```text
-//! cargo run --release -p hct-cli --example body_errors -- [SCENE 1|2|3] [SYSTEM] [--seed N] [--true-model] [--scale X]
+//! cargo run --release -p hct-cli --example body_errors -- [SCENE 1|2|3] [SYSTEM] [--seed N] [--true-model] [--scale X] [--arm-dump]
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
@@ -207,6 +209,23 @@ fn main() {
                 tree[k.index()].push((est.pose.keypoint(k) - t).norm() * 1000.0);
                 if let Some(fk) = keypoints.fused[k.index()] {
                     fused[k.index()].push((fk.position - t).norm() * 1000.0);
+                }
+            }
+        }
+        if flag("--arm-dump").is_some() {
+            for (part, w) in [
+                (Keypart::LeftLowerArm, Keypoint::LeftWrist),
+                (Keypart::RightLowerArm, Keypoint::RightWrist),
+            ] {
+                let j = part.index();
+                let (a, b) = (est.pose.cylinders[j].axis, truth.pose.cylinders[j].axis);
+                let ax = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
+                if ax > 20.0 && body.observed[j] && truth.in_workspace[j] {
+                    let fw = keypoints.fused[w.index()]
+                        .map(|x| ((x.position - truth.pose.keypoint(w)).norm() * 1e3).round());
+                    println!("ARM t {:.1} {:?} axis {:.0} fused wrist {:?} tree wrist {:.0} est {:.2?} true {:.2?} status {:?} n {} pad {:.0}",
+                        f.time, part, ax, fw, (est.pose.keypoint(w) - truth.pose.keypoint(w)).norm() * 1e3,
+                        est.state.joint_angles[j - 1], truth.state.joint_angles[j - 1], est.parts[j].status, body.clouds.get(part).len(), est.padding[j] * 1e3);
                 }
             }
         }

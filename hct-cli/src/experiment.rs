@@ -56,6 +56,10 @@ pub struct TrialOptions {
     /// Refine all 24 DOF jointly after the hierarchical pass
     /// ([`BodySettings::refine`]); `false` keeps the hierarchical estimate (`hct --no-refine`).
     pub refine: bool,
+    /// Drop the points on the scene's static boxes (the table, the pedestal) from the keypart
+    /// clouds ([`hct_core::cloud::BackgroundBox`]); `false` keeps them, as the paper does
+    /// (`hct --no-background`).
+    pub background: bool,
 }
 
 impl Default for TrialOptions {
@@ -65,6 +69,7 @@ impl Default for TrialOptions {
             surface_lift: true,
             person_model: true,
             refine: true,
+            background: true,
         }
     }
 }
@@ -431,6 +436,18 @@ impl Perception {
             min: nalgebra::Point3::new(lo[0], lo[1], lo[2] + 0.03),
             max: nalgebra::Point3::new(hi[0], hi[1], hi[2]),
         };
+        if options.background {
+            settings.preprocess.background = scene
+                .cell
+                .boxes
+                .iter()
+                .map(|b| hct_core::cloud::BackgroundBox {
+                    center: nalgebra::Point3::new(b.center[0], b.center[1], b.center[2]),
+                    half: nalgebra::Vector3::new(b.half[0], b.half[1], b.half[2]),
+                    yaw: b.yaw.to_radians(),
+                })
+                .collect();
+        }
         settings
     }
 

@@ -3,7 +3,7 @@
 //! ```text
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
 //!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift] [--fixed-model]
-//!     [--no-refine] [--quiet]
+//!     [--no-refine] [--no-background] [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
@@ -15,6 +15,7 @@
 //! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it;
 //! `--fixed-model` fits the 1.75 m default body instead of the person's estimated one;
 //! `--no-refine` keeps the hierarchical estimate without the joint 24-DOF refinement.
+//! `--no-background` keeps the points on the scene's static boxes in the keypart clouds.
 //! `hct recognise …` is the same run.
 //!
 //! ```text
@@ -74,7 +75,7 @@ macro_rules! say {
 const USAGE: &str =
     "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
-[--paper-lift] [--fixed-model] [--no-refine] [--quiet]";
+[--paper-lift] [--fixed-model] [--no-refine] [--no-background] [--quiet]";
 
 fn parse() -> Result<Args, String> {
     let mut a = Args {
@@ -125,6 +126,7 @@ fn parse() -> Result<Args, String> {
             "--paper-lift" => a.options.surface_lift = false,
             "--fixed-model" => a.options.person_model = false,
             "--no-refine" => a.options.refine = false,
+            "--no-background" => a.options.background = false,
             "-h" | "--help" => {
                 say!("{USAGE}");
                 std::process::exit(0);

@@ -145,6 +145,59 @@ fn robot_points_never_reach_registration() {
     );
 }
 
+/// Extension (issue 14): the cell's static boxes are background: no keypart cloud keeps a
+/// point within `background_padding` of one, and a box through the person removes points;
+/// a box that is not finite is an error.
+#[test]
+fn background_boxes_never_reach_registration() {
+    use hct_core::cloud::BackgroundBox;
+    let model = BodyModel::default();
+    let f = synth::SyntheticFrame::new(3, 2, 5).unwrap();
+    let (pose, views, kf) = (&f.pose, f.views(), &f.keypoints);
+    let c = pose.cylinder(Keypart::Torso).center();
+    // A "table" through the person's middle, turned 30° about z.
+    let table = BackgroundBox {
+        center: c,
+        half: nalgebra::Vector3::new(0.5, 0.5, 0.05),
+        yaw: 0.5,
+    };
+    let mut settings = BodySettings::default();
+    settings.preprocess.background = vec![table];
+    let run = |settings: &BodySettings| {
+        sense_body(
+            &model,
+            &views,
+            kf,
+            &DiscMean::default(),
+            &[],
+            &BodyState::default(),
+            settings,
+        )
+    };
+    let body = run(&settings).unwrap();
+    let pad = settings.preprocess.background_padding;
+    let mut total = 0;
+    for part in Keypart::ALL {
+        for p in body.clouds.get(part) {
+            assert!(!table.near(p, pad), "{part:?} kept a point on the table");
+            total += 1;
+        }
+    }
+    let before: usize = Keypart::ALL
+        .iter()
+        .map(|p| run(&BodySettings::default()).unwrap().clouds.get(*p).len())
+        .sum();
+    assert!(
+        total < before,
+        "the box removed nothing ({total} vs {before})"
+    );
+    settings.preprocess.background[0].half.x = f64::NAN;
+    assert!(run(&settings).is_err());
+    settings.preprocess.background[0].half.x = 0.5;
+    settings.preprocess.background[0].center.y = f64::INFINITY;
+    assert!(run(&settings).is_err());
+}
+
 #[test]
 fn bad_input_and_nothing_to_see() {
     use hct_core::keypart::KeypartClouds;

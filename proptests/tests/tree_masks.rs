@@ -125,7 +125,13 @@ proptest! {
             let c = e.pose.cylinder(part);
             let base = if part == Keypart::Head { joint + c.axis.into_inner() * model.neck_length } else { joint };
             prop_assert!((c.base - base).norm() < 1e-9, "{:?}", part);
-            let limits = hct_core::tree::BodyJointLimits::default().of(part).unwrap();
+            // Within the limits the estimate was fitted to, which are the defaults with at
+            // most a forearm's twist widened to the twisted range.
+            let defaults = hct_core::tree::BodyJointLimits::default();
+            let limits = e.limits.of(part).unwrap();
+            let d = defaults.of(part).unwrap();
+            let wide = defaults.twisted(part).of(part).unwrap();
+            prop_assert!(limits == d || limits == wide, "{:?}: {:?}", part, limits);
             let a = e.state.angles(part).unwrap();
             prop_assert!(a[0] >= limits[0].0 - 1e-12 && a[0] <= limits[0].1 + 1e-12);
             prop_assert!(a[1] >= limits[1].0 - 1e-12 && a[1] <= limits[1].1 + 1e-12);

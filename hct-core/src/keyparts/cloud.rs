@@ -859,8 +859,34 @@ pub fn select_cluster<'a>(
     }
 }
 
-/// Settings of the preprocessing chain.
+/// Extension (issue 14): a box of the cell's static geometry (a table, a pedestal, a
+/// fixture), known from the cell's layout or a background model: no person is inside it,
+/// so the keypart clouds drop the points on and in it ([`PreprocessSettings::background`]).
+/// A leg hidden behind a table otherwise takes the table top under its image mask as its
+/// cloud and is registered onto it (measured in the avoidance scene: thighs and shanks
+/// 0.4–0.8 m from the person, and the arm held back by them).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BackgroundBox {
+    /// Centre in the world, metres.
+    pub center: Point3<f64>,
+    /// Half extents along the box's own axes, metres.
+    pub half: Vector3<f64>,
+    /// Rotation about the world's z axis, radians.
+    pub yaw: f64,
+}
+
+impl BackgroundBox {
+    /// Whether `p` lies within `margin` of the box (inside counts).
+    pub fn near(&self, p: &Point3<f64>, margin: f64) -> bool {
+        let d = p - self.center;
+        let (s, c) = self.yaw.sin_cos();
+        let q = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z);
+        (0..3).all(|i| q[i].abs() <= self.half[i] + margin)
+    }
+}
+
+/// Settings of the preprocessing chain.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PreprocessSettings {
     /// Voxel edge, metres (0.01).
     pub voxel: f64,
@@ -875,6 +901,18 @@ pub struct PreprocessSettings {
     /// How far from its keypoint axis (beyond its radius) a point may lie and still count for
     /// the keypart's cluster, metres (0.1).
     pub axis_reach: f64,
+    /// The cell's static geometry: points within `background_padding` of a box are dropped
+    /// (none by default).
+    #[serde(default)]
+    pub background: Vec<BackgroundBox>,
+    /// Margin around each background box, metres (0.015: the D435's depth noise at 1.5 m
+    /// is about 5 mm; a hand resting on a table loses its lowest centimetre).
+    #[serde(default = "default_background_padding")]
+    pub background_padding: f64,
+}
+
+fn default_background_padding() -> f64 {
+    0.015
 }
 
 impl Default for PreprocessSettings {
@@ -889,12 +927,15 @@ impl Default for PreprocessSettings {
             min_cluster: 5,
             robot_padding: 0.02,
             axis_reach: 0.1,
+            background: Vec::new(),
+            background_padding: default_background_padding(),
         }
     }
 }
 
 impl PreprocessSettings {
-    /// Errors on non-positive sizes or an inverted workspace.
+    /// Errors on non-positive sizes, an inverted workspace or a background box that is not
+    /// finite.
     pub fn validate(&self) -> Result<()> {
         for (name, v) in [
             ("voxel", self.voxel),
@@ -910,6 +951,7 @@ impl PreprocessSettings {
         for (name, v) in [
             ("robot_padding", self.robot_padding),
             ("axis_reach", self.axis_reach),
+            ("background_padding", self.background_padding),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(HctError::InvalidSetting {
@@ -929,6 +971,16 @@ impl PreprocessSettings {
                 reason: "min must be <= max on every axis".to_owned(),
             });
         }
+        for b in &self.background {
+            ensure_finite("background box centre", b.center.coords.as_slice())?;
+            ensure_finite("background box yaw", &[b.yaw])?;
+            if !b.half.iter().all(|h| h.is_finite() && *h >= 0.0) {
+                return Err(HctError::InvalidSetting {
+                    name: "background",
+                    reason: format!("half extents must be finite and >= 0, got {:?}", b.half),
+                });
+            }
+        }
         Ok(())
     }
 }
@@ -936,6 +988,24 @@ impl PreprocessSettings {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A turned box: a point just outside along its own x axis is near within the margin
+    /// and not without it; the same offset along the world's x (not the box's) is inside.
+    #[test]
+    fn background_box_nearness_follows_its_yaw() {
+        let b = BackgroundBox {
+            center: Point3::new(1.0, 2.0, 0.7),
+            half: Vector3::new(0.3, 0.1, 0.02),
+            yaw: std::f64::consts::FRAC_PI_2,
+        };
+        // The box's x axis is the world's y.
+        let just_out = Point3::new(1.0, 2.0 + 0.31, 0.7);
+        assert!(!b.near(&just_out, 0.0));
+        assert!(b.near(&just_out, 0.015));
+        assert!(!b.near(&Point3::new(1.0 + 0.2, 2.0, 0.7), 0.015));
+        assert!(b.near(&Point3::new(1.0 + 0.09, 2.0 - 0.29, 0.71), 0.0));
+        assert!(!b.near(&Point3::new(1.0, 2.0, 0.75), 0.015));
+    }
 
     #[test]
     fn voxel_centroids_and_order() {

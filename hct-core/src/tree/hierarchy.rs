@@ -64,21 +64,41 @@ pub fn supplement(observed: &[bool; Keypart::COUNT]) -> [NodeStatus; Keypart::CO
 /// Joint-angle limits `[θx range, θy range]` for every non-root keypart (index − 1).
 ///
 /// Defaults (radians), for the frames of [`crate::body`] (x forward, y left; a limb hangs
-/// along −z; `θy < 0` swings it forward, `θx > 0` towards +y): shoulders θx −0.8..3.1 away
+/// along −z; `θy < 0` swings it forward, `θx > 0` towards +y): shoulders θx −1.4..3.1 away
 /// from the body (mirrored for the right), θy −3.1..1.0; elbows θx ±0.35, θy −2.6..0.05
 /// (flexion forward only); hips θx −0.5..0.8 away from the body, θy −2.2..0.5; knees θx ±0.2,
 /// θy −0.05..2.5 (flexion backward only); head ±0.7 tilt, ±0.9 turn.
+///
+/// Extension (issue 14): the tree's shoulder has two DOF, no rotation of the upper arm about
+/// its own axis, so an elbow bending in its relaxed plane (θx ±0.35) cannot follow a person
+/// who turns the upper arm to reach across the body or to the side: the forearm of a reach
+/// over the arm lies at θx ≈ 1–2.2 (measured in the avoidance scene; an elbow clamped to
+/// 0.35 there put the wrist 0.2–0.38 m from the truth with the fused wrist within 11 mm).
+/// An elbow whose fused wrist keypoint lies more than `twist_evidence` from the relaxed
+/// plane's reach takes `twisted_elbow` as its θx range for the frame
+/// ([`BodyJointLimits::fit_direction`]); without that evidence the relaxed range stays,
+/// because a cloud alone (a forearm seen against the torso) bends a free elbow sideways.
+/// A shoulder's reach across the body (θx up to 1.4 with the arm raised forward) is
+/// allowed always.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct BodyJointLimits {
     /// `[[(lo, hi) of θx, (lo, hi) of θy]; 9]`, head first.
     pub limits: [[(f64, f64); 2]; Keypart::COUNT - 1],
+    /// The θx range of an elbow whose wrist shows the upper arm turned (default ±2.6: with
+    /// θy's −2.6..0.05 the forearm may point anywhere in the half-space in front of the
+    /// upper arm's frame, flexed up to about 150°).
+    pub twisted_elbow: (f64, f64),
+    /// How far, radians, the direction to the fused wrist must lie from the nearest one
+    /// the relaxed elbow reaches before the twisted range is taken (default 0.26, 15°: a
+    /// fused wrist's noise over a forearm's length is about 5°).
+    pub twist_evidence: f64,
 }
 
 impl Default for BodyJointLimits {
     fn default() -> Self {
         let head = [(-0.7, 0.7), (-0.9, 0.9)];
-        let l_shoulder = [(-0.8, 3.1), (-3.1, 1.0)];
-        let r_shoulder = [(-3.1, 0.8), (-3.1, 1.0)];
+        let l_shoulder = [(-1.4, 3.1), (-3.1, 1.0)];
+        let r_shoulder = [(-3.1, 1.4), (-3.1, 1.0)];
         let elbow = [(-0.35, 0.35), (-2.6, 0.05)];
         let l_hip = [(-0.5, 0.8), (-2.2, 0.5)];
         let r_hip = [(-0.8, 0.5), (-2.2, 0.5)];
@@ -87,6 +107,8 @@ impl Default for BodyJointLimits {
             limits: [
                 head, l_shoulder, elbow, r_shoulder, elbow, l_hip, knee, r_hip, knee,
             ],
+            twisted_elbow: (-2.6, 2.6),
+            twist_evidence: 0.26,
         }
     }
 }
@@ -103,8 +125,126 @@ impl BodyJointLimits {
         })
     }
 
+    /// Extension (issue 14): the joint angles within the limits that point `part` closest
+    /// to `direction` (world) from a parent at `parent_rotation`.
+    ///
+    /// [`joint_angles_for_direction`] returns one pair `(θx, θy)` with `|θy| ≤ π/2`, but
+    /// every direction has a second pair, `(θx ± π, ±π − θy)`: a forearm flexed 120°
+    /// forward is `(π, −1.05)` one way and `(0, −2.09)` the other, and only the second lies
+    /// in an elbow's range. Clamping the first would turn the limb by 60°. Each equivalent
+    /// pair is clamped into the limits and the one whose direction is nearest `direction`
+    /// wins (for a direction the limits do not reach this is not the nearest direction
+    /// they do: that one may bend a knee far to stand for a sideways step the keypoints
+    /// only suggest; clamping keeps what they imply where the limits allow it); among equally near pairs (a direction inside the limits both ways, or the
+    /// pole `θy = ±π/2` where `θx` does nothing), the one nearest `hint` (the limb's current
+    /// angles), so a limb does not jump between representations from frame to frame. The
+    /// second pair also turns the keypart's frame half a turn about its axis, which moves
+    /// its children's joints: a keypart with children keeps the first pair (or its `2π`
+    /// shifts).
+    pub fn angles_for_direction(
+        &self,
+        part: Keypart,
+        parent_rotation: &nalgebra::UnitQuaternion<f64>,
+        direction: &Vector3<f64>,
+        hint: [f64; 2],
+    ) -> Result<[f64; 2]> {
+        use std::f64::consts::{PI, TAU};
+        let [a, b] = joint_angles_for_direction(part, parent_rotation, direction)?;
+        let want = parent_rotation.inverse_transform_vector(&direction.normalize());
+        let rest = if part == Keypart::Head {
+            Vector3::z()
+        } else {
+            -Vector3::z()
+        };
+        let candidates = [
+            [a, b],
+            [a + TAU, b],
+            [a - TAU, b],
+            [a + PI, PI - b],
+            [a + PI, -PI - b],
+            [a - PI, PI - b],
+            [a - PI, -PI - b],
+        ];
+        // The second pair turns the keypart's frame half a turn about its axis: the same
+        // cylinder, but its children's joints would move; only a leaf keypart may take it.
+        let n = if part.children().is_empty() { 7 } else { 3 };
+        let mut best = (self.clamp(part, [a, b]), f64::INFINITY, f64::INFINITY);
+        for c in candidates.into_iter().take(n) {
+            let c = self.clamp(part, c);
+            let d = joint_rotation(c[0], c[1]) * rest;
+            let miss = 1.0 - d.dot(&want);
+            let far = (c[0] - hint[0]).powi(2) + (c[1] - hint[1]).powi(2);
+            if miss < best.1 - 1e-9 || (miss <= best.1 + 1e-9 && far < best.2) {
+                best = (c, miss, far);
+            }
+        }
+        Ok(best.0)
+    }
+
+    /// These limits with `part`'s θx range widened to `twisted_elbow` (unchanged for a
+    /// keypart that is not a forearm).
+    pub fn twisted(&self, part: Keypart) -> Self {
+        let mut out = *self;
+        if matches!(part, Keypart::LeftLowerArm | Keypart::RightLowerArm) {
+            let r = &mut out.limits[part.index() - 1][0];
+            *r = (r.0.min(self.twisted_elbow.0), r.1.max(self.twisted_elbow.1));
+        }
+        out
+    }
+
+    /// Extension (issue 14): [`angles_for_direction`](Self::angles_for_direction), and for
+    /// a forearm whose `direction` (to its fused wrist) lies more than `twist_evidence`
+    /// from every direction the relaxed elbow reaches but within it of one the
+    /// [`twisted`](Self::twisted) limits reach, the angles within those instead; the flag
+    /// says which. Errors as [`joint_angles_for_direction`] does.
+    pub fn fit_direction(
+        &self,
+        part: Keypart,
+        parent_rotation: &nalgebra::UnitQuaternion<f64>,
+        direction: &Vector3<f64>,
+        hint: [f64; 2],
+    ) -> Result<([f64; 2], bool)> {
+        let a = self.angles_for_direction(part, parent_rotation, direction, hint)?;
+        if !matches!(part, Keypart::LeftLowerArm | Keypart::RightLowerArm) {
+            return Ok((a, false));
+        }
+        let want = parent_rotation.inverse_transform_vector(&direction.normalize());
+        let miss = |a: [f64; 2]| {
+            (joint_rotation(a[0], a[1]) * -Vector3::z())
+                .dot(&want)
+                .clamp(-1.0, 1.0)
+                .acos()
+        };
+        let relaxed = miss(a);
+        if relaxed <= self.twist_evidence {
+            return Ok((a, false));
+        }
+        let wide = self.twisted(part);
+        let w = wide.angles_for_direction(part, parent_rotation, direction, hint)?;
+        // Only a turn the twisted range explains: a wrist neither reaches (a hyperextended
+        // arm, a wrist lifted onto the wall behind it) is no evidence of a turned arm.
+        if miss(w) <= self.twist_evidence {
+            Ok((w, true))
+        } else {
+            Ok((a, false))
+        }
+    }
+
     /// Errors unless every range is finite with `lo <= hi`.
     pub fn validate(&self) -> Result<()> {
+        let t = self.twisted_elbow;
+        if !(t.0.is_finite() && t.1.is_finite() && t.0 <= t.1) {
+            return Err(HctError::InvalidSetting {
+                name: "limits.twisted_elbow",
+                reason: format!("range {t:?} is not finite with lo <= hi"),
+            });
+        }
+        if !(self.twist_evidence.is_finite() && self.twist_evidence >= 0.0) {
+            return Err(HctError::InvalidSetting {
+                name: "limits.twist_evidence",
+                reason: format!("must be finite and >= 0, got {}", self.twist_evidence),
+            });
+        }
         for r in self.limits.iter().flatten() {
             if !(r.0.is_finite() && r.1.is_finite() && r.0 <= r.1) {
                 return Err(HctError::InvalidSetting {
@@ -212,6 +352,10 @@ pub struct TreeEstimate {
     /// [`sense_body_with`](crate::tree::sense::sense_body_with) fills it
     /// ([`uncertainty`](crate::tree::uncertainty)). A hand or foot takes its lower limb's.
     pub padding: [f64; Keypart::COUNT],
+    /// Extension (issue 14): the joint limits this frame was fitted within (the settings'
+    /// limits, with a forearm's twisted range where its wrist showed it:
+    /// [`BodyJointLimits::fit_direction`]); the joint refinement keeps to them.
+    pub limits: BodyJointLimits,
 }
 
 fn mid(a: Option<Point3<f64>>, b: Option<Point3<f64>>) -> Option<Point3<f64>> {
@@ -351,13 +495,18 @@ pub fn predict_state(
         let parent = frames[part.parent().map_or(0, Keypart::index)];
         let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
         let joint = parent * Point3::from(offset);
-        let angles = match child_direction(part, keypoints, &joint) {
-            Some(d) => joint_angles_for_direction(part, &parent.rotation, &d)?,
-            None if part.depth() == 2 => [0.0; 2],
-            None if is_upper_leg(part) => standing_thigh(part, &parent.rotation)?,
-            None => state.angles(part).unwrap_or([0.0; 2]),
+        let hint = state.angles(part).unwrap_or([0.0; 2]);
+        let (angles, twisted) = match child_direction(part, keypoints, &joint) {
+            Some(d) => limits.fit_direction(part, &parent.rotation, &d, hint)?,
+            None if part.depth() == 2 => ([0.0; 2], false),
+            None if is_upper_leg(part) => (standing_thigh(part, &parent.rotation)?, false),
+            None => (hint, false),
         };
-        let angles = limits.clamp(part, angles);
+        let angles = if twisted {
+            limits.twisted(part).clamp(part, angles)
+        } else {
+            limits.clamp(part, angles)
+        };
         state.set_angles(part, angles)?;
         frames[part.index()] = child_frame(model, part, &parent, angles);
     }
@@ -721,12 +870,20 @@ fn ik_multistart(
     for k in 0..16 {
         let phi = std::f64::consts::TAU * f64::from(k) / 16.0;
         let elbow = centre + (e1 * phi.cos() + e2 * phi.sin()) * h;
-        let au = joint_angles_for_direction(upper, &parent.rotation, &(elbow - shoulder))?;
-        let au = settings.limits.clamp(upper, au);
+        let au = settings.limits.angles_for_direction(
+            upper,
+            &parent.rotation,
+            &(elbow - shoulder),
+            current.0,
+        )?;
         let f = child_frame(model, upper, &parent, au);
         let wrist = shoulder + axis * reach;
-        let al = joint_angles_for_direction(lower, &f.rotation, &(wrist - elbow))?;
-        let al = settings.limits.clamp(lower, al);
+        let al = settings.limits.angles_for_direction(
+            lower,
+            &f.rotation,
+            &(wrist - elbow),
+            current.1,
+        )?;
         if let Some(c) = score(au, al, best.1) {
             if c < best.1 {
                 best = ((au, al), c);
@@ -902,13 +1059,15 @@ pub fn estimate_tree(
     let (rx, ry, rz) = torso.rotation.euler_angles();
     state.torso_rotation = Vector3::new(rx, ry, rz);
 
-    // Children in tree order; each parent's frame comes from the state so far.
+    // Children in tree order; each parent's frame comes from the state so far. `frame`
+    // holds this frame's limits (a forearm's twisted range where its wrist shows it).
+    let mut frame = *settings;
     for part in Keypart::ALL.into_iter().skip(1) {
         let i = part.index();
         if nodes[i] == NodeStatus::Absent {
             if is_upper_leg(part) {
                 let torso = model.forward_kinematics(&state)?.frames[0].rotation;
-                let a = settings.limits.clamp(part, standing_thigh(part, &torso)?);
+                let a = frame.limits.clamp(part, standing_thigh(part, &torso)?);
                 state.set_angles(part, a)?;
             } else if part.depth() == 2 && part.parent().is_some_and(is_upper_leg) {
                 state.set_angles(part, [0.0; 2])?;
@@ -919,31 +1078,40 @@ pub fn estimate_tree(
         let parent = frames[part.parent().map_or(0, Keypart::index)];
         let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
         let joint = parent * Point3::from(offset);
+        let hint = state.angles(part).unwrap_or([0.0; 2]);
         let start = match child_direction(part, keypoints, &joint) {
-            Some(d) => joint_angles_for_direction(part, &parent.rotation, &d)?,
-            None => state.angles(part).unwrap_or([0.0; 2]),
+            Some(d) => {
+                let (a, twisted) = frame
+                    .limits
+                    .fit_direction(part, &parent.rotation, &d, hint)?;
+                if twisted {
+                    frame.limits = frame.limits.twisted(part);
+                }
+                a
+            }
+            None => hint,
         };
-        let start = settings.limits.clamp(part, start);
+        let start = frame.limits.clamp(part, start);
         let cloud = clouds.get(part);
         let (angles, outcome) = if nodes[i] == NodeStatus::Supplemented {
             (
                 start,
                 PartOutcome::without_registration(PartStatus::Supplemented, 0),
             )
-        } else if cloud.len() < settings.icp.min_points {
+        } else if cloud.len() < frame.icp.min_points {
             (
                 start,
                 PartOutcome::without_registration(PartStatus::TooFewPoints, cloud.len()),
             )
         } else {
-            register_child(model, part, &parent, start, cloud, settings)
+            register_child(model, part, &parent, start, cloud, &frame)
         };
         state.set_angles(part, angles)?;
         parts[i] = outcome;
     }
-    if settings.chain_rounds > 0 {
+    if frame.chain_rounds > 0 {
         resegment_chains(
-            model, &mut state, keypoints, clouds, &nodes, &mut parts, settings,
+            model, &mut state, keypoints, clouds, &nodes, &mut parts, &frame,
         )?;
     }
     let pose = model.forward_kinematics(&state)?;
@@ -953,12 +1121,96 @@ pub fn estimate_tree(
         nodes,
         parts,
         padding: [0.0; Keypart::COUNT],
+        limits: frame.limits,
     }))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A person reaching across the body with the upper arm turned (the avoidance scene's
+    /// reach: the elbow's twist θx ≈ 2.05, far outside the relaxed ±0.35): with exact
+    /// keypoints and clouds the tree takes the twisted range for that forearm only and puts
+    /// the wrist where it is; the relaxed forearm keeps the relaxed range.
+    #[test]
+    fn a_turned_upper_arm_is_followed_where_the_wrist_shows_it() {
+        use crate::body::CylinderDims;
+        let model = BodyModel::default();
+        let mut truth = BodyState {
+            torso_position: Vector3::new(1.0, 0.2, 1.1),
+            torso_rotation: Vector3::new(0.0, 0.0, 0.7),
+            ..BodyState::default()
+        };
+        truth
+            .set_angles(Keypart::RightUpperArm, [0.94, -1.0])
+            .unwrap();
+        truth
+            .set_angles(Keypart::RightLowerArm, [2.05, -0.19])
+            .unwrap();
+        truth
+            .set_angles(Keypart::LeftLowerArm, [0.1, -0.8])
+            .unwrap();
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let keypoints = pose.keypoints.map(Some);
+        let mut clouds = KeypartClouds::default();
+        for part in Keypart::ALL {
+            let c = pose.cylinder(part);
+            let rot = c.axis_rotation();
+            let CylinderDims { radius, length } = model.part(part);
+            for i in 0..200 {
+                let (a, z) = (
+                    f64::from(i) * 2.399963,
+                    (f64::from(i) + 0.5) / 200.0 * length,
+                );
+                let local = Vector3::new(radius * a.cos(), radius * a.sin(), z);
+                clouds.clouds[part.index()].push(c.base + rot * local);
+            }
+        }
+        let settings = TreeSettings::default();
+        let est = estimate_tree(
+            &model,
+            &keypoints,
+            &clouds,
+            &[true; Keypart::COUNT],
+            &BodyState::default(),
+            &settings,
+        )
+        .unwrap()
+        .unwrap();
+        let wrist = Keypoint::RightWrist.index();
+        let err = (est.pose.keypoints[wrist] - pose.keypoints[wrist]).norm();
+        assert!(err < 0.02, "right wrist {err} m from the truth");
+        let twisted = settings.limits.twisted(Keypart::RightLowerArm);
+        assert_eq!(
+            est.limits.of(Keypart::RightLowerArm),
+            twisted.of(Keypart::RightLowerArm)
+        );
+        assert_eq!(
+            est.limits.of(Keypart::LeftLowerArm),
+            settings.limits.of(Keypart::LeftLowerArm)
+        );
+        // The relaxed range alone cannot reach it (what the tree did before).
+        let relaxed = TreeSettings {
+            limits: BodyJointLimits {
+                twist_evidence: 10.0,
+                ..settings.limits
+            },
+            ..settings
+        };
+        let old = estimate_tree(
+            &model,
+            &keypoints,
+            &clouds,
+            &[true; Keypart::COUNT],
+            &BodyState::default(),
+            &relaxed,
+        )
+        .unwrap()
+        .unwrap();
+        let err = (old.pose.keypoints[wrist] - pose.keypoints[wrist]).norm();
+        assert!(err > 0.1, "relaxed elbow reached the wrist within {err} m");
+    }
 
     /// Legs nobody saw stand straight down in the world under a leaning torso (they do not
     /// swing forward with it), in the prediction and in the tree.

@@ -9,7 +9,7 @@ use crate::keypoints::estimator::{CameraView, KeypointFrame};
 use hct_geom::error::{HctError, Result};
 
 /// Settings of the keypart stage ([`sense_body`]).
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct BodySettings {
     /// Voxel, pass-through, clustering and robot-removal settings.
     pub preprocess: crate::keyparts::cloud::PreprocessSettings,
@@ -165,8 +165,15 @@ pub fn sense_body_with<S: DepthSampler>(
     let mut clouds = KeypartClouds::default();
     for part in Keypart::ALL {
         voxel_filter_with(raw.get(part), pre.voxel, scratch, pts)?;
-        // `pass_through` and `remove_robot` in place, in one pass.
-        pts.retain(|p| pre.workspace.contains(p) && !padded.iter().any(|c| c.contains(p)));
+        // `pass_through`, `remove_robot` and the background boxes in place, in one pass.
+        pts.retain(|p| {
+            pre.workspace.contains(p)
+                && !padded.iter().any(|c| c.contains(p))
+                && !pre
+                    .background
+                    .iter()
+                    .any(|b| b.near(p, pre.background_padding))
+        });
         let clusters =
             euclidean_clusters_with(pts, pre.cluster_tolerance, pre.min_cluster, scratch)?;
         let ends: Vec<_> = part
@@ -234,7 +241,7 @@ pub fn sense_body_with<S: DepthSampler>(
             model,
             &input,
             &est.state,
-            &settings.tree.limits,
+            &est.limits,
             &settings.refine,
         )?;
         est.state = refined.state;

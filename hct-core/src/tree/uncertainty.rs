@@ -12,7 +12,9 @@
 //! * this frame's **uncertainty**: for a keypart registered to its cloud, the largest
 //!   disagreement between a fused keypoint of the keypart and the same keypoint of the
 //!   tree (a misfit shows there first; the median of the head's and the torso's several
-//!   keypoints, so one bad lift does not count as a misfit), plus `unseen_end` when its end
+//!   keypoints, so one bad lift does not count as a misfit; of those two, only keypoints
+//!   within `keypoint_gate` of the keypart's own cloud, so a face lifted onto the wall
+//!   does not pad a head its cloud placed), plus `unseen_end` when its end
 //!   keypoint was not fused or lies inside the torso deeper than the limb is thick (a limb
 //!   whose hand or foot end nobody saw may point anywhere its cloud allows), scaled by the
 //!   share of the limb its cloud does not reach ([`cloud_reach`]: a rigid limb is pinned
@@ -67,6 +69,13 @@ pub struct PaddingSettings {
     pub radius_margin: [f64; Keypart::COUNT],
     /// Added when a keypart's end keypoint was not fused, metres.
     pub unseen_end: f64,
+    /// For the head and the torso, registered to a cloud of at least
+    /// [`MIN_REACH_POINTS`] points: a fused keypoint farther than this, metres, from every
+    /// point of the keypart's cloud is not counted in the disagreement (a nose or an ear
+    /// lifted onto the wall behind it is far from the head's own points; the cloud that
+    /// placed the keypart is where it is). Limbs count every keypoint: a limb's end may
+    /// lie beyond where its cloud reaches.
+    pub keypoint_gate: f64,
     /// The uncertainty of a keypart placed without registration, metres.
     pub unregistered: f64,
     /// Least padding, metres.
@@ -89,6 +98,7 @@ impl Default for PaddingSettings {
             default_margin: 0.08,
             radius_margin: SHAPE_MARGINS,
             unseen_end: 0.15,
+            keypoint_gate: 0.1,
             unregistered: 0.25,
             floor: 0.01,
             max: 0.6,
@@ -127,6 +137,7 @@ impl PaddingSettings {
         for (name, v) in [
             ("padding.default_margin", self.default_margin),
             ("padding.unseen_end", self.unseen_end),
+            ("padding.keypoint_gate", self.keypoint_gate),
             ("padding.unregistered", self.unregistered),
             ("padding.floor", self.floor),
             ("padding.max", self.max),
@@ -250,11 +261,21 @@ impl PaddingEstimator {
                 }
             }
             let uncertainty = if registered {
+                let cloud = clouds.get(part);
+                let gated = matches!(part, Keypart::Torso | Keypart::Head);
+                let gate2 = s.keypoint_gate * s.keypoint_gate;
+                let on_cloud = |p: &Point3<f64>| {
+                    !gated
+                        || cloud.len() < MIN_REACH_POINTS
+                        || cloud.iter().any(|c| (c - p).norm_squared() <= gate2)
+                };
                 let mut d: Vec<f64> = part
                     .keypoints()
                     .iter()
                     .filter_map(|k| {
-                        fused[k.index()].map(|p| (p - estimate.pose.keypoint(*k)).norm())
+                        fused[k.index()]
+                            .filter(on_cloud)
+                            .map(|p| (p - estimate.pose.keypoint(*k)).norm())
                     })
                     .collect();
                 // A limb's two keypoints: the larger. The head's five and the torso's four:
@@ -331,9 +352,65 @@ mod tests {
                 nodes: [NodeStatus::Observed; Keypart::COUNT],
                 parts: [outcome; Keypart::COUNT],
                 padding: [0.0; Keypart::COUNT],
+                limits: Default::default(),
             },
             clouds,
         )
+    }
+
+    /// A head's and a torso's fused keypoints lifted far from their own clouds (onto the
+    /// wall) do not pad them; near the cloud they do; a limb counts its keypoints wherever
+    /// they are; a head with too few cloud points counts them too.
+    #[test]
+    fn keypoints_far_from_the_cloud_do_not_pad_the_head_or_torso() {
+        let (mut est, clouds) = estimate();
+        let settings = PaddingSettings::default();
+        let mut p = PaddingEstimator::new(settings).unwrap();
+        let exact = est.pose.keypoints.map(Some);
+        p.update(&mut est, &clouds, &exact);
+        let base = est.padding;
+        let away = nalgebra::Vector3::new(0.5, 0.0, 0.0);
+        let mut fused = exact;
+        for k in [
+            Keypoint::Nose,
+            Keypoint::LeftEye,
+            Keypoint::RightEye,
+            Keypoint::LeftShoulder,
+            Keypoint::RightShoulder,
+            Keypoint::LeftHip,
+            Keypoint::LeftElbow,
+        ] {
+            fused[k.index()] = Some(est.pose.keypoint(k) + away);
+        }
+        p.update(&mut est, &clouds, &fused);
+        for part in [Keypart::Head, Keypart::Torso] {
+            let j = part.index();
+            assert!((est.padding[j] - base[j]).abs() < 1e-9, "{part:?}");
+        }
+        let elbow = Keypart::LeftUpperArm.index();
+        assert!(est.padding[elbow] > base[elbow] + 0.4);
+        // 4 cm off: near the cloud, counted (the head's median of five moves by 4 cm).
+        let near = nalgebra::Vector3::new(0.04, 0.0, 0.0);
+        let mut fused = exact;
+        for k in [Keypoint::Nose, Keypoint::LeftEye, Keypoint::RightEye] {
+            fused[k.index()] = Some(est.pose.keypoint(k) + near);
+        }
+        p.update(&mut est, &clouds, &fused);
+        let h = Keypart::Head.index();
+        assert!(
+            (est.padding[h] - base[h] - 0.04).abs() < 1e-6,
+            "{}",
+            est.padding[h]
+        );
+        // A head cloud too small to judge by: every keypoint counts.
+        let mut few = clouds.clone();
+        few.clouds[h].truncate(MIN_REACH_POINTS - 1);
+        let mut fused = exact;
+        for k in [Keypoint::Nose, Keypoint::LeftEye, Keypoint::RightEye] {
+            fused[k.index()] = Some(est.pose.keypoint(k) + away);
+        }
+        p.update(&mut est, &few, &fused);
+        assert!(est.padding[h] > base[h] + 0.4);
     }
 
     #[test]

@@ -476,7 +476,11 @@ impl Perception {
         let keypoints = self.estimator.estimate(&views)?;
         let fused = keypoints.fused_positions();
         if let Some(shape) = &mut self.shape {
-            shape.observe(&fused);
+            shape.observe_confident(
+                &keypoints
+                    .fused
+                    .map(|f| f.map(|f| (f.position, f.view_confidence()))),
+            );
             self.model = shape.model();
         }
         let mut body = sense_body_with(

@@ -13,6 +13,14 @@
 //! height-scaled length (people differ in proportion, not beyond that). Radii scale with the
 //! height. Each segment keeps its last `window` samples (a ring: memory stays bounded for
 //! days of frames); medians make single bad lifts harmless.
+//!
+//! A keypoint that nobody sees cleanly is lifted onto whatever hides it: the hips of a
+//! person leaning over a table land on the front of the belly, 60–120 mm higher and
+//! nearer the cameras, for as long as the lean lasts — a bias the median cannot remove.
+//! [`BodyShapeEstimator::observe_confident`] therefore measures only keypoints whose cameras
+//! were confident: the mean confidence of the cameras that placed it (Eq. 10's `c*_k`
+//! without its effectiveness factor, so that one camera and three are judged alike) at least
+//! `min_confidence` (a detector is unsure of what it does not see).
 
 use std::collections::VecDeque;
 
@@ -33,6 +41,14 @@ pub struct ShapeSettings {
     pub max_deviation: f64,
     /// Heights outside this range (metres) are clamped into it.
     pub height_range: (f64, f64),
+    /// [`BodyShapeEstimator::observe_confident`] measures only keypoints whose cameras'
+    /// mean confidence is at least this, in `[0, 1]`.
+    #[serde(default = "default_min_confidence")]
+    pub min_confidence: f64,
+}
+
+fn default_min_confidence() -> f64 {
+    0.75
 }
 
 impl Default for ShapeSettings {
@@ -42,13 +58,15 @@ impl Default for ShapeSettings {
             min_samples: 15,
             max_deviation: 0.15,
             height_range: (1.4, 2.1),
+            min_confidence: default_min_confidence(),
         }
     }
 }
 
 impl ShapeSettings {
     /// Errors unless the window holds at least one sample, `min_samples ≤ window`, the
-    /// deviation is in `[0, 1)` and the height range is ordered within `[1.0, 2.5]` m.
+    /// deviation is in `[0, 1)`, the confidence in `[0, 1]` and the height range is ordered
+    /// within `[1.0, 2.5]` m.
     pub fn validate(&self) -> Result<()> {
         let bad = |name, reason: String| Err(HctError::InvalidSetting { name, reason });
         if self.window == 0 || self.min_samples > self.window {
@@ -64,6 +82,12 @@ impl ShapeSettings {
             return bad(
                 "shape.max_deviation",
                 format!("must be in [0, 1), got {}", self.max_deviation),
+            );
+        }
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            return bad(
+                "shape.min_confidence",
+                format!("must be in [0, 1], got {}", self.min_confidence),
             );
         }
         let (lo, hi) = self.height_range;
@@ -167,6 +191,16 @@ impl BodyShapeEstimator {
         }
     }
 
+    /// [`observe`](Self::observe) with only the keypoints whose cameras were confident:
+    /// each keypoint's position with its cameras' mean confidence (for a fused keypoint,
+    /// `FusedKeypoint::view_confidence` in `keypoints::fusion`), measured where that is at
+    /// least `min_confidence` (see the module docs).
+    pub fn observe_confident(&mut self, keypoints: &[Option<(Point3<f64>, f64)>; Keypoint::COUNT]) {
+        let c = self.settings.min_confidence;
+        let confident = keypoints.map(|k| k.filter(|(_, conf)| *conf >= c).map(|(p, _)| p));
+        self.observe(&confident);
+    }
+
     /// Samples held per segment (the six limb and width segments, then the torso).
     pub fn sample_counts(&self) -> Vec<usize> {
         self.samples.iter().map(VecDeque::len).collect()
@@ -261,6 +295,51 @@ mod tests {
             assert!((m.shoulder_half_width - truth.shoulder_half_width).abs() < 1e-9);
             assert!((m.hip_half_width - truth.hip_half_width).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn keypoints_the_cameras_were_unsure_of_are_not_measured() {
+        let truth = BodyModel::for_height(1.85).unwrap();
+        let pose = truth.forward_kinematics(&BodyState::default()).unwrap();
+        let mut est = BodyShapeEstimator::new(ShapeSettings::default()).unwrap();
+        for i in 0..60 {
+            // Cameras sure of what they see (0.86): measured.
+            let mut fused = pose.keypoints.map(|p| Some((p, 0.86)));
+            // Every other frame the hips are an occluded guess lifted onto the belly,
+            // 100 mm higher and nearer: a torso 20 % short, always, if it were measured.
+            if i % 2 == 0 {
+                for k in [Keypoint::LeftHip, Keypoint::RightHip] {
+                    fused[k.index()] = Some((
+                        pose.keypoint(k) + nalgebra::Vector3::new(-0.1, 0.0, 0.1),
+                        0.55,
+                    ));
+                }
+            }
+            est.observe_confident(&fused);
+        }
+        let m = est.model();
+        let torso = |m: &BodyModel| m.part(Keypart::Torso).length;
+        assert!((torso(&m) - torso(&truth)).abs() < 1e-9, "{}", torso(&m));
+        assert!((est.height().unwrap() - 1.85).abs() < 1e-9);
+        // The same stream measured without the gate puts the torso where the guesses are.
+        let mut all = BodyShapeEstimator::new(ShapeSettings {
+            min_confidence: 0.0,
+            ..ShapeSettings::default()
+        })
+        .unwrap();
+        for _ in 0..31 {
+            let mut fused = pose.keypoints.map(Some);
+            for k in [Keypoint::LeftHip, Keypoint::RightHip] {
+                fused[k.index()] = Some(pose.keypoint(k) + nalgebra::Vector3::new(-0.1, 0.0, 0.1));
+            }
+            all.observe(&fused);
+        }
+        assert!(torso(&all.model()) < torso(&truth) - 0.05);
+        assert!(BodyShapeEstimator::new(ShapeSettings {
+            min_confidence: 1.5,
+            ..ShapeSettings::default()
+        })
+        .is_err());
     }
 
     #[test]

@@ -38,6 +38,19 @@ pub struct FusedKeypoint {
     pub views: usize,
 }
 
+impl FusedKeypoint {
+    /// The mean confidence of the cameras that placed it: `c*_k / tanh(N_k / 2)`, Eq. 10
+    /// without its effectiveness factor (one camera and three judged alike); 0 without views.
+    pub fn view_confidence(&self) -> f64 {
+        let e = effectiveness_factor(self.views);
+        if e > 0.0 {
+            self.confidence / e
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Combines one keypoint's observations from several cameras.
 pub trait KeypointFuser {
     /// The fused keypoint, or `Ok(None)` when the observations cannot place it (none given,
@@ -144,6 +157,21 @@ mod tests {
         assert_eq!(f.views, 2);
         let expected = (1.0 - (-2.0f64).exp()) / (1.0 + (-2.0f64).exp()) * 0.5;
         assert!((f.confidence - expected).abs() < 1e-12);
+    }
+
+    #[test]
+    fn view_confidence_is_the_cameras_mean_whatever_their_number() {
+        for n in 1..=5 {
+            let o: Vec<_> = (0..n).map(|i| obs(i, i as f64, 0.8)).collect();
+            let f = ConfidenceWeightedFusion.fuse(&o).unwrap().unwrap();
+            assert!((f.view_confidence() - 0.8).abs() < 1e-12, "{n} views");
+        }
+        let none = FusedKeypoint {
+            position: Point3::origin(),
+            confidence: 0.5,
+            views: 0,
+        };
+        assert_eq!(none.view_confidence(), 0.0);
     }
 
     #[test]

@@ -135,8 +135,9 @@ impl BodyJointLimits {
     /// pair is clamped into the limits and the one whose direction is nearest `direction`
     /// wins (for a direction the limits do not reach this is not the nearest direction
     /// they do: that one may bend a knee far to stand for a sideways step the keypoints
-    /// only suggest; clamping keeps what they imply where the limits allow it); among equally near pairs (a direction inside the limits both ways, or the
-    /// pole `θy = ±π/2` where `θx` does nothing), the one nearest `hint` (the limb's current
+    /// only suggest; clamping keeps what they imply where the limits allow it); among
+    /// equally near pairs (a direction inside the limits both ways, or the pole
+    /// `θy = ±π/2` where `θx` does nothing), the one nearest `hint` (the limb's current
     /// angles), so a limb does not jump between representations from frame to frame. The
     /// second pair also turns the keypart's frame half a turn about its axis, which moves
     /// its children's joints: a keypart with children keeps the first pair (or its `2π`
@@ -151,11 +152,6 @@ impl BodyJointLimits {
         use std::f64::consts::{PI, TAU};
         let [a, b] = joint_angles_for_direction(part, parent_rotation, direction)?;
         let want = parent_rotation.inverse_transform_vector(&direction.normalize());
-        let rest = if part == Keypart::Head {
-            Vector3::z()
-        } else {
-            -Vector3::z()
-        };
         let candidates = [
             [a, b],
             [a + TAU, b],
@@ -171,8 +167,7 @@ impl BodyJointLimits {
         let mut best = (self.clamp(part, [a, b]), f64::INFINITY, f64::INFINITY);
         for c in candidates.into_iter().take(n) {
             let c = self.clamp(part, c);
-            let d = joint_rotation(c[0], c[1]) * rest;
-            let miss = 1.0 - d.dot(&want);
+            let miss = 1.0 - axis_in_parent(part, c).dot(&want);
             let far = (c[0] - hint[0]).powi(2) + (c[1] - hint[1]).powi(2);
             if miss < best.1 - 1e-9 || (miss <= best.1 + 1e-9 && far < best.2) {
                 best = (c, miss, far);
@@ -209,12 +204,7 @@ impl BodyJointLimits {
             return Ok((a, false));
         }
         let want = parent_rotation.inverse_transform_vector(&direction.normalize());
-        let miss = |a: [f64; 2]| {
-            (joint_rotation(a[0], a[1]) * -Vector3::z())
-                .dot(&want)
-                .clamp(-1.0, 1.0)
-                .acos()
-        };
+        let miss = |a: [f64; 2]| axis_in_parent(part, a).dot(&want).clamp(-1.0, 1.0).acos();
         let relaxed = miss(a);
         if relaxed <= self.twist_evidence {
             return Ok((a, false));
@@ -356,6 +346,18 @@ pub struct TreeEstimate {
     /// limits, with a forearm's twisted range where its wrist showed it:
     /// [`BodyJointLimits::fit_direction`]); the joint refinement keeps to them.
     pub limits: BodyJointLimits,
+}
+
+/// The unit axis of `part` in its parent's frame at joint angles `angles`: the rest
+/// direction (+z for the head, −z for a limb) turned by [`joint_rotation`], the inverse of
+/// [`joint_angles_for_direction`].
+fn axis_in_parent(part: Keypart, angles: [f64; 2]) -> Vector3<f64> {
+    let rest = if part == Keypart::Head {
+        Vector3::z()
+    } else {
+        -Vector3::z()
+    };
+    joint_rotation(angles[0], angles[1]) * rest
 }
 
 fn mid(a: Option<Point3<f64>>, b: Option<Point3<f64>>) -> Option<Point3<f64>> {

@@ -302,7 +302,7 @@ impl PaddingEstimator {
                 // the share of the limb the cloud covers (its 90th-percentile reach along
                 // the axis; fewer than `MIN_REACH_POINTS` points cover nothing).
                 let unpinned = if end_unseen {
-                    1.0 - cloud_reach(&estimate.pose.cylinders[j], clouds.get(part))
+                    1.0 - cloud_reach(&estimate.pose.cylinders[j], cloud)
                 } else {
                     0.0
                 };

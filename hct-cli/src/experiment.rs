@@ -49,6 +49,10 @@ pub struct TrialOptions {
     /// ([`KeypointEstimator::with_surface_depths`]); `false` is Eq. 7 as written
     /// (`hct --paper-lift`).
     pub surface_lift: bool,
+    /// Lift a present keypoint only where this frame's detection has at least this
+    /// confidence ([`KeypointEstimator::with_min_lift_confidence`]); 0 is Eq. 7 as written
+    /// (`hct --paper-lift` sets it so).
+    pub min_lift_confidence: f64,
     /// Estimate the person's body model from the fused keypoints
     /// ([`BodyShapeEstimator`]); `false` fits everyone with the 1.75 m default, as the paper
     /// does (`hct --fixed-model`).
@@ -67,6 +71,7 @@ impl Default for TrialOptions {
         TrialOptions {
             prior_below_confidence: Some(0.1),
             surface_lift: true,
+            min_lift_confidence: 0.1,
             person_model: true,
             refine: true,
             background: true,
@@ -398,7 +403,8 @@ impl Perception {
     pub fn new(scene: &Scene, seed: u64, options: &TrialOptions) -> Result<Self, TrialError> {
         let settings = Self::trial_settings(scene, options);
         let model = BodyModel::default();
-        let mut estimator = KeypointEstimator::paper(scene.cameras.len())?;
+        let mut estimator = KeypointEstimator::paper(scene.cameras.len())?
+            .with_min_lift_confidence(options.min_lift_confidence)?;
         if options.surface_lift {
             estimator = estimator.with_surface_depths(model.keypoint_surface_depths())?;
         }

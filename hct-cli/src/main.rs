@@ -12,7 +12,8 @@
 //! systems see the same person. Every scene and system name is checked before any trial runs.
 //! `--paper-masks` draws masks from Eq. 12 exactly as written (absent keypoints keep the
 //! detector's guess) instead of the previous estimate below confidence 0.1. `--paper-lift`
-//! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it;
+//! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it,
+//! and lifts a present keypoint whatever this frame's confidence (not only from 0.1);
 //! `--fixed-model` fits the 1.75 m default body instead of the person's estimated one;
 //! `--no-refine` keeps the hierarchical estimate without the joint 24-DOF refinement.
 //! `--no-background` keeps the points on the scene's static boxes in the keypart clouds.
@@ -123,7 +124,10 @@ fn parse() -> Result<Args, String> {
             "--out" => a.out = PathBuf::from(value("--out")?),
             "--quiet" => a.quiet = true,
             "--paper-masks" => a.options.prior_below_confidence = None,
-            "--paper-lift" => a.options.surface_lift = false,
+            "--paper-lift" => {
+                a.options.surface_lift = false;
+                a.options.min_lift_confidence = 0.0;
+            }
             "--fixed-model" => a.options.person_model = false,
             "--no-refine" => a.options.refine = false,
             "--no-background" => a.options.background = false,

@@ -56,6 +56,7 @@ fn the_paper_options_turn_the_extensions_off() {
     let paper = TrialOptions {
         prior_below_confidence: None,
         surface_lift: false,
+        min_lift_confidence: 0.0,
         person_model: false,
         refine: false,
         background: false,

@@ -297,7 +297,9 @@ mod tests {
                 prop_assert!(d >= sp(k) - 1e-6, "d {d} < S_p {} at {k}", sp(k));
             }
             if k > 0.0 && k < 1.0 {
-                prop_assert!((d - sp(k)).abs() < 1e-6);
+                // The root to the bisection's 1e-9 in σ (not in metres: near σ = 0, T_s
+                // grows as √σ, so S_p is steep there and 1e-9 in σ is 1e-5 m).
+                prop_assert!(d < sp((k + 1e-8).min(1.0)) + 1e-12);
                 prop_assert!(d < sp((k + 0.01).min(1.0)) + 1e-6);
             }
             let constant = speed_scale(&s, d, v_h, v_r, stop.at(1.0));

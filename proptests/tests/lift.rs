@@ -91,3 +91,63 @@ fn negative_or_non_finite_surface_depths_are_errors() {
         .with_surface_depths(d)
         .is_err());
 }
+
+/// The lift floor: a keypoint the window still holds present (six confident frames) is not
+/// lifted, so not fused, in a frame whose own detection falls below the floor; the paper's
+/// estimator (floor 0) lifts it at the noise pixel. Invalid floors are errors.
+#[test]
+fn a_present_keypoint_detected_below_the_floor_is_not_lifted() {
+    let cam = hct_core::camera::Camera::new(
+        hct_core::camera::Intrinsics::new(600.0, 600.0, 320.0, 240.0, 640, 480).unwrap(),
+        nalgebra::Isometry3::identity(),
+    )
+    .unwrap();
+    let k = *cam.intrinsics();
+    let img = DepthImage::filled(k.width, k.height, 2.0).unwrap();
+    let at = |c: f64| {
+        Detections2D::new(
+            [Keypoint2D {
+                pixel: Point2::new(0.5 * f64::from(k.width), 0.5 * f64::from(k.height)),
+                confidence: c,
+            }; Keypoint::COUNT],
+        )
+        .unwrap()
+    };
+    let (sure, faint) = (at(0.9), at(0.05));
+    let mut paper = KeypointEstimator::paper(1).unwrap();
+    let mut floored = KeypointEstimator::paper(1)
+        .unwrap()
+        .with_min_lift_confidence(0.1)
+        .unwrap();
+    assert_eq!(floored.min_lift_confidence(), 0.1);
+    let view = [CameraView {
+        camera: &cam,
+        depth: &img,
+        detections: &sure,
+    }];
+    let (mut a, mut b) = (None, None);
+    for _ in 0..6 {
+        a = Some(paper.estimate(&view).unwrap());
+        b = Some(floored.estimate(&view).unwrap());
+    }
+    assert!(a.unwrap().fused[0].is_some() && b.unwrap().fused[0].is_some());
+    let view = [CameraView {
+        camera: &cam,
+        depth: &img,
+        detections: &faint,
+    }];
+    let a = paper.estimate(&view).unwrap();
+    let b = floored.estimate(&view).unwrap();
+    assert!(
+        a.cameras[0].present[0] && b.cameras[0].present[0],
+        "the window holds it"
+    );
+    assert!(a.fused[0].is_some(), "the paper lifts it");
+    assert!(b.fused[0].is_none() && b.cameras[0].lifted[0].is_none());
+    for bad in [-0.1, 1.5, f64::NAN] {
+        assert!(KeypointEstimator::paper(1)
+            .unwrap()
+            .with_min_lift_confidence(bad)
+            .is_err());
+    }
+}

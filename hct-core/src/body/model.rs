@@ -653,6 +653,15 @@ impl BodyModel {
     }
 }
 
+impl BodyModel {
+    /// The face keypoints (nose, eyes, ears) in the head's frame (origin at the neck joint,
+    /// z up the head), as [`BodyModel::forward_kinematics`] places them.
+    pub fn face_keypoints(&self) -> [(Keypoint, Vector3<f64>); 5] {
+        let hd = self.part(Keypart::Head);
+        face_layout(hd.radius, hd.length, self.neck_length)
+    }
+}
+
 /// Face keypoints in the head frame: the nose on the front of the head cylinder, the eyes
 /// above it and apart, the ears on the sides. Fractions of the head's radius and length.
 fn face_layout(radius: f64, length: f64, neck: f64) -> [(Keypoint, Vector3<f64>); 5] {

@@ -92,6 +92,8 @@ pub struct KeypointEstimator<S = DiscMean, F = ConfidenceWeightedFusion> {
     scratch: Vec<KeypointObservation>,
     /// Per keypoint, how far behind the visible surface it lies, metres (0: Eq. 7 as written).
     surface_depths: [f64; Keypoint::COUNT],
+    /// The least confidence of this frame's detection at which a present keypoint is lifted.
+    min_lift_confidence: f64,
 }
 
 impl KeypointEstimator {
@@ -121,7 +123,34 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
             windows: vec![window; cameras * Keypoint::COUNT],
             scratch: Vec::with_capacity(cameras),
             surface_depths: [0.0; Keypoint::COUNT],
+            min_lift_confidence: 0.0,
         })
+    }
+
+    /// Extension (issue 14): a keypoint the sliding window holds present (Eq. 5) is lifted
+    /// in a camera only where this frame's detection has at least `confidence`. The window
+    /// keeps a keypoint that has just left the image or been hidden present for a few
+    /// frames, and the detector still reports *a* pixel for it — the heatmap's noise peak,
+    /// which the depth slice lifts onto whatever lies there (measured: ears lifted 0.4 and
+    /// 3.7 m off at confidence 0.03–0.05, which then folded the head 50°). A keypoint not
+    /// lifted in any camera is not fused, so the masks take it from the prior instead
+    /// ([`mask_keypoints_with_prior`](crate::keyparts::masks::mask_keypoints_with_prior)).
+    /// 0 (the default) is the paper's lift. Errors on a confidence outside `[0, 1]`.
+    pub fn with_min_lift_confidence(mut self, confidence: f64) -> Result<Self> {
+        if !(0.0..=1.0).contains(&confidence) {
+            return Err(HctError::InvalidSetting {
+                name: "min_lift_confidence",
+                reason: format!("must be in [0, 1], got {confidence}"),
+            });
+        }
+        self.min_lift_confidence = confidence;
+        Ok(self)
+    }
+
+    /// The least detection confidence at which a present keypoint is lifted (see
+    /// [`KeypointEstimator::with_min_lift_confidence`]).
+    pub fn min_lift_confidence(&self) -> f64 {
+        self.min_lift_confidence
     }
 
     /// Extension (issue 14): lift each keypoint `depths[k]` metres beyond the surface the
@@ -223,7 +252,10 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
                 ck.scores[kp.index()] = score;
                 let present = presence_decision(score, window.settings().alpha);
                 ck.present[kp.index()] = present;
-                if !present || !view.camera.intrinsics().contains(&det.pixel) {
+                if !present
+                    || det.confidence < self.min_lift_confidence
+                    || !view.camera.intrinsics().contains(&det.pixel)
+                {
                     continue;
                 }
                 if let Some(d) = self.sampler.sample(view.depth, &det.pixel)? {

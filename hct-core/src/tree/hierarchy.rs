@@ -169,7 +169,7 @@ impl BodyJointLimits {
             let c = self.clamp(part, c);
             let miss = 1.0 - axis_in_parent(part, c).dot(&want);
             let far = (c[0] - hint[0]).powi(2) + (c[1] - hint[1]).powi(2);
-            if miss < best.1 - 1e-9 || (miss <= best.1 + 1e-9 && far < best.2) {
+            if miss < best.1 - 1e-15 || (miss <= best.1 + 1e-15 && far < best.2) {
                 best = (c, miss, far);
             }
         }
@@ -367,6 +367,76 @@ fn mid(a: Option<Point3<f64>>, b: Option<Point3<f64>>) -> Option<Point3<f64>> {
     }
 }
 
+/// Extension (issue 14): the head's joint angles that put the model's face keypoints
+/// ([`BodyModel::face_keypoints`]) nearest the fused ones, in the least-squares sense,
+/// within the head's limits; `None` when no face keypoint is fused.
+///
+/// Pointing the head's axis at the ears' midpoint, or at the nose when the ears are
+/// missing (the paper's direction), tilts a head seen only by its nose forward (about 11°
+/// for the default model): the nose lies in front of the axis, not on it; and a
+/// registration started there on the partial cloud of a head at the image's top edge slid
+/// on to 45–50°, onto the shoulders (measured in the avoidance scene). Two angles, a few
+/// keypoints: a coordinate search from the better of `hint` and the axis direction's
+/// angles, steps halving from 0.25 rad to 1e-4.
+fn head_angles(
+    model: &BodyModel,
+    limits: &BodyJointLimits,
+    parent: &Isometry3<f64>,
+    keypoints: &[Option<Point3<f64>>; Keypoint::COUNT],
+    hint: [f64; 2],
+) -> Result<Option<[f64; 2]>> {
+    let face: Vec<(Vector3<f64>, Point3<f64>)> = model
+        .face_keypoints()
+        .into_iter()
+        .filter_map(|(k, local)| keypoints[k.index()].map(|p| (local, p)))
+        .collect();
+    if face.is_empty() {
+        return Ok(None);
+    }
+    let cost = |a: [f64; 2]| {
+        let frame = child_frame(model, Keypart::Head, parent, a);
+        face.iter()
+            .map(|(local, p)| (frame * Point3::from(*local) - p).norm_squared())
+            .sum::<f64>()
+    };
+    let offset = model
+        .joint_offset(Keypart::Head)
+        .unwrap_or_else(Vector3::zeros);
+    let joint = parent * Point3::from(offset);
+    let mut starts = vec![limits.clamp(Keypart::Head, hint)];
+    if let Some(d) = child_direction(Keypart::Head, keypoints, &joint) {
+        let a = limits.angles_for_direction(Keypart::Head, &parent.rotation, &d, hint)?;
+        starts.push(limits.clamp(Keypart::Head, a));
+    }
+    let mut best = starts[0];
+    let mut best_cost = cost(best);
+    for s in starts.into_iter().skip(1) {
+        let c = cost(s);
+        if c < best_cost {
+            (best, best_cost) = (s, c);
+        }
+    }
+    let mut step = 0.25;
+    while step > 1e-4 {
+        let mut moved = false;
+        for axis in 0..2 {
+            for sign in [1.0, -1.0] {
+                let mut a = best;
+                a[axis] += sign * step;
+                let a = limits.clamp(Keypart::Head, a);
+                let c = cost(a);
+                if c < best_cost - 1e-15 {
+                    (best, best_cost, moved) = (a, c, true);
+                }
+            }
+        }
+        if !moved {
+            step *= 0.5;
+        }
+    }
+    Ok(Some(best))
+}
+
 /// The torso frame (origin at the cylinder's centre, z up the spine, y to the left) from
 /// shoulders and hips; `None` without at least one shoulder and one hip.
 fn torso_from_keypoints(
@@ -498,11 +568,17 @@ pub fn predict_state(
         let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
         let joint = parent * Point3::from(offset);
         let hint = state.angles(part).unwrap_or([0.0; 2]);
-        let (angles, twisted) = match child_direction(part, keypoints, &joint) {
-            Some(d) => limits.fit_direction(part, &parent.rotation, &d, hint)?,
-            None if part.depth() == 2 => ([0.0; 2], false),
-            None if is_upper_leg(part) => (standing_thigh(part, &parent.rotation)?, false),
-            None => (hint, false),
+        let head = if part == Keypart::Head {
+            head_angles(model, limits, &parent, keypoints, hint)?
+        } else {
+            None
+        };
+        let (angles, twisted) = match (head, child_direction(part, keypoints, &joint)) {
+            (Some(a), _) => (a, false),
+            (None, Some(d)) => limits.fit_direction(part, &parent.rotation, &d, hint)?,
+            (None, None) if part.depth() == 2 => ([0.0; 2], false),
+            (None, None) if is_upper_leg(part) => (standing_thigh(part, &parent.rotation)?, false),
+            (None, None) => (hint, false),
         };
         let angles = if twisted {
             limits.twisted(part).clamp(part, angles)
@@ -1081,7 +1157,13 @@ pub fn estimate_tree(
         let offset = model.joint_offset(part).unwrap_or_else(Vector3::zeros);
         let joint = parent * Point3::from(offset);
         let hint = state.angles(part).unwrap_or([0.0; 2]);
+        let head = if part == Keypart::Head {
+            head_angles(model, &frame.limits, &parent, keypoints, hint)?
+        } else {
+            None
+        };
         let start = match child_direction(part, keypoints, &joint) {
+            _ if head.is_some() => head.unwrap_or(hint),
             Some(d) => {
                 let (a, twisted) = frame
                     .limits
@@ -1130,6 +1212,55 @@ pub fn estimate_tree(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A head seen by its nose alone (the ears hidden or out of the image): the face fit
+    /// puts the head's axis where it is; pointing the axis at the nose, as the paper's
+    /// direction does, tilts it about 11°. Same with the ears alone and with more.
+    #[test]
+    fn a_head_seen_only_by_its_nose_is_not_tilted_towards_it() {
+        use Keypoint::*;
+        let model = BodyModel::default();
+        let limits = BodyJointLimits::default();
+        for head in [[0.0, 0.0], [0.3, -0.4], [-0.2, 0.5], [0.5, 0.7]] {
+            let mut truth = BodyState {
+                torso_position: Vector3::new(1.0, 0.2, 1.1),
+                torso_rotation: Vector3::new(0.1, 0.3, 0.7),
+                ..BodyState::default()
+            };
+            truth.set_angles(Keypart::Head, head).unwrap();
+            let pose = model.forward_kinematics(&truth).unwrap();
+            let axis = pose.cylinder(Keypart::Head).axis;
+            for seen in [&[Nose][..], &[LeftEar, RightEar], &[Nose, LeftEye, LeftEar]] {
+                let mut kp = [None; Keypoint::COUNT];
+                for k in [LeftShoulder, RightShoulder, LeftHip, RightHip]
+                    .iter()
+                    .chain(seen)
+                {
+                    kp[k.index()] = Some(pose.keypoints[k.index()]);
+                }
+                let est = predict_state(&model, &kp, &BodyState::default(), &limits).unwrap();
+                let got = model.forward_kinematics(&est).unwrap();
+                let err = got.cylinder(Keypart::Head).axis.angle(&axis);
+                assert!(
+                    err < 0.02,
+                    "head {head:?} seen by {seen:?}: axis {err} rad off"
+                );
+            }
+            let torso = pose.frames[0];
+            let joint = torso * Point3::from(model.joint_offset(Keypart::Head).unwrap());
+            let towards_nose = limits
+                .angles_for_direction(
+                    Keypart::Head,
+                    &torso.rotation,
+                    &(pose.keypoints[Nose.index()] - joint),
+                    [0.0; 2],
+                )
+                .unwrap();
+            let d = axis_in_parent(Keypart::Head, towards_nose);
+            let paper = (torso.rotation * d).angle(&axis);
+            assert!(paper > 0.15, "the nose direction is {paper} rad off");
+        }
+    }
 
     /// A person reaching across the body with the upper arm turned (the avoidance scene's
     /// reach: the elbow's twist θx ≈ 2.05, far outside the relaxed ±0.35): with exact

@@ -501,7 +501,9 @@ impl Perception {
         )?;
         match body.estimate.as_mut() {
             Some(est) => {
-                self.padding.update(est, &body.clouds, &fused);
+                let rays = hct_core::tree::refine::keypoint_rays(&views, &keypoints);
+                self.padding
+                    .update_with_rays(est, &body.clouds, &fused, &rays);
                 self.last = Some((frame.time, est.clone()));
             }
             None => {

@@ -1088,10 +1088,27 @@ pub fn estimate_tree(
         } else {
             clouds
         };
-    let torso0 = match torso_from_keypoints(keypoints, previous) {
-        Some(t) => t,
+    // Extension (issue 15): a torso whose cloud was seen but none of whose shoulders and
+    // hips were fused (a tall person's shoulders above the image, the hips behind a table)
+    // is tracked: registered from the previous frame's pose, and kept only if that
+    // registration converges within the ICP's plausible motion — otherwise no estimate, as
+    // before (a confident torso at a stale pose would be worse than a held one).
+    let torso_cloud = clouds.get(Keypart::Torso);
+    let (torso0, tracked) = match torso_from_keypoints(keypoints, previous) {
+        Some(t) => (t, false),
         None => match torso_from_one_end(model, keypoints, previous)? {
-            Some(t) => t,
+            Some(t) => (t, false),
+            None if nodes[0] == NodeStatus::Observed
+                && torso_cloud.len() >= settings.icp.min_points =>
+            {
+                (
+                    Isometry3::from_parts(
+                        Translation3::from(previous.torso_position),
+                        crate::body::torso_rotation(previous.torso_rotation),
+                    ),
+                    true,
+                )
+            }
             None => return Ok(None),
         },
     };
@@ -1101,7 +1118,6 @@ pub fn estimate_tree(
     // Root: 6-DOF ICP of the torso cloud from the keypoint frame.
     let half = 0.5 * model.part(Keypart::Torso).length;
     let to_base = Isometry3::translation(0.0, 0.0, -half);
-    let torso_cloud = clouds.get(Keypart::Torso);
     let torso = if nodes[0] == NodeStatus::Observed {
         let r = register_cylinder(
             torso_cloud,
@@ -1121,7 +1137,9 @@ pub fn estimate_tree(
             iterations: r.iterations,
         };
         match r.status {
-            IcpStatus::Converged | IcpStatus::IterationLimit => r.pose * to_base.inverse(),
+            IcpStatus::Converged => r.pose * to_base.inverse(),
+            IcpStatus::IterationLimit if !tracked => r.pose * to_base.inverse(),
+            _ if tracked => return Ok(None),
             _ => torso0,
         }
     } else {
@@ -1212,6 +1230,68 @@ pub fn estimate_tree(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A torso whose cloud was seen but none of whose shoulders and hips were fused is
+    /// registered from the previous frame's pose when that is near (an estimate within
+    /// 1 cm); from a previous pose farther than the ICP's plausible motion there is no
+    /// estimate, never a torso left at the stale pose.
+    #[test]
+    fn a_torso_without_shoulders_or_hips_is_tracked_from_the_previous_pose() {
+        use crate::body::CylinderDims;
+        let model = BodyModel::default();
+        let truth = BodyState {
+            torso_position: Vector3::new(1.0, 0.2, 1.1),
+            torso_rotation: Vector3::new(0.05, 0.2, 0.7),
+            ..BodyState::default()
+        };
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let mut keypoints = pose.keypoints.map(Some);
+        for k in [
+            Keypoint::LeftShoulder,
+            Keypoint::RightShoulder,
+            Keypoint::LeftHip,
+            Keypoint::RightHip,
+        ] {
+            keypoints[k.index()] = None;
+        }
+        let mut clouds = KeypartClouds::default();
+        for part in Keypart::ALL {
+            let c = pose.cylinder(part);
+            let rot = c.axis_rotation();
+            let CylinderDims { radius, length } = model.part(part);
+            for i in 0..400 {
+                let (a, z) = (
+                    f64::from(i) * 2.399963,
+                    (f64::from(i) + 0.5) / 400.0 * length,
+                );
+                // The front half only, as one camera sees it.
+                let a = a.rem_euclid(std::f64::consts::PI) - std::f64::consts::FRAC_PI_2;
+                let local = Vector3::new(radius * a.cos(), radius * a.sin(), z);
+                clouds.clouds[part.index()].push(c.base + rot * local);
+            }
+        }
+        let settings = TreeSettings::default();
+        let run = |offset: Vector3<f64>| {
+            let previous = BodyState {
+                torso_position: truth.torso_position + offset,
+                ..truth.clone()
+            };
+            estimate_tree(
+                &model,
+                &keypoints,
+                &clouds,
+                &[true; Keypart::COUNT],
+                &previous,
+                &settings,
+            )
+            .unwrap()
+        };
+        let near = run(Vector3::new(0.03, -0.02, 0.01)).expect("tracked");
+        assert_eq!(near.parts[0].status, PartStatus::Converged);
+        let err = (near.state.torso_position - truth.torso_position).norm();
+        assert!(err < 0.01, "torso {err} m off");
+        assert!(run(Vector3::new(1.5, 0.0, 0.0)).is_none());
+    }
 
     /// A head seen by its nose alone (the ears hidden or out of the image): the face fit
     /// puts the head's axis where it is; pointing the axis at the nose, as the paper's

@@ -230,6 +230,54 @@ pub struct RayObservation {
     pub confidence: f64,
 }
 
+/// Every lifted keypoint of `keypoints` as a ray of the camera that lifted it (the views
+/// are the same frame's, in the same order).
+pub fn keypoint_rays(
+    views: &[crate::pipeline::CameraView<'_>],
+    keypoints: &crate::pipeline::KeypointFrame,
+) -> Vec<RayObservation> {
+    views
+        .iter()
+        .zip(&keypoints.cameras)
+        .flat_map(|(view, ck)| {
+            Keypoint::ALL.into_iter().filter_map(move |k| {
+                let p = ck.lifted[k.index()]?;
+                let origin = view.camera.center();
+                let w = view.camera.camera_to_world(&p);
+                let range = (w - origin).norm();
+                (range > 0.0).then(|| RayObservation {
+                    keypoint: k,
+                    origin,
+                    direction: nalgebra::Unit::new_normalize(w - origin),
+                    range,
+                    confidence: view.detections.get(k).confidence,
+                })
+            })
+        })
+        .collect()
+}
+
+impl RayObservation {
+    /// The lifted point, `origin + range · direction`.
+    pub fn point(&self) -> Point3<f64> {
+        self.origin + self.direction.into_inner() * self.range
+    }
+
+    /// How far `p` is from what this ray saw, metres: its distance across the ray, and
+    /// along it only as far as `p` lies *in front of* the lifted point (the camera saw
+    /// farther than `p`: free space where `p` is claimed). A point behind the lifted one is
+    /// consistent with it: the depth under a pixel may be an occluder's (a hand in front
+    /// of a hip; a hidden keypoint's informed guess reads the part that hides it), and
+    /// whatever the camera saw in front of `p` does not say `p` is elsewhere.
+    pub fn disagreement(&self, p: &Point3<f64>) -> f64 {
+        let v = p - self.origin;
+        let t = v.dot(&self.direction);
+        let across = (v - self.direction.into_inner() * t).norm();
+        let in_front = (self.range - t).max(0.0);
+        across.hypot(in_front)
+    }
+}
+
 /// What the refinement uses of a frame.
 pub struct RefineInput<'a> {
     /// Fused keypoints and their confidences (`None`: not in `K_E`). Used when `rays` is
@@ -518,6 +566,35 @@ pub fn refine_state(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// What a ray saw against a point: 0 on the ray at or behind the lifted point, the
+    /// distance in front of it, the distance across it, and never more than the distance
+    /// to the lifted point.
+    #[test]
+    fn a_rays_disagreement_counts_across_and_in_front_only() {
+        let r = RayObservation {
+            keypoint: Keypoint::Nose,
+            origin: Point3::new(1.0, -2.0, 0.5),
+            direction: nalgebra::Unit::new_normalize(Vector3::new(0.3, 1.0, -0.2)),
+            range: 2.0,
+            confidence: 0.9,
+        };
+        let u = r.direction.into_inner();
+        let side = u.cross(&Vector3::z()).normalize();
+        let at = |t: f64, s: f64| r.origin + u * t + side * s;
+        assert!(r.disagreement(&at(2.0, 0.0)).abs() < 1e-12);
+        assert!(
+            r.disagreement(&at(2.4, 0.0)).abs() < 1e-12,
+            "behind: consistent"
+        );
+        assert!((r.disagreement(&at(1.7, 0.0)) - 0.3).abs() < 1e-12);
+        assert!((r.disagreement(&at(2.5, 0.04)) - 0.04).abs() < 1e-12);
+        assert!((r.disagreement(&at(1.9, 0.1)) - 0.1f64.hypot(0.1)).abs() < 1e-12);
+        for (t, s) in [(0.3, 0.2), (1.0, -0.5), (3.0, 0.1), (2.0, 2.0)] {
+            let p = at(t, s);
+            assert!(r.disagreement(&p) <= (p - r.point()).norm() + 1e-12);
+        }
+    }
     use crate::body::CylinderDims;
 
     /// A person in a bent pose, its exact keypoints and clouds on its cylinders' surfaces.

@@ -207,26 +207,8 @@ pub fn sense_body_with<S: DepthSampler>(
         let fused_with_confidence = keypoints
             .fused
             .map(|f| f.map(|f| (f.position, f.confidence)));
-        let rays: Vec<crate::tree::refine::RayObservation> = if settings.refine_rays {
-            views
-                .iter()
-                .zip(&keypoints.cameras)
-                .flat_map(|(view, ck)| {
-                    Keypoint::ALL.into_iter().filter_map(move |k| {
-                        let p = ck.lifted[k.index()]?;
-                        let origin = view.camera.center();
-                        let w = view.camera.camera_to_world(&p);
-                        let range = (w - origin).norm();
-                        (range > 0.0).then(|| crate::tree::refine::RayObservation {
-                            keypoint: k,
-                            origin,
-                            direction: nalgebra::Unit::new_normalize(w - origin),
-                            range,
-                            confidence: view.detections.get(k).confidence,
-                        })
-                    })
-                })
-                .collect()
+        let rays = if settings.refine_rays {
+            crate::tree::refine::keypoint_rays(views, keypoints)
         } else {
             Vec::new()
         };

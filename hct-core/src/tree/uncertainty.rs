@@ -32,6 +32,7 @@ use nalgebra::Point3;
 use serde::{Deserialize, Serialize};
 
 use super::hierarchy::{PartStatus, TreeEstimate};
+use super::refine::RayObservation;
 use crate::body::{Keypart, Keypoint};
 use crate::keyparts::labels::KeypartClouds;
 use hct_geom::error::{HctError, Result};
@@ -232,11 +233,33 @@ impl PaddingEstimator {
 
     /// Records this frame's clouds against the estimate and sets `estimate.padding`.
     /// `clouds` are the clouds the estimate was registered to, `fused` the fused keypoints.
+    /// The disagreement of a keypoint is its distance from the fused one
+    /// ([`PaddingEstimator::update_with_rays`] measures it against each camera's ray).
     pub fn update(
         &mut self,
         estimate: &mut TreeEstimate,
         clouds: &KeypartClouds,
         fused: &[Option<Point3<f64>>; Keypoint::COUNT],
+    ) {
+        self.update_with_rays(estimate, clouds, fused, &[]);
+    }
+
+    /// As [`PaddingEstimator::update`], but a keypoint some camera lifted disagrees with
+    /// the tree by the confidence-weighted mean over those cameras of
+    /// [`RayObservation::disagreement`] (across the ray, and along it only where the tree
+    /// puts the keypoint in front of what the camera saw), not by its distance from the
+    /// fused point. Why: a hip the detector guesses behind the hand that hides it is lifted
+    /// onto the hand, 0.1–0.2 m in front of the hip, and the tree that the torso's cloud
+    /// placed right was padded by that much (measured in the avoidance scene: a torso
+    /// 15–50 mm from the truth padded 0.15–0.26 m). `rays` are this frame's
+    /// ([`keypoint_rays`](crate::tree::refine::keypoint_rays)); a keypoint without a ray
+    /// falls back to the fused point.
+    pub fn update_with_rays(
+        &mut self,
+        estimate: &mut TreeEstimate,
+        clouds: &KeypartClouds,
+        fused: &[Option<Point3<f64>>; Keypoint::COUNT],
+        rays: &[RayObservation],
     ) {
         let s = self.settings;
         for part in Keypart::ALL {
@@ -273,9 +296,18 @@ impl PaddingEstimator {
                     .keypoints()
                     .iter()
                     .filter_map(|k| {
-                        fused[k.index()]
-                            .filter(on_cloud)
-                            .map(|p| (p - estimate.pose.keypoint(*k)).norm())
+                        let tree = estimate.pose.keypoint(*k);
+                        let mut seen = rays.iter().filter(|r| r.keypoint == *k).peekable();
+                        if seen.peek().is_none() {
+                            return fused[k.index()].filter(on_cloud).map(|p| (p - tree).norm());
+                        }
+                        let (sum, weight) =
+                            seen.filter(|r| on_cloud(&r.point()))
+                                .fold((0.0, 0.0), |(s, w), r| {
+                                    let c = r.confidence.max(1e-9);
+                                    (s + c * r.disagreement(&tree), w + c)
+                                });
+                        (weight > 0.0).then(|| sum / weight)
                     })
                     .collect();
                 // A limb's two keypoints: the larger. The head's five and the torso's four:
@@ -411,6 +443,55 @@ mod tests {
         }
         p.update(&mut est, &few, &fused);
         assert!(est.padding[h] > base[h] + 0.4);
+    }
+
+    /// A limb's keypoint lifted onto an occluder in front of it (along the camera's ray)
+    /// pads the limb by that distance through the fused point, not through the ray; moved
+    /// across the ray, or behind the tree's keypoint (the tree in front of what the camera
+    /// saw), it pads the limb either way.
+    #[test]
+    fn a_keypoint_lifted_onto_an_occluder_in_front_does_not_pad_through_its_ray() {
+        let (mut est, clouds) = estimate();
+        let mut p = PaddingEstimator::new(PaddingSettings::default()).unwrap();
+        let exact = est.pose.keypoints.map(Some);
+        p.update(&mut est, &clouds, &exact);
+        let base = est.padding;
+        let k = Keypoint::LeftElbow;
+        let j = Keypart::LeftUpperArm.index();
+        let truth = est.pose.keypoint(k);
+        let origin = truth + nalgebra::Vector3::new(2.0, 0.5, 0.3);
+        let direction = nalgebra::Unit::new_normalize(truth - origin);
+        let ray = |range: f64, lateral: f64| {
+            let side = direction.cross(&nalgebra::Vector3::z()).normalize();
+            let seen = origin + direction.into_inner() * range + side * lateral;
+            RayObservation {
+                keypoint: k,
+                origin,
+                direction: nalgebra::Unit::new_normalize(seen - origin),
+                range: (seen - origin).norm(),
+                confidence: 0.6,
+            }
+        };
+        let dist = (truth - origin).norm();
+        for (range, lateral, expect) in [
+            (dist - 0.15, 0.0, 0.0),
+            (dist + 0.15, 0.0, 0.15),
+            (dist, 0.05, 0.05),
+        ] {
+            let r = ray(range, lateral);
+            let mut fused = exact;
+            fused[k.index()] = Some(r.point());
+            p.update_with_rays(&mut est, &clouds, &fused, &[r]);
+            let with_rays = est.padding[j] - base[j];
+            assert!(
+                (with_rays - expect).abs() < 2e-3,
+                "{range} {lateral}: {with_rays}"
+            );
+            p.update(&mut est, &clouds, &fused);
+            let plain = est.padding[j] - base[j];
+            let off = (r.point() - truth).norm();
+            assert!((plain - off).abs() < 1e-6, "{plain} vs {off}");
+        }
     }
 
     #[test]

@@ -9,12 +9,13 @@ use crate::Planner;
 pub const NATIVE_PLANNERS: &[&str] = &["rrt_connect"];
 
 /// The parameters `rrt_connect` accepts.
-pub const RRT_CONNECT_PARAMS: &[&str] = &["range", "goal_bias", "shortcut_attempts", "seed"];
+pub const RRT_CONNECT_PARAMS: &[&str] =
+    &["range", "goal_bias", "shortcut_attempts", "seed", "best_of"];
 
 /// Builds a native planner by name; parameters not given keep their defaults.
 ///
 /// Errors on an unknown planner or parameter, or a value out of range (a negative range, a
-/// goal bias outside [0, 1], a non-integral seed or attempt count).
+/// goal bias outside [0, 1], a non-integral seed or attempt count, a `best_of` below 1).
 pub fn planner_by_name(name: &str, params: &[(&str, f64)]) -> Result<Box<dyn Planner>> {
     match name {
         "rrt_connect" | "RRTConnect" | "birrt" => {
@@ -37,6 +38,10 @@ pub fn planner_by_name(name: &str, params: &[(&str, f64)]) -> Result<Box<dyn Pla
                     "shortcut_attempts" => return Err(bad("must be a whole number")),
                     "seed" if whole(v) => p.seed = v as u64,
                     "seed" => return Err(bad("must be a whole number below 2^53")),
+                    "best_of" if whole(v) && (1.0..=f64::from(u32::MAX)).contains(&v) => {
+                        p.best_of = v as u32
+                    }
+                    "best_of" => return Err(bad("must be a whole number >= 1")),
                     _ => {
                         return Err(PlanError::UnknownParameter {
                             planner: name.to_owned(),

@@ -23,6 +23,15 @@ pub struct RrtConnectParams {
     pub shortcut_attempts: u32,
     /// Seed; the same seed (and an iteration-based termination) gives the same run.
     pub seed: u64,
+    /// Independent searches (each with its own seed drawn from `seed`), the shortest
+    /// shortcut path of those that finish kept (1: one search, the classic planner). RRT-
+    /// Connect returns the first path its trees meet on, and in a cluttered cell that is
+    /// often a wide swing: a person's forearm across a JAKA's path gave detours of 6.5–9.7
+    /// rad in joint space against 1.0 for the direct motion, 10–12 s of motion. A search
+    /// costs milliseconds, so several fit a replan's deadline; when the termination ends
+    /// a later search, the best path so far is returned (then the count that finished
+    /// depends on the termination, as any time-limited run does).
+    pub best_of: u32,
 }
 
 impl Default for RrtConnectParams {
@@ -32,6 +41,7 @@ impl Default for RrtConnectParams {
             goal_bias: 0.05,
             shortcut_attempts: 100,
             seed: 1,
+            best_of: 1,
         }
     }
 }
@@ -128,7 +138,8 @@ fn extend(tree: &mut Tree, target: &[f64], range: f64, v: &Validity<'_>, checks:
 }
 
 /// Random shortcutting: pick two waypoints, or points on two segments, and splice in the
-/// straight motion between them when it is valid. Seeded.
+/// straight motion between them when it and the pieces of the cut segments are valid.
+/// Seeded.
 pub fn shortcut(path: &mut Vec<Vec<f64>>, v: &Validity<'_>, attempts: u32, rng: &mut SplitMix64) {
     for _ in 0..attempts {
         if path.len() < 3 {
@@ -149,7 +160,13 @@ pub fn shortcut(path: &mut Vec<Vec<f64>>, v: &Validity<'_>, attempts: u32, rng: 
         let a = lerp(&path[i], &path[i + 1], ti);
         let b = lerp(&path[j], &path[j + 1], tj);
         let before = path_length(&[&[a.clone()][..], &path[i + 1..=j], &[b.clone()][..]].concat());
-        if dist(&a, &b) + 1e-12 < before && v.motion.is_valid_motion(&a, &b) {
+        // The pieces of the two cut segments are checked again too: a discrete motion
+        // check samples a sub-segment at other points than the segment it was cut from.
+        if dist(&a, &b) + 1e-12 < before
+            && v.motion.is_valid_motion(&a, &b)
+            && (ti == 0.0 || v.motion.is_valid_motion(&path[i], &a))
+            && v.motion.is_valid_motion(&b, &path[j + 1])
+        {
             let mut next = path[..=i].to_vec();
             if ti > 0.0 {
                 next.push(a);
@@ -183,7 +200,6 @@ impl Planner for RrtConnect {
             });
         }
         let started = Instant::now();
-        let dim = problem.dim();
         let mut stats = PlanStats::default();
         let done = |status, path: Vec<Vec<f64>>, mut stats: PlanStats| {
             stats.seconds = started.elapsed().as_secs_f64();
@@ -219,33 +235,91 @@ impl Planner for RrtConnect {
         } else {
             0.2 * diag.max(1e-9)
         };
-        let mut rng = SplitMix64::new(p.seed);
-        let mut start_tree = Tree::new(dim);
-        start_tree.add(&problem.start, usize::MAX);
-        let mut goal_tree = Tree::new(dim);
-        for g in &goals {
-            goal_tree.add(g, usize::MAX);
-        }
         // A direct connection first: many queries need nothing else.
-        let mut solution: Option<Vec<Vec<f64>>> = None;
         for g in &goals {
             stats.state_checks += 1;
             if v.motion.is_valid_motion(&problem.start, g) {
-                solution = Some(vec![problem.start.clone(), g.to_vec()]);
-                break;
+                let path = vec![problem.start.clone(), g.to_vec()];
+                stats.raw_length = path_length(&path);
+                stats.length = stats.raw_length;
+                return done(PlanStatus::ExactSolution, path, stats);
             }
         }
+        let mut best: Option<Vec<Vec<f64>>> = None;
+        let mut seeds = SplitMix64::new(p.seed);
+        for k in 0..p.best_of.max(1) {
+            let seed = if k == 0 { p.seed } else { seeds.next_u64() };
+            let solved = best.is_some();
+            let found = search(
+                problem, &goals, v, stop, range, seed, p, started, solved, &mut stats,
+            );
+            match found {
+                Some(path) => {
+                    if best
+                        .as_ref()
+                        .is_none_or(|b| path_length(&path) < path_length(b))
+                    {
+                        best = Some(path);
+                    }
+                }
+                None => break,
+            }
+        }
+        let Some(path) = best else {
+            return done(PlanStatus::Timeout, Vec::new(), stats);
+        };
+        stats.length = path_length(&path);
+        // Final re-check of every segment of what is returned.
+        let ok = path.iter().all(|q| v.state.is_valid(q))
+            && path
+                .windows(2)
+                .all(|w| v.motion.is_valid_motion(&w[0], &w[1]));
+        let status = if ok {
+            PlanStatus::ExactSolution
+        } else {
+            PlanStatus::Crash
+        };
+        done(status, if ok { path } else { Vec::new() }, stats)
+    }
+}
+
+/// One RRT-Connect search with `seed`, its path shortcut; `None` when `stop` ends it first
+/// (`solved`: an earlier search found a path, which `stop` is told). Adds to `stats`
+/// (iterations, checks, states; the raw length of the first path found).
+#[allow(clippy::too_many_arguments)]
+fn search(
+    problem: &Problem,
+    goals: &[&Vec<f64>],
+    v: &Validity<'_>,
+    stop: &dyn Termination,
+    range: f64,
+    seed: u64,
+    p: RrtConnectParams,
+    started: Instant,
+    solved: bool,
+    stats: &mut PlanStats,
+) -> Option<Vec<Vec<f64>>> {
+    let dim = problem.dim();
+    {
+        let mut rng = SplitMix64::new(seed);
+        let mut start_tree = Tree::new(dim);
+        start_tree.add(&problem.start, usize::MAX);
+        let mut goal_tree = Tree::new(dim);
+        for g in goals {
+            goal_tree.add(g, usize::MAX);
+        }
+        let mut solution: Option<Vec<Vec<f64>>> = None;
         let mut a_is_start = true;
         let mut sample = vec![0.0; dim];
         while solution.is_none() {
             let progress = Progress {
                 iterations: stats.iterations,
                 started,
-                solved: false,
+                solved,
             };
             if stop.should_stop(&progress) {
-                stats.states = start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
-                return done(PlanStatus::Timeout, Vec::new(), stats);
+                stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
+                return None;
             }
             stats.iterations += 1;
             if a_is_start && rng.uniform() < p.goal_bias {
@@ -291,20 +365,11 @@ impl Planner for RrtConnect {
             a_is_start = !a_is_start;
         }
         let mut path = solution.unwrap_or_default();
-        stats.states = start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
-        stats.raw_length = path_length(&path);
+        stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
+        if stats.raw_length == 0.0 {
+            stats.raw_length = path_length(&path);
+        }
         shortcut(&mut path, v, p.shortcut_attempts, &mut rng);
-        stats.length = path_length(&path);
-        // Final re-check of every segment of what is returned.
-        let ok = path.iter().all(|q| v.state.is_valid(q))
-            && path
-                .windows(2)
-                .all(|w| v.motion.is_valid_motion(&w[0], &w[1]));
-        let status = if ok {
-            PlanStatus::ExactSolution
-        } else {
-            PlanStatus::Crash
-        };
-        done(status, if ok { path } else { Vec::new() }, stats)
+        Some(path)
     }
 }

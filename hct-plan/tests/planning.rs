@@ -70,6 +70,60 @@ fn same_seed_same_path() {
     assert_ne!(a.path, c.path);
 }
 
+/// Best of several searches: around a wall through one of two gaps, each seed's best of 16
+/// is never longer than its single search (the first search is the single one), shorter
+/// for most seeds, and no more than 1 % above the shortest route (2 · hypot(0.4, 0.1) + 0.1,
+/// through the near gap's upper edge). Deterministic under an iteration limit.
+#[test]
+fn best_of_several_searches_keeps_the_shortest() {
+    let walls = |q: &[f64]| {
+        !(0.45..=0.55).contains(&q[0])
+            || (0.3..=0.4).contains(&q[1])
+            || (0.85..=0.95).contains(&q[1])
+    };
+    let motion = DiscreteMotion {
+        state: FnState(walls),
+        resolution: 0.005,
+    };
+    let v = Validity {
+        state: &FnState(walls),
+        motion: &motion,
+    };
+    let p = Problem {
+        bounds: vec![(0.0, 1.0); 2],
+        start: vec![0.05, 0.5],
+        goals: vec![vec![0.95, 0.5]],
+    };
+    let run = |seed: f64, best_of: f64| {
+        planner_by_name(
+            "rrt_connect",
+            &[("seed", seed), ("range", 0.1), ("best_of", best_of)],
+        )
+        .unwrap()
+        .solve(&p, &v, &IterationLimit(400_000))
+        .unwrap()
+    };
+    let shortest = 2.0 * 0.4f64.hypot(0.1) + 0.1;
+    let mut shorter = 0;
+    for seed in 1..=12 {
+        let one = run(f64::from(seed), 1.0);
+        let best = run(f64::from(seed), 16.0);
+        assert_eq!(one.status, PlanStatus::ExactSolution);
+        assert_eq!(best.status, PlanStatus::ExactSolution);
+        assert!(best.stats.length <= one.stats.length + 1e-12, "seed {seed}");
+        assert!(best.stats.length >= shortest - 1e-9);
+        assert!(
+            best.stats.length <= 1.01 * shortest,
+            "seed {seed}: {}",
+            best.stats.length
+        );
+        shorter += usize::from(best.stats.length < one.stats.length - 1e-9);
+        assert_eq!(best.path, run(f64::from(seed), 16.0).path);
+    }
+    assert!(shorter >= 6, "only {shorter} of 12 seeds gained");
+    assert!(planner_by_name("rrt_connect", &[("best_of", 0.0)]).is_err());
+}
+
 #[test]
 fn outcomes_and_bad_input() {
     let stop = IterationLimit(2000);

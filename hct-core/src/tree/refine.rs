@@ -233,8 +233,8 @@ pub struct RayObservation {
 /// Every lifted keypoint of `keypoints` as a ray of the camera that lifted it (the views
 /// are the same frame's, in the same order).
 pub fn keypoint_rays(
-    views: &[crate::pipeline::CameraView<'_>],
-    keypoints: &crate::pipeline::KeypointFrame,
+    views: &[crate::keypoints::estimator::CameraView<'_>],
+    keypoints: &crate::keypoints::estimator::KeypointFrame,
 ) -> Vec<RayObservation> {
     views
         .iter()

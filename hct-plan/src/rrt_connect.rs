@@ -300,76 +300,74 @@ fn search(
     stats: &mut PlanStats,
 ) -> Option<Vec<Vec<f64>>> {
     let dim = problem.dim();
-    {
-        let mut rng = SplitMix64::new(seed);
-        let mut start_tree = Tree::new(dim);
-        start_tree.add(&problem.start, usize::MAX);
-        let mut goal_tree = Tree::new(dim);
-        for g in goals {
-            goal_tree.add(g, usize::MAX);
+    let mut rng = SplitMix64::new(seed);
+    let mut start_tree = Tree::new(dim);
+    start_tree.add(&problem.start, usize::MAX);
+    let mut goal_tree = Tree::new(dim);
+    for g in goals {
+        goal_tree.add(g, usize::MAX);
+    }
+    let mut solution: Option<Vec<Vec<f64>>> = None;
+    let mut a_is_start = true;
+    let mut sample = vec![0.0; dim];
+    while solution.is_none() {
+        let progress = Progress {
+            iterations: stats.iterations,
+            started,
+            solved,
+        };
+        if stop.should_stop(&progress) {
+            stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
+            return None;
         }
-        let mut solution: Option<Vec<Vec<f64>>> = None;
-        let mut a_is_start = true;
-        let mut sample = vec![0.0; dim];
-        while solution.is_none() {
-            let progress = Progress {
-                iterations: stats.iterations,
-                started,
-                solved,
-            };
-            if stop.should_stop(&progress) {
-                stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
-                return None;
+        stats.iterations += 1;
+        if a_is_start && rng.uniform() < p.goal_bias {
+            let g = goals[(rng.next_u64() % goals.len() as u64) as usize];
+            sample.copy_from_slice(g);
+        } else {
+            for (s, &(lo, hi)) in sample.iter_mut().zip(&problem.bounds) {
+                *s = rng.range(lo, hi);
             }
-            stats.iterations += 1;
-            if a_is_start && rng.uniform() < p.goal_bias {
-                let g = goals[(rng.next_u64() % goals.len() as u64) as usize];
-                sample.copy_from_slice(g);
-            } else {
-                for (s, &(lo, hi)) in sample.iter_mut().zip(&problem.bounds) {
-                    *s = rng.range(lo, hi);
-                }
-            }
-            let (ta, tb) = if a_is_start {
-                (&mut start_tree, &mut goal_tree)
-            } else {
-                (&mut goal_tree, &mut start_tree)
-            };
-            let new = match extend(ta, &sample, range, v, &mut stats.state_checks) {
-                Grow::Trapped => None,
-                Grow::Advanced(i) | Grow::Reached(i) => Some(i),
-            };
-            if let Some(new) = new {
-                let target = ta.q(new).to_vec();
-                // Connect: grow the other tree towards the new state until it is reached or
-                // trapped.
-                loop {
-                    match extend(tb, &target, range, v, &mut stats.state_checks) {
-                        Grow::Trapped => break,
-                        Grow::Advanced(_) => continue,
-                        Grow::Reached(j) => {
-                            let mut from_a = ta.path_to_root(new);
-                            from_a.reverse();
-                            let to_b = tb.path_to_root(j);
-                            let mut path = from_a;
-                            path.extend(to_b.into_iter().skip(1));
-                            if !a_is_start {
-                                path.reverse();
-                            }
-                            solution = Some(path);
-                            break;
+        }
+        let (ta, tb) = if a_is_start {
+            (&mut start_tree, &mut goal_tree)
+        } else {
+            (&mut goal_tree, &mut start_tree)
+        };
+        let new = match extend(ta, &sample, range, v, &mut stats.state_checks) {
+            Grow::Trapped => None,
+            Grow::Advanced(i) | Grow::Reached(i) => Some(i),
+        };
+        if let Some(new) = new {
+            let target = ta.q(new).to_vec();
+            // Connect: grow the other tree towards the new state until it is reached or
+            // trapped.
+            loop {
+                match extend(tb, &target, range, v, &mut stats.state_checks) {
+                    Grow::Trapped => break,
+                    Grow::Advanced(_) => continue,
+                    Grow::Reached(j) => {
+                        let mut from_a = ta.path_to_root(new);
+                        from_a.reverse();
+                        let to_b = tb.path_to_root(j);
+                        let mut path = from_a;
+                        path.extend(to_b.into_iter().skip(1));
+                        if !a_is_start {
+                            path.reverse();
                         }
+                        solution = Some(path);
+                        break;
                     }
                 }
             }
-            a_is_start = !a_is_start;
         }
-        let mut path = solution.unwrap_or_default();
-        stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
-        if stats.raw_length == 0.0 {
-            stats.raw_length = path_length(&path);
-        }
-        shortcut(&mut path, v, p.shortcut_attempts, &mut rng);
-        Some(path)
+        a_is_start = !a_is_start;
     }
+    let mut path = solution.unwrap_or_default();
+    stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
+    if stats.raw_length == 0.0 {
+        stats.raw_length = path_length(&path);
+    }
+    shortcut(&mut path, v, p.shortcut_attempts, &mut rng);
+    Some(path)
 }

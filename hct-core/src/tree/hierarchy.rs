@@ -1231,13 +1231,37 @@ pub fn estimate_tree(
 mod tests {
     use super::*;
 
+    /// `n` points on each keypart's lateral surface at `pose` (the model's radii), spread
+    /// along its length on a golden-angle spiral; `front` keeps the half facing +x of each
+    /// cylinder's frame (what one camera sees).
+    fn surface_clouds(model: &BodyModel, pose: &BodyPose, n: usize, front: bool) -> KeypartClouds {
+        use std::f64::consts::{FRAC_PI_2, PI};
+        let mut clouds = KeypartClouds::default();
+        for part in Keypart::ALL {
+            let c = pose.cylinder(part);
+            let rot = c.axis_rotation();
+            let dims = model.part(part);
+            for i in 0..n {
+                let a = i as f64 * 2.399963;
+                let a = if front {
+                    a.rem_euclid(PI) - FRAC_PI_2
+                } else {
+                    a
+                };
+                let z = (i as f64 + 0.5) / n as f64 * dims.length;
+                let local = Vector3::new(dims.radius * a.cos(), dims.radius * a.sin(), z);
+                clouds.clouds[part.index()].push(c.base + rot * local);
+            }
+        }
+        clouds
+    }
+
     /// A torso whose cloud was seen but none of whose shoulders and hips were fused is
     /// registered from the previous frame's pose when that is near (an estimate within
     /// 1 cm); from a previous pose farther than the ICP's plausible motion there is no
     /// estimate, never a torso left at the stale pose.
     #[test]
     fn a_torso_without_shoulders_or_hips_is_tracked_from_the_previous_pose() {
-        use crate::body::CylinderDims;
         let model = BodyModel::default();
         let truth = BodyState {
             torso_position: Vector3::new(1.0, 0.2, 1.1),
@@ -1254,22 +1278,7 @@ mod tests {
         ] {
             keypoints[k.index()] = None;
         }
-        let mut clouds = KeypartClouds::default();
-        for part in Keypart::ALL {
-            let c = pose.cylinder(part);
-            let rot = c.axis_rotation();
-            let CylinderDims { radius, length } = model.part(part);
-            for i in 0..400 {
-                let (a, z) = (
-                    f64::from(i) * 2.399963,
-                    (f64::from(i) + 0.5) / 400.0 * length,
-                );
-                // The front half only, as one camera sees it.
-                let a = a.rem_euclid(std::f64::consts::PI) - std::f64::consts::FRAC_PI_2;
-                let local = Vector3::new(radius * a.cos(), radius * a.sin(), z);
-                clouds.clouds[part.index()].push(c.base + rot * local);
-            }
-        }
+        let clouds = surface_clouds(&model, &pose, 400, true);
         let settings = TreeSettings::default();
         let run = |offset: Vector3<f64>| {
             let previous = BodyState {
@@ -1348,7 +1357,6 @@ mod tests {
     /// the wrist where it is; the relaxed forearm keeps the relaxed range.
     #[test]
     fn a_turned_upper_arm_is_followed_where_the_wrist_shows_it() {
-        use crate::body::CylinderDims;
         let model = BodyModel::default();
         let mut truth = BodyState {
             torso_position: Vector3::new(1.0, 0.2, 1.1),
@@ -1366,20 +1374,7 @@ mod tests {
             .unwrap();
         let pose = model.forward_kinematics(&truth).unwrap();
         let keypoints = pose.keypoints.map(Some);
-        let mut clouds = KeypartClouds::default();
-        for part in Keypart::ALL {
-            let c = pose.cylinder(part);
-            let rot = c.axis_rotation();
-            let CylinderDims { radius, length } = model.part(part);
-            for i in 0..200 {
-                let (a, z) = (
-                    f64::from(i) * 2.399963,
-                    (f64::from(i) + 0.5) / 200.0 * length,
-                );
-                let local = Vector3::new(radius * a.cos(), radius * a.sin(), z);
-                clouds.clouds[part.index()].push(c.base + rot * local);
-            }
-        }
+        let clouds = surface_clouds(&model, &pose, 200, false);
         let settings = TreeSettings::default();
         let est = estimate_tree(
             &model,

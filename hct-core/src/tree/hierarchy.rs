@@ -382,6 +382,7 @@ fn head_angles(
     model: &BodyModel,
     limits: &BodyJointLimits,
     parent: &Isometry3<f64>,
+    joint: &Point3<f64>,
     keypoints: &[Option<Point3<f64>>; Keypoint::COUNT],
     hint: [f64; 2],
 ) -> Result<Option<[f64; 2]>> {
@@ -399,12 +400,8 @@ fn head_angles(
             .map(|(local, p)| (frame * Point3::from(*local) - p).norm_squared())
             .sum::<f64>()
     };
-    let offset = model
-        .joint_offset(Keypart::Head)
-        .unwrap_or_else(Vector3::zeros);
-    let joint = parent * Point3::from(offset);
     let mut starts = vec![limits.clamp(Keypart::Head, hint)];
-    if let Some(d) = child_direction(Keypart::Head, keypoints, &joint) {
+    if let Some(d) = child_direction(Keypart::Head, keypoints, joint) {
         let a = limits.angles_for_direction(Keypart::Head, &parent.rotation, &d, hint)?;
         starts.push(limits.clamp(Keypart::Head, a));
     }
@@ -569,7 +566,7 @@ pub fn predict_state(
         let joint = parent * Point3::from(offset);
         let hint = state.angles(part).unwrap_or([0.0; 2]);
         let head = if part == Keypart::Head {
-            head_angles(model, limits, &parent, keypoints, hint)?
+            head_angles(model, limits, &parent, &joint, keypoints, hint)?
         } else {
             None
         };
@@ -1176,13 +1173,13 @@ pub fn estimate_tree(
         let joint = parent * Point3::from(offset);
         let hint = state.angles(part).unwrap_or([0.0; 2]);
         let head = if part == Keypart::Head {
-            head_angles(model, &frame.limits, &parent, keypoints, hint)?
+            head_angles(model, &frame.limits, &parent, &joint, keypoints, hint)?
         } else {
             None
         };
-        let start = match child_direction(part, keypoints, &joint) {
-            _ if head.is_some() => head.unwrap_or(hint),
-            Some(d) => {
+        let start = match (head, child_direction(part, keypoints, &joint)) {
+            (Some(a), _) => a,
+            (None, Some(d)) => {
                 let (a, twisted) = frame
                     .limits
                     .fit_direction(part, &parent.rotation, &d, hint)?;
@@ -1191,7 +1188,7 @@ pub fn estimate_tree(
                 }
                 a
             }
-            None => hint,
+            (None, None) => hint,
         };
         let start = frame.limits.clamp(part, start);
         let cloud = clouds.get(part);

@@ -599,6 +599,36 @@ fn standing_thigh(part: Keypart, torso: &nalgebra::UnitQuaternion<f64>) -> Resul
     joint_angles_for_direction(part, torso, &-Vector3::z())
 }
 
+/// Extension (issue 15): places the leg of `thigh` as a leg nobody saw is placed — the
+/// thigh straight down in the world (within `limits`), the shank straight on — and marks
+/// both parts [`PartStatus::Absent`]. Errors unless `thigh` is an upper leg.
+pub fn stand_leg(
+    model: &BodyModel,
+    estimate: &mut TreeEstimate,
+    thigh: Keypart,
+    limits: &BodyJointLimits,
+) -> Result<()> {
+    let shank = match thigh {
+        Keypart::LeftUpperLeg => Keypart::LeftLowerLeg,
+        Keypart::RightUpperLeg => Keypart::RightLowerLeg,
+        _ => {
+            return Err(HctError::InvalidSetting {
+                name: "thigh",
+                reason: format!("{thigh:?} is not an upper leg"),
+            })
+        }
+    };
+    let torso = model.forward_kinematics(&estimate.state)?.frames[0].rotation;
+    let a = limits.clamp(thigh, standing_thigh(thigh, &torso)?);
+    estimate.state.set_angles(thigh, a)?;
+    estimate.state.set_angles(shank, [0.0; 2])?;
+    for part in [thigh, shank] {
+        estimate.parts[part.index()] = PartOutcome::without_registration(PartStatus::Absent, 0);
+    }
+    estimate.pose = model.forward_kinematics(&estimate.state)?;
+    Ok(())
+}
+
 /// A child's frame for joint angles `a` given its parent's frame, computed as
 /// [`BodyModel::forward_kinematics`] does (same operations, same values).
 fn child_frame(
@@ -1257,6 +1287,52 @@ mod tests {
     /// registered from the previous frame's pose when that is near (an estimate within
     /// 1 cm); from a previous pose farther than the ICP's plausible motion there is no
     /// estimate, never a torso left at the stale pose.
+    /// A leg put back standing hangs straight down from its hip, whatever the torso's lean
+    /// and the angles it had, and counts as unregistered; only a thigh names a leg.
+    #[test]
+    fn a_stood_leg_hangs_straight_down_from_its_hip() {
+        let model = BodyModel::default();
+        let mut state = BodyState {
+            torso_position: Vector3::new(1.3, 0.1, 1.0),
+            torso_rotation: Vector3::new(0.0, 0.4, 3.0),
+            ..BodyState::default()
+        };
+        state
+            .set_angles(Keypart::RightUpperLeg, [0.2, -1.2])
+            .unwrap();
+        state
+            .set_angles(Keypart::RightLowerLeg, [0.0, 0.3])
+            .unwrap();
+        let pose = model.forward_kinematics(&state).unwrap();
+        let clouds = surface_clouds(&model, &pose, 300, false);
+        let mut est = estimate_tree(
+            &model,
+            &pose.keypoints.map(Some),
+            &clouds,
+            &[true; Keypart::COUNT],
+            &state,
+            &TreeSettings::default(),
+        )
+        .unwrap()
+        .expect("an estimate");
+        let limits = est.limits;
+        stand_leg(&model, &mut est, Keypart::RightUpperLeg, &limits).unwrap();
+        for part in [Keypart::RightUpperLeg, Keypart::RightLowerLeg] {
+            let c = est.pose.cylinder(part);
+            assert!(c.axis.z < -0.999, "{part:?} axis {:?}", c.axis);
+            assert_eq!(est.parts[part.index()].status, PartStatus::Absent);
+        }
+        let hip = est.pose.cylinder(Keypart::RightUpperLeg).base;
+        let ankle = est.pose.cylinder(Keypart::RightLowerLeg).end();
+        assert!((hip.xy() - ankle.xy()).norm() < 0.05, "{hip} {ankle}");
+        // The other leg is untouched; a non-thigh is an error.
+        assert_ne!(
+            est.parts[Keypart::LeftUpperLeg.index()].status,
+            PartStatus::Absent
+        );
+        assert!(stand_leg(&model, &mut est, Keypart::RightLowerLeg, &limits).is_err());
+    }
+
     #[test]
     fn a_torso_without_shoulders_or_hips_is_tracked_from_the_previous_pose() {
         let model = BodyModel::default();

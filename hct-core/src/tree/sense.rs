@@ -229,10 +229,70 @@ pub fn sense_body_with<S: DepthSampler>(
         est.state = refined.state;
         est.pose = model.forward_kinematics(&est.state)?;
     }
+    // Extension (issue 15): nobody is inside the cell's static geometry. A leg whose axis
+    // passes through a background box was registered to someone else's points seen above
+    // it (a withdrawing forearm over the table, under the leg's image mask); it is placed
+    // as an unseen leg is, standing under its hip, and counts as unregistered.
+    if let Some(est) = estimate.as_mut() {
+        for thigh in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
+            let shank = thigh.children().first().copied();
+            let through = [Some(thigh), shank]
+                .into_iter()
+                .flatten()
+                .any(|p| axis_inside(est.pose.cylinder(p), &pre.background));
+            if through {
+                let limits = est.limits;
+                crate::tree::stand_leg(model, est, thigh, &limits)?;
+            }
+        }
+    }
     Ok(BodyFrame {
         labels,
         clouds,
         observed,
         estimate,
     })
+}
+
+/// Whether any of 17 points evenly spaced along `c`'s axis lies inside one of `boxes`.
+fn axis_inside(
+    c: &hct_geom::shape::Cylinder,
+    boxes: &[crate::keyparts::cloud::BackgroundBox],
+) -> bool {
+    (0..=16).any(|k| {
+        let p = c.base + c.axis.into_inner() * (c.length * k as f64 / 16.0);
+        boxes.iter().any(|b| b.near(&p, 0.0))
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::keyparts::cloud::BackgroundBox;
+    use hct_geom::shape::Cylinder;
+    use nalgebra::Vector3;
+
+    #[test]
+    fn an_axis_through_a_box_is_inside_and_one_beside_it_is_not() {
+        let table = BackgroundBox {
+            center: Point3::new(0.8, 0.0, 0.73),
+            half: Vector3::new(0.3, 0.6, 0.02),
+            yaw: 0.0,
+        };
+        let leg = |base: Point3<f64>, axis: Vector3<f64>| Cylinder {
+            base,
+            axis: nalgebra::Unit::new_normalize(axis),
+            radius: 0.06,
+            length: 0.45,
+        };
+        // A shank lying forward over the table top, through it.
+        assert!(axis_inside(
+            &leg(Point3::new(1.2, 0.0, 0.8), Vector3::new(-1.0, 0.0, -0.3)),
+            &[table]
+        ));
+        // A shank standing behind the table's edge, and no boxes at all.
+        let standing = leg(Point3::new(1.2, 0.0, 0.5), -Vector3::z());
+        assert!(!axis_inside(&standing, &[table]));
+        assert!(!axis_inside(&standing, &[]));
+    }
 }

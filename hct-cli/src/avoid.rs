@@ -28,7 +28,9 @@ use hct_control::{
 };
 use hct_core::body::{BodyState, Keypart};
 use hct_gaze::risk::PlannedArm;
-use hct_plan::{CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother};
+use hct_plan::{
+    BlendedSmoother, CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother,
+};
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
@@ -230,7 +232,7 @@ pub fn run_avoidance_trial(
         limits.clone(),
         &from,
         planner,
-        SepticSmoother,
+        BlendedSmoother::default(),
         SsmMonitor::new(settings.ssm)?,
         settings,
     )?;

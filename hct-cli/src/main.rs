@@ -2,8 +2,8 @@
 //!
 //! ```text
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
-//!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift] [--fixed-model]
-//!     [--no-refine] [--no-background] [--quiet]
+//!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift]
+//!     [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
@@ -76,7 +76,16 @@ macro_rules! say {
 const USAGE: &str =
     "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
-[--paper-lift] [--fixed-model] [--no-refine] [--no-background] [--quiet]";
+[--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--quiet]";
+
+/// `--lift-floor`'s value: a detection confidence in `[0, 1]`.
+fn lift_floor(v: &str) -> Result<f64, String> {
+    match v.parse::<f64>() {
+        Ok(c) if (0.0..=1.0).contains(&c) => Ok(c),
+        Ok(c) => Err(format!("--lift-floor: {c} is not a confidence in [0, 1]")),
+        Err(e) => Err(format!("--lift-floor: {e}")),
+    }
+}
 
 fn parse() -> Result<Args, String> {
     let mut a = Args {
@@ -128,6 +137,7 @@ fn parse() -> Result<Args, String> {
                 a.options.surface_lift = false;
                 a.options.min_lift_confidence = 0.0;
             }
+            "--lift-floor" => a.options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
             "--fixed-model" => a.options.person_model = false,
             "--no-refine" => a.options.refine = false,
             "--no-background" => a.options.background = false,
@@ -261,7 +271,8 @@ fn run(short: bool) -> Result<(), String> {
 }
 
 const AVOID_USAGE: &str = "usage: hct avoid [--system {single,multi}-{fixed,active,greedy}]... \
-[--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--out DIR] [--quiet]";
+[--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] [--out DIR] \
+[--quiet]";
 
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
@@ -271,6 +282,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     let mut scene_file: Option<PathBuf> = None;
     let mut scale: Option<f64> = None;
     let mut out = PathBuf::from(REPORT_DIR);
+    let mut options = TrialOptions::default();
     let mut it = argv.iter();
     while let Some(flag) = it.next() {
         let mut value = |name: &str| it.next().cloned().ok_or(format!("{name} needs a value"));
@@ -297,6 +309,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
                         .map_err(|e| format!("--resolution-scale: {e}"))?,
                 )
             }
+            "--lift-floor" => options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
             "--out" => out = PathBuf::from(value("--out")?),
             "--quiet" => quiet = true,
             "-h" | "--help" => {
@@ -342,15 +355,8 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
         for (p, phase) in phases.iter().enumerate() {
             for trial in 0..trials {
                 let s = trial_seed(seed, (p * trials + trial) as u64);
-                let r = hct_cli::avoid::run_avoidance_trial(
-                    &base,
-                    p,
-                    system,
-                    trial,
-                    s,
-                    &TrialOptions::default(),
-                )
-                .map_err(|e| format!("{} | {phase} | trial {trial}: {e}", system.name))?;
+                let r = hct_cli::avoid::run_avoidance_trial(&base, p, system, trial, s, &options)
+                    .map_err(|e| format!("{} | {phase} | trial {trial}: {e}", system.name))?;
                 if !quiet {
                     eprintln!(
                         "[{} | {phase} | trial {}/{trials}] success {} contact {} least separation {:.3} m",

@@ -134,6 +134,8 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         &["avoid", "--system", "nope"][..],
         &["avoid", "--trials", "0"][..],
         &["avoid", "--bogus"][..],
+        &["avoid", "--lift-floor", "1.5"][..],
+        &["avoid", "--lift-floor", "high"][..],
         &["avoid", "--scene", "/nonexistent/scene.toml"][..],
     ] {
         let o = hct().args(bad).output().unwrap();

@@ -19,6 +19,7 @@
 //! [`OccupancyMap`] (OctoMap's log-odds semantics on a sparse block grid) that the
 //! [`CollisionWorld`] checks the arm against.
 
+pub mod blend;
 pub mod bound;
 pub mod certified;
 pub mod error;
@@ -34,6 +35,7 @@ pub mod smooth;
 pub mod validity;
 pub mod world;
 
+pub use blend::BlendedSmoother;
 pub use bound::MotionBound;
 pub use certified::{Certified, CertifiedMotion};
 pub use error::{PlanError, Result};

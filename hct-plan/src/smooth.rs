@@ -210,7 +210,7 @@ pub fn limit_ratio(t: &TimedTrajectory, limits: &KinematicLimits) -> (f64, f64, 
 
 /// The septic timing law `s(u) = 35u⁴ − 84u⁵ + 70u⁶ − 20u⁷` on `u ∈ [0, 1]`: zero velocity,
 /// acceleration and jerk at both ends. Returns `(s, s', s'', s''')`.
-fn septic(u: f64) -> [f64; 4] {
+pub(crate) fn septic(u: f64) -> [f64; 4] {
     let u = u.clamp(0.0, 1.0);
     let v = 1.0 - u;
     let s = u.powi(4) * (35.0 - 84.0 * u + 70.0 * u * u - 20.0 * u.powi(3));

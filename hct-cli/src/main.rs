@@ -14,14 +14,16 @@
 //! detector's guess) instead of the previous estimate below confidence 0.1. `--paper-lift`
 //! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it,
 //! and lifts a present keypoint whatever this frame's confidence (not only from 0.1);
-//! `--fixed-model` fits the 1.75 m default body instead of the person's estimated one;
-//! `--no-refine` keeps the hierarchical estimate without the joint 24-DOF refinement.
-//! `--no-background` keeps the points on the scene's static boxes in the keypart clouds.
+//! `--lift-floor C` sets that confidence floor (default 0.1; the later of it and
+//! `--paper-lift` wins); `--fixed-model` fits the 1.75 m default body instead of the
+//! person's estimated one; `--no-refine` keeps the hierarchical estimate without the joint
+//! 24-DOF refinement. `--no-background` keeps the points on the scene's static boxes in
+//! the keypart clouds (and no longer stands up a leg estimated through one).
 //! `hct recognise …` is the same run.
 //!
 //! ```text
 //! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
-//!     [--out DIR] [--quiet]
+//!     [--lift-floor C] [--out DIR] [--quiet]
 //! ```
 //!
 //! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded

@@ -10,27 +10,33 @@
 //! where `s` is the septic law (0 before its segment, 1 after). The sum is as smooth as
 //! each law (velocity, acceleration and jerk continuous), still starts and ends at rest at
 //! the path's ends, and cuts each corner inside the parallelogram of the two segments'
-//! last and first stretches (within `max_overlap` of each segment). Overlaps are at most
-//! half of each neighbouring segment, so no more than two laws ever overlap. Each corner
-//! takes the longest overlap (from `max_overlap` of the shorter segment, halving) at which
-//! the summed velocity, acceleration and jerk of every joint stay within the limits
-//! (checked on a fine grid of the overlap); a corner where a sample collides with the
-//! planner's checker (the blend left the segments the planner checked) is made a stop
-//! (overlap 0: the septic rest-to-rest segment, exactly on the path) and the trajectory is
-//! rebuilt, as [`SmoothStatus::StopsAt`] reports.
+//! last and first stretches. Overlaps are at most half of each neighbouring segment, so no
+//! more than two laws ever overlap. Each corner takes the first of `max_overlap` of its
+//! shorter segment and up to four halvings of it at which the summed velocity, acceleration
+//! and jerk of every joint stay within the limits on a 97-point grid of the overlap (the
+//! limits between grid points are not checked: time against fractions of the real ones, as
+//! hct's controller does); where none does, the arm stops there. A blend leaves the
+//! segments the planner checked, so inside the overlaps the state checker is asked at a
+//! quarter of the period (elsewhere at every sample): a corner with a colliding state is
+//! made a stop (the septic rest-to-rest segments, exactly on the path) and the trajectory is
+//! rebuilt. Repeated waypoints are passed as one. [`SmoothStatus::StopsAt`] lists every
+//! interior waypoint where the arm comes to rest.
 
 use crate::error::{PlanError, Result};
 use crate::smooth::{
-    septic, validate_retiming, JointState, KinematicLimits, SepticSmoother, SmoothResult,
-    SmoothStatus, TimedTrajectory, TrajectorySmoother,
+    sample_count, septic, validate_retiming, JointState, KinematicLimits, SepticSmoother,
+    SmoothResult, SmoothStatus, TimedTrajectory, TrajectorySmoother,
 };
 use crate::validity::StateValidator;
 
-/// Grid points per overlap at which the summed limits are checked.
+/// Intervals of the grid over an overlap at which the summed limits are checked.
 const LIMIT_GRID: usize = 96;
 
 /// Halvings of the overlap tried at a corner before it is made a stop.
 const HALVINGS: usize = 4;
+
+/// State checks per control period inside an overlap.
+const OVERLAP_CHECKS: usize = 4;
 
 /// hct's native pass-through retiming (see the [module docs](self)).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -51,11 +57,11 @@ impl Default for BlendedSmoother {
 struct Laws<'a> {
     path: &'a [Vec<f64>],
     starts: Vec<f64>,
-    durations: Vec<f64>,
+    durations: &'a [f64],
 }
 
-impl Laws<'_> {
-    fn new<'a>(path: &'a [Vec<f64>], durations: &[f64], overlaps: &[f64]) -> Laws<'a> {
+impl<'a> Laws<'a> {
+    fn new(path: &'a [Vec<f64>], durations: &'a [f64], overlaps: &[f64]) -> Laws<'a> {
         let mut starts = Vec::with_capacity(durations.len());
         let mut t = 0.0;
         for (i, d) in durations.iter().enumerate() {
@@ -65,8 +71,15 @@ impl Laws<'_> {
         Laws {
             path,
             starts,
-            durations: durations.to_vec(),
+            durations,
         }
+    }
+
+    /// The overlap window at waypoint `i` (`0 < i < n − 1`): where law `i − 1` ends and
+    /// law `i` has started.
+    fn window(&self, i: usize) -> (f64, f64) {
+        let end = self.starts[i - 1] + self.durations[i - 1];
+        (self.starts[i].min(end), end)
     }
 
     fn duration(&self) -> f64 {
@@ -86,7 +99,7 @@ impl Laws<'_> {
             vec![0.0; dim],
             vec![0.0; dim],
         ];
-        for (i, (&t0, &d)) in self.starts.iter().zip(&self.durations).enumerate() {
+        for (i, (&t0, &d)) in self.starts.iter().zip(self.durations).enumerate() {
             let (a, b) = (&self.path[i], &self.path[i + 1]);
             if d <= 0.0 || t >= t0 + d {
                 for j in 0..dim {
@@ -150,8 +163,8 @@ impl BlendedSmoother {
                 // Only the two laws meeting here overlap in this window (every overlap is
                 // at most half of each segment).
                 let laws = Laws::new(path, durations, &overlaps);
-                let end = laws.starts[i - 1] + durations[i - 1];
-                if laws.within(end - delta, end, limits) {
+                let (from, to) = laws.window(i);
+                if laws.within(from, to, limits) {
                     break;
                 }
                 overlaps[i] = 0.0;
@@ -183,81 +196,78 @@ impl TrajectorySmoother for BlendedSmoother {
                 reason: "must lie in (0, 0.5]".into(),
             });
         }
-        if start
-            .velocity
-            .iter()
-            .chain(&start.acceleration)
-            .any(|x| x.abs() > 1e-9)
-        {
-            return Err(PlanError::InvalidProblem {
-                field: "retiming",
-                reason: "the blended smoother starts at rest only (use ruckig from a moving state)"
-                    .into(),
-            });
+        // Repeated waypoints passed as one: `kept[k]` is the path index of waypoint `k`.
+        let mut kept: Vec<usize> = vec![0];
+        for i in 1..path.len() {
+            if path[i] != path[kept[kept.len() - 1]] {
+                kept.push(i);
+            }
         }
-        let durations: Vec<f64> = path
-            .windows(2)
-            .map(|w| SepticSmoother::segment_duration(&w[0], &w[1], limits))
-            .collect();
-        let mut stops = vec![false; path.len()];
+        let waypoints: Vec<Vec<f64>> = kept.iter().map(|&i| path[i].clone()).collect();
+        let durations =
+            SepticSmoother::rest_to_rest_durations(&waypoints, start, limits, "blended")?;
+        let interior = 1..waypoints.len().saturating_sub(1);
+        let mut stops = vec![false; waypoints.len()];
         loop {
-            let overlaps = self.overlaps(path, &durations, limits, &stops);
-            let laws = Laws::new(path, &durations, &overlaps);
+            let overlaps = self.overlaps(&waypoints, &durations, limits, &stops);
+            let laws = Laws::new(&waypoints, &durations, &overlaps);
             let total = laws.duration();
-            let n = (total / period).ceil() as usize;
+            let n = sample_count(total, period)?;
             let mut samples = Vec::with_capacity(n + 1);
-            let mut collision = None;
             for k in 0..=n {
-                let t = (k as f64 * period).min(total);
-                let [p, v, a, _] = laws.state(t);
-                if collision.is_none() && !check.is_valid(&p) {
-                    collision = Some((k, t));
-                }
+                let [p, v, a, _] = laws.state((k as f64 * period).min(total));
                 samples.push(JointState {
                     position: p,
                     velocity: v,
                     acceleration: a,
                 });
             }
-            if let (Some(last), Some(goal)) = (samples.last_mut(), path.last()) {
+            if let (Some(last), Some(goal)) = (samples.last_mut(), waypoints.last()) {
                 *last = JointState::at_rest(goal);
+            }
+            // Inside an overlap (off the segments) every quarter period; a colliding state
+            // there makes that corner a stop.
+            let corner = interior.clone().find(|&i| {
+                let (from, to) = laws.window(i);
+                overlaps[i] > 0.0 && {
+                    let steps = ((to - from) / period * OVERLAP_CHECKS as f64).ceil() as usize;
+                    (0..=steps).any(|k| {
+                        let t = from + (to - from) * k as f64 / steps.max(1) as f64;
+                        !check.is_valid(&laws.state(t)[0])
+                    })
+                }
+            });
+            if let Some(i) = corner {
+                stops[i] = true;
+                continue;
             }
             let trajectory = TimedTrajectory {
                 period,
                 duration: total,
                 samples,
             };
-            // A colliding sample inside an overlap makes that corner a stop; elsewhere the
-            // trajectory is on the segments, which the planner checked (or not: then no
-            // retiming helps).
-            let corner = collision.and_then(|(_, t)| {
-                (1..path.len() - 1).find(|&i| {
-                    let end = laws.starts[i - 1] + durations[i - 1];
-                    overlaps[i] > 0.0 && t >= end - overlaps[i] - 1e-12 && t <= end + 1e-12
-                })
-            });
-            match (collision, corner) {
-                (Some(_), Some(i)) => stops[i] = true,
-                (Some((sample, _)), None) => {
-                    return Ok(SmoothResult {
-                        status: SmoothStatus::Collides { sample },
-                        trajectory,
-                    })
-                }
-                (None, _) => {
-                    let stopped: Vec<usize> = (1..path.len().saturating_sub(1))
-                        .filter(|&i| {
-                            overlaps[i] == 0.0 && durations[i - 1] > 0.0 && durations[i] > 0.0
-                        })
-                        .collect();
-                    let status = if stopped.is_empty() {
-                        SmoothStatus::Smooth
-                    } else {
-                        SmoothStatus::StopsAt(stopped)
-                    };
-                    return Ok(SmoothResult { status, trajectory });
-                }
+            // Elsewhere the samples lie on the segments.
+            if let Some(sample) = trajectory
+                .samples
+                .iter()
+                .position(|s| !check.is_valid(&s.position))
+            {
+                return Ok(SmoothResult {
+                    status: SmoothStatus::Collides { sample },
+                    trajectory,
+                });
             }
+            let stopped: Vec<usize> = interior
+                .clone()
+                .filter(|&i| overlaps[i] == 0.0)
+                .map(|i| kept[i])
+                .collect();
+            let status = if stopped.is_empty() {
+                SmoothStatus::Smooth
+            } else {
+                SmoothStatus::StopsAt(stopped)
+            };
+            return Ok(SmoothResult { status, trajectory });
         }
     }
 }
@@ -352,6 +362,67 @@ mod tests {
             .samples
             .iter()
             .all(|s| wall.is_valid(&s.position)));
+    }
+
+    #[test]
+    fn a_repeated_waypoint_is_passed_as_one_and_rests_are_reported() {
+        let limits = KinematicLimits::uniform(2, 1.0, 2.0, 20.0);
+        let path = vec![
+            vec![0.0, 0.0],
+            vec![1.0, 0.2],
+            vec![1.0, 0.2],
+            vec![1.8, 1.0],
+        ];
+        let rest = JointState::at_rest(&path[0]);
+        let r = BlendedSmoother::default()
+            .retime(&path, &rest, &limits, 0.002, &free())
+            .unwrap();
+        assert_eq!(r.status, SmoothStatus::Smooth);
+        let once = BlendedSmoother::default()
+            .retime(
+                &[path[0].clone(), path[1].clone(), path[3].clone()],
+                &rest,
+                &limits,
+                0.002,
+                &free(),
+            )
+            .unwrap();
+        assert_eq!(r.trajectory, once.trajectory);
+        // A corner the checker forbids is a stop at its index in the given path, and the
+        // arm is at rest there.
+        let wall = FnState(|q: &[f64]| !(q[0] > 0.5 && q[0] < 0.99 && q[1] > 0.21 && q[1] < 0.5));
+        let r = BlendedSmoother::default()
+            .retime(&path, &rest, &limits, 0.002, &wall)
+            .unwrap();
+        assert_eq!(r.status, SmoothStatus::StopsAt(vec![1]));
+        let gap = |s: &JointState| {
+            s.position
+                .iter()
+                .zip(&path[1])
+                .map(|(a, b)| (a - b).abs())
+                .fold(0.0, f64::max)
+        };
+        let at = r
+            .trajectory
+            .samples
+            .iter()
+            .min_by(|a, b| gap(a).total_cmp(&gap(b)))
+            .unwrap();
+        assert!(gap(at) < 1e-6, "{:?}", at.position);
+        assert!(
+            at.velocity.iter().all(|v| v.abs() < 1e-3),
+            "{:?}",
+            at.velocity
+        );
+    }
+
+    #[test]
+    fn a_path_too_long_to_sample_is_an_error() {
+        let path = vec![vec![0.0], vec![1.0], vec![2.0]];
+        let crawl = KinematicLimits::uniform(1, 1e-300, 1e-300, 1e-300);
+        assert!(BlendedSmoother::default()
+            .retime(&path, &JointState::at_rest(&[0.0]), &crawl, 0.01, &free())
+            .is_err());
     }
 
     #[test]

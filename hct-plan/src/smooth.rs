@@ -98,8 +98,9 @@ pub struct TimedTrajectory {
 pub enum SmoothStatus {
     /// Passing through the waypoints without stopping; no sample collides.
     Smooth,
-    /// Some samples collided passing through; the trajectory stops at these waypoints
-    /// (indices into the path) and no sample collides.
+    /// The trajectory comes to rest at these interior waypoints (indices into the path) —
+    /// passing through them collided, or (the blended smoother) the limits left no room to
+    /// blend there — and no sample collides.
     StopsAt(Vec<usize>),
     /// Even stopping at every waypoint, this sample collides (possible only when the start
     /// state is moving off the path): the trajectory is returned for inspection, not for
@@ -190,6 +191,25 @@ pub fn validate_retiming(
     Ok(dim)
 }
 
+/// The most samples a retimed trajectory may have (10⁷: a day at 10 ms).
+pub const MAX_SAMPLES: f64 = 1e7;
+
+/// The number of periods in `duration` (the samples are one more), or an error when that is
+/// not finite or exceeds [`MAX_SAMPLES`] (limits so small, or a period so short, that the
+/// trajectory cannot be sampled).
+pub fn sample_count(duration: f64, period: f64) -> Result<usize> {
+    let n = (duration / period).ceil();
+    if !(0.0..MAX_SAMPLES).contains(&n) {
+        return Err(PlanError::InvalidProblem {
+            field: "retiming",
+            reason: format!(
+                "a {duration} s trajectory at a {period} s period is not {MAX_SAMPLES} samples or fewer"
+            ),
+        });
+    }
+    Ok(n as usize)
+}
+
 /// The largest violation of `limits` over the trajectory's samples (velocity and
 /// acceleration directly; jerk from consecutive accelerations), as a fraction of the limit
 /// (≤ 1 means within limits up to the finite difference).
@@ -227,8 +247,8 @@ pub const SEPTIC_PEAKS: [f64; 3] = [2.1875, 7.513_188_404, 52.5];
 /// timed by a septic polynomial (zero velocity, acceleration and jerk at both waypoints), as
 /// short as the joints' limits allow. Every sample lies on the segments the planner checked,
 /// so a valid path gives a valid trajectory; it never passes through a waypoint moving
-/// (ruckig's [`TrajectorySmoother`] in hct-ffi does, and is faster). Only a start at rest
-/// is accepted.
+/// ([`BlendedSmoother`](crate::BlendedSmoother) and ruckig's [`TrajectorySmoother`] in
+/// hct-ffi do, and are faster). Only a start at rest is accepted.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SepticSmoother;
 
@@ -250,6 +270,35 @@ impl SepticSmoother {
     }
 }
 
+impl SepticSmoother {
+    /// Each segment's [`segment_duration`](Self::segment_duration), for a smoother named
+    /// `smoother` that starts at rest only: errors on a moving `start`.
+    pub(crate) fn rest_to_rest_durations(
+        path: &[Vec<f64>],
+        start: &JointState,
+        limits: &KinematicLimits,
+        smoother: &str,
+    ) -> Result<Vec<f64>> {
+        if start
+            .velocity
+            .iter()
+            .chain(&start.acceleration)
+            .any(|x| x.abs() > 1e-9)
+        {
+            return Err(PlanError::InvalidProblem {
+                field: "retiming",
+                reason: format!(
+                    "the {smoother} smoother starts at rest only (use ruckig from a moving state)"
+                ),
+            });
+        }
+        Ok(path
+            .windows(2)
+            .map(|w| Self::segment_duration(&w[0], &w[1], limits))
+            .collect())
+    }
+}
+
 impl TrajectorySmoother for SepticSmoother {
     fn name(&self) -> &str {
         "septic"
@@ -264,24 +313,9 @@ impl TrajectorySmoother for SepticSmoother {
         check: &dyn StateValidator,
     ) -> Result<SmoothResult> {
         let dim = validate_retiming(path, start, limits, period)?;
-        if start
-            .velocity
-            .iter()
-            .chain(&start.acceleration)
-            .any(|x| x.abs() > 1e-9)
-        {
-            return Err(PlanError::InvalidProblem {
-                field: "retiming",
-                reason: "the septic smoother starts at rest only (use ruckig from a moving state)"
-                    .into(),
-            });
-        }
-        let durations: Vec<f64> = path
-            .windows(2)
-            .map(|w| Self::segment_duration(&w[0], &w[1], limits))
-            .collect();
+        let durations = Self::rest_to_rest_durations(path, start, limits, "septic")?;
         let total: f64 = durations.iter().sum();
-        let n = (total / period).ceil() as usize;
+        let n = sample_count(total, period)?;
         let mut samples = Vec::with_capacity(n + 1);
         let mut status = SmoothStatus::Smooth;
         for k in 0..=n {
@@ -379,6 +413,23 @@ mod septic_tests {
             };
             assert!(on(&path[0], &path[1]) || on(&path[1], &path[2]));
         }
+    }
+
+    #[test]
+    fn a_trajectory_too_long_to_sample_is_an_error() {
+        let path = vec![vec![0.0], vec![1.0]];
+        let free = FnState(|_: &[f64]| true);
+        let rest = JointState::at_rest(&[0.0]);
+        let limits = KinematicLimits::uniform(1, 1.0, 2.0, 20.0);
+        assert!(SepticSmoother
+            .retime(&path, &rest, &limits, 1e-12, &free)
+            .is_err());
+        let crawl = KinematicLimits::uniform(1, 1e-300, 1e-300, 1e-300);
+        assert!(SepticSmoother
+            .retime(&path, &rest, &crawl, 0.01, &free)
+            .is_err());
+        assert!(sample_count(f64::INFINITY, 0.01).is_err());
+        assert_eq!(sample_count(1.0, 0.25).unwrap(), 4);
     }
 
     #[test]

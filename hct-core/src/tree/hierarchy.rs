@@ -599,27 +599,26 @@ fn standing_thigh(part: Keypart, torso: &nalgebra::UnitQuaternion<f64>) -> Resul
     joint_angles_for_direction(part, torso, &-Vector3::z())
 }
 
+/// The lower leg of an upper leg (`None` for any other keypart).
+pub(crate) fn shank_of(thigh: Keypart) -> Option<Keypart> {
+    match thigh {
+        Keypart::LeftUpperLeg => Some(Keypart::LeftLowerLeg),
+        Keypart::RightUpperLeg => Some(Keypart::RightLowerLeg),
+        _ => None,
+    }
+}
+
 /// Extension (issue 15): places the leg of `thigh` as a leg nobody saw is placed — the
-/// thigh straight down in the world (within `limits`), the shank straight on — and marks
-/// both parts [`PartStatus::Absent`]. Errors unless `thigh` is an upper leg.
-pub fn stand_leg(
-    model: &BodyModel,
-    estimate: &mut TreeEstimate,
-    thigh: Keypart,
-    limits: &BodyJointLimits,
-) -> Result<()> {
-    let shank = match thigh {
-        Keypart::LeftUpperLeg => Keypart::LeftLowerLeg,
-        Keypart::RightUpperLeg => Keypart::RightLowerLeg,
-        _ => {
-            return Err(HctError::InvalidSetting {
-                name: "thigh",
-                reason: format!("{thigh:?} is not an upper leg"),
-            })
-        }
-    };
+/// thigh straight down in the world (within the estimate's limits), the shank straight on —
+/// and marks both parts [`PartStatus::Absent`] (their registration discarded). Errors
+/// unless `thigh` is an upper leg.
+pub fn stand_leg(model: &BodyModel, estimate: &mut TreeEstimate, thigh: Keypart) -> Result<()> {
+    let shank = shank_of(thigh).ok_or_else(|| HctError::InvalidSetting {
+        name: "thigh",
+        reason: format!("{thigh:?} is not an upper leg"),
+    })?;
     let torso = model.forward_kinematics(&estimate.state)?.frames[0].rotation;
-    let a = limits.clamp(thigh, standing_thigh(thigh, &torso)?);
+    let a = estimate.limits.clamp(thigh, standing_thigh(thigh, &torso)?);
     estimate.state.set_angles(thigh, a)?;
     estimate.state.set_angles(shank, [0.0; 2])?;
     for part in [thigh, shank] {
@@ -1283,10 +1282,6 @@ mod tests {
         clouds
     }
 
-    /// A torso whose cloud was seen but none of whose shoulders and hips were fused is
-    /// registered from the previous frame's pose when that is near (an estimate within
-    /// 1 cm); from a previous pose farther than the ICP's plausible motion there is no
-    /// estimate, never a torso left at the stale pose.
     /// A leg put back standing hangs straight down from its hip, whatever the torso's lean
     /// and the angles it had, and counts as unregistered; only a thigh names a leg.
     #[test]
@@ -1315,8 +1310,7 @@ mod tests {
         )
         .unwrap()
         .expect("an estimate");
-        let limits = est.limits;
-        stand_leg(&model, &mut est, Keypart::RightUpperLeg, &limits).unwrap();
+        stand_leg(&model, &mut est, Keypart::RightUpperLeg).unwrap();
         for part in [Keypart::RightUpperLeg, Keypart::RightLowerLeg] {
             let c = est.pose.cylinder(part);
             assert!(c.axis.z < -0.999, "{part:?} axis {:?}", c.axis);
@@ -1330,9 +1324,13 @@ mod tests {
             est.parts[Keypart::LeftUpperLeg.index()].status,
             PartStatus::Absent
         );
-        assert!(stand_leg(&model, &mut est, Keypart::RightLowerLeg, &limits).is_err());
+        assert!(stand_leg(&model, &mut est, Keypart::RightLowerLeg).is_err());
     }
 
+    /// A torso whose cloud was seen but none of whose shoulders and hips were fused is
+    /// registered from the previous frame's pose when that is near (an estimate within
+    /// 1 cm); from a previous pose farther than the ICP's plausible motion there is no
+    /// estimate, never a torso left at the stale pose.
     #[test]
     fn a_torso_without_shoulders_or_hips_is_tracked_from_the_previous_pose() {
         let model = BodyModel::default();

@@ -231,18 +231,36 @@ pub fn sense_body_with<S: DepthSampler>(
     }
     // Extension (issue 15): nobody is inside the cell's static geometry. A leg whose axis
     // passes through a background box was registered to someone else's points seen above
-    // it (a withdrawing forearm over the table, under the leg's image mask); it is placed
-    // as an unseen leg is, standing under its hip, and counts as unregistered.
+    // it (a withdrawing forearm over the table, under the leg's image mask): its
+    // registration is discarded (status absent, padded as unregistered) and it is placed as
+    // an unseen leg is, standing under its hip — unless standing puts it inside a box too
+    // (a knee up on the table), where it stays as registered.
     if let Some(est) = estimate.as_mut() {
-        for thigh in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
-            let shank = thigh.children().first().copied();
-            let through = [Some(thigh), shank]
+        let through = |est: &crate::tree::TreeEstimate, thigh: Keypart| {
+            [Some(thigh), crate::tree::shank_of(thigh)]
                 .into_iter()
                 .flatten()
-                .any(|p| axis_inside(est.pose.cylinder(p), &pre.background));
-            if through {
-                let limits = est.limits;
-                crate::tree::stand_leg(model, est, thigh, &limits)?;
+                .any(|p| {
+                    let c = est.pose.cylinder(p);
+                    pre.background
+                        .iter()
+                        .any(|b| segment_meets_box(&c.base, &c.end(), b))
+                })
+        };
+        for thigh in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
+            if through(est, thigh) {
+                let mut stood = est.clone();
+                crate::tree::stand_leg(model, &mut stood, thigh)?;
+                if through(&stood, thigh) {
+                    for p in [Some(thigh), crate::tree::shank_of(thigh)]
+                        .into_iter()
+                        .flatten()
+                    {
+                        est.parts[p.index()] = stood.parts[p.index()];
+                    }
+                } else {
+                    *est = stood;
+                }
             }
         }
     }
@@ -254,45 +272,69 @@ pub fn sense_body_with<S: DepthSampler>(
     })
 }
 
-/// Whether any of 17 points evenly spaced along `c`'s axis lies inside one of `boxes`.
-fn axis_inside(
-    c: &hct_geom::shape::Cylinder,
-    boxes: &[crate::keyparts::cloud::BackgroundBox],
+/// Whether the segment `a → b` meets the box (inside or on it): the slab test in the box's
+/// own frame.
+fn segment_meets_box(
+    a: &Point3<f64>,
+    b: &Point3<f64>,
+    boxed: &crate::keyparts::cloud::BackgroundBox,
 ) -> bool {
-    (0..=16).any(|k| {
-        let p = c.base + c.axis.into_inner() * (c.length * k as f64 / 16.0);
-        boxes.iter().any(|b| b.near(&p, 0.0))
-    })
+    let (s, c) = boxed.yaw.sin_cos();
+    let local = |p: &Point3<f64>| {
+        let d = p - boxed.center;
+        [c * d.x + s * d.y, -s * d.x + c * d.y, d.z]
+    };
+    let (p, q) = (local(a), local(b));
+    let (mut lo, mut hi) = (0.0f64, 1.0f64);
+    for i in 0..3 {
+        let d = q[i] - p[i];
+        let h = boxed.half[i];
+        if d.abs() < 1e-15 {
+            if p[i].abs() > h {
+                return false;
+            }
+            continue;
+        }
+        let (t0, t1) = ((-h - p[i]) / d, (h - p[i]) / d);
+        lo = lo.max(t0.min(t1));
+        hi = hi.min(t0.max(t1));
+        if lo > hi {
+            return false;
+        }
+    }
+    true
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::keyparts::cloud::BackgroundBox;
-    use hct_geom::shape::Cylinder;
     use nalgebra::Vector3;
 
     #[test]
-    fn an_axis_through_a_box_is_inside_and_one_beside_it_is_not() {
+    fn a_segment_through_a_box_meets_it_and_one_beside_it_does_not() {
         let table = BackgroundBox {
             center: Point3::new(0.8, 0.0, 0.73),
             half: Vector3::new(0.3, 0.6, 0.02),
             yaw: 0.0,
         };
-        let leg = |base: Point3<f64>, axis: Vector3<f64>| Cylinder {
-            base,
-            axis: nalgebra::Unit::new_normalize(axis),
-            radius: 0.06,
-            length: 0.45,
+        let meets = |a: [f64; 3], b: [f64; 3], boxed: &BackgroundBox| {
+            segment_meets_box(&Point3::from(a), &Point3::from(b), boxed)
         };
-        // A shank lying forward over the table top, through it.
-        assert!(axis_inside(
-            &leg(Point3::new(1.2, 0.0, 0.8), Vector3::new(-1.0, 0.0, -0.3)),
-            &[table]
-        ));
-        // A shank standing behind the table's edge, and no boxes at all.
-        let standing = leg(Point3::new(1.2, 0.0, 0.5), -Vector3::z());
-        assert!(!axis_inside(&standing, &[table]));
-        assert!(!axis_inside(&standing, &[]));
+        // A shank lying forward through the 4 cm table top; one ending inside it.
+        assert!(meets([1.2, 0.0, 0.8], [0.7, 0.0, 0.65], &table));
+        assert!(meets([1.2, 0.0, 0.9], [1.0, 0.0, 0.73], &table));
+        // Standing behind the table's edge; at table height just beside its footprint; a
+        // segment that would cross the table's plane beyond the box.
+        assert!(!meets([1.2, 0.0, 1.0], [1.2, 0.0, 0.1], &table));
+        assert!(!meets([1.15, -0.5, 0.73], [1.15, 0.5, 0.73], &table));
+        assert!(!meets([1.3, 0.0, 0.8], [1.2, 0.0, 0.6], &table));
+        // A box turned by 90°: its long side now along x.
+        let turned = BackgroundBox {
+            yaw: std::f64::consts::FRAC_PI_2,
+            ..table
+        };
+        assert!(meets([1.35, 0.0, 0.8], [1.35, 0.0, 0.6], &turned));
+        assert!(!meets([1.35, 0.0, 0.8], [1.35, 0.0, 0.6], &table));
     }
 }

@@ -3,6 +3,7 @@
 //! (`v_h T_r + C + Z_r`), and at the end of every cycle not closer than `S_h + C + Z_r` with
 //! `S_h = v_h (T_r + T_s(σ))` at the speed scale `σ` it moves at then (nor, in either case,
 //! closer than it started); every commanded sample is within the joint limits.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_control::{
     world_at_rest, Controller, ControllerSettings, PersonEstimate, PersonPart, SsmMonitor,
@@ -10,11 +11,25 @@ use hct_control::{
 use hct_geom::rng::SplitMix64;
 use hct_geom::robot::Robot;
 use hct_geom::shape::Cylinder;
-use hct_plan::{KinematicLimits, RrtConnect, RrtConnectParams, SepticSmoother};
+use hct_plan::{
+    BlendedSmoother, KinematicLimits, RrtConnect, RrtConnectParams, SepticSmoother,
+    TrajectorySmoother,
+};
 use nalgebra::{Isometry3, Unit, Vector3};
 
 #[test]
 fn a_still_person_is_never_entered_and_limits_hold() {
+    still_person_trials(|| SepticSmoother);
+}
+
+/// The same with the loop's smoother, which passes through the waypoints off the planned
+/// segments.
+#[test]
+fn a_still_person_is_never_entered_and_limits_hold_passing_through_waypoints() {
+    still_person_trials(BlendedSmoother::default);
+}
+
+fn still_person_trials<S: TrajectorySmoother>(smoother: impl Fn() -> S) {
     let deg = |v: [f64; 6]| v.iter().map(|d| d.to_radians()).collect::<Vec<_>>();
     let up = deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
     let down = deg([25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
@@ -36,7 +51,7 @@ fn a_still_person_is_never_entered_and_limits_hold() {
                     ..Default::default()
                 },
             },
-            SepticSmoother,
+            smoother(),
             SsmMonitor::new(settings.ssm).unwrap(),
             settings,
         )

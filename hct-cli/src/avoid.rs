@@ -27,6 +27,7 @@ use hct_control::{
     SsmMonitor,
 };
 use hct_core::body::{BodyState, Keypart};
+use hct_core::tree::uncertainty::SHAPE_MARGINS;
 use hct_gaze::risk::PlannedArm;
 use hct_plan::{
     BlendedSmoother, CollisionWorld, KinematicLimits, Obstacle, RrtConnect, SepticSmoother,
@@ -192,6 +193,49 @@ pub fn cell_limits(cell: &Cell) -> KinematicLimits {
     )
 }
 
+/// The person as the controller would see a perfect estimate of them: the TRUE keypart
+/// cylinders of `pose` and its four hands and feet, each padded by what the body's surface
+/// reaches outside its cylinder ([`SHAPE_MARGINS`] times its radius, plus 1 cm; a hand or
+/// foot by its lower limb's margin plus 3 cm), with velocities from `tracker`.
+/// ([`TrialOptions::true_person`].) Errors as the tracker does.
+pub fn true_person_estimate(
+    pose: &hct_core::body::BodyPose,
+    time: f64,
+    tracker: &mut PersonTracker,
+) -> Result<PersonEstimate, TrialError> {
+    let owner = [
+        Keypart::LeftLowerArm,
+        Keypart::RightLowerArm,
+        Keypart::LeftLowerLeg,
+        Keypart::RightLowerLeg,
+    ];
+    let mut parts: Vec<(hct_geom::shape::Cylinder, f64)> = pose
+        .cylinders
+        .iter()
+        .zip(SHAPE_MARGINS)
+        .map(|(c, m)| (*c, m * c.radius + 0.01))
+        .collect();
+    for (c, part) in pose.extremities.iter().zip(owner) {
+        parts.push((*c, SHAPE_MARGINS[part.index()] * c.radius + 0.03));
+    }
+    let v = tracker.update(
+        time,
+        &parts.iter().map(|(c, _)| Some(*c)).collect::<Vec<_>>(),
+    )?;
+    Ok(PersonEstimate {
+        time,
+        parts: parts
+            .into_iter()
+            .zip(v)
+            .map(|((cylinder, padding), velocity)| PersonPart {
+                cylinder,
+                padding,
+                velocity,
+            })
+            .collect(),
+    })
+}
+
 /// Runs avoidance trial `trial` of phase `phase` of `base` for `system` with `seed`.
 pub fn run_avoidance_trial(
     base: &Scene,
@@ -293,7 +337,11 @@ pub fn run_avoidance_trial(
                 parts: Vec::new(),
             },
         };
-        let person = carrier.apply(&person)?;
+        let person = if options.true_person {
+            true_person_estimate(&frame.truth.pose, frame.time, &mut tracker)?
+        } else {
+            carrier.apply(&person)?
+        };
         let t_track = t1.elapsed().as_secs_f64();
         if !goal_set && frame.time + 1e-9 >= spec.arm_start {
             controller.set_goal(&to)?;

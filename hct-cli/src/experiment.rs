@@ -64,6 +64,11 @@ pub struct TrialOptions {
     /// clouds ([`hct_core::cloud::BackgroundBox`]); `false` keeps them, as the paper does
     /// (`hct --no-background`).
     pub background: bool,
+    /// The avoidance loop only: give the controller the simulator's TRUE keypart cylinders,
+    /// padded by the body-shape margins ([`crate::avoid::true_person_estimate`]), instead of
+    /// the estimate (perception and gaze still run) — the loop's ceiling with a perfect
+    /// estimate (`hct avoid --true-person`).
+    pub true_person: bool,
 }
 
 impl Default for TrialOptions {
@@ -75,6 +80,7 @@ impl Default for TrialOptions {
             person_model: true,
             refine: true,
             background: true,
+            true_person: false,
         }
     }
 }

@@ -23,13 +23,15 @@
 //!
 //! ```text
 //! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
-//!     [--lift-floor C] [--out DIR] [--quiet]
+//!     [--lift-floor C] [--true-person] [--out DIR] [--quiet]
 //! ```
 //!
 //! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded
 //! avoidance scene (or `--scene`, which needs an `[avoidance]` table): every phase, `--trials`
 //! trials per phase and system, and writes `avoidance.md` (Table 4 beside the paper's) and
-//! `avoidance.json` into `--out`.
+//! `avoidance.json` into `--out`. `--true-person` gives the controller the simulator's true
+//! person (padded by the body-shape margins) instead of the estimate: the loop's ceiling with
+//! a perfect estimate.
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -273,8 +275,8 @@ fn run(short: bool) -> Result<(), String> {
 }
 
 const AVOID_USAGE: &str = "usage: hct avoid [--system {single,multi}-{fixed,active,greedy}]... \
-[--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] [--out DIR] \
-[--quiet]";
+[--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] \
+[--true-person] [--out DIR] [--quiet]";
 
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
@@ -312,6 +314,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
                 )
             }
             "--lift-floor" => options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
+            "--true-person" => options.true_person = true,
             "--out" => out = PathBuf::from(value("--out")?),
             "--quiet" => quiet = true,
             "-h" | "--help" => {

@@ -41,3 +41,40 @@ fn no_contact_with_the_true_person_in_any_phase() {
     }
     assert!(moved > 0.1, "the arm never moved ({moved} m in all phases)");
 }
+
+/// The ceiling run's person (`hct avoid --true-person`): the simulator's own keypart
+/// cylinders and extremities, each padded by its body-shape margin, no velocity on first
+/// sight and the exact one after.
+#[test]
+fn the_true_person_is_the_simulators_cylinders_padded_by_the_shape_margins() {
+    use hct_core::body::{BodyModel, BodyState, Keypart};
+    use hct_core::tree::uncertainty::SHAPE_MARGINS;
+    let model = BodyModel::default();
+    let at = |x: f64| BodyState {
+        torso_position: nalgebra::Vector3::new(x, 0.2, 1.0),
+        ..BodyState::default()
+    };
+    let mut tracker = hct_control::PersonTracker::new(Default::default()).unwrap();
+    let pose = model.forward_kinematics(&at(1.0)).unwrap();
+    let first = hct_cli::avoid::true_person_estimate(&pose, 0.0, &mut tracker).unwrap();
+    assert_eq!(first.parts.len(), Keypart::COUNT + 4);
+    for (i, p) in first.parts.iter().take(Keypart::COUNT).enumerate() {
+        assert_eq!(p.cylinder, pose.cylinders[i]);
+        assert!((p.padding - (SHAPE_MARGINS[i] * p.cylinder.radius + 0.01)).abs() < 1e-12);
+        assert!(p.velocity.is_none());
+    }
+    let hand = &first.parts[Keypart::COUNT];
+    assert_eq!(hand.cylinder, pose.extremities[0]);
+    let forearm = SHAPE_MARGINS[Keypart::LeftLowerArm.index()];
+    assert!((hand.padding - (forearm * hand.cylinder.radius + 0.03)).abs() < 1e-12);
+    // Walking at 0.5 m/s: every part's velocity is exact from the second frame.
+    let next = model.forward_kinematics(&at(1.05)).unwrap();
+    let second = hct_cli::avoid::true_person_estimate(&next, 0.1, &mut tracker).unwrap();
+    for p in &second.parts {
+        let v = p.velocity.unwrap();
+        assert!(
+            (v - nalgebra::Vector3::new(0.5, 0.0, 0.0)).norm() < 1e-9,
+            "{v:?}"
+        );
+    }
+}

@@ -60,6 +60,7 @@ fn the_paper_options_turn_the_extensions_off() {
         person_model: false,
         refine: false,
         background: false,
+        true_person: false,
     };
     let theirs = run_trial(&scene, &sys, 3, &paper, &mut |_, _| {}).unwrap();
     // Same frames, same recognition windows; the geometry differs.

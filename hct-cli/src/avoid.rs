@@ -284,6 +284,8 @@ pub fn run_avoidance_trial(
     let deadline = spec.arm_start + TIME_FACTOR * nominal;
     let mut perception = Perception::new(&scene, seed, options)?;
     let mut tracker = PersonTracker::new(Default::default())?;
+    // Its own tracker: the estimate's must not move the true person's velocities.
+    let mut truth_tracker = PersonTracker::new(Default::default())?;
     let mut carrier = BoundCarrier::default();
     let mut belief = initial_belief(&scene, &perception.model)?;
     let mut scheduler = scheduler_for(system)?;
@@ -338,7 +340,7 @@ pub fn run_avoidance_trial(
             },
         };
         let person = if options.true_person {
-            true_person_estimate(&frame.truth.pose, frame.time, &mut tracker)?
+            true_person_estimate(&frame.truth.pose, frame.time, &mut truth_tracker)?
         } else {
             carrier.apply(&person)?
         };

@@ -203,21 +203,28 @@ pub fn true_person_estimate(
     time: f64,
     tracker: &mut PersonTracker,
 ) -> Result<PersonEstimate, TrialError> {
-    let owner = [
-        Keypart::LeftLowerArm,
-        Keypart::RightLowerArm,
-        Keypart::LeftLowerLeg,
-        Keypart::RightLowerLeg,
-    ];
     let mut parts: Vec<(hct_geom::shape::Cylinder, f64)> = pose
         .cylinders
         .iter()
         .zip(SHAPE_MARGINS)
         .map(|(c, m)| (*c, m * c.radius + 0.01))
         .collect();
-    for (c, part) in pose.extremities.iter().zip(owner) {
+    for (c, part) in pose
+        .extremities
+        .iter()
+        .zip(hct_core::body::BodyPose::EXTREMITY_LIMBS)
+    {
         parts.push((*c, SHAPE_MARGINS[part.index()] * c.radius + 0.03));
     }
+    tracked_person(&parts, time, tracker)
+}
+
+/// Padded cylinders at `time` as the controller's person, with `tracker`'s velocities.
+fn tracked_person(
+    parts: &[(hct_geom::shape::Cylinder, f64)],
+    time: f64,
+    tracker: &mut PersonTracker,
+) -> Result<PersonEstimate, TrialError> {
     let v = tracker.update(
         time,
         &parts.iter().map(|(c, _)| Some(*c)).collect::<Vec<_>>(),
@@ -225,11 +232,11 @@ pub fn true_person_estimate(
     Ok(PersonEstimate {
         time,
         parts: parts
-            .into_iter()
+            .iter()
             .zip(v)
             .map(|((cylinder, padding), velocity)| PersonPart {
-                cylinder,
-                padding,
+                cylinder: *cylinder,
+                padding: *padding,
                 velocity,
             })
             .collect(),
@@ -316,23 +323,7 @@ pub fn run_avoidance_trial(
         let person = match &perceived.body.estimate {
             Some(est) => {
                 previous = est.state.clone();
-                let cyl = padded_cylinders(est);
-                let v = tracker.update(
-                    frame.time,
-                    &cyl.iter().map(|(c, _)| Some(*c)).collect::<Vec<_>>(),
-                )?;
-                PersonEstimate {
-                    time: frame.time,
-                    parts: cyl
-                        .iter()
-                        .zip(v)
-                        .map(|((c, p), v)| PersonPart {
-                            cylinder: *c,
-                            padding: *p,
-                            velocity: v,
-                        })
-                        .collect(),
-                }
+                tracked_person(&padded_cylinders(est), frame.time, &mut tracker)?
             }
             None => PersonEstimate {
                 time: frame.time,

@@ -58,13 +58,7 @@ pub fn padded_cylinders(est: &TreeEstimate) -> Vec<(Cylinder, f64)> {
         .zip(&est.padding)
         .map(|(c, p)| (*c, *p))
         .collect();
-    let owner = [
-        Keypart::LeftLowerArm,
-        Keypart::RightLowerArm,
-        Keypart::LeftLowerLeg,
-        Keypart::RightLowerLeg,
-    ];
-    for (c, part) in est.pose.extremities.iter().zip(owner) {
+    for (c, part) in est.pose.extremities.iter().zip(BodyPose::EXTREMITY_LIMBS) {
         out.push((*c, est.padding[part.index()]));
     }
     out
@@ -107,13 +101,7 @@ pub fn needed_padding(
         if i < Keypart::COUNT {
             i
         } else {
-            [
-                Keypart::LeftLowerArm,
-                Keypart::RightLowerArm,
-                Keypart::LeftLowerLeg,
-                Keypart::RightLowerLeg,
-            ][i - Keypart::COUNT]
-                .index()
+            BodyPose::EXTREMITY_LIMBS[i - Keypart::COUNT].index()
         }
     };
     let all = |pose: &BodyPose| -> Vec<Cylinder> {

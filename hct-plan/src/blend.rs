@@ -213,18 +213,6 @@ impl TrajectorySmoother for BlendedSmoother {
             let laws = Laws::new(&waypoints, &durations, &overlaps);
             let total = laws.duration();
             let n = sample_count(total, period)?;
-            let mut samples = Vec::with_capacity(n + 1);
-            for k in 0..=n {
-                let [p, v, a, _] = laws.state((k as f64 * period).min(total));
-                samples.push(JointState {
-                    position: p,
-                    velocity: v,
-                    acceleration: a,
-                });
-            }
-            if let (Some(last), Some(goal)) = (samples.last_mut(), waypoints.last()) {
-                *last = JointState::at_rest(goal);
-            }
             // Inside an overlap (off the segments) every quarter period; a colliding state
             // there makes that corner a stop.
             let corner = interior.clone().find(|&i| {
@@ -240,6 +228,18 @@ impl TrajectorySmoother for BlendedSmoother {
             if let Some(i) = corner {
                 stops[i] = true;
                 continue;
+            }
+            let mut samples = Vec::with_capacity(n + 1);
+            for k in 0..=n {
+                let [p, v, a, _] = laws.state((k as f64 * period).min(total));
+                samples.push(JointState {
+                    position: p,
+                    velocity: v,
+                    acceleration: a,
+                });
+            }
+            if let (Some(last), Some(goal)) = (samples.last_mut(), waypoints.last()) {
+                *last = JointState::at_rest(goal);
             }
             let trajectory = TimedTrajectory {
                 period,

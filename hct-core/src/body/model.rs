@@ -638,12 +638,8 @@ impl BodyModel {
                 length: ex.foot.length,
             }
         };
-        let extremities = [
-            hand(Keypart::LeftLowerArm),
-            hand(Keypart::RightLowerArm),
-            foot(Keypart::LeftLowerLeg),
-            foot(Keypart::RightLowerLeg),
-        ];
+        let [lh, rh, lf, rf] = BodyPose::EXTREMITY_LIMBS;
+        let extremities = [hand(lh), hand(rh), foot(lf), foot(rf)];
         Ok(BodyPose {
             frames,
             cylinders,
@@ -828,6 +824,15 @@ pub struct BodyPose {
 }
 
 impl BodyPose {
+    /// The lower limb each of [`extremities`](Self::extremities) rides on (left forearm,
+    /// right forearm, left shank, right shank).
+    pub const EXTREMITY_LIMBS: [Keypart; 4] = [
+        Keypart::LeftLowerArm,
+        Keypart::RightLowerArm,
+        Keypart::LeftLowerLeg,
+        Keypart::RightLowerLeg,
+    ];
+
     /// The cylinder of one keypart.
     pub fn cylinder(&self, part: Keypart) -> &CylinderPose {
         &self.cylinders[part.index()]

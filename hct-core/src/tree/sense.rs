@@ -234,28 +234,26 @@ pub fn sense_body_with<S: DepthSampler>(
     // it (a withdrawing forearm over the table, under the leg's image mask): its
     // registration is discarded (status absent, padded as unregistered) and it is placed as
     // an unseen leg is, standing under its hip — unless standing puts it inside a box too
-    // (a knee up on the table), where it stays as registered.
+    // (a knee up on the table), where it keeps its registered pose, its status absent.
     if let Some(est) = estimate.as_mut() {
-        let through = |est: &crate::tree::TreeEstimate, thigh: Keypart| {
-            [Some(thigh), crate::tree::shank_of(thigh)]
-                .into_iter()
-                .flatten()
-                .any(|p| {
-                    let c = est.pose.cylinder(p);
-                    pre.background
-                        .iter()
-                        .any(|b| segment_meets_box(&c.base, &c.end(), b))
-                })
+        let through = |est: &crate::tree::TreeEstimate, leg: &[Keypart]| {
+            leg.iter().any(|&p| {
+                let c = est.pose.cylinder(p);
+                pre.background
+                    .iter()
+                    .any(|b| segment_meets_box(&c.base, &c.end(), b))
+            })
         };
         for thigh in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
-            if through(est, thigh) {
+            let leg: Vec<Keypart> = [Some(thigh), crate::tree::shank_of(thigh)]
+                .into_iter()
+                .flatten()
+                .collect();
+            if through(est, &leg) {
                 let mut stood = est.clone();
                 crate::tree::stand_leg(model, &mut stood, thigh)?;
-                if through(&stood, thigh) {
-                    for p in [Some(thigh), crate::tree::shank_of(thigh)]
-                        .into_iter()
-                        .flatten()
-                    {
+                if through(&stood, &leg) {
+                    for p in &leg {
                         est.parts[p.index()] = stood.parts[p.index()];
                     }
                 } else {

@@ -1,8 +1,9 @@
 //! One avoidance trial per phase of the embedded avoidance scene for one visual system
 //! (the closed loop, work in progress for issue 15):
-//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED] [PHASE] [--trace]`
+//! `cargo run --release -p hct-cli --example avoid_trial -- [SYSTEM] [SEED] [PHASE] [--trace] [--true-person]`
 //! (all phases unless `PHASE`, an index, is given; `--trace` prints every frame: the
-//! controller's status, the monitor's scale, the part that set it and its padding). A `SEED`
+//! controller's status, the monitor's scale, the part that set it and its padding;
+//! `--true-person` gives the controller the simulator's true person, as `hct avoid --true-person`). A `SEED`
 //! written `=N` is a trial's own seed (the `seed` column of `avoidance.md`), used as is.
 
 use hct_cli::avoid::run_avoidance_trial;
@@ -12,7 +13,13 @@ use hct_sim::scene::Scene;
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let base = Scene::avoidance_scene()?;
     let trace = std::env::args().any(|a| a == "--trace");
-    let mut args = std::env::args().skip(1).filter(|a| a != "--trace");
+    let options = hct_cli::TrialOptions {
+        true_person: std::env::args().any(|a| a == "--true-person"),
+        ..Default::default()
+    };
+    let mut args = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--trace" && a != "--true-person");
     let sys = args.next().unwrap_or_else(|| "multi-fixed".into());
     let seed_arg = args.next().unwrap_or_else(|| "1".into());
     let raw: Option<u64> = seed_arg.strip_prefix('=').map(str::parse).transpose()?;
@@ -25,7 +32,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         let t = std::time::Instant::now();
         let s = raw.unwrap_or_else(|| trial_seed(seed, ph as u64));
-        let r = run_avoidance_trial(&base, ph, &system, 0, s, &Default::default())?;
+        let r = run_avoidance_trial(&base, ph, &system, 0, s, &options)?;
         if trace {
             for c in &r.trace {
                 println!(

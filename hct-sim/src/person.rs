@@ -29,13 +29,97 @@ struct Key {
     joints: [[f64; 2]; Keypart::COUNT - 1],
     /// Floor distance walked from the first key to this one.
     walked: f64,
+    /// The arm this key reaches with (its upper arm), if it reaches.
+    reach: Option<Keypart>,
+    /// Where the key puts the left and the right wrist, standing on the motion's floor.
+    wrists: [Point3<f64>; 2],
 }
 
-/// A person's motion over time: keyframes blended with a smooth step, plus a walking gait
-/// wherever the torso moves over the floor.
+/// The two upper arms, in [`Key::wrists`] order.
+const ARMS: [Keypart; 2] = [Keypart::LeftUpperArm, Keypart::RightUpperArm];
+
+impl Key {
+    /// The key's state, its thighs counter-rotated against its lean (keyframe leg angles
+    /// are relative to upright), torso at `z = 0`.
+    fn state(&self) -> BodyState {
+        let mut state = BodyState {
+            torso_position: Vector3::new(self.x, self.y, 0.0),
+            torso_rotation: Vector3::new(0.0, self.lean, self.heading),
+            ..BodyState::default()
+        };
+        state.joint_angles = self.joints;
+        for part in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
+            state.joint_angles[part.index() - 1][1] -= self.lean;
+        }
+        state
+    }
+
+    /// Each keypart's cylinder axis in the torso's frame ([`Keypart::index`] order; the
+    /// torso's own is its `+z`).
+    fn directions(&self) -> [Vector3<f64>; Keypart::COUNT] {
+        let mut rot = [UnitQuaternion::identity(); Keypart::COUNT];
+        let mut dirs = [Vector3::z(); Keypart::COUNT];
+        for part in Keypart::ALL.into_iter().skip(1) {
+            // Table 1 order lists parents first.
+            let parent = part.parent().map_or(0, Keypart::index);
+            let [ax, ay] = self.joints[part.index() - 1];
+            rot[part.index()] = rot[parent] * hct_core::body::joint_rotation(ax, ay);
+            dirs[part.index()] = rot[part.index()] * rest_axis(part);
+        }
+        dirs
+    }
+}
+
+/// A keypart's cylinder axis in its own frame: `+z` for the torso and the head, `-z` for a
+/// limb.
+fn rest_axis(part: Keypart) -> Vector3<f64> {
+    match part {
+        Keypart::Torso | Keypart::Head => Vector3::z(),
+        _ => -Vector3::z(),
+    }
+}
+
+/// The joint angles between keys `a` and `b` at blend `s` in `[0, 1]`: each keypart's axis
+/// turns along the great circle between its directions at the two keys (in the torso's
+/// frame), and the angles follow from the directions, parents first. Interpolating the
+/// angles themselves swings a limb the long way round wherever the two-angle joint is near
+/// its singular direction (an arm reaching forward, level with the shoulder: two keys a few
+/// degrees apart there differ by up to π in `θx`, and the hand swept a circle at 2 m/s
+/// during a "hold"); the axes move as little as the keys ask. Antipodal axes (no shortest
+/// circle) and a singular direction fall back to interpolating the angles.
+fn blend_joints(a: &Key, b: &Key, s: f64) -> [[f64; 2]; Keypart::COUNT - 1] {
+    let lerp = |x: f64, y: f64| x + (y - x) * s;
+    let mut joints = [[0.0; 2]; Keypart::COUNT - 1];
+    let (da, db) = (a.directions(), b.directions());
+    let mut rot = [UnitQuaternion::identity(); Keypart::COUNT];
+    for part in Keypart::ALL.into_iter().skip(1) {
+        let j = part.index() - 1;
+        let parent = part.parent().map_or(0, Keypart::index);
+        let (ua, ub) = (
+            nalgebra::Unit::new_normalize(da[part.index()]),
+            nalgebra::Unit::new_normalize(db[part.index()]),
+        );
+        let angles = ua
+            .try_slerp(&ub, s, 1e-9)
+            .and_then(|d| hct_core::body::joint_angles_for_direction(part, &rot[parent], &d).ok())
+            .unwrap_or([
+                lerp(a.joints[j][0], b.joints[j][0]),
+                lerp(a.joints[j][1], b.joints[j][1]),
+            ]);
+        joints[j] = angles;
+        rot[part.index()] = rot[parent] * hct_core::body::joint_rotation(angles[0], angles[1]);
+    }
+    joints
+}
+
+/// A person's motion over time: keyframes blended with a smooth step (each limb's axis
+/// turning along the great circle between its keys, a reaching arm's wrist moving along the
+/// straight line between them), plus a walking gait wherever the torso moves over the floor.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Motion {
     keys: Vec<Key>,
+    /// The floor the keys' wrist targets are reached from.
+    floor: f64,
     looped: bool,
     model: BodyModel,
     height: f64,
@@ -103,6 +187,8 @@ impl Motion {
                 lean: k.lean.to_radians(),
                 joints,
                 walked: 0.0,
+                reach: None,
+                wrists: [Point3::origin(); 2],
             };
             if let Some(reach) = &k.reach {
                 let wrist = Point3::new(
@@ -115,8 +201,20 @@ impl Motion {
                 } else {
                     Keypart::RightUpperArm
                 };
-                solve_reach(&model, &mut key, upper, &wrist, floor, height)?;
+                let mut state = key.state();
+                reach_arm(&model, &mut state, upper, &wrist, floor, height)?;
+                for part in [upper, arm_lower(upper)?] {
+                    key.joints[part.index() - 1] = state.joint_angles[part.index() - 1];
+                }
+                key.reach = Some(upper);
             }
+            let mut state = key.state();
+            stand(&model, &mut state, floor, height)?;
+            let pose = model.forward_kinematics(&state)?;
+            key.wrists = [
+                pose.keypoint(Keypoint::LeftWrist),
+                pose.keypoint(Keypoint::RightWrist),
+            ];
             keys.push(key);
         }
         // A looped motion ends where it started, so the period closes without a jump.
@@ -132,6 +230,7 @@ impl Motion {
         }
         Ok(Motion {
             keys,
+            floor,
             looped: spec.looped,
             model,
             height,
@@ -184,12 +283,13 @@ impl Motion {
             ),
             ..BodyState::default()
         };
-        for j in 0..Keypart::COUNT - 1 {
-            state.joint_angles[j] = [
-                lerp(a.joints[j][0], b.joints[j][0]),
-                lerp(a.joints[j][1], b.joints[j][1]),
-            ];
-        }
+        state.joint_angles = if s <= 0.0 {
+            a.joints
+        } else if s >= 1.0 {
+            b.joints
+        } else {
+            blend_joints(a, b, s)
+        };
         // The lean bends at the hips: the thighs counter-rotate so they keep their angle to
         // the vertical (keyframe leg angles are relative to upright).
         let lean = state.torso_rotation.y;
@@ -220,8 +320,32 @@ impl Motion {
                 Keypart::RightLowerLeg,
                 amp * (-phase.sin()).max(0.0),
             );
-            add(&mut state, Keypart::LeftUpperArm, 0.6 * swing);
-            add(&mut state, Keypart::RightUpperArm, -0.6 * swing);
+            // A reaching arm does not swing.
+            for (upper, sign) in [(Keypart::LeftUpperArm, 1.0), (Keypart::RightUpperArm, -1.0)] {
+                if a.reach != Some(upper) && b.reach != Some(upper) {
+                    add(&mut state, upper, sign * 0.6 * swing);
+                }
+            }
+        }
+        // A reaching arm moves its wrist along the straight line between the keys' wrists
+        // (human reaching: a straight hand path with a bell-shaped speed profile, Flash and
+        // Hogan 1985), its elbow bent downwards as at the keys; blending its joints instead
+        // swept the hand through an arc in front of the body. After the gait: the legs
+        // decide how the torso stands.
+        if s > 0.0 && s < 1.0 {
+            for (side, upper) in ARMS.into_iter().enumerate() {
+                if a.reach == Some(upper) || b.reach == Some(upper) {
+                    let wrist = a.wrists[side] + (b.wrists[side] - a.wrists[side]) * s;
+                    reach_arm(
+                        &self.model,
+                        &mut state,
+                        upper,
+                        &wrist,
+                        self.floor,
+                        self.height,
+                    )?;
+                }
+            }
         }
         Ok(state)
     }
@@ -240,36 +364,33 @@ fn stand(model: &BodyModel, state: &mut BodyState, floor: f64, height: f64) -> R
     Ok(())
 }
 
-/// Sets the joints of the arm whose upper arm is `upper` so that its wrist is at `wrist`
-/// (two-link inverse kinematics with the elbow bent downwards; a target out of reach gets
-/// the arm stretched towards it), with the torso of `key` standing on `floor`.
-fn solve_reach(
-    model: &BodyModel,
-    key: &mut Key,
-    upper: Keypart,
-    wrist: &Point3<f64>,
-    floor: f64,
-    height: f64,
-) -> Result<()> {
-    let lower = upper
+/// The forearm of the arm whose upper arm is `upper`.
+fn arm_lower(upper: Keypart) -> Result<Keypart> {
+    upper
         .children()
         .first()
         .copied()
         .ok_or_else(|| SimError::Field {
             field: "person.keyframes.reach".into(),
             reason: "the arm has no forearm".into(),
-        })?;
-    let mut state = BodyState {
-        torso_position: Vector3::new(key.x, key.y, 0.0),
-        torso_rotation: Vector3::new(0.0, key.lean, key.heading),
-        ..BodyState::default()
-    };
-    state.joint_angles = key.joints;
-    for part in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
-        state.joint_angles[part.index() - 1][1] -= key.lean;
-    }
-    stand(model, &mut state, floor, height)?;
-    let pose = model.forward_kinematics(&state)?;
+        })
+}
+
+/// Sets the joints of the arm whose upper arm is `upper` in `state` so that its wrist is at
+/// `wrist` (two-link inverse kinematics with the elbow bent downwards; a target out of reach
+/// gets the arm stretched towards it), with `state`'s torso standing on `floor`.
+fn reach_arm(
+    model: &BodyModel,
+    state: &mut BodyState,
+    upper: Keypart,
+    wrist: &Point3<f64>,
+    floor: f64,
+    height: f64,
+) -> Result<()> {
+    let lower = arm_lower(upper)?;
+    let mut stood = state.clone();
+    stand(model, &mut stood, floor, height)?;
+    let pose = model.forward_kinematics(&stood)?;
     let torso = pose.frames[Keypart::Torso.index()].rotation;
     let shoulder = pose.cylinder(upper).base;
     let (l1, l2) = (model.part(upper).length, model.part(lower).length);
@@ -293,8 +414,8 @@ fn solve_reach(
     let a_upper = hct_core::body::joint_angles_for_direction(upper, &torso, &(elbow - shoulder))?;
     let upper_rot = torso * hct_core::body::joint_rotation(a_upper[0], a_upper[1]);
     let a_lower = hct_core::body::joint_angles_for_direction(lower, &upper_rot, &(target - elbow))?;
-    key.joints[upper.index() - 1] = a_upper;
-    key.joints[lower.index() - 1] = a_lower;
+    state.joint_angles[upper.index() - 1] = a_upper;
+    state.joint_angles[lower.index() - 1] = a_lower;
     Ok(())
 }
 
@@ -429,5 +550,151 @@ mod tests {
         assert_eq!(a, b);
         assert_ne!(a, c);
         assert!((1.55..=1.95).contains(&a.height()));
+    }
+
+    /// The angle between two directions, radians.
+    fn angle(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+        a.normalize().dot(&b.normalize()).clamp(-1.0, 1.0).acos()
+    }
+
+    #[test]
+    fn a_blend_turns_each_limb_the_short_way_between_its_keys() {
+        // Keys whose arms point near the two-angle joint's singular direction (forward,
+        // level with the shoulder) on either side of it, and random others.
+        let mut rng = SplitMix64::new(11);
+        for case in 0..200 {
+            let key = |rng: &mut SplitMix64| {
+                let mut joints = [[0.0; 2]; Keypart::COUNT - 1];
+                for j in joints.iter_mut() {
+                    *j = if case % 2 == 0 {
+                        [
+                            rng.range(-3.1, 3.1),
+                            -std::f64::consts::FRAC_PI_2 + rng.range(-0.1, 0.1),
+                        ]
+                    } else {
+                        [rng.range(-3.1, 3.1), rng.range(-1.5, 1.5)]
+                    };
+                }
+                Key {
+                    t: 0.0,
+                    x: 0.0,
+                    y: 0.0,
+                    heading: 0.0,
+                    lean: 0.0,
+                    joints,
+                    walked: 0.0,
+                    reach: None,
+                    wrists: [Point3::origin(); 2],
+                }
+            };
+            let (a, b) = (key(&mut rng), key(&mut rng));
+            let (da, db) = (a.directions(), b.directions());
+            let mut swept = [0.0; Keypart::COUNT];
+            let mut last = da;
+            for k in 1..=100 {
+                let s = k as f64 / 100.0;
+                let joints = if k == 100 {
+                    b.joints
+                } else {
+                    blend_joints(&a, &b, s)
+                };
+                let now = Key {
+                    joints,
+                    ..a.clone()
+                }
+                .directions();
+                for p in 1..Keypart::COUNT {
+                    swept[p] += angle(&last[p], &now[p]);
+                }
+                last = now;
+            }
+            for p in 1..Keypart::COUNT {
+                let direct = angle(&da[p], &db[p]);
+                assert!(
+                    swept[p] <= direct + 1e-6,
+                    "case {case} part {p}: swept {swept:?} for {direct}",
+                    swept = swept[p]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn a_held_reach_holds_the_hand_still() {
+        // Each avoidance phase holds the wrist at one target (two keys a few millimetres and
+        // degrees of seeded variation apart): the hand must not sweep between them.
+        let base = Scene::avoidance_scene().unwrap();
+        let a = base.avoidance.clone().unwrap();
+        let (t1, t2) = (a.approach[1], a.approach[1] + a.hold);
+        for phase in 0..a.phases.len() {
+            let scene = base.phase_scene(phase).unwrap();
+            for seed in 0..12 {
+                let m = Motion::from_spec(&scene.person, &mut SplitMix64::new(seed)).unwrap();
+                let hand = |t: f64| {
+                    let pose = m
+                        .model()
+                        .forward_kinematics(&m.state_at(t, 0.0).unwrap())
+                        .unwrap();
+                    pose.extremities
+                        .iter()
+                        .map(|c| c.base + c.axis.into_inner() * c.length)
+                        .collect::<Vec<_>>()
+                };
+                // Inside the hold, clear of the keys' timing variation (8 %).
+                let (from, to) = (t1 + 0.15, t2 - 0.25);
+                let mut last = hand(from);
+                let mut t = from;
+                while t < to {
+                    t += 0.02;
+                    let now = hand(t);
+                    for (p, q) in last.iter().zip(&now) {
+                        let v = (q - p).norm() / 0.02;
+                        assert!(
+                            v < 0.5,
+                            "phase {phase} seed {seed} t {t:.2}: hand at {v:.2} m/s"
+                        );
+                    }
+                    last = now;
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_reaching_wrist_moves_along_the_straight_line_between_its_keys() {
+        let base = Scene::avoidance_scene().unwrap();
+        for phase in 0..base.avoidance.as_ref().unwrap().phases.len() {
+            let scene = base.phase_scene(phase).unwrap();
+            for seed in 0..6 {
+                let m = Motion::from_spec(&scene.person, &mut SplitMix64::new(seed)).unwrap();
+                let mut segments = 0;
+                for w in m.keys.windows(2) {
+                    let (a, b) = (&w[0], &w[1]);
+                    let Some(upper) = a.reach.or(b.reach) else {
+                        continue;
+                    };
+                    let side = ARMS.iter().position(|p| *p == upper).unwrap();
+                    let wrist = [Keypoint::LeftWrist, Keypoint::RightWrist][side];
+                    segments += 1;
+                    for k in 0..=10 {
+                        let f = k as f64 / 10.0;
+                        let t = a.t + f * (b.t - a.t);
+                        let pose = m
+                            .model()
+                            .forward_kinematics(&m.state_at(t, 0.0).unwrap())
+                            .unwrap();
+                        let want =
+                            a.wrists[side] + (b.wrists[side] - a.wrists[side]) * smoothstep(f);
+                        let off = (pose.keypoint(wrist) - want).norm();
+                        assert!(
+                            off < 1e-3,
+                            "phase {phase} seed {seed} t {t:.2}: wrist {off:.4} m off its line"
+                        );
+                    }
+                }
+                // In, over, the hold, over, out.
+                assert!(segments >= 5, "phase {phase}: {segments} reaching segments");
+            }
+        }
     }
 }

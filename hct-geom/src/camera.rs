@@ -48,6 +48,13 @@ impl Default for Intrinsics {
     }
 }
 
+/// The largest focal length or principal-point coordinate [`Intrinsics::validate`] accepts,
+/// pixels (a D435's is about 600).
+pub const MAX_FOCAL_PX: f64 = 1e6;
+
+/// The longest image side [`Intrinsics::validate`] accepts, pixels.
+pub const MAX_IMAGE_SIDE: u32 = 8192;
+
 impl Intrinsics {
     /// Validated intrinsics.
     pub fn new(fx: f64, fy: f64, cx: f64, cy: f64, width: u32, height: u32) -> Result<Self> {
@@ -63,10 +70,34 @@ impl Intrinsics {
         Ok(k)
     }
 
-    /// Errors unless the focal lengths are finite and positive, the principal point finite and
-    /// the image non-empty.
+    /// Errors unless the focal lengths are positive and at most [`MAX_FOCAL_PX`], the
+    /// principal point within [`MAX_FOCAL_PX`] of the origin and the image non-empty with
+    /// sides of at most [`MAX_IMAGE_SIDE`] pixels (a principal point of `f64::MAX` made
+    /// back-projection return NaN, and sides of 100000 px aborted on allocation).
     pub fn validate(&self) -> Result<()> {
         ensure_finite("camera intrinsics", &[self.fx, self.fy, self.cx, self.cy])?;
+        if self.fx > MAX_FOCAL_PX
+            || self.fy > MAX_FOCAL_PX
+            || self.cx.abs() > MAX_FOCAL_PX
+            || self.cy.abs() > MAX_FOCAL_PX
+        {
+            return Err(HctError::InvalidSetting {
+                name: "fx/fy/cx/cy",
+                reason: format!(
+                    "must be at most {MAX_FOCAL_PX} px in magnitude, got {}, {}, {}, {}",
+                    self.fx, self.fy, self.cx, self.cy
+                ),
+            });
+        }
+        if self.width > MAX_IMAGE_SIDE || self.height > MAX_IMAGE_SIDE {
+            return Err(HctError::InvalidSetting {
+                name: "width/height",
+                reason: format!(
+                    "image sides must be at most {MAX_IMAGE_SIDE} px, got {}x{}",
+                    self.width, self.height
+                ),
+            });
+        }
         if self.fx <= 0.0 || self.fy <= 0.0 {
             return Err(HctError::InvalidSetting {
                 name: "fx/fy",
@@ -260,6 +291,17 @@ fn validate_pose(pose: &Isometry3<f64>) -> Result<()> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 19, W6: `Intrinsics::new(500, 500, f64::MAX, …)` was accepted and
+    /// back-projection returned NaN; sides of 100000 px aborted on allocation (D1).
+    #[test]
+    fn intrinsics_out_of_any_camera_range_are_errors() {
+        assert!(Intrinsics::new(500.0, 500.0, f64::MAX, 240.0, 640, 480).is_err());
+        assert!(Intrinsics::new(1e7, 500.0, 320.0, 240.0, 640, 480).is_err());
+        assert!(Intrinsics::new(500.0, 500.0, 320.0, 240.0, 100_000, 480).is_err());
+        assert!(Intrinsics::new(500.0, 500.0, 320.0, 240.0, MAX_IMAGE_SIDE, 480).is_ok());
+        assert!(Intrinsics::new(MAX_FOCAL_PX, 500.0, -MAX_FOCAL_PX, 240.0, 640, 480).is_ok());
+    }
 
     #[test]
     fn look_at_points_the_optical_axis() {

@@ -190,13 +190,34 @@ fn floats(what: &str, s: &str, n: usize) -> Result<Vec<f64>> {
     Ok(v)
 }
 
+/// The largest length a URDF may give (a joint offset, a shape's size, a scaled mesh vertex),
+/// metres: a robot description of 10 km is a typo, and one of 1e308 m made infinite
+/// envelopes.
+pub const MAX_URDF_LENGTH: f64 = 1e4;
+
+/// The smallest extent of a scaled mesh, metres (a scale of 1e-300 made a mesh no BVH can
+/// be built on).
+pub const MIN_MESH_EXTENT: f64 = 1e-9;
+
+/// `n` finite numbers, each at most [`MAX_URDF_LENGTH`] in magnitude.
+fn lengths(what: &str, s: &str, n: usize) -> Result<Vec<f64>> {
+    let v = floats(what, s, n)?;
+    if let Some(x) = v.iter().find(|x| x.abs() > MAX_URDF_LENGTH) {
+        return Err(parse_err(
+            what,
+            format!("length {x} exceeds {MAX_URDF_LENGTH} m"),
+        ));
+    }
+    Ok(v)
+}
+
 fn origin_of(node: roxmltree::Node<'_, '_>, what: &str) -> Result<Isometry3<f64>> {
     let Some(o) = node.children().find(|c| c.has_tag_name("origin")) else {
         return Ok(Isometry3::identity());
     };
     let xyz = o
         .attribute("xyz")
-        .map_or(Ok(vec![0.0; 3]), |s| floats(what, s, 3))?;
+        .map_or(Ok(vec![0.0; 3]), |s| lengths(what, s, 3))?;
     let rpy = o
         .attribute("rpy")
         .map_or(Ok(vec![0.0; 3]), |s| floats(what, s, 3))?;
@@ -279,20 +300,47 @@ impl Robot {
                 };
                 let geometry = match g.tag_name().name() {
                     "box" => {
-                        let s = floats(&what, attr("size")?, 3)?;
+                        let s = lengths(&what, attr("size")?, 3)?;
                         Geometry::Box(Vector3::new(s[0], s[1], s[2]) * 0.5)
                     }
                     "cylinder" => Geometry::Cylinder {
-                        radius: floats(&what, attr("radius")?, 1)?[0],
-                        length: floats(&what, attr("length")?, 1)?[0],
+                        radius: lengths(&what, attr("radius")?, 1)?[0],
+                        length: lengths(&what, attr("length")?, 1)?[0],
                     },
-                    "sphere" => Geometry::Sphere(floats(&what, attr("radius")?, 1)?[0]),
+                    "sphere" => Geometry::Sphere(lengths(&what, attr("radius")?, 1)?[0]),
                     "mesh" => {
                         let path = resolve_mesh(base, attr("filename")?, &mut notes);
                         let mut mesh = TriMesh::from_stl_file(&path)?;
                         if let Some(s) = g.attribute("scale") {
                             let s = floats(&what, s, 3)?;
                             mesh.scale(&Vector3::new(s[0], s[1], s[2]));
+                        }
+                        let (mut lo, mut hi) = (
+                            Vector3::repeat(f64::INFINITY),
+                            Vector3::repeat(f64::NEG_INFINITY),
+                        );
+                        for v in &mesh.vertices {
+                            if !v
+                                .coords
+                                .iter()
+                                .all(|c| c.is_finite() && c.abs() <= MAX_URDF_LENGTH)
+                            {
+                                return Err(parse_err(
+                                    &what,
+                                    format!("a scaled mesh vertex of {} lies beyond {MAX_URDF_LENGTH} m", path.display()),
+                                ));
+                            }
+                            lo = lo.inf(&v.coords);
+                            hi = hi.sup(&v.coords);
+                        }
+                        if (hi - lo).max() < MIN_MESH_EXTENT {
+                            return Err(parse_err(
+                                &what,
+                                format!(
+                                    "the scaled mesh {} is smaller than {MIN_MESH_EXTENT} m",
+                                    path.display()
+                                ),
+                            ));
                         }
                         Geometry::Mesh(mesh, path)
                     }
@@ -349,6 +397,14 @@ impl Robot {
             {
                 Some(s) => {
                     let a = floats(&what, s, 3)?;
+                    // Scaled by its largest component first: `1e200 0 0` is the x axis (its
+                    // norm overflowed and it became a zero axis).
+                    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                    let a = if big > 0.0 {
+                        a.iter().map(|x| x / big).collect()
+                    } else {
+                        a
+                    };
                     match Unit::try_new(Vector3::new(a[0], a[1], a[2]), 1e-12) {
                         Some(u) => u,
                         // A fixed joint never uses its axis; some files write 0 0 0.
@@ -689,5 +745,68 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Issue 19: W3 (`<axis xyz='1e200 0 0'/>` became a zero axis), W4 (offsets, sizes and
+    /// scaled mesh vertices of 1e308 m loaded with infinite envelopes), P4 (a mesh scaled by
+    /// 1e-300 loaded, then panicked in parry3d's BVH build).
+    #[test]
+    fn huge_or_vanishing_urdf_numbers_are_errors_and_a_huge_axis_is_its_direction() {
+        let two = |joint: &str, link_b: &str| {
+            format!(
+                "<robot><link name='a'/><link name='b'>{link_b}</link>\
+                 <joint name='j' type='revolute'><parent link='a'/><child link='b'/>{joint}\
+                 <limit lower='-1' upper='1' effort='1' velocity='1'/></joint></robot>"
+            )
+        };
+        let r = Robot::from_urdf_str(&two("<axis xyz='1e200 0 0'/>", ""), None).unwrap();
+        let axis = r.active_joints().next().unwrap().axis;
+        assert!(
+            (axis.into_inner() - Vector3::x()).norm() < 1e-12,
+            "{axis:?}"
+        );
+        for (joint, link) in [
+            ("<origin xyz='1e308 0 0'/>", ""),
+            ("<origin xyz='0 2e4 0'/>", ""),
+            (
+                "",
+                "<collision><geometry><box size='1e300 1 1'/></geometry></collision>",
+            ),
+            (
+                "",
+                "<collision><geometry><sphere radius='1e5'/></geometry></collision>",
+            ),
+            (
+                "",
+                "<collision><geometry><cylinder radius='0.1' length='1e9'/></geometry></collision>",
+            ),
+        ] {
+            let e = Robot::from_urdf_str(&two(joint, link), None)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("exceeds"), "{joint}{link}: {e}");
+        }
+        // A mesh scaled to nothing, or out to 1e300 m.
+        let dir = std::env::temp_dir().join(format!("hct-urdf-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        std::fs::write(
+            dir.join("t.stl"),
+            "solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n",
+        )
+        .unwrap();
+        let mesh = |scale: &str| {
+            two(
+                "",
+                &format!("<collision><geometry><mesh filename='t.stl' scale='{scale}'/></geometry></collision>"),
+            )
+        };
+        assert!(Robot::from_urdf_str(&mesh("0.001 0.001 0.001"), Some(&dir)).is_ok());
+        for (scale, needle) in [("1e-300 1e-300 1e-300", "smaller"), ("1e300 1 1", "beyond")] {
+            let e = Robot::from_urdf_str(&mesh(scale), Some(&dir))
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains(needle), "{scale}: {e}");
+        }
+        std::fs::remove_dir_all(&dir).ok();
     }
 }

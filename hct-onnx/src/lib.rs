@@ -98,6 +98,13 @@ pub struct InputSpec {
     pub std: [f32; 3],
 }
 
+/// The least per-channel standard deviation a model description may give (normalised
+/// inputs of a trained network have std of order 0.1–100).
+pub const MIN_INPUT_STD: f32 = 1e-6;
+
+/// The longest input side a model description may give, pixels.
+pub const MAX_INPUT_SIDE: u32 = 8192;
+
 /// What is applied to the heatmap values to make them confidences.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -152,7 +159,8 @@ pub fn shipped_description(name: &str) -> PathBuf {
 
 impl ModelDescription {
     /// Reads a description; its `model` path is resolved against `models_dir`. Errors on
-    /// an unreadable file, unknown keys, zero sizes or non-positive std.
+    /// an unreadable file, unknown keys, zero sizes or sides above [`MAX_INPUT_SIDE`], a
+    /// non-finite mean, or a std below [`MIN_INPUT_STD`].
     pub fn load(path: &Path, models_dir: &Path) -> Result<ModelDescription> {
         let file = |reason: String| OnnxError::File {
             path: path.display().to_string(),
@@ -165,6 +173,25 @@ impl ModelDescription {
         }
         if !(d.input.scale.is_finite() && d.input.std.iter().all(|s| s.is_finite() && *s > 0.0)) {
             return Err(file("input scale must be finite and std > 0".into()));
+        }
+        // A NaN mean or a std of 1e-45 (subnormal: its reciprocal is infinite) loaded and
+        // gave NaN heatmaps (issue 19, W8).
+        if !d.input.mean.iter().all(|m| m.is_finite()) {
+            return Err(file(format!(
+                "input mean {:?} must be finite",
+                d.input.mean
+            )));
+        }
+        if d.input.std.iter().any(|s| *s < MIN_INPUT_STD) {
+            return Err(file(format!(
+                "input std {:?} must be at least {MIN_INPUT_STD}",
+                d.input.std
+            )));
+        }
+        if d.input.width > MAX_INPUT_SIDE || d.input.height > MAX_INPUT_SIDE {
+            return Err(file(format!(
+                "input width and height must be at most {MAX_INPUT_SIDE}"
+            )));
         }
         if d.model.is_relative() {
             d.model = models_dir.join(&d.model);

@@ -218,3 +218,36 @@ fn loading_failures_are_errors() {
     f.color = None;
     assert!(m.infer(0, &f).is_err());
 }
+
+/// Issue 19, W8: a description with `mean = [nan, …]` or `std = 1e-45` loaded and gave NaN
+/// heatmaps. (No runtime needed: the description is read alone.)
+#[test]
+fn descriptions_that_would_give_nan_heatmaps_are_errors() {
+    let shipped = std::fs::read_to_string(shipped_description("hrnet_w32_shaped")).unwrap();
+    let dir = std::env::temp_dir().join(format!("hct-onnx-desc-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let load = |from: &str, to: &str| {
+        let text = shipped.replacen(from, to, 1);
+        assert_ne!(text, shipped, "{from}");
+        let path = dir.join("d.toml");
+        std::fs::write(&path, text).unwrap();
+        ModelDescription::load(&path, &dir).map(|_| ())
+    };
+    let mean = "mean = [0.485, 0.456, 0.406]";
+    let std = "std = [0.229, 0.224, 0.225]";
+    assert!(ModelDescription::load(&shipped_description("hrnet_w32_shaped"), &dir).is_ok());
+    for (from, to, needle) in [
+        (mean, "mean = [nan, 0.456, 0.406]", "mean"),
+        (mean, "mean = [0.485, inf, 0.406]", "mean"),
+        (std, "std = [1e-45, 0.224, 0.225]", "std"),
+        ("width = 192", "width = 100000", "width"),
+    ] {
+        match load(from, to) {
+            Err(OnnxError::File { reason, .. }) => {
+                assert!(reason.contains(needle), "{to}: {reason}")
+            }
+            other => panic!("{to}: {other:?}"),
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

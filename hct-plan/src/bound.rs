@@ -76,10 +76,14 @@ impl MotionBound {
 
     /// Whether a movable joint lies between links `a` and `b` (else their relative pose is
     /// fixed).
+    ///
+    /// Each link's list is the path of movable joints from the root down to it, in order,
+    /// and a tree has one path to each joint: two links share every joint above them
+    /// exactly when they share the last one. O(1) (comparing the lists element by element
+    /// made `CollisionWorld::new` O(n⁴): 27 s for a 1000-link chain, issue 19, D4).
     pub fn moves_relative(&self, a: usize, b: usize) -> bool {
-        let (la, lb) = (&self.per_link[a], &self.per_link[b]);
-        la.iter().any(|(q, _)| !lb.iter().any(|(p, _)| p == q))
-            || lb.iter().any(|(q, _)| !la.iter().any(|(p, _)| p == q))
+        let last = |l: usize| self.per_link[l].last().map(|(q, _)| *q);
+        last(a) != last(b)
     }
 
     /// A bound on how fast the separation of links `a` and `b` can shrink per unit of

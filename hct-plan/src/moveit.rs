@@ -25,12 +25,31 @@ struct YPose {
 }
 
 impl YPose {
-    fn iso(&self) -> Isometry3<f64> {
+    /// The pose; errors on a non-finite position or orientation, or an orientation of
+    /// (nearly) zero norm (`[0, 0, 0, 0]` normalised to a NaN pose before).
+    fn iso(&self, id: &str) -> std::result::Result<Isometry3<f64>, String> {
         let [x, y, z, w] = self.orientation;
-        Isometry3::from_parts(
+        let q = Quaternion::new(w, x, y, z);
+        if !(self
+            .position
+            .iter()
+            .chain(&self.orientation)
+            .all(|v| v.is_finite()))
+        {
+            return Err(format!("object `{id}`: a pose is not finite"));
+        }
+        // Scaled by its largest component first, so a huge but finite quaternion normalises.
+        let big = self.orientation.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        if big < 1e-12 {
+            return Err(format!(
+                "object `{id}`: orientation {:?} is not a rotation (zero norm)",
+                self.orientation
+            ));
+        }
+        Ok(Isometry3::from_parts(
             Translation3::new(self.position[0], self.position[1], self.position[2]),
-            UnitQuaternion::from_quaternion(Quaternion::new(w, x, y, z)),
-        )
+            UnitQuaternion::from_quaternion(q / big),
+        ))
     }
 }
 
@@ -125,9 +144,12 @@ pub fn parse_scene(text: &str) -> std::result::Result<Vec<(String, Obstacle)>, S
                 o.primitive_poses.len()
             ));
         }
-        let base = o.pose.as_ref().map_or(Isometry3::identity(), YPose::iso);
+        let base = match &o.pose {
+            Some(p) => p.iso(&o.id)?,
+            None => Isometry3::identity(),
+        };
         for (k, (p, pose)) in o.primitives.iter().zip(&o.primitive_poses).enumerate() {
-            let pose = base * pose.iso();
+            let pose = base * pose.iso(&o.id)?;
             let dims = &p.dimensions;
             let need = |n: usize| {
                 if dims.len() == n && dims.iter().all(|d| d.is_finite() && *d >= 0.0) {
@@ -255,6 +277,20 @@ mod tests {
         let c = s[1].1.broad_phase_capsule().unwrap();
         assert!((c.radius - 0.1).abs() < 1e-12 && ((c.b - c.a).norm() - 0.5).abs() < 1e-12);
         assert!(parse_scene("world: {collision_objects: [{id: x, primitives: [{type: cone, dimensions: [1]}], primitive_poses: [{position: [0,0,0], orientation: [0,0,0,1]}]}]}").is_err());
+        // Issue 19, W7: a zero quaternion was a NaN pose; a huge one is still a rotation.
+        let quat = |q: &str| {
+            parse_scene(&format!("world: {{collision_objects: [{{id: x, primitives: [{{type: box, dimensions: [1, 1, 1]}}], primitive_poses: [{{position: [0,0,0], orientation: {q}}}]}}]}}"))
+        };
+        let e = quat("[0, 0, 0, 0]").unwrap_err();
+        assert!(e.contains("zero norm"), "{e}");
+        assert!(quat("[0, 0, 0, .nan]").is_err());
+        let Ok(objects) = quat("[0, 0, 0, 1e300]") else {
+            panic!("a huge quaternion is a rotation");
+        };
+        let Obstacle::Box { pose, .. } = &objects[0].1 else {
+            panic!("a box");
+        };
+        assert!(pose.rotation.angle().abs() < 1e-12);
         assert!(parse_scene("world: {collision_objects: [{id: x, primitives: [{type: box, dimensions: [1]}], primitive_poses: [{position: [0,0,0], orientation: [0,0,0,1]}]}]}").is_err());
         assert!(parse_scene(":: not yaml").is_err());
     }

@@ -37,6 +37,9 @@ use hct_geom::query::segment_box_distance;
 /// The coarsest cell an [`OccupancyMap`] accepts, metres.
 pub const MAX_RESOLUTION: f64 = 10.0;
 
+/// The largest [`OccupancySettings::max_extent`], metres.
+pub const MAX_EXTENT: f64 = 1e4;
+
 /// Map settings: OctoMap's parameters and their defaults, plus the range and aging options.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -63,6 +66,11 @@ pub struct OccupancySettings {
     pub max_age: Option<f64>,
     /// Threads walking the free-space rays (the result does not depend on it). Default 1.
     pub threads: usize,
+    /// The map's extent: points with a coordinate beyond ±this many metres are skipped (no
+    /// hit, no ray) and an origin beyond it is an `Err`, so one stray point cannot make a
+    /// scan walk millions of cells (a point 160 km away took 3.5 s and 4.2 GB with no range
+    /// limit). Default 100 m.
+    pub max_extent: f64,
 }
 
 impl Default for OccupancySettings {
@@ -78,6 +86,7 @@ impl Default for OccupancySettings {
             free_space: true,
             max_age: None,
             threads: 1,
+            max_extent: 100.0,
         }
     }
 }
@@ -126,6 +135,15 @@ impl OccupancySettings {
         }
         if !(1..=64).contains(&self.threads) {
             return bad("occupancy.threads", "must be 1 to 64");
+        }
+        if !(self.max_extent.is_finite()
+            && self.max_extent >= self.resolution
+            && self.max_extent <= MAX_EXTENT)
+        {
+            return bad(
+                "occupancy.max_extent",
+                "must be finite, at least one cell and at most 10 km",
+            );
         }
         Ok(())
     }
@@ -405,7 +423,9 @@ impl OccupancyMap {
         points: &[Point3<f64>],
         time: f64,
     ) -> Result<InsertStats> {
-        let Some(ko) = self.key(origin) else {
+        let extent = self.settings.max_extent;
+        let inside = |p: &Point3<f64>| p.coords.iter().all(|c| c.abs() <= extent);
+        let Some(ko) = self.key(origin).filter(|_| inside(origin)) else {
             return Err(PlanError::InvalidProblem {
                 field: "origin",
                 reason: format!("non-finite or out of the map's range: {origin:?}"),
@@ -441,6 +461,10 @@ impl OccupancyMap {
         let mut ends: Vec<(Key, Point3<f64>)> =
             Vec::with_capacity(if free_space { points.len() } else { 0 });
         for p in points {
+            if !inside(p) {
+                stats.skipped += 1;
+                continue;
+            }
             let (end, is_hit) = match max_range {
                 Some(r) => {
                     let d = p - origin;
@@ -977,6 +1001,10 @@ mod tests {
                 max_age: Some(f64::NAN),
                 ..Default::default()
             },
+            OccupancySettings {
+                max_extent: f64::INFINITY,
+                ..Default::default()
+            },
         ] {
             assert!(OccupancyMap::new(s).is_err(), "{s:?}");
         }
@@ -992,5 +1020,26 @@ mod tests {
             0.0,
         )
         .unwrap();
+    }
+
+    /// Issue 19, D5: one point 160 km away took 3.5 s and 4.2 GB; beyond the map's extent it
+    /// is skipped (and counted), the rest of the scan is mapped, and an origin beyond it is
+    /// an error.
+    #[test]
+    fn a_point_beyond_the_extent_is_skipped_and_an_origin_beyond_it_is_an_error() {
+        let mut map = OccupancyMap::new(OccupancySettings::default()).unwrap();
+        let near = nalgebra::Point3::new(1.0, 0.5, 0.2);
+        let stats = map
+            .insert_cloud(
+                &nalgebra::Point3::origin(),
+                &[nalgebra::Point3::new(160e3, 0.0, 0.0), near],
+                0.0,
+            )
+            .unwrap();
+        assert_eq!((stats.skipped, stats.hits), (1, 1), "{stats:?}");
+        assert_eq!(map.state(&near), CellState::Occupied);
+        assert!(map
+            .insert_cloud(&nalgebra::Point3::new(0.0, 0.0, 101.0), &[near], 1.0)
+            .is_err());
     }
 }

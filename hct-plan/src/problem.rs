@@ -8,6 +8,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{PlanError, Result};
 
+/// The largest magnitude of a joint bound [`Problem::validate`] accepts (radians or metres:
+/// ±10^4 is some 1600 turns; ±10^12 passed before and every planner behind it aborted or
+/// hung on segments of that length).
+pub const MAX_BOUND: f64 = 1e4;
+
 /// A joint-space query: bounds per joint, a start, and one or more goal states.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Problem {
@@ -38,6 +43,12 @@ impl Problem {
                 return bad(
                     "bounds",
                     format!("joint {i}: ({lo}, {hi}) is not a finite range"),
+                );
+            }
+            if lo.abs().max(hi.abs()) > MAX_BOUND {
+                return bad(
+                    "bounds",
+                    format!("joint {i}: ({lo}, {hi}) reaches beyond ±{MAX_BOUND}"),
                 );
             }
         }

@@ -36,7 +36,10 @@ pub trait MotionValidator {
 
 /// A motion validator that checks states along the segment at most `resolution` apart
 /// (joint-space Euclidean, radians), endpoints included, bisection order (so a collision in
-/// the middle is found early).
+/// the middle is found early). A segment that would need more than [`MAX_MOTION_STEPS`]
+/// states at that resolution, or whose length or resolution is not a finite positive
+/// number, is invalid (it cannot be checked; conservative), so a motion across 10^12 rad
+/// neither allocates gigabytes nor runs for hours.
 #[derive(Debug, Clone, Copy)]
 pub struct DiscreteMotion<V> {
     /// The state validator.
@@ -45,15 +48,25 @@ pub struct DiscreteMotion<V> {
     pub resolution: f64,
 }
 
+/// The most states [`DiscreteMotion`] checks on one segment.
+pub const MAX_MOTION_STEPS: usize = 1 << 20;
+
 impl<V: StateValidator> MotionValidator for DiscreteMotion<V> {
     fn is_valid_motion(&self, a: &[f64], b: &[f64]) -> bool {
+        if a.len() != b.len() {
+            return false;
+        }
         let dist = a
             .iter()
             .zip(b)
             .map(|(x, y)| (x - y) * (x - y))
             .sum::<f64>()
             .sqrt();
-        let steps = ((dist / self.resolution.max(1e-9)).ceil() as usize).max(1);
+        let ratio = dist / self.resolution;
+        if !(dist.is_finite() && self.resolution > 0.0 && ratio <= MAX_MOTION_STEPS as f64) {
+            return false;
+        }
+        let steps = (ratio.ceil() as usize).max(1);
         if !self.state.is_valid(b) {
             return false;
         }

@@ -347,3 +347,109 @@ fn six_dimensional_ball_is_always_solved() {
         );
     }
 }
+
+/// Issue 19, D3: a motion of 10^12 rad allocated 8 GiB and aborted, a non-finite one looped
+/// for ever, and bounds of ±10^12 passed validation. Now the motion is invalid (too long to
+/// check at the resolution), at once, and the bounds are an error naming the field.
+#[test]
+fn motions_too_long_to_check_are_invalid_and_huge_bounds_are_errors() {
+    use hct_plan::MotionValidator as _;
+    let calls = std::cell::Cell::new(0usize);
+    let free = hct_plan::FnState(|_: &[f64]| {
+        calls.set(calls.get() + 1);
+        true
+    });
+    let motion = hct_plan::DiscreteMotion {
+        state: &free,
+        resolution: 0.01,
+    };
+    assert!(!motion.is_valid_motion(&[0.0], &[1e12]));
+    assert!(!motion.is_valid_motion(&[0.0], &[f64::INFINITY]));
+    assert!(!motion.is_valid_motion(&[0.0], &[f64::NAN]));
+    assert!(!motion.is_valid_motion(&[0.0, 0.0], &[1.0]));
+    assert_eq!(
+        calls.get(),
+        0,
+        "nothing is checked on a motion that cannot be"
+    );
+    let zero = hct_plan::DiscreteMotion {
+        state: &free,
+        resolution: 0.0,
+    };
+    assert!(!zero.is_valid_motion(&[0.0], &[1.0]));
+    // The longest checkable motion is still checked, state by state.
+    let n = hct_plan::validity::MAX_MOTION_STEPS as f64 * 0.01;
+    assert!(motion.is_valid_motion(&[0.0], &[n]));
+    assert!(calls.get() >= hct_plan::validity::MAX_MOTION_STEPS);
+    assert!(motion.is_valid_motion(&[0.0], &[1.0]));
+    let problem = hct_plan::Problem {
+        bounds: vec![(-1e12, 1e12)],
+        start: vec![0.0],
+        goals: vec![vec![1.0]],
+    };
+    let e = problem.validate().unwrap_err().to_string();
+    assert!(e.contains("bounds"), "{e}");
+    let fine = hct_plan::Problem {
+        bounds: vec![(-hct_plan::problem::MAX_BOUND, hct_plan::problem::MAX_BOUND)],
+        ..problem
+    };
+    assert!(fine.validate().is_ok());
+}
+
+/// A URDF tree of `n` links: link `i` hangs from link `parent(i)` by a revolute joint (or a
+/// fixed one where `fixed(i)`).
+fn tree_urdf(n: usize, parent: impl Fn(usize) -> usize, fixed: impl Fn(usize) -> bool) -> String {
+    let mut xml = String::from("<robot name='t'><link name='l0'/>");
+    for i in 1..n {
+        xml.push_str(&format!(
+            "<link name='l{i}'><collision><geometry><box size='0.02 0.02 0.1'/></geometry></collision></link>"
+        ));
+        let kind = if fixed(i) { "fixed" } else { "revolute" };
+        xml.push_str(&format!(
+            "<joint name='j{i}' type='{kind}'><parent link='l{p}'/><child link='l{i}'/>\
+             <origin xyz='0 0 0.1'/><axis xyz='0 1 0'/>\
+             <limit lower='-1' upper='1' effort='1' velocity='1'/></joint>",
+            p = parent(i)
+        ));
+    }
+    xml.push_str("</robot>");
+    xml
+}
+
+/// Issue 19, D4: `CollisionWorld::new` compared the joint lists of every pair of links
+/// element by element (O(n⁴), 27 s for a 1000-link chain). Now a 1000-link chain builds, and
+/// on a branching tree with fixed joints the pairs it checks are exactly those with a
+/// movable joint between them (the definition, by sets).
+#[test]
+fn a_long_chain_builds_and_the_checked_pairs_are_those_that_move_relative() {
+    let chain = Robot::from_urdf_str(&tree_urdf(1000, |i| i - 1, |_| false), None).unwrap();
+    let world = CollisionWorld::new(chain, 0.0).unwrap();
+    assert_eq!(world.robot().dof(), 999);
+    let n = 40;
+    let robot = Robot::from_urdf_str(
+        &tree_urdf(n, |i| (i * 7 + 3) % i.max(1) / 2, |i| i % 3 == 0),
+        None,
+    )
+    .unwrap();
+    let bound = hct_plan::MotionBound::new(&robot, 0.0);
+    // The movable joints above each link, by walking up the tree.
+    let above = |mut l: usize| {
+        let mut set = std::collections::BTreeSet::new();
+        while let Some(j) = robot.joints().iter().find(|j| j.child == l) {
+            if j.kind != hct_geom::robot::JointKind::Fixed {
+                set.insert(j.name.clone());
+            }
+            l = j.parent;
+        }
+        set
+    };
+    let mut moving = 0;
+    for a in 0..n {
+        for b in 0..n {
+            let want = above(a) != above(b);
+            assert_eq!(bound.moves_relative(a, b), want, "links {a} {b}");
+            moving += usize::from(want);
+        }
+    }
+    assert!(moving > 0 && moving < n * n);
+}

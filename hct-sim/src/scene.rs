@@ -57,6 +57,39 @@ pub struct Scene {
     pub source: Option<PathBuf>,
 }
 
+/// The first place where `written` (a file's TOML) holds more than `read` (the scene parsed
+/// from it, serialised back): an array with more elements than its field takes, or a key the
+/// scene does not keep. `None` when everything written was read.
+fn unread(written: &toml::Value, read: &toml::Value, path: String) -> Option<(String, String)> {
+    use toml::Value;
+    let at = |k: &str| {
+        if path.is_empty() {
+            k.to_owned()
+        } else {
+            format!("{path}.{k}")
+        }
+    };
+    match (written, read) {
+        (Value::Table(w), Value::Table(r)) => w.iter().find_map(|(k, v)| match r.get(k) {
+            Some(rv) => unread(v, rv, at(k)),
+            None => Some((at(k), "is not a field the scene reads".to_owned())),
+        }),
+        (Value::Array(w), Value::Array(r)) => {
+            if w.len() != r.len() {
+                return Some((
+                    path,
+                    format!("has {} elements where the scene takes {}", w.len(), r.len()),
+                ));
+            }
+            w.iter()
+                .zip(r)
+                .enumerate()
+                .find_map(|(i, (a, b))| unread(a, b, format!("{path}[{i}]")))
+        }
+        _ => None,
+    }
+}
+
 fn default_fps() -> f64 {
     10.0
 }
@@ -416,6 +449,9 @@ pub struct PersonSpec {
     pub keyframes: Vec<KeyframeSpec>,
 }
 
+/// The most heatmap cells a side a scene's detector may have (HRNet's are 64×48).
+pub const MAX_HEATMAP_SIDE: usize = 1024;
+
 fn default_height() -> [f64; 2] {
     [1.55, 1.95]
 }
@@ -540,10 +576,19 @@ impl Scene {
     /// Parses a scene from TOML text. Errors name the line and key (from the parser) or the
     /// field (from validation).
     pub fn from_toml_str(text: &str) -> Result<Scene> {
-        let scene: Scene = toml::from_str(text).map_err(|e| SimError::Parse {
+        let parse = |e: &dyn std::fmt::Display| SimError::Parse {
             what: "scene".into(),
             reason: e.to_string(),
-        })?;
+        };
+        let scene: Scene = toml::from_str(text).map_err(|e| parse(&e))?;
+        // Fixed-size arrays read only as many elements as they hold (`base = [0, 0, 0.74,
+        // 123, 456]` was read as its first three): what the file wrote and the scene did not
+        // read is an error naming the field.
+        let written: toml::Value = toml::from_str(text).map_err(|e| parse(&e))?;
+        let read = toml::Value::try_from(&scene).map_err(|e| parse(&e))?;
+        if let Some((field, reason)) = unread(&written, &read, String::new()) {
+            return Err(SimError::Field { field, reason });
+        }
         scene.validate()?;
         Ok(scene)
     }
@@ -721,9 +766,26 @@ impl Scene {
             if k.width == 0 || k.height == 0 {
                 bad(f("intrinsics.width"), "image size must be > 0")?;
             }
+            let side = hct_core::camera::MAX_IMAGE_SIDE;
+            if k.width > side || k.height > side {
+                bad(
+                    f("intrinsics.width"),
+                    &format!("image sides must be at most {side} px"),
+                )?;
+            }
             pos(&f("intrinsics.fx"), k.fx)?;
             pos(&f("intrinsics.fy"), k.fy)?;
             finite(f("intrinsics.cx"), &[k.cx, k.cy])?;
+            let most = hct_core::camera::MAX_FOCAL_PX;
+            if [k.fx, k.fy, k.cx.abs(), k.cy.abs()]
+                .iter()
+                .any(|v| *v > most)
+            {
+                bad(
+                    f("intrinsics.fx"),
+                    &format!("focal lengths and principal point must be at most {most} px"),
+                )?;
+            }
             let l = &cam.limits;
             range(f("limits.pan"), l.pan)?;
             range(f("limits.tilt"), l.tilt)?;
@@ -756,6 +818,12 @@ impl Scene {
         let det = &self.detector;
         if det.heatmap[0] < 4 || det.heatmap[1] < 4 {
             bad("detector.heatmap".into(), "needs at least 4×4 cells")?;
+        }
+        if det.heatmap[0] > MAX_HEATMAP_SIDE || det.heatmap[1] > MAX_HEATMAP_SIDE {
+            bad(
+                "detector.heatmap".into(),
+                &format!("at most {MAX_HEATMAP_SIDE} cells a side"),
+            )?;
         }
         pos("detector.sigma", det.sigma)?;
         prob(

@@ -75,6 +75,34 @@ fn out_of_range_values_name_the_field() {
             "half = [0.3, 0.0, 0.02]",
             "cell.boxes[0].half",
         ),
+        // Extra elements of a fixed-size array were dropped silently (issue 19, W2).
+        (
+            "base = [0.0, 0.0, 0.74]",
+            "base = [0.0, 0.0, 0.74, 123, 456]",
+            "robot.base",
+        ),
+        (
+            "joints = { head = [0.0, 25.0]",
+            "joints = { head = [0.0, 25.0, 3.0]",
+            "joints.head",
+        ),
+        // Sizes that aborted on allocation or hung (issue 19, D1).
+        (
+            "heatmap = [64, 48]",
+            "heatmap = [4294967295, 48]",
+            "detector.heatmap",
+        ),
+        (
+            "name = \"cam2\"\nposition = [0.5, -1.0, 1.6]",
+            "name = \"cam2\"\nintrinsics = { width = 100000, height = 480, fx = 615.0, fy = 615.0, cx = 320.0, cy = 240.0 }\nposition = [0.5, -1.0, 1.6]",
+            "cameras[1].intrinsics.width",
+        ),
+        // A principal point of f64::MAX back-projected to NaN (W6).
+        (
+            "name = \"cam2\"\nposition = [0.5, -1.0, 1.6]",
+            "name = \"cam2\"\nintrinsics = { width = 640, height = 480, fx = 615.0, fy = 615.0, cx = 1.7976931348623157e308, cy = 240.0 }\nposition = [0.5, -1.0, 1.6]",
+            "cameras[1].intrinsics.fx",
+        ),
     ];
     for (from, to, field) in cases {
         let text = scene1_text().replacen(from, to, 1);

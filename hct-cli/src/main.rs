@@ -82,6 +82,15 @@ const USAGE: &str =
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
 [--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--quiet]";
 
+/// `--out`'s directory; an empty one is an error (`--out ''` wrote into the current
+/// directory).
+fn out_dir(v: &str) -> Result<PathBuf, String> {
+    if v.trim().is_empty() {
+        return Err("--out needs a directory, got an empty path".into());
+    }
+    Ok(PathBuf::from(v))
+}
+
 /// `--lift-floor`'s value: a detection confidence in `[0, 1]`.
 fn lift_floor(v: &str) -> Result<f64, String> {
     match v.parse::<f64>() {
@@ -134,7 +143,7 @@ fn parse() -> Result<Args, String> {
                     .map_err(|e| format!("--resolution-scale: {e}"))?;
                 a.scale = Some(d);
             }
-            "--out" => a.out = PathBuf::from(value("--out")?),
+            "--out" => a.out = out_dir(&value("--out")?)?,
             "--quiet" => a.quiet = true,
             "--paper-masks" => a.options.prior_below_confidence = None,
             "--paper-lift" => {
@@ -315,7 +324,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
             }
             "--lift-floor" => options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
             "--true-person" => options.true_person = true,
-            "--out" => out = PathBuf::from(value("--out")?),
+            "--out" => out = out_dir(&value("--out")?)?,
             "--quiet" => quiet = true,
             "-h" | "--help" => {
                 say!("{AVOID_USAGE}");

@@ -137,6 +137,9 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         &["avoid", "--lift-floor", "1.5"][..],
         &["avoid", "--lift-floor", "high"][..],
         &["avoid", "--scene", "/nonexistent/scene.toml"][..],
+        // `--out ''` wrote into the current directory (issue 19).
+        &["avoid", "--out", ""][..],
+        &["--out", ""][..],
     ] {
         let o = hct().args(bad).output().unwrap();
         assert!(!o.status.success(), "{bad:?} succeeded");

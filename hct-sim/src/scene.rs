@@ -449,6 +449,12 @@ pub struct PersonSpec {
     pub keyframes: Vec<KeyframeSpec>,
 }
 
+/// The longest side of a scene's room, metres.
+pub const MAX_ROOM_SIDE: f64 = 100.0;
+
+/// The largest padding of the robot's envelopes for point removal, metres.
+pub const MAX_ROBOT_PADDING: f64 = 0.5;
+
 /// The most heatmap cells a side a scene's detector may have (HRNet's are 64×48).
 pub const MAX_HEATMAP_SIDE: usize = 1024;
 
@@ -916,6 +922,85 @@ impl Scene {
                 "person.keyframes".into(),
                 "a looped motion needs a positive period",
             )?;
+        }
+        self.validate_layout()
+    }
+
+    /// Where things are, against each other: a room of at most [`MAX_ROOM_SIDE`] a side, the
+    /// workspace, the cameras, the robot's base, the boxes, the person's keyframe positions
+    /// and reach targets inside the room, no camera inside a box, the robot's padding at
+    /// most [`MAX_ROBOT_PADDING`] (a camera inside the table, a person outside the room,
+    /// `padding = 1e300` and positions of 1e300 all ran before, issue 19).
+    fn validate_layout(&self) -> Result<()> {
+        let bad = |field: String, reason: String| -> Result<()> {
+            Err(SimError::Field { field, reason })
+        };
+        let c = &self.cell;
+        if (0..3).any(|i| c.room_max[i] - c.room_min[i] > MAX_ROOM_SIDE) {
+            bad(
+                "cell.room_max".into(),
+                format!("the room may be at most {MAX_ROOM_SIDE} m a side"),
+            )?;
+        }
+        let inside = |p: &[f64]| {
+            p.iter()
+                .enumerate()
+                .all(|(i, v)| *v >= c.room_min[i] && *v <= c.room_max[i])
+        };
+        let room = format!("must lie inside the room {:?}–{:?}", c.room_min, c.room_max);
+        if !(inside(&c.workspace_min) && inside(&c.workspace_max)) {
+            bad("cell.workspace_min".into(), room.clone())?;
+        }
+        for (i, b) in c.boxes.iter().enumerate() {
+            if !inside(&b.center) {
+                bad(format!("cell.boxes[{i}].center"), room.clone())?;
+            }
+        }
+        if !inside(&self.robot.base) {
+            bad("robot.base".into(), room.clone())?;
+        }
+        if self.robot.padding > MAX_ROBOT_PADDING {
+            bad(
+                "robot.padding".into(),
+                format!("must be at most {MAX_ROBOT_PADDING} m"),
+            )?;
+        }
+        for (i, cam) in self.cameras.iter().enumerate() {
+            if !inside(&cam.position) {
+                bad(format!("cameras[{i}].position"), room.clone())?;
+            }
+            for (j, b) in c.boxes.iter().enumerate() {
+                let (sin, cos) = (-b.yaw.to_radians()).sin_cos();
+                let d = [
+                    cam.position[0] - b.center[0],
+                    cam.position[1] - b.center[1],
+                    cam.position[2] - b.center[2],
+                ];
+                let local = [cos * d[0] - sin * d[1], sin * d[0] + cos * d[1], d[2]];
+                if (0..3).all(|k| local[k].abs() < b.half[k]) {
+                    bad(
+                        format!("cameras[{i}].position"),
+                        format!("lies inside cell.boxes[{j}]"),
+                    )?;
+                }
+            }
+        }
+        for (i, k) in self.person.keyframes.iter().enumerate() {
+            if !inside(&k.position) {
+                bad(format!("person.keyframes[{i}].position"), room.clone())?;
+            }
+            if let Some(r) = &k.reach {
+                if !inside(&r.wrist) {
+                    bad(format!("person.keyframes[{i}].reach.wrist"), room.clone())?;
+                }
+            }
+        }
+        if let Some(a) = &self.avoidance {
+            for (i, ph) in a.phases.iter().enumerate() {
+                if !inside(&ph.reach.wrist) {
+                    bad(format!("avoidance.phases[{i}].reach.wrist"), room.clone())?;
+                }
+            }
         }
         Ok(())
     }

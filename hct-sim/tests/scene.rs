@@ -86,6 +86,24 @@ fn out_of_range_values_name_the_field() {
             "joints = { head = [0.0, 25.0, 3.0]",
             "joints.head",
         ),
+        // Layouts that ran before (issue 19): a camera inside the pedestal, a person outside
+        // the room, a padding and positions of 1e300.
+        (
+            "position = [0.5, -1.0, 1.6]",
+            "position = [0.05, 0.0, 0.3]",
+            "cameras[1].position",
+        ),
+        (
+            "position = [1.4, 0.0]",
+            "position = [40.0, 0.0]",
+            "person.keyframes[0].position",
+        ),
+        ("padding = 0.02", "padding = 1e300", "robot.padding"),
+        (
+            "base = [0.0, 0.0, 0.74]",
+            "base = [1e300, 0.0, 0.74]",
+            "robot.base",
+        ),
         // Sizes that aborted on allocation or hung (issue 19, D1).
         (
             "heatmap = [64, 48]",

@@ -208,19 +208,36 @@ fn sorted3(a: f64, b: f64, c: f64) -> (f64, f64, f64) {
     (v[0], v[1], v[2])
 }
 
-/// `R = V diag(1, 1, det(V Uᵀ)) Uᵀ` for `H = U Σ Vᵀ`.
+/// The proper rotation `R` maximising `tr(R H)` for `H = Σ aᵢ bᵢᵀ` (centred source and
+/// destination), by Horn's unit-quaternion method (1987): the eigenvector of the largest
+/// eigenvalue of the symmetric 4×4 matrix built from `H`. nalgebra's 3×3 SVD goes through
+/// `HᵀH`, which squares the conditioning: a source spread of 1e-4 against 3 (noise-free)
+/// came out 13.7° off. The eigenvalue gap here is `2(σ₂ + σ₃)`, so the error is about
+/// `ε‖H‖ / (σ₂ + σ₃)`, not its square. Reflections cannot occur (a unit quaternion is a
+/// proper rotation).
 #[cfg(not(feature = "faer"))]
 fn kabsch_rotation(h: &Matrix3<f64>) -> Rotation3<f64> {
-    let svd = h.svd(true, true);
-    match (svd.u, svd.v_t) {
-        (Some(u), Some(v_t)) => {
-            let v = v_t.transpose();
-            let d = (v * u.transpose()).determinant().signum();
-            let m = v * Matrix3::from_diagonal(&Vector3::new(1.0, 1.0, d)) * u.transpose();
-            Rotation3::from_matrix_unchecked(m)
-        }
-        _ => Rotation3::identity(),
+    let s = |i: usize, j: usize| h[(i, j)];
+    let (sxx, sxy, sxz) = (s(0, 0), s(0, 1), s(0, 2));
+    let (syx, syy, syz) = (s(1, 0), s(1, 1), s(1, 2));
+    let (szx, szy, szz) = (s(2, 0), s(2, 1), s(2, 2));
+    #[rustfmt::skip]
+    let n = nalgebra::Matrix4::new(
+        sxx + syy + szz, syz - szy,        szx - sxz,        sxy - syx,
+        syz - szy,       sxx - syy - szz,  sxy + syx,        szx + sxz,
+        szx - sxz,       sxy + syx,        -sxx + syy - szz, syz + szy,
+        sxy - syx,       szx + sxz,        syz + szy,        -sxx - syy + szz,
+    );
+    let eig = n.symmetric_eigen();
+    let best = (0..4)
+        .max_by(|&a, &b| eig.eigenvalues[a].total_cmp(&eig.eigenvalues[b]))
+        .unwrap_or(0);
+    let q = eig.eigenvectors.column(best);
+    let quat = nalgebra::Quaternion::new(q[0], q[1], q[2], q[3]);
+    if quat.norm().is_nan() || quat.norm() <= 0.0 {
+        return Rotation3::identity();
     }
+    UnitQuaternion::from_quaternion(quat).to_rotation_matrix()
 }
 
 /// `R = V diag(1, 1, det(V Uᵀ)) Uᵀ` for `H = U Σ Vᵀ`, with faer's SVD.
@@ -489,6 +506,33 @@ pub fn register_cylinder(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 19 (against an independent reference): a source spread of 1e-4 against 3, with
+    /// no noise, came out 13.7° off through nalgebra's SVD. The exact rotation is known, and
+    /// the data's rounding (~1e-16 m on offsets of 1e-4 m) bounds what any method can do at
+    /// about 1e-8 rad.
+    #[test]
+    fn rigid_fit_is_accurate_near_a_degenerate_spread() {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 0.3);
+        let t = Isometry3::from_parts(Translation3::new(0.1, 0.2, 0.3), rot);
+        for eps in [1e-4, 1e-3, 1e-5] {
+            let src = [
+                Point3::new(0.0, 0.0, 0.0),
+                Point3::new(1.0, 0.0, 0.0),
+                Point3::new(2.0, eps, 0.0),
+                Point3::new(3.0, 0.0, eps),
+            ];
+            let dst: Vec<_> = src.iter().map(|p| t * p).collect();
+            let fit = rigid_fit(&src, &dst).unwrap();
+            let err = (fit.rotation.inverse() * rot).angle();
+            assert!(
+                err < 1e-6 * (1e-4 / eps).max(1.0),
+                "spread {eps}: {err} rad off"
+            );
+            assert!((fit.translation.vector - t.translation.vector).norm() < 1e-6);
+        }
+    }
 
     #[test]
     fn rigid_fit_recovers_a_transform_and_rejects_bad_input() {

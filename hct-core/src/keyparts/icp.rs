@@ -368,7 +368,8 @@ fn gauss_newton_step(
 }
 
 /// The model cloud of `ModelPoints`: `rings × per_ring` lattice points on the lateral
-/// surface and caps filled at the ring spacing.
+/// surface and caps filled at the ring spacing (from 7 points per ring; the count depends
+/// on `rings` and `per_ring` only, never on the radius).
 pub fn sample_cylinder(dims: &CylinderDims, rings: usize, per_ring: usize) -> Vec<Point3<f64>> {
     let mut pts = Vec::new();
     let rings = rings.max(2);
@@ -380,11 +381,15 @@ pub fn sample_cylinder(dims: &CylinderDims, rings: usize, per_ring: usize) -> Ve
             pts.push(Point3::new(dims.radius * a.cos(), dims.radius * a.sin(), z));
         }
     }
-    let spacing = std::f64::consts::TAU * dims.radius / per_ring as f64;
-    let n_r = (dims.radius / spacing).floor() as usize;
+    // Cap rings at the lateral spacing `2π r / per_ring`: `⌊per_ring / 2π⌋` of them (none
+    // below 7 points per ring: a spacing wider than the radius), ring `j` at radius
+    // `r (j − ½) / n_r` with `per_ring (2j − 1) / (2 n_r)` points rounded half up in
+    // integers (in floating point an exact .5 rounded by the radius's last bit: 166 or 170
+    // points for the same lattice).
+    let n_r = (per_ring as f64 / std::f64::consts::TAU).floor() as usize;
     for j in 1..=n_r {
         let rr = dims.radius * (j as f64 - 0.5) / n_r as f64;
-        let count = ((std::f64::consts::TAU * rr / spacing).round() as usize).max(1);
+        let count = ((per_ring * (2 * j - 1) + n_r) / (2 * n_r)).max(1);
         for k in 0..count {
             let a = std::f64::consts::TAU * k as f64 / count as f64;
             for z in [0.0, dims.length] {
@@ -506,6 +511,32 @@ pub fn register_cylinder(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Issue 19: the cap ring counts rounded an exact .5 in floating point, so the model
+    /// cloud's size depended on the radius's last bit (166 vs 170 points).
+    #[test]
+    fn the_model_cloud_size_depends_on_the_lattice_only() {
+        for per_ring in [3usize, 6, 7, 12, 20, 24, 33] {
+            let n = |radius: f64| {
+                sample_cylinder(
+                    &CylinderDims {
+                        radius,
+                        length: 0.3,
+                    },
+                    10,
+                    per_ring,
+                )
+                .len()
+            };
+            let first = n(0.05);
+            for k in 1..2000 {
+                let r = 0.0005 * k as f64;
+                assert_eq!(n(r), first, "per_ring {per_ring} radius {r}");
+            }
+            // Caps only from 7 points per ring.
+            assert_eq!(first > 10 * per_ring, per_ring >= 7, "per_ring {per_ring}");
+        }
+    }
 
     /// Issue 19 (against an independent reference): a source spread of 1e-4 against 3, with
     /// no noise, came out 13.7° off through nalgebra's SVD. The exact rotation is known, and

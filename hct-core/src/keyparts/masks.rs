@@ -287,6 +287,62 @@ pub(crate) mod tests {
         assert_eq!(plain, mask_keypoints(&cam, &det, &fused));
     }
 
+    /// The two documented deviations from Eq. 13–14 (issue 19): a fused keypoint behind the
+    /// camera, or closer than `MIN_PROJECTION_DEPTH` in front of it, keeps the detector's
+    /// pixel; a keypart seen end-on is drawn as a square of its wider base.
+    #[test]
+    fn behind_the_camera_keeps_the_detection_and_end_on_is_a_square() {
+        use crate::keypoints::heatmap::Keypoint2D;
+        let cam = Camera::look_at(
+            hct_geom::camera::Intrinsics::default(),
+            Point3::new(3.0, 0.0, 1.0),
+            Point3::new(0.0, 0.0, 1.0),
+            nalgebra::Vector3::z(),
+        )
+        .unwrap();
+        let det = Detections2D::new(
+            [Keypoint2D {
+                pixel: Point2::new(5.0, 7.0),
+                confidence: 0.9,
+            }; Keypoint::COUNT],
+        )
+        .unwrap();
+        let mut fused = [None; Keypoint::COUNT];
+        for (k, x) in [
+            (Keypoint::Nose, 4.0),
+            (Keypoint::LeftEye, 3.0 - 1e-7),
+            (Keypoint::RightEye, 2.0),
+        ] {
+            fused[k.index()] = Some(FusedKeypoint {
+                position: Point3::new(x, 0.0, 1.0),
+                confidence: 0.9,
+                views: 1,
+            });
+        }
+        let m = mask_keypoints(&cam, &det, &fused);
+        for k in [Keypoint::Nose, Keypoint::LeftEye] {
+            assert_eq!(m[k.index()].pixel, Point2::new(5.0, 7.0), "{k:?}");
+            assert_eq!(m[k.index()].depth, None);
+        }
+        assert!((m[Keypoint::RightEye.index()].depth.unwrap() - 1.0).abs() < 1e-12);
+        let end_on = Trapezoid {
+            part: Keypart::LeftLowerArm,
+            upper: Point2::new(20.0, 30.0),
+            lower: Point2::new(20.0, 30.0),
+            upper_half_width: 4.0,
+            lower_half_width: 6.0,
+            depth: 1.0,
+        };
+        let c = end_on.corners();
+        let (xs, ys): (Vec<f64>, Vec<f64>) = c.iter().map(|p| (p.x, p.y)).unzip();
+        let span = |v: &[f64]| {
+            v.iter().copied().fold(f64::NEG_INFINITY, f64::max)
+                - v.iter().copied().fold(f64::INFINITY, f64::min)
+        };
+        assert!((span(&xs) - 12.0).abs() < 1e-9 && span(&ys) > 0.0, "{c:?}");
+        assert!(end_on.contains(&Point2::new(20.0, 30.0)));
+    }
+
     #[test]
     fn trapezoid_contains_its_axis_and_not_beyond_its_width() {
         let t = trap(Keypart::Head, 20.0, 1.0);

@@ -66,8 +66,8 @@ pub struct OccupancySettings {
     pub max_age: Option<f64>,
     /// Threads walking the free-space rays (the result does not depend on it). Default 1.
     pub threads: usize,
-    /// The map's extent: points with a coordinate beyond ±this many metres are skipped (no
-    /// hit, no ray) and an origin beyond it is an `Err`, so one stray point cannot make a
+    /// The map's extent: points with a coordinate beyond ±this many metres (after the cut at
+    /// `max_range`) are skipped (no hit, no ray) and an origin beyond it is an `Err`, so one stray point cannot make a
     /// scan walk millions of cells (a point 160 km away took 3.5 s and 4.2 GB with no range
     /// limit). Default 100 m.
     pub max_extent: f64,
@@ -461,10 +461,6 @@ impl OccupancyMap {
         let mut ends: Vec<(Key, Point3<f64>)> =
             Vec::with_capacity(if free_space { points.len() } else { 0 });
         for p in points {
-            if !inside(p) {
-                stats.skipped += 1;
-                continue;
-            }
             let (end, is_hit) = match max_range {
                 Some(r) => {
                     let d = p - origin;
@@ -477,7 +473,9 @@ impl OccupancyMap {
                 }
                 None => (*p, true),
             };
-            let Some(k) = self.key(&end) else {
+            // After the range cut: a far point still gives its free-space ray up to the
+            // range, as in OctoMap; only an end beyond the map's extent is skipped.
+            let Some(k) = self.key(&end).filter(|_| inside(&end)) else {
                 stats.skipped += 1;
                 continue;
             };
@@ -863,7 +861,18 @@ fn walk<S: Sink>(
         return 0;
     }
     let d = end - origin;
-    let length = d.norm();
+    // Scaled by the largest component first: a ray of 1e-185 m across a cell border (found
+    // by the fuzz target) had its squared norm underflow to 0, its direction became NaN
+    // and the walk never ended.
+    let big = d.amax();
+    if !(big.is_finite() && big > 0.0) {
+        return 0;
+    }
+    let length = (d / big).norm() * big;
+    // A ray crosses at most this many cell borders; the walk stops there whatever the
+    // rounding does.
+    let most = (3.0 * (length / r + 2.0)).min(1e9) as u64;
+    let mut steps = 0u64;
     let mut step = [0i32; 3];
     let mut t_max = [f64::INFINITY; 3];
     let mut t_delta = [f64::INFINITY; 3];
@@ -916,6 +925,10 @@ fn walk<S: Sink>(
     macro_rules! advance {
         ($c:ident, $t:ident, $d:ident, $s:ident, $w:ident, $g:ident, $o:ident) => {{
             let entry = $t;
+            steps += 1;
+            if steps > most {
+                break;
+            }
             $c += $s;
             $t += $d;
             if entry >= safe {
@@ -1020,6 +1033,29 @@ mod tests {
             0.0,
         )
         .unwrap();
+    }
+
+    /// Found by the fuzz target (`proptests/tests/fuzz.rs`): a ray of 1e-185 m across a
+    /// cell border had its squared norm underflow to 0 and its walk never ended (an
+    /// overflow panic in debug, a hang in release).
+    #[test]
+    fn a_ray_shorter_than_any_float_square_ends() {
+        let mut map = OccupancyMap::new(OccupancySettings {
+            resolution: 0.005,
+            ..Default::default()
+        })
+        .unwrap();
+        let origin = nalgebra::Point3::new(0.0, 4.450147717014403e-308, 5.30239915e-315);
+        let end = nalgebra::Point3::new(
+            5.299808824e-315,
+            -2.353438279372284e-185,
+            -2.3536711367180642e-185,
+        );
+        assert_ne!(map.key(&origin), map.key(&end));
+        let stats = map.insert_cloud(&origin, &[end], 0.0).unwrap();
+        assert_eq!(stats.hits, 1);
+        // The origin's cell and the one the diagonal step passes through.
+        assert!((1..=2).contains(&stats.misses), "{stats:?}");
     }
 
     /// Issue 19, D5: one point 160 km away took 3.5 s and 4.2 GB; beyond the map's extent it

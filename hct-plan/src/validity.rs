@@ -63,7 +63,8 @@ impl<V: StateValidator> MotionValidator for DiscreteMotion<V> {
             .sum::<f64>()
             .sqrt();
         let ratio = dist / self.resolution;
-        if !(dist.is_finite() && self.resolution > 0.0 && ratio <= MAX_MOTION_STEPS as f64) {
+        let resolution_ok = self.resolution.is_finite() && self.resolution > 0.0;
+        if !(dist.is_finite() && resolution_ok && ratio <= MAX_MOTION_STEPS as f64) {
             return false;
         }
         let steps = (ratio.ceil() as usize).max(1);

@@ -377,6 +377,11 @@ fn motions_too_long_to_check_are_invalid_and_huge_bounds_are_errors() {
         resolution: 0.0,
     };
     assert!(!zero.is_valid_motion(&[0.0], &[1.0]));
+    let infinite = hct_plan::DiscreteMotion {
+        state: &free,
+        resolution: f64::INFINITY,
+    };
+    assert!(!infinite.is_valid_motion(&[0.0], &[1.0]));
     // The longest checkable motion is still checked, state by state.
     let n = hct_plan::validity::MAX_MOTION_STEPS as f64 * 0.01;
     assert!(motion.is_valid_motion(&[0.0], &[n]));

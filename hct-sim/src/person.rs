@@ -70,6 +70,25 @@ impl Key {
     }
 }
 
+/// Of the two angle pairs pointing a limb the same way, `c` and `(c₀ + π, π − c₁)`, each
+/// wrapped by whole turns towards `reference`, the one nearer `reference`.
+fn nearest_pair(c: [f64; 2], reference: [f64; 2]) -> [f64; 2] {
+    let pi = std::f64::consts::PI;
+    let unwrap = |p: [f64; 2]| {
+        [
+            reference[0] + wrap_angle(p[0] - reference[0]),
+            reference[1] + wrap_angle(p[1] - reference[1]),
+        ]
+    };
+    let dist = |p: [f64; 2]| (p[0] - reference[0]).abs() + (p[1] - reference[1]).abs();
+    let (first, second) = (unwrap(c), unwrap([c[0] + pi, pi - c[1]]));
+    if dist(second) < dist(first) {
+        second
+    } else {
+        first
+    }
+}
+
 /// A keypart's cylinder axis in its own frame: `+z` for the torso and the head, `-z` for a
 /// limb.
 fn rest_axis(part: Keypart) -> Vector3<f64> {
@@ -85,8 +104,12 @@ fn rest_axis(part: Keypart) -> Vector3<f64> {
 /// angles themselves swings a limb the long way round wherever the two-angle joint is near
 /// its singular direction (an arm reaching forward, level with the shoulder: two keys a few
 /// degrees apart there differ by up to π in `θx`, and the hand swept a circle at 2 m/s
-/// during a "hold"); the axes move as little as the keys ask. Antipodal axes (no shortest
-/// circle) and a singular direction fall back to interpolating the angles.
+/// during a "hold"); the axes move as little as the keys ask. Every direction has two angle
+/// pairs, `(θx, θy)` and `(θx + π, π − θy)` (the second turns the limb's frame half a turn
+/// about its axis); of the two, each wrapped by whole turns, the one nearest the angles
+/// interpolated between the keys is taken, so the angles, the frames' twist and the gait
+/// and lean offsets added to them stay continuous. Antipodal axes (no shortest circle) fall
+/// back to interpolating the angles.
 fn blend_joints(a: &Key, b: &Key, s: f64) -> [[f64; 2]; Keypart::COUNT - 1] {
     let lerp = |x: f64, y: f64| x + (y - x) * s;
     let mut joints = [[0.0; 2]; Keypart::COUNT - 1];
@@ -99,13 +122,14 @@ fn blend_joints(a: &Key, b: &Key, s: f64) -> [[f64; 2]; Keypart::COUNT - 1] {
             nalgebra::Unit::new_normalize(da[part.index()]),
             nalgebra::Unit::new_normalize(db[part.index()]),
         );
+        let reference = [
+            lerp(a.joints[j][0], b.joints[j][0]),
+            lerp(a.joints[j][1], b.joints[j][1]),
+        ];
         let angles = ua
             .try_slerp(&ub, s, 1e-9)
             .and_then(|d| hct_core::body::joint_angles_for_direction(part, &rot[parent], &d).ok())
-            .unwrap_or([
-                lerp(a.joints[j][0], b.joints[j][0]),
-                lerp(a.joints[j][1], b.joints[j][1]),
-            ]);
+            .map_or(reference, |c| nearest_pair(c, reference));
         joints[j] = angles;
         rot[part.index()] = rot[parent] * hct_core::body::joint_rotation(angles[0], angles[1]);
     }
@@ -217,6 +241,25 @@ impl Motion {
             ];
             keys.push(key);
         }
+        // A key next to a reach (the stance before and after it) gets that arm from the
+        // same inverse kinematics, to its own wrist: the reach segments between are solved
+        // by it at every instant, and the key's own rolled elbow would jump at their ends.
+        for i in 0..keys.len() {
+            for (side, upper) in ARMS.into_iter().enumerate() {
+                let near = |j: Option<usize>| {
+                    j.and_then(|j| keys.get(j))
+                        .is_some_and(|k: &Key| k.reach == Some(upper))
+                };
+                if keys[i].reach != Some(upper) && (near(i.checked_sub(1)) || near(Some(i + 1))) {
+                    let mut state = keys[i].state();
+                    let wrist = keys[i].wrists[side];
+                    reach_arm(&model, &mut state, upper, &wrist, floor, height)?;
+                    for part in [upper, arm_lower(upper)?] {
+                        keys[i].joints[part.index() - 1] = state.joint_angles[part.index() - 1];
+                    }
+                }
+            }
+        }
         // A looped motion ends where it started, so the period closes without a jump.
         if spec.looped && keys.len() > 1 {
             let (first, n) = (keys[0].clone(), keys.len());
@@ -247,7 +290,8 @@ impl Motion {
         &self.model
     }
 
-    /// The 24-DOF state at time `t`, standing on the floor at height `floor`.
+    /// The 24-DOF state at time `t`, standing on the floor at height `floor` (reach targets
+    /// were placed for the floor the motion was made for, [`Motion::from_spec_on_floor`]).
     pub fn state_at(&self, t: f64, floor: f64) -> Result<BodyState> {
         let mut state = self.unplaced_state(t)?;
         // Stand on the floor: the lower ankle at ankle height (0.039 H).
@@ -694,6 +738,52 @@ mod tests {
                 }
                 // In, over, the hold, over, out.
                 assert!(segments >= 5, "phase {phase}: {segments} reaching segments");
+            }
+        }
+    }
+
+    /// No jump anywhere: across every key and at random times, in every shipped scene and
+    /// avoidance phase, the keypoints move less than 3 mm and no keypart frame turns more
+    /// than 0.05 rad in 0.1 ms (an elbow rolled at a stance key but solved by the reach's
+    /// inverse kinematics just after it jumped about 1 cm; a limb frame near the joint's
+    /// singular direction could flip half a turn about its axis).
+    #[test]
+    fn the_motion_is_continuous() {
+        let mut scenes = Scene::paper_scenes().unwrap();
+        let base = Scene::avoidance_scene().unwrap();
+        for p in 0..base.avoidance.as_ref().unwrap().phases.len() {
+            scenes.push(base.phase_scene(p).unwrap());
+        }
+        for scene in &scenes {
+            for seed in 0..3 {
+                let m = Motion::from_spec(&scene.person, &mut SplitMix64::new(seed)).unwrap();
+                let pose = |t: f64| {
+                    m.model()
+                        .forward_kinematics(&m.state_at(t, 0.0).unwrap())
+                        .unwrap()
+                };
+                let mut times: Vec<f64> = m.keys.iter().map(|k| k.t - 5e-5).collect();
+                let mut rng = SplitMix64::new(seed + 100);
+                times.extend((0..200).map(|_| rng.range(0.0, scene.duration)));
+                for t in times.into_iter().filter(|t| *t >= 0.0) {
+                    let (a, b) = (pose(t), pose(t + 1e-4));
+                    for k in Keypoint::ALL {
+                        let d = (a.keypoint(k) - b.keypoint(k)).norm();
+                        assert!(
+                            d < 3e-3,
+                            "{} seed {seed} t {t:.4}: {k:?} moved {d:.4} m",
+                            scene.name
+                        );
+                    }
+                    for (j, (fa, fb)) in a.frames.iter().zip(&b.frames).enumerate() {
+                        let turn = fa.rotation.angle_to(&fb.rotation);
+                        assert!(
+                            turn < 0.05,
+                            "{} seed {seed} t {t:.4}: frame {j} turned {turn:.3} rad",
+                            scene.name
+                        );
+                    }
+                }
             }
         }
     }

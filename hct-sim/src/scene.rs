@@ -59,7 +59,9 @@ pub struct Scene {
 
 /// The first place where `written` (a file's TOML) holds more than `read` (the scene parsed
 /// from it, serialised back): an array with more elements than its field takes, or a key the
-/// scene does not keep. `None` when everything written was read.
+/// scene does not keep. `None` when everything written was read. Sound while the scene's
+/// types serialise what they deserialise (no `alias`, `flatten` or `skip_serializing_if`:
+/// adding one needs a look here).
 fn unread(written: &toml::Value, read: &toml::Value, path: String) -> Option<(String, String)> {
     use toml::Value;
     let at = |k: &str| {
@@ -772,25 +774,33 @@ impl Scene {
             if k.width == 0 || k.height == 0 {
                 bad(f("intrinsics.width"), "image size must be > 0")?;
             }
+            // At the scene's resolution scale too (the frames are rendered at it).
             let side = hct_core::camera::MAX_IMAGE_SIDE;
-            if k.width > side || k.height > side {
-                bad(
-                    f("intrinsics.width"),
-                    &format!("image sides must be at most {side} px"),
-                )?;
+            let scaled = |n: u32| (f64::from(n) * self.resolution_scale).round();
+            for (name, n) in [
+                ("intrinsics.width", k.width),
+                ("intrinsics.height", k.height),
+            ] {
+                if n > side || scaled(n) > f64::from(side) {
+                    bad(
+                        f(name),
+                        &format!("image sides must be at most {side} px (at resolution_scale too)"),
+                    )?;
+                }
             }
             pos(&f("intrinsics.fx"), k.fx)?;
             pos(&f("intrinsics.fy"), k.fy)?;
             finite(f("intrinsics.cx"), &[k.cx, k.cy])?;
             let most = hct_core::camera::MAX_FOCAL_PX;
-            if [k.fx, k.fy, k.cx.abs(), k.cy.abs()]
-                .iter()
-                .any(|v| *v > most)
-            {
-                bad(
-                    f("intrinsics.fx"),
-                    &format!("focal lengths and principal point must be at most {most} px"),
-                )?;
+            for (name, v) in [
+                ("intrinsics.fx", k.fx),
+                ("intrinsics.fy", k.fy),
+                ("intrinsics.cx", k.cx.abs()),
+                ("intrinsics.cy", k.cy.abs()),
+            ] {
+                if v > most {
+                    bad(f(name), &format!("must be at most {most} px in magnitude"))?;
+                }
             }
             let l = &cam.limits;
             range(f("limits.pan"), l.pan)?;

@@ -119,7 +119,7 @@ fn out_of_range_values_name_the_field() {
         (
             "name = \"cam2\"\nposition = [0.5, -1.0, 1.6]",
             "name = \"cam2\"\nintrinsics = { width = 640, height = 480, fx = 615.0, fy = 615.0, cx = 1.7976931348623157e308, cy = 240.0 }\nposition = [0.5, -1.0, 1.6]",
-            "cameras[1].intrinsics.fx",
+            "cameras[1].intrinsics.cx",
         ),
     ];
     for (from, to, field) in cases {

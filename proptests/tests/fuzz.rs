@@ -1,0 +1,336 @@
+//! Fuzz targets in the suite (issue 19): every parser and the numeric entry points that take
+//! sensor data, driven by a seeded mutation engine on stable Rust (no nightly, no
+//! cargo-fuzz). Each target starts from real inputs (the shipped scenes, hct's URDF and
+//! SRDF, an STL, a MoveIt scene) and applies random edits — byte flips, deletions,
+//! duplications and insertions from a dictionary of hostile tokens (`1e300`, `-0.0`, `nan`,
+//! `inf`, `9223372036854775807`, brackets, quotes, …) — then calls the entry point. A panic
+//! fails the test and prints the seed and the input; `Err` and `Ok` both pass (what an
+//! accepted input must satisfy is each module's own tests' business).
+//!
+//! Executions per target: `HCT_FUZZ_ITERS` (default 10 000: the suite's short run, a few
+//! seconds each in debug); the long run is
+//! `HCT_FUZZ_ITERS=1000000 cargo test --release -p hct-proptests --test fuzz`.
+//! `HCT_FUZZ_SEED` changes the seed. A crash found becomes a regression test next to the
+//! code it breaks.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::panic::{catch_unwind, AssertUnwindSafe};
+
+use hct_core::heatmap::{decode_heatmaps, CropTransform, DecodeSettings, Heatmaps};
+use hct_core::mesh::TriMesh;
+use hct_core::rng::SplitMix64;
+use hct_core::robot::Robot;
+use hct_plan::{CollisionWorld, MotionValidator, OccupancyMap, OccupancySettings, StateValidator};
+use nalgebra::{Point2, Point3};
+
+/// Tokens a hostile or broken file holds.
+const DICTIONARY: &[&str] = &[
+    "1e300",
+    "-1e300",
+    "1e-300",
+    "-0.0",
+    "nan",
+    "inf",
+    "-inf",
+    "9223372036854775807",
+    "4294967295",
+    "-1",
+    "0",
+    "0.0",
+    "[",
+    "]",
+    "{",
+    "}",
+    "=",
+    ",",
+    "\"",
+    "'",
+    "<",
+    "/>",
+    "\n",
+    " ",
+    "#",
+    ":",
+    "-",
+    "\u{0}",
+    "é",
+];
+
+fn iterations() -> u64 {
+    std::env::var("HCT_FUZZ_ITERS")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(10_000)
+}
+
+fn base_seed() -> u64 {
+    std::env::var("HCT_FUZZ_SEED")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(19)
+}
+
+/// A uniform index below `n` (`n > 0`).
+fn below(rng: &mut SplitMix64, n: usize) -> usize {
+    (rng.next_u64() % n.max(1) as u64) as usize
+}
+
+/// `input` with 1–8 random edits.
+fn mutate(input: &[u8], rng: &mut SplitMix64) -> Vec<u8> {
+    let mut v = input.to_vec();
+    let edits = 1 + below(rng, 8);
+    for _ in 0..edits {
+        let at = if v.is_empty() { 0 } else { below(rng, v.len()) };
+        match below(rng, 5) {
+            0 if !v.is_empty() => v[at] ^= 1 << below(rng, 8),
+            1 if !v.is_empty() => {
+                let end = (at + 1 + below(rng, 16)).min(v.len());
+                v.drain(at..end);
+            }
+            2 if !v.is_empty() => {
+                let end = (at + 1 + below(rng, 32)).min(v.len());
+                let span: Vec<u8> = v[at..end].to_vec();
+                v.splice(at..at, span);
+            }
+            _ => {
+                let token = DICTIONARY[below(rng, DICTIONARY.len())].as_bytes();
+                // Either insert it or replace a number-looking run with it.
+                if below(rng, 2) == 0 {
+                    v.splice(at..at, token.iter().copied());
+                } else {
+                    let mut end = at;
+                    while end < v.len() && (v[end].is_ascii_digit() || b".-e".contains(&v[end])) {
+                        end += 1;
+                    }
+                    v.splice(at..end.max(at), token.iter().copied());
+                }
+            }
+        }
+    }
+    v
+}
+
+/// Runs `target` on `iterations()` mutants of the `corpus`; a panic fails with the input.
+fn fuzz(name: &str, corpus: &[&[u8]], target: impl Fn(&[u8])) {
+    // Each target its own stream (FNV-1a of its name).
+    let tag = name.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ u64::from(b)).wrapping_mul(0x100_0000_01b3)
+    });
+    let mut rng = SplitMix64::new(base_seed() ^ tag);
+    // The corpus itself first.
+    for c in corpus {
+        if catch_unwind(AssertUnwindSafe(|| target(c))).is_err() {
+            panic!("{name}: the unmutated corpus input panics");
+        }
+    }
+    for i in 0..iterations() {
+        let seed = &corpus[below(&mut rng, corpus.len())];
+        let input = mutate(seed, &mut rng);
+        if catch_unwind(AssertUnwindSafe(|| target(&input))).is_err() {
+            panic!(
+                "{name}: execution {i} panicked on:\n{}",
+                String::from_utf8_lossy(&input)
+            );
+        }
+    }
+}
+
+const SCENES: [&str; 4] = [
+    include_str!("../../hct-sim/scenes/scene1_assembly.toml"),
+    include_str!("../../hct-sim/scenes/scene2_reach.toml"),
+    include_str!("../../hct-sim/scenes/scene3_enter_leave.toml"),
+    include_str!("../../hct-sim/scenes/avoid_reach.toml"),
+];
+
+#[test]
+fn fuzz_scene_toml() {
+    let corpus: Vec<&[u8]> = SCENES.iter().map(|s| s.as_bytes()).collect();
+    fuzz("scene", &corpus, |b| {
+        let Ok(text) = std::str::from_utf8(b) else {
+            return;
+        };
+        if let Ok(scene) = hct_sim::scene::Scene::from_toml_str(text) {
+            // An accepted scene must also give its phases and intrinsics without panicking.
+            for i in 0..scene.avoidance.as_ref().map_or(0, |a| a.phases.len()) {
+                let _ = scene.phase_scene(i);
+            }
+            for c in 0..scene.cameras.len() {
+                let _ = scene.scaled_intrinsics(c);
+            }
+        }
+    });
+}
+
+const URDF: &str = include_str!("../../hct-geom/robots/jaka_zu7.urdf");
+const SRDF: &str = include_str!("../../hct-geom/robots/jaka_zu7.srdf");
+
+#[test]
+fn fuzz_urdf_and_srdf() {
+    fuzz("urdf", &[URDF.as_bytes()], |b| {
+        let Ok(text) = std::str::from_utf8(b) else {
+            return;
+        };
+        let Ok(robot) = Robot::from_urdf_str(text, None) else {
+            return;
+        };
+        // An accepted robot builds a collision world and answers a query at its zero state.
+        if robot.links().len() <= 64 {
+            if let Ok(world) = CollisionWorld::new(robot.clone(), 0.01) {
+                let _ = world.is_valid(&vec![0.0; robot.dof()]);
+            }
+        }
+    });
+    let robot = Robot::jaka_zu7().expect("the JAKA loads");
+    fuzz("srdf", &[SRDF.as_bytes()], |b| {
+        let Ok(text) = std::str::from_utf8(b) else {
+            return;
+        };
+        let mut r = robot.clone();
+        let _ = r.apply_srdf(text);
+    });
+}
+
+/// A small closed ASCII STL (a tetrahedron) and the same as binary.
+fn stl_corpus() -> (String, Vec<u8>) {
+    let v = [
+        [0.0f32, 0.0, 0.0],
+        [0.1, 0.0, 0.0],
+        [0.0, 0.1, 0.0],
+        [0.0, 0.0, 0.1],
+    ];
+    let faces = [[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]];
+    let mut ascii = String::from("solid t\n");
+    let mut bin = vec![0u8; 80];
+    bin.extend_from_slice(&(faces.len() as u32).to_le_bytes());
+    for f in faces {
+        ascii.push_str("facet normal 0 0 0\nouter loop\n");
+        bin.extend_from_slice(&[0u8; 12]);
+        for i in f {
+            ascii.push_str(&format!("vertex {} {} {}\n", v[i][0], v[i][1], v[i][2]));
+            for c in v[i] {
+                bin.extend_from_slice(&c.to_le_bytes());
+            }
+        }
+        ascii.push_str("endloop\nendfacet\n");
+        bin.extend_from_slice(&[0u8; 2]);
+    }
+    ascii.push_str("endsolid t\n");
+    (ascii, bin)
+}
+
+#[test]
+fn fuzz_stl() {
+    let (ascii, bin) = stl_corpus();
+    fuzz("stl", &[ascii.as_bytes(), &bin], |b| {
+        let _ = TriMesh::from_stl_bytes(b, "fuzz");
+    });
+}
+
+const MOVEIT: &str = "world:\n  collision_objects:\n    - id: a\n      pose: {position: [0.5, 0, 0.2], orientation: [0, 0, 0, 1]}\n      primitives:\n        - {type: box, dimensions: [0.2, 0.4, 0.6]}\n        - {type: cylinder, dimensions: [0.5, 0.1]}\n        - {type: sphere, dimensions: [0.1]}\n      primitive_poses:\n        - {position: [0, 1, 0], orientation: [0, 0, 0.7071067811865476, 0.7071067811865476]}\n        - {position: [0, 0, 0], orientation: [0, 0, 0, 1]}\n        - {position: [0.3, 0, 0], orientation: [0, 0, 0, 1]}\n";
+
+#[test]
+fn fuzz_moveit_scene() {
+    let robot = Robot::jaka_zu7().expect("the JAKA loads");
+    let base = CollisionWorld::new(robot, 0.01).expect("a world");
+    fuzz("moveit", &[MOVEIT.as_bytes()], |b| {
+        let Ok(text) = std::str::from_utf8(b) else {
+            return;
+        };
+        let Ok(objects) = hct_plan::moveit::parse_scene(text) else {
+            return;
+        };
+        // Accepted obstacles go into a world (P3 reached parry3d's assertion there).
+        let mut world = base.clone();
+        for (_, o) in objects {
+            let _ = world.add_obstacle(o);
+        }
+        let _ = world.is_valid(&[0.0; 6]);
+    });
+}
+
+/// Bytes as little-endian f64s, hostile values mixed in by the mutation engine's flips.
+fn floats(b: &[u8]) -> Vec<f64> {
+    b.chunks_exact(8)
+        .map(|c| f64::from_le_bytes(c.try_into().unwrap_or([0; 8])))
+        .collect()
+}
+
+/// A corpus of plain numbers for the numeric targets.
+fn number_corpus(values: &[f64]) -> Vec<u8> {
+    values.iter().flat_map(|v| v.to_le_bytes()).collect()
+}
+
+#[test]
+fn fuzz_occupancy_insert() {
+    let corpus = number_corpus(&[0.0, 0.0, 1.5, 1.0, 0.5, 0.2, -0.3, 2.0, 0.1, 0.01, 5.0, 1.0]);
+    fuzz("occupancy", &[&corpus], |b| {
+        let v = floats(b);
+        let Some((settings, rest)) = v.split_first() else {
+            return;
+        };
+        let Ok(mut map) = OccupancyMap::new(OccupancySettings {
+            resolution: settings.abs().clamp(0.005, 10.0),
+            max_range: (*settings > 1.0).then_some(*settings),
+            ..OccupancySettings::default()
+        }) else {
+            return;
+        };
+        let pts: Vec<Point3<f64>> = rest
+            .chunks_exact(3)
+            .map(|c| Point3::new(c[0], c[1], c[2]))
+            .collect();
+        let Some((origin, cloud)) = pts.split_first() else {
+            return;
+        };
+        let _ = map.insert_cloud(origin, cloud, 0.0);
+        let _ = map.insert_cloud(origin, cloud, f64::NAN);
+    });
+}
+
+#[test]
+fn fuzz_heatmaps() {
+    let corpus = number_corpus(&[3.0, 4.0, 1.5, 0.9, 2.0, 1e3, 0.5]);
+    fuzz("heatmaps", &[&corpus], |b| {
+        let v = floats(b);
+        if v.len() < 4 {
+            return;
+        }
+        let Ok(mut h) = Heatmaps::zeros(17, 12, 9) else {
+            return;
+        };
+        for (k, w) in v.chunks(4).enumerate() {
+            if w.len() == 4 {
+                let _ = h.splat_gaussian(k % 17, Point2::new(w[0], w[1]), w[2], w[3]);
+            }
+        }
+        let crop = CropTransform::identity();
+        let _ = decode_heatmaps(&h, &crop, &DecodeSettings::default());
+        let _ = Heatmaps::zeros(17, v[0].abs() as usize, v[1].abs() as usize);
+    });
+}
+
+#[test]
+fn fuzz_motion_and_problem() {
+    let robot = Robot::jaka_zu7().expect("the JAKA loads");
+    let world = CollisionWorld::new(robot, 0.01).expect("a world");
+    let corpus = number_corpus(&[0.0, 0.3, -0.2, 0.5, 0.1, 0.0, 0.2, 0.1, 0.4, -0.5, 0.3, 0.2]);
+    fuzz("motion", &[&corpus], |b| {
+        let v = floats(b);
+        if v.len() < 12 {
+            return;
+        }
+        let (a, q) = (&v[..6], &v[6..12]);
+        let _ = world.is_valid(a);
+        let _ = hct_plan::CertifiedMotion::new(&world).is_valid_motion(a, q);
+        let problem = hct_plan::Problem {
+            bounds: a
+                .iter()
+                .zip(q)
+                .map(|(x, y)| (x.min(*y), x.max(*y)))
+                .collect(),
+            start: a.to_vec(),
+            goals: vec![q.to_vec()],
+        };
+        let _ = problem.validate();
+    });
+}

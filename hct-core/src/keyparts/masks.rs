@@ -248,16 +248,21 @@ pub(crate) mod tests {
         }
     }
 
-    #[test]
-    fn prior_replaces_only_unfused_low_confidence_keypoints() {
-        use crate::keypoints::heatmap::Keypoint2D;
-        let cam = Camera::look_at(
+    /// A camera at `x = 3`, 1 m up, looking along `−x`.
+    fn camera_at_x3() -> Camera {
+        Camera::look_at(
             hct_geom::camera::Intrinsics::default(),
             Point3::new(3.0, 0.0, 1.0),
             Point3::new(0.0, 0.0, 1.0),
             nalgebra::Vector3::z(),
         )
-        .unwrap();
+        .unwrap()
+    }
+
+    #[test]
+    fn prior_replaces_only_unfused_low_confidence_keypoints() {
+        use crate::keypoints::heatmap::Keypoint2D;
+        let cam = camera_at_x3();
         let mut pts = [Keypoint2D {
             pixel: Point2::new(5.0, 5.0),
             confidence: 0.02,
@@ -293,13 +298,7 @@ pub(crate) mod tests {
     #[test]
     fn behind_the_camera_keeps_the_detection_and_end_on_is_a_square() {
         use crate::keypoints::heatmap::Keypoint2D;
-        let cam = Camera::look_at(
-            hct_geom::camera::Intrinsics::default(),
-            Point3::new(3.0, 0.0, 1.0),
-            Point3::new(0.0, 0.0, 1.0),
-            nalgebra::Vector3::z(),
-        )
-        .unwrap();
+        let cam = camera_at_x3();
         let det = Detections2D::new(
             [Keypoint2D {
                 pixel: Point2::new(5.0, 7.0),

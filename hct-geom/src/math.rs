@@ -6,7 +6,8 @@
 pub fn floor_i64(x: f64) -> i64 {
     let t = x as i64;
     if (t as f64) > x {
-        t - 1
+        // Saturating: below i64::MIN, `t` is i64::MIN already (found by the fuzz target).
+        t.saturating_sub(1)
     } else {
         t
     }
@@ -17,7 +18,7 @@ pub fn floor_i64(x: f64) -> i64 {
 pub fn ceil_i64(x: f64) -> i64 {
     let t = x as i64;
     if (t as f64) < x {
-        t + 1
+        t.saturating_add(1)
     } else {
         t
     }
@@ -38,6 +39,18 @@ pub fn floor_bounded(x: f64) -> i64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Found by the fuzz target (`proptests/tests/fuzz.rs`, a trapezoid corner at -9e18 px
+    /// in `LabelImage::draw`): below `i64::MIN` the correction overflowed.
+    #[test]
+    fn floor_and_ceil_saturate_far_outside_i64() {
+        assert_eq!(floor_i64(-1e19), i64::MIN);
+        assert_eq!(floor_i64(f64::NEG_INFINITY), i64::MIN);
+        assert_eq!(ceil_i64(1e19), i64::MAX);
+        assert_eq!(ceil_i64(f64::INFINITY), i64::MAX);
+        assert_eq!(floor_i64(f64::NAN), 0);
+        assert_eq!((floor_i64(-2.5), ceil_i64(-2.5)), (-3, -2));
+    }
 
     #[test]
     fn bounded_floor_matches_libm() {

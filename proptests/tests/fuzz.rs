@@ -334,3 +334,98 @@ fn fuzz_motion_and_problem() {
         let _ = problem.validate();
     });
 }
+
+/// Sensor data: a depth image of arbitrary f32 bit patterns (NaN, ±inf, negatives, zeros,
+/// subnormals) and arbitrary detections through the keypoint estimator (Eq. 5–10) and the
+/// whole keypart stage (`sense_body`: masks, labels, clouds, the tree, the refinement).
+#[test]
+fn fuzz_estimator_and_sense_body() {
+    use hct_core::body::{BodyModel, BodyState, Keypoint};
+    use hct_core::camera::{Camera, Intrinsics};
+    use hct_core::depth::{DepthImage, DiscMedian};
+    use hct_core::fusion::ConfidenceWeightedFusion;
+    use hct_core::heatmap::{Detections2D, Keypoint2D};
+    use hct_core::pipeline::{CameraView, KeypointEstimator};
+    use hct_core::presence::PresenceSettings;
+    use hct_core::tree::sense::{sense_body, BodySettings};
+    let (w, h) = (32u32, 24u32);
+    let k = Intrinsics::new(30.0, 30.0, 15.5, 11.5, w, h).expect("intrinsics");
+    let camera = Camera::look_at(
+        k,
+        Point3::new(3.0, 0.0, 1.2),
+        Point3::new(0.0, 0.0, 1.0),
+        nalgebra::Vector3::z(),
+    )
+    .expect("camera");
+    let model = BodyModel::default();
+    // A person-sized blob at 3 m in the middle of the image, 2D keypoints spread over it.
+    let mut corpus = Vec::new();
+    for y in 0..h {
+        for x in 0..w {
+            let near = (8..24).contains(&x) && (2..22).contains(&y);
+            corpus.extend_from_slice(&(if near { 3.0f32 } else { 6.0 }).to_le_bytes());
+        }
+    }
+    for j in 0..17u32 {
+        for v in [8.0 + f64::from(j), 3.0 + f64::from(j), 0.8] {
+            corpus.extend_from_slice(&v.to_le_bytes());
+        }
+    }
+    fuzz("sense", &[&corpus], |b| {
+        let n = (w * h) as usize;
+        if b.len() < 4 * n + 17 * 24 {
+            return;
+        }
+        let depth: Vec<f32> = b[..4 * n]
+            .chunks_exact(4)
+            .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+            .collect();
+        let Ok(depth) = DepthImage::new(w, h, depth) else {
+            return;
+        };
+        let v = floats(&b[4 * n..]);
+        let points: [Keypoint2D; Keypoint::COUNT] = std::array::from_fn(|j| Keypoint2D {
+            pixel: Point2::new(v[3 * j], v[3 * j + 1]),
+            confidence: v[3 * j + 2],
+        });
+        let Ok(detections) = Detections2D::new(points) else {
+            return;
+        };
+        let Ok(sampler) = DiscMedian::new(2.0) else {
+            return;
+        };
+        let Ok(mut estimator) = KeypointEstimator::new(
+            1,
+            PresenceSettings::default(),
+            sampler,
+            ConfidenceWeightedFusion,
+        ) else {
+            return;
+        };
+        let views = [CameraView {
+            camera: &camera,
+            depth: &depth,
+            detections: &detections,
+        }];
+        let mut previous = BodyState::default();
+        // Enough frames for Eq. 5's window (5 confidences) to call keypoints present.
+        for _ in 0..6 {
+            let Ok(frame) = estimator.estimate(&views) else {
+                return;
+            };
+            if let Ok(body) = sense_body(
+                &model,
+                &views,
+                &frame,
+                &sampler,
+                &[],
+                &previous,
+                &BodySettings::default(),
+            ) {
+                if let Some(est) = body.estimate {
+                    previous = est.state;
+                }
+            }
+        }
+    });
+}

@@ -34,7 +34,7 @@ use hct_plan::{
 };
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
-use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::Vector3;
 
 use crate::experiment::{
     decide_gaze, initial_belief, quantile, scheduler_for, Perception, TrialError, TrialOptions,
@@ -169,12 +169,8 @@ pub fn cell_world(cell: &Cell) -> Result<CollisionWorld, TrialError> {
     let inv = cell.robot_base().inverse();
     let mut obstacles = Vec::new();
     for b in &cell.scene().cell.boxes {
-        let pose = Isometry3::from_parts(
-            Translation3::new(b.center[0], b.center[1], b.center[2]),
-            UnitQuaternion::from_axis_angle(&Vector3::z_axis(), b.yaw.to_radians()),
-        );
         obstacles.push(Obstacle::Box {
-            pose: inv * pose,
+            pose: inv * b.pose(),
             half: Vector3::new(b.half[0], b.half[1], b.half[2]),
         });
     }

@@ -19,7 +19,7 @@ use hct_geom::shape::Capsule;
 use crate::error::{Result, SimError};
 use crate::person::{human_shapes, Motion};
 use crate::render::{render, Surface, World};
-use crate::scene::Scene;
+use crate::scene::{BoxSpec, Scene};
 use hct_geom::shape::Solid;
 
 /// How a keypoint appears to one camera.
@@ -161,18 +161,7 @@ impl Cell {
                 ..Default::default()
             });
         }
-        let furniture = scene
-            .cell
-            .boxes
-            .iter()
-            .map(|b| Solid::Cuboid {
-                pose: Isometry3::from_parts(
-                    Translation3::new(b.center[0], b.center[1], b.center[2]),
-                    UnitQuaternion::from_axis_angle(&Vector3::z_axis(), b.yaw.to_radians()),
-                ),
-                half: Vector3::new(b.half[0], b.half[1], b.half[2]),
-            })
-            .collect();
+        let furniture = scene.cell.boxes.iter().map(BoxSpec::solid).collect();
         let mut rng = SplitMix64::new(seed ^ 0x00C0_FFEE);
         let motion = Motion::from_spec_on_floor(
             &scene.person,

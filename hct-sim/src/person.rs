@@ -54,6 +54,23 @@ impl Key {
         state
     }
 
+    /// Sets this key's arm `upper` by [`reach_arm`] so that its wrist is at `wrist`.
+    fn reach_with(
+        &mut self,
+        model: &BodyModel,
+        upper: Keypart,
+        wrist: &Point3<f64>,
+        floor: f64,
+        height: f64,
+    ) -> Result<()> {
+        let mut state = self.state();
+        reach_arm(model, &mut state, upper, wrist, floor, height)?;
+        for part in [upper, arm_lower(upper)?] {
+            self.joints[part.index() - 1] = state.joint_angles[part.index() - 1];
+        }
+        Ok(())
+    }
+
     /// Each keypart's cylinder axis in the torso's frame ([`Keypart::index`] order; the
     /// torso's own is its `+z`).
     fn directions(&self) -> [Vector3<f64>; Keypart::COUNT] {
@@ -225,11 +242,7 @@ impl Motion {
                 } else {
                     Keypart::RightUpperArm
                 };
-                let mut state = key.state();
-                reach_arm(&model, &mut state, upper, &wrist, floor, height)?;
-                for part in [upper, arm_lower(upper)?] {
-                    key.joints[part.index() - 1] = state.joint_angles[part.index() - 1];
-                }
+                key.reach_with(&model, upper, &wrist, floor, height)?;
                 key.reach = Some(upper);
             }
             let mut state = key.state();
@@ -251,12 +264,8 @@ impl Motion {
                         .is_some_and(|k: &Key| k.reach == Some(upper))
                 };
                 if keys[i].reach != Some(upper) && (near(i.checked_sub(1)) || near(Some(i + 1))) {
-                    let mut state = keys[i].state();
                     let wrist = keys[i].wrists[side];
-                    reach_arm(&model, &mut state, upper, &wrist, floor, height)?;
-                    for part in [upper, arm_lower(upper)?] {
-                        keys[i].joints[part.index() - 1] = state.joint_angles[part.index() - 1];
-                    }
+                    keys[i].reach_with(&model, upper, &wrist, floor, height)?;
                 }
             }
         }

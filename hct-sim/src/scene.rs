@@ -158,6 +158,27 @@ pub struct BoxSpec {
     pub yaw: f64,
 }
 
+impl BoxSpec {
+    /// The box's pose in the world (its centre, turned by `yaw` about z).
+    pub fn pose(&self) -> nalgebra::Isometry3<f64> {
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(self.center[0], self.center[1], self.center[2]),
+            nalgebra::UnitQuaternion::from_axis_angle(
+                &nalgebra::Vector3::z_axis(),
+                self.yaw.to_radians(),
+            ),
+        )
+    }
+
+    /// The box as a solid of the world.
+    pub fn solid(&self) -> hct_geom::shape::Solid {
+        hct_geom::shape::Solid::Cuboid {
+            pose: self.pose(),
+            half: nalgebra::Vector3::new(self.half[0], self.half[1], self.half[2]),
+        }
+    }
+}
+
 /// The arm: description, base, and its pick-and-place cycle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -979,15 +1000,9 @@ impl Scene {
             if !inside(&cam.position) {
                 bad(format!("cameras[{i}].position"), room.clone())?;
             }
+            let at = nalgebra::Point3::from(cam.position);
             for (j, b) in c.boxes.iter().enumerate() {
-                let (sin, cos) = (-b.yaw.to_radians()).sin_cos();
-                let d = [
-                    cam.position[0] - b.center[0],
-                    cam.position[1] - b.center[1],
-                    cam.position[2] - b.center[2],
-                ];
-                let local = [cos * d[0] - sin * d[1], sin * d[0] + cos * d[1], d[2]];
-                if (0..3).all(|k| local[k].abs() < b.half[k]) {
+                if b.solid().signed_distance(&at) < 0.0 {
                     bad(
                         format!("cameras[{i}].position"),
                         format!("lies inside cell.boxes[{j}]"),

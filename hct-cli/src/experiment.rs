@@ -20,6 +20,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::stats::Sample;
 use hct_core::body::{BodyModel, BodyShapeEstimator, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
 use hct_core::pipeline::{
@@ -216,7 +217,8 @@ impl VisualSystem {
     }
 }
 
-/// Counts and error samples of one trial.
+/// Counts and error samples of one trial (or of several merged). The samples are
+/// [`Sample`]s: exact per-frame values within a trial, bounded memory however many frames.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct Metrics {
     /// Recognised present and present.
@@ -228,28 +230,28 @@ pub struct Metrics {
     /// Recognised absent but present.
     pub fn_: usize,
     /// Fused keypoint (Eq. 10) errors, mm.
-    pub lifted_mm: Vec<f64>,
+    pub lifted_mm: Sample,
     /// Tree keypoint errors, mm.
-    pub tree_mm: Vec<f64>,
+    pub tree_mm: Sample,
     /// Keypart axis angle errors, degrees.
-    pub axis_deg: Vec<f64>,
+    pub axis_deg: Sample,
     /// Per keypart: (TP + TN, N).
     pub per_part: [(usize, usize); Keypart::COUNT],
     /// Per keypart, its tree keypoint errors, mm.
-    pub part_tree_mm: [Vec<f64>; Keypart::COUNT],
+    pub part_tree_mm: [Sample; Keypart::COUNT],
     /// Per keypart, its axis errors, degrees.
-    pub part_axis_deg: [Vec<f64>; Keypart::COUNT],
+    pub part_axis_deg: [Sample; Keypart::COUNT],
     /// Separation error `d_est − d_true`, mm, one per frame with the true person within
     /// [`NEAR_ARM`] of the arm and an estimate ([`crate::safety`]).
-    pub separation_error_mm: Vec<f64>,
+    pub separation_error_mm: Sample,
     /// Frames with the true person within [`NEAR_ARM`] of the arm but no estimate (the
     /// estimate claims no person: an unbounded separation error).
     pub separation_missing: usize,
     /// Coverage of the true surface by the padded estimate, one per frame with the person in
     /// the workspace (0 where there is no estimate).
-    pub coverage: Vec<f64>,
+    pub coverage: Sample,
     /// The paddings of the recognised, present keyparts, mm.
-    pub padding_mm: Vec<f64>,
+    pub padding_mm: Sample,
 }
 
 /// The true separation below which a frame counts for the separation error, metres.
@@ -287,22 +289,21 @@ impl Metrics {
         self.tn += o.tn;
         self.fp += o.fp;
         self.fn_ += o.fn_;
-        self.lifted_mm.extend_from_slice(&o.lifted_mm);
-        self.tree_mm.extend_from_slice(&o.tree_mm);
-        self.axis_deg.extend_from_slice(&o.axis_deg);
+        self.lifted_mm.merge(&o.lifted_mm);
+        self.tree_mm.merge(&o.tree_mm);
+        self.axis_deg.merge(&o.axis_deg);
         for (a, b) in self.per_part.iter_mut().zip(&o.per_part) {
             a.0 += b.0;
             a.1 += b.1;
         }
         for j in 0..Keypart::COUNT {
-            self.part_tree_mm[j].extend_from_slice(&o.part_tree_mm[j]);
-            self.part_axis_deg[j].extend_from_slice(&o.part_axis_deg[j]);
+            self.part_tree_mm[j].merge(&o.part_tree_mm[j]);
+            self.part_axis_deg[j].merge(&o.part_axis_deg[j]);
         }
-        self.separation_error_mm
-            .extend_from_slice(&o.separation_error_mm);
+        self.separation_error_mm.merge(&o.separation_error_mm);
         self.separation_missing += o.separation_missing;
-        self.coverage.extend_from_slice(&o.coverage);
-        self.padding_mm.extend_from_slice(&o.padding_mm);
+        self.coverage.merge(&o.coverage);
+        self.padding_mm.merge(&o.padding_mm);
     }
 
     /// Fraction of near frames whose separation error exceeds `mm` (a frame without an
@@ -310,7 +311,7 @@ impl Metrics {
     pub fn separation_exceeding(&self, mm: f64) -> Option<f64> {
         let n = self.separation_error_mm.len() + self.separation_missing;
         (n > 0).then(|| {
-            let over = self.separation_error_mm.iter().filter(|e| **e > mm).count();
+            let over = self.separation_error_mm.count_above(mm) as usize;
             (over + self.separation_missing) as f64 / n as f64
         })
     }

@@ -9,6 +9,7 @@ pub mod avoid;
 pub mod experiment;
 pub mod report;
 pub mod safety;
+pub mod stats;
 
 pub use experiment::{
     run_trial, Metrics, Scheduler, SystemKind, TrialError, TrialOptions, TrialResult, VisualSystem,

@@ -37,7 +37,7 @@ use std::io::Write as _;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
-use hct_cli::experiment::{mean, quantile, run_trial, trial_seed, TrialOptions, VisualSystem};
+use hct_cli::experiment::{run_trial, trial_seed, TrialOptions, VisualSystem};
 use hct_cli::report::{self, fmt_opt, mean_sd, Summary};
 use hct_sim::scene::Scene;
 
@@ -270,10 +270,10 @@ fn run(short: bool) -> Result<(), String> {
                 fmt_opt(am, 4),
                 fmt_opt(asd, 4),
                 fmt_opt(m.recall(), 4),
-                fmt_opt(mean(&m.tree_mm), 1),
-                fmt_opt(quantile(&m.tree_mm, 0.95), 1),
-                fmt_opt(mean(&m.axis_deg), 1),
-                fmt_opt(quantile(&m.axis_deg, 0.95), 1),
+                fmt_opt(m.tree_mm.mean(), 1),
+                fmt_opt(m.tree_mm.quantile(0.95), 1),
+                fmt_opt(m.axis_deg.mean(), 1),
+                fmt_opt(m.axis_deg.quantile(0.95), 1),
             );
         }
     }

@@ -7,7 +7,8 @@ use std::path::Path;
 
 use hct_core::body::Keypart;
 
-use crate::experiment::{mean, quantile, Metrics, TrialResult};
+use crate::experiment::{mean, Metrics, TrialResult};
+use crate::stats::Sample;
 
 /// The paper's Table 2 (average accuracy): system, scenes 1–3, total.
 pub const PAPER_TABLE2: [(&str, [f64; 4]); 4] = [
@@ -203,12 +204,12 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
         s,
         "| scene | system | fused keypoints median / p95 / mean (mm) | tree keypoints median / p95 / mean (mm) | axis angle median / p95 / mean (°) |\n|---|---|---|---|---|"
     );
-    let three = |x: &[f64], d: usize| {
+    let three = |x: &Sample, d: usize| {
         format!(
             "{} / {} / {}",
-            fmt_opt(quantile(x, 0.5), d),
-            fmt_opt(quantile(x, 0.95), d),
-            fmt_opt(mean(x), d)
+            fmt_opt(x.quantile(0.5), d),
+            fmt_opt(x.quantile(0.95), d),
+            fmt_opt(x.mean(), d)
         )
     };
     for sc in &summary.scenes {
@@ -240,15 +241,15 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
                 s,
                 "| {sc} | {sy} | {} | {} / {} / {} / {} | {} | {} | {} / {} | {} |",
                 e.len() + m.separation_missing,
-                fmt_opt(quantile(e, 0.5), 0),
-                fmt_opt(quantile(e, 0.95), 0),
-                fmt_opt(quantile(e, 0.99), 0),
-                fmt_opt(quantile(e, 1.0), 0),
+                fmt_opt(e.quantile(0.5), 0),
+                fmt_opt(e.quantile(0.95), 0),
+                fmt_opt(e.quantile(0.99), 0),
+                fmt_opt(e.max(), 0),
                 fmt_opt(m.separation_exceeding(20.0), 3),
                 m.separation_missing,
-                fmt_opt(mean(&m.coverage), 4),
-                fmt_opt(quantile(&m.coverage, 0.01), 4),
-                fmt_opt(quantile(&m.padding_mm, 0.5), 0),
+                fmt_opt(m.coverage.mean(), 4),
+                fmt_opt(m.coverage.quantile(0.01), 4),
+                fmt_opt(m.padding_mm.quantile(0.5), 0),
             );
         }
     }
@@ -265,10 +266,10 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
             let _ = write!(
                 s,
                 " {} / {} mm, {} / {}° |",
-                fmt_opt(quantile(t, 0.5), 0),
-                fmt_opt(quantile(t, 0.95), 0),
-                fmt_opt(quantile(a, 0.5), 1),
-                fmt_opt(quantile(a, 0.95), 1)
+                fmt_opt(t.quantile(0.5), 0),
+                fmt_opt(t.quantile(0.95), 0),
+                fmt_opt(a.quantile(0.5), 1),
+                fmt_opt(a.quantile(0.95), 1)
             );
         }
         let _ = writeln!(s);

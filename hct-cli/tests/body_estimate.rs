@@ -5,7 +5,7 @@
 //! counting as above it), and cover at least 98 % of the true surface on average.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_cli::experiment::{quantile, run_trial, TrialOptions, VisualSystem};
+use hct_cli::experiment::{run_trial, TrialOptions, VisualSystem};
 use hct_sim::scene::Scene;
 
 #[test]
@@ -14,11 +14,14 @@ fn body_estimate_stays_within_its_targets_on_the_paper_scenes() {
         let sys = VisualSystem::multi_fixed(&scene);
         let r = run_trial(&scene, &sys, 1000, &TrialOptions::default(), &mut |_, _| {}).unwrap();
         let m = &r.metrics;
-        let tree = quantile(&m.tree_mm, 0.5).unwrap();
-        let fused = quantile(&m.lifted_mm, 0.5).unwrap();
-        let sep = quantile(&m.separation_error_mm, 0.99).unwrap_or(f64::NEG_INFINITY);
+        let tree = m.tree_mm.quantile(0.5).unwrap();
+        let fused = m.lifted_mm.quantile(0.5).unwrap();
+        let sep = m
+            .separation_error_mm
+            .quantile(0.99)
+            .unwrap_or(f64::NEG_INFINITY);
         let near = m.separation_error_mm.len() + m.separation_missing;
-        let coverage = m.coverage.iter().sum::<f64>() / m.coverage.len() as f64;
+        let coverage = m.coverage.mean().unwrap();
         eprintln!(
             "{}: tree p50 {tree:.1} mm (fused {fused:.1}), separation p99 {sep:.1} mm over {near} frames ({} without an estimate), coverage {coverage:.4}",
             scene.name, m.separation_missing
@@ -31,8 +34,8 @@ fn body_estimate_stays_within_its_targets_on_the_paper_scenes() {
             scene.name
         );
         let (t95, f95) = (
-            quantile(&m.tree_mm, 0.95).unwrap(),
-            quantile(&m.lifted_mm, 0.95).unwrap(),
+            m.tree_mm.quantile(0.95).unwrap(),
+            m.lifted_mm.quantile(0.95).unwrap(),
         );
         assert!(t95 <= f95, "{}: p95 tree {t95} vs fused {f95}", scene.name);
         assert!(sep <= 20.0, "{}: separation p99 {sep}", scene.name);
@@ -66,7 +69,7 @@ fn the_paper_options_turn_the_extensions_off() {
     // Same frames, same recognition windows; the geometry differs.
     assert_eq!(ours.frames, theirs.frames);
     assert_ne!(ours.metrics.tree_mm, theirs.metrics.tree_mm);
-    let q = |v: &[f64]| quantile(v, 0.5).unwrap();
+    let q = |v: &hct_cli::stats::Sample| v.quantile(0.5).unwrap();
     assert!(q(&ours.metrics.lifted_mm) < q(&theirs.metrics.lifted_mm));
 }
 

@@ -441,6 +441,22 @@ impl Robot {
                             format!("lower limit {lower} > upper {upper}"),
                         ));
                     }
+                    // A prismatic travel of 1e300 m (or a revolute range of 1e300 rad) let
+                    // planners sample states no pose can be computed at.
+                    if let Some(x) = [lower, upper]
+                        .into_iter()
+                        .find(|x| x.abs() > MAX_URDF_LENGTH)
+                    {
+                        let unit = if kind == JointKind::Prismatic {
+                            "m"
+                        } else {
+                            "rad"
+                        };
+                        return Err(parse_err(
+                            &what,
+                            format!("limit {x} {unit} exceeds {MAX_URDF_LENGTH} in magnitude"),
+                        ));
+                    }
                     JointLimits {
                         lower,
                         upper,
@@ -743,6 +759,29 @@ mod tests {
                 for p in col.hull_points().unwrap() {
                     assert!(cap.signed_distance(&p) <= 1e-12, "{}", link.name);
                 }
+            }
+        }
+    }
+
+    /// Issue 19: joint limits of 1e300 (m for a prismatic joint, rad for a revolute one) are
+    /// errors; 10 m of travel and ±2π are not.
+    #[test]
+    fn huge_joint_limits_are_errors() {
+        let joint = |kind: &str, lo: &str, hi: &str| {
+            format!(
+                "<robot><link name='a'/><link name='b'/>\
+                 <joint name='j' type='{kind}'><parent link='a'/><child link='b'/>\
+                 <axis xyz='0 0 1'/><limit lower='{lo}' upper='{hi}' effort='1' velocity='1'/>\
+                 </joint></robot>"
+            )
+        };
+        for kind in ["prismatic", "revolute"] {
+            assert!(Robot::from_urdf_str(&joint(kind, "-6.3", "10"), None).is_ok());
+            for (lo, hi) in [("-1e300", "0"), ("0", "1e300"), ("-2e4", "2e4")] {
+                let e = Robot::from_urdf_str(&joint(kind, lo, hi), None)
+                    .unwrap_err()
+                    .to_string();
+                assert!(e.contains("exceeds"), "{kind} {lo} {hi}: {e}");
             }
         }
     }

@@ -162,12 +162,21 @@ impl ModelDescription {
     /// an unreadable file, unknown keys, zero sizes or sides above [`MAX_INPUT_SIDE`], a
     /// non-finite mean, or a std below [`MIN_INPUT_STD`].
     pub fn load(path: &Path, models_dir: &Path) -> Result<ModelDescription> {
-        let file = |reason: String| OnnxError::File {
+        let text = std::fs::read_to_string(path).map_err(|e| OnnxError::File {
             path: path.display().to_string(),
+            reason: e.to_string(),
+        })?;
+        Self::from_toml_str(&text, &path.display().to_string(), models_dir)
+    }
+
+    /// Parses and checks a description's text as [`ModelDescription::load`] does; `origin`
+    /// names it in errors (a path, or `"<memory>"`).
+    pub fn from_toml_str(text: &str, origin: &str, models_dir: &Path) -> Result<ModelDescription> {
+        let file = |reason: String| OnnxError::File {
+            path: origin.to_string(),
             reason,
         };
-        let text = std::fs::read_to_string(path).map_err(|e| file(e.to_string()))?;
-        let mut d: ModelDescription = toml::from_str(&text).map_err(|e| file(e.to_string()))?;
+        let mut d: ModelDescription = toml::from_str(text).map_err(|e| file(e.to_string()))?;
         if d.input.width == 0 || d.input.height == 0 {
             return Err(file("input width and height must be > 0".into()));
         }
@@ -617,19 +626,43 @@ impl HeatmapModel for OnnxHeatmapModel {
 
 /// Decodes a PNG file (8-bit RGB or RGBA, or grey) into a [`ColorImage`].
 pub fn load_png(path: &Path) -> Result<ColorImage> {
-    let file_err = |reason: String| OnnxError::File {
+    let bytes = std::fs::read(path).map_err(|e| OnnxError::File {
         path: path.display().to_string(),
+        reason: e.to_string(),
+    })?;
+    decode_png(&bytes, &path.display().to_string())
+}
+
+/// Decodes PNG bytes as [`load_png`] does (`origin` names them in errors). The decoder's
+/// default limits bound what a hostile header can make it allocate (64 MiB).
+pub fn decode_png(bytes: &[u8], origin: &str) -> Result<ColorImage> {
+    let file_err = |reason: String| OnnxError::File {
+        path: origin.to_string(),
         reason,
     };
-    let f = std::fs::File::open(path).map_err(|e| file_err(e.to_string()))?;
-    let mut decoder = png::Decoder::new(std::io::BufReader::new(f));
+    let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = decoder.read_info().map_err(|e| file_err(e.to_string()))?;
     let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
     let info = reader
         .next_frame(&mut buf)
         .map_err(|e| file_err(e.to_string()))?;
-    let px = (info.width * info.height) as usize;
+    let px = info.width as usize * info.height as usize;
+    let need = px
+        * match info.color_type {
+            png::ColorType::Rgb => 3,
+            png::ColorType::Rgba => 4,
+            png::ColorType::GrayscaleAlpha => 2,
+            _ => 1,
+        };
+    if buf.len() < need {
+        return Err(file_err(format!(
+            "decoded {} bytes for a {}×{} image that needs {need}",
+            buf.len(),
+            info.width,
+            info.height
+        )));
+    }
     let rgb: Vec<u8> = match info.color_type {
         png::ColorType::Rgb => buf[..3 * px].to_vec(),
         png::ColorType::Rgba => buf[..4 * px]

@@ -429,3 +429,252 @@ fn fuzz_estimator_and_sense_body() {
         }
     });
 }
+
+/// A model description (the shipped HRNet's) and PNG bytes through hct-onnx's parsers: the
+/// description's checks (W8) and the image decoder every real frame goes through.
+#[test]
+fn fuzz_onnx_description_and_png() {
+    const DESC: &str = include_str!("../../hct-onnx/models/hrnet_w32_shaped.toml");
+    const BLAZE: &str = include_str!("../../hct-onnx/models/blazepose_full.toml");
+    let dir = std::path::Path::new("/models");
+    fuzz(
+        "onnx-description",
+        &[DESC.as_bytes(), BLAZE.as_bytes()],
+        |b| {
+            let Ok(text) = std::str::from_utf8(b) else {
+                return;
+            };
+            if let Ok(d) = hct_onnx::ModelDescription::from_toml_str(text, "<fuzz>", dir) {
+                // What an accepted description promises the input filler.
+                assert!(d.input.width > 0 && d.input.width <= hct_onnx::MAX_INPUT_SIDE);
+                assert!(d.input.height > 0 && d.input.height <= hct_onnx::MAX_INPUT_SIDE);
+                assert!(d.input.std.iter().all(|s| *s >= hct_onnx::MIN_INPUT_STD));
+                assert!(d.input.mean.iter().all(|m| m.is_finite()));
+            }
+        },
+    );
+    // Small RGB and grey PNGs (written here: stored deflate blocks, CRC-32, Adler-32).
+    let png = png_bytes(3, 2, 2, &(0..18).map(|i| i as u8 * 13).collect::<Vec<_>>());
+    let grey = png_bytes(2, 2, 0, &[0, 90, 180, 255]);
+    assert!(hct_onnx::decode_png(&png, "corpus").is_ok());
+    assert!(hct_onnx::decode_png(&grey, "corpus").is_ok());
+    fuzz("png", &[&png, &grey], |b| {
+        if let Ok(decoded) = hct_onnx::decode_png(b, "<fuzz>") {
+            assert_eq!(
+                decoded.data().len(),
+                3 * decoded.width() as usize * decoded.height() as usize
+            );
+        }
+    });
+}
+
+/// A PNG of 8-bit pixels (`colour` 2: RGB, 0: grey), uncompressed (stored deflate).
+fn png_bytes(w: u32, h: u32, colour: u8, pixels: &[u8]) -> Vec<u8> {
+    fn crc32(bytes: &[u8]) -> u32 {
+        let mut c = 0xFFFF_FFFFu32;
+        for b in bytes {
+            c ^= u32::from(*b);
+            for _ in 0..8 {
+                c = if c & 1 == 1 {
+                    0xEDB8_8320 ^ (c >> 1)
+                } else {
+                    c >> 1
+                };
+            }
+        }
+        !c
+    }
+    fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
+        out.extend_from_slice(&(data.len() as u32).to_be_bytes());
+        let mut body = kind.to_vec();
+        body.extend_from_slice(data);
+        out.extend_from_slice(&body);
+        out.extend_from_slice(&crc32(&body).to_be_bytes());
+    }
+    let channels = if colour == 2 { 3 } else { 1 };
+    let row = (w as usize) * channels;
+    let mut raw = Vec::new();
+    for y in 0..h as usize {
+        raw.push(0); // filter: none
+        raw.extend_from_slice(&pixels[y * row..(y + 1) * row]);
+    }
+    let (mut a, mut b) = (1u32, 0u32);
+    for x in &raw {
+        a = (a + u32::from(*x)) % 65521;
+        b = (b + a) % 65521;
+    }
+    let mut z = vec![0x78, 0x01, 1];
+    z.extend_from_slice(&(raw.len() as u16).to_le_bytes());
+    z.extend_from_slice(&(!(raw.len() as u16)).to_le_bytes());
+    z.extend_from_slice(&raw);
+    z.extend_from_slice(&((b << 16) | a).to_be_bytes());
+    let mut out = vec![0x89, b'P', b'N', b'G', 0x0D, 0x0A, 0x1A, 0x0A];
+    let mut ihdr = Vec::new();
+    ihdr.extend_from_slice(&w.to_be_bytes());
+    ihdr.extend_from_slice(&h.to_be_bytes());
+    ihdr.extend_from_slice(&[8, colour, 0, 0, 0]);
+    chunk(&mut out, b"IHDR", &ihdr);
+    chunk(&mut out, b"IDAT", &z);
+    chunk(&mut out, b"IEND", &[]);
+    out
+}
+
+/// The gaze decision (the receding horizon behind the command QP, and the greedy one) on
+/// arbitrary mount states, times, periods, belief observations and arm envelopes.
+#[test]
+fn fuzz_gaze_decision() {
+    use hct_core::body::Keypart;
+    use hct_core::mount::PanTiltState;
+    use hct_core::shape::Capsule;
+    use hct_gaze::risk::StaticArm;
+    use hct_gaze::scenario::Scenario;
+    use hct_gaze::scheduler::{
+        GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon,
+    };
+    use hct_gaze::smooth::{SmoothSettings, Smoothed};
+    let base = Scenario::new(1.3, &[Keypart::LeftLowerArm], 0.5).expect("a scenario");
+    let model_pose = hct_core::body::BodyModel::default()
+        .forward_kinematics(&hct_core::body::BodyState::default())
+        .expect("the default pose");
+    let corpus = number_corpus(&[
+        0.1, 0.2, 0.0, 0.0, -0.3, 0.1, 0.0, 0.0, 0.5, 0.1, 1.0, 0.0, 1.0, 1.2, 0.0, 0.8, 0.05, 0.3,
+        0.2, 1.1, 0.04,
+    ]);
+    let decided = std::sync::atomic::AtomicU64::new(0);
+    fuzz("gaze", &[&corpus], |b| {
+        let v = floats(b);
+        if v.len() < 21 {
+            return;
+        }
+        let mut sc = base.clone();
+        for c in 0..2 {
+            let o = 1 + 4 * c;
+            sc.states[c] = PanTiltState {
+                pan: v[o],
+                tilt: v[o + 1],
+                pan_rate: v[o + 2],
+                tilt_rate: v[o + 3],
+            };
+        }
+        // One keypart observed where the bytes say (the rest where they were).
+        let mut cylinders = model_pose.cylinders;
+        let part = (v[9].abs() as usize) % Keypart::COUNT;
+        let c = &mut cylinders[part];
+        c.base = nalgebra::Point3::new(v[10], v[11], v[12]);
+        if let Some(axis) =
+            nalgebra::Unit::try_new(nalgebra::Vector3::new(v[13], v[14], 1.0), 1e-12)
+        {
+            c.axis = axis;
+        }
+        c.length = v[15];
+        c.radius = v[16];
+        let mut seen = [false; Keypart::COUNT];
+        seen[part] = true;
+        let _ = sc.belief.update(v[0], Some(&cylinders), &seen);
+        let arm = StaticArm(vec![Capsule {
+            a: nalgebra::Point3::new(v[17], v[18], v[19]),
+            b: nalgebra::Point3::new(0.0, 0.0, 1.0),
+            radius: v[20],
+        }]);
+        let input = GazeInput {
+            time: v[0],
+            dt: v[1],
+            mounts: &sc.mounts,
+            states: &sc.states,
+            intrinsics: &sc.intrinsics,
+            belief: &sc.belief,
+            arm: &arm,
+        };
+        let settings = HorizonSettings {
+            horizon: 1 + (v[2].abs() as usize) % 3,
+            ..HorizonSettings::default()
+        };
+        let Ok(rh) = RecedingHorizon::new(settings) else {
+            return;
+        };
+        let mut smoothed = Smoothed::new(rh, SmoothSettings::default());
+        if let Ok(d) = smoothed.decide(&input) {
+            decided.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+            // An answer holds or commands a finite target within the mounts' limits.
+            for (m, cmd) in sc.mounts.iter().zip(&d.commands) {
+                if let Some((p, t)) = cmd {
+                    let l = m.limits();
+                    assert!(p.is_finite() && t.is_finite(), "{cmd:?}");
+                    assert!(*p >= l.pan.0 - 1e-9 && *p <= l.pan.1 + 1e-9, "{cmd:?}");
+                    assert!(*t >= l.tilt.0 - 1e-9 && *t <= l.tilt.1 + 1e-9, "{cmd:?}");
+                }
+            }
+        }
+        if let Ok(mut greedy) = GreedyGaze::new(HorizonSettings::default()) {
+            let _ = greedy.decide(&input);
+        }
+    });
+    // The mutants reach the scheduler, not only its input checks.
+    let decided = decided.into_inner();
+    eprintln!("gaze: {decided} of {} executions decided", iterations() + 1);
+    assert!(decided > iterations() / 100, "{decided}");
+}
+
+/// Collision-world queries (validity, clearance, contacts) of the capsule world and the
+/// exact mesh world, with arbitrary obstacles of each kind and arbitrary joint values.
+#[test]
+fn fuzz_collision_queries() {
+    use hct_plan::Obstacle;
+    let robot = Robot::jaka_zu7().expect("the JAKA loads");
+    let world = CollisionWorld::new(robot.clone(), 0.01).expect("a world");
+    let meshes = std::sync::Arc::new(hct_plan::mesh::MeshModel::new(&robot).expect("meshes"));
+    let corpus = number_corpus(&[
+        0.0, 0.6, 0.0, 0.5, 0.1, 0.2, 0.3, 0.6, 0.2, 0.05, 0.3, 0.1, 0.0, 0.3, -0.4, 0.8, 0.1, 0.0,
+        0.2, 0.1,
+    ]);
+    let answered = std::sync::atomic::AtomicU64::new(0);
+    fuzz("collision", &[&corpus], |b| {
+        let v = floats(b);
+        if v.len() < 20 {
+            return;
+        }
+        let p = |i: usize| Point3::new(v[i], v[i + 1], v[i + 2]);
+        let pose = |i: usize| {
+            nalgebra::Isometry3::new(
+                nalgebra::Vector3::new(v[i], v[i + 1], v[i + 2]),
+                nalgebra::Vector3::new(v[i + 3], 0.0, v[i + 4]),
+            )
+        };
+        let obstacle = match (v[0].abs() as usize) % 4 {
+            0 => Obstacle::Sphere {
+                centre: p(1),
+                radius: v[4],
+            },
+            1 => Obstacle::Capsule(hct_core::shape::Capsule {
+                a: p(1),
+                b: p(4),
+                radius: v[7],
+            }),
+            2 => Obstacle::Box {
+                pose: pose(1),
+                half: nalgebra::Vector3::new(v[6], v[7], v[8]),
+            },
+            _ => Obstacle::Cylinder {
+                pose: pose(1),
+                radius: v[6],
+                half_length: v[7],
+            },
+        };
+        let q = &v[12..18];
+        let mut w = world.clone();
+        if w.add_obstacle(obstacle).is_ok() {
+            let _ = w.allow_contact("Link_6", (v[18].abs() as usize) % 2);
+        }
+        for w in [w.clone(), meshes.exact(&w)] {
+            let _ = w.is_valid(q);
+            let _ = w.contacts(q);
+            if let Ok(c) = w.clearance(q) {
+                answered.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                assert!(!c.is_nan(), "clearance NaN at {q:?}");
+            }
+        }
+    });
+    let answered = answered.into_inner();
+    eprintln!("collision: {answered} clearances answered");
+    assert!(answered > iterations() / 100, "{answered}");
+}

@@ -53,8 +53,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         }
         println!(
             "{} {}: success {} contact {} least separation {:.3} m, nominal {:.2} s, \
-             completed {:?}, lost {:.2} s, replans {}, ee path {:.2} m, cycle {:.1}/{:.1} ms \
-             (p50/p99), {:.1} s",
+             completed {:?}, lost {:.2} s, replans {}, ee path {:.2} m, limits {:.2?} \
+             (velocity, acceleration, jerk), cycle {:.1}/{:.1} ms (p50/p99), {:.1} s",
             r.system,
             r.phase,
             r.success,
@@ -65,6 +65,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             r.time_lost_s,
             r.replans,
             r.ee_path_m,
+            r.limit_ratio,
             r.cycle_ms_p50,
             r.cycle_ms_p99,
             t.elapsed().as_secs_f64()

@@ -27,6 +27,7 @@ use hct_core::pipeline::{
     sense_body_with, BodySettings, BodyWorkspace, CameraView, HeatmapDetector, KeypointDetector,
     KeypointEstimator,
 };
+use hct_core::pointing::{PointingTracker, StaticScene};
 use hct_core::tree::uncertainty::PaddingEstimator;
 use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
@@ -65,6 +66,10 @@ pub struct TrialOptions {
     /// clouds ([`hct_core::cloud::BackgroundBox`]); `false` keeps them, as the paper does
     /// (`hct --no-background`).
     pub background: bool,
+    /// Refine each active camera's pointing against the cell's static geometry (the room,
+    /// the scene's boxes) every frame ([`hct_core::pointing::PointingTracker`]); `false`
+    /// trusts the encoders, as the paper does (`hct --no-pointing`).
+    pub pointing: bool,
     /// The avoidance loop only: give the controller the simulator's TRUE keypart cylinders,
     /// padded by the body-shape margins ([`crate::avoid::true_person_estimate`]), instead of
     /// the estimate (perception and gaze still run) — the loop's ceiling with a perfect
@@ -81,6 +86,7 @@ impl Default for TrialOptions {
             person_model: true,
             refine: true,
             background: true,
+            pointing: true,
             true_person: false,
         }
     }
@@ -325,21 +331,7 @@ pub fn trial_seed(seed: u64, trial: u64) -> u64 {
     hct_core::rng::SplitMix64::new(mixed).next_u64()
 }
 
-/// Mean of a sample (`None` if empty).
-pub fn mean(x: &[f64]) -> Option<f64> {
-    (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
-}
-
-/// The `q`-quantile (nearest rank) of a sample (`None` if empty).
-pub fn quantile(x: &[f64], q: f64) -> Option<f64> {
-    if x.is_empty() {
-        return None;
-    }
-    let mut v = x.to_vec();
-    v.sort_by(f64::total_cmp);
-    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
-    Some(v[i])
-}
+pub use crate::stats::{mean, quantile};
 
 /// What one trial produced.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -389,6 +381,11 @@ pub struct Perception {
     /// The last estimate a frame gave, and its time: a frame that gives none reports it
     /// held ([`PaddingEstimator::hold`]).
     pub last: Option<(f64, hct_core::tree::TreeEstimate)>,
+    /// The pointing refiner over the cell's static geometry and which cameras it refines
+    /// (`None`: the encoders are trusted).
+    pub pointing: Option<(PointingTracker, Vec<bool>)>,
+    /// Per camera, the last refinement's outcome (`None`: not refined this frame).
+    pub pointing_fixes: Vec<Option<hct_core::pointing::PointingFix>>,
 }
 
 /// What [`Perception::step`] produced for one frame.
@@ -431,6 +428,22 @@ impl Perception {
             },
             padding: PaddingEstimator::new(Default::default())?,
             last: None,
+            pointing: if options.pointing {
+                let statics = StaticScene {
+                    room: Some((
+                        nalgebra::Point3::from(scene.cell.room_min),
+                        nalgebra::Point3::from(scene.cell.room_max),
+                    )),
+                    boxes: background_boxes(scene),
+                };
+                Some((
+                    PointingTracker::new(statics, Default::default())?,
+                    scene.cameras.iter().map(|c| !c.fixed).collect(),
+                ))
+            } else {
+                None
+            },
+            pointing_fixes: Vec::new(),
         })
     }
 
@@ -450,16 +463,7 @@ impl Perception {
             max: nalgebra::Point3::new(hi[0], hi[1], hi[2]),
         };
         if options.background {
-            settings.preprocess.background = scene
-                .cell
-                .boxes
-                .iter()
-                .map(|b| hct_core::cloud::BackgroundBox {
-                    center: nalgebra::Point3::new(b.center[0], b.center[1], b.center[2]),
-                    half: nalgebra::Vector3::new(b.half[0], b.half[1], b.half[2]),
-                    yaw: b.yaw.to_radians(),
-                })
-                .collect();
+            settings.preprocess.background = background_boxes(scene);
         }
         settings
     }
@@ -476,12 +480,30 @@ impl Perception {
             .map(|i| self.detector.detect(i, &frame.frames[i]))
             .collect::<Result<Vec<_>, _>>()?;
         let detector_seconds = t0.elapsed().as_secs_f64();
+        // Active cameras: the pointing the static cell shows, not only the encoders'.
+        self.pointing_fixes = match &mut self.pointing {
+            Some((tracker, active)) => frame
+                .frames
+                .iter()
+                .enumerate()
+                .map(|(i, f)| {
+                    active
+                        .get(i)
+                        .copied()
+                        .unwrap_or(false)
+                        .then(|| tracker.camera(i, &f.camera, &f.depth))
+                        .transpose()
+                })
+                .collect::<Result<Vec<_>, _>>()?,
+            None => vec![None; frame.frames.len()],
+        };
         let views: Vec<CameraView<'_>> = frame
             .frames
             .iter()
             .zip(&detections)
-            .map(|(f, d)| CameraView {
-                camera: &f.camera,
+            .zip(&self.pointing_fixes)
+            .map(|((f, d), fix)| CameraView {
+                camera: fix.as_ref().map_or(&f.camera, |x| &x.camera),
                 depth: &f.depth,
                 detections: d,
             })
@@ -526,6 +548,20 @@ impl Perception {
             detector_seconds,
         })
     }
+}
+
+/// The scene's static boxes (the table, the pedestal) as hct-core's background boxes.
+pub fn background_boxes(scene: &Scene) -> Vec<hct_core::cloud::BackgroundBox> {
+    scene
+        .cell
+        .boxes
+        .iter()
+        .map(|b| hct_core::cloud::BackgroundBox {
+            center: nalgebra::Point3::new(b.center[0], b.center[1], b.center[2]),
+            half: nalgebra::Vector3::new(b.half[0], b.half[1], b.half[2]),
+            yaw: b.yaw.to_radians(),
+        })
+        .collect()
 }
 
 /// The human belief a trial starts from: centred in the scene's workspace at 1 m height

@@ -3,7 +3,8 @@
 //! ```text
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
 //!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift]
-//!     [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--quiet]
+//!     [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing]
+//!     [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
@@ -18,12 +19,14 @@
 //! `--paper-lift` wins); `--fixed-model` fits the 1.75 m default body instead of the
 //! person's estimated one; `--no-refine` keeps the hierarchical estimate without the joint
 //! 24-DOF refinement. `--no-background` keeps the points on the scene's static boxes in
-//! the keypart clouds (and no longer stands up a leg estimated through one).
+//! the keypart clouds (and no longer stands up a leg estimated through one). `--no-pointing`
+//! trusts an active camera's encoders instead of refining its pointing against the room and
+//! the scene's boxes every frame.
 //! `hct recognise …` is the same run.
 //!
 //! ```text
 //! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
-//!     [--lift-floor C] [--true-person] [--out DIR] [--quiet]
+//!     [--lift-floor C] [--true-person] [--no-pointing] [--out DIR] [--quiet]
 //! ```
 //!
 //! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded
@@ -80,7 +83,7 @@ macro_rules! say {
 const USAGE: &str =
     "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
-[--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--quiet]";
+[--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing] [--quiet]";
 
 /// `--out`'s directory; an empty one is an error (`--out ''` wrote into the current
 /// directory).
@@ -154,6 +157,7 @@ fn parse() -> Result<Args, String> {
             "--fixed-model" => a.options.person_model = false,
             "--no-refine" => a.options.refine = false,
             "--no-background" => a.options.background = false,
+            "--no-pointing" => a.options.pointing = false,
             "-h" | "--help" => {
                 say!("{USAGE}");
                 std::process::exit(0);
@@ -285,7 +289,7 @@ fn run(short: bool) -> Result<(), String> {
 
 const AVOID_USAGE: &str = "usage: hct avoid [--system {single,multi}-{fixed,active,greedy}]... \
 [--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] \
-[--true-person] [--out DIR] [--quiet]";
+[--true-person] [--no-pointing] [--out DIR] [--quiet]";
 
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
@@ -324,6 +328,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
             }
             "--lift-floor" => options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
             "--true-person" => options.true_person = true,
+            "--no-pointing" => options.pointing = false,
             "--out" => out = out_dir(&value("--out")?)?,
             "--quiet" => quiet = true,
             "-h" | "--help" => {

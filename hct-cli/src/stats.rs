@@ -13,6 +13,22 @@ use std::collections::BTreeMap;
 use serde::ser::SerializeMap;
 use serde::{Serialize, Serializer};
 
+/// Mean of a sample (`None` if empty).
+pub fn mean(x: &[f64]) -> Option<f64> {
+    (!x.is_empty()).then(|| x.iter().sum::<f64>() / x.len() as f64)
+}
+
+/// The `q`-quantile (nearest rank) of a sample (`None` if empty).
+pub fn quantile(x: &[f64], q: f64) -> Option<f64> {
+    if x.is_empty() {
+        return None;
+    }
+    let mut v = x.to_vec();
+    v.sort_by(f64::total_cmp);
+    let i = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len()) - 1;
+    Some(v[i])
+}
+
 /// Histogram buckets per factor of two: bucket width 2^(1/SUB).
 const SUB: f64 = 128.0;
 /// Magnitudes below 2^MIN_EXP fall into the zero bucket.
@@ -184,7 +200,7 @@ impl Sample {
             return None;
         }
         if let Some(v) = self.values() {
-            return crate::experiment::quantile(v, q);
+            return quantile(v, q);
         }
         if q >= 1.0 {
             return Some(self.max);
@@ -261,7 +277,7 @@ mod tests {
         let s: Sample = xs.iter().copied().collect();
         assert_eq!(s.values(), Some(&xs[..]));
         for q in [0.0, 0.2, 0.5, 0.95, 1.0] {
-            assert_eq!(s.quantile(q), crate::experiment::quantile(&xs, q));
+            assert_eq!(s.quantile(q), quantile(&xs, q));
         }
         assert_eq!(s.mean(), Some(2.3));
         assert_eq!(s.count_above(2.5), 2);
@@ -282,7 +298,7 @@ mod tests {
         assert!(s.values().is_none());
         assert_eq!(s.len(), all.len());
         for q in [0.01, 0.1, 0.5, 0.9, 0.95, 0.99, 1.0] {
-            let exact = crate::experiment::quantile(&all, q).unwrap();
+            let exact = quantile(&all, q).unwrap();
             let got = s.quantile(q).unwrap();
             assert!(
                 (got - exact).abs() <= Sample::RELATIVE_ERROR * exact.abs() + 1e-12,

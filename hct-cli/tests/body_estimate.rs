@@ -63,6 +63,7 @@ fn the_paper_options_turn_the_extensions_off() {
         person_model: false,
         refine: false,
         background: false,
+        pointing: false,
         true_person: false,
     };
     let theirs = run_trial(&scene, &sys, 3, &paper, &mut |_, _| {}).unwrap();

@@ -291,9 +291,15 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         self.scale.stop_time(1.0)
     }
 
-    /// `T_s` by the speed scale: how the monitor's stopping time follows the arm's speed.
+    /// `T_s` by the speed scale: how the monitor's stopping time follows the arm's speed
+    /// (the current trajectory's own scale limits, [`ScaleLimits::for_trajectory`]; the
+    /// general ones without a trajectory).
     pub fn stop_model(&self) -> StopTime {
-        StopTime::Braking(self.scale)
+        StopTime::Braking(
+            self.exec
+                .as_ref()
+                .map_or(self.scale, Executor::scale_limits),
+        )
     }
 
     /// The speed scale the arm moves at now (0 without a trajectory).
@@ -558,7 +564,8 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         self.plan_horizon = horizon;
         self.caps = caps;
         self.direct = path.len() == 2;
-        Ok(Some(Executor::new(r.trajectory, self.scale)?))
+        let scale = ScaleLimits::for_trajectory(&r.trajectory, &self.limits, self.scale);
+        Ok(Some(Executor::new(r.trajectory, scale)?))
     }
 
     /// Whether the current trajectory is a detour that the straight motion to `goal` now
@@ -679,6 +686,13 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         } else {
             assessment.map_or(0.0, |a| a.speed_scale)
         };
+        // A trajectory that starts this cycle starts at the allowed scale (not at 1, from
+        // which it would take the ramp's time to come down while the monitor holds it).
+        if new_trajectory {
+            if let Some(e) = &mut self.exec {
+                e.start_at(target);
+            }
+        }
         // Execute.
         let n = (duration / self.settings.control_period).round() as usize;
         let mut samples = Vec::with_capacity(n);

@@ -11,6 +11,10 @@
 //! * `q⃛ = σ³ p''' + 3 σ σ̇ p'' + σ̈ p'`, so `|q⃛| ≤ α_j J + 3 s₁ α_a A + s₂ α_v V ≤ J` for
 //!   `s₂ ≤ ((1 − α_j) J − 3 s₁ α_a A) / (α_v V)`.
 //!
+//! Each control tick changes `σ̇` by at most `s₂ dt`, the landing on a target included
+//! ([`Executor::tick`]: the scale's rate is chosen so that braking after the tick still stops
+//! at the target).
+//!
 //! Between the trajectory's samples `p` is the quintic Hermite interpolant of the samples'
 //! positions, velocities and accelerations.
 
@@ -96,6 +100,91 @@ impl ScaleLimits {
             );
         }
         Ok(ScaleLimits { rate, accel })
+    }
+
+    /// The scale limits for one trajectory: the pair `(s₁, s₂)` with the shortest stop from
+    /// full speed among those that keep this trajectory's joints within 97 % of `limits` at
+    /// four points per sample period of the interpolant it plays (`|p″| + s₁ |p′| ≤ A` and
+    /// `|p‴| + 3 s₁ |p″| + s₂ |p′| ≤ J`, `p‴` by differences between those points; 3 % for
+    /// what lies between them), or
+    /// `general` (what [`ScaleLimits::for_limits`] gives for any trajectory within the
+    /// fractions) when that stops sooner. A plan that never reaches full speed and full
+    /// acceleration at once brakes faster than the worst case `general` assumes (the
+    /// monitor's `T_s`, and so `S_p`, shrink with it).
+    pub fn for_trajectory(
+        trajectory: &TimedTrajectory,
+        limits: &KinematicLimits,
+        general: ScaleLimits,
+    ) -> ScaleLimits {
+        const USE: f64 = 0.97;
+        let samples = &trajectory.samples;
+        let dt = trajectory.period;
+        let dim = limits.velocity.len();
+        if samples.len() < 2 || !(dt.is_finite() && dt > 0.0) {
+            return general;
+        }
+        // Per point and joint: |p′|, |p″| and |p‴| of the interpolant the executor plays,
+        // at four points per sample period (`p‴` the larger neighbouring difference of `p″`
+        // there: the quintic Hermite's `p″` is a cubic between samples, whose slope the
+        // samples' own differences underestimate by up to half again).
+        const SUB: usize = 4;
+        let h = dt / SUB as f64;
+        let points = (trajectory.duration / h).ceil() as usize + 1;
+        if samples
+            .iter()
+            .any(|x| x.velocity.len() != dim || x.acceleration.len() != dim)
+        {
+            return general;
+        }
+        let at: Vec<[Vec<f64>; 3]> = (0..points)
+            .map(|k| evaluate(trajectory, (k as f64 * h).min(trajectory.duration)))
+            .collect();
+        let mut rows: Vec<[f64; 3]> = Vec::with_capacity(points * dim);
+        for (k, [_, vel, acc]) in at.iter().enumerate() {
+            let next = at.get(k + 1).map(|n| &n[2]);
+            let prev = k.checked_sub(1).map(|i| &at[i][2]);
+            for (j, (v, a)) in vel.iter().zip(acc).enumerate() {
+                let slope = |o: Option<&Vec<f64>>| o.map_or(0.0, |o| ((o[j] - a) / h).abs());
+                rows.push([v.abs(), a.abs(), slope(next).max(slope(prev))]);
+            }
+        }
+        let joint = |i: usize| i % dim;
+        let mut rate_max = f64::INFINITY;
+        for (i, [v, a, _]) in rows.iter().enumerate() {
+            let room = USE * limits.acceleration[joint(i)] - a;
+            if room < 0.0 {
+                return general;
+            }
+            if *v > 1e-9 {
+                rate_max = rate_max.min(room / v);
+            }
+        }
+        if !rate_max.is_finite() {
+            return general;
+        }
+        let mut best = general;
+        for m in 1..=32 {
+            let rate = rate_max * f64::from(m) / 32.0;
+            let mut accel = f64::INFINITY;
+            for (i, [v, a, jk]) in rows.iter().enumerate() {
+                let room = USE * limits.jerk[joint(i)] - jk - 3.0 * rate * a;
+                if room <= 0.0 {
+                    accel = 0.0;
+                    break;
+                }
+                if *v > 1e-9 {
+                    accel = accel.min(room / v);
+                }
+            }
+            if !(accel.is_finite() && accel > 0.0) {
+                continue;
+            }
+            let candidate = ScaleLimits { rate, accel };
+            if candidate.stop_time(1.0) < best.stop_time(1.0) {
+                best = candidate;
+            }
+        }
+        best
     }
 
     /// Time to bring the scale from `sigma` (at rate 0) to 0.
@@ -219,22 +308,59 @@ impl Executor {
     pub fn tick(&mut self, dt: f64, target: f64) -> &JointState {
         let target = target.clamp(0.0, 1.0);
         let s = self.scale;
-        let e = target - self.sigma;
         let a = s.accel * dt;
-        // The fastest rate from which braking by `a` per step still stops at the target
-        // (steps of rate k·a, (k−1)·a, … cover dt·a·k(k+1)/2), so the scale arrives with a
-        // rate of at most `a` and stopping there changes the rate by no more than one step.
-        let k = 0.5 * ((1.0 + 8.0 * e.abs() / (a * dt)).sqrt() - 1.0);
-        let want = e.signum() * s.rate.min(k * a);
-        self.rate += (want - self.rate).clamp(-a, a);
+        // In the frame where the target lies ahead (`dir`), the new rate is the largest
+        // within one step `a` of the current one (and within `±s₁`) from which braking by
+        // `a` per step after this tick still stops at or before the target; when even the
+        // hardest braking cannot (the target moved mid-ramp), that braking, and the target
+        // is passed and come back to. Every tick, landing included, changes the rate by at
+        // most `a`, and the scale lands on the target exactly with rate 0.
+        let dir = if target > self.sigma || (target == self.sigma && self.rate < 0.0) {
+            1.0
+        } else {
+            -1.0
+        };
+        let gap = dir * (target - self.sigma);
+        let v = dir * self.rate;
+        let (lo, hi) = ((v - a).max(-s.rate), (v + a).min(s.rate));
+        // Distance covered after this tick from rate `w`, braking by `a` per step.
+        let coast = |w: f64| {
+            if w <= a {
+                0.0
+            } else {
+                let m = (w / a).floor();
+                dt * (m * w - a * m * (m + 1.0) / 2.0)
+            }
+        };
+        let fits = |w: f64| w * dt + coast(w) <= gap + 1e-15;
+        let w = if hi <= a || gap / dt <= a {
+            // At most one step from rest: a rate that ends this tick on the target or short.
+            hi.min(gap / dt)
+        } else if fits(hi) {
+            hi
+        } else {
+            let (mut l, mut h) = (a.max(lo), hi);
+            for _ in 0..60 {
+                let mid = 0.5 * (l + h);
+                if fits(mid) {
+                    l = mid;
+                } else {
+                    h = mid;
+                }
+            }
+            l
+        };
+        self.rate = dir * w.max(lo);
         let mut sigma = self.sigma + self.rate * dt;
-        let crossed = (sigma - target) * e.signum() > 0.0 && self.rate.abs() <= a + 1e-12;
-        if crossed {
+        if (sigma - target) * dir > 0.0 && (sigma - target).abs() < 1e-12 {
             sigma = target;
-            self.rate = 0.0;
-        } else if !(0.0..=1.0).contains(&sigma) {
-            sigma = sigma.clamp(0.0, 1.0);
-            self.rate = 0.0;
+        }
+        if !(0.0..=1.0).contains(&sigma) {
+            // Rounding only (the profile stops at or before 0 and 1 when its target is
+            // there): the step that ends on the bound.
+            let bound = sigma.clamp(0.0, 1.0);
+            self.rate = (bound - self.sigma) / dt;
+            sigma = bound;
         }
         self.sigma = sigma;
         self.tau = (self.tau + sigma * dt).min(self.trajectory.duration);
@@ -254,9 +380,28 @@ impl Executor {
         &self.state
     }
 
+    /// Sets the speed scale of a trajectory not yet started (its path parameter 0, where a
+    /// trajectory from rest has zero velocity and acceleration, so any scale continues the
+    /// arm's state); a started one keeps its scale. `sigma` is clamped into `[0, 1]`.
+    pub fn start_at(&mut self, sigma: f64) {
+        if self.tau == 0.0 {
+            self.sigma = if sigma.is_nan() {
+                0.0
+            } else {
+                sigma.clamp(0.0, 1.0)
+            };
+            self.rate = 0.0;
+        }
+    }
+
     /// The arm's current state.
     pub fn state(&self) -> &JointState {
         &self.state
+    }
+
+    /// The limits its speed scale changes within.
+    pub fn scale_limits(&self) -> ScaleLimits {
+        self.scale
     }
 
     /// The speed scale now.
@@ -400,6 +545,92 @@ mod tests {
             let end = &ex.state().position;
             assert!((end[0] - 0.2).abs() < 1e-9 && (end[1] - 0.4).abs() < 1e-9);
         }
+    }
+
+    /// The limits fitted to one trajectory stop it sooner than the general ones, and
+    /// braking and resuming at them keeps every joint within its limits.
+    #[test]
+    fn limits_for_one_trajectory_brake_sooner_within_the_limits() {
+        let limits = KinematicLimits::uniform(2, 1.5, 4.0, 40.0);
+        let general = ScaleLimits::for_limits(&limits, &TimingFractions::default()).unwrap();
+        let traj = plan(&limits);
+        let fitted = ScaleLimits::for_trajectory(&traj, &limits, general);
+        assert!(
+            fitted.stop_time(1.0) < general.stop_time(1.0),
+            "{fitted:?} vs {general:?}"
+        );
+        let dt = 0.002;
+        for pattern in 0..3u32 {
+            let mut ex = Executor::new(traj.clone(), fitted).unwrap();
+            let mut prev: Option<JointState> = None;
+            let mut k = 0;
+            while !ex.finished() && k < 20_000 {
+                let t = k as f64 * dt;
+                let target = match pattern {
+                    0 => f64::from(u8::from(((t * 4.0) as u32).is_multiple_of(2))),
+                    1 => 0.5 + 0.5 * (11.0 * t).sin(),
+                    _ => f64::from(u8::from(!(0.2..0.9).contains(&t))),
+                };
+                let s = ex.tick(dt, target).clone();
+                if let Some(p) = &prev {
+                    for j in 0..2 {
+                        assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
+                        assert!(
+                            s.acceleration[j].abs() <= limits.acceleration[j] * 1.02,
+                            "pattern {pattern} t {t}: acc {}",
+                            s.acceleration[j]
+                        );
+                        let jerk = (s.acceleration[j] - p.acceleration[j]) / dt;
+                        assert!(
+                            jerk.abs() <= limits.jerk[j] * 1.05,
+                            "pattern {pattern} t {t}: jerk {jerk}"
+                        );
+                    }
+                }
+                prev = Some(s);
+                k += 1;
+            }
+            assert!(ex.finished(), "pattern {pattern} never finished");
+        }
+        // The target switching mid-ramp at the loop's 10 ms ticks (landings from a moved
+        // target): the jerk stays within the limit (a landing used to zero two steps of
+        // the rate at once: 1.16 J).
+        for (general_or_fitted, scale) in [general, fitted].into_iter().enumerate() {
+            let dt = 0.01;
+            let mut ex = Executor::new(traj.clone(), scale).unwrap();
+            ex.start_at(0.3);
+            let mut prev = ex.state().clone();
+            let mut k = 0;
+            while !ex.finished() && k < 10_000 {
+                let target = if (k / 10) % 2 == 0 { 1.0 } else { 0.3 };
+                let rate = ex.rate;
+                let s = ex.tick(dt, target).clone();
+                assert!(
+                    (ex.rate - rate).abs() <= scale.accel * dt * (1.0 + 1e-9),
+                    "{general_or_fitted} tick {k}: the rate stepped {} (one step is {})",
+                    ex.rate - rate,
+                    scale.accel * dt
+                );
+                assert!((0.0..=1.0).contains(&ex.sigma));
+                for j in 0..2 {
+                    let jerk = (s.acceleration[j] - prev.acceleration[j]) / dt;
+                    assert!(
+                        jerk.abs() <= limits.jerk[j] * 1.02,
+                        "{general_or_fitted} tick {k}: jerk {jerk}"
+                    );
+                    assert!(s.acceleration[j].abs() <= limits.acceleration[j] * 1.02);
+                }
+                prev = s;
+                k += 1;
+            }
+            assert!(ex.finished());
+        }
+        // Nothing to fit: the general limits.
+        let one = TimedTrajectory {
+            samples: vec![traj.samples[0].clone()],
+            ..traj
+        };
+        assert_eq!(ScaleLimits::for_trajectory(&one, &limits, general), general);
     }
 
     #[test]

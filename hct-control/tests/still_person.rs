@@ -92,7 +92,6 @@ fn still_person_trials<S: TrajectorySmoother>(smoother: impl Fn() -> S) {
         let s = settings.ssm;
         let fixed = s.intrusion + s.robot_uncertainty;
         let band = s.tracked_speed_floor * s.reaction_time + fixed;
-        let stop = c.stop_model();
         let start = person.part_clearance(0, &c.links_at(&up).unwrap(), 0.0);
         let least = band.min(start) - 0.005;
         let dt = c.settings().control_period;
@@ -121,7 +120,7 @@ fn still_person_trials<S: TrajectorySmoother>(smoother: impl Fn() -> S) {
             // At the cycle's end, S_h at the speed the arm moves at.
             let d = person.part_clearance(0, &c.links_at(&c.state().position).unwrap(), 0.0);
             let s_h = settings.ssm.tracked_speed_floor
-                * (settings.ssm.reaction_time + stop.at(c.speed_scale()));
+                * (settings.ssm.reaction_time + c.stop_model().at(c.speed_scale()));
             assert!(
                 d > (s_h + fixed).min(start) - 0.005,
                 "trial {trial}: {d} from the padded estimate at scale {}, S_h + C + Z_r is {}",
@@ -194,7 +193,6 @@ proptest::proptest! {
         let fixed = s.intrusion + s.robot_uncertainty;
         let band = s.tracked_speed_floor * s.reaction_time + fixed;
         let least = band.min(start) - 0.005;
-        let stop = c.stop_model();
         c.set_goal(&down).unwrap();
         for _ in 0..40 {
             let r = c.cycle(&person, 0.1).unwrap();
@@ -203,7 +201,7 @@ proptest::proptest! {
                 proptest::prop_assert!(d > least, "came within {} (band {}, start {})", d, band, start);
             }
             let d = person.part_clearance(0, &c.links_at(&c.state().position).unwrap(), 0.0);
-            let s_h = s.tracked_speed_floor * (s.reaction_time + stop.at(c.speed_scale()));
+            let s_h = s.tracked_speed_floor * (s.reaction_time + c.stop_model().at(c.speed_scale()));
             proptest::prop_assert!(
                 d > (s_h + fixed).min(start) - 0.005,
                 "{} away at scale {} (S_h + C + Z_r {}, start {})", d, c.speed_scale(), s_h + fixed, start

@@ -46,7 +46,7 @@ pub mod tree;
 
 pub use hct_geom::{camera, error, fit, math, mesh, mount, query, rng, robot, shape};
 pub use keyparts::{cloud, icp};
-pub use keypoints::{depth, fusion, heatmap, presence};
+pub use keypoints::{depth, fusion, heatmap, pointing, presence};
 
 /// The former home of the capsule and its queries, re-exported from hct-geom
 /// ([`shape`], [`query`], [`fit`]).

@@ -8,10 +8,12 @@
 //! | [`depth`] | Eq. 6: depth slice |
 //! | [`fusion`] | Eq. 8–10: confidence-weighted multi-camera fusion |
 //! | [`estimator`] | lines 1–13 composed: presence, depth, lift (Eq. 7), fusion |
+//! | [`pointing`] | extension: an active camera's pointing refined against the static cell |
 
 pub mod depth;
 pub mod detector;
 pub mod estimator;
 pub mod fusion;
 pub mod heatmap;
+pub mod pointing;
 pub mod presence;

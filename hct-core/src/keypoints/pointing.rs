@@ -1,0 +1,592 @@
+//! Extension (issue 14): an active camera's pointing, refined against the cell's known
+//! static geometry.
+//!
+//! A pan-tilt mount reports its angles from its encoders, but backlash and load leave the
+//! camera pointing up to a degree or two off (the FEETECH servos: 0.9–1 ° of backlash, 1.8–
+//! 2.6 ° under load); at 2 m one degree moves every lifted keypoint by 35 mm, and a fixed
+//! camera's calibration cannot remove an error that changes whenever the servo moves. The
+//! room and its furniture do not move: their depth pixels say where the camera points.
+//!
+//! [`refine_pointing`] rotates the reported camera about its optical centre by the small
+//! rotation `ω` (3 DOF, the camera frame's axes) that best lays a grid of its depth pixels
+//! onto the static surfaces — the walls and floor of the room (an axis-aligned box seen from
+//! inside) and the outer faces of solid boxes (the table, the pedestal) — minimising
+//! `Σ ρ(d_i(ω)) + |ω|² / σ_ω²` by Gauss–Newton with Huber weights `ρ`, numerical
+//! derivatives and a prior `σ_ω` on the correction. Pixels farther than `gate` from every
+//! static surface at the reported pose (the person, the arm, clutter) take no part. It
+//! reports [`PointingStatus::Refined`] only with enough pixels, a well-conditioned normal
+//! matrix (the static surfaces seen must fix all three angles) and a correction within
+//! `max_correction`; otherwise the reported camera is kept.
+
+use nalgebra::{Isometry3, Matrix3, Point2, Point3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Camera;
+use crate::cloud::BackgroundBox;
+use crate::depth::DepthImage;
+use hct_geom::error::{HctError, Result};
+
+/// The cell's static geometry, in the world frame.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct StaticScene {
+    /// The room seen from inside: `(min, max)` corners of an axis-aligned box whose faces are
+    /// the floor, the ceiling and the walls (`None`: no room).
+    pub room: Option<(Point3<f64>, Point3<f64>)>,
+    /// Solid boxes (the table, the pedestal): their outer faces.
+    pub boxes: Vec<BackgroundBox>,
+}
+
+impl StaticScene {
+    /// The distance from `p` to the nearest static surface, metres (`+∞` with none).
+    pub fn distance(&self, p: &Point3<f64>) -> f64 {
+        let mut best = f64::INFINITY;
+        if let Some((lo, hi)) = &self.room {
+            for a in 0..3 {
+                best = best.min((p[a] - lo[a]).abs()).min((hi[a] - p[a]).abs());
+            }
+        }
+        for b in &self.boxes {
+            best = best.min(box_surface_distance(b, p));
+        }
+        best
+    }
+
+    /// Errors on a non-finite or inverted room or box.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |reason: String| {
+            Err(HctError::InvalidSetting {
+                name: "static_scene",
+                reason,
+            })
+        };
+        if let Some((lo, hi)) = &self.room {
+            if !(lo.iter().chain(hi.iter()).all(|x| x.is_finite()) && (0..3).all(|a| lo[a] < hi[a]))
+            {
+                return bad(format!("room {lo:?}–{hi:?} must be finite with min < max"));
+            }
+        }
+        for (i, b) in self.boxes.iter().enumerate() {
+            let ok = b.center.iter().all(|x| x.is_finite())
+                && b.half.iter().all(|x| x.is_finite() && *x >= 0.0)
+                && b.yaw.is_finite();
+            if !ok {
+                return bad(format!(
+                    "box {i} needs a finite centre, yaw and half extents >= 0"
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Unsigned distance from `p` to the surface of box `b`.
+fn box_surface_distance(b: &BackgroundBox, p: &Point3<f64>) -> f64 {
+    let (s, c) = b.yaw.sin_cos();
+    rotated_box_distance(b, s, c, p)
+}
+
+/// [`box_surface_distance`] with the yaw's sine `s` and cosine `c` given.
+fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f64 {
+    let d = p - b.center;
+    let q = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z);
+    let e = Vector3::new(
+        q.x.abs() - b.half.x,
+        q.y.abs() - b.half.y,
+        q.z.abs() - b.half.z,
+    );
+    let outside = Vector3::new(e.x.max(0.0), e.y.max(0.0), e.z.max(0.0)).norm();
+    let inside = e.x.max(e.y).max(e.z).min(0.0);
+    (outside + inside).abs()
+}
+
+/// Settings of [`refine_pointing`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct PointingSettings {
+    /// Every `stride`-th pixel in each direction is used.
+    pub stride: u32,
+    /// Pixels farther than this from every static surface at the reported pose are not
+    /// used, metres.
+    pub gate: f64,
+    /// Huber threshold, metres (about the depth noise).
+    pub huber: f64,
+    /// Prior standard deviation of each angle of the correction, radians.
+    pub prior: f64,
+    /// The largest correction accepted, radians.
+    pub max_correction: f64,
+    /// Gauss–Newton iterations.
+    pub iterations: usize,
+    /// The fewest pixels a refinement needs.
+    pub min_points: usize,
+    /// The smallest eigenvalue of the data's normal matrix per pixel, m² per rad² (below it
+    /// an angle is not fixed by what the camera sees).
+    pub min_information: f64,
+}
+
+impl Default for PointingSettings {
+    fn default() -> Self {
+        PointingSettings {
+            stride: 8,
+            gate: 0.12,
+            huber: 0.02,
+            prior: 3f64.to_radians(),
+            max_correction: 5f64.to_radians(),
+            iterations: 6,
+            min_points: 200,
+            min_information: 0.01,
+        }
+    }
+}
+
+impl PointingSettings {
+    /// Errors on a zero stride or pixel count, or a non-positive or non-finite length or
+    /// angle.
+    pub fn validate(&self) -> Result<()> {
+        let bad = |name, reason: String| Err(HctError::InvalidSetting { name, reason });
+        if self.stride == 0 || self.min_points == 0 {
+            return bad(
+                "pointing.stride",
+                "stride and min_points must be > 0".into(),
+            );
+        }
+        for (name, v) in [
+            ("pointing.gate", self.gate),
+            ("pointing.huber", self.huber),
+            ("pointing.prior", self.prior),
+            ("pointing.max_correction", self.max_correction),
+            ("pointing.min_information", self.min_information),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, format!("must be finite and > 0, got {v}"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// How a refinement ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PointingStatus {
+    /// The corrected camera is returned.
+    Refined,
+    /// Fewer than `min_points` pixels near the static surfaces.
+    TooFewPoints,
+    /// The static surfaces in view do not fix all three angles.
+    IllConditioned,
+    /// The correction came out larger than `max_correction` (a wrong match).
+    TooLarge,
+}
+
+/// A refinement's outcome.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PointingFix {
+    /// The camera to use: corrected when [`PointingStatus::Refined`], else the reported one.
+    pub camera: Camera,
+    /// How it ended.
+    pub status: PointingStatus,
+    /// The correction, radians (camera-frame rotation vector; zero unless refined).
+    pub correction: Vector3<f64>,
+    /// Pixels used.
+    pub points: usize,
+    /// Root-mean-square distance of the used pixels from the static surfaces before and
+    /// after, metres.
+    pub rms: (f64, f64),
+}
+
+/// `reported` rotated about its optical centre by the camera-frame rotation vector `w`.
+fn rotated(reported: &Camera, w: &Vector3<f64>) -> Result<Camera> {
+    let pose = reported.pose();
+    let rot = pose.rotation * UnitQuaternion::from_scaled_axis(*w);
+    let mut c = reported.clone();
+    c.set_pose(Isometry3::from_parts(pose.translation, rot))?;
+    Ok(c)
+}
+
+/// Refines `reported`'s orientation against `scene` from `depth` (module docs). Errors on
+/// bad settings, a bad scene, or a depth image whose size differs from the camera's.
+pub fn refine_pointing(
+    reported: &Camera,
+    depth: &DepthImage,
+    scene: &StaticScene,
+    settings: &PointingSettings,
+) -> Result<PointingFix> {
+    settings.validate()?;
+    scene.validate()?;
+    let k = reported.intrinsics();
+    if depth.width() != k.width || depth.height() != k.height {
+        return Err(HctError::DimensionMismatch {
+            what: "depth image vs camera intrinsics",
+            expected: (k.width * k.height) as usize,
+            got: (depth.width() * depth.height()) as usize,
+        });
+    }
+    let keep = |status, points, rms| PointingFix {
+        camera: reported.clone(),
+        status,
+        correction: Vector3::zeros(),
+        points,
+        rms,
+    };
+    // Camera-frame points on the grid, kept where the reported pose puts them near a static
+    // surface.
+    let mut pts: Vec<Point3<f64>> = Vec::new();
+    let mut v = settings.stride / 2;
+    while v < depth.height() {
+        let mut u = settings.stride / 2;
+        while u < depth.width() {
+            if let Some(d) = depth.depth(u, v) {
+                let px = Point2::new(f64::from(u), f64::from(v));
+                if let Ok(p) = reported.back_project(&px, f64::from(d)) {
+                    let w = reported.camera_to_world(&p);
+                    if scene.distance(&w) <= settings.gate {
+                        pts.push(p);
+                    }
+                }
+            }
+            u += settings.stride;
+        }
+        v += settings.stride;
+    }
+    let n = pts.len();
+    // The scene's boxes with their yaw's sine and cosine, once.
+    let boxes: Vec<(BackgroundBox, f64, f64)> = scene
+        .boxes
+        .iter()
+        .map(|b| {
+            let (sin, cos) = b.yaw.sin_cos();
+            (*b, sin, cos)
+        })
+        .collect();
+    let distance = |p: &Point3<f64>| {
+        let mut best = f64::INFINITY;
+        if let Some((lo, hi)) = &scene.room {
+            for a in 0..3 {
+                best = best.min((p[a] - lo[a]).abs()).min((hi[a] - p[a]).abs());
+            }
+        }
+        for (b, sin, cos) in &boxes {
+            best = best.min(rotated_box_distance(b, *sin, *cos, p));
+        }
+        best
+    };
+    let pose = *reported.pose();
+    // Camera frame to world at correction `w`, as a matrix and a translation.
+    let frame = |w: &Vector3<f64>| {
+        let r = (pose.rotation * UnitQuaternion::from_scaled_axis(*w)).to_rotation_matrix();
+        (r.into_inner(), pose.translation.vector)
+    };
+    let residual = |m: &(Matrix3<f64>, Vector3<f64>), p: &Point3<f64>| -> f64 {
+        distance(&Point3::from(m.0 * p.coords + m.1))
+    };
+    let rms = |w: &Vector3<f64>| {
+        let m = frame(w);
+        (pts.iter().map(|p| residual(&m, p).powi(2)).sum::<f64>() / n.max(1) as f64).sqrt()
+    };
+    let before = rms(&Vector3::zeros());
+    if n < settings.min_points {
+        return Ok(keep(PointingStatus::TooFewPoints, n, (before, before)));
+    }
+    let h = 1e-5;
+    let prior = 1.0 / (settings.prior * settings.prior);
+    let mut w = Vector3::zeros();
+    let mut info = Matrix3::zeros();
+    for _ in 0..settings.iterations {
+        let mut jtj = Matrix3::zeros();
+        let mut jtr = Vector3::zeros();
+        let at = frame(&w);
+        let moved: [(Matrix3<f64>, Vector3<f64>); 3] = std::array::from_fn(|a| {
+            let mut wa = w;
+            wa[a] += h;
+            frame(&wa)
+        });
+        for p in &pts {
+            let r = residual(&at, p);
+            let mut g = Vector3::zeros();
+            for a in 0..3 {
+                g[a] = (residual(&moved[a], p) - r) / h;
+            }
+            let weight = if r.abs() <= settings.huber {
+                1.0
+            } else {
+                settings.huber / r.abs()
+            };
+            jtj += weight * g * g.transpose();
+            jtr += weight * g * r;
+        }
+        info = jtj;
+        // The prior in residual units: a residual's scale is the Huber threshold.
+        let hub2 = settings.huber * settings.huber;
+        let a = jtj + Matrix3::identity() * prior * hub2;
+        let b = jtr + w * prior * hub2;
+        let Some(step) = a.lu().solve(&(-b)) else {
+            return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
+        };
+        w += step;
+        if step.norm() < 1e-7 {
+            break;
+        }
+    }
+    let least = info.symmetric_eigenvalues().min() / n as f64;
+    if !(least.is_finite() && least >= settings.min_information) {
+        return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
+    }
+    if w.norm().is_nan() || w.norm() > settings.max_correction {
+        return Ok(keep(PointingStatus::TooLarge, n, (before, before)));
+    }
+    let after = rms(&w);
+    Ok(PointingFix {
+        camera: rotated(reported, &w)?,
+        status: PointingStatus::Refined,
+        correction: w,
+        points: n,
+        rms: (before, after),
+    })
+}
+
+/// The RMS distance from the static surfaces of `depth`'s pixels on a grid of `stride`
+/// (those within `gate` of a surface) with `camera` as posed, and how many there were.
+fn fit_quality(
+    camera: &Camera,
+    depth: &DepthImage,
+    scene: &StaticScene,
+    stride: u32,
+    gate: f64,
+) -> (f64, usize) {
+    let (mut sum, mut n) = (0.0, 0usize);
+    let mut v = stride / 2;
+    while v < depth.height() {
+        let mut u = stride / 2;
+        while u < depth.width() {
+            if let Some(d) = depth.depth(u, v) {
+                let px = Point2::new(f64::from(u), f64::from(v));
+                if let Ok(p) = camera.back_project_world(&px, f64::from(d)) {
+                    let r = scene.distance(&p);
+                    if r <= gate {
+                        sum += r * r;
+                        n += 1;
+                    }
+                }
+            }
+            u += stride;
+        }
+        v += stride;
+    }
+    ((sum / n.max(1) as f64).sqrt(), n)
+}
+
+/// A correction [`PointingTracker`] keeps: the reported pose it was fitted at, the rotation
+/// vector, and the sparse grid's RMS with it.
+type KeptCorrection = (Isometry3<f64>, Vector3<f64>, f64);
+
+/// [`refine_pointing`] for a set of cameras frame after frame: while a camera's reported
+/// pose is unchanged and its last correction still lays a sparse grid (4× the stride) of
+/// this frame's pixels onto the static surfaces about as well as when it was fitted (RMS at
+/// most 1.5× that, plus 2 mm), the correction is reused; otherwise it is fitted anew. A
+/// servo's pointing error changes only when it moves, so a still camera costs a check, not a
+/// fit.
+#[derive(Debug, Clone)]
+pub struct PointingTracker {
+    scene: StaticScene,
+    settings: PointingSettings,
+    /// Per camera, the last correction kept.
+    last: Vec<Option<KeptCorrection>>,
+}
+
+impl PointingTracker {
+    /// A tracker for `scene`. Errors on bad settings or a bad scene.
+    pub fn new(scene: StaticScene, settings: PointingSettings) -> Result<Self> {
+        settings.validate()?;
+        scene.validate()?;
+        Ok(PointingTracker {
+            scene,
+            settings,
+            last: Vec::new(),
+        })
+    }
+
+    /// The camera to use for camera `index` this frame (see the type's docs). Errors as
+    /// [`refine_pointing`] does.
+    pub fn camera(
+        &mut self,
+        index: usize,
+        reported: &Camera,
+        depth: &DepthImage,
+    ) -> Result<PointingFix> {
+        if self.last.len() <= index {
+            self.last.resize(index + 1, None);
+        }
+        let sparse = self.settings.stride.saturating_mul(4);
+        if let Some((pose, w, rms)) = self.last[index] {
+            if pose == *reported.pose() {
+                let camera = rotated(reported, &w)?;
+                let (now, n) = fit_quality(&camera, depth, &self.scene, sparse, self.settings.gate);
+                if n * 16 >= self.settings.min_points && now <= 1.5 * rms + 0.002 {
+                    return Ok(PointingFix {
+                        camera,
+                        status: PointingStatus::Refined,
+                        correction: w,
+                        points: n,
+                        rms: (now, now),
+                    });
+                }
+            }
+        }
+        let fix = refine_pointing(reported, depth, &self.scene, &self.settings)?;
+        self.last[index] = (fix.status == PointingStatus::Refined).then(|| {
+            let (rms, _) = fit_quality(&fix.camera, depth, &self.scene, sparse, self.settings.gate);
+            (*reported.pose(), fix.correction, rms)
+        });
+        Ok(fix)
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::camera::Intrinsics;
+
+    /// A corner of a room with a table: depth rendered by ray casting the static scene.
+    fn render(camera: &Camera, scene: &StaticScene) -> DepthImage {
+        let k = camera.intrinsics();
+        let mut data = vec![0f32; (k.width * k.height) as usize];
+        for v in 0..k.height {
+            for u in 0..k.width {
+                let p1 = camera
+                    .back_project_world(&Point2::new(f64::from(u), f64::from(v)), 1.0)
+                    .unwrap();
+                let o = camera.center();
+                let dir = p1 - o;
+                // March to the first surface (sphere tracing on the unsigned distance).
+                let mut t = 0.05;
+                let mut hit = None;
+                for _ in 0..400 {
+                    let p = o + dir * t;
+                    let d = scene.distance(&p);
+                    if d < 1e-5 {
+                        hit = Some(t);
+                        break;
+                    }
+                    t += d.max(1e-5);
+                    if t > 20.0 {
+                        break;
+                    }
+                }
+                if let Some(t) = hit {
+                    data[(v * k.width + u) as usize] = t as f32;
+                }
+            }
+        }
+        DepthImage::new(k.width, k.height, data).unwrap()
+    }
+
+    fn scene() -> StaticScene {
+        StaticScene {
+            room: Some((Point3::new(-2.0, -2.5, 0.0), Point3::new(3.0, 2.5, 3.0))),
+            boxes: vec![BackgroundBox {
+                center: Point3::new(1.0, 0.0, 0.37),
+                half: Vector3::new(0.4, 0.6, 0.37),
+                yaw: 0.2,
+            }],
+        }
+    }
+
+    fn camera(w: Vector3<f64>) -> Camera {
+        let k = Intrinsics::new(160.0, 160.0, 79.5, 59.5, 160, 120).unwrap();
+        let c = Camera::look_at(
+            k,
+            Point3::new(-1.5, 1.8, 1.8),
+            Point3::new(1.0, 0.0, 0.7),
+            Vector3::z(),
+        )
+        .unwrap();
+        rotated(&c, &w).unwrap()
+    }
+
+    #[test]
+    fn a_pointing_error_is_recovered_from_the_room_and_the_table() {
+        let scene = scene();
+        let settings = PointingSettings {
+            stride: 4,
+            ..Default::default()
+        };
+        for err in [
+            Vector3::new(0.015, -0.01, 0.0),
+            Vector3::new(-0.02, 0.005, 0.01),
+            Vector3::new(0.0, 0.0, 0.0),
+        ] {
+            let actual = camera(err);
+            let depth = render(&actual, &scene);
+            let reported = camera(Vector3::zeros());
+            let fix = refine_pointing(&reported, &depth, &scene, &settings).unwrap();
+            assert_eq!(fix.status, PointingStatus::Refined, "{fix:?}");
+            let off = (fix.camera.pose().rotation.inverse() * actual.pose().rotation).angle();
+            assert!(
+                off < 0.1f64.to_radians(),
+                "error {err:?}: left {:.3}°",
+                off.to_degrees()
+            );
+            assert!(fix.rms.1 <= fix.rms.0 + 1e-9);
+        }
+    }
+
+    #[test]
+    fn the_tracker_reuses_a_correction_until_the_pointing_changes() {
+        let scene = scene();
+        let settings = PointingSettings {
+            stride: 4,
+            ..Default::default()
+        };
+        let mut tracker = PointingTracker::new(scene.clone(), settings).unwrap();
+        let reported = camera(Vector3::zeros());
+        let first = camera(Vector3::new(0.015, -0.01, 0.0));
+        let depth = render(&first, &scene);
+        let a = tracker.camera(0, &reported, &depth).unwrap();
+        let b = tracker.camera(0, &reported, &depth).unwrap();
+        assert_eq!(a.status, PointingStatus::Refined);
+        assert_eq!(b.correction, a.correction, "reused");
+        // The servo settled elsewhere with the encoders unchanged: fitted anew.
+        let second = camera(Vector3::new(-0.012, 0.008, 0.0));
+        let depth = render(&second, &scene);
+        let c = tracker.camera(0, &reported, &depth).unwrap();
+        assert_ne!(c.correction, a.correction);
+        let off = (c.camera.pose().rotation.inverse() * second.pose().rotation).angle();
+        assert!(off < 0.1f64.to_radians(), "{:.3}°", off.to_degrees());
+    }
+
+    #[test]
+    fn a_blank_wall_or_nothing_in_view_keeps_the_reported_camera() {
+        let reported = camera(Vector3::zeros());
+        let k = reported.intrinsics();
+        let empty = DepthImage::filled(k.width, k.height, 0.0).unwrap();
+        let fix = refine_pointing(&reported, &empty, &scene(), &Default::default()).unwrap();
+        assert_eq!(fix.status, PointingStatus::TooFewPoints);
+        assert_eq!(fix.camera, reported);
+        // One plane in view (only the floor): yaw about its normal is not fixed.
+        let floor = StaticScene {
+            room: None,
+            boxes: vec![BackgroundBox {
+                center: Point3::new(0.0, 0.0, -0.5),
+                half: Vector3::new(20.0, 20.0, 0.5),
+                yaw: 0.0,
+            }],
+        };
+        let depth = render(&camera(Vector3::new(0.01, 0.0, 0.0)), &floor);
+        let fix = refine_pointing(&reported, &depth, &floor, &Default::default()).unwrap();
+        assert_eq!(fix.status, PointingStatus::IllConditioned, "{fix:?}");
+        // Bad input.
+        let small = DepthImage::filled(4, 4, 1.0).unwrap();
+        assert!(refine_pointing(&reported, &small, &scene(), &Default::default()).is_err());
+        let bad = PointingSettings {
+            stride: 0,
+            ..Default::default()
+        };
+        assert!(refine_pointing(&reported, &empty, &scene(), &bad).is_err());
+        let inverted = StaticScene {
+            room: Some((Point3::new(1.0, 0.0, 0.0), Point3::new(0.0, 1.0, 1.0))),
+            boxes: Vec::new(),
+        };
+        assert!(refine_pointing(&reported, &empty, &inverted, &Default::default()).is_err());
+    }
+}

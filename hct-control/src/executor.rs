@@ -490,6 +490,25 @@ mod tests {
             .trajectory
     }
 
+    /// `s` (a tick of `dt` after `p`) within `limits`: velocity and acceleration as
+    /// states, jerk as the acceleration's finite difference (2 % and 5 % for the samples'
+    /// interpolation and the difference).
+    fn assert_within(limits: &KinematicLimits, p: &JointState, s: &JointState, dt: f64, at: &str) {
+        for j in 0..s.position.len() {
+            assert!(
+                s.velocity[j].abs() <= limits.velocity[j] * 1.001,
+                "{at}: vel"
+            );
+            assert!(
+                s.acceleration[j].abs() <= limits.acceleration[j] * 1.02,
+                "{at}: acc {}",
+                s.acceleration[j]
+            );
+            let jerk = (s.acceleration[j] - p.acceleration[j]) / dt;
+            assert!(jerk.abs() <= limits.jerk[j] * 1.05, "{at}: jerk {jerk}");
+        }
+    }
+
     /// Braking and resuming at any time keeps every joint within its limits (finite
     /// differences of the executed samples) and on the planned path.
     #[test]
@@ -524,19 +543,7 @@ mod tests {
                 };
                 let s = ex.tick(dt, target).clone();
                 if let Some(p) = prev.last() {
-                    for j in 0..2 {
-                        assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
-                        assert!(
-                            s.acceleration[j].abs() <= limits.acceleration[j] * 1.02,
-                            "pattern {pattern} t {t}: acc {}",
-                            s.acceleration[j]
-                        );
-                        let jerk = (s.acceleration[j] - p.acceleration[j]) / dt;
-                        assert!(
-                            jerk.abs() <= limits.jerk[j] * 1.05,
-                            "pattern {pattern} t {t}: jerk {jerk}"
-                        );
-                    }
+                    assert_within(&limits, p, &s, dt, &format!("pattern {pattern} t {t}"));
                 }
                 prev.push(s);
                 k += 1;
@@ -573,19 +580,7 @@ mod tests {
                 };
                 let s = ex.tick(dt, target).clone();
                 if let Some(p) = &prev {
-                    for j in 0..2 {
-                        assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
-                        assert!(
-                            s.acceleration[j].abs() <= limits.acceleration[j] * 1.02,
-                            "pattern {pattern} t {t}: acc {}",
-                            s.acceleration[j]
-                        );
-                        let jerk = (s.acceleration[j] - p.acceleration[j]) / dt;
-                        assert!(
-                            jerk.abs() <= limits.jerk[j] * 1.05,
-                            "pattern {pattern} t {t}: jerk {jerk}"
-                        );
-                    }
+                    assert_within(&limits, p, &s, dt, &format!("pattern {pattern} t {t}"));
                 }
                 prev = Some(s);
                 k += 1;

@@ -27,7 +27,7 @@ use hct_core::pipeline::{
     sense_body_with, BodySettings, BodyWorkspace, CameraView, HeatmapDetector, KeypointDetector,
     KeypointEstimator,
 };
-use hct_core::pointing::{PointingTracker, StaticScene};
+use hct_core::pointing::{PointingStatus, PointingTracker, StaticScene};
 use hct_core::tree::uncertainty::PaddingEstimator;
 use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
@@ -315,10 +315,12 @@ impl Metrics {
     /// Fraction of near frames whose separation error exceeds `mm` (a frame without an
     /// estimate counts as exceeding); `None` without near frames.
     pub fn separation_exceeding(&self, mm: f64) -> Option<f64> {
-        let n = self.separation_error_mm.len() + self.separation_missing;
+        // A non-finite error (an infinite claimed clearance) counts as exceeding.
+        let odd = usize::try_from(self.separation_error_mm.non_finite()).unwrap_or(usize::MAX);
+        let n = self.separation_error_mm.len() + self.separation_missing + odd;
         (n > 0).then(|| {
             let over = self.separation_error_mm.count_above(mm) as usize;
-            (over + self.separation_missing) as f64 / n as f64
+            (over + self.separation_missing + odd) as f64 / n as f64
         })
     }
 }
@@ -487,14 +489,16 @@ impl Perception {
                 .iter()
                 .enumerate()
                 .map(|(i, f)| {
+                    // Optional: a camera it cannot refine keeps its reported pose.
                     active
                         .get(i)
                         .copied()
                         .unwrap_or(false)
-                        .then(|| tracker.camera(i, &f.camera, &f.depth))
-                        .transpose()
+                        .then(|| tracker.camera(i, &f.camera, &f.depth).ok())
+                        .flatten()
+                        .filter(|fix| fix.status == PointingStatus::Refined)
                 })
-                .collect::<Result<Vec<_>, _>>()?,
+                .collect(),
             None => vec![None; frame.frames.len()],
         };
         let views: Vec<CameraView<'_>> = frame

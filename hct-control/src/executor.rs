@@ -103,7 +103,8 @@ impl ScaleLimits {
     }
 
     /// The scale limits for one trajectory: the pair `(s₁, s₂)` with the shortest stop from
-    /// full speed among those that keep this trajectory's joints within 97 % of `limits` at
+    /// full speed (as the monitor's `T_s(1)` counts it: the stop and cancelling a ramp's
+    /// rate, `1/s₁ + 2 s₁/s₂`) among those that keep this trajectory's joints within 97 % of `limits` at
     /// four points per sample period of the interpolant it plays (`|p″| + s₁ |p′| ≤ A` and
     /// `|p‴| + 3 s₁ |p″| + s₂ |p′| ≤ J`, `p‴` by differences between those points; 3 % for
     /// what lies between them), or
@@ -130,9 +131,10 @@ impl ScaleLimits {
         const SUB: usize = 4;
         let h = dt / SUB as f64;
         let points = (trajectory.duration / h).ceil() as usize + 1;
-        if samples
-            .iter()
-            .any(|x| x.velocity.len() != dim || x.acceleration.len() != dim)
+        let spanned = (samples.len() - 1) as f64 * dt;
+        if samples.iter().any(|x| {
+            x.position.len() != dim || x.velocity.len() != dim || x.acceleration.len() != dim
+        }) || !(trajectory.duration.is_finite() && trajectory.duration <= spanned + dt)
         {
             return general;
         }
@@ -180,7 +182,9 @@ impl ScaleLimits {
                 continue;
             }
             let candidate = ScaleLimits { rate, accel };
-            if candidate.stop_time(1.0) < best.stop_time(1.0) {
+            // Ranked by the monitor's `T_s(1)` (the stop plus cancelling a ramp's rate).
+            let monitored = |l: &ScaleLimits| l.stop_time(1.0) + l.rate / l.accel;
+            if monitored(&candidate) < monitored(&best) {
                 best = candidate;
             }
         }
@@ -306,7 +310,12 @@ impl Executor {
     /// Advances by `dt` seconds with the scale steered towards `target` (`[0, 1]`) within
     /// its limits, and returns the arm's new state.
     pub fn tick(&mut self, dt: f64, target: f64) -> &JointState {
-        let target = target.clamp(0.0, 1.0);
+        // A NaN target is a stop.
+        let target = if target.is_nan() {
+            0.0
+        } else {
+            target.clamp(0.0, 1.0)
+        };
         let s = self.scale;
         let a = s.accel * dt;
         // In the frame where the target lies ahead (`dir`), the new rate is the largest

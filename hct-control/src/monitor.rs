@@ -49,42 +49,13 @@ pub trait SafetyMonitor {
     fn assess(&mut self, input: &MonitorInput<'_>) -> Result<Assessment>;
 }
 
-/// `v_r` of link `l` towards the unit direction `u` from the velocities of its two ends at
-/// the sampled times (uniform over the window, both ends included): the fastest approach of
-/// either end at any sample when some sample approaches (`> 0`); when none does, the
-/// trapezoid mean over the window of the slower-receding end (`≤ 0`): the arm's directed
-/// displacement over the window divided by its length, which is what `S_r + S_s` integrate.
-/// (The fastest sample of a receding link is its slowest: from rest it is 0, and an arm
-/// stopped closer than `S_p` of standing still could never start moving away.)
-/// `NEG_INFINITY` without samples for `l`.
-pub fn directed_link_speed(
-    velocities: &[Vec<[Vector3<f64>; 2]>],
-    l: usize,
-    u: &Vector3<f64>,
-) -> f64 {
-    let speeds: Vec<f64> = velocities
-        .iter()
-        .filter_map(|vs| vs.get(l))
-        .map(|[va, vb]| va.dot(u).max(vb.dot(u)))
-        .collect();
-    let fastest = speeds.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if fastest > 0.0 || speeds.len() < 2 {
-        return fastest;
-    }
-    let n = speeds.len() - 1;
-    let inner: f64 = speeds[1..n].iter().sum();
-    (0.5 * (speeds[0] + speeds[n]) + inner) / n as f64
-}
-
 /// Speed and separation monitoring (ISO/TS 15066) against every part of the estimate, each
 /// with its own padding (`Z_d`) and tracked speed (`v_h`), for every pair of an arm link and
 /// a part. With [`SsmSettings::directed`] the speeds are the standard's directed ones along
 /// the line between the pair's nearest axis points: the part's velocity towards the link
 /// (never below the tracked floor) and the fastest velocity of either end of the link
 /// towards the part over the next reaction and stopping time (a bound on every point of
-/// the link, rotating or not). Moving away at every sampled time, `S_p` takes the negative
-/// `S_r` and `S_s` of the link's mean directed speed over that time
-/// ([`directed_link_speed`]).
+/// the link, rotating or not). Moving away, `S_p` takes the negative `S_r` and `S_s`.
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct SsmMonitor {
     /// The terms not taken from the estimate.
@@ -132,7 +103,12 @@ impl SafetyMonitor for SsmMonitor {
                         let v_r = if input.link_velocities.is_empty() {
                             input.arm_speed
                         } else {
-                            directed_link_speed(input.link_velocities, l, &u)
+                            input
+                                .link_velocities
+                                .iter()
+                                .filter_map(|vs| vs.get(l))
+                                .map(|[va, vb]| va.dot(&u).max(vb.dot(&u)))
+                                .fold(f64::NEG_INFINITY, f64::max)
                         };
                         let v_r = if v_r.is_finite() {
                             v_r
@@ -161,35 +137,5 @@ impl SafetyMonitor for SsmMonitor {
             }
         }
         Ok(out)
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn samples(speeds: &[f64]) -> Vec<Vec<[Vector3<f64>; 2]>> {
-        speeds
-            .iter()
-            .map(|v| vec![[Vector3::new(*v, 0.0, 0.0), Vector3::new(*v, 0.0, 0.0)]])
-            .collect()
-    }
-
-    #[test]
-    fn a_receding_link_gets_its_mean_speed() {
-        let u = Vector3::x();
-        // From rest, speeding up away from the part: the trapezoid mean, not the 0 at rest.
-        let away = directed_link_speed(&samples(&[0.0, -0.1, -0.2, -0.3, -0.4]), 0, &u);
-        assert!((away - -0.2).abs() < 1e-12, "{away}");
-        // Any approaching sample: the fastest approach.
-        let mixed = directed_link_speed(&samples(&[-0.4, -0.1, 0.05, -0.3, -0.4]), 0, &u);
-        assert_eq!(mixed, 0.05);
-        // The slower-receding end decides each sample.
-        let ends = vec![vec![[Vector3::new(-0.5, 0.0, 0.0), Vector3::new(-0.1, 0.0, 0.0)]]; 3];
-        assert!((directed_link_speed(&ends, 0, &u) - -0.1).abs() < 1e-12);
-        // No samples for the link.
-        assert_eq!(directed_link_speed(&ends, 3, &u), f64::NEG_INFINITY);
-        // Standing still: 0.
-        assert_eq!(directed_link_speed(&samples(&[0.0; 5]), 0, &u), 0.0);
     }
 }

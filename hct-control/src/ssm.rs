@@ -198,10 +198,9 @@ pub fn speed_scale(s: &SsmSettings, clearance: f64, v_h: f64, v_r: f64, t_s: f64
 /// `σ = (clearance − S_h − C − Z_r) / (v_r (T_r + T_s/2))`).
 ///
 /// A negative `v_r` is a directed speed *away* from the part: `S_r` and `S_s` are then
-/// negative (the arm's motion adds to the separation): the answer is 1 when `S_p(1)` with
-/// the negative terms fits, else the fastest of the scales `k/64` at which it fits, never
-/// less than what moving sideways (`v_r = 0`) would get, so the scale does not drop as
-/// `v_r` crosses 0.
+/// negative (the arm's motion adds to the separation). At full speed, `S_p(1)` with the
+/// negative terms decides; when it does not fit, the arm is held to what it would get
+/// moving sideways (`v_r = 0`), so the scale does not jump as `v_r` crosses 0.
 pub fn speed_scale_with(
     s: &SsmSettings,
     clearance: f64,
@@ -209,21 +208,10 @@ pub fn speed_scale_with(
     v_r: f64,
     stop: &StopTime,
 ) -> f64 {
-    if v_r < 0.0 {
-        if clearance >= protective_at(s, v_h, v_r, 1.0, stop) {
-            return 1.0;
-        }
-        // Moving away, `S_p(σ)` need not be monotone (`S_h` grows with `T_s(σ)`, the
-        // negative `S_r + S_s` with `σ`): the fastest of 64 scales that fits, if faster
-        // than what moving sideways would get.
-        let sideways = speed_scale_with(s, clearance, v_h, 0.0, stop);
-        let fastest = (1..64)
-            .rev()
-            .map(|k| f64::from(k) / 64.0)
-            .find(|&sigma| clearance >= protective_at(s, v_h, v_r, sigma, stop))
-            .unwrap_or(0.0);
-        return fastest.max(sideways);
+    if v_r < 0.0 && clearance >= protective_at(s, v_h, v_r, 1.0, stop) {
+        return 1.0;
     }
+    let v_r = v_r.max(0.0);
     let fits = |sigma: f64| clearance >= protective_at(s, v_h, v_r, sigma, stop);
     if fits(1.0) {
         return 1.0;
@@ -308,22 +296,11 @@ mod tests {
             if k > 0.0 && v_r >= 0.0 {
                 prop_assert!(d >= sp(k) - 1e-6, "d {d} < S_p {} at {k}", sp(k));
             }
-            if k > 0.0 && k < 1.0 && v_r >= 0.0 {
+            if k > 0.0 && k < 1.0 {
                 // The root to the bisection's 1e-9 in σ (not in metres: near σ = 0, T_s
                 // grows as √σ, so S_p is steep there and 1e-9 in σ is 1e-5 m).
                 prop_assert!(d < sp((k + 1e-8).min(1.0)) + 1e-12);
                 prop_assert!(d < sp((k + 0.01).min(1.0)) + 1e-6);
-            }
-            if v_r < 0.0 {
-                // Moving away: S_p(k) with the negative terms fits, or k is what moving
-                // sideways gets; never less than that; 1 exactly when S_p(1) fits.
-                let away = |sigma: f64| {
-                    protective_distance(&s, v_h, sigma * v_r, stop.at(sigma), 0.0).total()
-                };
-                let sideways = speed_scale_with(&s, d, v_h, 0.0, &stop);
-                prop_assert!(k >= sideways);
-                prop_assert!(k == sideways || d >= away(k) - 1e-9, "{k} {sideways}");
-                prop_assert_eq!(k == 1.0, d >= away(1.0) || sideways == 1.0);
             }
             let constant = speed_scale(&s, d, v_h, v_r, stop.at(1.0));
             prop_assert!(k >= constant - 1e-6, "{k} < {constant}");

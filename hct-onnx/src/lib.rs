@@ -624,6 +624,9 @@ impl HeatmapModel for OnnxHeatmapModel {
     }
 }
 
+/// The longest side of a PNG frame [`decode_png`] accepts, pixels.
+pub const MAX_PNG_SIDE: u32 = 8192;
+
 /// Decodes a PNG file (8-bit RGB or RGBA, or grey) into a [`ColorImage`].
 pub fn load_png(path: &Path) -> Result<ColorImage> {
     let bytes = std::fs::read(path).map_err(|e| OnnxError::File {
@@ -633,8 +636,8 @@ pub fn load_png(path: &Path) -> Result<ColorImage> {
     decode_png(&bytes, &path.display().to_string())
 }
 
-/// Decodes PNG bytes as [`load_png`] does (`origin` names them in errors). The decoder's
-/// default limits bound what a hostile header can make it allocate (64 MiB).
+/// Decodes PNG bytes as [`load_png`] does (`origin` names them in errors). Errors on a side
+/// above [`MAX_PNG_SIDE`] before anything is allocated for the pixels.
 pub fn decode_png(bytes: &[u8], origin: &str) -> Result<ColorImage> {
     let file_err = |reason: String| OnnxError::File {
         path: origin.to_string(),
@@ -643,6 +646,14 @@ pub fn decode_png(bytes: &[u8], origin: &str) -> Result<ColorImage> {
     let mut decoder = png::Decoder::new(std::io::Cursor::new(bytes));
     decoder.set_transformations(png::Transformations::EXPAND | png::Transformations::STRIP_16);
     let mut reader = decoder.read_info().map_err(|e| file_err(e.to_string()))?;
+    // A header may claim any size: the fuzz target's rebuilt PNG of 2³¹ × 3072 pixels asked
+    // for 6.6 TB here (the decoder's limits bound its chunks, not this buffer).
+    let (w, h) = (reader.info().width, reader.info().height);
+    if w > MAX_PNG_SIDE || h > MAX_PNG_SIDE {
+        return Err(file_err(format!(
+            "a {w}×{h} image: sides must be at most {MAX_PNG_SIDE} px"
+        )));
+    }
     let mut buf = vec![0; reader.output_buffer_size().unwrap_or(0)];
     let info = reader
         .next_frame(&mut buf)

@@ -466,24 +466,70 @@ fn fuzz_onnx_description_and_png() {
             );
         }
     });
+    // Byte flips mostly meet the chunk CRCs; here the header's numbers and the pixel data
+    // are mutated and the file rebuilt with valid CRCs, so the decoder itself is reached
+    // (sides up to 2^32 − 1 over a few bytes of data, colour types 0–255).
+    let header = |w: u32, h: u32, colour: u8, px: &[u8]| {
+        let mut v = w.to_le_bytes().to_vec();
+        v.extend_from_slice(&h.to_le_bytes());
+        v.push(colour);
+        v.extend_from_slice(px);
+        v
+    };
+    let rgb = header(3, 2, 2, &(0..18).map(|i| i as u8 * 13).collect::<Vec<_>>());
+    let g = header(2, 2, 0, &[0, 90, 180, 255]);
+    fuzz("png-rebuilt", &[&rgb, &g], |b| {
+        if b.len() < 9 {
+            return;
+        }
+        let w = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+        let h = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
+        let colour = b[8];
+        let px = &b[9..];
+        let channels = if colour == 2 { 3 } else { 1 };
+        let claimed = (w as usize)
+            .saturating_mul(channels)
+            .saturating_mul(h as usize);
+        let file = if claimed > 0 && claimed <= px.len() {
+            png_bytes(w, h, colour, px)
+        } else {
+            // A header claiming more than the data holds: a 1×1 file's IHDR rewritten (and
+            // its CRC over the chunk type and the 13 header bytes recomputed).
+            let mut f = png_bytes(1, 1, 0, &[7]);
+            f[16..20].copy_from_slice(&w.to_be_bytes());
+            f[20..24].copy_from_slice(&h.to_be_bytes());
+            f[25] = colour;
+            let crc = crc32(&f[12..29]);
+            f[29..33].copy_from_slice(&crc.to_be_bytes());
+            f
+        };
+        if let Ok(decoded) = hct_onnx::decode_png(&file, "<fuzz>") {
+            assert_eq!(
+                decoded.data().len(),
+                3 * decoded.width() as usize * decoded.height() as usize
+            );
+        }
+    });
+}
+
+/// PNG's CRC-32 (ISO 3309).
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut c = 0xFFFF_FFFFu32;
+    for b in bytes {
+        c ^= u32::from(*b);
+        for _ in 0..8 {
+            c = if c & 1 == 1 {
+                0xEDB8_8320 ^ (c >> 1)
+            } else {
+                c >> 1
+            };
+        }
+    }
+    !c
 }
 
 /// A PNG of 8-bit pixels (`colour` 2: RGB, 0: grey), uncompressed (stored deflate).
 fn png_bytes(w: u32, h: u32, colour: u8, pixels: &[u8]) -> Vec<u8> {
-    fn crc32(bytes: &[u8]) -> u32 {
-        let mut c = 0xFFFF_FFFFu32;
-        for b in bytes {
-            c ^= u32::from(*b);
-            for _ in 0..8 {
-                c = if c & 1 == 1 {
-                    0xEDB8_8320 ^ (c >> 1)
-                } else {
-                    c >> 1
-                };
-            }
-        }
-        !c
-    }
     fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
         out.extend_from_slice(&(data.len() as u32).to_be_bytes());
         let mut body = kind.to_vec();
@@ -677,4 +723,25 @@ fn fuzz_collision_queries() {
     let answered = answered.into_inner();
     eprintln!("collision: {answered} clearances answered");
     assert!(answered > iterations() / 100, "{answered}");
+}
+
+/// The rebuilt-PNG target's first find: a header claiming a huge image over one byte of
+/// data made `decode_png` ask for 6.6 TB and abort; sides above `MAX_PNG_SIDE` are now an
+/// error before anything is allocated (the decoder refuses some sizes itself).
+#[test]
+fn a_png_claiming_a_huge_image_is_an_error() {
+    for (w, h) in [
+        (1u32 << 31, 3072u32),
+        (8193, 1),
+        (1, 8193),
+        (60_000, 60_000),
+    ] {
+        let mut f = png_bytes(1, 1, 0, &[7]);
+        f[16..20].copy_from_slice(&w.to_be_bytes());
+        f[20..24].copy_from_slice(&h.to_be_bytes());
+        let crc = crc32(&f[12..29]);
+        f[29..33].copy_from_slice(&crc.to_be_bytes());
+        assert!(hct_onnx::decode_png(&f, "huge").is_err(), "{w}×{h}");
+    }
+    assert!(hct_onnx::decode_png(&png_bytes(1, 1, 0, &[7]), "small").is_ok());
 }

@@ -11,12 +11,14 @@
 //! rotation `ω` (3 DOF, the camera frame's axes) that best lays a grid of its depth pixels
 //! onto the static surfaces — the walls and floor of the room (an axis-aligned box seen from
 //! inside) and the outer faces of solid boxes (the table, the pedestal) — minimising
-//! `Σ ρ(d_i(ω)) + |ω|² / σ_ω²` by Gauss–Newton with Huber weights `ρ`, numerical
-//! derivatives and a prior `σ_ω` on the correction. Pixels farther than `gate` from every
+//! `Σ ρ(d_i(ω)) + h² |ω|² / σ_ω²` by Gauss–Newton with Huber weights `ρ` (threshold `h`),
+//! numerical derivatives and a prior `σ_ω` on the correction (weighted as one pixel at the
+//! Huber threshold: it only keeps an unobserved angle from wandering). Pixels farther than `gate` from every
 //! static surface at the reported pose (the person, the arm, clutter) take no part. It
 //! reports [`PointingStatus::Refined`] only with enough pixels, a well-conditioned normal
 //! matrix (the static surfaces seen must fix all three angles) and a correction within
-//! `max_correction`; otherwise the reported camera is kept.
+//! `max_correction` that fits the surfaces no worse than the reported camera; otherwise the
+//! reported camera is kept.
 
 use nalgebra::{Isometry3, Matrix3, Point2, Point3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
@@ -176,6 +178,8 @@ pub enum PointingStatus {
     IllConditioned,
     /// The correction came out larger than `max_correction` (a wrong match).
     TooLarge,
+    /// The corrected camera fits the static surfaces worse than the reported one.
+    Worse,
 }
 
 /// A refinement's outcome.
@@ -327,6 +331,9 @@ pub fn refine_pointing(
             break;
         }
     }
+    if !info.iter().all(|x| x.is_finite()) {
+        return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
+    }
     let least = info.symmetric_eigenvalues().min() / n as f64;
     if !(least.is_finite() && least >= settings.min_information) {
         return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
@@ -335,6 +342,10 @@ pub fn refine_pointing(
         return Ok(keep(PointingStatus::TooLarge, n, (before, before)));
     }
     let after = rms(&w);
+    if after.is_nan() || after > before {
+        // A fit that lays the pixels worse than the encoders did is a wrong match.
+        return Ok(keep(PointingStatus::Worse, n, (before, after)));
+    }
     Ok(PointingFix {
         camera: rotated(reported, &w)?,
         status: PointingStatus::Refined,
@@ -433,11 +444,26 @@ impl PointingTracker {
             }
         }
         let fix = refine_pointing(reported, depth, &self.scene, &self.settings)?;
-        self.last[index] = (fix.status == PointingStatus::Refined).then(|| {
+        if fix.status == PointingStatus::Refined {
             let (rms, _) = fit_quality(&fix.camera, depth, &self.scene, sparse, self.settings.gate);
-            (*reported.pose(), fix.correction, rms)
-        });
-        Ok(fix)
+            self.last[index] = Some((*reported.pose(), fix.correction, rms));
+            return Ok(fix);
+        }
+        // Not refined this frame (the person hides the static surfaces, say): a camera that
+        // has not moved keeps its last correction, reported as such.
+        match self.last[index] {
+            Some((pose, w, rms)) if pose == *reported.pose() => Ok(PointingFix {
+                camera: rotated(reported, &w)?,
+                status: PointingStatus::Refined,
+                correction: w,
+                points: fix.points,
+                rms: (rms, rms),
+            }),
+            _ => {
+                self.last[index] = None;
+                Ok(fix)
+            }
+        }
     }
 }
 
@@ -553,6 +579,17 @@ mod tests {
         assert_ne!(c.correction, a.correction);
         let off = (c.camera.pose().rotation.inverse() * second.pose().rotation).angle();
         assert!(off < 0.1f64.to_radians(), "{:.3}°", off.to_degrees());
+        // The static surfaces hidden (no depth), the camera still: the last correction holds.
+        let k = reported.intrinsics();
+        let blank = DepthImage::filled(k.width, k.height, 0.0).unwrap();
+        let d = tracker.camera(0, &reported, &blank).unwrap();
+        assert_eq!(d.status, PointingStatus::Refined);
+        assert_eq!(d.correction, c.correction);
+        // Moved (another reported pose) with nothing to fit: the reported camera.
+        let moved = camera(Vector3::new(0.2, 0.0, 0.0));
+        let e = tracker.camera(0, &moved, &blank).unwrap();
+        assert_eq!(e.status, PointingStatus::TooFewPoints);
+        assert_eq!(e.camera, moved);
     }
 
     #[test]

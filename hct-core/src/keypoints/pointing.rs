@@ -41,12 +41,7 @@ pub struct StaticScene {
 impl StaticScene {
     /// The distance from `p` to the nearest static surface, metres (`+∞` with none).
     pub fn distance(&self, p: &Point3<f64>) -> f64 {
-        let mut best = f64::INFINITY;
-        if let Some((lo, hi)) = &self.room {
-            for a in 0..3 {
-                best = best.min((p[a] - lo[a]).abs()).min((hi[a] - p[a]).abs());
-            }
-        }
+        let mut best = room_distance(&self.room, p);
         for b in &self.boxes {
             best = best.min(box_surface_distance(b, p));
         }
@@ -79,6 +74,35 @@ impl StaticScene {
         }
         Ok(())
     }
+}
+
+/// The distance from `p` to the nearest wall, floor or ceiling of `room` (`+∞` without one).
+fn room_distance(room: &Option<(Point3<f64>, Point3<f64>)>, p: &Point3<f64>) -> f64 {
+    let mut best = f64::INFINITY;
+    if let Some((lo, hi)) = room {
+        for a in 0..3 {
+            best = best.min((p[a] - lo[a]).abs()).min((hi[a] - p[a]).abs());
+        }
+    }
+    best
+}
+
+/// The camera-frame points of `depth`'s valid pixels on a grid of `stride`, from `camera`.
+fn grid_points<'a>(
+    camera: &'a Camera,
+    depth: &'a DepthImage,
+    stride: u32,
+) -> impl Iterator<Item = Point3<f64>> + 'a {
+    let first = stride / 2;
+    let step = stride.max(1) as usize;
+    (first..depth.height()).step_by(step).flat_map(move |v| {
+        (first..depth.width()).step_by(step).filter_map(move |u| {
+            let d = depth.depth(u, v)?;
+            camera
+                .back_project(&Point2::new(f64::from(u), f64::from(v)), f64::from(d))
+                .ok()
+        })
+    })
 }
 
 /// Unsigned distance from `p` to the surface of box `b`.
@@ -234,24 +258,9 @@ pub fn refine_pointing(
     };
     // Camera-frame points on the grid, kept where the reported pose puts them near a static
     // surface.
-    let mut pts: Vec<Point3<f64>> = Vec::new();
-    let mut v = settings.stride / 2;
-    while v < depth.height() {
-        let mut u = settings.stride / 2;
-        while u < depth.width() {
-            if let Some(d) = depth.depth(u, v) {
-                let px = Point2::new(f64::from(u), f64::from(v));
-                if let Ok(p) = reported.back_project(&px, f64::from(d)) {
-                    let w = reported.camera_to_world(&p);
-                    if scene.distance(&w) <= settings.gate {
-                        pts.push(p);
-                    }
-                }
-            }
-            u += settings.stride;
-        }
-        v += settings.stride;
-    }
+    let pts: Vec<Point3<f64>> = grid_points(reported, depth, settings.stride)
+        .filter(|p| scene.distance(&reported.camera_to_world(p)) <= settings.gate)
+        .collect();
     let n = pts.len();
     // The scene's boxes with their yaw's sine and cosine, once.
     let boxes: Vec<(BackgroundBox, f64, f64)> = scene
@@ -263,12 +272,7 @@ pub fn refine_pointing(
         })
         .collect();
     let distance = |p: &Point3<f64>| {
-        let mut best = f64::INFINITY;
-        if let Some((lo, hi)) = &scene.room {
-            for a in 0..3 {
-                best = best.min((p[a] - lo[a]).abs()).min((hi[a] - p[a]).abs());
-            }
-        }
+        let mut best = room_distance(&scene.room, p);
         for (b, sin, cos) in &boxes {
             best = best.min(rotated_box_distance(b, *sin, *cos, p));
         }
@@ -365,23 +369,12 @@ fn fit_quality(
     gate: f64,
 ) -> (f64, usize) {
     let (mut sum, mut n) = (0.0, 0usize);
-    let mut v = stride / 2;
-    while v < depth.height() {
-        let mut u = stride / 2;
-        while u < depth.width() {
-            if let Some(d) = depth.depth(u, v) {
-                let px = Point2::new(f64::from(u), f64::from(v));
-                if let Ok(p) = camera.back_project_world(&px, f64::from(d)) {
-                    let r = scene.distance(&p);
-                    if r <= gate {
-                        sum += r * r;
-                        n += 1;
-                    }
-                }
-            }
-            u += stride;
+    for p in grid_points(camera, depth, stride) {
+        let r = scene.distance(&camera.camera_to_world(&p));
+        if r <= gate {
+            sum += r * r;
+            n += 1;
         }
-        v += stride;
     }
     ((sum / n.max(1) as f64).sqrt(), n)
 }

@@ -121,6 +121,10 @@ fn main() {
     let mut tree = vec![Vec::new(); Keypoint::COUNT];
     let mut axis = vec![Vec::new(); Keypart::COUNT];
     let mut need = vec![Vec::new(); Keypart::COUNT];
+    let mut uncovered = [0usize; Keypart::COUNT];
+    let mut sampled = 0usize;
+    let mut grown = [0.0f64; 6];
+    let mut grown_frames = 0usize;
     let mut sep = Vec::new();
     let mut cov = Vec::new();
     let mut pads = Vec::new();
@@ -187,6 +191,34 @@ fn main() {
         let samples =
             hct_cli::safety::surface_samples(&solids, hct_cli::safety::SAMPLES_PER_M2, &mut rng);
         cov.push(hct_cli::safety::coverage(&samples, est));
+        // Which keypart's surface the uncovered samples are (the owner of the nearest
+        // true envelope cylinder).
+        let padded = hct_cli::safety::padded_cylinders(est);
+        let true_env: Vec<_> = truth.pose.envelope().collect();
+        for p in &samples {
+            if padded.iter().any(|(c, pad)| c.signed_distance(p) <= *pad) {
+                continue;
+            }
+            if let Some((_, owner)) = true_env
+                .iter()
+                .min_by(|a, b| a.0.signed_distance(p).total_cmp(&b.0.signed_distance(p)))
+            {
+                uncovered[owner.index()] += 1;
+            }
+        }
+        sampled += samples.len();
+        for (i, extra) in [0.0, 0.005, 0.01, 0.015, 0.02, 0.03].iter().enumerate() {
+            let inside = samples
+                .iter()
+                .filter(|p| {
+                    padded
+                        .iter()
+                        .any(|(c, pad)| c.signed_distance(p) <= pad + extra)
+                })
+                .count();
+            grown[i] += inside as f64 / samples.len().max(1) as f64;
+        }
+        grown_frames += 1;
         let needed = hct_cli::safety::needed_padding(&samples, &truth.pose, &est.pose);
         for part in Keypart::ALL {
             let j = part.index();
@@ -303,8 +335,8 @@ fn main() {
         );
     }
     println!(
-        "{:<16} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8}",
-        "keypart", "n", "need p50", "need p95", "need p99", "pad p50", "covered"
+        "{:<16} {:>6} {:>8} {:>8} {:>8} {:>8} {:>8} {:>8}",
+        "keypart", "n", "need p50", "need p95", "need p99", "pad p50", "covered", "uncov %"
     );
     for p in Keypart::ALL {
         let v = &need[p.index()];
@@ -312,16 +344,38 @@ fn main() {
         let pd: Vec<f64> = v.iter().map(|x| x.1).collect();
         let ok = v.iter().filter(|x| x.0 <= x.1).count() as f64 / v.len().max(1) as f64;
         println!(
-            "{:<16} {:>6} {:>8.0} {:>8.0} {:>8.0} {:>8.0} {:>8.3}",
+            "{:<16} {:>6} {:>8.0} {:>8.0} {:>8.0} {:>8.0} {:>8.3} {:>8.3}",
             p.name(),
             n.len(),
             q(&n, 0.5),
             q(&n, 0.95),
             q(&n, 0.99),
             q(&pd, 0.5),
-            ok
+            ok,
+            100.0 * uncovered[p.index()] as f64 / sampled.max(1) as f64
         );
     }
+    for p in Keypart::ALL {
+        let mut by: std::collections::BTreeMap<String, (usize, usize, Vec<f64>)> =
+            Default::default();
+        for (n, pad, st) in &need[p.index()] {
+            let e = by.entry(format!("{st:?}")).or_default();
+            e.0 += 1;
+            e.1 += usize::from(n > pad);
+            e.2.push(n - pad);
+        }
+        let line: Vec<String> = by
+            .iter()
+            .map(|(k, (n, miss, d))| {
+                format!("{k} {n} (miss {miss}, need-pad p90 {:.0})", q(d, 0.9))
+            })
+            .collect();
+        println!("  {:<16} {}", p.name(), line.join("; "));
+    }
+    println!(
+        "coverage with every padding grown by 0/5/10/15/20/30 mm: {:?}",
+        grown.map(|g| (g / grown_frames.max(1) as f64 * 1e4).round() / 1e4)
+    );
     println!(
         "SAFETY sep err p50/p95/p99/max {:.0}/{:.0}/{:.0}/{:.0} mm (n {}, >20mm {:.3})  coverage mean {:.4} p5 {:.4}  padding p50 {:.0} mm",
         q(&sep, 0.5), q(&sep, 0.95), q(&sep, 0.99), q(&sep, 1.0), sep.len(),

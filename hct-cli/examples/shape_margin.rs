@@ -5,9 +5,10 @@
 //! `cargo run --release -p hct-cli --example shape_margin -- [PERSONS] [FRAMES]` (12 and 40 by
 //! default): seeded persons (1.55–1.95 m) in the avoidance scene's phases; per frame about 900
 //! points per m² on the body's outer surface (`hct_sim::person::human_shapes`), each counted
-//! for the keypart cylinder nearest to it (points nearer a hand or foot are left to those);
-//! printed per keypart: the distance outside that cylinder as a fraction of its radius,
-//! median, p90, p99 and max.
+//! for the keypart that owns the envelope cylinder nearest to it (`BodyPose::envelope`: a
+//! hand or foot for its lower limb, the neck for the head, the girdles for the torso);
+//! printed per keypart: the distance outside that cylinder as a fraction of the keypart's
+//! radius, median, p90, p99 and max.
 
 use hct_core::body::Keypart;
 use hct_core::rng::SplitMix64;
@@ -28,26 +29,16 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         for _ in 0..frames {
             let f = cell.step_with_arm(&[], None)?;
             let solids = hct_sim::person::human_shapes(&f.truth.pose, cell.motion().height());
-            let cylinders = &f.truth.pose.cylinders;
+            let envelope: Vec<_> = f.truth.pose.envelope().collect();
             for p in hct_cli::safety::surface_samples(&solids, 900.0, &mut rng) {
-                let Some((j, d)) = cylinders
+                let Some((c, part)) = envelope
                     .iter()
-                    .enumerate()
-                    .map(|(j, c)| (j, c.signed_distance(&p)))
-                    .min_by(|a, b| a.1.total_cmp(&b.1))
+                    .min_by(|a, b| a.0.signed_distance(&p).total_cmp(&b.0.signed_distance(&p)))
                 else {
                     continue;
                 };
-                let extremity = f
-                    .truth
-                    .pose
-                    .extremities
-                    .iter()
-                    .map(|c| c.signed_distance(&p))
-                    .fold(f64::INFINITY, f64::min);
-                if extremity >= d {
-                    outside[j].push(d.max(0.0) / cylinders[j].radius);
-                }
+                let j = part.index();
+                outside[j].push(c.signed_distance(&p).max(0.0) / f.truth.pose.cylinders[j].radius);
             }
         }
     }

@@ -191,27 +191,25 @@ pub fn cell_limits(cell: &Cell) -> KinematicLimits {
 
 /// The person as the controller would see a perfect estimate of them: the TRUE keypart
 /// cylinders of `pose` and its four hands and feet, each padded by what the body's surface
-/// reaches outside its cylinder ([`SHAPE_MARGINS`] times its radius, plus 1 cm; a hand or
-/// foot by its lower limb's margin plus 3 cm), with velocities from `tracker`.
+/// reaches outside its cylinder ([`SHAPE_MARGINS`] times its radius, plus 1 cm; a hand, a
+/// foot or a connector by its owner's margin plus 3 cm), with velocities from `tracker`.
 /// ([`TrialOptions::true_person`].) Errors as the tracker does.
 pub fn true_person_estimate(
     pose: &hct_core::body::BodyPose,
     time: f64,
     tracker: &mut PersonTracker,
 ) -> Result<PersonEstimate, TrialError> {
-    let mut parts: Vec<(hct_geom::shape::Cylinder, f64)> = pose
-        .cylinders
-        .iter()
-        .zip(SHAPE_MARGINS)
-        .map(|(c, m)| (*c, m * c.radius + 0.01))
+    let parts: Vec<(hct_geom::shape::Cylinder, f64)> = pose
+        .envelope()
+        .enumerate()
+        .map(|(i, (c, part))| {
+            let extra = if i < Keypart::COUNT { 0.01 } else { 0.03 };
+            (
+                c,
+                SHAPE_MARGINS[part.index()] * pose.cylinder(part).radius + extra,
+            )
+        })
         .collect();
-    for (c, part) in pose
-        .extremities
-        .iter()
-        .zip(hct_core::body::BodyPose::EXTREMITY_LIMBS)
-    {
-        parts.push((*c, SHAPE_MARGINS[part.index()] * c.radius + 0.03));
-    }
     tracked_person(&parts, time, tracker)
 }
 
@@ -472,12 +470,20 @@ pub fn run_avoidance_trial(
     })
 }
 
-/// The hands and feet that follow the 10 keyparts in a [`PersonEstimate`] built by
-/// [`padded_cylinders`].
-const EXTREMITIES: [&str; 4] = ["left_hand", "right_hand", "left_foot", "right_foot"];
+/// The hands and feet, then the connectors, that follow the 10 keyparts in a
+/// [`PersonEstimate`] built by [`padded_cylinders`].
+const EXTREMITIES: [&str; 7] = [
+    "left_hand",
+    "right_hand",
+    "left_foot",
+    "right_foot",
+    "neck",
+    "shoulder_girdle",
+    "pelvic_girdle",
+];
 
 /// The name of part `i` of a [`PersonEstimate`] built by [`padded_cylinders`] (the keyparts'
-/// [`Keypart::name`], then the hands and feet).
+/// [`Keypart::name`], then the hands and feet, then the connectors).
 fn estimate_part_name(i: usize) -> &'static str {
     Keypart::from_index(i).map_or_else(
         || EXTREMITIES.get(i - Keypart::COUNT).copied().unwrap_or("?"),

@@ -33,7 +33,7 @@ use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
 use hct_gaze::risk::PlannedArm;
 use hct_gaze::scheduler::{
-    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon,
+    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon, TorsoGaze,
 };
 use hct_gaze::smooth::{SmoothSettings, Smoothed};
 use hct_sim::cell::Cell;
@@ -75,6 +75,10 @@ pub struct TrialOptions {
     /// the estimate (perception and gaze still run) — the loop's ceiling with a perfect
     /// estimate (`hct avoid --true-person`).
     pub true_person: bool,
+    /// Keep the trial's timeline and its worst and typical frames for the report's
+    /// pictures ([`crate::picture::Picker`]; `hct` asks for it on each scene's and system's
+    /// first trial). Only what the report shows changes.
+    pub pictures: bool,
 }
 
 impl Default for TrialOptions {
@@ -88,6 +92,7 @@ impl Default for TrialOptions {
             background: true,
             pointing: true,
             true_person: false,
+            pictures: false,
         }
     }
 }
@@ -104,6 +109,9 @@ pub enum Scheduler {
     RecedingHorizon,
     /// [`GreedyGaze`], one step, through the same QP.
     Greedy,
+    /// [`TorsoGaze`], the baseline: every camera at the estimated torso, through the same
+    /// QP.
+    Torso,
 }
 
 /// Fixed or active cameras.
@@ -169,8 +177,9 @@ impl VisualSystem {
         }
     }
 
-    /// The systems this build can run, by name: `{single,multi}-{fixed,active,greedy}`
-    /// (`active` is the receding-horizon scheduler; `single` is the scene's first camera).
+    /// The systems this build can run, by name: `{single,multi}-{fixed,active,greedy,torso}`
+    /// (`active` is the receding-horizon scheduler, `torso` the baseline that always looks
+    /// at the estimated torso; `single` is the scene's first camera).
     pub fn by_name(name: &str, scene: &Scene) -> Option<Self> {
         let (cams, kind) = name.split_once('-')?;
         let cameras = match cams {
@@ -182,6 +191,7 @@ impl VisualSystem {
             "fixed" => SystemKind::Fixed,
             "active" => SystemKind::Active(Scheduler::RecedingHorizon),
             "greedy" => SystemKind::Active(Scheduler::Greedy),
+            "torso" => SystemKind::Active(Scheduler::Torso),
             _ => return None,
         };
         Some(VisualSystem {
@@ -192,13 +202,15 @@ impl VisualSystem {
     }
 
     /// The names [`VisualSystem::by_name`] accepts.
-    pub const NAMES: [&'static str; 6] = [
+    pub const NAMES: [&'static str; 8] = [
         "single-fixed",
         "single-active",
         "multi-fixed",
         "multi-active",
         "single-greedy",
         "multi-greedy",
+        "single-torso",
+        "multi-torso",
     ];
 
     /// The scene restricted to this system's cameras (fixed systems get fixed mounts).
@@ -258,6 +270,10 @@ pub struct Metrics {
     pub coverage: Sample,
     /// The paddings of the recognised, present keyparts, mm.
     pub padding_mm: Sample,
+    /// Per keypart: (frames some camera saw it, frames it was in the workspace). Seen: at
+    /// least half of its keypoints (rounded up) [`Visible`](hct_sim::cell::Visibility) to
+    /// one camera (ground truth).
+    pub seen: [(usize, usize); Keypart::COUNT],
 }
 
 /// The true separation below which a frame counts for the separation error, metres.
@@ -310,6 +326,16 @@ impl Metrics {
         self.separation_missing += o.separation_missing;
         self.coverage.merge(&o.coverage);
         self.padding_mm.merge(&o.padding_mm);
+        for (a, b) in self.seen.iter_mut().zip(&o.seen) {
+            a.0 += b.0;
+            a.1 += b.1;
+        }
+    }
+
+    /// The fraction of its present frames in which `part` was seen; `None` if never present.
+    pub fn seen_fraction(&self, part: Keypart) -> Option<f64> {
+        let (seen, present) = self.seen[part.index()];
+        (present > 0).then(|| seen as f64 / present as f64)
     }
 
     /// Fraction of near frames whose separation error exceeds `mm` (a frame without an
@@ -358,6 +384,10 @@ pub struct TrialResult {
     pub visible_keypoints: f64,
     /// Scores.
     pub metrics: Metrics,
+    /// The timeline and the worst and typical frames' pictures, when
+    /// [`TrialOptions::pictures`] asked for them (not in `results.json`).
+    #[serde(skip)]
+    pub views: Option<crate::picture::TrialViews>,
 }
 
 /// The perception of one simulated frame: the simulated HRNet decoded by hct-core, the
@@ -619,7 +649,31 @@ pub fn scheduler_for(system: &VisualSystem) -> Result<Box<dyn GazeScheduler>, Tr
             GreedyGaze::new(HorizonSettings::default())?,
             SmoothSettings::default(),
         )),
+        SystemKind::Active(Scheduler::Torso) => {
+            Box::new(Smoothed::new(TorsoGaze, SmoothSettings::default()))
+        }
     })
+}
+
+/// One frame's errors as `run_trial` gathers them, for the picker's timeline.
+#[derive(Default)]
+struct FrameSample {
+    fused: Vec<f64>,
+    tree: Vec<f64>,
+    axis: Vec<f64>,
+    separation: Option<f64>,
+}
+
+impl FrameSample {
+    fn summary(&self, time: f64) -> crate::picture::FrameErrors {
+        crate::picture::FrameErrors {
+            time,
+            fused_mm: quantile(&self.fused, 0.5),
+            tree_mm: quantile(&self.tree, 0.5),
+            axis_deg: quantile(&self.axis, 0.5),
+            separation_error_mm: self.separation,
+        }
+    }
 }
 
 /// Runs one trial of `system` on `scene` with `seed`. Active systems point their cameras
@@ -652,8 +706,10 @@ pub fn run_trial(
     let mut last_mounts: Option<Vec<hct_core::mount::PanTiltState>> = None;
     let total = cell.frame_count();
     let mut pending: Vec<Option<(f64, f64)>> = Vec::new();
+    let mut picker = options.pictures.then(|| crate::picture::Picker::new(total));
     for f in 0..total {
         let frame = cell.step(&pending)?;
+        let mut frame_errors = FrameSample::default();
         let Perceived {
             keypoints: kf,
             body,
@@ -678,6 +734,18 @@ pub fn run_trial(
             .sum::<usize>();
         for part in Keypart::ALL {
             let j = part.index();
+            if truth.in_workspace[j] {
+                let need = part.keypoints().len().div_ceil(2);
+                let seen = truth.cameras.iter().any(|c| {
+                    part.keypoints()
+                        .iter()
+                        .filter(|k| c.visibility[k.index()] == hct_sim::cell::Visibility::Visible)
+                        .count()
+                        >= need
+                });
+                metrics.seen[j].0 += usize::from(seen);
+                metrics.seen[j].1 += 1;
+            }
             let placed = body.estimate.as_ref().map(|e| e.pose.cylinders[j].center());
             let recognised = body.observed[j] && placed.is_none_or(|c| inside(&c));
             let present = truth.in_workspace[j];
@@ -688,12 +756,14 @@ pub fn run_trial(
                     let axis = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
                     metrics.axis_deg.push(axis);
                     metrics.part_axis_deg[j].push(axis);
+                    frame_errors.axis.push(axis);
                     metrics.padding_mm.push(est.padding[j] * 1000.0);
                     for &k in part.keypoints() {
                         let t = truth.pose.keypoint(k);
                         let e = (est.pose.keypoint(k) - t).norm() * 1000.0;
                         metrics.tree_mm.push(e);
                         metrics.part_tree_mm[j].push(e);
+                        frame_errors.tree.push(e);
                     }
                 }
             }
@@ -704,9 +774,9 @@ pub fn run_trial(
                     .iter()
                     .any(|p| p.keypoints().contains(&k) && truth.in_workspace[p.index()]);
                 if part_present {
-                    metrics
-                        .lifted_mm
-                        .push((fk.position - truth.pose.keypoint(k)).norm() * 1000.0);
+                    let e = (fk.position - truth.pose.keypoint(k)).norm() * 1000.0;
+                    metrics.lifted_mm.push(e);
+                    frame_errors.fused.push(e);
                 }
             }
         }
@@ -716,9 +786,11 @@ pub fn run_trial(
         let d_true = crate::safety::true_separation(&links, &solids);
         if d_true <= NEAR_ARM {
             match &body.estimate {
-                Some(est) => metrics
-                    .separation_error_mm
-                    .push((crate::safety::estimated_separation(&links, est) - d_true) * 1000.0),
+                Some(est) => {
+                    let e = (crate::safety::estimated_separation(&links, est) - d_true) * 1000.0;
+                    metrics.separation_error_mm.push(e);
+                    frame_errors.separation = Some(e);
+                }
                 None => metrics.separation_missing += 1,
             }
         }
@@ -733,6 +805,20 @@ pub fn run_trial(
                     .as_ref()
                     .map_or(0.0, |est| crate::safety::coverage(&samples, est)),
             );
+        }
+        if let Some(picker) = picker.as_mut() {
+            let errors = frame_errors.summary(frame.time);
+            picker.record(errors, |error_mm| {
+                let view = frame.frames.first()?;
+                Some(crate::picture::Snapshot {
+                    time: frame.time,
+                    error_mm,
+                    camera: view.camera.clone(),
+                    depth: view.depth.clone(),
+                    estimate: body.estimate.as_ref().map(|e| e.pose.clone()),
+                    truth: truth.pose.clone(),
+                })
+            });
         }
         if let Some(est) = &body.estimate {
             previous = est.state.clone();
@@ -774,5 +860,6 @@ pub fn run_trial(
         travel_deg_s: travel.to_degrees() / (n_cams as f64 * scene_sys.duration),
         visible_keypoints: visible as f64 / (n_cams * total) as f64,
         metrics,
+        views: picker.map(crate::picture::Picker::finish),
     })
 }

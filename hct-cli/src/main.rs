@@ -81,7 +81,7 @@ macro_rules! say {
 }
 
 const USAGE: &str =
-    "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy}]... \
+    "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy,torso}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
 [--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing] [--quiet]";
 
@@ -239,7 +239,12 @@ fn run(short: bool) -> Result<(), String> {
                     let _ = std::io::stderr().flush();
                 }
             };
-            let r = run_trial(scene, system, seed, &args.options, &mut progress)
+            // The report's pictures come from each scene's and system's first trial.
+            let options = TrialOptions {
+                pictures: trial == 0,
+                ..args.options
+            };
+            let r = run_trial(scene, system, seed, &options, &mut progress)
                 .map_err(|e| format!("{label}: {e}"))?;
             if !quiet {
                 eprintln!(" ({:.1} s)", r.seconds);
@@ -287,7 +292,8 @@ fn run(short: bool) -> Result<(), String> {
     Ok(())
 }
 
-const AVOID_USAGE: &str = "usage: hct avoid [--system {single,multi}-{fixed,active,greedy}]... \
+const AVOID_USAGE: &str =
+    "usage: hct avoid [--system {single,multi}-{fixed,active,greedy,torso}]... \
 [--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] \
 [--true-person] [--no-pointing] [--out DIR] [--quiet]";
 

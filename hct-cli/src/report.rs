@@ -293,6 +293,19 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
             );
         }
     }
+    let _ = writeln!(
+        s,
+        "\n## Keyparts seen (all scenes): the fraction of its present frames in which some camera saw at least half of a keypart's keypoints (ground truth)\n"
+    );
+    keypart_header(&mut s);
+    for sy in &summary.systems {
+        let m = summary.pooled(None, sy);
+        let _ = write!(s, "| {sy} |");
+        for part in Keypart::ALL {
+            let _ = write!(s, " {} |", fmt_opt(m.seen_fraction(part), 2));
+        }
+        let _ = writeln!(s);
+    }
     let _ = writeln!(s, "\n## Accuracy per keypart (all scenes)\n");
     keypart_header(&mut s);
     for sy in &summary.systems {
@@ -311,6 +324,153 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
         "\n{frames} frames in {secs:.1} s ({:.1} frames/s, simulation included).\n\n![accuracy](accuracy.svg)",
         frames as f64 / secs.max(1e-9)
     );
+    let viewed: Vec<&TrialResult> = summary
+        .trials
+        .iter()
+        .filter(|t| t.views.is_some())
+        .collect();
+    if !viewed.is_empty() {
+        let _ = writeln!(
+            s,
+            "\n## What the estimate looks like (each scene's and system's first trial)\n\nPer frame: the median fused and tree keypoint errors, the separation error where the true person is near the arm (mm), the median axis error (°). Pictures: the first camera's depth image (near bright) with the estimated keypart cylinders (red; hands, feet, neck and girdles orange) and the true skeleton (green), at the frame of the largest median tree keypoint error and at a frame whose error lies near the trial's median.\n"
+        );
+        for t in viewed {
+            let stem = picture_stem(&t.scene, &t.system);
+            let _ = writeln!(
+                s,
+                "### {} — {}\n\n![errors over time]({stem}-errors.svg)\n",
+                t.scene, t.system
+            );
+            if let Some(v) = &t.views {
+                for (what, shot) in [("worst", &v.worst), ("typical", &v.typical)] {
+                    if let Some(shot) = shot {
+                        let _ = writeln!(
+                            s,
+                            "![{what}]({stem}-{what}.png) {what}: t = {:.1} s, median tree keypoint error {:.0} mm\n",
+                            shot.time, shot.error_mm
+                        );
+                    }
+                }
+            }
+        }
+    }
+    s
+}
+
+/// The file-name stem of a trial's pictures: the scene's and the system's names with every
+/// character other than an ASCII letter, digit, `-` or `_` replaced by `_`.
+pub fn picture_stem(scene: &str, system: &str) -> String {
+    format!("{scene}-{system}")
+        .chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
+/// The errors of one trial over time (two panels: millimetres, degrees); the millimetre
+/// panel's scale stops at 1.2 times the 98th percentile of its values, larger ones are drawn
+/// at its top.
+pub fn timeline_svg(views: &crate::picture::TrialViews, title: &str) -> String {
+    let (w, h) = (760.0, 420.0);
+    let (left, right, top) = (60.0, 150.0, 24.0);
+    let panel = 160.0;
+    let gap = 40.0;
+    let tl = &views.timeline;
+    let t0 = tl.first().map_or(0.0, |f| f.time);
+    let t1 = tl.last().map_or(1.0, |f| f.time).max(t0 + 1e-9);
+    let x = |t: f64| left + (w - left - right) * (t - t0) / (t1 - t0);
+    type Pick = fn(&crate::picture::FrameErrors) -> Option<f64>;
+    let mm: [(&str, &str, Pick); 3] = [
+        ("fused keypoints", "#4477aa", |f| f.fused_mm),
+        ("tree keypoints", "#ee3322", |f| f.tree_mm),
+        ("separation error", "#222222", |f| f.separation_error_mm),
+    ];
+    let deg: [(&str, &str, Pick); 1] = [("keypart axis", "#228833", |f| f.axis_deg)];
+    let mut s = format!(
+        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<text x=\"{left}\" y=\"16\">{}</text>\n",
+        xml_escape(title)
+    );
+    for (k, (series, unit, y0)) in [(&mm[..], "mm", top), (&deg[..], "°", top + panel + gap)]
+        .into_iter()
+        .enumerate()
+    {
+        let values: Vec<f64> = series
+            .iter()
+            .flat_map(|(_, _, f)| tl.iter().filter_map(f))
+            .filter(|v| v.is_finite())
+            .collect();
+        let lo = values.iter().copied().fold(0.0, f64::min);
+        let hi = (1.2 * crate::stats::quantile(&values, 0.98).unwrap_or(1.0)).max(lo + 1.0);
+        let y = |v: f64| y0 + panel * (1.0 - ((v - lo) / (hi - lo)).clamp(0.0, 1.0));
+        for i in 0..=4 {
+            let v = lo + (hi - lo) * i as f64 / 4.0;
+            let _ = writeln!(
+                s,
+                "<line x1=\"{left}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"#ddd\"/><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{v:.0}</text>",
+                w - right,
+                y(v),
+                y(v),
+                left - 6.0,
+                y(v) + 4.0
+            );
+        }
+        let _ = writeln!(
+            s,
+            "<text x=\"14\" y=\"{:.1}\" transform=\"rotate(-90 14 {:.1})\" text-anchor=\"middle\">{unit}</text>",
+            y0 + panel / 2.0,
+            y0 + panel / 2.0
+        );
+        for (n, (name, colour, f)) in series.iter().enumerate() {
+            let mut d = String::new();
+            let mut pen = false;
+            for fr in tl {
+                match f(fr).filter(|v| v.is_finite()) {
+                    Some(v) => {
+                        let _ = write!(
+                            d,
+                            "{}{:.1},{:.1} ",
+                            if pen { "L" } else { "M" },
+                            x(fr.time),
+                            y(v)
+                        );
+                        pen = true;
+                    }
+                    None => pen = false,
+                }
+            }
+            let _ = writeln!(
+                s,
+                "<path d=\"{d}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.2\"/>\n<rect x=\"{:.1}\" y=\"{:.1}\" width=\"12\" height=\"3\" fill=\"{colour}\"/><text x=\"{:.1}\" y=\"{:.1}\">{name}</text>",
+                w - right + 12.0,
+                y0 + 20.0 * n as f64 + 8.0,
+                w - right + 30.0,
+                y0 + 20.0 * n as f64 + 12.0
+            );
+        }
+        if k == 1 {
+            let _ = writeln!(
+                s,
+                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">time (s)</text>",
+                (left + w - right) / 2.0,
+                y0 + panel + 30.0
+            );
+        }
+        for i in 0..=5 {
+            let t = t0 + (t1 - t0) * i as f64 / 5.0;
+            let _ = writeln!(
+                s,
+                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{t:.1}</text>",
+                x(t),
+                y0 + panel + 14.0
+            );
+        }
+    }
+    s.push_str("</svg>\n");
     s
 }
 
@@ -410,13 +570,29 @@ pub fn accuracy_svg(summary: &Summary) -> String {
     s
 }
 
-/// Writes `report.md`, `accuracy.svg` and `results.json` (`{"command", "trials": [one
-/// record per recognition trial], "avoidance": []}`; plain `hct` fills `avoidance`) into
-/// `dir` (created).
+/// Writes `report.md`, `accuracy.svg`, `results.json` (`{"command", "trials": [one
+/// record per recognition trial], "avoidance": []}`; plain `hct` fills `avoidance`) and,
+/// for each trial that kept its views, `STEM-errors.svg`, `STEM-worst.png` and
+/// `STEM-typical.png` ([`picture_stem`]) into `dir` (created).
 pub fn write(dir: &Path, summary: &Summary, command: &str) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.md"), markdown(summary, command))?;
     std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary))?;
+    for t in &summary.trials {
+        let Some(views) = &t.views else { continue };
+        let stem = picture_stem(&t.scene, &t.system);
+        let title = format!("{} — {}: errors per frame", t.scene, t.system);
+        std::fs::write(
+            dir.join(format!("{stem}-errors.svg")),
+            timeline_svg(views, &title),
+        )?;
+        for (what, shot) in [("worst", &views.worst), ("typical", &views.typical)] {
+            if let Some(shot) = shot {
+                let img = crate::picture::render(shot);
+                crate::picture::write_png(&dir.join(format!("{stem}-{what}.png")), &img)?;
+            }
+        }
+    }
     let json = serde_json::to_string_pretty(&serde_json::json!({
         "command": command,
         "trials": summary.trials,

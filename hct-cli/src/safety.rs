@@ -49,19 +49,13 @@ pub fn true_separation(links: &[Capsule], solids: &[Solid]) -> f64 {
         .fold(f64::INFINITY, f64::min)
 }
 
-/// The estimate's 14 cylinders (10 keyparts, then hands and feet) with their paddings.
+/// The estimate's 17 cylinders ([`BodyPose::envelope`]: 10 keyparts, the hands and feet,
+/// the neck and the two girdles), each with the padding of the keypart that owns it.
 pub fn padded_cylinders(est: &TreeEstimate) -> Vec<(Cylinder, f64)> {
-    let mut out: Vec<(Cylinder, f64)> = est
-        .pose
-        .cylinders
-        .iter()
-        .zip(&est.padding)
-        .map(|(c, p)| (*c, *p))
-        .collect();
-    for (c, part) in est.pose.extremities.iter().zip(BodyPose::EXTREMITY_LIMBS) {
-        out.push((*c, est.padding[part.index()]));
-    }
-    out
+    est.pose
+        .envelope()
+        .map(|(c, part)| (c, est.padding[part.index()]))
+        .collect()
 }
 
 /// Least distance between the link envelopes and the padded estimate.
@@ -89,40 +83,29 @@ pub fn coverage(samples: &[Point3<f64>], est: &TreeEstimate) -> f64 {
     inside as f64 / samples.len() as f64
 }
 
-/// Per keypart, the padding its estimated cylinder would need to contain the true surface
-/// samples nearest its true cylinder (a hand or foot counts for its lower limb); `None` for a
-/// keypart no sample is nearest.
+/// Per keypart, the padding its estimated cylinders would need to contain the true surface
+/// samples nearest its true cylinders (of [`BodyPose::envelope`]: a hand or foot counts for
+/// its lower limb, the neck for the head, the girdles for the torso); `None` for a keypart
+/// no sample is nearest.
 pub fn needed_padding(
     samples: &[Point3<f64>],
     truth: &BodyPose,
     est: &BodyPose,
 ) -> [Option<f64>; Keypart::COUNT] {
-    let owner = |i: usize| -> usize {
-        if i < Keypart::COUNT {
-            i
-        } else {
-            BodyPose::EXTREMITY_LIMBS[i - Keypart::COUNT].index()
-        }
-    };
-    let all = |pose: &BodyPose| -> Vec<Cylinder> {
-        pose.cylinders
-            .iter()
-            .chain(&pose.extremities)
-            .copied()
-            .collect()
-    };
+    let all = |pose: &BodyPose| -> Vec<(Cylinder, Keypart)> { pose.envelope().collect() };
     let (tc, ec) = (all(truth), all(est));
     let mut out = [None; Keypart::COUNT];
     for p in samples {
         let nearest = (0..tc.len())
             .min_by(|&a, &b| {
                 tc[a]
+                    .0
                     .signed_distance(p)
-                    .total_cmp(&tc[b].signed_distance(p))
+                    .total_cmp(&tc[b].0.signed_distance(p))
             })
             .unwrap_or(0);
-        let need = ec[nearest].signed_distance(p);
-        let j = owner(nearest);
+        let need = ec[nearest].0.signed_distance(p);
+        let j = ec[nearest].1.index();
         out[j] = Some(out[j].map_or(need, |v: f64| v.max(need)));
     }
     out

@@ -57,7 +57,7 @@ fn the_true_person_is_the_simulators_cylinders_padded_by_the_shape_margins() {
     let mut tracker = hct_control::PersonTracker::new(Default::default()).unwrap();
     let pose = model.forward_kinematics(&at(1.0)).unwrap();
     let first = hct_cli::avoid::true_person_estimate(&pose, 0.0, &mut tracker).unwrap();
-    assert_eq!(first.parts.len(), Keypart::COUNT + 4);
+    assert_eq!(first.parts.len(), Keypart::COUNT + 7);
     for (i, p) in first.parts.iter().take(Keypart::COUNT).enumerate() {
         assert_eq!(p.cylinder, pose.cylinders[i]);
         assert!((p.padding - (SHAPE_MARGINS[i] * p.cylinder.radius + 0.01)).abs() < 1e-12);
@@ -65,8 +65,14 @@ fn the_true_person_is_the_simulators_cylinders_padded_by_the_shape_margins() {
     }
     let hand = &first.parts[Keypart::COUNT];
     assert_eq!(hand.cylinder, pose.extremities[0]);
-    let forearm = SHAPE_MARGINS[Keypart::LeftLowerArm.index()];
-    assert!((hand.padding - (forearm * hand.cylinder.radius + 0.03)).abs() < 1e-12);
+    let forearm = Keypart::LeftLowerArm;
+    let margin = SHAPE_MARGINS[forearm.index()] * pose.cylinder(forearm).radius;
+    assert!((hand.padding - (margin + 0.03)).abs() < 1e-12);
+    // The connectors follow, padded by their owner's margin: the neck by the head's.
+    let neck = &first.parts[Keypart::COUNT + 4];
+    assert_eq!(neck.cylinder, pose.connectors[0]);
+    let head = SHAPE_MARGINS[Keypart::Head.index()] * pose.cylinder(Keypart::Head).radius;
+    assert!((neck.padding - (head + 0.03)).abs() < 1e-12);
     // Walking at 0.5 m/s: every part's velocity is exact from the second frame.
     let next = model.forward_kinematics(&at(1.05)).unwrap();
     let second = hct_cli::avoid::true_person_estimate(&next, 0.1, &mut tracker).unwrap();

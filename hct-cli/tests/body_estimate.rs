@@ -65,6 +65,7 @@ fn the_paper_options_turn_the_extensions_off() {
         background: false,
         pointing: false,
         true_person: false,
+        pictures: false,
     };
     let theirs = run_trial(&scene, &sys, 3, &paper, &mut |_, _| {}).unwrap();
     // Same frames, same recognition windows; the geometry differs.
@@ -75,19 +76,13 @@ fn the_paper_options_turn_the_extensions_off() {
 }
 
 /// The body model's shape margins (`SHAPE_MARGINS`) contain the simulated body: at the
-/// person's own pose, at least 99 % of its surface lies within some keypart cylinder grown by
-/// its margin (hands and feet by their limb's), for persons of several heights.
+/// person's own pose, at least 99 % of its surface lies within some cylinder of the body's
+/// envelope grown by its owner's margin (hands and feet by their limb's, the neck and the
+/// girdles by the head's and the torso's), for persons of several heights.
 #[test]
 fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
-    use hct_core::body::Keypart;
     use hct_core::tree::uncertainty::SHAPE_MARGINS;
     let base = Scene::avoidance_scene().unwrap();
-    let owner = [
-        Keypart::LeftLowerArm,
-        Keypart::RightLowerArm,
-        Keypart::LeftLowerLeg,
-        Keypart::RightLowerLeg,
-    ];
     for seed in [21u64, 22, 23] {
         let scene = base.phase_scene(seed as usize % 4).unwrap();
         let mut cell = hct_sim::cell::Cell::new(&scene, seed).unwrap();
@@ -97,18 +92,14 @@ fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
             let f = cell.step_with_arm(&[], None).unwrap();
             let pose = &f.truth.pose;
             let solids = hct_sim::person::human_shapes(pose, cell.motion().height());
-            let grown: Vec<(hct_core::shape::Cylinder, f64)> = Keypart::ALL
-                .iter()
-                .map(|p| {
-                    let c = pose.cylinders[p.index()];
-                    (c, SHAPE_MARGINS[p.index()] * c.radius)
-                })
-                .chain(pose.extremities.iter().zip(owner).map(|(c, p)| {
+            let grown: Vec<(hct_core::shape::Cylinder, f64)> = pose
+                .envelope()
+                .map(|(c, p)| {
                     (
-                        *c,
+                        c,
                         SHAPE_MARGINS[p.index()] * pose.cylinders[p.index()].radius,
                     )
-                }))
+                })
                 .collect();
             for p in hct_cli::safety::surface_samples(&solids, 900.0, &mut rng) {
                 total += 1;

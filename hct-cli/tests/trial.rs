@@ -81,3 +81,52 @@ fn active_systems_move_their_cameras_and_are_reproducible() {
         assert!(VisualSystem::by_name(name, &scene).is_some(), "{name}");
     }
 }
+
+/// A trial that keeps its views gets its errors over time and its two pictures in the
+/// report folder, named after the scene and the system, the worst frame no better than the
+/// typical one; the pictures do not change the trial's scores.
+#[test]
+fn the_report_shows_the_errors_over_time_and_the_worst_and_typical_frames() {
+    let mut scene = short(1);
+    scene.name = "reach <b>".into();
+    let sys = VisualSystem::multi_fixed(&scene);
+    let options = hct_cli::TrialOptions {
+        pictures: true,
+        ..Default::default()
+    };
+    let with = run_trial(&scene, &sys, 5, &options, &mut |_, _| {}).unwrap();
+    let without = run_trial(&scene, &sys, 5, &Default::default(), &mut |_, _| {}).unwrap();
+    assert_eq!(with.metrics, without.metrics);
+    assert!(without.views.is_none());
+    let views = with.views.as_ref().unwrap();
+    assert_eq!(views.timeline.len(), with.frames);
+    let (worst, typical) = (
+        views.worst.as_ref().unwrap(),
+        views.typical.as_ref().unwrap(),
+    );
+    assert!(worst.error_mm >= typical.error_mm);
+    let max = views
+        .timeline
+        .iter()
+        .filter_map(|f| f.tree_mm)
+        .fold(0.0, f64::max);
+    assert_eq!(worst.error_mm, max);
+    let summary = Summary {
+        scenes: vec![scene.name.clone()],
+        systems: vec![sys.name.clone()],
+        trials: vec![with],
+    };
+    let dir = std::env::temp_dir().join(format!("hct-report-pictures-{}", std::process::id()));
+    hct_cli::report::write(&dir, &summary, "hct --test").unwrap();
+    let stem = hct_cli::report::picture_stem(&scene.name, &sys.name);
+    assert_eq!(stem, "reach__b_-multi-fixed");
+    let md = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for file in ["errors.svg", "worst.png", "typical.png"] {
+        let name = format!("{stem}-{file}");
+        assert!(md.contains(&name), "{name} not in the report");
+        assert!(std::fs::metadata(dir.join(&name)).unwrap().len() > 100);
+    }
+    let svg = std::fs::read_to_string(dir.join(format!("{stem}-errors.svg"))).unwrap();
+    assert!(svg.contains("reach &lt;b&gt;") && svg.matches("<path").count() == 4);
+    std::fs::remove_dir_all(&dir).unwrap();
+}

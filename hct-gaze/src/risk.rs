@@ -97,8 +97,9 @@ pub fn part_collision_probability(distance: f64, sigma: f64) -> f64 {
 }
 
 /// Per interval `m = 0..=horizon` (`[t + m·dt, t + (m+1)·dt]`) and keypart, the smallest
-/// distance between the keypart's mean capsule and the arm, sampling the arm at `samples`
-/// times per interval (ends included).
+/// distance between the keypart's mean capsule ([`HumanBelief::capsule_at`]: moved on at
+/// its velocity while it coasts) and the arm, sampling both at `samples` times per interval
+/// (ends included).
 pub fn interval_distances(
     belief: &HumanBelief,
     arm: &dyn ArmForecast,
@@ -117,10 +118,13 @@ pub fn interval_distances(
     (0..n)
         .map(|m| {
             let mut d = [f64::INFINITY; Keypart::COUNT];
-            for caps in &arms[m * (samples - 1)..=(m + 1) * (samples - 1)] {
-                for (j, p) in belief.parts().iter().enumerate() {
+            let range = m * (samples - 1)..=(m + 1) * (samples - 1);
+            for (caps, &time) in arms[range.clone()].iter().zip(&times[range]) {
+                for part in Keypart::ALL {
+                    let mean = belief.capsule_at(part, time);
+                    let j = part.index();
                     for c in caps {
-                        d[j] = d[j].min(p.capsule.distance(c));
+                        d[j] = d[j].min(mean.distance(c));
                     }
                 }
             }

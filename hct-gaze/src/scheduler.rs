@@ -8,7 +8,8 @@
 //! which keyparts each camera would see (field of view; occlusion by the arm along its
 //! planned motion and by the other keyparts), shrinks the σ of what it would see, and scores
 //! the sequence; the first step of the best sequence is executed and the search is redone
-//! every cycle. [`GreedyGaze`] is the one-step special case, [`FixedGaze`] never moves.
+//! every cycle. [`GreedyGaze`] is the one-step special case, [`FixedGaze`] never moves,
+//! [`TorsoGaze`] (the baseline) always looks at the torso.
 
 use nalgebra::Point3;
 
@@ -81,6 +82,34 @@ impl GazeScheduler for FixedGaze {
     }
 }
 
+/// The simple baseline (issue 16): every camera points at the belief's torso centre, the
+/// middle of its mean capsule, whatever the arm does — what a user writes first. Until the
+/// torso has been seen the belief's mean is the workspace centre, so the cameras look
+/// there. A target outside a mount's limits is clamped into them.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TorsoGaze;
+
+impl GazeScheduler for TorsoGaze {
+    fn name(&self) -> &str {
+        "torso"
+    }
+    fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
+        let torso = &input.belief.part(Keypart::Torso).capsule;
+        let centre = nalgebra::center(&torso.a, &torso.b);
+        let commands = input
+            .mounts
+            .iter()
+            .map(|m| m.aim_at(&centre).ok().map(|(a, _)| a))
+            .collect();
+        Ok(GazeDecision {
+            commands,
+            objective: f64::NAN,
+            value_to_go: 0.0,
+            plan: Vec::new(),
+        })
+    }
+}
+
 /// Which keyparts a camera would see.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ViewModel {
@@ -120,6 +149,15 @@ pub struct HorizonSettings {
     /// (objective units): among near-equal sequences it prefers the calmer one, so the
     /// cameras do not hunt between targets of the same value.
     pub switch_cost: f64,
+    /// Extension (issue 16): weight `λ` of the belief's information in the objective.
+    /// Each step adds `−λ Σ_j ln σ_j` (the negative entropy of every keypart's isotropic
+    /// Gaussian, up to constants) beside the paper's `ln(1 − p̂)`, so seeing a keypart is
+    /// worth `λ ln(σ_before / σ_after)` whatever its risk, and a part nobody looks at loses
+    /// value as its σ grows. 0 is the paper's objective.
+    pub information_weight: f64,
+    /// Extension (issue 16): the most uncertain keyparts (largest σ) offered as gaze targets
+    /// per camera, beside the riskiest.
+    pub uncertain_targets: usize,
 }
 
 impl Default for HorizonSettings {
@@ -133,6 +171,8 @@ impl Default for HorizonSettings {
             servo_substeps: 10,
             view: ViewModel::default(),
             switch_cost: 0.01,
+            information_weight: 0.1,
+            uncertain_targets: 2,
         }
     }
 }
@@ -157,6 +197,9 @@ impl HorizonSettings {
         }
         if !(self.switch_cost.is_finite() && self.switch_cost >= 0.0) {
             return bad("switch_cost", "must be finite and >= 0");
+        }
+        if !(self.information_weight.is_finite() && self.information_weight >= 0.0) {
+            return bad("information_weight", "must be finite and >= 0");
         }
         if self.servo_substeps == 0 {
             return bad("servo_substeps", "must be at least 1");
@@ -207,6 +250,8 @@ struct Node {
     states: Vec<PanTiltState>,
     sigma: [f64; Keypart::COUNT],
     objective: f64,
+    /// `−λ Σ_m γ^m Σ_j ln σ_j^m` so far (ranks the beam beside the objective).
+    information: f64,
     to_go: f64,
     plan: Vec<Vec<(f64, f64)>>,
 }
@@ -283,11 +328,20 @@ impl GazeScheduler for RecedingHorizon {
             m_steps,
             s.arm_samples,
         );
-        let centres: Vec<Point3<f64>> = belief
-            .parts()
-            .iter()
-            .map(|p| nalgebra::center(&p.capsule.a, &p.capsule.b))
-            .collect();
+        // The keyparts' means at step m (moved on at their velocities while they coast).
+        let centres_at = |m: usize| -> Vec<Point3<f64>> {
+            Keypart::ALL
+                .iter()
+                .map(|&part| {
+                    let c = belief.capsule_at(part, input.time + input.dt * m as f64);
+                    nalgebra::center(&c.a, &c.b)
+                })
+                .collect()
+        };
+        // Targets aim where the keyparts will be half way through the horizon; each step
+        // sees them where they will be then.
+        let centres = centres_at(m_steps.div_ceil(2));
+        let step_centres: Vec<Vec<Point3<f64>>> = (1..=m_steps.max(1)).map(centres_at).collect();
         // Occlusion per camera, step and keypart, from the mount's centre (the optical
         // offset is centimetres): the arm at the step's time, the other keyparts' means.
         let occluded: Vec<Vec<[bool; Keypart::COUNT]>> = input
@@ -297,17 +351,19 @@ impl GazeScheduler for RecedingHorizon {
                 let eye = Point3::from(mount.base().translation.vector);
                 (1..=m_steps.max(1))
                     .map(|m| {
-                        let arm = input.arm.envelopes(input.time + input.dt * m as f64);
+                        let t = input.time + input.dt * m as f64;
+                        let arm = input.arm.envelopes(t);
+                        let at_m = &step_centres[m - 1];
                         std::array::from_fn(|j| {
                             let part = Keypart::ALL[j];
-                            let target = centres[j];
+                            let target = at_m[j];
                             arm.iter().any(|c| blocks(&eye, &target, c))
                                 || Keypart::ALL.iter().any(|&o| {
                                     !adjacent(part, o) && {
-                                        let oc = &belief.part(o).capsule;
+                                        let oc = belief.capsule_at(o, t);
                                         // Only keyparts nearer than this one occlude it.
-                                        (centres[o.index()] - eye).norm() < (target - eye).norm()
-                                            && blocks(&eye, &target, oc)
+                                        (at_m[o.index()] - eye).norm() < (target - eye).norm()
+                                            && blocks(&eye, &target, &oc)
                                     }
                                 })
                         })
@@ -325,6 +381,9 @@ impl GazeScheduler for RecedingHorizon {
             })
             .collect();
         risk.sort_by(|a, b| b.0.total_cmp(&a.0));
+        // The most uncertain keyparts (largest σ first).
+        let mut uncertain: Vec<usize> = (0..Keypart::COUNT).collect();
+        uncertain.sort_by(|&a, &b| belief.parts()[b].sigma.total_cmp(&belief.parts()[a].sigma));
         // Candidate targets per camera: hold; the riskiest keyparts; the body; the
         // risk-weighted centre of the body (keeps several risky keyparts in one view); the
         // arm's tool and the point between it and the body.
@@ -351,6 +410,12 @@ impl GazeScheduler for RecedingHorizon {
                     .take(s.risky_targets)
                     .map(|&(_, j)| centres[j])
                     .collect();
+                aims.extend(
+                    uncertain
+                        .iter()
+                        .take(s.uncertain_targets)
+                        .map(|&j| centres[j]),
+                );
                 aims.push(body_centre);
                 aims.push(weighted_centre);
                 aims.extend(tool);
@@ -376,6 +441,7 @@ impl GazeScheduler for RecedingHorizon {
             objective: (0..Keypart::COUNT)
                 .map(|j| log_safe(dist[0][j], sigma0[j]))
                 .sum(),
+            information: 0.0,
             to_go: 0.0,
             plan: Vec::new(),
         }];
@@ -391,7 +457,9 @@ impl GazeScheduler for RecedingHorizon {
                 let cam = Camera::new(input.intrinsics[c], input.mounts[c].camera_pose(pan, tilt))?;
                 let mut mask = 0u16;
                 for j in 0..Keypart::COUNT {
-                    if !occluded[c][steps - 1][j] && in_view(&cam, &centres[j], &s.view) {
+                    if !occluded[c][steps - 1][j]
+                        && in_view(&cam, &step_centres[steps - 1][j], &s.view)
+                    {
                         mask |= 1 << j;
                     }
                 }
@@ -403,8 +471,9 @@ impl GazeScheduler for RecedingHorizon {
             // With M = 0 the one step still scores the interval after it.
             let d = &dist[m.min(dist.len() - 1)];
             let weight = s.gamma.powi(m as i32);
-            // (objective, value to go, node, combination, seen mask) of every child.
-            let mut children: Vec<(f64, f64, usize, usize, u16)> =
+            // (objective, information and value to go, node, combination, seen mask,
+            // information) of every child.
+            let mut children: Vec<(f64, f64, usize, usize, u16, f64)> =
                 Vec::with_capacity(beam.len() * combos);
             // Per node and camera and candidate: the servo state and what it would see;
             // the cameras only interact through "seen by any".
@@ -426,7 +495,9 @@ impl GazeScheduler for RecedingHorizon {
                         )?;
                         let mut mask = 0u16;
                         for j in 0..Keypart::COUNT {
-                            if !occluded[c][m - 1][j] && in_view(&cam, &centres[j], &s.view) {
+                            if !occluded[c][m - 1][j]
+                                && in_view(&cam, &step_centres[m - 1][j], &s.view)
+                            {
                                 mask |= 1 << j;
                             }
                         }
@@ -441,16 +512,22 @@ impl GazeScheduler for RecedingHorizon {
                 // The step's term per keypart, seen or not, and the value of seeing it once
                 // a camera reaches its target (discounted by the cycles that takes).
                 let mut gain = [[0.0; 2]; Keypart::COUNT];
+                let mut info = [[0.0; 2]; Keypart::COUNT];
                 let mut later = [0.0; Keypart::COUNT];
                 for j in 0..Keypart::COUNT {
                     let g = bs.grown(Keypart::ALL[j], node.sigma[j], input.dt);
-                    gain[j] = [
-                        weight * log_safe(d[j], g),
-                        weight * log_safe(d[j], bs.observed(g)),
+                    let seen = bs.observed(g);
+                    gain[j] = [weight * log_safe(d[j], g), weight * log_safe(d[j], seen)];
+                    info[j] = [
+                        -weight * s.information_weight * g.ln(),
+                        -weight * s.information_weight * seen.ln(),
                     ];
                     let g2 = bs.grown(Keypart::ALL[j], g, input.dt);
-                    later[j] =
-                        weight * s.gamma * (log_safe(d[j], bs.observed(g2)) - log_safe(d[j], g2));
+                    let seen2 = bs.observed(g2);
+                    later[j] = weight
+                        * s.gamma
+                        * (log_safe(d[j], seen2) - log_safe(d[j], g2)
+                            + s.information_weight * (g2 / seen2).ln());
                 }
                 for combo in 0..combos {
                     let mut code = combo;
@@ -472,6 +549,10 @@ impl GazeScheduler for RecedingHorizon {
                         + (0..Keypart::COUNT)
                             .map(|j| gain[j][usize::from(mask >> j & 1 == 1)])
                             .sum::<f64>();
+                    let information = node.information
+                        + (0..Keypart::COUNT)
+                            .map(|j| info[j][usize::from(mask >> j & 1 == 1)])
+                            .sum::<f64>();
                     if m == 1 && s.switch_cost > 0.0 {
                         let mut code = combo;
                         for (cands, st) in candidates.iter().zip(input.states) {
@@ -487,7 +568,7 @@ impl GazeScheduler for RecedingHorizon {
                         .filter(|&j| mask >> j & 1 == 0 && reach[j] < i32::MAX)
                         .map(|j| later[j] * s.gamma.powi(reach[j]))
                         .sum();
-                    children.push((obj, h, b, combo, mask));
+                    children.push((obj, information + h, b, combo, mask, information));
                 }
                 moved.push(per_cam);
             }
@@ -495,7 +576,7 @@ impl GazeScheduler for RecedingHorizon {
             children.truncate(s.beam);
             beam = children
                 .into_iter()
-                .map(|(objective, h, b, combo, mask)| {
+                .map(|(objective, ranked, b, combo, mask, information)| {
                     let node = &beam[b];
                     let mut code = combo;
                     let mut states = Vec::with_capacity(n);
@@ -520,7 +601,8 @@ impl GazeScheduler for RecedingHorizon {
                         states,
                         sigma,
                         objective,
-                        to_go: h,
+                        information,
+                        to_go: ranked - information,
                         plan,
                     }
                 })

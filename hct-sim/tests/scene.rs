@@ -164,3 +164,20 @@ fn waypoints_must_fit_the_robot() {
     let e = hct_sim::cell::Cell::new(&scene, 1).unwrap_err().to_string();
     assert!(e.contains("joint limits"), "{e}");
 }
+
+/// Every scene file shipped in `scenes/` loads and validates (the walk-through scene of
+/// issue 16 is a file only, not embedded).
+#[test]
+fn every_shipped_scene_file_loads() {
+    let dir = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("scenes");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&dir).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let s = Scene::load(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            s.validate().unwrap();
+            n += 1;
+        }
+    }
+    assert!(n >= 5, "{n} scene files");
+}

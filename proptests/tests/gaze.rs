@@ -7,7 +7,7 @@ use hct_core::camera::Camera;
 use hct_core::mount::PanTiltState;
 use hct_gaze::risk::{PlannedArm, StaticArm};
 use hct_gaze::scenario::Scenario;
-use hct_gaze::scheduler::{GazeInput, GazeScheduler, HorizonSettings, RecedingHorizon};
+use hct_gaze::scheduler::{GazeInput, GazeScheduler, HorizonSettings, RecedingHorizon, TorsoGaze};
 use proptest::prelude::*;
 
 fn arm(sc: &Scenario) -> PlannedArm<'_, fn(f64) -> Vec<f64>> {
@@ -66,6 +66,31 @@ proptest! {
         }
     }
 
+    /// The baseline points every camera's optical axis at the torso's centre wherever the
+    /// person stands within the mounts' reach.
+    #[test]
+    fn the_torso_baseline_looks_at_the_torso(x in 0.9f64..2.5) {
+        let sc = Scenario::new(x, &[], 0.5).unwrap();
+        let forecast = arm(&sc);
+        let input = GazeInput {
+            time: 0.0, dt: 0.1, mounts: &sc.mounts, states: &sc.states,
+            intrinsics: &sc.intrinsics, belief: &sc.belief, arm: &forecast,
+        };
+        let d = TorsoGaze.decide(&input).unwrap();
+        let torso = &sc.belief.part(Keypart::Torso).capsule;
+        let centre = nalgebra::center(&torso.a, &torso.b);
+        for c in 0..2 {
+            let (pan, tilt) = d.commands[c].unwrap();
+            let (_, reachable) = sc.mounts[c].aim_at(&centre).unwrap();
+            let cam = sc.mounts[c].camera(sc.intrinsics[c], pan, tilt).unwrap();
+            let px = cam.project(&centre).unwrap();
+            let k = &sc.intrinsics[c];
+            if reachable {
+                prop_assert!((px.x - k.cx).abs() < 1.0 && (px.y - k.cy).abs() < 1.0, "{px:?}");
+            }
+        }
+    }
+
     #[test]
     fn far_from_the_arm_the_objective_is_near_zero(x in 3.5f64..4.5) {
         let sc = Scenario::new(x, &[], 0.0).unwrap();
@@ -74,7 +99,10 @@ proptest! {
             time: 0.0, dt: 0.1, mounts: &sc.mounts, states: &sc.states,
             intrinsics: &sc.intrinsics, belief: &sc.belief, arm: &forecast,
         };
-        let d = RecedingHorizon::new(HorizonSettings::default()).unwrap().decide(&input).unwrap();
+        // The paper's objective (no information term, which may turn a camera for what it
+        // would learn and pay the switching cost for it).
+        let paper = HorizonSettings { information_weight: 0.0, ..Default::default() };
+        let d = RecedingHorizon::new(paper).unwrap().decide(&input).unwrap();
         prop_assert!(d.objective.abs() < 1e-6, "{}", d.objective);
     }
 
@@ -147,4 +175,62 @@ fn mismatched_inputs_and_bad_settings_are_errors() {
         ..Default::default()
     })
     .is_err());
+}
+
+/// The information term (issue 16): far from the arm nothing is risky, so the paper's
+/// objective leaves a camera looking away from a person it has lost; with the information
+/// weight the camera turns to the most uncertain keypart.
+#[test]
+fn far_from_the_arm_information_alone_turns_a_camera_to_the_person() {
+    let run = |information_weight: f64| -> bool {
+        let mut sc = Scenario::new(3.8, &[Keypart::Head, Keypart::Torso], 2.0).unwrap();
+        for c in 0..2 {
+            let pan = sc.mounts[c].limits().clamp(2.3, 0.0).0;
+            sc.states[c] = PanTiltState {
+                pan,
+                tilt: 0.0,
+                ..Default::default()
+            };
+        }
+        let settings = HorizonSettings {
+            information_weight,
+            ..Default::default()
+        };
+        let mut rh = RecedingHorizon::new(settings).unwrap();
+        let head = {
+            let c = &sc.belief.part(Keypart::Head).capsule;
+            nalgebra::center(&c.a, &c.b)
+        };
+        let dt = 0.1;
+        for cycle in 0..20 {
+            let forecast = StaticArm(Vec::new());
+            let input = GazeInput {
+                time: cycle as f64 * dt,
+                dt,
+                mounts: &sc.mounts,
+                states: &sc.states,
+                intrinsics: &sc.intrinsics,
+                belief: &sc.belief,
+                arm: &forecast,
+            };
+            let d = rh.decide(&input).unwrap();
+            for c in 0..2 {
+                sc.states[c] = sc.mounts[c]
+                    .step(&sc.states[c], d.commands[c].unwrap(), dt)
+                    .unwrap();
+            }
+            sc.belief.predict((cycle + 1) as f64 * dt);
+        }
+        (0..2).any(|c| {
+            let cam = Camera::new(
+                sc.intrinsics[c],
+                sc.mounts[c].camera_pose(sc.states[c].pan, sc.states[c].tilt),
+            )
+            .unwrap();
+            cam.project(&head)
+                .is_some_and(|p| cam.intrinsics().contains(&p))
+        })
+    };
+    assert!(run(0.1), "with information the head is looked at");
+    assert!(!run(0.0), "the paper's objective has nothing to gain there");
 }

@@ -403,11 +403,34 @@ pub struct Extremities {
     pub heel: f64,
     /// How far the foot's axis lies below the ankle, metres.
     pub foot_drop: f64,
+    /// Radius of the neck ([`BodyPose::connectors`]), metres.
+    #[serde(default = "default_neck_radius")]
+    pub neck_radius: f64,
+    /// Radius of the shoulder girdle ([`BodyPose::connectors`]), metres.
+    #[serde(default = "default_shoulder_radius")]
+    pub shoulder_radius: f64,
+    /// Radius of the pelvic girdle ([`BodyPose::connectors`]), metres.
+    #[serde(default = "default_hip_radius")]
+    pub hip_radius: f64,
+}
+
+fn default_neck_radius() -> f64 {
+    Extremities::adult().neck_radius
+}
+
+fn default_shoulder_radius() -> f64 {
+    Extremities::adult().shoulder_radius
+}
+
+fn default_hip_radius() -> f64 {
+    Extremities::adult().hip_radius
 }
 
 impl Extremities {
     /// Drillis & Contini's fractions of body height (hand 0.108 H, foot 0.152 H) with
-    /// typical breadths, for height `h`.
+    /// typical breadths, for height `h`; the connectors' radii are those of a neck
+    /// (0.033 H), a shoulder over the deltoid (0.035 H) and a hip over the greater
+    /// trochanter (0.05 H), which the paper's cylinders leave out.
     pub fn for_height(h: f64) -> Self {
         Extremities {
             hand: CylinderDims {
@@ -420,6 +443,9 @@ impl Extremities {
             },
             heel: 0.031 * h,
             foot_drop: 0.018 * h,
+            neck_radius: 0.033 * h,
+            shoulder_radius: 0.035 * h,
+            hip_radius: 0.05 * h,
         }
     }
 
@@ -498,7 +524,26 @@ impl BodyModel {
                 });
             }
         }
+        let ex = &self.extremities;
         for (name, v) in [
+            ("extremities.hand.radius", ex.hand.radius),
+            ("extremities.hand.length", ex.hand.length),
+            ("extremities.foot.radius", ex.foot.radius),
+            ("extremities.foot.length", ex.foot.length),
+            ("extremities.neck_radius", ex.neck_radius),
+            ("extremities.shoulder_radius", ex.shoulder_radius),
+            ("extremities.hip_radius", ex.hip_radius),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(HctError::InvalidSetting {
+                    name,
+                    reason: format!("must be finite and > 0, got {v}"),
+                });
+            }
+        }
+        for (name, v) in [
+            ("extremities.heel", ex.heel),
+            ("extremities.foot_drop", ex.foot_drop),
             ("shoulder_half_width", self.shoulder_half_width),
             ("hip_half_width", self.hip_half_width),
             ("neck_length", self.neck_length),
@@ -640,11 +685,40 @@ impl BodyModel {
         };
         let [lh, rh, lf, rf] = BodyPose::EXTREMITY_LIMBS;
         let extremities = [hand(lh), hand(rh), foot(lf), foot(rf)];
+        // The connectors: the neck from the head's joint to its cylinder, the girdles
+        // across the shoulder and hip joints, each reaching its radius beyond the joints.
+        let neck = CylinderPose {
+            base: head * Point3::origin(),
+            axis: UnitVector3::new_unchecked(head.rotation * Vector3::z()),
+            radius: ex.neck_radius,
+            length: self.neck_length.max(f64::EPSILON),
+        };
+        let across = |left: Keypoint, right: Keypoint, radius: f64| {
+            let (l, r) = (keypoints[left.index()], keypoints[right.index()]);
+            let lateral = UnitVector3::new_unchecked(torso.rotation * -Vector3::y());
+            let width = (r - l).dot(&lateral).max(0.0);
+            CylinderPose {
+                base: l - lateral.into_inner() * radius,
+                axis: lateral,
+                radius,
+                length: width + 2.0 * radius,
+            }
+        };
+        let connectors = [
+            neck,
+            across(
+                Keypoint::LeftShoulder,
+                Keypoint::RightShoulder,
+                ex.shoulder_radius,
+            ),
+            across(Keypoint::LeftHip, Keypoint::RightHip, ex.hip_radius),
+        ];
         Ok(BodyPose {
             frames,
             cylinders,
             keypoints,
             extremities,
+            connectors,
         })
     }
 }
@@ -821,6 +895,12 @@ pub struct BodyPose {
     pub extremities: [CylinderPose; 4],
     /// Each keypoint's position in the world.
     pub keypoints: [Point3<f64>; Keypoint::COUNT],
+    /// Extension: what joins the keypart cylinders, which the paper's model leaves out and
+    /// a person's surface does not — the neck (from the head's joint to the head cylinder,
+    /// rigid on the head) and the shoulder and pelvic girdles (across the shoulder and
+    /// the hip joints, reaching a radius beyond each, rigid on the torso); radii from
+    /// [`Extremities`]. Order and owners: [`BodyPose::CONNECTOR_PARTS`].
+    pub connectors: [CylinderPose; 3],
 }
 
 impl BodyPose {
@@ -833,9 +913,33 @@ impl BodyPose {
         Keypart::RightLowerLeg,
     ];
 
+    /// The keypart each of [`connectors`](Self::connectors) rides on and takes its padding
+    /// from (neck: the head; shoulder and pelvic girdles: the torso).
+    pub const CONNECTOR_PARTS: [Keypart; 3] = [Keypart::Head, Keypart::Torso, Keypart::Torso];
+
     /// The cylinder of one keypart.
     pub fn cylinder(&self, part: Keypart) -> &CylinderPose {
         &self.cylinders[part.index()]
+    }
+
+    /// Every cylinder of the body's envelope with the keypart that owns it (its padding
+    /// and its velocity): the ten keyparts in [`Keypart::index`] order, then the hands and
+    /// feet ([`extremities`](Self::extremities)), then the
+    /// [`connectors`](Self::connectors) — 17 in all.
+    pub fn envelope(&self) -> impl Iterator<Item = (CylinderPose, Keypart)> + '_ {
+        self.cylinders
+            .iter()
+            .copied()
+            .zip(Keypart::ALL)
+            .chain(self.extremities.iter().copied().zip(Self::EXTREMITY_LIMBS))
+            .chain(self.connectors.iter().copied().zip(Self::CONNECTOR_PARTS))
+    }
+
+    /// The envelope's cylinders that `part` owns ([`BodyPose::envelope`]).
+    pub fn owned_by(&self, part: Keypart) -> impl Iterator<Item = CylinderPose> + '_ {
+        self.envelope()
+            .filter(move |(_, p)| *p == part)
+            .map(|(c, _)| c)
     }
 
     /// The position of one keypoint.
@@ -893,6 +997,45 @@ mod tests {
         let arm =
             model.part(Keypart::LeftUpperArm).length + model.part(Keypart::LeftLowerArm).length;
         assert!(((ls - lw).norm() - arm).abs() < 1e-12);
+    }
+
+    #[test]
+    fn connectors_span_the_joints_they_join_in_any_torso_pose() {
+        let model = BodyModel::default();
+        let state = BodyState {
+            torso_rotation: Vector3::new(0.3, -0.5, 1.2),
+            torso_position: Vector3::new(0.4, -0.2, 1.1),
+            ..BodyState::default()
+        };
+        let pose = model.forward_kinematics(&state).unwrap();
+        let [neck, shoulders, hips] = pose.connectors;
+        // The neck runs from the head's joint to the head cylinder's base.
+        assert!((neck.end() - pose.cylinder(Keypart::Head).base).norm() < 1e-12);
+        let ex = model.extremities;
+        for (girdle, (l, r), radius) in [
+            (
+                shoulders,
+                (Keypoint::LeftShoulder, Keypoint::RightShoulder),
+                ex.shoulder_radius,
+            ),
+            (hips, (Keypoint::LeftHip, Keypoint::RightHip), ex.hip_radius),
+        ] {
+            // Both joints on the axis, a radius inside either end.
+            for k in [l, r] {
+                let p = pose.keypoint(k);
+                assert!((girdle.signed_distance(&p) + radius).abs() < 1e-12, "{k:?}");
+            }
+            let width = (pose.keypoint(r) - pose.keypoint(l)).norm();
+            assert!((girdle.length - width - 2.0 * radius).abs() < 1e-12);
+        }
+        let owners: Vec<_> = pose.envelope().map(|(_, p)| p).collect();
+        assert_eq!(owners.len(), 17);
+        assert_eq!(owners[16], Keypart::Torso);
+        assert_eq!(pose.owned_by(Keypart::Torso).count(), 3);
+        assert_eq!(pose.owned_by(Keypart::LeftLowerArm).count(), 2);
+        let mut bad = model.clone();
+        bad.extremities.hip_radius = 0.0;
+        assert!(bad.forward_kinematics(&state).is_err());
     }
 
     #[test]

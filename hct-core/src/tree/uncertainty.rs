@@ -5,7 +5,8 @@
 //! * a **shape margin**, learned: the person is not made of cylinders (a chest is wider than
 //!   the torso cylinder, a head is an egg), and where a keypart's cloud is seen its points
 //!   show by how much. Each frame the `cloud_quantile` of the cloud's distances outside its
-//!   registered cylinder is recorded; the margin is the `margin_quantile` of the last
+//!   registered cylinders (its own with its hand or foot, and the
+//!   [connectors](crate::body::BodyPose::connectors)) is recorded; the margin is the `margin_quantile` of the last
 //!   `window` records (a ring: bounded memory). Before any record, `default_margin`. Never
 //!   less than `radius_margin[part]` times the keypart's radius: what a cloud never shows (the back
 //!   of a head, a neck, a chest wider than its cylinder seen edge-on) it cannot teach.
@@ -37,18 +38,19 @@ use crate::body::{Keypart, Keypoint};
 use crate::keyparts::labels::KeypartClouds;
 use hct_geom::error::{HctError, Result};
 
-/// How far a body's surface reaches outside the model's keypart cylinders at the body's own
-/// pose, as fractions of each keypart's radius ([`Keypart::index`] order: torso, head, upper
-/// and lower arms, upper and lower legs): the 99th percentile over the surface of the
-/// simulated cell's bodies (`hct_sim::person::human_shapes`: a chest wider than deep,
-/// shoulder caps, an egg-shaped head, limbs tapering from their proximal joint), 12 seeded
-/// persons of 1.55–1.95 m in the avoidance scene's poses, rounded up
-/// (`cargo run --release -p hct-cli --example shape_margin` measures it; a deployment
-/// measures it on its own body-shape data). Points beyond a limb's end lie in its
-/// neighbour's cylinder (an elbow's in the upper arm's), so a forearm's or a shank's
-/// margin is small.
+/// How far a body's surface reaches outside the model's envelope at the body's own pose, as
+/// fractions of each keypart's radius ([`Keypart::index`] order: torso, head, upper and lower
+/// arms, upper and lower legs), each surface point counted for the keypart that owns the
+/// envelope cylinder nearest to it ([`BodyPose::envelope`](crate::body::BodyPose::envelope):
+/// the keypart cylinders, the hands and feet, the neck and the girdles): the 99th percentile
+/// over the surface of the simulated cell's bodies (`hct_sim::person::human_shapes`: a chest
+/// wider than deep, shoulder caps, an egg-shaped head, limbs tapering from their proximal
+/// joint), 12 seeded persons of 1.55–1.95 m in the avoidance scene's poses, rounded up, at
+/// least 0.05 (`cargo run --release -p hct-cli --example shape_margin` measures it; a
+/// deployment measures it on its own body-shape data). Before the connectors (issue 14) the
+/// shoulder caps, the neck and the hips lay outside every cylinder and these were 0.1–1.1.
 pub const SHAPE_MARGINS: [f64; Keypart::COUNT] =
-    [0.42, 0.5, 1.1, 0.22, 1.1, 0.22, 0.63, 0.1, 0.63, 0.1];
+    [0.13, 0.08, 0.05, 0.05, 0.05, 0.05, 0.1, 0.05, 0.1, 0.05];
 
 /// Settings of [`PaddingEstimator`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -269,11 +271,23 @@ impl PaddingEstimator {
                 PartStatus::Converged | PartStatus::IterationLimit
             );
             if registered {
-                let cyl = &estimate.pose.cylinders[j];
+                // Outside the keypart's own cylinders and the connectors (a shoulder's
+                // points in an upper arm's cloud lie in the shoulder girdle).
+                let shapes: Vec<_> = estimate
+                    .pose
+                    .owned_by(part)
+                    .chain(estimate.pose.connectors)
+                    .collect();
                 let mut outside: Vec<f64> = clouds
                     .get(part)
                     .iter()
-                    .map(|p| cyl.signed_distance(p).max(0.0))
+                    .map(|p| {
+                        shapes
+                            .iter()
+                            .map(|c| c.signed_distance(p))
+                            .fold(f64::INFINITY, f64::min)
+                            .max(0.0)
+                    })
                     .collect();
                 if let Some(m) = quantile(&mut outside, s.cloud_quantile) {
                     let ring = &mut self.margins[j];
@@ -396,7 +410,11 @@ mod tests {
     #[test]
     fn keypoints_far_from_the_cloud_do_not_pad_the_head_or_torso() {
         let (mut est, clouds) = estimate();
-        let settings = PaddingSettings::default();
+        // No floor: the differences below are the disagreements themselves.
+        let settings = PaddingSettings {
+            floor: 0.0,
+            ..Default::default()
+        };
         let mut p = PaddingEstimator::new(settings).unwrap();
         let exact = est.pose.keypoints.map(Some);
         p.update(&mut est, &clouds, &exact);
@@ -452,7 +470,11 @@ mod tests {
     #[test]
     fn a_keypoint_lifted_onto_an_occluder_in_front_does_not_pad_through_its_ray() {
         let (mut est, clouds) = estimate();
-        let mut p = PaddingEstimator::new(PaddingSettings::default()).unwrap();
+        let settings = PaddingSettings {
+            floor: 0.0,
+            ..Default::default()
+        };
+        let mut p = PaddingEstimator::new(settings).unwrap();
         let exact = est.pose.keypoints.map(Some);
         p.update(&mut est, &clouds, &exact);
         let base = est.padding;

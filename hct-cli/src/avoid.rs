@@ -121,8 +121,8 @@ pub struct CycleTrace {
     pub speed_scale: Option<f64>,
     /// The least clearance to a padded part, m (`None`: no trajectory).
     pub clearance: Option<f64>,
-    /// The part that set the scale (index into the estimate's parts: the 10 keyparts, then
-    /// hands and feet) and its padding, m.
+    /// The part that set the scale (index into the estimate's parts: the 10 keyparts, the
+    /// hands and feet, the neck and the girdles) and its padding, m.
     pub binding: Option<(usize, f64)>,
     /// The least distance between the arm and the TRUE person, m.
     pub true_separation: f64,
@@ -189,8 +189,8 @@ pub fn cell_limits(cell: &Cell) -> KinematicLimits {
     )
 }
 
-/// The person as the controller would see a perfect estimate of them: the TRUE keypart
-/// cylinders of `pose` and its four hands and feet, each padded by what the body's surface
+/// The person as the controller would see a perfect estimate of them: the TRUE envelope of
+/// `pose` (its keypart cylinders, hands and feet, neck and girdles), each padded by what the body's surface
 /// reaches outside its cylinder ([`SHAPE_MARGINS`] times its radius, plus 1 cm; a hand, a
 /// foot or a connector by its owner's margin plus 3 cm), with velocities from `tracker`.
 /// ([`TrialOptions::true_person`].) Errors as the tracker does.
@@ -578,7 +578,7 @@ pub fn write_report(
         "Frames from the arm's start until the phase ended: the share in which the arm waited \
          (no free path to the goal), braked for a blocked path, or was held below half speed by \
          the monitor, and which estimated part set the monitor's scale in the last two (the \
-         10 keyparts, then hands and feet), with its median padding.\n"
+         10 keyparts, the hands and feet, the neck and the girdles), with its median padding.\n"
     );
     let _ = writeln!(
         md,

@@ -810,10 +810,12 @@ pub fn run_trial(
             let errors = frame_errors.summary(frame.time);
             picker.record(errors, |error_mm| {
                 let view = frame.frames.first()?;
+                // The depth was rendered from the actual pose, not the reported one.
+                let actual = truth.cameras.first()?.actual.clone();
                 Some(crate::picture::Snapshot {
                     time: frame.time,
                     error_mm,
-                    camera: view.camera.clone(),
+                    camera: actual,
                     depth: view.depth.clone(),
                     estimate: body.estimate.as_ref().map(|e| e.pose.clone()),
                     truth: truth.pose.clone(),

@@ -4,7 +4,7 @@
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
 //!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift]
 //!     [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing]
-//!     [--quiet]
+//!     [--calibration-error DEG] [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
@@ -21,12 +21,15 @@
 //! 24-DOF refinement. `--no-background` keeps the points on the scene's static boxes in
 //! the keypart clouds (and no longer stands up a leg estimated through one). `--no-pointing`
 //! trusts an active camera's encoders instead of refining its pointing against the room and
-//! the scene's boxes every frame.
+//! the scene's boxes every frame. `--calibration-error DEG` gives every camera, fixed or
+//! active, an extrinsic calibration error of that standard deviation per axis, drawn once
+//! per trial and invisible to its reported pose (default: the scenes' figure, 0).
 //! `hct recognise …` is the same run.
 //!
 //! ```text
 //! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
-//!     [--lift-floor C] [--true-person] [--no-pointing] [--out DIR] [--quiet]
+//!     [--lift-floor C] [--true-person] [--no-pointing] [--calibration-error DEG] [--out DIR]
+//!     [--quiet]
 //! ```
 //!
 //! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded
@@ -51,6 +54,7 @@ struct Args {
     trials: usize,
     duration: Option<f64>,
     scale: Option<f64>,
+    calibration: Option<f64>,
     out: PathBuf,
     quiet: bool,
     options: TrialOptions,
@@ -83,7 +87,8 @@ macro_rules! say {
 const USAGE: &str =
     "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy,torso}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
-[--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing] [--quiet]";
+[--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing] \
+[--calibration-error DEG] [--quiet]";
 
 /// `--out`'s directory; an empty one is an error (`--out ''` wrote into the current
 /// directory).
@@ -92,6 +97,17 @@ fn out_dir(v: &str) -> Result<PathBuf, String> {
         return Err("--out needs a directory, got an empty path".into());
     }
     Ok(PathBuf::from(v))
+}
+
+/// `--calibration-error`'s value: a standard deviation in degrees, finite and `>= 0`.
+fn calibration_error(v: &str) -> Result<f64, String> {
+    match v.parse::<f64>() {
+        Ok(d) if d.is_finite() && d >= 0.0 => Ok(d),
+        Ok(d) => Err(format!(
+            "--calibration-error: {d} is not a standard deviation in degrees (finite, >= 0)"
+        )),
+        Err(e) => Err(format!("--calibration-error: {e}")),
+    }
 }
 
 /// `--lift-floor`'s value: a detection confidence in `[0, 1]`.
@@ -111,6 +127,7 @@ fn parse() -> Result<Args, String> {
         trials: 1,
         duration: None,
         scale: None,
+        calibration: None,
         out: PathBuf::from(REPORT_DIR),
         quiet: false,
         options: TrialOptions::default(),
@@ -145,6 +162,9 @@ fn parse() -> Result<Args, String> {
                     .parse()
                     .map_err(|e| format!("--resolution-scale: {e}"))?;
                 a.scale = Some(d);
+            }
+            "--calibration-error" => {
+                a.calibration = Some(calibration_error(&value("--calibration-error")?)?)
             }
             "--out" => a.out = out_dir(&value("--out")?)?,
             "--quiet" => a.quiet = true,
@@ -189,6 +209,11 @@ fn run(short: bool) -> Result<(), String> {
         }
         if let Some(x) = args.scale {
             s.resolution_scale = x;
+        }
+        if let Some(x) = args.calibration {
+            for c in &mut s.cameras {
+                c.limits.calibration_error = x;
+            }
         }
         s.validate().map_err(|e| e.to_string())?;
     }
@@ -295,7 +320,7 @@ fn run(short: bool) -> Result<(), String> {
 const AVOID_USAGE: &str =
     "usage: hct avoid [--system {single,multi}-{fixed,active,greedy,torso}]... \
 [--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] \
-[--true-person] [--no-pointing] [--out DIR] [--quiet]";
+[--true-person] [--no-pointing] [--calibration-error DEG] [--out DIR] [--quiet]";
 
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
@@ -304,6 +329,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     let (mut trials, mut seed, mut quiet) = (1usize, 1u64, false);
     let mut scene_file: Option<PathBuf> = None;
     let mut scale: Option<f64> = None;
+    let mut calibration: Option<f64> = None;
     let mut out = PathBuf::from(REPORT_DIR);
     let mut options = TrialOptions::default();
     let mut it = argv.iter();
@@ -334,6 +360,9 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
             }
             "--lift-floor" => options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
             "--true-person" => options.true_person = true,
+            "--calibration-error" => {
+                calibration = Some(calibration_error(&value("--calibration-error")?)?)
+            }
             "--no-pointing" => options.pointing = false,
             "--out" => out = out_dir(&value("--out")?)?,
             "--quiet" => quiet = true,
@@ -350,6 +379,11 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
     };
     if let Some(x) = scale {
         base.resolution_scale = x;
+    }
+    if let Some(x) = calibration {
+        for c in &mut base.cameras {
+            c.limits.calibration_error = x;
+        }
     }
     base.validate().map_err(|e| e.to_string())?;
     let phases = hct_cli::avoid::phase_names(&base);

@@ -4,8 +4,9 @@
 //! goes wrong, not only how much.
 //!
 //! [`Picker`] watches a trial and keeps two [`Snapshot`]s in bounded memory: the frame whose
-//! median tree keypoint error is the largest so far, and one of eight frames spread evenly
-//! over the trial, the one whose error lies nearest the trial's median at the end.
+//! median tree keypoint error is the largest so far, and one of eight candidates spread
+//! evenly over the trial (the first frame with a tree error in each eighth), the one whose
+//! error lies nearest the trial's median at the end.
 //! [`render`] draws a snapshot; [`write_png`] saves it with the `png` crate.
 
 use std::path::Path;
@@ -44,7 +45,7 @@ pub struct Snapshot {
     pub time: f64,
     /// The frame's median tree keypoint error, mm.
     pub error_mm: f64,
-    /// The camera, posed as the frame reports it.
+    /// The camera at its actual pose (the one the depth was captured from).
     pub camera: Camera,
     /// Its depth image.
     pub depth: DepthImage,
@@ -70,6 +71,8 @@ pub struct TrialViews {
 pub struct Picker {
     every: usize,
     frame: usize,
+    /// The frame index from which the next typical candidate is taken.
+    next_candidate: usize,
     views: TrialViews,
     candidates: Vec<Snapshot>,
 }
@@ -78,8 +81,9 @@ impl Picker {
     /// A picker for a trial of `frames` frames.
     pub fn new(frames: usize) -> Self {
         Picker {
-            every: (frames / TYPICAL_CANDIDATES).max(1),
+            every: frames.div_ceil(TYPICAL_CANDIDATES).max(1),
             frame: 0,
+            next_candidate: 0,
             views: TrialViews::default(),
             candidates: Vec::new(),
         }
@@ -97,8 +101,9 @@ impl Picker {
             return;
         };
         let worst = self.views.worst.as_ref().is_none_or(|w| e > w.error_mm);
-        let candidate =
-            index.is_multiple_of(self.every) && self.candidates.len() < TYPICAL_CANDIDATES;
+        // One candidate per stretch of `every` frames: the first frame of the stretch
+        // with a tree error.
+        let candidate = index >= self.next_candidate && self.candidates.len() < TYPICAL_CANDIDATES;
         if !(worst || candidate) {
             return;
         }
@@ -107,6 +112,7 @@ impl Picker {
         };
         if candidate {
             self.candidates.push(shot.clone());
+            self.next_candidate = (index / self.every + 1) * self.every;
         }
         if worst {
             self.views.worst = Some(shot);
@@ -288,15 +294,20 @@ pub fn render(shot: &Snapshot) -> Rgb {
 
 /// Writes `img` to `path` as an 8-bit RGB PNG.
 pub fn write_png(path: &Path, img: &Rgb) -> std::io::Result<()> {
-    let file = std::io::BufWriter::new(std::fs::File::create(path)?);
-    let mut encoder = png::Encoder::new(file, img.width, img.height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
-    writer
-        .write_image_data(&img.data)
-        .map_err(std::io::Error::other)?;
-    writer.finish().map_err(std::io::Error::other)
+    use std::io::Write as _;
+    let mut file = std::io::BufWriter::new(std::fs::File::create(path)?);
+    {
+        let mut encoder = png::Encoder::new(&mut file, img.width, img.height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(&img.data)
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)?;
+    }
+    // A failed flush (a full disk) is an error, not a truncated file and `Ok`.
+    file.flush()
 }
 
 #[cfg(test)]
@@ -407,16 +418,32 @@ mod tests {
         let v = p.finish();
         assert_eq!(v.timeline.len(), 11);
         assert_eq!(v.worst.as_ref().unwrap().error_mm, 300.0);
-        // Candidates: the first 8 frames (one every frame for 10 frames), of which 20 and 21
-        // lie nearest the median (20.5, frame 8's, not a candidate).
+        // Candidates: one per two frames (10 frames, 8 stretches of 2): frames 0, 2, 4, 6, 8
+        // (5, 20, 300, 22, 20.5); 20.5 is the median itself.
         let median = crate::stats::quantile(&errors, 0.5).unwrap();
         let typical = v.typical.unwrap();
-        assert!(
-            (typical.error_mm - median).abs() <= 0.5 + 1e-12,
-            "{}",
-            typical.error_mm
-        );
-        assert!(typical.time < 8.0);
+        assert_eq!(typical.error_mm, median);
+        assert_eq!(typical.time, 8.0);
         assert!(copies <= 10);
+        // A stretch whose first frame has no tree error takes its next frame that has one.
+        let mut p = Picker::new(16);
+        let mut taken = Vec::new();
+        for i in 0..16 {
+            let f = FrameErrors {
+                time: i as f64,
+                fused_mm: None,
+                tree_mm: (i != 0 && i != 4 && i != 5).then_some(10.0 + i as f64),
+                axis_deg: None,
+                separation_error_mm: None,
+            };
+            p.record(f, |e| {
+                taken.push(i);
+                Some(shot(e))
+            });
+        }
+        // Frame 1 is the first worst and a candidate; 4 and 5 have none, so the third
+        // stretch has no candidate and the rest of the frames are new worsts.
+        assert!(taken.starts_with(&[1, 2, 3]), "{taken:?}");
+        assert_eq!(p.candidates.len(), 7);
     }
 }

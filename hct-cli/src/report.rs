@@ -324,18 +324,13 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
         "\n{frames} frames in {secs:.1} s ({:.1} frames/s, simulation included).\n\n![accuracy](accuracy.svg)",
         frames as f64 / secs.max(1e-9)
     );
-    let viewed: Vec<&TrialResult> = summary
-        .trials
-        .iter()
-        .filter(|t| t.views.is_some())
-        .collect();
+    let viewed = viewed_trials(summary);
     if !viewed.is_empty() {
         let _ = writeln!(
             s,
             "\n## What the estimate looks like (each scene's and system's first trial)\n\nPer frame: the median fused and tree keypoint errors, the separation error where the true person is near the arm (mm), the median axis error (°). Pictures: the first camera's depth image (near bright) with the estimated keypart cylinders (red; hands, feet, neck and girdles orange) and the true skeleton (green), at the frame of the largest median tree keypoint error and at a frame whose error lies near the trial's median.\n"
         );
-        for t in viewed {
-            let stem = picture_stem(&t.scene, &t.system);
+        for (t, stem) in viewed {
             let _ = writeln!(
                 s,
                 "### {} — {}\n\n![errors over time]({stem}-errors.svg)\n",
@@ -357,6 +352,23 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
     s
 }
 
+/// The trials that kept their views, each with the stem of its files: [`picture_stem`],
+/// with `-2`, `-3`, … appended where two trials' names would give the same stem.
+pub fn viewed_trials(summary: &Summary) -> Vec<(&TrialResult, String)> {
+    let mut out: Vec<(&TrialResult, String)> = Vec::new();
+    for t in summary.trials.iter().filter(|t| t.views.is_some()) {
+        let base = picture_stem(&t.scene, &t.system);
+        let mut stem = base.clone();
+        let mut k = 1;
+        while out.iter().any(|(_, s)| *s == stem) {
+            k += 1;
+            stem = format!("{base}-{k}");
+        }
+        out.push((t, stem));
+    }
+    out
+}
+
 /// The file-name stem of a trial's pictures: the scene's and the system's names with every
 /// character other than an ASCII letter, digit, `-` or `_` replaced by `_`.
 pub fn picture_stem(scene: &str, system: &str) -> String {
@@ -372,9 +384,9 @@ pub fn picture_stem(scene: &str, system: &str) -> String {
         .collect()
 }
 
-/// The errors of one trial over time (two panels: millimetres, degrees); the millimetre
-/// panel's scale stops at 1.2 times the 98th percentile of its values, larger ones are drawn
-/// at its top.
+/// The errors of one trial over time (two panels: millimetres, degrees); each panel's scale
+/// spans 1.2 times the 2nd to the 98th percentile of its values (and 0), values beyond are
+/// drawn at its edge.
 pub fn timeline_svg(views: &crate::picture::TrialViews, title: &str) -> String {
     let (w, h) = (760.0, 420.0);
     let (left, right, top) = (60.0, 150.0, 24.0);
@@ -404,7 +416,7 @@ pub fn timeline_svg(views: &crate::picture::TrialViews, title: &str) -> String {
             .flat_map(|(_, _, f)| tl.iter().filter_map(f))
             .filter(|v| v.is_finite())
             .collect();
-        let lo = values.iter().copied().fold(0.0, f64::min);
+        let lo = (1.2 * crate::stats::quantile(&values, 0.02).unwrap_or(0.0)).min(0.0);
         let hi = (1.2 * crate::stats::quantile(&values, 0.98).unwrap_or(1.0)).max(lo + 1.0);
         let y = |v: f64| y0 + panel * (1.0 - ((v - lo) / (hi - lo)).clamp(0.0, 1.0));
         for i in 0..=4 {
@@ -578,9 +590,8 @@ pub fn write(dir: &Path, summary: &Summary, command: &str) -> std::io::Result<()
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.md"), markdown(summary, command))?;
     std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary))?;
-    for t in &summary.trials {
+    for (t, stem) in viewed_trials(summary) {
         let Some(views) = &t.views else { continue };
-        let stem = picture_stem(&t.scene, &t.system);
         let title = format!("{} — {}: errors per frame", t.scene, t.system);
         std::fs::write(
             dir.join(format!("{stem}-errors.svg")),

@@ -3,9 +3,10 @@
 //!
 //! * `d_true`: least distance between the arm's unpadded link envelopes and the simulator's
 //!   own body solids ([`hct_sim::person::human_shapes`]).
-//! * `d_est`: least distance between the same envelopes and the estimated body — the ten
-//!   keypart cylinders and the four hands and feet, each grown by the padding the estimate
-//!   reports ([`TreeEstimate::padding`]).
+//! * `d_est`: least distance between the same envelopes and the estimated body — its 17
+//!   envelope cylinders (`BodyPose::envelope`: the ten keyparts, the four hands and feet, the
+//!   neck and the two girdles), each grown by the padding the estimate reports for its owner
+//!   ([`TreeEstimate::padding`]).
 //! * separation error `d_est − d_true`: positive means the estimate claims clearance that is
 //!   not there.
 //! * coverage: the fraction of points sampled on the true surface (by area, points inside

@@ -60,6 +60,23 @@ fn the_largest_seed_runs_and_trial_seeds_do_not_collide() {
 }
 
 #[test]
+fn a_negative_calibration_error_fails_before_any_trial() {
+    for sub in [&[][..], &["avoid"][..]] {
+        let out = out_dir("calibration");
+        let o = hct()
+            .args(sub)
+            .args(["--calibration-error", "-0.5", "--out"])
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!o.status.success());
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--calibration-error: -0.5"), "{err}");
+        assert!(!out.exists());
+    }
+}
+
+#[test]
 fn a_misspelt_system_fails_before_any_trial_and_writes_no_report() {
     let out = out_dir("system");
     let o = hct()

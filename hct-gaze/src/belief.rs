@@ -9,7 +9,8 @@
 //! workspace centre with `initial_sigma`, so it can never look safe.
 //!
 //! Extension (issue 16): each keypart also has a velocity, the finite difference of its last
-//! two observations (exponentially smoothed by `velocity_gain`, at most its speed bound).
+//! two observations (exponentially smoothed by `velocity_gain`, at most its speed bound;
+//! after a gap longer than `coast` the gap's difference replaces it).
 //! While unobserved its mean moves on at that velocity for up to `coast` seconds after it
 //! was last seen, then stops (a person's motion does not stay constant for long);
 //! [`HumanBelief::capsule_at`] gives the mean at a future time the same way, which the
@@ -262,6 +263,11 @@ impl HumanBelief {
         let p = &mut self.parts[part.index()];
         // The velocity: the finite difference of the last two observations, smoothed.
         let middle = nalgebra::center(&a, &b);
+        // After a gap longer than the coast the old velocity says nothing of now: the
+        // difference over the gap replaces it.
+        if p.last_seen.is_some_and(|seen| self.time - seen > s.coast) {
+            p.velocity_samples = 0;
+        }
         let first_velocity = p.velocity_samples == 0;
         if let (Some(seen), Some(at)) = (p.last_seen, p.seen_at) {
             let dt = self.time - seen;

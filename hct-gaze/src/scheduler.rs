@@ -49,9 +49,13 @@ pub struct GazeDecision {
     /// safe).
     pub objective: f64,
     /// The heuristic value to go beyond the horizon that ranked it (≥ 0): what the cameras'
-    /// targets would show once reached, discounted by the cycles that takes. Without it a
+    /// targets would show once reached, discounted by the cycles that takes (its risk and,
+    /// with [`HorizonSettings::information_weight`], its information). Without it a
     /// turn longer than `M` cycles scores like holding still.
     pub value_to_go: f64,
+    /// The chosen sequence's information term `−λ Σ_{m=1}^{M} γ^m Σ_j ln σ_j^m` (0 with
+    /// `λ = 0`); the beam is ranked by `objective + information + value_to_go`.
+    pub information: f64,
     /// The chosen targets per step and camera (the plan beyond the first step).
     pub plan: Vec<Vec<(f64, f64)>>,
 }
@@ -77,6 +81,7 @@ impl GazeScheduler for FixedGaze {
             commands: vec![None; input.mounts.len()],
             objective: f64::NAN,
             value_to_go: 0.0,
+            information: 0.0,
             plan: Vec::new(),
         })
     }
@@ -99,12 +104,17 @@ impl GazeScheduler for TorsoGaze {
         let commands = input
             .mounts
             .iter()
-            .map(|m| m.aim_at(&centre).ok().map(|(a, _)| a))
+            .map(|m| {
+                (!m.is_fixed())
+                    .then(|| m.aim_at(&centre).ok().map(|(a, _)| a))
+                    .flatten()
+            })
             .collect();
         Ok(GazeDecision {
             commands,
             objective: f64::NAN,
             value_to_go: 0.0,
+            information: 0.0,
             plan: Vec::new(),
         })
     }
@@ -623,6 +633,7 @@ impl GazeScheduler for RecedingHorizon {
             commands,
             objective: best.objective,
             value_to_go: best.to_go,
+            information: best.information,
             plan: best.plan,
         })
     }

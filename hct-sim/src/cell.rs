@@ -89,6 +89,8 @@ pub struct Cell {
     intrinsics: Vec<Intrinsics>,
     states: Vec<PanTiltState>,
     errors: Vec<(f64, f64)>,
+    /// Per camera, its extrinsic calibration error (pan, tilt), radians, for the trial.
+    calibration: Vec<(f64, f64)>,
     furniture: Vec<Solid>,
     motion: Motion,
     rng: SplitMix64,
@@ -173,6 +175,17 @@ impl Cell {
             .iter()
             .map(|c| pointing_error(c.fixed, c.limits.pointing_error, &mut rng))
             .collect();
+        // The calibration errors from a stream of their own: a figure of 0 leaves every
+        // other draw of the trial as it was.
+        let mut calibration_rng = SplitMix64::new(seed ^ 0x0CA1_1B2A);
+        let calibration = scene
+            .cameras
+            .iter()
+            .map(|c| {
+                let s = c.limits.calibration_error.to_radians();
+                (s * calibration_rng.normal(), s * calibration_rng.normal())
+            })
+            .collect();
         Ok(Cell {
             scene: scene.clone(),
             robot,
@@ -182,6 +195,7 @@ impl Cell {
             intrinsics,
             states,
             errors,
+            calibration,
             furniture,
             motion,
             rng,
@@ -355,7 +369,9 @@ impl Cell {
         for i in 0..self.mounts.len() {
             let s = self.states[i];
             let (ep, et) = self.errors[i];
-            let actual = self.mounts[i].camera(self.intrinsics[i], s.pan + ep, s.tilt + et)?;
+            let (cp, ct) = self.calibration[i];
+            let actual =
+                self.mounts[i].camera(self.intrinsics[i], s.pan + ep + cp, s.tilt + et + ct)?;
             let step = self.scene.cameras[i].limits.encoder_step.to_radians();
             let quant = |a: f64| {
                 if step > 0.0 {

@@ -355,6 +355,12 @@ pub struct MountSpec {
     pub pointing_error: f64,
     /// Encoder resolution, degrees (the reported angle is quantised to it).
     pub encoder_step: f64,
+    /// Extension (issue 16): standard deviation per axis of the camera's extrinsic
+    /// calibration error, degrees — drawn once per trial for fixed and active cameras alike
+    /// and invisible to the encoders and the reported pose (what a hand-eye calibration
+    /// leaves, mount flex). 0 by default (the paper's cameras are calibrated exactly);
+    /// `hct --calibration-error DEG` sets it for every camera.
+    pub calibration_error: f64,
 }
 
 impl Default for MountSpec {
@@ -366,6 +372,7 @@ impl Default for MountSpec {
             max_accel: 860.0,
             pointing_error: 1.0,
             encoder_step: 360.0 / 4096.0,
+            calibration_error: 0.0,
         }
     }
 }
@@ -833,6 +840,9 @@ impl Scene {
             pos(&f("limits.max_accel"), l.max_accel)?;
             if !(l.pointing_error.is_finite() && l.pointing_error >= 0.0) {
                 bad(f("limits.pointing_error"), "must be >= 0")?;
+            }
+            if !(l.calibration_error.is_finite() && l.calibration_error >= 0.0) {
+                bad(f("limits.calibration_error"), "must be >= 0")?;
             }
             if !(l.encoder_step.is_finite() && l.encoder_step >= 0.0) {
                 bad(f("limits.encoder_step"), "must be >= 0")?;

@@ -112,3 +112,43 @@ fn fixed_mounts_ignore_commands_and_active_ones_follow_within_limits() {
     let angle = (reported.rotation.inverse() * actual.rotation).angle();
     assert!(angle > 0.0 && angle < 8f64.to_radians(), "{angle}");
 }
+
+/// A calibration error (issue 16) turns a fixed camera's actual pose away from the one it
+/// reports, by about the figure; without it a fixed camera is exact, and the figure leaves
+/// every other draw of the trial as it was (the person, the depth noise).
+#[test]
+fn a_calibration_error_moves_fixed_cameras_too_and_nothing_else() {
+    let mut sc = scene(0, 0.25);
+    for c in &mut sc.cameras {
+        c.fixed = true;
+    }
+    let exact = Cell::new(&sc, 4).unwrap().step(&[]).unwrap();
+    // Without the figure a fixed camera is where it reports, up to the encoder's step.
+    let step = (360.0f64 / 4096.0).to_radians();
+    let between = |a: &nalgebra::Isometry3<f64>, b: &nalgebra::Isometry3<f64>| {
+        (a.rotation.inverse() * b.rotation).angle()
+    };
+    for i in 0..2 {
+        let reported = exact.frames[i].camera.pose();
+        assert!(between(reported, exact.truth.cameras[i].actual.pose()) < step);
+    }
+    for c in &mut sc.cameras {
+        c.limits.calibration_error = 0.5;
+    }
+    let off = Cell::new(&sc, 4).unwrap().step(&[]).unwrap();
+    for i in 0..2 {
+        // The same reported pose; the actual one turned by about the figure.
+        assert_eq!(off.frames[i].camera.pose(), exact.frames[i].camera.pose());
+        let a = between(
+            off.truth.cameras[i].actual.pose(),
+            exact.truth.cameras[i].actual.pose(),
+        )
+        .to_degrees();
+        assert!(a > 1e-3 && a < 3.0, "camera {i}: {a}°");
+    }
+    assert_eq!(off.truth.pose, exact.truth.pose);
+    for c in &mut sc.cameras {
+        c.limits.calibration_error = -1.0;
+    }
+    assert!(sc.validate().is_err());
+}

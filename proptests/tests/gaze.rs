@@ -87,6 +87,9 @@ proptest! {
             let k = &sc.intrinsics[c];
             if reachable {
                 prop_assert!((px.x - k.cx).abs() < 1.0 && (px.y - k.cy).abs() < 1.0, "{px:?}");
+            } else {
+                // Out of reach: as near as the limits allow.
+                prop_assert_eq!(Some((pan, tilt)), Some(sc.mounts[c].aim_at(&centre).unwrap().0));
             }
         }
     }

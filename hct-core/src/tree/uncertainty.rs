@@ -275,8 +275,18 @@ impl PaddingEstimator {
                 // points in an upper arm's cloud lie in the shoulder girdle).
                 let shapes: Vec<_> = estimate
                     .pose
-                    .owned_by(part)
-                    .chain(estimate.pose.connectors)
+                    .envelope()
+                    .filter(|(_, owner)| *owner == part)
+                    .map(|(c, _)| c)
+                    .chain(
+                        estimate
+                            .pose
+                            .connectors
+                            .iter()
+                            .zip(crate::body::BodyPose::CONNECTOR_PARTS)
+                            .filter(|(_, owner)| *owner != part)
+                            .map(|(c, _)| *c),
+                    )
                     .collect();
                 let mut outside: Vec<f64> = clouds
                     .get(part)

@@ -1,4 +1,6 @@
-//! One scheduling decision: 2 cameras, M = 5 (target ≤ 1 ms), and the greedy one-step.
+//! One scheduling decision: 2 cameras, M = 5 (target ≤ 1 ms with the command QP), 4 cameras
+//! (target ≤ 2 ms), the greedy one-step, and the command QP alone, kept between cycles or
+//! built afresh.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -43,6 +45,64 @@ fn bench(c: &mut Criterion) {
     );
     c.bench_function("receding horizon + command QP (clarabel), 2 cameras", |b| {
         b.iter(|| std::hint::black_box(qp.decide(&input).unwrap()))
+    });
+    // Four cameras: the scenario's two mounts, each twice over (the beam's joint candidates
+    // grow with the cameras; where they stand matters less).
+    let (mounts4, states4, intr4): (Vec<_>, Vec<_>, Vec<_>) = (
+        sc.mounts.iter().chain(&sc.mounts).cloned().collect(),
+        sc.states.iter().chain(&sc.states).cloned().collect(),
+        sc.intrinsics
+            .iter()
+            .chain(&sc.intrinsics)
+            .cloned()
+            .collect(),
+    );
+    let input4 = GazeInput {
+        mounts: &mounts4,
+        states: &states4,
+        intrinsics: &intr4,
+        ..input
+    };
+    let mut qp4 = hct_gaze::smooth::Smoothed::new(
+        RecedingHorizon::new(HorizonSettings::default()).unwrap(),
+        hct_gaze::smooth::SmoothSettings::default(),
+    );
+    c.bench_function("receding horizon + command QP (clarabel), 4 cameras", |b| {
+        b.iter(|| std::hint::black_box(qp4.decide(&input4).unwrap()))
+    });
+    let s = hct_gaze::smooth::SmoothSettings::default();
+    let limits = sc.mounts[0].limits();
+    let st = sc.states[0];
+    c.bench_function("command QP, one axis, built afresh", |b| {
+        b.iter(|| {
+            hct_gaze::smooth::smooth_axis(
+                st.pan,
+                st.pan_rate,
+                0.7,
+                limits.pan,
+                limits.max_speed,
+                limits.max_accel,
+                0.1,
+                &s,
+            )
+            .unwrap()
+        })
+    });
+    let mut kept = hct_gaze::smooth::AxisQp::default();
+    c.bench_function("command QP, one axis, kept (update_q, update_b)", |b| {
+        b.iter(|| {
+            kept.solve(
+                st.pan,
+                st.pan_rate,
+                0.7,
+                limits.pan,
+                limits.max_speed,
+                limits.max_accel,
+                0.1,
+                &s,
+            )
+            .unwrap()
+        })
     });
     let mut g = GreedyGaze::new(HorizonSettings::default()).unwrap();
     c.bench_function("greedy one-step, 2 cameras", |b| {

@@ -56,18 +56,31 @@ pub enum SmoothOutcome {
     Fallback,
 }
 
-/// The next set-point of one axis: `(angle, outcome)`.
-#[allow(clippy::too_many_arguments)]
-pub fn smooth_axis(
-    angle: f64,
-    rate: f64,
-    target: f64,
-    range: (f64, f64),
-    max_speed: f64,
-    max_accel: f64,
-    dt: f64,
-    s: &SmoothSettings,
-) -> Result<(f64, SmoothOutcome)> {
+/// The command QP of one axis, `min ½ aᵀPa + qᵀa` s.t. `A a ≤ b`, and what reads its
+/// answer: `P` and `A` depend only on the settings and `h = dt / substeps`; `q` and `b` on
+/// the axis's state, target, range and limits.
+struct AxisProblem {
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    n: usize,
+    h: f64,
+}
+
+impl AxisProblem {
+    /// `θ_k = c_k + Σ_i G[k][i] a_i` for `k = 1..=n`: `G[k][i]`.
+    fn g(&self, k: usize, i: usize) -> f64 {
+        if i < k {
+            self.h * self.h * (k as f64 - i as f64 - 0.5)
+        } else {
+            0.0
+        }
+    }
+}
+
+/// Checks a smoothing call's input and settings.
+fn check_axis_input(angle: f64, rate: f64, target: f64, dt: f64, s: &SmoothSettings) -> Result<()> {
     if !(angle.is_finite() && rate.is_finite() && target.is_finite() && dt.is_finite() && dt > 0.0)
     {
         return Err(GazeError::NonFinite {
@@ -80,10 +93,23 @@ pub fn smooth_axis(
             reason: "cycles, substeps >= 1 and weights >= 0".into(),
         });
     }
-    let target = target.clamp(range.0, range.1);
+    Ok(())
+}
+
+/// Builds the QP of one axis (input already checked; `target` already clamped).
+#[allow(clippy::too_many_arguments)]
+fn axis_problem(
+    angle: f64,
+    rate: f64,
+    target: f64,
+    range: (f64, f64),
+    max_speed: f64,
+    max_accel: f64,
+    dt: f64,
+    s: &SmoothSettings,
+) -> AxisProblem {
     let n = s.cycles * s.substeps;
     let h = dt / s.substeps as f64;
-    // θ_k = c_k + Σ_i G[k][i] a_i for k = 1..=n (row k−1).
     let g = |k: usize, i: usize| {
         if i < k {
             h * h * (k as f64 - i as f64 - 0.5)
@@ -116,7 +142,6 @@ pub fn smooth_axis(
             *pij += 2.0 * wv * h * h;
         }
     }
-    let p_csc = upper_csc(&p);
     // Constraints A a ≤ b.
     let mut rows: Vec<Vec<f64>> = Vec::new();
     let mut b = Vec::new();
@@ -141,36 +166,169 @@ pub fn smooth_axis(
         rows.push(pos.iter().map(|x| -x).collect());
         b.push(c(k) - range.0);
     }
-    let a_csc = dense_csc(&rows, n);
-    let settings = DefaultSettingsBuilder::default()
+    AxisProblem {
+        p: upper_csc(&p),
+        q,
+        a: dense_csc(&rows, n),
+        b,
+        n,
+        h,
+    }
+}
+
+/// Clarabel's settings for the command QP: presolve off and structural zeros kept, so
+/// that a kept solver accepts new `q` and `b` ([`AxisQp`]); the same for a fresh solve, so
+/// both give the same answer.
+fn qp_settings() -> Result<clarabel::solver::DefaultSettings<f64>> {
+    DefaultSettingsBuilder::default()
         .verbose(false)
+        .presolve_enable(false)
+        .input_sparse_dropzeros(false)
         .build()
         .map_err(|e| GazeError::InvalidSetting {
             name: "clarabel settings",
             reason: format!("{e:?}"),
-        })?;
-    let cones = [NonnegativeConeT(b.len())];
-    let mut solver = DefaultSolver::new(&p_csc, &q, &a_csc, &b, &cones, settings).map_err(|e| {
+        })
+}
+
+fn new_solver(pr: &AxisProblem) -> Result<DefaultSolver<f64>> {
+    let cones = [NonnegativeConeT(pr.b.len())];
+    DefaultSolver::new(&pr.p, &pr.q, &pr.a, &pr.b, &cones, qp_settings()?).map_err(|e| {
         GazeError::InvalidSetting {
             name: "command QP",
             reason: format!("{e:?}"),
         }
-    })?;
-    solver.solve();
+    })
+}
+
+/// Reads the set-point after one cycle from a solved QP, or falls back.
+#[allow(clippy::too_many_arguments)]
+fn read_out(
+    solver: &DefaultSolver<f64>,
+    pr: &AxisProblem,
+    angle: f64,
+    rate: f64,
+    target: f64,
+    range: (f64, f64),
+    max_speed: f64,
+    dt: f64,
+    s: &SmoothSettings,
+) -> (f64, SmoothOutcome) {
     match solver.solution.status {
         SolverStatus::Solved | SolverStatus::AlmostSolved => {
             let a = &solver.solution.x;
             let k = s.substeps;
-            let theta = c(k) + (0..n).map(|i| g(k, i) * a[i]).sum::<f64>();
-            Ok((theta.clamp(range.0, range.1), SmoothOutcome::Solved))
+            let theta =
+                angle + k as f64 * pr.h * rate + (0..pr.n).map(|i| pr.g(k, i) * a[i]).sum::<f64>();
+            (theta.clamp(range.0, range.1), SmoothOutcome::Solved)
         }
         _ => {
             let reach = max_speed * dt;
             let step = (target - angle).clamp(-reach, reach);
-            Ok((
+            (
                 (angle + step).clamp(range.0, range.1),
                 SmoothOutcome::Fallback,
-            ))
+            )
+        }
+    }
+}
+
+/// The next set-point of one axis: `(angle, outcome)`. A fresh solver each call; a loop
+/// keeps an [`AxisQp`] instead.
+#[allow(clippy::too_many_arguments)]
+pub fn smooth_axis(
+    angle: f64,
+    rate: f64,
+    target: f64,
+    range: (f64, f64),
+    max_speed: f64,
+    max_accel: f64,
+    dt: f64,
+    s: &SmoothSettings,
+) -> Result<(f64, SmoothOutcome)> {
+    check_axis_input(angle, rate, target, dt, s)?;
+    let target = target.clamp(range.0, range.1);
+    let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
+    let mut solver = new_solver(&pr)?;
+    solver.solve();
+    Ok(read_out(
+        &solver, &pr, angle, rate, target, range, max_speed, dt, s,
+    ))
+}
+
+/// One axis's command QP kept from cycle to cycle (issue 16: the QP warm-started). `P` and
+/// `A` stay while the settings and `dt` do, so the next cycle only hands Clarabel the new
+/// `q` and `b` (`update_q`, `update_b`): its equilibration, the KKT system's structure and
+/// its symbolic factorisation are reused, and only the interior-point iterations run.
+/// Clarabel is an interior-point method and starts them afresh; the answer is the fresh
+/// solve's ([`smooth_axis`], the same settings) within the solver's tolerance (the kept
+/// solver keeps the equilibration of the problem it was built for).
+#[derive(Default)]
+pub struct AxisQp {
+    kept: Option<(QpKey, DefaultSolver<f64>)>,
+}
+
+/// What `P` and `A` depend on.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct QpKey {
+    cycles: usize,
+    substeps: usize,
+    dt: f64,
+    jerk_weight: f64,
+    rest_weight: f64,
+}
+
+impl std::fmt::Debug for AxisQp {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("AxisQp")
+            .field("kept", &self.kept.as_ref().map(|(k, _)| k))
+            .finish()
+    }
+}
+
+impl AxisQp {
+    /// As [`smooth_axis`], reusing the solver of the previous call where `P` and `A` are
+    /// the same.
+    #[allow(clippy::too_many_arguments)]
+    pub fn solve(
+        &mut self,
+        angle: f64,
+        rate: f64,
+        target: f64,
+        range: (f64, f64),
+        max_speed: f64,
+        max_accel: f64,
+        dt: f64,
+        s: &SmoothSettings,
+    ) -> Result<(f64, SmoothOutcome)> {
+        check_axis_input(angle, rate, target, dt, s)?;
+        let target = target.clamp(range.0, range.1);
+        let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
+        let key = QpKey {
+            cycles: s.cycles,
+            substeps: s.substeps,
+            dt,
+            jerk_weight: s.jerk_weight,
+            rest_weight: s.rest_weight,
+        };
+        let updated = match &mut self.kept {
+            Some((k, solver)) if *k == key => {
+                solver.update_q(&pr.q).is_ok() && solver.update_b(&pr.b).is_ok()
+            }
+            _ => false,
+        };
+        if !updated {
+            self.kept = Some((key, new_solver(&pr)?));
+        }
+        match self.kept.as_mut() {
+            Some((_, solver)) => {
+                solver.solve();
+                Ok(read_out(
+                    solver, &pr, angle, rate, target, range, max_speed, dt, s,
+                ))
+            }
+            // Not reached (a solver was just kept); a fresh solve is the same answer.
+            None => smooth_axis(angle, rate, target, range, max_speed, max_accel, dt, s),
         }
     }
 }
@@ -212,8 +370,28 @@ pub fn smooth_command(
     dt: f64,
     s: &SmoothSettings,
 ) -> Result<((f64, f64), [SmoothOutcome; 2])> {
+    smooth_command_with(
+        &mut [AxisQp::default(), AxisQp::default()],
+        mount,
+        state,
+        target,
+        dt,
+        s,
+    )
+}
+
+/// As [`smooth_command`], with the mount's two kept QPs (pan, tilt).
+pub fn smooth_command_with(
+    qps: &mut [AxisQp; 2],
+    mount: &PanTiltMount,
+    state: &PanTiltState,
+    target: (f64, f64),
+    dt: f64,
+    s: &SmoothSettings,
+) -> Result<((f64, f64), [SmoothOutcome; 2])> {
     let l = mount.limits();
-    let (p, op) = smooth_axis(
+    let [pan_qp, tilt_qp] = qps;
+    let (p, op) = pan_qp.solve(
         state.pan,
         state.pan_rate,
         target.0,
@@ -223,7 +401,7 @@ pub fn smooth_command(
         dt,
         s,
     )?;
-    let (t, ot) = smooth_axis(
+    let (t, ot) = tilt_qp.solve(
         state.tilt,
         state.tilt_rate,
         target.1,
@@ -236,14 +414,29 @@ pub fn smooth_command(
     Ok(((p, t), [op, ot]))
 }
 
-/// Any scheduler with its targets turned into smooth set-points by the QP.
-#[derive(Debug, Clone)]
+/// Any scheduler with its targets turned into smooth set-points by the QP, one kept
+/// [`AxisQp`] per mount axis.
+#[derive(Debug)]
 pub struct Smoothed<S> {
     /// The scheduler choosing targets.
     pub inner: S,
     /// QP settings.
     pub settings: SmoothSettings,
     name: String,
+    qps: Vec<[AxisQp; 2]>,
+}
+
+impl<S: Clone> Clone for Smoothed<S> {
+    /// A copy with the same scheduler and settings; its QPs are built afresh on its first
+    /// decision (same answers).
+    fn clone(&self) -> Self {
+        Smoothed {
+            inner: self.inner.clone(),
+            settings: self.settings,
+            name: self.name.clone(),
+            qps: Vec::new(),
+        }
+    }
 }
 
 impl<S: GazeScheduler> Smoothed<S> {
@@ -254,6 +447,7 @@ impl<S: GazeScheduler> Smoothed<S> {
             inner,
             settings,
             name,
+            qps: Vec::new(),
         }
     }
 }
@@ -265,12 +459,15 @@ impl<S: GazeScheduler> GazeScheduler for Smoothed<S> {
 
     fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
         let mut d = self.inner.decide(input)?;
-        for (i, cmd) in d.commands.iter_mut().enumerate() {
+        if self.qps.len() < d.commands.len() {
+            self.qps.resize_with(d.commands.len(), Default::default);
+        }
+        for ((i, cmd), qps) in d.commands.iter_mut().enumerate().zip(&mut self.qps) {
             if let Some(target) = *cmd {
                 let (Some(m), Some(st)) = (input.mounts.get(i), input.states.get(i)) else {
                     continue;
                 };
-                *cmd = Some(smooth_command(m, st, target, input.dt, &self.settings)?.0);
+                *cmd = Some(smooth_command_with(qps, m, st, target, input.dt, &self.settings)?.0);
             }
         }
         Ok(d)
@@ -310,5 +507,32 @@ mod tests {
         let (next, _) = smooth_axis(1.95, 1.0, 5.0, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
         assert!(next <= 2.0);
         assert!(smooth_axis(f64::NAN, 0.0, 1.0, (-2.0, 2.0), vmax, amax, dt, &s).is_err());
+    }
+
+    #[test]
+    fn a_kept_qp_gives_the_fresh_solves_answers() {
+        let s = SmoothSettings::default();
+        let (vmax, amax) = (std::f64::consts::PI, 15.0);
+        let mut kept = AxisQp::default();
+        let mut rng = hct_core::rng::SplitMix64::new(7);
+        let (mut angle, mut rate) = (0.0, 0.0);
+        for i in 0..60 {
+            // dt changes twice (a rebuild), targets jump about, one beyond the range.
+            let dt = if (20..40).contains(&i) { 0.05 } else { 0.1 };
+            let target = if i == 33 { 9.0 } else { rng.range(-2.0, 2.0) };
+            let fresh = smooth_axis(angle, rate, target, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
+            let warm = kept
+                .solve(angle, rate, target, (-2.0, 2.0), vmax, amax, dt, &s)
+                .unwrap();
+            assert_eq!(fresh.1, warm.1);
+            // Within the solver's tolerance (the kept solver keeps its first problem's
+            // equilibration); an encoder step is 1.5e-3 rad.
+            assert!((fresh.0 - warm.0).abs() < 1e-6, "{i}: {fresh:?} {warm:?}");
+            rate = (warm.0 - angle) / dt;
+            angle = warm.0;
+        }
+        assert!(kept
+            .solve(0.0, f64::INFINITY, 0.0, (-2.0, 2.0), vmax, amax, 0.1, &s)
+            .is_err());
     }
 }

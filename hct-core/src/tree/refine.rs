@@ -65,9 +65,9 @@ pub struct RefineSettings {
 impl Default for RefineSettings {
     fn default() -> Self {
         RefineSettings {
-            iterations: 12,
+            iterations: 50,
             points_per_part: 60,
-            effective_points: 5.0,
+            effective_points: 2.0,
             cloud_sigma: 0.01,
             keypoint_sigma: 0.02,
             angle_sigma: 0.6,

@@ -168,6 +168,14 @@ pub struct HorizonSettings {
     /// Extension (issue 16): the most uncertain keyparts (largest σ) offered as gaze targets
     /// per camera, beside the riskiest.
     pub uncertain_targets: usize,
+    /// Extension (issue 16): the most joint candidate combinations expanded per beam node
+    /// and step. Up to this many (two or three cameras of ~8 candidates) every combination
+    /// is scored, as the paper's search does; beyond it (four cameras: ~4096) each node's
+    /// cameras are chosen by coordinate ascent (two sweeps, each camera's best candidate
+    /// with the others held, from every camera continuing its last target) and the node's
+    /// children are that optimum and every one-camera change of it. Exact for an
+    /// objective that adds over cameras; the cameras interact only through "seen by any".
+    pub max_joint_combinations: usize,
 }
 
 impl Default for HorizonSettings {
@@ -183,6 +191,7 @@ impl Default for HorizonSettings {
             switch_cost: 0.01,
             information_weight: 0.1,
             uncertain_targets: 2,
+            max_joint_combinations: 512,
         }
     }
 }
@@ -201,6 +210,9 @@ impl HorizonSettings {
         }
         if self.beam == 0 {
             return bad("beam", "must be at least 1");
+        }
+        if self.max_joint_combinations == 0 {
+            return bad("max_joint_combinations", "must be at least 1");
         }
         if self.arm_samples < 2 {
             return bad("arm_samples", "needs both ends of an interval");
@@ -456,6 +468,15 @@ impl GazeScheduler for RecedingHorizon {
             plan: Vec::new(),
         }];
         let combos: usize = candidates.iter().map(Vec::len).product();
+        // Mixed-radix place of each camera's candidate index in a combination's code.
+        let place: Vec<usize> = candidates
+            .iter()
+            .scan(1usize, |acc, c| {
+                let p = *acc;
+                *acc *= c.len();
+                Some(p)
+            })
+            .collect();
         let steps = m_steps.max(1);
         // Terminal value: a camera still turning when the horizon ends gets credit for what
         // its target would show (a servo may need longer than M cycles for a large turn,
@@ -484,7 +505,7 @@ impl GazeScheduler for RecedingHorizon {
             // (objective, information and value to go, node, combination, seen mask,
             // information) of every child.
             let mut children: Vec<(f64, f64, usize, usize, u16, f64)> =
-                Vec::with_capacity(beam.len() * combos);
+                Vec::with_capacity(beam.len() * combos.min(s.max_joint_combinations));
             // Per node and camera and candidate: the servo state and what it would see;
             // the cameras only interact through "seen by any".
             let mut moved: Vec<Vec<Vec<(PanTiltState, u16, i32)>>> = Vec::with_capacity(beam.len());
@@ -539,7 +560,8 @@ impl GazeScheduler for RecedingHorizon {
                         * (log_safe(d[j], seen2) - log_safe(d[j], g2)
                             + s.information_weight * (g2 / seen2).ln());
                 }
-                for combo in 0..combos {
+                // (objective, information + value to go, mask, information) of a combination.
+                let score = |combo: usize| {
                     let mut code = combo;
                     let mut mask = 0u16;
                     let mut reach = [i32::MAX; Keypart::COUNT];
@@ -578,7 +600,53 @@ impl GazeScheduler for RecedingHorizon {
                         .filter(|&j| mask >> j & 1 == 0 && reach[j] < i32::MAX)
                         .map(|j| later[j] * s.gamma.powi(reach[j]))
                         .sum();
-                    children.push((obj, information + h, b, combo, mask, information));
+                    (obj, information + h, mask, information)
+                };
+                let push = |combo: usize, children: &mut Vec<_>| {
+                    let (obj, ranked, mask, information) = score(combo);
+                    children.push((obj, ranked, b, combo, mask, information));
+                };
+                if combos <= s.max_joint_combinations {
+                    for combo in 0..combos {
+                        push(combo, &mut children);
+                    }
+                } else {
+                    // Coordinate ascent from every camera continuing its last target.
+                    let mut code = 0;
+                    for c in 0..n {
+                        let k = node
+                            .plan
+                            .last()
+                            .and_then(|t| candidates[c].iter().position(|q| *q == t[c]))
+                            .unwrap_or(0);
+                        code += k * place[c];
+                    }
+                    let total = |combo: usize| {
+                        let (o, r, _, _) = score(combo);
+                        o + r
+                    };
+                    let mut best = total(code);
+                    for _ in 0..2 {
+                        for c in 0..n {
+                            let digit = code / place[c] % candidates[c].len();
+                            let base = code - digit * place[c];
+                            for k in 0..candidates[c].len() {
+                                let v = total(base + k * place[c]);
+                                if v > best {
+                                    best = v;
+                                    code = base + k * place[c];
+                                }
+                            }
+                        }
+                    }
+                    push(code, &mut children);
+                    for c in 0..n {
+                        let digit = code / place[c] % candidates[c].len();
+                        let base = code - digit * place[c];
+                        for k in (0..candidates[c].len()).filter(|&k| k != digit) {
+                            push(base + k * place[c], &mut children);
+                        }
+                    }
                 }
                 moved.push(per_cam);
             }

@@ -11,10 +11,15 @@
 //! and `ω_k = ω_0 + h Σ_{i<k} a_i` (exact for piecewise-constant acceleration). The command is
 //! `θ` after one cycle: reachable within the limits by construction, and a jerk-penalised
 //! approach instead of a jump to a far target. Receding horizon: re-solved every cycle.
+//!
+//! Clarabel gets the sparse form: the accelerations and the states as variables, the
+//! dynamics `ω_{k+1} = ω_k + h a_k`, `θ_{k+1} = θ_k + h ω_k + ½ h² a_k` as equalities, each
+//! bound a row of one entry. A loop keeps one solver per axis ([`AxisQp`], inside
+//! [`Smoothed`]) and hands it only the new linear term and right-hand side each cycle.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
-    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus,
+    DefaultSettingsBuilder, DefaultSolver, IPSolver, NonnegativeConeT, SolverStatus, ZeroConeT,
 };
 
 use hct_core::mount::{PanTiltMount, PanTiltState};
@@ -56,27 +61,31 @@ pub enum SmoothOutcome {
     Fallback,
 }
 
-/// The command QP of one axis, `min ½ aᵀPa + qᵀa` s.t. `A a ≤ b`, and what reads its
-/// answer: `P` and `A` depend only on the settings and `h = dt / substeps`; `q` and `b` on
-/// the axis's state, target, range and limits.
+/// The command QP of one axis in Clarabel's form, `min ½ xᵀPx + qᵀx` s.t. `A x + s = b`,
+/// `s ∈ {0}^{2n} × ℝ₊^{6n}`, over `x = (a_0, ω_1, θ_1, a_1, ω_2, θ_2, …)`: the
+/// accelerations and the states they lead to, tied by the dynamics as equalities (the
+/// sparse form: every row has at most four entries, so the KKT system factors with little
+/// fill, where the condensed form in the accelerations alone is dense). `P` and `A` depend
+/// only on the settings and `h = dt / substeps`; `q` and `b` on the axis's state, target,
+/// range and limits.
 struct AxisProblem {
     p: CscMatrix<f64>,
     q: Vec<f64>,
     a: CscMatrix<f64>,
     b: Vec<f64>,
     n: usize,
-    h: f64,
+    substeps: usize,
 }
 
-impl AxisProblem {
-    /// `θ_k = c_k + Σ_i G[k][i] a_i` for `k = 1..=n`: `G[k][i]`.
-    fn g(&self, k: usize, i: usize) -> f64 {
-        if i < k {
-            self.h * self.h * (k as f64 - i as f64 - 0.5)
-        } else {
-            0.0
-        }
-    }
+/// Where `a_k`, `ω_{k+1}` and `θ_{k+1}` sit in `x`.
+fn acc(k: usize) -> usize {
+    3 * k
+}
+fn vel(k: usize) -> usize {
+    3 * k + 1
+}
+fn pos(k: usize) -> usize {
+    3 * k + 2
 }
 
 /// Checks a smoothing call's input and settings.
@@ -110,69 +119,78 @@ fn axis_problem(
 ) -> AxisProblem {
     let n = s.cycles * s.substeps;
     let h = dt / s.substeps as f64;
-    let g = |k: usize, i: usize| {
-        if i < k {
-            h * h * (k as f64 - i as f64 - 0.5)
-        } else {
-            0.0
-        }
-    };
-    let c = |k: usize| angle + k as f64 * h * rate;
-    // Dense objective in the upper triangle.
-    let mut p = vec![vec![0.0; n]; n];
-    let mut q = vec![0.0; n];
-    for k in 1..=n {
-        for i in 0..k {
-            q[i] += 2.0 * g(k, i) * (c(k) - target);
-            for (j, pij) in p[i].iter_mut().enumerate().take(k).skip(i) {
-                *pij += 2.0 * g(k, i) * g(k, j);
-            }
-        }
+    let vars = 3 * n;
+    // Objective: Σ_k (θ_k − θ*)² + w_j h² Σ_k (a_k − a_{k−1})² + w_v ω_n² (upper triangle).
+    let (mut pi, mut pj, mut pv) = (Vec::new(), Vec::new(), Vec::new());
+    let mut q = vec![0.0; vars];
+    for k in 0..n {
+        pi.push(pos(k));
+        pj.push(pos(k));
+        pv.push(2.0);
+        q[pos(k)] = -2.0 * target;
     }
-    let wj = s.jerk_weight * h * h;
+    let wj = 2.0 * s.jerk_weight * h * h;
     for k in 1..n {
-        p[k - 1][k - 1] += 2.0 * wj;
-        p[k][k] += 2.0 * wj;
-        p[k - 1][k] -= 2.0 * wj;
-    }
-    let wv = s.rest_weight;
-    for (i, (qi, row)) in q.iter_mut().zip(p.iter_mut()).enumerate() {
-        *qi += 2.0 * wv * h * rate;
-        for pij in row.iter_mut().skip(i) {
-            *pij += 2.0 * wv * h * h;
+        for (i, j, v) in [
+            (acc(k - 1), acc(k - 1), wj),
+            (acc(k), acc(k), wj),
+            (acc(k - 1), acc(k), -wj),
+        ] {
+            pi.push(i);
+            pj.push(j);
+            pv.push(v);
         }
     }
-    // Constraints A a ≤ b.
-    let mut rows: Vec<Vec<f64>> = Vec::new();
-    let mut b = Vec::new();
-    for i in 0..n {
-        let mut r = vec![0.0; n];
-        r[i] = 1.0;
-        rows.push(r.clone());
-        b.push(max_accel);
-        r[i] = -1.0;
-        rows.push(r);
-        b.push(max_accel);
+    pi.push(vel(n - 1));
+    pj.push(vel(n - 1));
+    pv.push(2.0 * s.rest_weight);
+    // Dynamics (2n equalities), exact for piecewise-constant acceleration:
+    // ω_{k+1} = ω_k + h a_k, θ_{k+1} = θ_k + h ω_k + ½ h² a_k, from (θ_0, ω_0) = (angle, rate).
+    let (mut ai, mut aj, mut av) = (Vec::new(), Vec::new(), Vec::new());
+    let mut b = Vec::with_capacity(8 * n);
+    let mut entry = |i: usize, j: usize, v: f64| {
+        ai.push(i);
+        aj.push(j);
+        av.push(v);
+    };
+    for k in 0..n {
+        let (rw, rt) = (2 * k, 2 * k + 1);
+        entry(rw, vel(k), 1.0);
+        entry(rw, acc(k), -h);
+        entry(rt, pos(k), 1.0);
+        entry(rt, acc(k), -0.5 * h * h);
+        if k == 0 {
+            b.push(rate);
+            b.push(angle + h * rate);
+        } else {
+            entry(rw, vel(k - 1), -1.0);
+            entry(rt, pos(k - 1), -1.0);
+            entry(rt, vel(k - 1), -h);
+            b.push(0.0);
+            b.push(0.0);
+        }
     }
-    for k in 1..=n {
-        let vel: Vec<f64> = (0..n).map(|i| if i < k { h } else { 0.0 }).collect();
-        rows.push(vel.clone());
-        b.push(max_speed - rate);
-        rows.push(vel.iter().map(|x| -x).collect());
-        b.push(max_speed + rate);
-        let pos: Vec<f64> = (0..n).map(|i| g(k, i)).collect();
-        rows.push(pos.clone());
-        b.push(range.1 - c(k));
-        rows.push(pos.iter().map(|x| -x).collect());
-        b.push(c(k) - range.0);
+    // Bounds (6n inequalities): |a| ≤ a_max, |ω| ≤ v_max, θ in range.
+    for k in 0..n {
+        for (j, hi, lo) in [
+            (acc(k), max_accel, max_accel),
+            (vel(k), max_speed, max_speed),
+            (pos(k), range.1, -range.0),
+        ] {
+            let r = b.len();
+            entry(r, j, 1.0);
+            b.push(hi);
+            entry(r + 1, j, -1.0);
+            b.push(lo);
+        }
     }
     AxisProblem {
-        p: upper_csc(&p),
+        p: CscMatrix::new_from_triplets(vars, vars, pi, pj, pv),
         q,
-        a: dense_csc(&rows, n),
+        a: CscMatrix::new_from_triplets(b.len(), vars, ai, aj, av),
         b,
         n,
-        h,
+        substeps: s.substeps,
     }
 }
 
@@ -192,7 +210,7 @@ fn qp_settings() -> Result<clarabel::solver::DefaultSettings<f64>> {
 }
 
 fn new_solver(pr: &AxisProblem) -> Result<DefaultSolver<f64>> {
-    let cones = [NonnegativeConeT(pr.b.len())];
+    let cones = [ZeroConeT(2 * pr.n), NonnegativeConeT(6 * pr.n)];
     DefaultSolver::new(&pr.p, &pr.q, &pr.a, &pr.b, &cones, qp_settings()?).map_err(|e| {
         GazeError::InvalidSetting {
             name: "command QP",
@@ -207,19 +225,17 @@ fn read_out(
     solver: &DefaultSolver<f64>,
     pr: &AxisProblem,
     angle: f64,
-    rate: f64,
     target: f64,
     range: (f64, f64),
     max_speed: f64,
     dt: f64,
-    s: &SmoothSettings,
 ) -> (f64, SmoothOutcome) {
-    match solver.solution.status {
-        SolverStatus::Solved | SolverStatus::AlmostSolved => {
-            let a = &solver.solution.x;
-            let k = s.substeps;
-            let theta =
-                angle + k as f64 * pr.h * rate + (0..pr.n).map(|i| pr.g(k, i) * a[i]).sum::<f64>();
+    let solved = matches!(
+        solver.solution.status,
+        SolverStatus::Solved | SolverStatus::AlmostSolved
+    );
+    match solver.solution.x.get(pos(pr.substeps - 1)) {
+        Some(theta) if solved && theta.is_finite() => {
             (theta.clamp(range.0, range.1), SmoothOutcome::Solved)
         }
         _ => {
@@ -251,9 +267,7 @@ pub fn smooth_axis(
     let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
     let mut solver = new_solver(&pr)?;
     solver.solve();
-    Ok(read_out(
-        &solver, &pr, angle, rate, target, range, max_speed, dt, s,
-    ))
+    Ok(read_out(&solver, &pr, angle, target, range, max_speed, dt))
 }
 
 /// One axis's command QP kept from cycle to cycle (issue 16: the QP warm-started). `P` and
@@ -323,43 +337,12 @@ impl AxisQp {
         match self.kept.as_mut() {
             Some((_, solver)) => {
                 solver.solve();
-                Ok(read_out(
-                    solver, &pr, angle, rate, target, range, max_speed, dt, s,
-                ))
+                Ok(read_out(solver, &pr, angle, target, range, max_speed, dt))
             }
             // Not reached (a solver was just kept); a fresh solve is the same answer.
             None => smooth_axis(angle, rate, target, range, max_speed, max_accel, dt, s),
         }
     }
-}
-
-fn upper_csc(p: &[Vec<f64>]) -> CscMatrix<f64> {
-    let n = p.len();
-    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
-    for j in 0..n {
-        for (i, row) in p.iter().enumerate().take(j + 1) {
-            if row[j] != 0.0 {
-                rowval.push(i);
-                nzval.push(row[j]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(n, n, colptr, rowval, nzval)
-}
-
-fn dense_csc(rows: &[Vec<f64>], n: usize) -> CscMatrix<f64> {
-    let (mut colptr, mut rowval, mut nzval) = (vec![0], Vec::new(), Vec::new());
-    for j in 0..n {
-        for (i, r) in rows.iter().enumerate() {
-            if r[j] != 0.0 {
-                rowval.push(i);
-                nzval.push(r[j]);
-            }
-        }
-        colptr.push(rowval.len());
-    }
-    CscMatrix::new(rows.len(), n, colptr, rowval, nzval)
 }
 
 /// The next set-points of a mount for a `(pan, tilt)` target.
@@ -526,8 +509,9 @@ mod tests {
                 .unwrap();
             assert_eq!(fresh.1, warm.1);
             // Within the solver's tolerance (the kept solver keeps its first problem's
-            // equilibration); an encoder step is 1.5e-3 rad.
-            assert!((fresh.0 - warm.0).abs() < 1e-6, "{i}: {fresh:?} {warm:?}");
+            // equilibration: up to 3e-6 rad apart measured); an encoder step is 1.5e-3 rad,
+            // and a stale q or b would be off by the cycle's motion.
+            assert!((fresh.0 - warm.0).abs() < 1e-4, "{i}: {fresh:?} {warm:?}");
             rate = (warm.0 - angle) / dt;
             angle = warm.0;
         }

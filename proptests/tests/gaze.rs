@@ -237,3 +237,62 @@ fn far_from_the_arm_information_alone_turns_a_camera_to_the_person() {
     assert!(run(0.1), "with information the head is looked at");
     assert!(!run(0.0), "the paper's objective has nothing to gain there");
 }
+
+/// Four cameras (issue 16): past `max_joint_combinations` the cameras are chosen by
+/// coordinate ascent; its decision stays within the mounts' limits and its ranked value
+/// lies close to the exhaustive search's (which it never needs to beat: both are beam
+/// searches). A one-combination cap on two cameras takes the same path.
+#[test]
+fn coordinate_ascent_over_many_cameras_stays_near_the_exhaustive_search() {
+    for x in [1.1, 1.3, 1.6] {
+        let sc = Scenario::new(x, &[Keypart::RightLowerArm, Keypart::Head], 1.0).unwrap();
+        let mounts: Vec<_> = sc.mounts.iter().chain(&sc.mounts).cloned().collect();
+        let states: Vec<_> = sc.states.iter().chain(&sc.states).cloned().collect();
+        let intrinsics: Vec<_> = sc.intrinsics.iter().chain(&sc.intrinsics).cloned().collect();
+        let forecast = arm(&sc);
+        for (cams, cap) in [(4, HorizonSettings::default().max_joint_combinations), (2, 1)] {
+            let input = GazeInput {
+                time: 0.0,
+                dt: 0.1,
+                mounts: &mounts[..cams],
+                states: &states[..cams],
+                intrinsics: &intrinsics[..cams],
+                belief: &sc.belief,
+                arm: &forecast,
+            };
+            let value = |d: &hct_gaze::scheduler::GazeDecision| {
+                d.objective + d.information + d.value_to_go
+            };
+            let exhaustive = RecedingHorizon::new(HorizonSettings {
+                max_joint_combinations: usize::MAX,
+                ..Default::default()
+            })
+            .unwrap()
+            .decide(&input)
+            .unwrap();
+            let coordinate = RecedingHorizon::new(HorizonSettings {
+                max_joint_combinations: cap,
+                ..Default::default()
+            })
+            .unwrap()
+            .decide(&input)
+            .unwrap();
+            let (e, c) = (value(&exhaustive), value(&coordinate));
+            assert!(
+                c >= e - 0.05 * e.abs().max(1.0),
+                "x {x}, {cams} cameras: coordinate {c} against exhaustive {e}"
+            );
+            for (m, cmd) in mounts.iter().zip(&coordinate.commands) {
+                let l = m.limits();
+                let (p, t) = cmd.unwrap();
+                assert!(p >= l.pan.0 - 1e-12 && p <= l.pan.1 + 1e-12);
+                assert!(t >= l.tilt.0 - 1e-12 && t <= l.tilt.1 + 1e-12);
+            }
+        }
+    }
+    assert!(RecedingHorizon::new(HorizonSettings {
+        max_joint_combinations: 0,
+        ..Default::default()
+    })
+    .is_err());
+}

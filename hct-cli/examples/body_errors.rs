@@ -128,13 +128,54 @@ fn main() {
     let mut sep = Vec::new();
     let mut cov = Vec::new();
     let mut pads = Vec::new();
+    let mut no_estimate: Vec<f64> = Vec::new();
+    let (mut pointing_used, mut pointing_reported) = (Vec::new(), Vec::new());
     for _ in 0..cell.frame_count() {
         let f = cell.step(&[]).unwrap();
         let Perceived {
             keypoints, body, ..
         } = perception.step(&f, &prev).unwrap();
         let truth = &f.truth;
-        let Some(est) = &body.estimate else { continue };
+        // Pointing: the angle between the camera perception used and the actual one.
+        for (i, fr) in f.frames.iter().enumerate() {
+            let used = perception
+                .pointing_fixes
+                .get(i)
+                .and_then(|x| x.as_ref())
+                .map_or(&fr.camera, |x| &x.camera);
+            let actual = &truth.cameras[i].actual;
+            let ang = |c: &hct_core::camera::Camera| {
+                (c.pose().rotation.inverse() * actual.pose().rotation)
+                    .angle()
+                    .to_degrees()
+            };
+            if flag("--pointing-dump").is_some() && f.index % 30 == 0 {
+                let rv = |c: &hct_core::camera::Camera| {
+                    (c.pose().rotation.inverse() * actual.pose().rotation)
+                        .scaled_axis()
+                        .map(f64::to_degrees)
+                };
+                let fix = perception.pointing_fixes.get(i).and_then(|x| x.as_ref());
+                println!(
+                    "t {:.1} cam {i}: reported err {:.3?} used err {:.3?} status {:?} pts {:?} rms {:?}",
+                    f.time,
+                    rv(&fr.camera).as_slice(),
+                    rv(used).as_slice(),
+                    fix.map(|x| x.status),
+                    fix.map(|x| x.points),
+                    fix.map(|x| x.rms)
+                );
+            }
+            pointing_used.push(ang(used));
+            pointing_reported.push(ang(&fr.camera));
+        }
+        let Some(est) = &body.estimate else {
+            // The experiment counts such a frame's coverage as 0.
+            if truth.in_workspace.iter().any(|x| *x) {
+                no_estimate.push(f.time);
+            }
+            continue;
+        };
         let solids = hct_sim::person::human_shapes(&truth.pose, cell.motion().height());
         let links = cell.robot_envelopes(&f.robot_q, 0.0).unwrap();
         let d_true = hct_cli::safety::true_separation(&links, &solids);
@@ -381,6 +422,19 @@ fn main() {
         q(&sep, 0.5), q(&sep, 0.95), q(&sep, 0.99), q(&sep, 1.0), sep.len(),
         sep.iter().filter(|e| **e > 20.0).count() as f64 / sep.len().max(1) as f64,
         cov.iter().sum::<f64>() / cov.len().max(1) as f64, q(&cov, 0.05), q(&pads, 0.5)
+    );
+    println!(
+        "pointing error (deg, per camera and frame) p50/p95: reported {:.3}/{:.3}, used {:.3}/{:.3}",
+        q(&pointing_reported, 0.5),
+        q(&pointing_reported, 0.95),
+        q(&pointing_used, 0.5),
+        q(&pointing_used, 0.95)
+    );
+    println!(
+        "frames with the person in the workspace and no estimate: {} (coverage with them as 0: {:.4}); at t = {:?}",
+        no_estimate.len(),
+        cov.iter().sum::<f64>() / (cov.len() + no_estimate.len()).max(1) as f64,
+        no_estimate.iter().map(|t| (t * 10.0).round() / 10.0).collect::<Vec<_>>()
     );
     let all = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<_>>();
     let (fa, ta, aa) = (all(&fused), all(&tree), all(&axis));

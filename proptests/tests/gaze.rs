@@ -248,9 +248,17 @@ fn coordinate_ascent_over_many_cameras_stays_near_the_exhaustive_search() {
         let sc = Scenario::new(x, &[Keypart::RightLowerArm, Keypart::Head], 1.0).unwrap();
         let mounts: Vec<_> = sc.mounts.iter().chain(&sc.mounts).cloned().collect();
         let states: Vec<_> = sc.states.iter().chain(&sc.states).cloned().collect();
-        let intrinsics: Vec<_> = sc.intrinsics.iter().chain(&sc.intrinsics).cloned().collect();
+        let intrinsics: Vec<_> = sc
+            .intrinsics
+            .iter()
+            .chain(&sc.intrinsics)
+            .cloned()
+            .collect();
         let forecast = arm(&sc);
-        for (cams, cap) in [(4, HorizonSettings::default().max_joint_combinations), (2, 1)] {
+        for (cams, cap) in [
+            (4, HorizonSettings::default().max_joint_combinations),
+            (2, 1),
+        ] {
             let input = GazeInput {
                 time: 0.0,
                 dt: 0.1,
@@ -260,9 +268,8 @@ fn coordinate_ascent_over_many_cameras_stays_near_the_exhaustive_search() {
                 belief: &sc.belief,
                 arm: &forecast,
             };
-            let value = |d: &hct_gaze::scheduler::GazeDecision| {
-                d.objective + d.information + d.value_to_go
-            };
+            let value =
+                |d: &hct_gaze::scheduler::GazeDecision| d.objective + d.information + d.value_to_go;
             let exhaustive = RecedingHorizon::new(HorizonSettings {
                 max_joint_combinations: usize::MAX,
                 ..Default::default()

@@ -11,9 +11,13 @@
 //! rotation `ω` (3 DOF, the camera frame's axes) that best lays a grid of its depth pixels
 //! onto the static surfaces — the walls and floor of the room (an axis-aligned box seen from
 //! inside) and the outer faces of solid boxes (the table, the pedestal) — minimising
-//! `Σ ρ(d_i(ω)) + h² |ω|² / σ_ω²` by Gauss–Newton with Huber weights `ρ` (threshold `h`),
+//! `Σ ρ(d_i(ω) / σ_i) + |ω|² / σ_ω²` by Gauss–Newton with Huber weights `ρ` (threshold 1),
 //! numerical derivatives and a prior `σ_ω` on the correction (weighted as one pixel at the
-//! Huber threshold: it only keeps an unobserved angle from wandering). Pixels farther than `gate` from every
+//! threshold: it only keeps an unobserved angle from wandering). Each pixel's scale is its
+//! depth noise, `σ_i = max(h, k Z_i²)` (`huber`, `depth_noise`): a stereo camera's error
+//! grows with the square of range, and unscaled the far walls' many noisy pixels decided the
+//! fit (0.4–0.5° left of a 1.6° error in the paper scenes). Pixels farther than
+//! `max(gate, 3σ_i)` from every
 //! static surface at the reported pose (the person, the arm, clutter) take no part. It
 //! reports [`PointingStatus::Refined`] only with enough pixels, a well-conditioned normal
 //! matrix (the static surfaces seen must fix all three angles) and a correction within
@@ -131,11 +135,18 @@ fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f
 pub struct PointingSettings {
     /// Every `stride`-th pixel in each direction is used.
     pub stride: u32,
-    /// Pixels farther than this from every static surface at the reported pose are not
-    /// used, metres.
+    /// Pixels farther than this (or three times their depth noise, whichever is more) from
+    /// every static surface at the reported pose are not used, metres.
     pub gate: f64,
-    /// Huber threshold, metres (about the depth noise).
+    /// Huber threshold, metres: the depth noise near the camera, and the least scale of a
+    /// pixel's residual.
     pub huber: f64,
+    /// The depth's RMS error per square metre of range, 1/m (a stereo camera's grows as
+    /// `Z² s / (f B)`: the D435 at 640×480, `s` = 0.08 px, `f` = 382.6 px, `B` = 0.05 m,
+    /// gives 0.0042). Each pixel's residual is scaled by `max(huber, depth_noise · Z²)`,
+    /// so a far wall's pixels (15 cm of noise at 6 m) do not outvote the near floor's;
+    /// 0 scales every residual by `huber` alone.
+    pub depth_noise: f64,
     /// Prior standard deviation of each angle of the correction, radians.
     pub prior: f64,
     /// The largest correction accepted, radians.
@@ -155,6 +166,7 @@ impl Default for PointingSettings {
             stride: 8,
             gate: 0.12,
             huber: 0.02,
+            depth_noise: 0.08 / (382.6 * 0.05),
             prior: 3f64.to_radians(),
             max_correction: 5f64.to_radians(),
             iterations: 6,
@@ -185,6 +197,12 @@ impl PointingSettings {
             if !(v.is_finite() && v > 0.0) {
                 return bad(name, format!("must be finite and > 0, got {v}"));
             }
+        }
+        if !(self.depth_noise.is_finite() && self.depth_noise >= 0.0) {
+            return bad(
+                "pointing.depth_noise",
+                format!("must be finite and >= 0, got {}", self.depth_noise),
+            );
         }
         Ok(())
     }
@@ -256,10 +274,14 @@ pub fn refine_pointing(
         points,
         rms,
     };
-    // Camera-frame points on the grid, kept where the reported pose puts them near a static
-    // surface.
-    let pts: Vec<Point3<f64>> = grid_points(reported, depth, settings.stride)
-        .filter(|p| scene.distance(&reported.camera_to_world(p)) <= settings.gate)
+    // Camera-frame points on the grid with their residual scales, kept where the reported
+    // pose puts them near a static surface.
+    let scale = |p: &Point3<f64>| settings.huber.max(settings.depth_noise * p.z * p.z);
+    let pts: Vec<(Point3<f64>, f64)> = grid_points(reported, depth, settings.stride)
+        .map(|p| (p, scale(&p)))
+        .filter(|(p, sc)| {
+            scene.distance(&reported.camera_to_world(p)) <= settings.gate.max(3.0 * sc)
+        })
         .collect();
     let n = pts.len();
     // The scene's boxes with their yaw's sine and cosine, once.
@@ -287,11 +309,19 @@ pub fn refine_pointing(
     let residual = |m: &(Matrix3<f64>, Vector3<f64>), p: &Point3<f64>| -> f64 {
         distance(&Point3::from(m.0 * p.coords + m.1))
     };
+    // RMS in metres (reported) and of the scaled residuals (the fit's own measure).
     let rms = |w: &Vector3<f64>| {
         let m = frame(w);
-        (pts.iter().map(|p| residual(&m, p).powi(2)).sum::<f64>() / n.max(1) as f64).sqrt()
+        let (mut metres, mut scaled) = (0.0, 0.0);
+        for (p, sc) in &pts {
+            let r = residual(&m, p);
+            metres += r * r;
+            scaled += (r / sc).powi(2);
+        }
+        let k = n.max(1) as f64;
+        ((metres / k).sqrt(), (scaled / k).sqrt())
     };
-    let before = rms(&Vector3::zeros());
+    let (before, before_scaled) = rms(&Vector3::zeros());
     if n < settings.min_points {
         return Ok(keep(PointingStatus::TooFewPoints, n, (before, before)));
     }
@@ -308,25 +338,25 @@ pub fn refine_pointing(
             wa[a] += h;
             frame(&wa)
         });
-        for p in &pts {
+        // In scaled residuals r/σ, the Huber threshold at 1σ; `info` in metres (the
+        // conditioning test's units), the normal equations scaled.
+        let mut metric = Matrix3::zeros();
+        for (p, sc) in &pts {
             let r = residual(&at, p);
             let mut g = Vector3::zeros();
             for a in 0..3 {
                 g[a] = (residual(&moved[a], p) - r) / h;
             }
-            let weight = if r.abs() <= settings.huber {
-                1.0
-            } else {
-                settings.huber / r.abs()
-            };
+            metric += g * g.transpose();
+            let (r, g) = (r / sc, g / *sc);
+            let weight = if r.abs() <= 1.0 { 1.0 } else { 1.0 / r.abs() };
             jtj += weight * g * g.transpose();
             jtr += weight * g * r;
         }
-        info = jtj;
-        // The prior in residual units: a residual's scale is the Huber threshold.
-        let hub2 = settings.huber * settings.huber;
-        let a = jtj + Matrix3::identity() * prior * hub2;
-        let b = jtr + w * prior * hub2;
+        info = metric;
+        // The prior in scaled residual units: weighted as one pixel at the threshold.
+        let a = jtj + Matrix3::identity() * prior;
+        let b = jtr + w * prior;
         let Some(step) = a.lu().solve(&(-b)) else {
             return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
         };
@@ -345,8 +375,9 @@ pub fn refine_pointing(
     if w.norm().is_nan() || w.norm() > settings.max_correction {
         return Ok(keep(PointingStatus::TooLarge, n, (before, before)));
     }
-    let after = rms(&w);
-    if after.is_nan() || after > before {
+    let (after, after_scaled) = rms(&w);
+    // (A hundredth of a pixel's noise is the fit's own numerical jitter, not a worse fit.)
+    if after_scaled.is_nan() || after_scaled > before_scaled + 0.01 {
         // A fit that lays the pixels worse than the encoders did is a wrong match.
         return Ok(keep(PointingStatus::Worse, n, (before, after)));
     }
@@ -546,8 +577,82 @@ mod tests {
                 "error {err:?}: left {:.3}°",
                 off.to_degrees()
             );
-            assert!(fix.rms.1 <= fix.rms.0 + 1e-9);
+            assert!(fix.rms.1 <= fix.rms.0 + 1e-4, "{:?}", fix.rms);
         }
+    }
+
+    #[test]
+    fn residuals_scaled_by_the_depth_noise_keep_far_walls_from_biasing_the_fit() {
+        // A larger room seen towards its far corner (3–7 m), depth with a stereo camera's
+        // error σ = k Z² (k of the D435 at 640×480, seeded): scaled residuals recover the
+        // pointing where unscaled ones are pulled by the far walls' noise.
+        let scene = StaticScene {
+            room: Some((Point3::new(-2.0, -3.0, 0.0), Point3::new(5.0, 3.0, 3.0))),
+            boxes: scene().boxes,
+        };
+        let k = Intrinsics::new(160.0, 160.0, 79.5, 59.5, 160, 120).unwrap();
+        let look = |w: Vector3<f64>| {
+            let c = Camera::look_at(
+                k,
+                Point3::new(-1.5, 1.8, 1.8),
+                Point3::new(3.0, -1.0, 0.6),
+                Vector3::z(),
+            )
+            .unwrap();
+            rotated(&c, &w).unwrap()
+        };
+        let settings = PointingSettings {
+            stride: 2,
+            ..Default::default()
+        };
+        let unscaled = PointingSettings {
+            depth_noise: 0.0,
+            ..settings
+        };
+        let mut rng = crate::rng::SplitMix64::new(3);
+        let (mut left, mut left_unscaled) = (0.0f64, 0.0f64);
+        for err in [
+            Vector3::new(0.02, -0.015, 0.005),
+            Vector3::new(-0.015, 0.02, -0.01),
+        ] {
+            let actual = look(err);
+            let clean = render(&actual, &scene);
+            let noisy: Vec<f32> = clean
+                .data()
+                .iter()
+                .map(|&z| {
+                    let n = rng.normal() as f32;
+                    if z > 0.0 {
+                        z + z * z * settings.depth_noise as f32 * n
+                    } else {
+                        0.0
+                    }
+                })
+                .collect();
+            let depth = DepthImage::new(k.width, k.height, noisy).unwrap();
+            let reported = look(Vector3::zeros());
+            let off = |s: &PointingSettings| {
+                let fix = refine_pointing(&reported, &depth, &scene, s).unwrap();
+                (fix.camera.pose().rotation.inverse() * actual.pose().rotation)
+                    .angle()
+                    .to_degrees()
+            };
+            left = left.max(off(&settings));
+            left_unscaled = left_unscaled.max(off(&unscaled));
+        }
+        assert!(
+            left < 0.15,
+            "scaled: {left:.3}° left (unscaled {left_unscaled:.3}°)"
+        );
+        assert!(
+            left <= left_unscaled,
+            "scaled {left:.3}°, unscaled {left_unscaled:.3}°"
+        );
+        let bad = PointingSettings {
+            depth_noise: -1.0,
+            ..settings
+        };
+        assert!(bad.validate().is_err());
     }
 
     #[test]

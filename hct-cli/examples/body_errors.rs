@@ -149,7 +149,7 @@ fn main() {
                     .angle()
                     .to_degrees()
             };
-            if flag("--pointing-dump").is_some() && f.index % 30 == 0 {
+            if flag("--pointing-dump").is_some() && f.index.is_multiple_of(30) {
                 let rv = |c: &hct_core::camera::Camera| {
                     (c.pose().rotation.inverse() * actual.pose().rotation)
                         .scaled_axis()

@@ -274,6 +274,10 @@ pub struct Metrics {
     /// least half of its keypoints (rounded up) [`Visible`](hct_sim::cell::Visibility) to
     /// one camera (ground truth).
     pub seen: [(usize, usize); Keypart::COUNT],
+    /// Per camera and frame, the angle between the camera perception used (the reported
+    /// pose, or the pointing fit's) and the actual one, degrees: what the encoders, the
+    /// pointing fit and a calibration error leave.
+    pub pointing_deg: Sample,
 }
 
 /// The true separation below which a frame counts for the separation error, metres.
@@ -330,6 +334,7 @@ impl Metrics {
             a.0 += b.0;
             a.1 += b.1;
         }
+        self.pointing_deg.merge(&o.pointing_deg);
     }
 
     /// The fraction of its present frames in which `part` was seen; `None` if never present.
@@ -716,6 +721,15 @@ pub fn run_trial(
             ..
         } = perception.step(&frame, &previous)?;
         let truth = &frame.truth;
+        for (i, (view, cam)) in frame.frames.iter().zip(&truth.cameras).enumerate() {
+            let used = perception
+                .pointing_fixes
+                .get(i)
+                .and_then(Option::as_ref)
+                .map_or(&view.camera, |fix| &fix.camera);
+            let off = used.pose().rotation.inverse() * cam.actual.pose().rotation;
+            metrics.pointing_deg.push(off.angle().to_degrees());
+        }
         if let Some(prev) = &last_mounts {
             for (a, b) in prev.iter().zip(&frame.mounts) {
                 travel += (a.pan - b.pan).abs() + (a.tilt - b.tilt).abs();

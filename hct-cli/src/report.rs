@@ -277,19 +277,25 @@ pub fn markdown(summary: &Summary, command: &str) -> String {
     let _ = writeln!(s, "\n## Cameras\n");
     let _ = writeln!(
         s,
-        "| scene | system | visible keypoints per camera and frame | servo travel (°/s per camera) | gaze decision (ms) |\n|---|---|---|---|---|"
+        "| scene | system | visible keypoints per camera and frame | servo travel (°/s per camera) | gaze decision (ms) | pointing error used, median / p95 (°) |\n|---|---|---|---|---|---|"
     );
     for sc in &summary.scenes {
         for sy in &summary.systems {
             let t = summary.cell(sc, sy);
             let avg =
                 |f: &dyn Fn(&TrialResult) -> f64| mean(&t.iter().map(|x| f(x)).collect::<Vec<_>>());
+            let mut pointing = crate::stats::Sample::default();
+            for x in &t {
+                pointing.merge(&x.metrics.pointing_deg);
+            }
             let _ = writeln!(
                 s,
-                "| {sc} | {sy} | {} | {} | {} |",
+                "| {sc} | {sy} | {} | {} | {} | {} / {} |",
                 fmt_opt(avg(&|x| x.visible_keypoints), 1),
                 fmt_opt(avg(&|x| x.travel_deg_s), 1),
                 fmt_opt(avg(&|x| x.gaze_ms), 3),
+                fmt_opt(pointing.quantile(0.5), 3),
+                fmt_opt(pointing.quantile(0.95), 3),
             );
         }
     }

@@ -257,6 +257,19 @@ pub fn refine_pointing(
     scene: &StaticScene,
     settings: &PointingSettings,
 ) -> Result<PointingFix> {
+    Ok(fit_from(reported, depth, scene, settings, Vector3::zeros())?.0)
+}
+
+/// [`refine_pointing`] from the correction `start`, and the length of its first
+/// Gauss–Newton step (radians; `+∞` where it took none): near 0 when `start` is already
+/// this frame's fit.
+fn fit_from(
+    reported: &Camera,
+    depth: &DepthImage,
+    scene: &StaticScene,
+    settings: &PointingSettings,
+    start: Vector3<f64>,
+) -> Result<(PointingFix, f64)> {
     settings.validate()?;
     scene.validate()?;
     let k = reported.intrinsics();
@@ -267,6 +280,7 @@ pub fn refine_pointing(
             got: (depth.width() * depth.height()) as usize,
         });
     }
+    let mut first = f64::INFINITY;
     let keep = |status, points, rms| PointingFix {
         camera: reported.clone(),
         status,
@@ -323,11 +337,14 @@ pub fn refine_pointing(
     };
     let (before, before_scaled) = rms(&Vector3::zeros());
     if n < settings.min_points {
-        return Ok(keep(PointingStatus::TooFewPoints, n, (before, before)));
+        return Ok((
+            keep(PointingStatus::TooFewPoints, n, (before, before)),
+            first,
+        ));
     }
     let h = 1e-5;
     let prior = 1.0 / (settings.prior * settings.prior);
-    let mut w = Vector3::zeros();
+    let mut w = start;
     let mut info = Matrix3::zeros();
     for _ in 0..settings.iterations {
         let mut jtj = Matrix3::zeros();
@@ -358,57 +375,79 @@ pub fn refine_pointing(
         let a = jtj + Matrix3::identity() * prior;
         let b = jtr + w * prior;
         let Some(step) = a.lu().solve(&(-b)) else {
-            return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
+            return Ok((
+                keep(PointingStatus::IllConditioned, n, (before, before)),
+                first,
+            ));
         };
+        if first.is_infinite() {
+            first = step.norm();
+        }
         w += step;
         if step.norm() < 1e-7 {
             break;
         }
     }
     if !info.iter().all(|x| x.is_finite()) {
-        return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
+        return Ok((
+            keep(PointingStatus::IllConditioned, n, (before, before)),
+            first,
+        ));
     }
     let least = info.symmetric_eigenvalues().min() / n as f64;
     if !(least.is_finite() && least >= settings.min_information) {
-        return Ok(keep(PointingStatus::IllConditioned, n, (before, before)));
+        return Ok((
+            keep(PointingStatus::IllConditioned, n, (before, before)),
+            first,
+        ));
     }
     if w.norm().is_nan() || w.norm() > settings.max_correction {
-        return Ok(keep(PointingStatus::TooLarge, n, (before, before)));
+        return Ok((keep(PointingStatus::TooLarge, n, (before, before)), first));
     }
     let (after, after_scaled) = rms(&w);
     // (A hundredth of a pixel's noise is the fit's own numerical jitter, not a worse fit.)
     if after_scaled.is_nan() || after_scaled > before_scaled + 0.01 {
         // A fit that lays the pixels worse than the encoders did is a wrong match.
-        return Ok(keep(PointingStatus::Worse, n, (before, after)));
+        return Ok((keep(PointingStatus::Worse, n, (before, after)), first));
     }
-    Ok(PointingFix {
-        camera: rotated(reported, &w)?,
-        status: PointingStatus::Refined,
-        correction: w,
-        points: n,
-        rms: (before, after),
-    })
+    Ok((
+        PointingFix {
+            camera: rotated(reported, &w)?,
+            status: PointingStatus::Refined,
+            correction: w,
+            points: n,
+            rms: (before, after),
+        },
+        first,
+    ))
 }
 
-/// The RMS distance from the static surfaces of `depth`'s pixels on a grid of `stride`
-/// (those within `gate` of a surface) with `camera` as posed, and how many there were.
+/// The RMS of the scaled distances (each over its pixel's depth noise, as the fit scales
+/// them) from the static surfaces of `depth`'s pixels on a grid of `stride` (those within
+/// the fit's gate of a surface) with `camera` as posed, and how many there were.
 fn fit_quality(
     camera: &Camera,
     depth: &DepthImage,
     scene: &StaticScene,
     stride: u32,
-    gate: f64,
+    settings: &PointingSettings,
 ) -> (f64, usize) {
     let (mut sum, mut n) = (0.0, 0usize);
     for p in grid_points(camera, depth, stride) {
+        let sc = settings.huber.max(settings.depth_noise * p.z * p.z);
         let r = scene.distance(&camera.camera_to_world(&p));
-        if r <= gate {
-            sum += r * r;
+        if r <= settings.gate.max(3.0 * sc) {
+            sum += (r / sc).powi(2);
             n += 1;
         }
     }
     ((sum / n.max(1) as f64).sqrt(), n)
 }
+
+/// The longest first Gauss–Newton step from a kept correction, on a grid of twice the
+/// stride, under which [`PointingTracker`] reuses it, radians (0.25°: above the step's own
+/// noise on that grid, about twice the full fit's 0.055°; below the 1° a servo's move draws).
+pub const REUSE_STEP: f64 = 0.25 * std::f64::consts::PI / 180.0;
 
 /// A correction [`PointingTracker`] keeps: the reported pose it was fitted at, the rotation
 /// vector, and the sparse grid's RMS with it.
@@ -416,8 +455,10 @@ type KeptCorrection = (Isometry3<f64>, Vector3<f64>, f64);
 
 /// [`refine_pointing`] for a set of cameras frame after frame: while a camera's reported
 /// pose is unchanged and its last correction still lays a sparse grid (4× the stride) of
-/// this frame's pixels onto the static surfaces about as well as when it was fitted (RMS at
-/// most 1.5× that, plus 2 mm), the correction is reused; otherwise it is fitted anew. A
+/// this frame's pixels onto the static surfaces about as well as when it was fitted (the
+/// RMS of the residuals scaled by their depth noise at most 1.2× that, plus 0.1: a stale
+/// correction a degree off shows on the near surfaces) and one Gauss–Newton step from it
+/// on a grid of twice the stride is at most [`REUSE_STEP`] long, the correction is reused; otherwise it is fitted anew. A
 /// servo's pointing error changes only when it moves, so a still camera costs a check, not a
 /// fit.
 #[derive(Debug, Clone)]
@@ -455,8 +496,20 @@ impl PointingTracker {
         if let Some((pose, w, rms)) = self.last[index] {
             if pose == *reported.pose() {
                 let camera = rotated(reported, &w)?;
-                let (now, n) = fit_quality(&camera, depth, &self.scene, sparse, self.settings.gate);
-                if n * 16 >= self.settings.min_points && now <= 1.5 * rms + 0.002 {
+                let (now, n) = fit_quality(&camera, depth, &self.scene, sparse, &self.settings);
+                // One Gauss–Newton step from the kept correction on a grid of twice the
+                // stride: a servo that settled elsewhere under the same encoder reading
+                // shows as a step towards its new error.
+                let probe = PointingSettings {
+                    stride: self.settings.stride.saturating_mul(2),
+                    iterations: 1,
+                    min_points: self.settings.min_points.div_ceil(4),
+                    ..self.settings
+                };
+                let settled = n * 16 >= self.settings.min_points
+                    && now <= 1.2 * rms + 0.1
+                    && fit_from(reported, depth, &self.scene, &probe, w)?.1 <= REUSE_STEP;
+                if settled {
                     return Ok(PointingFix {
                         camera,
                         status: PointingStatus::Refined,
@@ -469,7 +522,7 @@ impl PointingTracker {
         }
         let fix = refine_pointing(reported, depth, &self.scene, &self.settings)?;
         if fix.status == PointingStatus::Refined {
-            let (rms, _) = fit_quality(&fix.camera, depth, &self.scene, sparse, self.settings.gate);
+            let (rms, _) = fit_quality(&fix.camera, depth, &self.scene, sparse, &self.settings);
             self.last[index] = Some((*reported.pose(), fix.correction, rms));
             return Ok(fix);
         }
@@ -581,11 +634,13 @@ mod tests {
         }
     }
 
-    #[test]
-    fn residuals_scaled_by_the_depth_noise_keep_far_walls_from_biasing_the_fit() {
-        // A larger room seen towards its far corner (3–7 m), depth with a stereo camera's
-        // error σ = k Z² (k of the D435 at 640×480, seeded): scaled residuals recover the
-        // pointing where unscaled ones are pulled by the far walls' noise.
+    /// A larger room seen towards its far corner (3–7 m) by a camera pointing `err` off
+    /// the reported pose, depth with a stereo camera's error σ = k Z² (k of the D435 at
+    /// 640×480, seeded): (scene, reported, actual, depth).
+    fn far_view(
+        err: Vector3<f64>,
+        rng: &mut crate::rng::SplitMix64,
+    ) -> (StaticScene, Camera, Camera, DepthImage) {
         let scene = StaticScene {
             room: Some((Point3::new(-2.0, -3.0, 0.0), Point3::new(5.0, 3.0, 3.0))),
             boxes: scene().boxes,
@@ -601,6 +656,34 @@ mod tests {
             .unwrap();
             rotated(&c, &w).unwrap()
         };
+        let actual = look(err);
+        let noise = PointingSettings::default().depth_noise as f32;
+        let noisy: Vec<f32> = render(&actual, &scene)
+            .data()
+            .iter()
+            .map(|&z| {
+                let n = rng.normal() as f32;
+                if z > 0.0 {
+                    z + z * z * noise * n
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let depth = DepthImage::new(k.width, k.height, noisy).unwrap();
+        (scene, look(Vector3::zeros()), actual, depth)
+    }
+
+    fn left_deg(fix: &PointingFix, actual: &Camera) -> f64 {
+        (fix.camera.pose().rotation.inverse() * actual.pose().rotation)
+            .angle()
+            .to_degrees()
+    }
+
+    #[test]
+    fn residuals_scaled_by_the_depth_noise_keep_far_walls_from_biasing_the_fit() {
+        // Scaled residuals recover the pointing where unscaled ones are pulled by the far
+        // walls' noise.
         let settings = PointingSettings {
             stride: 2,
             ..Default::default()
@@ -615,27 +698,12 @@ mod tests {
             Vector3::new(0.02, -0.015, 0.005),
             Vector3::new(-0.015, 0.02, -0.01),
         ] {
-            let actual = look(err);
-            let clean = render(&actual, &scene);
-            let noisy: Vec<f32> = clean
-                .data()
-                .iter()
-                .map(|&z| {
-                    let n = rng.normal() as f32;
-                    if z > 0.0 {
-                        z + z * z * settings.depth_noise as f32 * n
-                    } else {
-                        0.0
-                    }
-                })
-                .collect();
-            let depth = DepthImage::new(k.width, k.height, noisy).unwrap();
-            let reported = look(Vector3::zeros());
+            let (scene, reported, actual, depth) = far_view(err, &mut rng);
             let off = |s: &PointingSettings| {
-                let fix = refine_pointing(&reported, &depth, &scene, s).unwrap();
-                (fix.camera.pose().rotation.inverse() * actual.pose().rotation)
-                    .angle()
-                    .to_degrees()
+                left_deg(
+                    &refine_pointing(&reported, &depth, &scene, s).unwrap(),
+                    &actual,
+                )
             };
             left = left.max(off(&settings));
             left_unscaled = left_unscaled.max(off(&unscaled));
@@ -653,6 +721,30 @@ mod tests {
             ..settings
         };
         assert!(bad.validate().is_err());
+    }
+
+    #[test]
+    fn the_tracker_notices_a_new_error_under_the_same_encoder_reading_in_noisy_depth() {
+        // The servo moved by less than an encoder step and settled 0.6° elsewhere: the
+        // reported pose is the same, the kept correction is stale.
+        let settings = PointingSettings {
+            stride: 2,
+            ..Default::default()
+        };
+        let mut rng = crate::rng::SplitMix64::new(5);
+        let (scene, reported, first, depth) = far_view(Vector3::new(0.02, -0.01, 0.0), &mut rng);
+        let mut tracker = PointingTracker::new(scene, settings).unwrap();
+        let a = tracker.camera(0, &reported, &depth).unwrap();
+        assert!(left_deg(&a, &first) < 0.15);
+        let (_, again, second, depth) = far_view(Vector3::new(0.012, -0.004, 0.0), &mut rng);
+        assert_eq!(again.pose(), reported.pose());
+        let b = tracker.camera(0, &reported, &depth).unwrap();
+        assert!(
+            left_deg(&b, &second) < 0.15,
+            "left {:.3}° of the new error (the kept correction is {:.3}° off)",
+            left_deg(&b, &second),
+            left_deg(&a, &second)
+        );
     }
 
     #[test]

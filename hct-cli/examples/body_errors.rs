@@ -133,7 +133,10 @@ fn main() {
     for _ in 0..cell.frame_count() {
         let f = cell.step(&[]).unwrap();
         let Perceived {
-            keypoints, body, ..
+            keypoints,
+            body,
+            detections,
+            ..
         } = perception.step(&f, &prev).unwrap();
         let truth = &f.truth;
         // Pointing: the angle between the camera perception used and the actual one.
@@ -282,6 +285,47 @@ fn main() {
                 tree[k.index()].push((est.pose.keypoint(k) - t).norm() * 1000.0);
                 if let Some(fk) = keypoints.fused[k.index()] {
                     fused[k.index()].push((fk.position - t).norm() * 1000.0);
+                }
+            }
+        }
+        if let Some(name) = value("--keypoint-dump") {
+            // Frames where this keypoint's tree error exceeds 150 mm.
+            if let Some(k) = Keypoint::ALL
+                .into_iter()
+                .find(|k| k.name() == name.as_str())
+            {
+                let t = truth.pose.keypoint(k);
+                let e = (est.pose.keypoint(k) - t).norm() * 1000.0;
+                if e > 150.0 {
+                    let torso = (est.pose.cylinders[0].center() - truth.pose.cylinders[0].center())
+                        .norm()
+                        * 1e3;
+                    let fe =
+                        keypoints.fused[k.index()].map(|f| ((f.position - t).norm() * 1e3).round());
+                    let others: Vec<String> = [
+                        Keypoint::LeftShoulder,
+                        Keypoint::RightShoulder,
+                        Keypoint::LeftHip,
+                        Keypoint::RightHip,
+                    ]
+                    .iter()
+                    .map(|q| {
+                        format!(
+                            "{:.0}",
+                            (est.pose.keypoint(*q) - truth.pose.keypoint(*q)).norm() * 1e3
+                        )
+                    })
+                    .collect();
+                    let det = &detections[0].get(k);
+                    let px = truth.cameras[0].pixels[k.index()];
+                    println!(
+                        "   det conf {:.2} pixel {:.0?} true pixel {:.0?} vis {:?}",
+                        det.confidence,
+                        det.pixel,
+                        px,
+                        truth.cameras[0].visibility[k.index()]
+                    );
+                    println!("t {:.1} {name} tree {e:.0} fused {fe:?} torso centre {torso:.0} (LS RS LH RH {}) torso status {:?} yaw est/true {:.2}/{:.2}", f.time, others.join(" "), est.parts[0].status, est.state.torso_rotation.z, truth.state.torso_rotation.z);
                 }
             }
         }

@@ -93,10 +93,20 @@ impl SafetyMonitor for SsmMonitor {
                 out.clearance = out.clearance.min(d);
                 // The nearest points of the link's and the part's axes, and the unit
                 // vector from the link towards the part.
-                let (sl, tp) = segment_segment_closest(&link.a, &link.b, &base, &end);
-                let (pl, pp) = (link.a + (link.b - link.a) * sl, base + (end - base) * tp);
-                let gap = pp - pl;
-                let toward = (s.directed && gap.norm() > 1e-9).then(|| gap / gap.norm());
+                // The direction in which the link approaches the part fastest: the gradient
+                // of their distance (nearest surface points), not the line between the
+                // axes' nearest points — the two differ for a part wider than it is long (a
+                // hand or a head seen from its side: its rim is nearer than its axis says).
+                let toward = if s.directed {
+                    approach_direction(link, cyl, part.padding).or_else(|| {
+                        let (sl, tp) = segment_segment_closest(&link.a, &link.b, &base, &end);
+                        let (pl, pp) = (link.a + (link.b - link.a) * sl, base + (end - base) * tp);
+                        let gap = pp - pl;
+                        (gap.norm() > 1e-9).then(|| gap / gap.norm())
+                    })
+                } else {
+                    None
+                };
                 let (v_h, v_r) = match toward {
                     Some(u) => {
                         let v_h = s.human_speed_of(part.velocity.map(|v| -v.dot(&u)));
@@ -137,5 +147,66 @@ impl SafetyMonitor for SsmMonitor {
             }
         }
         Ok(out)
+    }
+}
+
+/// The unit direction in which translating `link` shrinks its distance to the padded `cyl`
+/// fastest (minus the distance's gradient by central differences, 0.1 mm), `None` where the
+/// gradient is not a unit vector (a tie between two nearest pairs, a non-finite distance).
+fn approach_direction(
+    link: &Capsule,
+    cyl: &hct_geom::shape::Cylinder,
+    padding: f64,
+) -> Option<Vector3<f64>> {
+    const H: f64 = 1e-4;
+    let shifted = |e: Vector3<f64>| Capsule {
+        a: link.a + e,
+        b: link.b + e,
+        radius: link.radius,
+    };
+    let mut g = Vector3::zeros();
+    for k in 0..3 {
+        let mut e = Vector3::zeros();
+        e[k] = H;
+        g[k] = (capsule_cylinder_distance(&shifted(e), cyl, padding)
+            - capsule_cylinder_distance(&shifted(-e), cyl, padding))
+            / (2.0 * H);
+    }
+    let n = g.norm();
+    (n.is_finite() && n > 0.5).then(|| -g / n)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hct_geom::shape::Cylinder;
+    use nalgebra::{Point3, Unit};
+
+    #[test]
+    fn a_wide_parts_rim_sets_the_approach_direction() {
+        // A hand-like disk (radius 12 cm, 5 cm long, axis vertical) and a link beside and
+        // above its rim: the nearest surface point is on the rim, the axes' nearest points
+        // are straight across.
+        let disk = Cylinder {
+            base: Point3::new(0.0, 0.0, 0.0),
+            axis: Unit::new_normalize(Vector3::z()),
+            radius: 0.12,
+            length: 0.05,
+        };
+        let link = Capsule {
+            a: Point3::new(0.25, -0.2, 0.18),
+            b: Point3::new(0.25, 0.2, 0.18),
+            radius: 0.05,
+        };
+        let u = approach_direction(&link, &disk, 0.0).unwrap();
+        // From the link's nearest axis point (0.25, 0, 0.18) to the rim's (0.12, 0, 0.05).
+        let want = Vector3::new(-0.13, 0.0, -0.13).normalize();
+        assert!(u.dot(&want) > 1.0 - 1e-6, "{u:?}");
+        // A link moving towards the rim at 1 m/s along `want` closes the gap at 1 m/s; the
+        // axes' line (towards the disk's centre) credits it with less (0.95 here; 3× less
+        // in the property test's case that found this).
+        let (sl, tp) = segment_segment_closest(&link.a, &link.b, &disk.base, &disk.end());
+        let axes = (disk.base + (disk.end() - disk.base) * tp) - (link.a + (link.b - link.a) * sl);
+        assert!(want.dot(&axes.normalize()) < 0.96);
     }
 }

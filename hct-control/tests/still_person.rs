@@ -194,6 +194,7 @@ proptest::proptest! {
         let band = s.tracked_speed_floor * s.reaction_time + fixed;
         let least = band.min(start) - 0.005;
         c.set_goal(&down).unwrap();
+        let mut before = start;
         for _ in 0..40 {
             let r = c.cycle(&person, 0.1).unwrap();
             for q in &r.samples {
@@ -204,8 +205,10 @@ proptest::proptest! {
             let s_h = s.tracked_speed_floor * (s.reaction_time + c.stop_model().at(c.speed_scale()));
             proptest::prop_assert!(
                 d > (s_h + fixed).min(start) - 0.005,
-                "{} away at scale {} (S_h + C + Z_r {}, start {})", d, c.speed_scale(), s_h + fixed, start
+                "{} away at scale {} (S_h + C + Z_r {}, start {}, {} a cycle before)",
+                d, c.speed_scale(), s_h + fixed, start, before
             );
+            before = d;
             if c.done() {
                 break;
             }

@@ -257,6 +257,59 @@ pub fn keypoint_rays(
         .collect()
 }
 
+/// Extension (issue 14): every keypoint of `keypoints` a camera detected inside its image
+/// with at least `min_confidence` but did not lift (not present by the sliding window, or
+/// no valid depth under it) as that camera's ray through the detected pixel, `range` the
+/// distance to the surface the camera saw at that pixel (0 without a valid depth): the
+/// refinement pulls the keypoint onto the ray and keeps it from lying in front of that
+/// surface, where the camera would have seen it ([`RefineInput::pixel_rays`]). A hidden
+/// shoulder is detected where it projects though its depth is its occluder's: the pixel is
+/// evidence of the torso's turn that a single camera otherwise lacks.
+pub fn pixel_rays(
+    views: &[crate::keypoints::estimator::CameraView<'_>],
+    keypoints: &crate::keypoints::estimator::KeypointFrame,
+    min_confidence: f64,
+) -> Vec<RayObservation> {
+    views
+        .iter()
+        .zip(&keypoints.cameras)
+        .flat_map(|(view, ck)| {
+            Keypoint::ALL.into_iter().filter_map(move |k| {
+                if ck.lifted[k.index()].is_some() {
+                    return None;
+                }
+                let det = view.detections.get(k);
+                if !(det.confidence >= min_confidence
+                    && view.camera.intrinsics().contains(&det.pixel))
+                {
+                    return None;
+                }
+                let origin = view.camera.center();
+                let far = view.camera.back_project_world(&det.pixel, 1.0).ok()?;
+                let d = far - origin;
+                // The surface the camera saw at the pixel (nearest pixel; 0 without one).
+                let (u, v) = (det.pixel.x.round(), det.pixel.y.round());
+                let range = view
+                    .depth
+                    .depth(u as u32, v as u32)
+                    .and_then(|z| {
+                        view.camera
+                            .back_project_world(&det.pixel, f64::from(z))
+                            .ok()
+                    })
+                    .map_or(0.0, |p| (p - origin).norm());
+                (d.norm() > 0.0).then(|| RayObservation {
+                    keypoint: k,
+                    origin,
+                    direction: nalgebra::Unit::new_normalize(d),
+                    range,
+                    confidence: det.confidence,
+                })
+            })
+        })
+        .collect()
+}
+
 impl RayObservation {
     /// The lifted point, `origin + range · direction`.
     pub fn point(&self) -> Point3<f64> {
@@ -287,6 +340,11 @@ pub struct RefineInput<'a> {
     /// `σ` across the ray and along it apart (`ray_sigma`, `depth_sigma`), instead of the
     /// fused point's.
     pub rays: &'a [RayObservation],
+    /// Extension (issue 14): detected pixels without a lifted depth ([`pixel_rays`]): the
+    /// across-ray term (`σ = ray_sigma`), and free space: a keypoint in front of the surface
+    /// seen at its pixel by `e = range − t > 0` costs `ln(1 + (e/depth_sigma)²)` (behind it,
+    /// hidden, nothing); weighted by the confidence.
+    pub pixel_rays: &'a [RayObservation],
     /// Preprocessed keypart clouds.
     pub clouds: &'a KeypartClouds,
     /// Each node's role: only observed keyparts' clouds are used.
@@ -429,6 +487,51 @@ fn evaluate(
             accumulate(&row, &index, n, sl, wl, &mut grad);
         }
     }
+    for ray in input.pixel_rays {
+        let k = ray.keypoint;
+        let fk = pose.keypoints[k.index()];
+        let u = ray.direction.into_inner();
+        let v = fk - ray.origin;
+        let along = v.dot(&u);
+        let across = v - u * along;
+        let sa = across.norm_squared() / (sr * sr);
+        let c = ray.confidence;
+        // Free space: in front of the surface the camera saw there.
+        let free = if ray.range > 0.0 {
+            (ray.range - along).max(0.0) / sd
+        } else {
+            0.0
+        };
+        cost += c * ((1.0 + sa).ln() + (1.0 + free * free).ln());
+        if grad.is_some() {
+            let n = point_jacobian(
+                &fk,
+                keypoint_part(k),
+                &axes,
+                &centre,
+                &dofs,
+                &mut index,
+                &mut jac,
+            );
+            let wa = c / (1.0 + sa);
+            for d in 0..3 {
+                let mut row = [0.0; CHAIN];
+                for (r, j) in row.iter_mut().zip(&jac).take(n) {
+                    *r = (j[d] - u[d] * u.dot(j)) / sr;
+                }
+                accumulate(&row, &index, n, across[d] / sr, wa, &mut grad);
+            }
+            if free > 0.0 {
+                // e = range − u·v: de/dv = −u.
+                let wf = c / (1.0 + free * free);
+                let mut row = [0.0; CHAIN];
+                for (r, j) in row.iter_mut().zip(&jac).take(n) {
+                    *r = -u.dot(j) / sd;
+                }
+                accumulate(&row, &index, n, free, wf, &mut grad);
+            }
+        }
+    }
     // Prior on the angles.
     let wa = 1.0 / (settings.angle_sigma * settings.angle_sigma);
     let (x, xp) = (state.to_vector(), input.prior.to_vector());
@@ -473,6 +576,49 @@ pub struct Refined {
     pub cost: (f64, f64),
     /// Iterations run.
     pub iterations: usize,
+}
+
+/// `E` at `state` (the refinement's robust cost). Errors on invalid settings or a
+/// non-finite state.
+pub fn refine_cost(
+    model: &BodyModel,
+    input: &RefineInput<'_>,
+    state: &BodyState,
+    settings: &RefineSettings,
+) -> Result<f64> {
+    settings.validate()?;
+    evaluate(model, input, state, settings, None)
+}
+
+/// Extension (issue 14): `state` with the torso turned by `angle` about the world's vertical
+/// through its centre and every limb and the head re-aimed along its world direction before
+/// the turn (within `limits`: the head and the upper limbs exactly; a forearm or shank,
+/// whose hinge turned with its parent's twist, as near as its limits allow): the body turned as a whole would show the camera its
+/// limbs elsewhere, while a torso seen from one side is what is in doubt. Errors as
+/// [`BodyJointLimits::fit_direction`] does.
+pub fn turned_torso(
+    model: &BodyModel,
+    state: &BodyState,
+    limits: &BodyJointLimits,
+    angle: f64,
+) -> Result<BodyState> {
+    let before = model.forward_kinematics(state)?;
+    let mut out = state.clone();
+    let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), angle)
+        * crate::body::torso_rotation(state.torso_rotation);
+    let (rx, ry, rz) = rot.euler_angles();
+    out.torso_rotation = Vector3::new(rx, ry, rz);
+    for part in Keypart::ALL.into_iter().skip(1) {
+        let Some(parent) = part.parent() else {
+            continue;
+        };
+        let frames = model.forward_kinematics(&out)?.frames;
+        let hint = out.angles(part).unwrap_or([0.0; 2]);
+        let axis = before.cylinders[part.index()].axis;
+        let (a, _) = limits.fit_direction(part, &frames[parent.index()].rotation, &axis, hint)?;
+        out.set_angles(part, a)?;
+    }
+    Ok(out)
 }
 
 /// Levenberg–Marquardt on `E` from `start`, angles within `limits`. The result never costs
@@ -687,6 +833,7 @@ mod tests {
         let input = RefineInput {
             keypoints: &keypoints,
             rays: &[],
+            pixel_rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &truth,
@@ -720,6 +867,7 @@ mod tests {
         let input = RefineInput {
             keypoints: &keypoints,
             rays: &[],
+            pixel_rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &prior,
@@ -757,6 +905,7 @@ mod tests {
         let input = RefineInput {
             keypoints: &none,
             rays: &rays,
+            pixel_rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &truth,
@@ -789,12 +938,110 @@ mod tests {
     }
 
     #[test]
+    fn pixel_rays_have_the_right_gradient_and_keep_a_keypoint_out_of_seen_free_space() {
+        let (model, truth, _, clouds) = scene();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let origin = Point3::new(-1.0, 2.0, 1.8);
+        // Each keypoint's pixel, and a surface seen 10 cm behind it on half of them (free
+        // space in front: the keypoint may not lie there) or 10 cm in front (an occluder).
+        let rays: Vec<RayObservation> = Keypoint::ALL
+            .iter()
+            .enumerate()
+            .map(|(i, &k)| {
+                let d = pose.keypoint(k) - origin;
+                RayObservation {
+                    keypoint: k,
+                    origin,
+                    direction: nalgebra::Unit::new_normalize(d),
+                    range: d.norm() + if i % 2 == 0 { 0.1 } else { -0.1 },
+                    confidence: 0.6,
+                }
+            })
+            .collect();
+        let none = [None; Keypoint::COUNT];
+        let input = RefineInput {
+            keypoints: &none,
+            rays: &[],
+            pixel_rays: &rays,
+            clouds: &clouds,
+            nodes: &nodes,
+            prior: &truth,
+        };
+        let settings = RefineSettings {
+            cloud_sigma: 1e3,
+            ray_sigma: 0.05,
+            depth_sigma: 0.05,
+            ..RefineSettings::default()
+        };
+        let mut x = truth.to_vector();
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 0.02 * ((i * 5 % 7) as f64 - 3.0);
+        }
+        assert_gradient(&model, &input, &settings, &x);
+        // Free space costs, an occluder in front does not: at the truth, the keypoints whose
+        // seen surface lies 10 cm behind them (even rays) pay the free-space term, the ones
+        // hidden 10 cm behind an occluder (odd rays) pay nothing.
+        let at_truth = refine_cost(&model, &input, &truth, &settings).unwrap();
+        let occluded_only: Vec<RayObservation> = rays.iter().skip(1).step_by(2).copied().collect();
+        let hidden = RefineInput {
+            pixel_rays: &occluded_only,
+            ..input
+        };
+        let hidden_cost = refine_cost(&model, &hidden, &truth, &settings).unwrap();
+        let free_space_cost = at_truth - hidden_cost;
+        assert!(free_space_cost > 1.0, "{free_space_cost}");
+    }
+
+    #[test]
+    fn a_turned_torso_keeps_every_limb_pointing_where_it_pointed() {
+        let (model, truth, _, _) = scene();
+        let limits = BodyJointLimits::default();
+        let before = model.forward_kinematics(&truth).unwrap();
+        for angle in [-1.0, -0.5, 0.5, 1.0] {
+            let turned = turned_torso(&model, &truth, &limits, angle).unwrap();
+            let after = model.forward_kinematics(&turned).unwrap();
+            // The torso turned by `angle` about the vertical, its centre where it was.
+            let (a, b) = (before.frames[0].rotation, after.frames[0].rotation);
+            let rel = b * a.inverse();
+            assert!(
+                (rel.angle() - angle.abs()).abs() < 1e-9,
+                "{angle}: {}",
+                rel.angle()
+            );
+            assert!(rel.axis().is_some_and(|ax| ax.z.abs() > 1.0 - 1e-9));
+            assert_eq!(turned.torso_position, truth.torso_position);
+            for part in Keypart::ALL.into_iter().skip(1) {
+                let (u, v) = (
+                    before.cylinders[part.index()].axis,
+                    after.cylinders[part.index()].axis,
+                );
+                // The head and the upper limbs hang from the torso: exact. A forearm or
+                // shank hangs from a hinge that turned with its parent's twist: the nearest
+                // direction within its limits.
+                if part.depth() == 1 {
+                    assert!(u.dot(&v) > 1.0 - 1e-6, "{angle} {part:?}: {u:?} -> {v:?}");
+                }
+                // Within the limits (a forearm's twisted range where its direction needs
+                // it; the refinement clamps its start into its own).
+                let a = turned.angles(part).unwrap();
+                if let Some(r) = limits.twisted(part).of(part) {
+                    for (x, (lo, hi)) in a.iter().zip(r) {
+                        assert!(*x >= lo - 1e-12 && *x <= hi + 1e-12, "{part:?} {a:?} {r:?}");
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
     fn stays_within_the_joint_limits_and_rejects_bad_settings() {
         let (model, truth, keypoints, clouds) = scene();
         let nodes = [NodeStatus::Observed; Keypart::COUNT];
         let input = RefineInput {
             keypoints: &keypoints,
             rays: &[],
+            pixel_rays: &[],
             clouds: &clouds,
             nodes: &nodes,
             prior: &truth,

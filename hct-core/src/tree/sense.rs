@@ -28,6 +28,14 @@ pub struct BodySettings {
     /// The refinement's keypoint term per camera ray (`σ` across and along the ray apart)
     /// instead of per fused point. Default on.
     pub refine_rays: bool,
+    /// Extension (issue 14): the torso turns (radians, about the vertical) tried as further
+    /// starts of the refinement (the best-scored one is refined beside the hierarchical
+    /// pass's; empty: only that one). Default `±0.5, ±1.0`.
+    pub torso_turns: Vec<f64>,
+    /// Extension (issue 14): with [`refine_rays`](Self::refine_rays), keypoints detected
+    /// with at least this confidence but not lifted join the refinement as pixel rays
+    /// ([`pixel_rays`](crate::tree::refine::pixel_rays)); `None`: not. Default 0.3.
+    pub pixel_ray_confidence: Option<f64>,
 }
 
 impl Default for BodySettings {
@@ -39,6 +47,8 @@ impl Default for BodySettings {
             prior_below_confidence: None,
             refine: Default::default(),
             refine_rays: true,
+            torso_turns: vec![-1.0, -0.5, 0.5, 1.0],
+            pixel_ray_confidence: Some(0.3),
         }
     }
 }
@@ -212,8 +222,13 @@ pub fn sense_body_with<S: DepthSampler>(
         } else {
             Vec::new()
         };
+        let pixel_rays = match settings.pixel_ray_confidence {
+            Some(c) if settings.refine_rays => crate::tree::refine::pixel_rays(views, keypoints, c),
+            _ => Vec::new(),
+        };
         let input = crate::tree::refine::RefineInput {
             rays: &rays,
+            pixel_rays: &pixel_rays,
             keypoints: &fused_with_confidence,
             clouds: &clouds,
             nodes: &est.nodes,
@@ -226,6 +241,35 @@ pub fn sense_body_with<S: DepthSampler>(
             &est.limits,
             &settings.refine,
         )?;
+        // Extension (issue 14): a torso seen from one side turns about its axis with little
+        // cost to its cloud, and the shoulder or hip it hides is lifted onto whatever is in
+        // front of it: the start may sit in the wrong turn. The starts with the torso
+        // turned by `settings.torso_turns` (limbs re-aimed along their world directions)
+        // are scored by the refinement's cost, and the best one is refined too; the lower
+        // final cost wins.
+        let mut refined = refined;
+        let mut best_start: Option<(f64, crate::body::BodyState)> = None;
+        for &turn in &settings.torso_turns {
+            let start = crate::tree::refine::turned_torso(model, &est.state, &est.limits, turn)?;
+            let cost = crate::tree::refine::refine_cost(model, &input, &start, &settings.refine)?;
+            if best_start.as_ref().is_none_or(|(c, _)| cost < *c) {
+                best_start = Some((cost, start));
+            }
+        }
+        if let Some((cost, start)) = best_start {
+            if cost < refined.cost.0 {
+                let other = crate::tree::refine::refine_state(
+                    model,
+                    &input,
+                    &start,
+                    &est.limits,
+                    &settings.refine,
+                )?;
+                if other.cost.1 < refined.cost.1 {
+                    refined = other;
+                }
+            }
+        }
         est.state = refined.state;
         est.pose = model.forward_kinematics(&est.state)?;
     }

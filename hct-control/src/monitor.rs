@@ -52,7 +52,9 @@ pub trait SafetyMonitor {
 /// Speed and separation monitoring (ISO/TS 15066) against every part of the estimate, each
 /// with its own padding (`Z_d`) and tracked speed (`v_h`), for every pair of an arm link and
 /// a part. With [`SsmSettings::directed`] the speeds are the standard's directed ones along
-/// the line between the pair's nearest axis points: the part's velocity towards the link
+/// the line of least separation (the gradient of the pair's distance; the line between
+/// their axes' nearest points only where that is not a unit vector): the part's velocity
+/// towards the link
 /// (never below the tracked floor) and the fastest velocity of either end of the link
 /// towards the part over the next reaction and stopping time (a bound on every point of
 /// the link, rotating or not). Moving away, `S_p` takes the negative `S_r` and `S_s`.
@@ -91,8 +93,6 @@ impl SafetyMonitor for SsmMonitor {
             for (l, link) in input.links.iter().enumerate() {
                 let d = capsule_cylinder_distance(link, cyl, part.padding);
                 out.clearance = out.clearance.min(d);
-                // The nearest points of the link's and the part's axes, and the unit
-                // vector from the link towards the part.
                 // The direction in which the link approaches the part fastest: the gradient
                 // of their distance (nearest surface points), not the line between the
                 // axes' nearest points — the two differ for a part wider than it is long (a

@@ -467,13 +467,19 @@ impl GazeScheduler for RecedingHorizon {
             to_go: 0.0,
             plan: Vec::new(),
         }];
-        let combos: usize = candidates.iter().map(Vec::len).product();
+        // (Saturating: a code never exceeds the product of the counts, and past
+        // `max_joint_combinations` only single digits are changed, so many cameras cannot
+        // overflow it.)
+        let combos: usize = candidates
+            .iter()
+            .map(Vec::len)
+            .fold(1usize, usize::saturating_mul);
         // Mixed-radix place of each camera's candidate index in a combination's code.
         let place: Vec<usize> = candidates
             .iter()
             .scan(1usize, |acc, c| {
                 let p = *acc;
-                *acc *= c.len();
+                *acc = acc.saturating_mul(c.len());
                 Some(p)
             })
             .collect();

@@ -88,8 +88,28 @@ fn pos(k: usize) -> usize {
     3 * k + 2
 }
 
-/// Checks a smoothing call's input and settings.
-fn check_axis_input(angle: f64, rate: f64, target: f64, dt: f64, s: &SmoothSettings) -> Result<()> {
+/// Checks a smoothing call's input, limits and settings.
+#[allow(clippy::too_many_arguments)]
+fn check_axis_input(
+    angle: f64,
+    rate: f64,
+    target: f64,
+    range: (f64, f64),
+    max_speed: f64,
+    max_accel: f64,
+    dt: f64,
+    s: &SmoothSettings,
+) -> Result<()> {
+    if !(range.0.is_finite() && range.1.is_finite() && range.0 <= range.1)
+        || !(max_speed.is_finite() && max_speed > 0.0 && max_accel.is_finite() && max_accel > 0.0)
+    {
+        return Err(GazeError::InvalidSetting {
+            name: "smooth limits",
+            reason: format!(
+                "range {range:?} must be finite with lo <= hi, speed {max_speed} and acceleration {max_accel} finite and > 0"
+            ),
+        });
+    }
     if !(angle.is_finite() && rate.is_finite() && target.is_finite() && dt.is_finite() && dt > 0.0)
     {
         return Err(GazeError::NonFinite {
@@ -262,7 +282,7 @@ pub fn smooth_axis(
     dt: f64,
     s: &SmoothSettings,
 ) -> Result<(f64, SmoothOutcome)> {
-    check_axis_input(angle, rate, target, dt, s)?;
+    check_axis_input(angle, rate, target, range, max_speed, max_accel, dt, s)?;
     let target = target.clamp(range.0, range.1);
     let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
     let mut solver = new_solver(&pr)?;
@@ -315,7 +335,7 @@ impl AxisQp {
         dt: f64,
         s: &SmoothSettings,
     ) -> Result<(f64, SmoothOutcome)> {
-        check_axis_input(angle, rate, target, dt, s)?;
+        check_axis_input(angle, rate, target, range, max_speed, max_accel, dt, s)?;
         let target = target.clamp(range.0, range.1);
         let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
         let key = QpKey {
@@ -518,5 +538,13 @@ mod tests {
         assert!(kept
             .solve(0.0, f64::INFINITY, 0.0, (-2.0, 2.0), vmax, amax, 0.1, &s)
             .is_err());
+        // Bad limits are errors, not a panic in `clamp`.
+        assert!(kept
+            .solve(0.0, 0.0, 0.0, (2.0, -2.0), vmax, amax, 0.1, &s)
+            .is_err());
+        assert!(kept
+            .solve(0.0, 0.0, 0.0, (-2.0, f64::NAN), vmax, amax, 0.1, &s)
+            .is_err());
+        assert!(smooth_axis(0.0, 0.0, 0.0, (-2.0, 2.0), -1.0, amax, 0.1, &s).is_err());
     }
 }

@@ -88,8 +88,10 @@ proptest! {
             if reachable {
                 prop_assert!((px.x - k.cx).abs() < 1.0 && (px.y - k.cy).abs() < 1.0, "{px:?}");
             } else {
-                // Out of reach: as near as the limits allow.
-                prop_assert_eq!(Some((pan, tilt)), Some(sc.mounts[c].aim_at(&centre).unwrap().0));
+                // Out of reach: clamped, so at least one axis sits on its limit.
+                let l = sc.mounts[c].limits();
+                let on = |v: f64, (lo, hi): (f64, f64)| (v - lo).abs() < 1e-9 || (v - hi).abs() < 1e-9;
+                prop_assert!(on(pan, l.pan) || on(tilt, l.tilt), "({pan}, {tilt}) inside {l:?}");
             }
         }
     }

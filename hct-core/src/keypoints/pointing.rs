@@ -424,24 +424,27 @@ fn fit_from(
 
 /// The RMS of the scaled distances (each over its pixel's depth noise, as the fit scales
 /// them) from the static surfaces of `depth`'s pixels on a grid of `stride` (those within
-/// the fit's gate of a surface) with `camera` as posed, and how many there were.
+/// the fit's gate of a surface) with `camera` as posed, the RMS in metres, and how many
+/// pixels there were.
 fn fit_quality(
     camera: &Camera,
     depth: &DepthImage,
     scene: &StaticScene,
     stride: u32,
     settings: &PointingSettings,
-) -> (f64, usize) {
-    let (mut sum, mut n) = (0.0, 0usize);
+) -> (f64, f64, usize) {
+    let (mut scaled, mut metres, mut n) = (0.0, 0.0, 0usize);
     for p in grid_points(camera, depth, stride) {
         let sc = settings.huber.max(settings.depth_noise * p.z * p.z);
         let r = scene.distance(&camera.camera_to_world(&p));
         if r <= settings.gate.max(3.0 * sc) {
-            sum += (r / sc).powi(2);
+            scaled += (r / sc).powi(2);
+            metres += r * r;
             n += 1;
         }
     }
-    ((sum / n.max(1) as f64).sqrt(), n)
+    let k = n.max(1) as f64;
+    ((scaled / k).sqrt(), (metres / k).sqrt(), n)
 }
 
 /// The longest first Gauss–Newton step from a kept correction, on a grid of twice the
@@ -450,8 +453,8 @@ fn fit_quality(
 pub const REUSE_STEP: f64 = 0.25 * std::f64::consts::PI / 180.0;
 
 /// A correction [`PointingTracker`] keeps: the reported pose it was fitted at, the rotation
-/// vector, and the sparse grid's RMS with it.
-type KeptCorrection = (Isometry3<f64>, Vector3<f64>, f64);
+/// vector, and the sparse grid's RMS with it (of the noise-scaled residuals, and in metres).
+type KeptCorrection = (Isometry3<f64>, Vector3<f64>, f64, f64);
 
 /// [`refine_pointing`] for a set of cameras frame after frame: while a camera's reported
 /// pose is unchanged and its last correction still lays a sparse grid (4× the stride) of
@@ -493,17 +496,20 @@ impl PointingTracker {
             self.last.resize(index + 1, None);
         }
         let sparse = self.settings.stride.saturating_mul(4);
-        if let Some((pose, w, rms)) = self.last[index] {
+        if let Some((pose, w, rms, _)) = self.last[index] {
             if pose == *reported.pose() {
                 let camera = rotated(reported, &w)?;
-                let (now, n) = fit_quality(&camera, depth, &self.scene, sparse, &self.settings);
+                let (now, now_m, n) =
+                    fit_quality(&camera, depth, &self.scene, sparse, &self.settings);
                 // One Gauss–Newton step from the kept correction on a grid of twice the
                 // stride: a servo that settled elsewhere under the same encoder reading
                 // shows as a step towards its new error.
+                // (A quarter of the pixels: the prior's weight a quarter too, σ twice.)
                 let probe = PointingSettings {
                     stride: self.settings.stride.saturating_mul(2),
                     iterations: 1,
                     min_points: self.settings.min_points.div_ceil(4),
+                    prior: 2.0 * self.settings.prior,
                     ..self.settings
                 };
                 let settled = n * 16 >= self.settings.min_points
@@ -515,26 +521,27 @@ impl PointingTracker {
                         status: PointingStatus::Refined,
                         correction: w,
                         points: n,
-                        rms: (now, now),
+                        rms: (now_m, now_m),
                     });
                 }
             }
         }
         let fix = refine_pointing(reported, depth, &self.scene, &self.settings)?;
         if fix.status == PointingStatus::Refined {
-            let (rms, _) = fit_quality(&fix.camera, depth, &self.scene, sparse, &self.settings);
-            self.last[index] = Some((*reported.pose(), fix.correction, rms));
+            let (rms, rms_m, _) =
+                fit_quality(&fix.camera, depth, &self.scene, sparse, &self.settings);
+            self.last[index] = Some((*reported.pose(), fix.correction, rms, rms_m));
             return Ok(fix);
         }
         // Not refined this frame (the person hides the static surfaces, say): a camera that
         // has not moved keeps its last correction, reported as such.
         match self.last[index] {
-            Some((pose, w, rms)) if pose == *reported.pose() => Ok(PointingFix {
+            Some((pose, w, _, rms_m)) if pose == *reported.pose() => Ok(PointingFix {
                 camera: rotated(reported, &w)?,
                 status: PointingStatus::Refined,
                 correction: w,
                 points: fix.points,
-                rms: (rms, rms),
+                rms: (rms_m, rms_m),
             }),
             _ => {
                 self.last[index] = None;

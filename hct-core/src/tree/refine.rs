@@ -578,16 +578,28 @@ pub struct Refined {
     pub iterations: usize,
 }
 
-/// `E` at `state` (the refinement's robust cost). Errors on invalid settings or a
-/// non-finite state.
+/// `E` at `state` clamped into `limits` (the refinement's robust cost where
+/// [`refine_state`] would start from `state`). Errors on invalid settings or a non-finite
+/// state.
 pub fn refine_cost(
     model: &BodyModel,
     input: &RefineInput<'_>,
     state: &BodyState,
+    limits: &BodyJointLimits,
     settings: &RefineSettings,
 ) -> Result<f64> {
     settings.validate()?;
-    evaluate(model, input, state, settings, None)
+    evaluate(model, input, &clamped(state, limits)?, settings, None)
+}
+
+/// `state` with its angles clamped into `limits` (where [`refine_state`] starts from it).
+fn clamped(state: &BodyState, limits: &BodyJointLimits) -> Result<BodyState> {
+    let (lo, hi) = bounds(limits);
+    let mut x = state.to_vector();
+    for i in 0..BODY_DOF {
+        x[i] = x[i].clamp(lo[i], hi[i]);
+    }
+    BodyState::from_vector(&x)
 }
 
 /// Extension (issue 14): `state` with the torso turned by `angle` about the world's vertical
@@ -982,15 +994,18 @@ mod tests {
         // Free space costs, an occluder in front does not: at the truth, the keypoints whose
         // seen surface lies 10 cm behind them (even rays) pay the free-space term, the ones
         // hidden 10 cm behind an occluder (odd rays) pay nothing.
-        let at_truth = refine_cost(&model, &input, &truth, &settings).unwrap();
+        let lim = BodyJointLimits::default();
+        let at_truth = refine_cost(&model, &input, &truth, &lim, &settings).unwrap();
         let occluded_only: Vec<RayObservation> = rays.iter().skip(1).step_by(2).copied().collect();
         let hidden = RefineInput {
             pixel_rays: &occluded_only,
             ..input
         };
-        let hidden_cost = refine_cost(&model, &hidden, &truth, &settings).unwrap();
+        let hidden_cost = refine_cost(&model, &hidden, &truth, &lim, &settings).unwrap();
         let free_space_cost = at_truth - hidden_cost;
         assert!(free_space_cost > 1.0, "{free_space_cost}");
+        // ... and the hidden ones cost (almost) nothing: one-sided.
+        assert!(hidden_cost < 1e-3, "{hidden_cost}");
     }
 
     #[test]

@@ -30,11 +30,13 @@ pub struct BodySettings {
     pub refine_rays: bool,
     /// Extension (issue 14): the torso turns (radians, about the vertical) tried as further
     /// starts of the refinement (the best-scored one is refined beside the hierarchical
-    /// pass's; empty: only that one). Default `±0.5, ±1.0`.
+    /// pass's where it scores below that one's start; empty: only that one; a turn that is
+    /// not finite is skipped). Default `±0.5, ±1.0`.
     pub torso_turns: Vec<f64>,
     /// Extension (issue 14): with [`refine_rays`](Self::refine_rays), keypoints detected
     /// with at least this confidence but not lifted join the refinement as pixel rays
-    /// ([`pixel_rays`](crate::tree::refine::pixel_rays)); `None`: not. Default 0.3.
+    /// ([`pixel_rays`](crate::tree::refine::pixel_rays)); `None`: not (nor a value that is
+    /// not finite: no detection's confidence compares above NaN). Default 0.3.
     pub pixel_ray_confidence: Option<f64>,
 }
 
@@ -245,13 +247,23 @@ pub fn sense_body_with<S: DepthSampler>(
         // cost to its cloud, and the shoulder or hip it hides is lifted onto whatever is in
         // front of it: the start may sit in the wrong turn. The starts with the torso
         // turned by `settings.torso_turns` (limbs re-aimed along their world directions)
-        // are scored by the refinement's cost, and the best one is refined too; the lower
-        // final cost wins.
+        // are scored by the refinement's cost, and the best one, where it scores below the
+        // hierarchical pass's start, is refined too; the lower final cost wins. A turn that
+        // is not finite, or a start that cannot be built, is skipped.
         let mut refined = refined;
         let mut best_start: Option<(f64, crate::body::BodyState)> = None;
-        for &turn in &settings.torso_turns {
-            let start = crate::tree::refine::turned_torso(model, &est.state, &est.limits, turn)?;
-            let cost = crate::tree::refine::refine_cost(model, &input, &start, &settings.refine)?;
+        for &turn in settings.torso_turns.iter().filter(|t| t.is_finite()) {
+            let Ok(start) = crate::tree::refine::turned_torso(model, &est.state, &est.limits, turn)
+            else {
+                continue;
+            };
+            let cost = crate::tree::refine::refine_cost(
+                model,
+                &input,
+                &start,
+                &est.limits,
+                &settings.refine,
+            )?;
             if best_start.as_ref().is_none_or(|(c, _)| cost < *c) {
                 best_start = Some((cost, start));
             }

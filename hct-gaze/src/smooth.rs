@@ -282,12 +282,7 @@ pub fn smooth_axis(
     dt: f64,
     s: &SmoothSettings,
 ) -> Result<(f64, SmoothOutcome)> {
-    check_axis_input(angle, rate, target, range, max_speed, max_accel, dt, s)?;
-    let target = target.clamp(range.0, range.1);
-    let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
-    let mut solver = new_solver(&pr)?;
-    solver.solve();
-    Ok(read_out(&solver, &pr, angle, target, range, max_speed, dt))
+    AxisQp::default().solve(angle, rate, target, range, max_speed, max_accel, dt, s)
 }
 
 /// One axis's command QP kept from cycle to cycle (issue 16: the QP warm-started). `P` and
@@ -359,8 +354,12 @@ impl AxisQp {
                 solver.solve();
                 Ok(read_out(solver, &pr, angle, target, range, max_speed, dt))
             }
-            // Not reached (a solver was just kept); a fresh solve is the same answer.
-            None => smooth_axis(angle, rate, target, range, max_speed, max_accel, dt, s),
+            // Not reached (a solver was just kept); a fresh solver is the same answer.
+            None => {
+                let mut solver = new_solver(&pr)?;
+                solver.solve();
+                Ok(read_out(&solver, &pr, angle, target, range, max_speed, dt))
+            }
         }
     }
 }

@@ -450,44 +450,11 @@ fn evaluate(
         }
     }
     let (sr, sd) = (settings.ray_sigma, settings.depth_sigma);
-    for ray in input.rays {
-        let k = ray.keypoint;
-        let fk = pose.keypoints[k.index()];
-        let u = ray.direction.into_inner();
-        let v = fk - ray.origin;
-        let along = v.dot(&u);
-        let across = v - u * along;
-        let (sa, sl) = (across.norm_squared() / (sr * sr), (along - ray.range) / sd);
-        let c = ray.confidence;
-        cost += c * ((1.0 + sa).ln() + (1.0 + sl * sl).ln());
-        if grad.is_some() {
-            let n = point_jacobian(
-                &fk,
-                keypoint_part(k),
-                &axes,
-                &centre,
-                &dofs,
-                &mut index,
-                &mut jac,
-            );
-            // Across: the three components of (I − uuᵀ)·v; along: u·v.
-            let wa = c / (1.0 + sa);
-            for d in 0..3 {
-                let mut row = [0.0; CHAIN];
-                for (r, j) in row.iter_mut().zip(&jac).take(n) {
-                    *r = (j[d] - u[d] * u.dot(j)) / sr;
-                }
-                accumulate(&row, &index, n, across[d] / sr, wa, &mut grad);
-            }
-            let wl = c / (1.0 + sl * sl);
-            let mut row = [0.0; CHAIN];
-            for (r, j) in row.iter_mut().zip(&jac).take(n) {
-                *r = u.dot(j) / sd;
-            }
-            accumulate(&row, &index, n, sl, wl, &mut grad);
-        }
-    }
-    for ray in input.pixel_rays {
+    // The lifted rays' along term is two-sided (the lift's depth); a pixel ray's is
+    // one-sided (free space in front of the surface seen at the pixel), absent without a
+    // depth there.
+    let lifted = input.rays.iter().map(|r| (r, false));
+    for (ray, pixel) in lifted.chain(input.pixel_rays.iter().map(|r| (r, true))) {
         let k = ray.keypoint;
         let fk = pose.keypoints[k.index()];
         let u = ray.direction.into_inner();
@@ -495,14 +462,17 @@ fn evaluate(
         let along = v.dot(&u);
         let across = v - u * along;
         let sa = across.norm_squared() / (sr * sr);
-        let c = ray.confidence;
-        // Free space: in front of the surface the camera saw there.
-        let free = if ray.range > 0.0 {
-            (ray.range - along).max(0.0) / sd
+        // (residual, its sign along u·v): lifted (t − range)/σ_d; pixel (range − t)/σ_d
+        // where positive.
+        let depth = if !pixel {
+            Some(((along - ray.range) / sd, 1.0))
+        } else if ray.range > 0.0 && ray.range > along {
+            Some(((ray.range - along) / sd, -1.0))
         } else {
-            0.0
+            None
         };
-        cost += c * ((1.0 + sa).ln() + (1.0 + free * free).ln());
+        let c = ray.confidence;
+        cost += c * ((1.0 + sa).ln() + depth.map_or(0.0, |(r, _)| (1.0 + r * r).ln()));
         if grad.is_some() {
             let n = point_jacobian(
                 &fk,
@@ -513,6 +483,7 @@ fn evaluate(
                 &mut index,
                 &mut jac,
             );
+            // Across: the three components of (I − uuᵀ)·v; along: ±u·v.
             let wa = c / (1.0 + sa);
             for d in 0..3 {
                 let mut row = [0.0; CHAIN];
@@ -521,14 +492,13 @@ fn evaluate(
                 }
                 accumulate(&row, &index, n, across[d] / sr, wa, &mut grad);
             }
-            if free > 0.0 {
-                // e = range − u·v: de/dv = −u.
-                let wf = c / (1.0 + free * free);
+            if let Some((r, sign)) = depth {
+                let wl = c / (1.0 + r * r);
                 let mut row = [0.0; CHAIN];
-                for (r, j) in row.iter_mut().zip(&jac).take(n) {
-                    *r = -u.dot(j) / sd;
+                for (x, j) in row.iter_mut().zip(&jac).take(n) {
+                    *x = sign * u.dot(j) / sd;
                 }
-                accumulate(&row, &index, n, free, wf, &mut grad);
+                accumulate(&row, &index, n, r, wl, &mut grad);
             }
         }
     }

@@ -236,13 +236,10 @@ pub fn sense_body_with<S: DepthSampler>(
             nodes: &est.nodes,
             prior: &predicted,
         };
-        let refined = crate::tree::refine::refine_state(
-            model,
-            &input,
-            &est.state,
-            &est.limits,
-            &settings.refine,
-        )?;
+        let refine_from = |start: &crate::body::BodyState| {
+            crate::tree::refine::refine_state(model, &input, start, &est.limits, &settings.refine)
+        };
+        let mut refined = refine_from(&est.state)?;
         // Extension (issue 14): a torso seen from one side turns about its axis with little
         // cost to its cloud, and the shoulder or hip it hides is lifted onto whatever is in
         // front of it: the start may sit in the wrong turn. The starts with the torso
@@ -250,7 +247,6 @@ pub fn sense_body_with<S: DepthSampler>(
         // are scored by the refinement's cost, and the best one, where it scores below the
         // hierarchical pass's start, is refined too; the lower final cost wins. A turn that
         // is not finite, or a start that cannot be built, is skipped.
-        let mut refined = refined;
         let mut best_start: Option<(f64, crate::body::BodyState)> = None;
         for &turn in settings.torso_turns.iter().filter(|t| t.is_finite()) {
             let Ok(start) = crate::tree::refine::turned_torso(model, &est.state, &est.limits, turn)
@@ -270,13 +266,7 @@ pub fn sense_body_with<S: DepthSampler>(
         }
         if let Some((cost, start)) = best_start {
             if cost < refined.cost.0 {
-                let other = crate::tree::refine::refine_state(
-                    model,
-                    &input,
-                    &start,
-                    &est.limits,
-                    &settings.refine,
-                )?;
+                let other = refine_from(&start)?;
                 if other.cost.1 < refined.cost.1 {
                     refined = other;
                 }

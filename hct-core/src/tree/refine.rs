@@ -863,26 +863,46 @@ mod tests {
         assert_gradient(&model, &input, &settings, &x);
     }
 
-    #[test]
-    fn ray_terms_have_the_right_gradient_and_pull_only_across_the_ray_hard() {
-        let (model, truth, _, clouds) = scene();
-        let nodes = [NodeStatus::Observed; Keypart::COUNT];
-        let pose = model.forward_kinematics(&truth).unwrap();
+    /// Every keypoint of `pose` seen from one camera: its ray, the range `offset(i)` beyond
+    /// the keypoint (negative: in front of it).
+    fn rays_through(
+        pose: &crate::body::BodyPose,
+        confidence: f64,
+        offset: impl Fn(usize) -> f64,
+    ) -> Vec<RayObservation> {
         let origin = Point3::new(-1.0, 2.0, 1.8);
-        let rays: Vec<RayObservation> = Keypoint::ALL
+        Keypoint::ALL
             .iter()
-            .map(|&k| {
+            .enumerate()
+            .map(|(i, &k)| {
                 let d = pose.keypoint(k) - origin;
                 RayObservation {
                     keypoint: k,
                     origin,
                     direction: nalgebra::Unit::new_normalize(d),
-                    // A lift 5 cm short of the joint (the surface in front of it).
-                    range: d.norm() - 0.05,
-                    confidence: 0.8,
+                    range: d.norm() + offset(i),
+                    confidence,
                 }
             })
-            .collect();
+            .collect()
+    }
+
+    /// `state` moved by up to 0.06 in every coordinate (a fixed pattern).
+    fn perturbed(state: &BodyState) -> [f64; BODY_DOF] {
+        let mut x = state.to_vector();
+        for (i, v) in x.iter_mut().enumerate() {
+            *v += 0.02 * ((i * 5 % 7) as f64 - 3.0);
+        }
+        x
+    }
+
+    #[test]
+    fn ray_terms_have_the_right_gradient_and_pull_only_across_the_ray_hard() {
+        let (model, truth, _, clouds) = scene();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let pose = model.forward_kinematics(&truth).unwrap();
+        // A lift 5 cm short of the joint (the surface in front of it).
+        let rays = rays_through(&pose, 0.8, |_| -0.05);
         let none = [None; Keypoint::COUNT];
         let input = RefineInput {
             keypoints: &none,
@@ -898,11 +918,7 @@ mod tests {
             depth_sigma: 1e3,
             ..RefineSettings::default()
         };
-        let mut x = truth.to_vector();
-        for (i, v) in x.iter_mut().enumerate() {
-            *v += 0.02 * ((i * 5 % 7) as f64 - 3.0);
-        }
-        assert_gradient(&model, &input, &settings, &x);
+        assert_gradient(&model, &input, &settings, &perturbed(&truth));
         // With the defaults, a 5 cm depth bias moves the truth by far less than 5 cm: the
         // clouds and the ray's pixel hold it; the depth is the loosest term.
         let r = refine_state(
@@ -924,23 +940,9 @@ mod tests {
         let (model, truth, _, clouds) = scene();
         let nodes = [NodeStatus::Observed; Keypart::COUNT];
         let pose = model.forward_kinematics(&truth).unwrap();
-        let origin = Point3::new(-1.0, 2.0, 1.8);
         // Each keypoint's pixel, and a surface seen 10 cm behind it on half of them (free
         // space in front: the keypoint may not lie there) or 10 cm in front (an occluder).
-        let rays: Vec<RayObservation> = Keypoint::ALL
-            .iter()
-            .enumerate()
-            .map(|(i, &k)| {
-                let d = pose.keypoint(k) - origin;
-                RayObservation {
-                    keypoint: k,
-                    origin,
-                    direction: nalgebra::Unit::new_normalize(d),
-                    range: d.norm() + if i % 2 == 0 { 0.1 } else { -0.1 },
-                    confidence: 0.6,
-                }
-            })
-            .collect();
+        let rays = rays_through(&pose, 0.6, |i| if i % 2 == 0 { 0.1 } else { -0.1 });
         let none = [None; Keypoint::COUNT];
         let input = RefineInput {
             keypoints: &none,
@@ -956,11 +958,7 @@ mod tests {
             depth_sigma: 0.05,
             ..RefineSettings::default()
         };
-        let mut x = truth.to_vector();
-        for (i, v) in x.iter_mut().enumerate() {
-            *v += 0.02 * ((i * 5 % 7) as f64 - 3.0);
-        }
-        assert_gradient(&model, &input, &settings, &x);
+        assert_gradient(&model, &input, &settings, &perturbed(&truth));
         // Free space costs, an occluder in front does not: at the truth, the keypoints whose
         // seen surface lies 10 cm behind them (even rays) pay the free-space term, the ones
         // hidden 10 cm behind an occluder (odd rays) pay nothing.

@@ -59,7 +59,12 @@ fn main() {
     let sys =
         hct_cli::VisualSystem::by_name(pos.get(1).map_or("multi-fixed", |s| s.as_str()), &scene)
             .unwrap();
-    let scene = sys.scene_for(&scene).unwrap();
+    let mut scene = sys.scene_for(&scene).unwrap();
+    if let Some(x) = value("--calibration-error") {
+        for c in &mut scene.cameras {
+            c.limits.calibration_error = x.parse().unwrap();
+        }
+    }
     let mut cell = Cell::new(&scene, seed).unwrap();
     let mut options = hct_cli::experiment::TrialOptions::default();
     if flag("--paper-masks").is_some() {
@@ -68,6 +73,8 @@ fn main() {
     options.surface_lift = flag("--paper-lift").is_none();
     options.person_model = flag("--fixed-model").is_none();
     options.refine = flag("--no-refine").is_none();
+    options.refine_fixed = flag("--no-refine-fixed").is_none();
+
     let mut perception = Perception::new(&scene, seed, &options).unwrap();
     if let Some(n) = value("--kp-sigma") {
         perception.settings.refine.keypoint_sigma = n.parse().unwrap();
@@ -108,6 +115,9 @@ fn main() {
             },
         )
         .unwrap();
+    }
+    if let Some(n) = value("--pixel-stride") {
+        perception.settings.preprocess.pixel_stride = n.parse().unwrap();
     }
     if let Some(n) = value("--chain-rounds") {
         perception.settings.tree.chain_rounds = n.parse().unwrap();

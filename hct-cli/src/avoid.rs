@@ -237,6 +237,36 @@ fn tracked_person(
     })
 }
 
+/// A keypart the tree did not estimate this frame ([`PartStatus::Absent`]: its previous
+/// angles kept, or a leg placed standing under its hip) moves with its nearest estimated
+/// ancestor in the tree (the torso for a leg whose thigh is absent too): its placed pose
+/// is no measurement, and the tracker's velocity for it is mostly the jumps between its
+/// placed and its registered poses. `person` is the envelope of `est` in
+/// [`BodyPose::envelope`](hct_core::body::BodyPose::envelope)'s order (the keyparts
+/// first); an absent keypart's hand or foot moves with it. Parts whose every ancestor is
+/// absent keep the tracker's velocity. (Only the reported velocity changes: the tracker
+/// still follows the placed pose, so in the frames after a part is registered again its
+/// velocity still carries part of the last jump, by the filter's gain `β`.)
+pub fn move_absent_with_ancestors(person: &mut PersonEstimate, est: &hct_core::tree::TreeEstimate) {
+    use hct_core::tree::PartStatus;
+    let absent = |k: Keypart| est.parts[k.index()].status == PartStatus::Absent;
+    let velocity: Vec<Option<Vector3<f64>>> = person.parts.iter().map(|p| p.velocity).collect();
+    for (i, (_, part)) in est.pose.envelope().enumerate() {
+        if !absent(part) {
+            continue;
+        }
+        let mut ancestor = part.parent();
+        while let Some(a) = ancestor.filter(|a| absent(*a)) {
+            ancestor = a.parent();
+        }
+        if let (Some(a), Some(p)) = (ancestor, person.parts.get_mut(i)) {
+            if let Some(v) = velocity.get(a.index()) {
+                p.velocity = *v;
+            }
+        }
+    }
+}
+
 /// Runs avoidance trial `trial` of phase `phase` of `base` for `system` with `seed`.
 pub fn run_avoidance_trial(
     base: &Scene,
@@ -317,7 +347,9 @@ pub fn run_avoidance_trial(
         let person = match &perceived.body.estimate {
             Some(est) => {
                 previous = est.state.clone();
-                tracked_person(&padded_cylinders(est), frame.time, &mut tracker)?
+                let mut person = tracked_person(&padded_cylinders(est), frame.time, &mut tracker)?;
+                move_absent_with_ancestors(&mut person, est);
+                person
             }
             None => PersonEstimate {
                 time: frame.time,
@@ -576,7 +608,7 @@ pub fn write_report(
     let _ = writeln!(
         md,
         "Frames from the arm's start until the phase ended: the share in which the arm waited \
-         (no free path to the goal), braked for a blocked path, or was held below half speed by \
+         (no free path to the goal, or waiting for the straight one rather than a longer detour), braked for a blocked path, or was held below half speed by \
          the monitor, and which estimated part set the monitor's scale in the last two (the \
          10 keyparts, the hands and feet, the neck and the girdles), with its median padding.\n"
     );
@@ -862,4 +894,66 @@ pub fn merge_into_results(
          `results.json`'s `avoidance` list.\n",
     );
     std::fs::write(report, md)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use hct_core::body::BodyModel;
+    use hct_core::tree::{NodeStatus, PartOutcome, PartStatus, TreeEstimate};
+
+    /// A leg the tree did not estimate moves with its estimated thigh, or with the torso
+    /// when the thigh is absent too; its foot with it; estimated parts keep their own.
+    #[test]
+    fn an_absent_part_moves_with_its_nearest_estimated_ancestor() {
+        let model = BodyModel::default();
+        let state = BodyState::default();
+        let pose = model.forward_kinematics(&state).unwrap();
+        let outcome = |status| PartOutcome {
+            status,
+            rms: 0.0,
+            points: 100,
+            iterations: 3,
+        };
+        let mut parts = [outcome(PartStatus::Converged); Keypart::COUNT];
+        parts[Keypart::LeftLowerLeg.index()] = outcome(PartStatus::Absent);
+        parts[Keypart::RightUpperLeg.index()] = outcome(PartStatus::Absent);
+        parts[Keypart::RightLowerLeg.index()] = outcome(PartStatus::Absent);
+        let est = TreeEstimate {
+            state,
+            pose,
+            nodes: [NodeStatus::Observed; Keypart::COUNT],
+            parts,
+            padding: [0.05; Keypart::COUNT],
+            limits: Default::default(),
+        };
+        let cylinders = padded_cylinders(&est);
+        let mut person = PersonEstimate {
+            time: 0.0,
+            parts: cylinders
+                .iter()
+                .enumerate()
+                .map(|(i, (c, p))| PersonPart {
+                    cylinder: *c,
+                    padding: *p,
+                    velocity: Some(Vector3::new(i as f64, 0.0, 0.0)),
+                })
+                .collect(),
+        };
+        move_absent_with_ancestors(&mut person, &est);
+        let v = |i: usize| person.parts[i].velocity.unwrap().x;
+        for (i, (_, part)) in est.pose.envelope().enumerate() {
+            let want = match part {
+                Keypart::LeftLowerLeg => Keypart::LeftUpperLeg.index() as f64,
+                Keypart::RightUpperLeg | Keypart::RightLowerLeg => Keypart::Torso.index() as f64,
+                _ => i as f64,
+            };
+            assert_eq!(v(i), want, "{part:?} (envelope part {i})");
+        }
+        // Two feet among the extremities moved with their legs.
+        let moved = (Keypart::COUNT..person.parts.len())
+            .filter(|&i| v(i) != i as f64)
+            .count();
+        assert_eq!(moved, 2);
+    }
 }

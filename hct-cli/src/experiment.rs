@@ -67,9 +67,19 @@ pub struct TrialOptions {
     /// (`hct --no-background`).
     pub background: bool,
     /// Refine each active camera's pointing against the cell's static geometry (the room,
-    /// the scene's boxes) every frame ([`hct_core::pointing::PointingTracker`]); `false`
-    /// trusts the encoders, as the paper does (`hct --no-pointing`).
+    /// the scene's boxes) every frame ([`hct_core::pointing::PointingTracker`]), and the
+    /// fixed ones' with [`refine_fixed`](Self::refine_fixed); `false` trusts the encoders
+    /// and the extrinsics, as the paper does (`hct --no-pointing`).
     pub pointing: bool,
+    /// With [`pointing`](Self::pointing), refine the fixed cameras too: a fixed camera's
+    /// extrinsic calibration error (`hct --calibration-error`) is a constant offset that the
+    /// same fit against the room finds once and keeps while its fit holds, so fixed and
+    /// active cameras are compared under the same correction; `false` trusts the fixed
+    /// cameras' extrinsics (`hct --no-refine-fixed`). (Measured with `body_errors`, scenes
+    /// 1–3, seeds 1000 and 2000: with exact extrinsics refining them changes the tree error
+    /// by −0.8 to −0.2 mm at the median; with 0.5° of calibration error it takes
+    /// multi-fixed from 14.0 to 9.0 mm, single-fixed from 19.8 to 13.5 mm.)
+    pub refine_fixed: bool,
     /// The avoidance loop only: give the controller the simulator's TRUE keypart cylinders,
     /// padded by the body-shape margins ([`crate::avoid::true_person_estimate`]), instead of
     /// the estimate (perception and gaze still run) — the loop's ceiling with a perfect
@@ -91,6 +101,7 @@ impl Default for TrialOptions {
             refine: true,
             background: true,
             pointing: true,
+            refine_fixed: true,
             true_person: false,
             pictures: false,
         }
@@ -475,7 +486,11 @@ impl Perception {
                 };
                 Some((
                     PointingTracker::new(statics, Default::default())?,
-                    scene.cameras.iter().map(|c| !c.fixed).collect(),
+                    scene
+                        .cameras
+                        .iter()
+                        .map(|c| !c.fixed || options.refine_fixed)
+                        .collect(),
                 ))
             } else {
                 None
@@ -517,7 +532,8 @@ impl Perception {
             .map(|i| self.detector.detect(i, &frame.frames[i]))
             .collect::<Result<Vec<_>, _>>()?;
         let detector_seconds = t0.elapsed().as_secs_f64();
-        // Active cameras: the pointing the static cell shows, not only the encoders'.
+        // The pointing the static cell shows, not only the encoders' (active cameras) or
+        // the calibration (fixed ones, with `refine_fixed`).
         self.pointing_fixes = match &mut self.pointing {
             Some((tracker, active)) => frame
                 .frames

@@ -4,7 +4,7 @@
 //! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
 //!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift]
 //!     [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing]
-//!     [--calibration-error DEG] [--quiet]
+//!     [--no-refine-fixed] [--calibration-error DEG] [--quiet]
 //! ```
 //!
 //! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
@@ -21,15 +21,17 @@
 //! 24-DOF refinement. `--no-background` keeps the points on the scene's static boxes in
 //! the keypart clouds (and no longer stands up a leg estimated through one). `--no-pointing`
 //! trusts an active camera's encoders instead of refining its pointing against the room and
-//! the scene's boxes every frame. `--calibration-error DEG` gives every camera, fixed or
+//! the scene's boxes every frame; `--no-refine-fixed` keeps refining the active cameras but
+//! trusts the fixed cameras' extrinsics (by default they are refined too: a fixed camera's
+//! calibration error is a constant offset the same fit finds once). `--calibration-error DEG` gives every camera, fixed or
 //! active, an extrinsic calibration error of that standard deviation per axis, drawn once
 //! per trial and invisible to its reported pose (default: the scenes' figure, 0).
 //! `hct recognise …` is the same run.
 //!
 //! ```text
 //! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
-//!     [--lift-floor C] [--true-person] [--no-pointing] [--calibration-error DEG] [--out DIR]
-//!     [--quiet]
+//!     [--lift-floor C] [--true-person] [--no-pointing] [--no-refine-fixed]
+//!     [--calibration-error DEG] [--out DIR] [--quiet]
 //! ```
 //!
 //! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded
@@ -88,7 +90,7 @@ const USAGE: &str =
     "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy,torso}]... \
 [--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
 [--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing] \
-[--calibration-error DEG] [--quiet]";
+[--no-refine-fixed] [--calibration-error DEG] [--quiet]";
 
 /// `--out`'s directory; an empty one is an error (`--out ''` wrote into the current
 /// directory).
@@ -178,6 +180,7 @@ fn parse() -> Result<Args, String> {
             "--no-refine" => a.options.refine = false,
             "--no-background" => a.options.background = false,
             "--no-pointing" => a.options.pointing = false,
+            "--no-refine-fixed" => a.options.refine_fixed = false,
             "-h" | "--help" => {
                 say!("{USAGE}");
                 std::process::exit(0);
@@ -320,7 +323,7 @@ fn run(short: bool) -> Result<(), String> {
 const AVOID_USAGE: &str =
     "usage: hct avoid [--system {single,multi}-{fixed,active,greedy,torso}]... \
 [--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] \
-[--true-person] [--no-pointing] [--calibration-error DEG] [--out DIR] [--quiet]";
+[--true-person] [--no-pointing] [--no-refine-fixed] [--calibration-error DEG] [--out DIR] [--quiet]";
 
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
@@ -364,6 +367,7 @@ fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
                 calibration = Some(calibration_error(&value("--calibration-error")?)?)
             }
             "--no-pointing" => options.pointing = false,
+            "--no-refine-fixed" => options.refine_fixed = false,
             "--out" => out = out_dir(&value("--out")?)?,
             "--quiet" => quiet = true,
             "-h" | "--help" => {

@@ -64,6 +64,7 @@ fn the_paper_options_turn_the_extensions_off() {
         refine: false,
         background: false,
         pointing: false,
+        refine_fixed: false,
         true_person: false,
         pictures: false,
     };

@@ -6,7 +6,8 @@ use std::time::{Duration, Instant};
 use hct_geom::shape::Capsule;
 use hct_plan::{
     CertifiedMotion, CollisionWorld, JointState, KinematicLimits, MotionValidator, Obstacle,
-    PlanStatus, Planner, Problem, StateValidator, TimeLimit, TrajectorySmoother, Validity,
+    PlanStatus, Planner, Problem, SepticSmoother, StateValidator, TimeLimit, TrajectorySmoother,
+    Validity,
 };
 use nalgebra::{Isometry3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -122,10 +123,11 @@ impl ControllerSettings {
 pub enum ControlStatus {
     /// Following its trajectory at the speed the monitor allows.
     Moving,
-    /// Braking along the path: it is blocked within the reaction and stopping time (or
+    /// Braking along the path: it is blocked within the arm's braking reach (or
     /// anywhere, with the arm stopped), or a detour is being left.
     Braking,
-    /// Stopped with no free path to the goal yet (retrying each cycle).
+    /// Stopped with no free path to the goal yet, or waiting for the straight path to clear
+    /// rather than taking a detour that costs more than the wait so far (retrying each cycle).
     Waiting,
     /// At the goal, at rest.
     Done,
@@ -194,7 +196,29 @@ pub struct Controller<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> {
     direct: bool,
     /// Braking to leave an outdated detour.
     rerouting: bool,
+    /// Seconds until a detour may be called outdated again (after a reroute that found
+    /// the straight motion blocked where the arm stopped).
+    reroute_cooldown: f64,
+    /// A reroute found the straight motion blocked where the arm stopped: the next plan
+    /// adopted starts the cooldown.
+    reroute_failed: bool,
+    /// Seconds the arm has stood without a trajectory since its last one (or goal).
+    waited: f64,
+    /// The detour planned during this wait with the least extra time over the straight
+    /// motion, seconds, and its path: the arm waits for the straight motion to clear until
+    /// it has waited that long ([`make_trajectory`](Self::make_trajectory)).
+    best_detour: Option<(f64, Vec<Vec<f64>>)>,
+    /// `waited` at which to plan again during a wait.
+    replan_at: f64,
 }
+
+/// Seconds a plan made by a reroute that found the straight motion blocked is kept before
+/// it may be called an outdated detour.
+const REROUTE_COOLDOWN: f64 = 1.0;
+
+/// Seconds of waiting between planner calls while the arm waits for the straight motion
+/// (each may find a cheaper detour than the one kept).
+const REPLAN_WHILE_WAITING: f64 = 0.5;
 
 impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
     /// A controller for the arm of `world` (its static obstacles in the robot's base frame),
@@ -245,6 +269,11 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             caps: Vec::new(),
             direct: false,
             rerouting: false,
+            reroute_cooldown: 0.0,
+            reroute_failed: false,
+            waited: 0.0,
+            best_detour: None,
+            replan_at: 0.0,
         })
     }
 
@@ -258,6 +287,10 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         if self.exec.as_ref().is_some_and(Executor::stopped) {
             self.exec = None;
         }
+        self.rerouting = false;
+        self.reroute_cooldown = 0.0;
+        self.reroute_failed = false;
+        self.end_wait();
         Ok(())
     }
 
@@ -366,7 +399,21 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             .collect()
     }
 
-    /// The reaction and stopping time: how far ahead the person is predicted.
+    /// How far along its path (trajectory time) the arm playing `e` can still get if the
+    /// next check, `period` seconds from now, brakes it: the reaction time (at least the
+    /// period) at full scale, the time to cancel a ramp's rate (`s₁/s₂`), and the stopping
+    /// distance from full scale under `e`'s own scale limits
+    /// ([`ScaleLimits::stop_distance`]). A state on the path farther ahead cannot be
+    /// reached before a later check brakes: the path check brakes only for a blockage
+    /// within this reach. (The person is still predicted over the whole reaction and
+    /// stopping time, [`horizon`](Self::horizon).)
+    fn braking_reach(&self, e: &Executor, period: f64) -> f64 {
+        let l = e.scale_limits();
+        self.settings.ssm.reaction_time.max(period) + l.rate / l.accel + l.stop_distance(1.0)
+    }
+
+    /// The reaction and stopping time at full speed (the general scale limits): how far
+    /// ahead the person is predicted.
     fn horizon(&self) -> f64 {
         self.settings.ssm.reaction_time + self.full_stop_time()
     }
@@ -514,8 +561,26 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         Ok((self.world_with_person(person, 0.0, &caps)?, 0.0, caps))
     }
 
+    /// Forgets the wait (a trajectory was adopted, or a new goal set).
+    fn end_wait(&mut self) {
+        self.waited = 0.0;
+        self.best_detour = None;
+        self.replan_at = 0.0;
+    }
+
     /// A trajectory from the current state (at rest) to the goal: the straight segment when
-    /// it is free of the grown person, else the planner's path; `None` when neither is.
+    /// it is free of the grown person, else a detour; `None` when neither is, or while
+    /// waiting for the straight segment is still the better bet. A person's forearm across
+    /// the path is usually withdrawn again, and a detour around it (RRT-Connect's,
+    /// shortcut) often takes seconds longer than the straight motion; waiting is a rent
+    /// paid by the cycle, the detour a price paid once, so the arm waits until it has waited
+    /// as long as the best detour's extra time over the straight motion (its planned
+    /// duration against the straight septic segment's), then takes that detour — the
+    /// ski-rental rule, which for a fixed price never pays more than twice the better of
+    /// waiting for the person and detouring at once. The planner runs on the first
+    /// blocked cycle and again every `REPLAN_WHILE_WAITING` seconds of waiting, the detour
+    /// with the least extra time kept (re-checked against the person as now before it is
+    /// taken; dropped if blocked).
     fn make_trajectory(
         &mut self,
         goal: &[f64],
@@ -527,9 +592,16 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         let (world, horizon, caps) = self.planning_world(person, &start, goal)?;
         let motion = CertifiedMotion::new(&world);
         let t0 = Instant::now();
+        let mut from_kept = false;
         let path = if world.is_valid(&start) && motion.is_valid_motion(&start, goal) {
             vec![start.clone(), goal.to_vec()]
+        } else if let Some(kept) = self.kept_detour(&start, &world, &motion) {
+            from_kept = true;
+            kept
         } else {
+            if self.best_detour.is_some() && self.waited < self.replan_at {
+                return Ok(None);
+            }
             let problem = Problem {
                 bounds: self.bounds.clone(),
                 start: start.clone(),
@@ -561,6 +633,22 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         if !r.status.is_executable() {
             return Ok(None);
         }
+        if path.len() > 2 && !from_kept {
+            let straight = SepticSmoother::segment_duration(&start, goal, &self.planned_limits);
+            let extra = r.trajectory.duration - straight;
+            if self.best_detour.as_ref().is_none_or(|(e, _)| extra < *e) {
+                self.best_detour = Some((extra, path.clone()));
+            }
+            let least = self.best_detour.as_ref().map_or(extra, |(e, _)| *e);
+            if self.waited < least {
+                self.replan_at = self.waited + REPLAN_WHILE_WAITING;
+                return Ok(None);
+            }
+            if extra > least {
+                // The kept detour is the better one; take it next cycle if it still holds.
+                return Ok(None);
+            }
+        }
         self.plan_horizon = horizon;
         self.caps = caps;
         self.direct = path.len() == 2;
@@ -568,20 +656,50 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         Ok(Some(Executor::new(r.trajectory, scale)?))
     }
 
+    /// The kept detour's path once the wait has paid for it, if it starts where the arm
+    /// stands and is still free of the person as now (every waypoint valid, every segment
+    /// certified); a blocked one is dropped.
+    fn kept_detour(
+        &mut self,
+        start: &[f64],
+        world: &CollisionWorld,
+        motion: &CertifiedMotion<'_>,
+    ) -> Option<Vec<Vec<f64>>> {
+        let (extra, path) = self.best_detour.as_ref()?;
+        if self.waited < *extra {
+            return None;
+        }
+        let here = path
+            .first()
+            .is_some_and(|q| q.iter().zip(start).all(|(a, b)| (a - b).abs() <= 1e-9));
+        let free = here
+            && path.iter().all(|q| world.is_valid(q))
+            && path
+                .windows(2)
+                .all(|w| motion.is_valid_motion(&w[0], &w[1]));
+        if free {
+            Some(path.clone())
+        } else {
+            self.best_detour = None;
+            None
+        }
+    }
+
     /// Whether the current trajectory is a detour that the straight motion to `goal` now
     /// beats: free of the person (as predicted over the reaction and stopping time) from
-    /// where the arm would stop, and shorter, with the stop, than what remains by a fifth
-    /// of a second at least.
+    /// where the arm would stop braking now (the executor's own braking, simulated), and
+    /// shorter, with the stop, than what remains by a fifth of a second at least.
     fn detour_outdated(&mut self, goal: &[f64], person: &PersonEstimate) -> Result<bool> {
         let Some(e) = &self.exec else {
             return Ok(false);
         };
         let remaining = e.trajectory().duration - e.tau();
-        let stop = self.full_stop_time();
-        if self.direct || e.finished() || remaining < 2.0 * stop {
+        let full_stop = self.full_stop_time();
+        if self.direct || e.finished() || remaining < 2.0 * full_stop || self.reroute_cooldown > 0.0
+        {
             return Ok(false);
         }
-        let q = e.planned_at(0.5 * e.sigma() * e.stop_time());
+        let (q, stop) = e.stop_point(self.settings.control_period);
         let (world, _, _) = self.planning_world(person, &q, goal)?;
         if !(world.is_valid(&q) && CertifiedMotion::new(&world).is_valid_motion(&q, goal)) {
             return Ok(false);
@@ -619,14 +737,14 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         };
         // The path ahead against where the person can get before the arm could stop.
         let t0 = Instant::now();
-        // Blocked within the reaction and stopping time (at full speed) ahead: brake now.
-        // Blocked farther ahead: go on (the check repeats every cycle, the monitor keeps
+        // Blocked within the arm's braking reach (what it can still cover before the next
+        // check could brake it): brake now. Blocked farther ahead: go on (the check repeats every cycle, the monitor keeps
         // the speed safe), so a blockage that clears, or a jittery estimate, costs nothing
         // — unless the arm stands still already (the monitor holds it), when it replans.
         let mut blocked = match &self.exec {
-            Some(e) if !e.finished() => self
-                .path_blocked(e, person)?
-                .is_some_and(|t| t <= self.horizon() + self.settings.check_stride || e.stopped()),
+            Some(e) if !e.finished() => self.path_blocked(e, person)?.is_some_and(|t| {
+                t <= self.braking_reach(e, duration) + self.settings.check_stride || e.stopped()
+            }),
             _ => false,
         };
         // On a detour the person no longer forces: brake and go straight.
@@ -642,8 +760,25 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
                 None => true,
                 Some(e) => blocked && e.stopped(),
             };
+        self.reroute_cooldown = (self.reroute_cooldown - duration).max(0.0);
         if needs_plan {
-            match self.make_trajectory(&goal, person, &mut times, &mut plan)? {
+            let made = self.make_trajectory(&goal, person, &mut times, &mut plan)?;
+            // A reroute that did not find the straight motion free where the arm stopped
+            // (the person moved in, or the estimate changed): the next plan adopted (now,
+            // or after a wait) is kept for a while before it may be called outdated, so
+            // the arm does not brake to reroute again and again.
+            if self.rerouting && !(made.is_some() && self.direct) {
+                self.reroute_failed = true;
+            }
+            if made.is_some() {
+                if std::mem::take(&mut self.reroute_failed) {
+                    self.reroute_cooldown = REROUTE_COOLDOWN;
+                }
+                self.end_wait();
+            } else {
+                self.waited += duration;
+            }
+            match made {
                 Some(e) => {
                     self.exec = Some(e);
                     blocked = false;

@@ -200,6 +200,14 @@ impl ScaleLimits {
             2.0 * (sigma / self.accel).sqrt()
         }
     }
+
+    /// How far along its path (seconds of trajectory time) the arm gets while the scale
+    /// comes from `sigma` (at rate 0) to 0: the rate's profile is symmetric (ramp in,
+    /// hold, ramp out at `accel`), so the scale falls point-symmetrically about half its
+    /// value at half the stopping time and covers `sigma · stop_time(sigma) / 2`.
+    pub fn stop_distance(&self, sigma: f64) -> f64 {
+        0.5 * sigma.max(0.0) * self.stop_time(sigma)
+    }
 }
 
 /// A trajectory being played.
@@ -461,6 +469,25 @@ impl Executor {
         out
     }
 
+    /// Where the arm comes to rest if it brakes now at the scale's limits, ticking at `dt`
+    /// seconds (`tick` with target 0 on a copy), and how long that takes. A `dt` that is
+    /// not finite and positive, or a stop that would take over 10⁵ ticks, ends the
+    /// simulation where it got to.
+    pub fn stop_point(&self, dt: f64) -> (Vec<f64>, f64) {
+        let mut braked = self.clone();
+        let mut elapsed = 0.0;
+        if dt.is_finite() && dt > 0.0 {
+            for _ in 0..100_000 {
+                if braked.stopped() {
+                    break;
+                }
+                braked.tick(dt, 0.0);
+                elapsed += dt;
+            }
+        }
+        (braked.state.position, elapsed)
+    }
+
     /// The time to stop from the current scale.
     pub fn stop_time(&self) -> f64 {
         self.scale.stop_time(self.sigma)
@@ -561,6 +588,100 @@ mod tests {
             let end = &ex.state().position;
             assert!((end[0] - 0.2).abs() < 1e-9 && (end[1] - 0.4).abs() < 1e-9);
         }
+    }
+
+    /// Braking the executor from full scale covers the trajectory time the scale limits'
+    /// stopping distance says (to a tick's travel), from a ramp up too with its rate's
+    /// cancelling time added.
+    #[test]
+    fn braking_covers_the_stop_distance() {
+        let limits = KinematicLimits::uniform(2, 1.5, 4.0, 40.0);
+        for scale in [
+            ScaleLimits::for_limits(&limits, &TimingFractions::default()).unwrap(),
+            ScaleLimits {
+                rate: 0.5,
+                accel: 20.0,
+            },
+            ScaleLimits {
+                rate: 4.0,
+                accel: 3.0,
+            },
+        ] {
+            let dt = 0.002;
+            for ramp_ticks in [None, Some(3usize), Some(40)] {
+                let mut ex = Executor::new(plan(&limits), scale).unwrap();
+                ex.start_at(0.3);
+                // Up to full scale (steady), or braking from the middle of a ramp up.
+                match ramp_ticks {
+                    Some(n) => (0..n).for_each(|_| {
+                        ex.tick(dt, 1.0);
+                    }),
+                    None => {
+                        while ex.sigma() < 1.0 {
+                            ex.tick(dt, 1.0);
+                        }
+                    }
+                }
+                assert!(!ex.finished());
+                let (tau, sigma) = (ex.tau(), ex.sigma());
+                while !ex.stopped() {
+                    ex.tick(dt, 0.0);
+                }
+                let covered = ex.tau() - tau;
+                let bound = match ramp_ticks {
+                    None => scale.stop_distance(1.0),
+                    Some(_) => scale.rate / scale.accel + scale.stop_distance(1.0),
+                };
+                assert!(
+                    covered <= bound + dt,
+                    "{scale:?} {ramp_ticks:?}: {covered} > {bound}"
+                );
+                if ramp_ticks.is_none() {
+                    assert!((sigma - 1.0).abs() < 1e-12);
+                    assert!(covered >= bound - 2.0 * dt, "tight: {covered} vs {bound}");
+                }
+            }
+        }
+    }
+
+    /// The simulated stop is where braking the executor itself ends, after about the
+    /// scale's stopping time, and leaves the executor as it was.
+    #[test]
+    fn the_stop_point_is_where_braking_ends() {
+        let limits = KinematicLimits::uniform(2, 1.5, 4.0, 40.0);
+        let scale = ScaleLimits::for_limits(&limits, &TimingFractions::default()).unwrap();
+        let dt = 0.01;
+        for ticks in [0usize, 5, 40, 90] {
+            let mut ex = Executor::new(plan(&limits), scale).unwrap();
+            for _ in 0..ticks {
+                ex.tick(dt, 1.0);
+            }
+            let (tau, sigma) = (ex.tau(), ex.sigma());
+            let (q, took) = ex.stop_point(dt);
+            assert_eq!((ex.tau(), ex.sigma()), (tau, sigma), "left unchanged");
+            let mut braked = ex.clone();
+            let mut n = 0;
+            while !braked.stopped() {
+                braked.tick(dt, 0.0);
+                n += 1;
+            }
+            assert_eq!(q, braked.state().position, "after {ticks} ticks");
+            assert!((took - n as f64 * dt).abs() < 1e-12);
+            assert!(
+                took <= scale.stop_time(sigma) + 2.0 * dt,
+                "{took} vs {}",
+                scale.stop_time(sigma)
+            );
+            if ticks > 0 {
+                assert!(q != ex.state().position, "a moving arm stops farther on");
+            }
+        }
+        let ex = Executor::new(plan(&limits), scale).unwrap();
+        assert_eq!(
+            ex.stop_point(f64::NAN).1,
+            0.0,
+            "a bad tick simulates nothing"
+        );
     }
 
     /// The limits fitted to one trajectory stop it sooner than the general ones, and

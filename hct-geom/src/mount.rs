@@ -172,6 +172,12 @@ impl PanTiltMount {
         self.fixed
     }
 
+    /// The same mount, fixed (ignoring commands) or not.
+    pub fn with_fixed(mut self, fixed: bool) -> Self {
+        self.fixed = fixed;
+        self
+    }
+
     /// The camera pose `T_C^W` at `(pan, tilt)` (angles used as given, not clamped).
     pub fn camera_pose(&self, pan: f64, tilt: f64) -> Isometry3<f64> {
         let rot = self.base.rotation

@@ -909,6 +909,14 @@ pub struct PreprocessSettings {
     /// is about 5 mm; a hand resting on a table loses its lowest centimetre).
     #[serde(default = "default_background_padding")]
     pub background_padding: f64,
+    /// Every `pixel_stride`-th pixel of each row and column becomes a point (1: all of them;
+    /// see [`crate::keyparts::labels::extract_clouds_strided`]).
+    #[serde(default = "default_pixel_stride")]
+    pub pixel_stride: u32,
+}
+
+fn default_pixel_stride() -> u32 {
+    1
 }
 
 fn default_background_padding() -> f64 {
@@ -929,6 +937,7 @@ impl Default for PreprocessSettings {
             axis_reach: 0.1,
             background: Vec::new(),
             background_padding: default_background_padding(),
+            pixel_stride: default_pixel_stride(),
         }
     }
 }
@@ -980,6 +989,12 @@ impl PreprocessSettings {
                     reason: format!("half extents must be finite and >= 0, got {:?}", b.half),
                 });
             }
+        }
+        if self.pixel_stride == 0 {
+            return Err(HctError::InvalidSetting {
+                name: "pixel_stride",
+                reason: "must be >= 1".to_owned(),
+            });
         }
         Ok(())
     }
@@ -1041,6 +1056,11 @@ mod tests {
         assert!(s.validate().is_err());
         let s = PreprocessSettings {
             voxel: 0.0,
+            ..Default::default()
+        };
+        assert!(s.validate().is_err());
+        let s = PreprocessSettings {
+            pixel_stride: 0,
             ..Default::default()
         };
         assert!(s.validate().is_err());

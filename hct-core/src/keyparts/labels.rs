@@ -219,6 +219,30 @@ pub fn extract_clouds(
     depth_range: (f64, f64),
     out: &mut KeypartClouds,
 ) -> Result<()> {
+    extract_clouds_strided(camera, depth, labels, depth_range, 1, out)
+}
+
+/// [`extract_clouds`] on the pixels whose column and row are multiples of `stride` (a
+/// stride of 1 takes every pixel). The voxel filter that follows keeps one point per
+/// voxel, so where a voxel spans several pixels (a 1 cm voxel spans 3 pixels of a
+/// 640×480 D435 at 2 m) a stride of 2 leaves it occupied and reads a quarter of the pixels.
+///
+/// Errors when the images' sizes differ from the camera's, or on a stride of 0.
+pub fn extract_clouds_strided(
+    camera: &Camera,
+    depth: &DepthImage,
+    labels: &LabelImage,
+    depth_range: (f64, f64),
+    stride: u32,
+    out: &mut KeypartClouds,
+) -> Result<()> {
+    if stride == 0 {
+        return Err(HctError::InvalidSetting {
+            name: "pixel_stride",
+            reason: "must be >= 1".into(),
+        });
+    }
+    let stride = stride as usize;
     let k = camera.intrinsics();
     for (what, w, h) in [
         ("depth image size", depth.width(), depth.height()),
@@ -243,19 +267,22 @@ pub fn extract_clouds(
         .collect();
     let w = k.width as usize;
     for (cloud, &n) in out.clouds.iter_mut().zip(&labels.painted) {
-        cloud.reserve(n);
+        cloud.reserve(n / (stride * stride));
     }
     let (r0, r1) = (labels.rows.0 as usize, labels.rows.1 as usize);
     let (wc0, ww) = (
         labels.cols.0 as usize,
         (labels.cols.1 - labels.cols.0) as usize,
     );
-    for v in r0..r1 {
+    for v in (r0.next_multiple_of(stride)..r1).step_by(stride) {
         let (c0, c1) = labels.spans[v - r0];
         if c0 >= c1 {
             continue;
         }
-        let (c0, c1) = (c0 as usize, c1 as usize);
+        let (c0, c1) = ((c0 as usize).next_multiple_of(stride), c1 as usize);
+        if c0 >= c1 {
+            continue;
+        }
         let y = (v as f64 - k.cy) / k.fy;
         let row_dir = rot * nalgebra::Vector3::new(0.0, y, 1.0);
         let row = v * w;
@@ -263,7 +290,7 @@ pub fn extract_clouds(
         let drow = &depth.data()[row + c0..row + c1];
         let lrow = &labels.labels[lrow_start..lrow_start + (c1 - c0)];
         let xrow = &xs[c0..c1];
-        for i in 0..lrow.len() {
+        for i in (0..lrow.len()).step_by(stride) {
             let l = lrow[i];
             if l == NO_PART {
                 continue;
@@ -320,5 +347,44 @@ mod tests {
         assert!(extract_clouds(&cam, &depth, &small, (0.2, 6.0), &mut out).is_err());
         let bad = DepthImage::filled(20, 15, 1.0).unwrap();
         assert!(extract_clouds(&cam, &bad, &none, (0.2, 6.0), &mut out).is_err());
+        assert!(extract_clouds_strided(&cam, &depth, &one, (0.2, 6.0), 0, &mut out).is_err());
+    }
+
+    #[test]
+    fn a_stride_takes_the_labelled_pixels_on_its_grid() {
+        let cam = Camera::new(
+            hct_geom::camera::Intrinsics::new(50.0, 50.0, 10.0, 8.0, 20, 16).unwrap(),
+            nalgebra::Isometry3::identity(),
+        )
+        .unwrap();
+        let depth = DepthImage::filled(20, 16, 1.0).unwrap();
+        let img = LabelImage::draw(
+            20,
+            16,
+            &[
+                trap(Keypart::Head, 9.0, 1.0),
+                trap(Keypart::Torso, 13.0, 2.0),
+            ],
+        )
+        .unwrap();
+        // Each point back to its pixel (identity pose, depth 1).
+        let pixel = |p: &Point3<f64>| ((p.x * 50.0 + 10.0).round(), (p.y * 50.0 + 8.0).round());
+        for stride in [1u32, 2, 3] {
+            let mut out = KeypartClouds::default();
+            extract_clouds_strided(&cam, &depth, &img, (0.2, 6.0), stride, &mut out).unwrap();
+            for part in [Keypart::Head, Keypart::Torso] {
+                let mut want: Vec<(f64, f64)> = (0..16)
+                    .flat_map(|v| (0..20).map(move |u| (u, v)))
+                    .filter(|&(u, v)| u % stride == 0 && v % stride == 0)
+                    .filter(|&(u, v)| img.get(u, v) == Some(part))
+                    .map(|(u, v)| (f64::from(u), f64::from(v)))
+                    .collect();
+                let mut got: Vec<(f64, f64)> = out.get(part).iter().map(pixel).collect();
+                want.sort_by(|a, b| a.partial_cmp(b).unwrap());
+                got.sort_by(|a, b| a.partial_cmp(b).unwrap());
+                assert!(!want.is_empty());
+                assert_eq!(got, want, "stride {stride}, {part:?}");
+            }
+        }
     }
 }

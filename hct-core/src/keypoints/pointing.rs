@@ -12,8 +12,10 @@
 //! onto the static surfaces — the walls and floor of the room (an axis-aligned box seen from
 //! inside) and the outer faces of solid boxes (the table, the pedestal) — minimising
 //! `Σ ρ(d_i(ω) / σ_i) + |ω|² / σ_ω²` by Gauss–Newton with Huber weights `ρ` (threshold 1),
-//! numerical derivatives and a prior `σ_ω` on the correction (weighted as one pixel at the
-//! threshold: it only keeps an unobserved angle from wandering). Each pixel's scale is its
+//! the analytic Jacobian (a pixel's residual changes with `ω` as `J_r(ω)ᵀ (p × Rᵀ n)`, `n`
+//! the nearest static surface's normal, `J_r` the right Jacobian of SO(3)'s exponential) and
+//! a prior `σ_ω` on the correction (weighted as one pixel at the threshold: it only keeps an
+//! unobserved angle from wandering). Each pixel's scale is its
 //! depth noise, `σ_i = max(h, k Z_i²)` (`huber`, `depth_noise`): a stereo camera's error
 //! grows with the square of range, and unscaled the far walls' many noisy pixels decided the
 //! fit (0.4–0.5° left of a 1.6° error in the paper scenes). Pixels farther than
@@ -89,6 +91,81 @@ fn room_distance(room: &Option<(Point3<f64>, Point3<f64>)>, p: &Point3<f64>) -> 
         }
     }
     best
+}
+
+/// [`room_distance`] with its gradient in `p` (zero without a room): the nearest wall's
+/// normal, pointing from it towards `p`.
+fn room_distance_gradient(
+    room: &Option<(Point3<f64>, Point3<f64>)>,
+    p: &Point3<f64>,
+) -> (f64, Vector3<f64>) {
+    let mut best = (f64::INFINITY, Vector3::zeros());
+    if let Some((lo, hi)) = room {
+        for a in 0..3 {
+            for (d, outward) in [(p[a] - lo[a], 1.0), (hi[a] - p[a], -1.0)] {
+                if d.abs() < best.0 {
+                    let mut g = Vector3::zeros();
+                    g[a] = outward * d.signum();
+                    best = (d.abs(), g);
+                }
+            }
+        }
+    }
+    best
+}
+
+/// [`rotated_box_distance`] with its gradient in `p`, in the world frame.
+fn rotated_box_distance_gradient(
+    b: &BackgroundBox,
+    s: f64,
+    c: f64,
+    p: &Point3<f64>,
+) -> (f64, Vector3<f64>) {
+    let d = p - b.center;
+    let q = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z);
+    let e = Vector3::new(
+        q.x.abs() - b.half.x,
+        q.y.abs() - b.half.y,
+        q.z.abs() - b.half.z,
+    );
+    let clipped = e.map(|x| x.max(0.0));
+    let outside = clipped.norm();
+    // The signed distance's gradient in the box's frame: away from the nearest point
+    // outside, through the nearest face inside.
+    let local = if outside > 0.0 {
+        Vector3::new(
+            clipped.x * q.x.signum(),
+            clipped.y * q.y.signum(),
+            clipped.z * q.z.signum(),
+        ) / outside
+    } else {
+        let a = e.imax();
+        let mut g = Vector3::zeros();
+        g[a] = q[a].signum();
+        g
+    };
+    let signed = outside + e.x.max(e.y).max(e.z).min(0.0);
+    let local = local * signed.signum();
+    (
+        signed.abs(),
+        Vector3::new(
+            c * local.x - s * local.y,
+            s * local.x + c * local.y,
+            local.z,
+        ),
+    )
+}
+
+/// The right Jacobian of SO(3)'s exponential at `w`: `exp(w + δ) ≈ exp(w) exp(J_r(w) δ)`.
+fn right_jacobian(w: &Vector3<f64>) -> Matrix3<f64> {
+    let theta = w.norm();
+    let k = w.cross_matrix();
+    if theta < 1e-6 {
+        return Matrix3::identity() - 0.5 * k;
+    }
+    let t2 = theta * theta;
+    Matrix3::identity() - (1.0 - theta.cos()) / t2 * k
+        + (theta - theta.sin()) / (t2 * theta) * k * k
 }
 
 /// The camera-frame points of `depth`'s valid pixels on a grid of `stride`, from `camera`.
@@ -314,6 +391,17 @@ fn fit_from(
         }
         best
     };
+    // The distance and its world gradient: the nearest surface's.
+    let distance_gradient = |p: &Point3<f64>| {
+        let mut best = room_distance_gradient(&scene.room, p);
+        for (b, sin, cos) in &boxes {
+            let d = rotated_box_distance_gradient(b, *sin, *cos, p);
+            if d.0 < best.0 {
+                best = d;
+            }
+        }
+        best
+    };
     let pose = *reported.pose();
     // Camera frame to world at correction `w`, as a matrix and a translation.
     let frame = |w: &Vector3<f64>| {
@@ -342,28 +430,22 @@ fn fit_from(
             first,
         ));
     }
-    let h = 1e-5;
     let prior = 1.0 / (settings.prior * settings.prior);
     let mut w = start;
     let mut info = Matrix3::zeros();
     for _ in 0..settings.iterations {
         let mut jtj = Matrix3::zeros();
         let mut jtr = Vector3::zeros();
-        let at = frame(&w);
-        let moved: [(Matrix3<f64>, Vector3<f64>); 3] = std::array::from_fn(|a| {
-            let mut wa = w;
-            wa[a] += h;
-            frame(&wa)
-        });
+        let (rot, shift) = frame(&w);
+        let jr_t = right_jacobian(&w).transpose();
         // In scaled residuals r/σ, the Huber threshold at 1σ; `info` in metres (the
         // conditioning test's units), the normal equations scaled.
         let mut metric = Matrix3::zeros();
         for (p, sc) in &pts {
-            let r = residual(&at, p);
-            let mut g = Vector3::zeros();
-            for a in 0..3 {
-                g[a] = (residual(&moved[a], p) - r) / h;
-            }
+            // x(w) = R₀ exp(w) p + t: dx/dw = −R [p]× J_r(w), so the residual's gradient
+            // is J_r(w)ᵀ (p × Rᵀ n) with n the nearest surface's normal at x.
+            let (r, n) = distance_gradient(&Point3::from(rot * p.coords + shift));
+            let g = jr_t * p.coords.cross(&(rot.transpose() * n));
             metric += g * g.transpose();
             let (r, g) = (r / sc, g / *sc);
             let weight = if r.abs() <= 1.0 { 1.0 } else { 1.0 / r.abs() };
@@ -612,6 +694,141 @@ mod tests {
         )
         .unwrap();
         rotated(&c, &w).unwrap()
+    }
+
+    /// A distance of the static scene at a point.
+    type Field = fn(&StaticScene, &Point3<f64>) -> f64;
+
+    #[test]
+    fn the_analytic_gradients_match_finite_differences() {
+        // The room and the yawed table, at points around and inside both: the gradient
+        // the fit uses against central differences, away from the distance's kinks (where
+        // two surfaces are equally near, the difference quotients of two steps disagree).
+        let scene = scene();
+        let b = scene.boxes[0];
+        let (s, c) = b.yaw.sin_cos();
+        let mut rng = crate::rng::SplitMix64::new(7);
+        let mut checked = 0;
+        let mut inside_box = 0;
+        for i in 0..2000 {
+            let p = if i % 4 == 0 {
+                // Inside the table (its local frame, turned by the yaw).
+                let l = Vector3::new(
+                    b.half.x * (2.0 * rng.uniform() - 1.0),
+                    b.half.y * (2.0 * rng.uniform() - 1.0),
+                    b.half.z * (2.0 * rng.uniform() - 1.0),
+                );
+                b.center + Vector3::new(c * l.x - s * l.y, s * l.x + c * l.y, l.z)
+            } else {
+                Point3::new(
+                    -2.2 + 5.4 * rng.uniform(),
+                    -2.7 + 5.4 * rng.uniform(),
+                    -0.2 + 3.4 * rng.uniform(),
+                )
+            };
+            let fields: [(f64, Vector3<f64>, Field); 2] = [
+                {
+                    let (d, g) = room_distance_gradient(&scene.room, &p);
+                    (d, g, |sc, q| room_distance(&sc.room, q))
+                },
+                {
+                    let (d, g) = rotated_box_distance_gradient(&b, s, c, &p);
+                    (d, g, |sc, q| box_surface_distance(&sc.boxes[0], q))
+                },
+            ];
+            for (d, g, f) in fields {
+                assert!((d - f(&scene, &p)).abs() < 1e-12);
+                let fd = |h: f64| {
+                    Vector3::from_fn(|a, _| {
+                        let mut e = Vector3::zeros();
+                        e[a] = h;
+                        (f(&scene, &(p + e)) - f(&scene, &(p - e))) / (2.0 * h)
+                    })
+                };
+                let (g1, g2) = (fd(1e-6), fd(1e-4));
+                if (g1 - g2).norm() > 1e-6 {
+                    continue; // a kink within 0.1 mm
+                }
+                assert!((g - g1).norm() < 1e-5, "{p}: {g} vs {g1}");
+                checked += 1;
+                inside_box += usize::from(i % 4 == 0);
+            }
+        }
+        assert!(checked > 3000, "{checked}");
+        assert!(inside_box > 700, "{inside_box}");
+    }
+
+    #[test]
+    fn the_residual_gradient_matches_finite_differences_in_the_correction() {
+        // `d(R₀ exp(ω) p + t)` against `ω`, at corrections away from 0, for pixels of a
+        // camera looking at the room and the table: `J_r(ω)ᵀ (p × Rᵀ n)` as the fit forms it.
+        let scene = scene();
+        let cam = camera(Vector3::zeros());
+        let pose = *cam.pose();
+        let field = |x: &Point3<f64>| {
+            let mut best = room_distance_gradient(&scene.room, x);
+            for b in &scene.boxes {
+                let (s, c) = b.yaw.sin_cos();
+                let d = rotated_box_distance_gradient(b, s, c, x);
+                if d.0 < best.0 {
+                    best = d;
+                }
+            }
+            best
+        };
+        let frame = |w: &Vector3<f64>| {
+            (pose.rotation * UnitQuaternion::from_scaled_axis(*w)).to_rotation_matrix()
+        };
+        let at = |w: &Vector3<f64>, p: &Point3<f64>| {
+            field(&Point3::from(frame(w) * p.coords + pose.translation.vector))
+        };
+        let mut rng = crate::rng::SplitMix64::new(5);
+        let mut checked = 0;
+        for _ in 0..400 {
+            let w = Vector3::from_fn(|_, _| 0.08 * (rng.uniform() - 0.5));
+            let p = Point3::new(
+                2.0 * (rng.uniform() - 0.5),
+                1.5 * (rng.uniform() - 0.5),
+                1.0 + 4.0 * rng.uniform(),
+            );
+            let (_, n) = at(&w, &p);
+            let g = right_jacobian(&w).transpose() * p.coords.cross(&(frame(&w).transpose() * n));
+            let fd = |h: f64| {
+                Vector3::from_fn(|a, _| {
+                    let mut e = Vector3::zeros();
+                    e[a] = h;
+                    (at(&(w + e), &p).0 - at(&(w - e), &p).0) / (2.0 * h)
+                })
+            };
+            let (g1, g2) = (fd(1e-7), fd(1e-5));
+            if (g1 - g2).norm() > 1e-5 * (1.0 + g1.norm()) {
+                continue; // a kink nearby
+            }
+            assert!(
+                (g - g1).norm() < 1e-5 * (1.0 + g1.norm()),
+                "{w} {p}: {g} vs {g1}"
+            );
+            checked += 1;
+        }
+        assert!(checked > 300, "{checked}");
+    }
+
+    #[test]
+    fn the_right_jacobian_linearises_the_exponential() {
+        let mut rng = crate::rng::SplitMix64::new(3);
+        for _ in 0..200 {
+            let w = Vector3::from_fn(|_, _| 0.2 * (rng.uniform() - 0.5));
+            let d = Vector3::from_fn(|_, _| 1e-4 * (rng.uniform() - 0.5));
+            let exact = UnitQuaternion::from_scaled_axis(w + d);
+            let linear = UnitQuaternion::from_scaled_axis(w)
+                * UnitQuaternion::from_scaled_axis(right_jacobian(&w) * d);
+            // Second order in |d| (1e-8); without J_r the error is |w||d|/2 (1e-5).
+            assert!(
+                exact.angle_to(&linear) < 1e-7,
+                "{}",
+                exact.angle_to(&linear)
+            );
+        }
     }
 
     #[test]

@@ -122,7 +122,7 @@ pub fn sense_body_with<S: DepthSampler>(
     settings: &BodySettings,
 ) -> Result<BodyFrame> {
     use crate::keyparts::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
-    use crate::keyparts::labels::{extract_clouds, KeypartClouds, LabelImage};
+    use crate::keyparts::labels::{extract_clouds_strided, KeypartClouds, LabelImage};
     use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
     settings.preprocess.validate()?;
     if views.len() != keypoints.cameras.len() {
@@ -168,11 +168,34 @@ pub fn sense_body_with<S: DepthSampler>(
         }
         let k = view.camera.intrinsics();
         let img = LabelImage::draw(k.width, k.height, &traps)?;
-        extract_clouds(view.camera, view.depth, &img, depth_range, raw)?;
+        extract_clouds_strided(
+            view.camera,
+            view.depth,
+            &img,
+            depth_range,
+            settings.preprocess.pixel_stride,
+            raw,
+        )?;
         labels.push(img);
     }
     let pre = &settings.preprocess;
-    let padded: Vec<_> = robot.iter().map(|c| c.padded(pre.robot_padding)).collect();
+    // The padded links with their bounding boxes: most points are far from every link
+    // and are let through by two comparisons per axis instead of a segment distance.
+    let padded: Vec<_> = robot
+        .iter()
+        .map(|c| {
+            let c = c.padded(pre.robot_padding);
+            // (A nanometre more: a point on the capsule's surface is never let through by
+            // rounding.)
+            let r = nalgebra::Vector3::repeat(c.radius + 1e-9);
+            (c.a.inf(&c.b) - r, c.a.sup(&c.b) + r, c)
+        })
+        .collect();
+    let in_link = |p: &Point3<f64>| {
+        padded
+            .iter()
+            .any(|(lo, hi, c)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]) && c.contains(p))
+    };
     let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
     let mut clouds = KeypartClouds::default();
     for part in Keypart::ALL {
@@ -180,7 +203,7 @@ pub fn sense_body_with<S: DepthSampler>(
         // `pass_through`, `remove_robot` and the background boxes in place, in one pass.
         pts.retain(|p| {
             pre.workspace.contains(p)
-                && !padded.iter().any(|c| c.contains(p))
+                && !in_link(p)
                 && !pre
                     .background
                     .iter()

@@ -30,6 +30,27 @@ fn trial_counts_every_decision_and_is_reproducible() {
     assert!(!m.tree_mm.is_empty() && !m.axis_deg.is_empty());
 }
 
+/// The same person, the same seeds: a second camera does not make recognition worse.
+#[test]
+fn a_second_camera_does_not_hurt_recognition() {
+    let scene = short(0);
+    for seed in [3, 7] {
+        let acc = |sys: &VisualSystem| {
+            run_trial(&scene, sys, seed, &Default::default(), &mut |_, _| {})
+                .unwrap()
+                .metrics
+                .accuracy()
+                .unwrap()
+        };
+        let (one, two) = (
+            acc(&VisualSystem::single_fixed()),
+            acc(&VisualSystem::multi_fixed(&scene)),
+        );
+        eprintln!("seed {seed}: single-fixed {one:.4}, multi-fixed {two:.4}");
+        assert!(two >= one, "seed {seed}: two cameras {two} below one {one}");
+    }
+}
+
 #[test]
 fn unknown_system_and_missing_camera_are_errors() {
     let scene = short(0);
@@ -61,6 +82,12 @@ fn report_has_the_tables_and_the_figure() {
     }
     let md = markdown(&summary, "hct --test");
     assert!(md.contains("Table 2") && md.contains("single-fixed") && md.contains("0.7982"));
+    // Each system's row of Table 2 carries this run's own accuracy (one trial: sd 0).
+    for t in &summary.trials {
+        let acc = t.metrics.accuracy().unwrap();
+        let row = format!("| {} | {acc:.4} ± 0.0000 |", t.system);
+        assert!(md.contains(&row), "no `{row}` in the report");
+    }
     let svg = accuracy_svg(&summary);
     assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
     assert_eq!(svg.matches("<rect").count(), 2 * 2 + 2); // 2 systems × (scene + total) + legend

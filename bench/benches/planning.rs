@@ -1,0 +1,130 @@
+//! The planning stack's inner loops (issue 18): a state check of the JAKA Zu7 in a cluttered
+//! cell (capsule broad phase, and with the exact mesh narrow phase, which only runs where
+//! capsules touch), a certified segment (conservative advancement) and a discrete one at
+//! 10 mrad, blocked by a ball and free, and both native smoothers on a five-waypoint path
+//! (unchecked, and checked in the cell). One thread. 2026-12-24, this machine: a state
+//! 0.58 µs; a free 0.87 rad segment 48 µs certified, 58 µs at 10 mrad; a blocked one about
+//! 1 µs either way; septic 20 µs, blended 74 µs (115 µs checked).
+//!
+//! Run: `cargo bench -p hct-bench --bench planning`.
+#![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion};
+use hct_core::robot::Robot;
+use hct_plan::{
+    BlendedSmoother, CertifiedMotion, CollisionWorld, DiscreteMotion, FnState, JointState,
+    KinematicLimits, MotionValidator, Obstacle, SepticSmoother, StateValidator, TrajectorySmoother,
+};
+use nalgebra::{Isometry3, Point3, Vector3};
+
+/// The JAKA beside a table top (below its base) with two boxes in reach, and with a ball
+/// across the benchmark's segment when `ball`.
+fn cell(ball: bool) -> CollisionWorld {
+    let mut w = CollisionWorld::new(Robot::jaka_zu7().unwrap(), 0.01).unwrap();
+    for o in [
+        Obstacle::Box {
+            pose: Isometry3::translation(0.6, 0.0, -0.15),
+            half: Vector3::new(0.4, 0.6, 0.05),
+        },
+        Obstacle::Box {
+            pose: Isometry3::translation(0.55, 0.3, 0.1),
+            half: Vector3::new(0.08, 0.08, 0.1),
+        },
+        Obstacle::Box {
+            pose: Isometry3::translation(-0.45, 0.3, 0.15),
+            half: Vector3::new(0.1, 0.05, 0.15),
+        },
+    ] {
+        w.add_obstacle(o).unwrap();
+    }
+    if ball {
+        w.add_obstacle(Obstacle::Sphere {
+            centre: Point3::new(0.35, 0.0, 0.45),
+            radius: 0.08,
+        })
+        .unwrap();
+    }
+    w
+}
+
+fn deg(v: [f64; 6]) -> Vec<f64> {
+    v.iter().map(|d| d.to_radians()).collect()
+}
+
+fn planning(c: &mut Criterion) {
+    let world = cell(true);
+    let robot = world.robot().clone();
+    let meshes = std::sync::Arc::new(hct_plan::mesh::MeshModel::new(&robot).unwrap());
+    let exact = meshes.exact(&world);
+    let a = deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
+    let b = deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+    assert!(
+        world.is_valid(&a) && world.is_valid(&b),
+        "{:?} {:?}",
+        world.contacts(&a),
+        world.contacts(&b)
+    );
+    c.bench_function("is_valid, JAKA, capsules", |bch| {
+        bch.iter(|| world.is_valid(black_box(&a)))
+    });
+    c.bench_function("is_valid, JAKA, exact meshes", |bch| {
+        bch.iter(|| exact.is_valid(black_box(&a)))
+    });
+    // The segment through the ball (the prefilter's bisection finds it) and past it.
+    let clear = cell(false);
+    for (name, w) in [("blocked", &world), ("free", &clear)] {
+        let certified = CertifiedMotion::new(w);
+        let discrete = DiscreteMotion {
+            state: w,
+            resolution: 0.01,
+        };
+        assert_eq!(certified.is_valid_motion(&a, &b), name == "free");
+        c.bench_function(
+            &format!("certified segment, JAKA, 0.87 rad, {name}"),
+            |bch| bch.iter(|| certified.is_valid_motion(black_box(&a), black_box(&b))),
+        );
+        c.bench_function(&format!("discrete segment, JAKA, 10 mrad, {name}"), |bch| {
+            bch.iter(|| discrete.is_valid_motion(black_box(&a), black_box(&b)))
+        });
+    }
+    let path = vec![
+        a.clone(),
+        deg([10.0, 50.0, -10.0, 60.0, 80.0, 20.0]),
+        deg([-5.0, 40.0, 10.0, 40.0, 95.0, -10.0]),
+        deg([-15.0, 25.0, 5.0, 35.0, 90.0, 5.0]),
+        b.clone(),
+    ];
+    let limits = KinematicLimits::uniform(6, 1.57, 6.0, 60.0);
+    let any = FnState(|_: &[f64]| true);
+    let start = JointState::at_rest(&a);
+    c.bench_function("septic retiming, 5 waypoints, 10 ms", |bch| {
+        bch.iter(|| {
+            SepticSmoother
+                .retime(black_box(&path), &start, &limits, 0.01, &any)
+                .unwrap()
+        })
+    });
+    let mut blended = BlendedSmoother::default();
+    c.bench_function("blended retiming, 5 waypoints, 10 ms", |bch| {
+        bch.iter(|| {
+            blended
+                .retime(black_box(&path), &start, &limits, 0.01, &any)
+                .unwrap()
+        })
+    });
+    c.bench_function(
+        "blended retiming, 5 waypoints, 10 ms, checked in the cell",
+        |bch| {
+            bch.iter(|| {
+                blended
+                    .retime(black_box(&path), &start, &limits, 0.01, &world)
+                    .unwrap()
+            })
+        },
+    );
+}
+
+criterion_group!(benches, planning);
+criterion_main!(benches);

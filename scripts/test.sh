@@ -18,6 +18,14 @@ if [ ! -f /usr/include/ompl-1.5/ompl/base/Planner.h ]; then
     exit 1
 fi
 
+# OctoMap (the occupancy map's reference, `bench/octomap/compare.sh`) from Debian's
+# liboctomap-dev; `.ci/run` installs it.
+if [ ! -f /usr/include/octomap/octomap.h ]; then
+    echo "error: OctoMap headers not found: install Debian's liboctomap-dev" \
+         "(sudo apt-get install -y liboctomap-dev); the occupancy map is checked against it" >&2
+    exit 1
+fi
+
 # The ONNX keypoint networks (hct-onnx): ONNX Runtime, BlazePose converted to ONNX, the
 # HRNet-shaped model and the test photograph, fetched and checked once, cached in target/models.
 if [ ! -f target/models/pose_landmark_full.onnx ] || [ ! -f target/models/hrnet_w32_shaped.onnx ] \
@@ -61,6 +69,21 @@ cargo run --release --locked -q -p hct-bench --example mbm -- --robot panda --pe
 cargo run --release --locked -q -p hct-ffi --features ompl,ruckig --example ompl_planners -- RRTConnect BITstar >/dev/null
 cargo run --release --locked -q -p hct-onnx --example detect >/dev/null
 cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null
+
+echo "== occupancy map against OctoMap (the same frame, 2 cm: the occupied key sets)"
+octo=$(bash bench/octomap/compare.sh)
+echo "$octo"
+python3 - "$octo" <<'PY'
+import json, sys
+# The comparison line: occupied cells of each map and how many only one of them has.
+line = next(l for l in sys.argv[1].splitlines() if l.startswith('{"occupied_hct"'))
+c = json.loads(line)
+differ = c["only_hct"] + c["only_octomap"]
+# (Measured 2026-12-24: 1 cell of 131 679, OctoMap's alone.)
+if c["shared"] == 0 or differ > 1e-4 * c["occupied_octomap"]:
+    sys.exit(f"error: the occupied cells differ from OctoMap's: {c}")
+print(f"OctoMap agreement: {c['shared']} cells shared, {differ} differ")
+PY
 
 echo "all checks passed"
 echo "tests: ${passed} passed, ${failed} failed"

@@ -738,9 +738,10 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         // The path ahead against where the person can get before the arm could stop.
         let t0 = Instant::now();
         // Blocked within the arm's braking reach (what it can still cover before the next
-        // check could brake it): brake now. Blocked farther ahead: go on (the check repeats every cycle, the monitor keeps
-        // the speed safe), so a blockage that clears, or a jittery estimate, costs nothing
-        // — unless the arm stands still already (the monitor holds it), when it replans.
+        // check could brake it): brake now. Blocked farther ahead: go on (the check repeats
+        // every cycle, the monitor keeps the speed safe), so a blockage that clears, or a
+        // jittery estimate, costs nothing — unless the arm stands still already (the
+        // monitor holds it), when it replans.
         let mut blocked = match &self.exec {
             Some(e) if !e.finished() => self.path_blocked(e, person)?.is_some_and(|t| {
                 t <= self.braking_reach(e, duration) + self.settings.check_stride || e.stopped()

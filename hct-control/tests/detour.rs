@@ -5,6 +5,8 @@
 //! after the arm has waited about as long as the detour costs.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
+mod common;
+
 use hct_control::{
     world_at_rest, ControlStatus, Controller, ControllerSettings, PersonEstimate, PersonPart,
     SsmMonitor,
@@ -87,15 +89,7 @@ fn trial(seed: u64, present: usize, cycles: usize) -> Outcome {
                 let d = forearm.part_clearance(0, &c.links_at(&s.position).unwrap(), 0.0);
                 assert!(d > 0.0, "seed {seed}: into the padded forearm ({d})");
             }
-            for j in 0..6 {
-                assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
-                assert!(s.acceleration[j].abs() <= limits.acceleration[j] * 1.02);
-                let jerk = (s.acceleration[j] - prev.acceleration[j]) / dt;
-                assert!(
-                    jerk.abs() <= limits.jerk[j] * 1.05,
-                    "seed {seed}: jerk {jerk}"
-                );
-            }
+            common::assert_within_limits(&limits, &prev, s, dt, &format!("seed {seed}"));
             prev = s.clone();
         }
         if first_move.is_none()

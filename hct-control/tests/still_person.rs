@@ -5,6 +5,8 @@
 //! closer than it started); every commanded sample is within the joint limits.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
+mod common;
+
 use hct_control::{
     world_at_rest, Controller, ControllerSettings, PersonEstimate, PersonPart, SsmMonitor,
 };
@@ -106,15 +108,7 @@ fn still_person_trials<S: TrajectorySmoother>(smoother: impl Fn() -> S) {
                     "trial {trial}: the arm came within {d} of the padded estimate, S_p's \
                      still-person part is {band}, it started {start} away"
                 );
-                for j in 0..6 {
-                    assert!(s.velocity[j].abs() <= limits.velocity[j] * 1.001);
-                    assert!(s.acceleration[j].abs() <= limits.acceleration[j] * 1.02);
-                    let jerk = (s.acceleration[j] - prev.acceleration[j]) / dt;
-                    assert!(
-                        jerk.abs() <= limits.jerk[j] * 1.05,
-                        "trial {trial}: jerk {jerk}"
-                    );
-                }
+                common::assert_within_limits(&limits, &prev, s, dt, &format!("trial {trial}"));
                 prev = s.clone();
             }
             // At the cycle's end, S_h at the speed the arm moves at.

@@ -121,13 +121,7 @@ fn rotated_box_distance_gradient(
     c: f64,
     p: &Point3<f64>,
 ) -> (f64, Vector3<f64>) {
-    let d = p - b.center;
-    let q = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z);
-    let e = Vector3::new(
-        q.x.abs() - b.half.x,
-        q.y.abs() - b.half.y,
-        q.z.abs() - b.half.z,
-    );
+    let (q, e) = box_frame(b, s, c, p);
     let clipped = e.map(|x| x.max(0.0));
     let outside = clipped.norm();
     // The signed distance's gradient in the box's frame: away from the nearest point
@@ -192,8 +186,9 @@ fn box_surface_distance(b: &BackgroundBox, p: &Point3<f64>) -> f64 {
     rotated_box_distance(b, s, c, p)
 }
 
-/// [`box_surface_distance`] with the yaw's sine `s` and cosine `c` given.
-fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f64 {
+/// `p` in the frame of box `b` (yaw sine `s`, cosine `c`), and by how much each of its
+/// coordinates exceeds the box's half extent (negative inside).
+fn box_frame(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> (Vector3<f64>, Vector3<f64>) {
     let d = p - b.center;
     let q = Vector3::new(c * d.x + s * d.y, -s * d.x + c * d.y, d.z);
     let e = Vector3::new(
@@ -201,6 +196,12 @@ fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f
         q.y.abs() - b.half.y,
         q.z.abs() - b.half.z,
     );
+    (q, e)
+}
+
+/// [`box_surface_distance`] with the yaw's sine `s` and cosine `c` given.
+fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f64 {
+    let (_, e) = box_frame(b, s, c, p);
     let outside = Vector3::new(e.x.max(0.0), e.y.max(0.0), e.z.max(0.0)).norm();
     let inside = e.x.max(e.y).max(e.z).min(0.0);
     (outside + inside).abs()

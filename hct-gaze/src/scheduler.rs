@@ -276,8 +276,6 @@ struct Node {
     information: f64,
     to_go: f64,
     plan: Vec<Vec<(f64, f64)>>,
-    /// Every camera has held its first candidate (where it is) at every step so far.
-    holding: bool,
 }
 
 impl RecedingHorizon {
@@ -468,7 +466,6 @@ impl GazeScheduler for RecedingHorizon {
             information: 0.0,
             to_go: 0.0,
             plan: Vec::new(),
-            holding: true,
         }];
         // (Saturating: a code never exceeds the product of the counts, and past
         // `max_joint_combinations` only single digits are changed, so many cameras cannot
@@ -648,44 +645,19 @@ impl GazeScheduler for RecedingHorizon {
                             }
                         }
                     }
-                    // The ascent's combination and every one-camera change of it, and
-                    // (a holding node's) holding still, which stays a choice (see the
-                    // truncation below); each once.
-                    let mut codes = vec![code];
-                    if node.holding {
-                        codes.push(0);
-                    }
+                    push(code, &mut children);
                     for c in 0..n {
                         let digit = code / place[c] % candidates[c].len();
                         let base = code - digit * place[c];
-                        codes.extend(
-                            (0..candidates[c].len())
-                                .filter(|&k| k != digit)
-                                .map(|k| base + k * place[c]),
-                        );
-                    }
-                    codes.sort_unstable();
-                    codes.dedup();
-                    for combo in codes {
-                        push(combo, &mut children);
+                        for k in (0..candidates[c].len()).filter(|&k| k != digit) {
+                            push(base + k * place[c], &mut children);
+                        }
                     }
                 }
                 moved.push(per_cam);
             }
             children.sort_by(|a, b| (b.0 + b.1).total_cmp(&(a.0 + a.1)));
-            // The sequence that holds every camera still survives the beam: the value to
-            // go is a heuristic, so a turn it credits may score less by the horizon's end
-            // than holding, and the decision is never worth less than holding (property
-            // test `the_active_decision_is_worth_at_least_holding_still`).
-            // (One node beyond the beam's width at most, kept in rank order.)
-            let holds = |c: &(f64, f64, usize, usize, u16, f64)| beam[c.2].holding && c.3 == 0;
-            let kept = children.iter().position(holds).filter(|&k| k >= s.beam);
-            if let Some(k) = kept {
-                children.swap(s.beam, k);
-                children.truncate(s.beam + 1);
-            } else {
-                children.truncate(s.beam);
-            }
+            children.truncate(s.beam);
             beam = children
                 .into_iter()
                 .map(|(objective, ranked, b, combo, mask, information)| {
@@ -716,7 +688,6 @@ impl GazeScheduler for RecedingHorizon {
                         information,
                         to_go: ranked - information,
                         plan,
-                        holding: node.holding && combo == 0,
                     }
                 })
                 .collect();

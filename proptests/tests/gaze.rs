@@ -154,47 +154,6 @@ proptest! {
     }
 }
 
-proptest! {
-    #![proptest_config(ProptestConfig { cases: 48, ..ProptestConfig::default() })]
-
-    /// Issue 16: from the same start, the active cameras' decision is worth at least what
-    /// holding them still is (the ranked sum of objective, information and value to go;
-    /// the same mounts made fixed have holding as their only candidate), whatever the
-    /// beam keeps.
-    #[test]
-    fn the_active_decision_is_worth_at_least_holding_still(
-        x in 0.9f64..2.2, pans in prop::array::uniform2(-2.5f64..2.5), tilts in prop::array::uniform2(-1.0f64..1.3),
-        unseen in prop::collection::vec(0usize..10, 0..6), age in 0.0f64..1.0, cycle in 0usize..5,
-        info in prop::bool::ANY, ascent in prop::bool::ANY,
-    ) {
-        let unseen: Vec<Keypart> = unseen.into_iter().map(|i| Keypart::ALL[i]).collect();
-        let mut sc = Scenario::new(x, &unseen, age).unwrap();
-        for c in 0..2 {
-            let (p, t) = sc.mounts[c].limits().clamp(pans[c], tilts[c]);
-            sc.states[c] = PanTiltState { pan: p, tilt: t, ..Default::default() };
-        }
-        let fixed: Vec<_> = sc.mounts.iter().map(|m| m.clone().with_fixed(true)).collect();
-        let settings = HorizonSettings {
-            information_weight: if info { HorizonSettings::default().information_weight } else { 0.0 },
-            // Few enough combinations allowed that the search goes by coordinate ascent.
-            max_joint_combinations: if ascent { 4 } else { HorizonSettings::default().max_joint_combinations },
-            ..Default::default()
-        };
-        let forecast = arm(&sc);
-        let dt = 0.1;
-        let total = |mounts: &[hct_core::mount::PanTiltMount]| {
-            let input = GazeInput {
-                time: cycle as f64 * dt, dt, mounts, states: &sc.states,
-                intrinsics: &sc.intrinsics, belief: &sc.belief, arm: &forecast,
-            };
-            let d = RecedingHorizon::new(settings).unwrap().decide(&input).unwrap();
-            d.objective + d.information + d.value_to_go
-        };
-        let (active, still) = (total(&sc.mounts), total(&fixed));
-        prop_assert!(active >= still - 1e-9, "active {active} < holding {still}");
-    }
-}
-
 #[test]
 fn mismatched_inputs_and_bad_settings_are_errors() {
     let sc = Scenario::new(1.3, &[], 0.0).unwrap();

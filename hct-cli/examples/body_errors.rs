@@ -72,6 +72,7 @@ fn main() {
     }
     options.surface_lift = flag("--paper-lift").is_none();
     options.person_model = flag("--fixed-model").is_none();
+    options.triangulate = flag("--no-triangulate").is_none();
     options.refine = flag("--no-refine").is_none();
     options.refine_fixed = flag("--no-refine-fixed").is_none();
 
@@ -121,6 +122,12 @@ fn main() {
     }
     if let Some(n) = value("--chain-rounds") {
         perception.settings.tree.chain_rounds = n.parse().unwrap();
+    }
+    if let Some(c) = value("--pixel-ray-confidence") {
+        perception.settings.pixel_ray_confidence = Some(c.parse().unwrap());
+    }
+    if flag("--no-torso-band").is_some() {
+        perception.settings.tree.torso_band = None;
     }
     if flag("--true-model").is_some() {
         perception.model = cell.motion().model().clone();

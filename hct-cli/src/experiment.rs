@@ -55,6 +55,10 @@ pub struct TrialOptions {
     /// confidence ([`KeypointEstimator::with_min_lift_confidence`]); 0 is Eq. 7 as written
     /// (`hct --paper-lift` sets it so).
     pub min_lift_confidence: f64,
+    /// Correct lifts onto an occluder by triangulating the cameras' rays
+    /// ([`KeypointEstimator::with_triangulation`]); `false` is Eq. 7 as written
+    /// (`hct --paper-lift` sets it so).
+    pub triangulate: bool,
     /// Estimate the person's body model from the fused keypoints
     /// ([`BodyShapeEstimator`]); `false` fits everyone with the 1.75 m default, as the paper
     /// does (`hct --fixed-model`).
@@ -97,6 +101,7 @@ impl Default for TrialOptions {
             prior_below_confidence: Some(0.1),
             surface_lift: true,
             min_lift_confidence: 0.1,
+            triangulate: true,
             person_model: true,
             refine: true,
             background: true,
@@ -459,6 +464,9 @@ impl Perception {
             .with_min_lift_confidence(options.min_lift_confidence)?;
         if options.surface_lift {
             estimator = estimator.with_surface_depths(model.keypoint_surface_depths())?;
+        }
+        if options.triangulate {
+            estimator = estimator.with_triangulation(Some(Default::default()))?;
         }
         Ok(Perception {
             detector: HeatmapDetector {

@@ -14,7 +14,8 @@
 //! `--paper-masks` draws masks from Eq. 12 exactly as written (absent keypoints keep the
 //! detector's guess) instead of the previous estimate below confidence 0.1. `--paper-lift`
 //! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it,
-//! and lifts a present keypoint whatever this frame's confidence (not only from 0.1);
+//! and lifts a present keypoint whatever this frame's confidence (not only from 0.1), and
+//! does not triangulate lifts hidden behind an occluder;
 //! `--lift-floor C` sets that confidence floor (default 0.1; the later of it and
 //! `--paper-lift` wins); `--fixed-model` fits the 1.75 m default body instead of the
 //! person's estimated one; `--no-refine` keeps the hierarchical estimate without the joint
@@ -174,6 +175,7 @@ fn parse() -> Result<Args, String> {
             "--paper-lift" => {
                 a.options.surface_lift = false;
                 a.options.min_lift_confidence = 0.0;
+                a.options.triangulate = false;
             }
             "--lift-floor" => a.options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
             "--fixed-model" => a.options.person_model = false,

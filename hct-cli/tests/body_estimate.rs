@@ -60,6 +60,7 @@ fn the_paper_options_turn_the_extensions_off() {
         prior_below_confidence: None,
         surface_lift: false,
         min_lift_confidence: 0.0,
+        triangulate: false,
         person_model: false,
         refine: false,
         background: false,

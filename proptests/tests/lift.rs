@@ -151,3 +151,151 @@ fn a_present_keypoint_detected_below_the_floor_is_not_lifted() {
             .is_err());
     }
 }
+
+/// Two cameras `dist` from `x` at headings `a0` and `a0 + gap`, `h` up, looking at it.
+fn cameras_on(
+    x: &Point3<f64>,
+    dist: f64,
+    a0: f64,
+    gap: f64,
+    h: f64,
+) -> [hct_core::camera::Camera; 2] {
+    [a0, a0 + gap].map(|a| {
+        let eye = x + Vector3::new(a.cos(), a.sin(), h) * dist;
+        hct_core::camera::Camera::look_at(Default::default(), eye, *x, Vector3::z()).unwrap()
+    })
+}
+
+/// The fused keypoint 0 after six frames of `views`, with and without triangulation.
+fn fused_both(views: &[CameraView<'_>]) -> (Point3<f64>, Point3<f64>) {
+    use hct_core::pipeline::TriangulationSettings;
+    let mut plain = KeypointEstimator::paper(views.len()).unwrap();
+    let mut tri = KeypointEstimator::paper(views.len())
+        .unwrap()
+        .with_triangulation(Some(TriangulationSettings::default()))
+        .unwrap();
+    let (mut a, mut b) = (None, None);
+    for _ in 0..6 {
+        a = Some(plain.estimate(views).unwrap());
+        b = Some(tri.estimate(views).unwrap());
+    }
+    (
+        a.unwrap().fused[0].unwrap().position,
+        b.unwrap().fused[0].unwrap().position,
+    )
+}
+
+/// Each camera's exact detection of `x`, camera 1's `offset` pixels down.
+fn detections_of(
+    cams: &[hct_core::camera::Camera; 2],
+    x: &Point3<f64>,
+    offset: f64,
+) -> Vec<Detections2D> {
+    cams.iter()
+        .enumerate()
+        .map(|(i, c)| {
+            let down = if i == 1 { offset } else { 0.0 };
+            let px = c.project(x).unwrap() + nalgebra::Vector2::new(0.0, down);
+            Detections2D::new(
+                [Keypoint2D {
+                    pixel: px,
+                    confidence: 0.8,
+                }; Keypoint::COUNT],
+            )
+            .unwrap()
+        })
+        .collect()
+}
+
+proptest! {
+    /// The triangulation of occluded lifts (issue 14's extension of Eq. 7–10): a keypoint
+    /// hidden from one camera behind a surface `occ` in front of it, seen by another, is
+    /// fused at its true position, not on the occluder; both cameras seeing it leaves
+    /// Eq. 10's fusion untouched (a noise-free view is never overruled); and a detection
+    /// whose ray misses the other's, or a meeting point in the free space before a
+    /// camera's measured surface, corrects nothing.
+    #[test]
+    fn triangulation_moves_only_occluded_lifts(
+        (x, y, z) in (-1.0f64..1.0, -1.0f64..1.0, 0.5f64..1.8),
+        dist in 1.2f64..3.0,
+        a0 in -3.1f64..3.1,
+        gap in 0.6f64..2.6,
+        h in -0.3f64..0.6,
+        occ in 0.15f64..0.6,
+    ) {
+        let target = Point3::new(x, y, z);
+        let cams = cameras_on(&target, dist, a0, gap, h);
+        let depth_of = |c: &hct_core::camera::Camera| c.world_to_camera(&target).z;
+        let filled = |c: &hct_core::camera::Camera, d: f64| {
+            let k = c.intrinsics();
+            DepthImage::filled(k.width, k.height, d as f32).unwrap()
+        };
+        let det = detections_of(&cams, &target, 0.0);
+        let views = |imgs: &[DepthImage; 2], det: &[Detections2D]| -> (Point3<f64>, Point3<f64>) {
+            let v: Vec<CameraView<'_>> = (0..2)
+                .map(|i| CameraView { camera: &cams[i], depth: &imgs[i], detections: &det[i] })
+                .collect();
+            fused_both(&v)
+        };
+        // f32 depth images: the lift is exact to about 1e-7 of the range.
+        let tol = 1e-5;
+        // Occluded in camera 0, seen by camera 1.
+        let hidden = [filled(&cams[0], depth_of(&cams[0]) - occ), filled(&cams[1], depth_of(&cams[1]))];
+        let (plain, tri) = views(&hidden, &det);
+        prop_assert!((tri - target).norm() < tol, "fused {tri} vs {target}");
+        prop_assert!((plain - target).norm() > 0.25 * occ);
+        // Seen by both: untouched.
+        let seen = [filled(&cams[0], depth_of(&cams[0])), filled(&cams[1], depth_of(&cams[1]))];
+        let (plain, tri) = views(&seen, &det);
+        prop_assert!((tri - plain).norm() < 1e-12);
+        // Camera 1's detection 200 pixels low: its ray passes camera 0's more than twice
+        // the 4 cm the meeting allows at these ranges and angles.
+        let off = detections_of(&cams, &target, 200.0);
+        let (plain, tri) = views(&hidden, &off);
+        prop_assert!((tri - plain).norm() < 1e-12);
+        // Camera 1 sees a wall half a metre beyond the target: the target would be in the
+        // free space before it.
+        let through = [filled(&cams[0], depth_of(&cams[0]) - occ), filled(&cams[1], depth_of(&cams[1]) + 0.5)];
+        let (plain, tri) = views(&through, &det);
+        prop_assert!((tri - plain).norm() < 1e-12);
+    }
+}
+
+#[test]
+fn triangulation_settings_are_validated() {
+    use hct_core::pipeline::TriangulationSettings;
+    let ok = TriangulationSettings::default();
+    assert!(ok.validate().is_ok());
+    for bad in [
+        TriangulationSettings {
+            max_ray_distance: 0.0,
+            ..ok
+        },
+        TriangulationSettings {
+            free_space_margin: f64::NAN,
+            ..ok
+        },
+        TriangulationSettings {
+            occlusion_margin: -1.0,
+            ..ok
+        },
+        TriangulationSettings {
+            min_angle: 0.0,
+            ..ok
+        },
+        TriangulationSettings {
+            min_angle: 2.0,
+            ..ok
+        },
+        TriangulationSettings {
+            min_confidence: 1.5,
+            ..ok
+        },
+    ] {
+        assert!(bad.validate().is_err(), "{bad:?}");
+        assert!(KeypointEstimator::paper(2)
+            .unwrap()
+            .with_triangulation(Some(bad))
+            .is_err());
+    }
+}

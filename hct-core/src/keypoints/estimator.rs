@@ -94,6 +94,81 @@ pub struct KeypointEstimator<S = DiscMean, F = ConfidenceWeightedFusion> {
     surface_depths: [f64; Keypoint::COUNT],
     /// The least confidence of this frame's detection at which a present keypoint is lifted.
     min_lift_confidence: f64,
+    /// Occluded lifts corrected by triangulation (`None`: Eq. 7 as written).
+    triangulation: Option<TriangulationSettings>,
+}
+
+/// Extension (issue 14): settings of the correction of occluded lifts by triangulation
+/// ([`KeypointEstimator::with_triangulation`]).
+///
+/// A keypoint hidden behind the body in one camera is still detected where it projects
+/// (the network guesses it from the limb around it), but the depth under that pixel is the
+/// occluder's: Eq. 7 lifts it onto the occluder's surface, tens of centimetres in front of
+/// the joint (a wrist reaching forward, seen from behind, lands on the back). When two or
+/// more cameras detect the keypoint, their rays through the detected pixels meet at the
+/// joint whether or not it is hidden; where they meet consistently, a lift that lies well
+/// in front of the meeting point is the occluder's, and the meeting point replaces it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TriangulationSettings {
+    /// A ray farther than this from the rays' least-squares meeting point makes them
+    /// inconsistent (a swapped or misplaced detection): nothing is corrected, metres.
+    pub max_ray_distance: f64,
+    /// The least angle between the rays, radians: nearly parallel rays meet anywhere along
+    /// them.
+    pub min_angle: f64,
+    /// The meeting point may lie at most this far in front of the surface a camera sees at
+    /// the detected pixel (it would be in the free space that camera looks through, so the
+    /// detections are wrong): metres, for the depth noise.
+    pub free_space_margin: f64,
+    /// A lift this far or more in front of the meeting point, along the camera's depth, is
+    /// taken as the occluder's and replaced, metres.
+    pub occlusion_margin: f64,
+    /// The least detection confidence of a ray (also at least the estimator's lift gate).
+    pub min_confidence: f64,
+}
+
+impl Default for TriangulationSettings {
+    fn default() -> Self {
+        TriangulationSettings {
+            max_ray_distance: 0.04,
+            min_angle: 20f64.to_radians(),
+            free_space_margin: 0.06,
+            occlusion_margin: 0.08,
+            min_confidence: 0.1,
+        }
+    }
+}
+
+impl TriangulationSettings {
+    /// Errors unless every length is finite and positive, the angle in `(0, π/2]` and the
+    /// confidence in `[0, 1]`.
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("triangulation.max_ray_distance", self.max_ray_distance),
+            ("triangulation.free_space_margin", self.free_space_margin),
+            ("triangulation.occlusion_margin", self.occlusion_margin),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(HctError::InvalidSetting {
+                    name,
+                    reason: format!("must be finite and > 0, got {v}"),
+                });
+            }
+        }
+        if !(self.min_angle > 0.0 && self.min_angle <= std::f64::consts::FRAC_PI_2) {
+            return Err(HctError::InvalidSetting {
+                name: "triangulation.min_angle",
+                reason: format!("must be in (0, π/2], got {}", self.min_angle),
+            });
+        }
+        if !(0.0..=1.0).contains(&self.min_confidence) {
+            return Err(HctError::InvalidSetting {
+                name: "triangulation.min_confidence",
+                reason: format!("must be in [0, 1], got {}", self.min_confidence),
+            });
+        }
+        Ok(())
+    }
 }
 
 impl KeypointEstimator {
@@ -124,6 +199,7 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
             scratch: Vec::with_capacity(cameras),
             surface_depths: [0.0; Keypoint::COUNT],
             min_lift_confidence: 0.0,
+            triangulation: None,
         })
     }
 
@@ -169,6 +245,22 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
         }
         self.surface_depths = depths;
         Ok(self)
+    }
+
+    /// Extension (issue 14): correct occluded lifts by triangulating the cameras' rays
+    /// ([`TriangulationSettings`]); `None` (the default) is Eq. 7 as written. Errors on
+    /// settings that do not validate.
+    pub fn with_triangulation(mut self, settings: Option<TriangulationSettings>) -> Result<Self> {
+        if let Some(s) = &settings {
+            s.validate()?;
+        }
+        self.triangulation = settings;
+        Ok(self)
+    }
+
+    /// The triangulation settings (see [`KeypointEstimator::with_triangulation`]).
+    pub fn triangulation(&self) -> Option<&TriangulationSettings> {
+        self.triangulation.as_ref()
     }
 
     /// The depths behind the surface at which keypoints are lifted (see
@@ -273,6 +365,12 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
             }
             cameras.push(ck);
         }
+        if let Some(tri) = &self.triangulation {
+            let gate = tri.min_confidence.max(self.min_lift_confidence);
+            for kp in Keypoint::ALL {
+                correct_occluded_lift(kp, views, &mut cameras, tri, gate)?;
+            }
+        }
 
         let mut fused = [None; Keypoint::COUNT];
         for kp in Keypoint::ALL {
@@ -290,6 +388,93 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
         }
         Ok(KeypointFrame { cameras, fused })
     }
+}
+
+/// [`TriangulationSettings`]' correction of one keypoint's lifts, in place: the rays of the
+/// cameras that hold it present and detect it inside the image with at least `gate`
+/// confidence are met by least squares (weighted by confidence); where at least two meet
+/// at a wide enough angle, within `max_ray_distance` of each, in front of every camera and
+/// not in the free space before any camera's measured surface, each lift at least
+/// `occlusion_margin` nearer its camera than the meeting point is replaced by it.
+/// Returns how many lifts were replaced.
+pub fn correct_occluded_lift(
+    kp: Keypoint,
+    views: &[CameraView<'_>],
+    cameras: &mut [CameraKeypoints],
+    settings: &TriangulationSettings,
+    gate: f64,
+) -> Result<usize> {
+    use nalgebra::{Matrix3, Vector3};
+    let k = kp.index();
+    let mut rays: Vec<(usize, Point3<f64>, Vector3<f64>, f64)> = Vec::new();
+    for (i, view) in views.iter().enumerate() {
+        let det = view.detections.get(kp);
+        if !(det.confidence >= gate
+            && det.confidence > 0.0
+            && view.camera.intrinsics().contains(&det.pixel))
+        {
+            continue;
+        }
+        let origin = view.camera.center();
+        let far = view.camera.back_project_world(&det.pixel, 1.0)?;
+        let Some(dir) = (far - origin).try_normalize(1e-12) else {
+            continue;
+        };
+        rays.push((i, origin, dir, det.confidence));
+    }
+    if rays.len() < 2 {
+        return Ok(0);
+    }
+    let (mut a, mut b, mut wsum) = (Matrix3::zeros(), Vector3::zeros(), 0.0);
+    for (_, o, d, w) in &rays {
+        let p = Matrix3::identity() - d * d.transpose();
+        a += *w * p;
+        b += *w * (p * o.coords);
+        wsum += w;
+    }
+    // Two unit rays at an angle θ give `a / Σw` a least eigenvalue of at least
+    // (1 − cos θ)/2 … for equal weights; below that of `min_angle` the meeting point is
+    // ill-defined along the rays.
+    let spread = (1.0 - settings.min_angle.cos()) * 0.5;
+    let least = nalgebra::SymmetricEigen::new(a / wsum)
+        .eigenvalues
+        .iter()
+        .fold(f64::INFINITY, |m, &e| m.min(e));
+    // (NaN from degenerate rays fails too.)
+    if least.is_nan() || least < spread {
+        return Ok(0);
+    }
+    let Some(x) = a.lu().solve(&b).map(Point3::from) else {
+        return Ok(0);
+    };
+    for (i, o, d, _) in &rays {
+        let v = x - o;
+        let along = v.dot(d);
+        if !(along > 0.0 && (v - d * along).norm() <= settings.max_ray_distance) {
+            return Ok(0);
+        }
+        if let Some(depth) = cameras[*i].depth[k] {
+            if views[*i].camera.world_to_camera(&x).z < depth - settings.free_space_margin {
+                return Ok(0);
+            }
+        }
+    }
+    let mut replaced = 0;
+    for (i, ..) in &rays {
+        let xc = views[*i].camera.world_to_camera(&x);
+        match cameras[*i].lifted[k].as_mut() {
+            Some(lift) if xc.z - lift.z >= settings.occlusion_margin => {
+                *lift = xc;
+                replaced += 1;
+            }
+            Some(_) => {}
+            None => {
+                cameras[*i].lifted[k] = Some(xc);
+                replaced += 1;
+            }
+        }
+    }
+    Ok(replaced)
 }
 
 /// Eq. 11's `c_(j)`: the largest confidence among the keypart's keypoints.

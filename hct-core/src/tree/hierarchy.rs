@@ -268,6 +268,60 @@ pub struct TreeSettings {
     /// and the fit's accuracy stops improving long before the 1–3 thousand points a keypart
     /// has at 1 cm.
     pub max_points: usize,
+    /// Extension (issue 14): an arm's cloud loses its points inside the registered torso's
+    /// cylinder or within this many metres outside it, a forearm's also those on its upper
+    /// arm as registered this frame, before they are registered ([`without_torso_points`],
+    /// [`without_parent_points`]); `None` keeps them (the paper). Default 0.02.
+    #[serde(default = "default_torso_band")]
+    pub torso_band: Option<f64>,
+}
+
+fn default_torso_band() -> Option<f64> {
+    Some(0.02)
+}
+
+/// Extension (issue 14): `clouds` without the arms' points inside `torso` or within `band`
+/// metres of its surface. An arm's image mask covers whatever the camera sees where the arm
+/// projects: a forearm reaching forward seen from behind, or lying across the chest seen
+/// from the side, projects onto the torso, and its cloud is then torso surface, to which
+/// the registration folds the arm. The arm's own surface lies at least its diameter
+/// outside the torso's wherever it passes in front of it, so the points on the torso are
+/// the torso's. The other keyparts' clouds are kept as they are.
+pub fn without_torso_points(
+    clouds: &KeypartClouds,
+    torso: &crate::body::CylinderPose,
+    band: f64,
+) -> KeypartClouds {
+    let mut out = clouds.clone();
+    for part in [
+        Keypart::LeftUpperArm,
+        Keypart::LeftLowerArm,
+        Keypart::RightUpperArm,
+        Keypart::RightLowerArm,
+    ] {
+        out.clouds[part.index()].retain(|p| torso.signed_distance(p) > band);
+    }
+    out
+}
+
+/// Extension (issue 14): [`without_torso_points`] against `pose`'s torso, and each forearm
+/// without its points inside its upper arm's cylinder or within `band` of it — the
+/// forearm's mask ends at the elbow's pixel, and a forearm pointing away from the camera
+/// is foreshortened behind its own upper arm, whose points it would otherwise take.
+pub fn without_parent_points(
+    clouds: &KeypartClouds,
+    pose: &crate::body::BodyPose,
+    band: f64,
+) -> KeypartClouds {
+    let mut out = without_torso_points(clouds, pose.cylinder(Keypart::Torso), band);
+    for (forearm, upper) in [
+        (Keypart::LeftLowerArm, Keypart::LeftUpperArm),
+        (Keypart::RightLowerArm, Keypart::RightUpperArm),
+    ] {
+        let c = pose.cylinder(upper);
+        out.clouds[forearm.index()].retain(|p| c.signed_distance(p) > band);
+    }
+    out
 }
 
 impl Default for TreeSettings {
@@ -279,6 +333,7 @@ impl Default for TreeSettings {
             robust_scale: 0.01,
             chain_rounds: 2,
             max_points: 400,
+            torso_band: default_torso_band(),
         }
     }
 }
@@ -586,6 +641,10 @@ pub fn predict_state(
         frames[part.index()] = child_frame(model, part, &parent, angles);
     }
     Ok(state)
+}
+
+fn is_forearm(part: Keypart) -> bool {
+    matches!(part, Keypart::LeftLowerArm | Keypart::RightLowerArm)
 }
 
 fn is_upper_leg(part: Keypart) -> bool {
@@ -1096,6 +1155,12 @@ pub fn estimate_tree(
     model.validate()?;
     settings.icp.validate()?;
     settings.limits.validate()?;
+    if let Some(b) = settings.torso_band.filter(|b| !b.is_finite()) {
+        return Err(HctError::InvalidSetting {
+            name: "torso_band",
+            reason: format!("must be finite, got {b}"),
+        });
+    }
     previous.validate()?;
     let nodes = supplement(observed);
     if nodes[0] == NodeStatus::Absent {
@@ -1180,6 +1245,15 @@ pub fn estimate_tree(
     state.torso_position = torso.translation.vector;
     let (rx, ry, rz) = torso.rotation.euler_angles();
     state.torso_rotation = Vector3::new(rx, ry, rz);
+    let pruned;
+    let clouds = match settings.torso_band {
+        Some(band) => {
+            let torso = *model.forward_kinematics(&state)?.cylinder(Keypart::Torso);
+            pruned = without_torso_points(clouds, &torso, band);
+            &pruned
+        }
+        None => clouds,
+    };
 
     // Children in tree order; each parent's frame comes from the state so far. `frame`
     // holds this frame's limits (a forearm's twisted range where its wrist shows it).
@@ -1220,7 +1294,22 @@ pub fn estimate_tree(
             (None, None) => hint,
         };
         let start = frame.limits.clamp(part, start);
-        let cloud = clouds.get(part);
+        let own: Vec<Point3<f64>>;
+        let cloud = match (frame.torso_band, part.parent()) {
+            // A forearm's points on its upper arm, as registered this frame, are the upper
+            // arm's (`without_parent_points`).
+            (Some(band), Some(upper)) if is_forearm(part) => {
+                let c = limb_cylinder(model, upper, &parent);
+                own = clouds
+                    .get(part)
+                    .iter()
+                    .filter(|p| c.signed_distance(p) > band)
+                    .copied()
+                    .collect();
+                &own[..]
+            }
+            _ => clouds.get(part),
+        };
         let (angles, outcome) = if nodes[i] == NodeStatus::Supplemented {
             (
                 start,
@@ -1280,6 +1369,61 @@ mod tests {
             }
         }
         clouds
+    }
+
+    /// The arms lose their points inside the torso or within the band of its surface; the
+    /// other keyparts keep theirs; a band that is not finite is an error.
+    #[test]
+    fn arm_points_on_the_torso_are_dropped() {
+        let torso = crate::body::CylinderPose {
+            base: Point3::new(0.0, 0.0, 0.8),
+            axis: nalgebra::Unit::new_normalize(Vector3::z()),
+            radius: 0.15,
+            length: 0.6,
+        };
+        let pts = vec![
+            Point3::new(0.10, 0.0, 1.1),
+            Point3::new(0.16, 0.0, 1.1),
+            Point3::new(0.20, 0.0, 1.1),
+            Point3::new(0.0, 0.0, 1.45),
+        ];
+        let mut clouds = KeypartClouds::default();
+        for part in [
+            Keypart::LeftLowerArm,
+            Keypart::RightUpperArm,
+            Keypart::LeftLowerLeg,
+        ] {
+            clouds.clouds[part.index()] = pts.clone();
+        }
+        let out = without_torso_points(&clouds, &torso, 0.02);
+        for part in [Keypart::LeftLowerArm, Keypart::RightUpperArm] {
+            assert_eq!(
+                out.get(part),
+                &[Point3::new(0.20, 0.0, 1.1), Point3::new(0.0, 0.0, 1.45)][..]
+            );
+        }
+        assert_eq!(out.get(Keypart::LeftLowerLeg), &pts[..]);
+        let model = BodyModel::default();
+        let settings = TreeSettings {
+            torso_band: Some(f64::NAN),
+            ..TreeSettings::default()
+        };
+        let none = [None; Keypoint::COUNT];
+        let seen = [true; Keypart::COUNT];
+        assert!(matches!(
+            estimate_tree(
+                &model,
+                &none,
+                &clouds,
+                &seen,
+                &BodyState::default(),
+                &settings
+            ),
+            Err(HctError::InvalidSetting {
+                name: "torso_band",
+                ..
+            })
+        ));
     }
 
     /// A leg put back standing hangs straight down from its hip, whatever the torso's lean

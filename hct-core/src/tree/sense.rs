@@ -238,6 +238,10 @@ pub fn sense_body_with<S: DepthSampler>(
         previous,
         &settings.tree,
     )?;
+    // The refinement and the padding see the clouds the children were registered to.
+    if let (Some(band), Some(est)) = (settings.tree.torso_band, estimate.as_ref()) {
+        clouds = crate::tree::without_parent_points(&clouds, &est.pose, band);
+    }
     if let Some(est) = estimate.as_mut().filter(|_| settings.refine.iterations > 0) {
         let fused_with_confidence = keypoints
             .fused

@@ -13,8 +13,13 @@
 //! `--motion discrete` checks states 0.01 rad apart.
 //!
 //! ```text
-//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--check meshes|capsules] [--motion certified|discrete]
+//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--check meshes|capsules] [--motion certified|discrete] [--paths-out FILE]
 //! ```
+//!
+//! `--paths-out FILE` writes every returned path, and the same seeded search's raw path
+//! (re-planned without shortcutting, outside the table's timing), as a JSON list of
+//! `{"family", "index", "path", "label": "raw" | "shortcut"}` for a checker that shares no
+//! code with hct.
 //!
 //! Finds the data through `HCT_MBM_DIR` (default `../shared/data/mbm`) and extracts each
 //! robot's `problems.tar.bz2` into `bench/out/mbm/` with the system `tar` (bzip2).
@@ -38,6 +43,8 @@ fn main() {
     let seconds: f64 = arg(&args, "--seconds", 2.0);
     let check: String = arg(&args, "--check", "meshes".to_owned());
     let motion_kind: String = arg(&args, "--motion", "certified".to_owned());
+    let paths_out: String = arg(&args, "--paths-out", String::new());
+    let mut records: Vec<String> = Vec::new();
     assert!(
         motion_kind == "certified" || motion_kind == "discrete",
         "--motion certified|discrete"
@@ -114,6 +121,31 @@ fn main() {
                     solved_times.push(r.stats.seconds * 1e3);
                     raw.push(r.stats.raw_length);
                     short.push(r.stats.length);
+                    if !paths_out.is_empty() {
+                        let family = name
+                            .strip_suffix(&format!("_{robot_name}"))
+                            .unwrap_or(&name);
+                        records.push(path_record(family, k, &r.path, "shortcut"));
+                        // The raw path: the same seeded search without shortcutting (untimed
+                        // here, not in the table).
+                        let raw = planner_by_name(
+                            "rrt_connect",
+                            &[
+                                ("seed", (seed + k as u64) as f64),
+                                ("shortcut_attempts", 0.0),
+                            ],
+                        )
+                        .unwrap()
+                        .solve(
+                            &problem,
+                            &v,
+                            &TimeLimit(Duration::from_secs_f64(seconds)).or(OnSolution),
+                        )
+                        .unwrap();
+                        if raw.status == PlanStatus::ExactSolution {
+                            records.push(path_record(family, k, &raw.path, "raw"));
+                        }
+                    }
                     let audit = audit_path(&exact, &r.path, 0.005).unwrap();
                     if audit.colliding > 0 {
                         bad += 1;
@@ -146,4 +178,27 @@ fn main() {
         pct(&mut all_times, 0.95),
         pct(&mut all_solved_times, 0.5)
     );
+    if !paths_out.is_empty() {
+        std::fs::write(&paths_out, format!("[\n{}\n]\n", records.join(",\n")))
+            .unwrap_or_else(|e| panic!("writing {paths_out}: {e}"));
+        println!("{} paths written to {paths_out}", records.len());
+    }
+}
+
+/// One returned path as a JSON record for an independent checker: the family (the
+/// archive's folder without the robot suffix), the problem's number (`sceneNNNN.yaml`),
+/// the waypoints in the planning group's joint order, and whether it is the raw or the
+/// shortcut path.
+fn path_record(family: &str, index: usize, path: &[Vec<f64>], label: &str) -> String {
+    let q: Vec<String> = path
+        .iter()
+        .map(|q| {
+            let v: Vec<String> = q.iter().map(|x| format!("{x:?}")).collect();
+            format!("[{}]", v.join(", "))
+        })
+        .collect();
+    format!(
+        "  {{\"family\": \"{family}\", \"index\": {index}, \"path\": [{}], \"label\": \"{label}\"}}",
+        q.join(", ")
+    )
 }

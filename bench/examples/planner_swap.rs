@@ -1,13 +1,17 @@
 //! The planner-swap experiment: the same MotionBenchMaker problems, the same collision
-//! checker (capsule envelopes, motions checked every 0.01 rad), different planners by name,
-//! each solved path retimed by ruckig. One row per planner: problems, start/goal rejected by
+//! checker, different planners by name, each solved path retimed by ruckig. The checker is
+//! by default the one the problems were made for — the capsule envelopes with the collision
+//! meshes where they touch (`--check meshes`; `capsules`: the envelopes alone, which reject
+//! problems whose start or goal only the envelopes overlap) — and segments are certified by
+//! conservative advancement (`--motion certified`; `discrete`: states every 0.01 rad). One row per planner: problems, start/goal rejected by
 //! the capsules, solved, median and p95 planning time, median path length, median retimed
 //! duration, and how the retiming ended.
 //!
 //! ```text
 //! cargo run --release -p hct-bench --features ffi --example planner_swap -- \
 //!     [--robot panda|ur5] [--per-family N] [--seconds T] [--seed S] \
-//!     [--planners rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM]
+//!     [--planners rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM] \
+//!     [--check meshes|capsules] [--motion certified|discrete]
 //! ```
 //!
 //! Retiming limits: the URDF's joint velocity limits, 5 rad/s² and 50 rad/s³ on every joint
@@ -20,8 +24,8 @@ use hct_bench::arg;
 use hct_bench::mbm::{data_dir, pct, Suite};
 use hct_ffi::ruckig::RuckigSmoother;
 use hct_plan::{
-    DiscreteMotion, JointState, KinematicLimits, OnSolution, PlanStatus, SmoothStatus, Termination,
-    TimeLimit, TrajectorySmoother, Validity,
+    CertifiedMotion, DiscreteMotion, JointState, KinematicLimits, MotionValidator, OnSolution,
+    PlanStatus, SmoothStatus, Termination, TimeLimit, TrajectorySmoother, Validity,
 };
 
 #[derive(Default)]
@@ -50,6 +54,16 @@ fn main() {
         "rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM".to_owned(),
     );
     let planners: Vec<&str> = planners.split(',').collect();
+    let check: String = arg(&args, "--check", "meshes".to_owned());
+    let motion_kind: String = arg(&args, "--motion", "certified".to_owned());
+    assert!(
+        check == "meshes" || check == "capsules",
+        "--check meshes|capsules"
+    );
+    assert!(
+        motion_kind == "certified" || motion_kind == "discrete",
+        "--motion certified|discrete"
+    );
     let suite = Suite::load(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
@@ -62,16 +76,24 @@ fn main() {
     let mut rows: Vec<Row> = planners.iter().map(|_| Row::default()).collect();
     for fam in &suite.families {
         for k in 1..=per_family {
-            let Some((world, problem)) = suite.problem(fam, k).unwrap() else {
+            let Some((capsules, problem)) = suite.problem(fam, k).unwrap() else {
                 break;
             };
-            let motion = DiscreteMotion {
-                state: &world,
+            let exact = suite.mesh.exact(&capsules);
+            let world = if check == "meshes" { &exact } else { &capsules };
+            let discrete = DiscreteMotion {
+                state: world,
                 resolution: 0.01,
             };
+            let certified = CertifiedMotion::new(world);
+            let motion: &dyn MotionValidator = if motion_kind == "certified" {
+                &certified
+            } else {
+                &discrete
+            };
             let v = Validity {
-                state: &world,
-                motion: &motion,
+                state: world,
+                motion,
             };
             for (name, row) in planners.iter().zip(rows.iter_mut()) {
                 row.problems += 1;
@@ -105,7 +127,7 @@ fn main() {
                         &JointState::at_rest(&r.path[0]),
                         &limits,
                         0.004,
-                        &world,
+                        world,
                     )
                     .unwrap();
                 row.durations.push(t.trajectory.duration);
@@ -143,12 +165,13 @@ fn main() {
                         }
                         // Is the geometric path itself valid at a finer resolution?
                         let fine = DiscreteMotion {
-                            state: &world,
+                            state: world,
                             resolution: 0.0005,
                         };
-                        if r.path.windows(2).any(|w| {
-                            !hct_plan::MotionValidator::is_valid_motion(&fine, &w[0], &w[1])
-                        }) {
+                        if r.path
+                            .windows(2)
+                            .any(|w| !MotionValidator::is_valid_motion(&fine, &w[0], &w[1]))
+                        {
                             row.path_fails_fine += 1;
                         }
                     }
@@ -159,7 +182,7 @@ fn main() {
     }
     eprintln!();
     println!(
-        "MotionBenchMaker {robot_name}: {per_family} problems per family × {} families, {seconds} s per problem, first solution, seed {seed}; one capsule collision checker for all",
+        "MotionBenchMaker {robot_name}: {per_family} problems per family × {} families, {seconds} s per problem, first solution, seed {seed}; one collision checker for all ({check}, {motion_kind} motions)",
         suite.families.len()
     );
     println!("| planner | problems | start/goal rejected | solved | median ms | p95 ms | median length (rad) | median retimed duration (s) | retiming smooth / stops / collides | of those colliding, path invalid at 0.5 mrad |");

@@ -118,3 +118,32 @@ fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
         );
     }
 }
+
+/// A camera layout the paper scenes do not have (issue 14: the targets must hold on unseen
+/// layouts): both cameras behind the person, who reaches forwards, away from them. A wrist
+/// hidden behind the body is still detected where it projects; lifted onto the back it
+/// folded the forearm (axis p95 26–69°, separation error p95 +23 to +92 mm at half
+/// resolution, seed 1000). Triangulating the cameras' rays and keeping the torso's points
+/// out of the arms' clouds keeps the forearms right (12.5–13.7°, −31 mm).
+#[test]
+fn cameras_behind_the_person_keep_hidden_forearms_right() {
+    for scene in Scene::paper_scenes().unwrap().into_iter().take(2) {
+        let mut scene = scene.clone();
+        scene.resolution_scale = 0.5;
+        for (c, (y, heading)) in scene.cameras.iter_mut().zip([(1.0, -135.0), (-1.0, 135.0)]) {
+            c.position = [2.4, y, 1.6];
+            c.heading = heading;
+        }
+        let sys = VisualSystem::multi_fixed(&scene);
+        let r = run_trial(&scene, &sys, 1000, &TrialOptions::default(), &mut |_, _| {}).unwrap();
+        let m = &r.metrics;
+        let axis = m.axis_deg.quantile(0.95).unwrap();
+        let sep = m.separation_error_mm.quantile(0.95).unwrap();
+        eprintln!(
+            "{}: axis p95 {axis:.1}°, separation error p95 {sep:.0} mm",
+            scene.name
+        );
+        assert!(axis <= 20.0, "{}: axis p95 {axis}", scene.name);
+        assert!(sep <= 0.0, "{}: separation error p95 {sep}", scene.name);
+    }
+}

@@ -45,7 +45,7 @@ pub use problem::{
     Progress, Termination, TimeLimit,
 };
 pub use registry::planner_by_name;
-pub use rrt_connect::{path_length, RrtConnect, RrtConnectParams};
+pub use rrt_connect::{path_length, shortcut, shortcut_until, RrtConnect, RrtConnectParams};
 pub use smooth::{
     JointState, KinematicLimits, SepticSmoother, SmoothResult, SmoothStatus, TimedTrajectory,
     TrajectorySmoother,

@@ -141,7 +141,22 @@ fn extend(tree: &mut Tree, target: &[f64], range: f64, v: &Validity<'_>, checks:
 /// straight motion between them when it and the pieces of the cut segments are valid.
 /// Seeded.
 pub fn shortcut(path: &mut Vec<Vec<f64>>, v: &Validity<'_>, attempts: u32, rng: &mut SplitMix64) {
+    shortcut_until(path, v, attempts, rng, &mut || false);
+}
+
+/// [`shortcut`], stopping before an attempt once `stop()` says so (a deadline): what is
+/// left is the path as shortened so far, every segment checked.
+pub fn shortcut_until(
+    path: &mut Vec<Vec<f64>>,
+    v: &Validity<'_>,
+    attempts: u32,
+    rng: &mut SplitMix64,
+    stop: &mut dyn FnMut() -> bool,
+) {
     for _ in 0..attempts {
+        if stop() {
+            return;
+        }
         if path.len() < 3 {
             return;
         }
@@ -343,6 +358,16 @@ fn search(
             // Connect: grow the other tree towards the new state until it is reached or
             // trapped.
             loop {
+                // A long connection (many extensions, each a motion check) must not run
+                // past the termination either.
+                if stop.should_stop(&Progress {
+                    iterations: stats.iterations,
+                    started,
+                    solved,
+                }) {
+                    stats.states += ta.nodes.len() / dim + tb.nodes.len() / dim;
+                    return None;
+                }
                 match extend(tb, &target, range, v, &mut stats.state_checks) {
                     Grow::Trapped => break,
                     Grow::Advanced(_) => continue,
@@ -368,6 +393,16 @@ fn search(
     if stats.raw_length == 0.0 {
         stats.raw_length = path_length(&path);
     }
-    shortcut(&mut path, v, p.shortcut_attempts, &mut rng);
+    // The termination bounds the shortcutting too, asked as while searching: the path is
+    // not yet returned, so `solved` stays what it was (`OnSolution` still gets a shortcut
+    // path; a deadline or a cancel stops the attempts where they are).
+    let iterations = stats.iterations;
+    shortcut_until(&mut path, v, p.shortcut_attempts, &mut rng, &mut || {
+        stop.should_stop(&Progress {
+            iterations,
+            started,
+            solved,
+        })
+    });
     Some(path)
 }

@@ -59,6 +59,78 @@ fn finds_the_gap_and_shortcuts() {
     assert!(r.stats.iterations > 0 && r.stats.states > 2);
 }
 
+/// The termination bounds the whole solve, shortcutting included: a cancel raised by the
+/// first motion check after the search is done returns the path as the search found it,
+/// checked, where an uncancelled run shortcuts it; raised any earlier, the search stops
+/// (timeout). The first check that lets the search finish is found by bisection: the
+/// outcome is a step in it (deterministic: a seed and no clock).
+#[test]
+fn a_cancel_during_shortcutting_returns_the_path_found_so_far() {
+    use hct_plan::{Cancel, MotionValidator};
+    use std::cell::Cell;
+    use std::sync::atomic::{AtomicBool, Ordering};
+    use std::sync::Arc;
+    type WallMotion = DiscreteMotion<FnState<fn(&[f64]) -> bool>>;
+    struct Raising<'a> {
+        inner: &'a WallMotion,
+        calls: Cell<u64>,
+        raise_at: u64,
+        flag: Arc<AtomicBool>,
+    }
+    impl MotionValidator for Raising<'_> {
+        fn is_valid_motion(&self, a: &[f64], b: &[f64]) -> bool {
+            self.calls.set(self.calls.get() + 1);
+            if self.calls.get() >= self.raise_at {
+                self.flag.store(true, Ordering::SeqCst);
+            }
+            self.inner.is_valid_motion(a, b)
+        }
+    }
+    let p = square([0.1, 0.1], [0.9, 0.1]);
+    let inner = DiscreteMotion {
+        state: FnState(wall as fn(&[f64]) -> bool),
+        resolution: 0.005,
+    };
+    let run = |raise_at: u64| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let motion = Raising {
+            inner: &inner,
+            calls: Cell::new(0),
+            raise_at,
+            flag: flag.clone(),
+        };
+        let v = Validity {
+            state: &FnState(wall),
+            motion: &motion,
+        };
+        planner_by_name("rrt_connect", &[("seed", 3.0), ("range", 0.1)])
+            .unwrap()
+            .solve(&p, &v, &IterationLimit(100_000).or(Cancel(flag)))
+            .unwrap()
+    };
+    let full = run(u64::MAX);
+    assert_eq!(full.status, PlanStatus::ExactSolution);
+    assert!(full.stats.length < full.stats.raw_length - 1e-9);
+    let (mut lo, mut hi) = (1u64, 1u64 << 32);
+    while lo < hi {
+        let mid = lo + (hi - lo) / 2;
+        if run(mid).status == PlanStatus::ExactSolution {
+            hi = mid;
+        } else {
+            lo = mid + 1;
+        }
+    }
+    assert_eq!(run(lo - 1).status, PlanStatus::Timeout);
+    let cut = run(lo);
+    assert_eq!(cut.status, PlanStatus::ExactSolution);
+    // Raised at the search's last check: no shortcut attempt ran.
+    assert!((cut.stats.length - cut.stats.raw_length).abs() < 1e-12);
+    assert!((cut.stats.raw_length - full.stats.raw_length).abs() < 1e-12);
+    for w in cut.path.windows(2) {
+        assert!(inner.is_valid_motion(&w[0], &w[1]));
+    }
+}
+
 #[test]
 fn same_seed_same_path() {
     let p = square([0.1, 0.1], [0.9, 0.2]);

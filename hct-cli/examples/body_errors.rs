@@ -126,6 +126,12 @@ fn main() {
     if let Some(c) = value("--pixel-ray-confidence") {
         perception.settings.pixel_ray_confidence = Some(c.parse().unwrap());
     }
+    if let Some(v) = value("--voxel") {
+        perception.settings.preprocess.voxel = v.parse().unwrap();
+    }
+    if flag("--no-inside-torso").is_some() {
+        perception.settings.inside_torso = None;
+    }
     if flag("--no-torso-band").is_some() {
         perception.settings.tree.torso_band = None;
     }

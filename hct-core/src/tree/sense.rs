@@ -38,6 +38,10 @@ pub struct BodySettings {
     /// ([`pixel_rays`](crate::tree::refine::pixel_rays)); `None`: not (nor a value that is
     /// not finite: no detection's confidence compares above NaN). Default 0.3.
     pub pixel_ray_confidence: Option<f64>,
+    /// Extension (issue 14): elbows and wrists fused this many metres or more inside the
+    /// predicted torso's cylinder are taken as unlifted ([`without_lifts_inside`]); `None`:
+    /// kept. Default 0.04.
+    pub inside_torso: Option<f64>,
 }
 
 impl Default for BodySettings {
@@ -51,6 +55,7 @@ impl Default for BodySettings {
             refine_rays: true,
             torso_turns: vec![-1.0, -0.5, 0.5, 1.0],
             pixel_ray_confidence: Some(0.3),
+            inside_torso: Some(0.04),
         }
     }
 }
@@ -125,6 +130,15 @@ pub fn sense_body_with<S: DepthSampler>(
     use crate::keyparts::labels::{extract_clouds_strided, KeypartClouds, LabelImage};
     use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
     settings.preprocess.validate()?;
+    if let Some(d) = settings
+        .inside_torso
+        .filter(|d| !(d.is_finite() && *d >= 0.0))
+    {
+        return Err(HctError::InvalidSetting {
+            name: "inside_torso",
+            reason: format!("must be finite and >= 0, got {d}"),
+        });
+    }
     if views.len() != keypoints.cameras.len() {
         return Err(HctError::DimensionMismatch {
             what: "camera views vs keypoint frame",
@@ -133,9 +147,33 @@ pub fn sense_body_with<S: DepthSampler>(
         });
     }
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
-    let fused_positions = keypoints.fused_positions();
-    let predicted =
+    let mut fused_positions = keypoints.fused_positions();
+    let mut predicted =
         crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
+    // Extension (issue 14): an arm keypoint fused inside the torso was lifted onto it.
+    let unlifted;
+    let keypoints = match settings.inside_torso {
+        Some(depth) => {
+            let torso = *model
+                .forward_kinematics(&predicted)?
+                .cylinder(Keypart::Torso);
+            match without_lifts_inside(keypoints, &torso, depth) {
+                Some(k) => {
+                    unlifted = k;
+                    fused_positions = unlifted.fused_positions();
+                    predicted = crate::tree::predict_state(
+                        model,
+                        &fused_positions,
+                        previous,
+                        &settings.tree.limits,
+                    )?;
+                    &unlifted
+                }
+                None => keypoints,
+            }
+        }
+        None => keypoints,
+    };
     let prior = match settings.prior_below_confidence {
         Some(_) => Some(model.forward_kinematics(&predicted)?.keypoints),
         None => None,
@@ -343,6 +381,43 @@ pub fn sense_body_with<S: DepthSampler>(
     })
 }
 
+/// Extension (issue 14): `keypoints` without the elbows and wrists fused at least `depth`
+/// metres inside `torso` (the predicted torso's cylinder) — neither fused nor lifted in any
+/// camera, so that the refinement takes them as pixel rays, behind what the camera saw —
+/// or `None` when there are none. A joint cannot be inside the torso: a hand resting on the
+/// belly has its wrist a forearm radius in front of it, but a wrist hidden behind the body
+/// from the only camera that detects it is lifted onto the torso's near surface and a
+/// radius past it, well inside the cylinder (the chest is shallower than it is wide, the
+/// cylinder's radius between the two).
+pub fn without_lifts_inside(
+    keypoints: &KeypointFrame,
+    torso: &crate::body::CylinderPose,
+    depth: f64,
+) -> Option<KeypointFrame> {
+    let inside: Vec<Keypoint> = [
+        Keypoint::LeftElbow,
+        Keypoint::RightElbow,
+        Keypoint::LeftWrist,
+        Keypoint::RightWrist,
+    ]
+    .into_iter()
+    .filter(|k| {
+        keypoints.fused[k.index()].is_some_and(|f| torso.signed_distance(&f.position) < -depth)
+    })
+    .collect();
+    if inside.is_empty() {
+        return None;
+    }
+    let mut out = keypoints.clone();
+    for k in inside {
+        out.fused[k.index()] = None;
+        for c in &mut out.cameras {
+            c.lifted[k.index()] = None;
+        }
+    }
+    Some(out)
+}
+
 /// Whether the segment `a → b` meets the box (inside or on it): the slab test in the box's
 /// own frame.
 fn segment_meets_box(
@@ -381,6 +456,52 @@ mod tests {
     use super::*;
     use crate::keyparts::cloud::BackgroundBox;
     use nalgebra::Vector3;
+
+    /// An elbow or wrist fused well inside the torso is neither fused nor lifted after the
+    /// check; one outside it, or barely inside (a hand on the belly), is kept; with none
+    /// inside there is nothing to change.
+    #[test]
+    fn arm_keypoints_fused_inside_the_torso_are_unlifted() {
+        use crate::keypoints::estimator::CameraKeypoints;
+        use crate::keypoints::fusion::FusedKeypoint;
+        let torso = crate::body::CylinderPose {
+            base: Point3::new(0.0, 0.0, 0.8),
+            axis: nalgebra::Unit::new_normalize(Vector3::z()),
+            radius: 0.15,
+            length: 0.6,
+        };
+        let at = |x: f64| {
+            Some(FusedKeypoint {
+                position: Point3::new(x, 0.0, 1.1),
+                confidence: 0.8,
+                views: 1,
+            })
+        };
+        let mut frame = KeypointFrame {
+            cameras: vec![CameraKeypoints {
+                scores: [0.9; Keypoint::COUNT],
+                present: [true; Keypoint::COUNT],
+                depth: [Some(2.0); Keypoint::COUNT],
+                lifted: [Some(Point3::new(0.0, 0.0, 2.0)); Keypoint::COUNT],
+                part_scores: [0.9; Keypart::COUNT],
+                part_present: [true; Keypart::COUNT],
+            }],
+            fused: [None; Keypoint::COUNT],
+        };
+        frame.fused[Keypoint::LeftWrist.index()] = at(0.05);
+        frame.fused[Keypoint::RightWrist.index()] = at(0.13);
+        frame.fused[Keypoint::LeftElbow.index()] = at(0.25);
+        frame.fused[Keypoint::LeftHip.index()] = at(0.0);
+        let out = without_lifts_inside(&frame, &torso, 0.04).unwrap();
+        let lw = Keypoint::LeftWrist.index();
+        assert!(out.fused[lw].is_none() && out.cameras[0].lifted[lw].is_none());
+        for k in [Keypoint::RightWrist, Keypoint::LeftElbow, Keypoint::LeftHip] {
+            assert_eq!(out.fused[k.index()], frame.fused[k.index()]);
+            assert!(out.cameras[0].lifted[k.index()].is_some());
+        }
+        frame.fused[lw] = at(0.3);
+        assert!(without_lifts_inside(&frame, &torso, 0.04).is_none());
+    }
 
     #[test]
     fn a_segment_through_a_box_meets_it_and_one_beside_it_does_not() {

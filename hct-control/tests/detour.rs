@@ -7,14 +7,10 @@
 
 mod common;
 
-use hct_control::{
-    world_at_rest, ControlStatus, Controller, ControllerSettings, PersonEstimate, PersonPart,
-    SsmMonitor,
-};
-use hct_geom::robot::Robot;
+use hct_control::{ControlStatus, PersonEstimate, PersonPart};
 use hct_geom::shape::Cylinder;
-use hct_plan::{BlendedSmoother, KinematicLimits, RrtConnect, RrtConnectParams};
-use nalgebra::{Isometry3, Unit, Vector3};
+use hct_plan::BlendedSmoother;
+use nalgebra::{Unit, Vector3};
 
 /// What one trial did: the cycle the goal was reached at (`None`: not within `cycles`),
 /// braking episodes after the forearm left, planner calls, and the first cycle the arm
@@ -30,28 +26,10 @@ struct Outcome {
 /// the first `present` cycles of 0.1 s; every sample within the joint limits and (while
 /// the forearm is there) clear of its padded cylinder.
 fn trial(seed: u64, present: usize, cycles: usize) -> Outcome {
-    let deg = |v: [f64; 6]| v.iter().map(|d| d.to_radians()).collect::<Vec<_>>();
-    let up = deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
-    let down = deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
-    let limits = KinematicLimits::uniform(6, 1.57, 6.0, 60.0);
-    let settings = ControllerSettings::default();
-    let world = world_at_rest(Robot::jaka_zu7().unwrap(), Vec::new(), &up).unwrap();
-    let mut c = Controller::new(
-        world,
-        Isometry3::identity(),
-        limits.clone(),
-        &up,
-        RrtConnect {
-            params: RrtConnectParams {
-                seed,
-                ..Default::default()
-            },
-        },
-        BlendedSmoother::default(),
-        SsmMonitor::new(settings.ssm).unwrap(),
-        settings,
-    )
-    .unwrap();
+    let up = common::deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
+    let down = common::deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+    let limits = common::jaka_limits();
+    let mut c = common::jaka_controller(&up, seed, BlendedSmoother::default());
     // Across the end effector's way at the middle of the straight joint motion.
     let mid: Vec<f64> = up.iter().zip(&down).map(|(a, b)| 0.5 * (a + b)).collect();
     let ee = c.links_at(&mid).unwrap().last().unwrap().a;

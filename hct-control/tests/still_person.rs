@@ -7,17 +7,11 @@
 
 mod common;
 
-use hct_control::{
-    world_at_rest, Controller, ControllerSettings, PersonEstimate, PersonPart, SsmMonitor,
-};
+use hct_control::{PersonEstimate, PersonPart};
 use hct_geom::rng::SplitMix64;
-use hct_geom::robot::Robot;
 use hct_geom::shape::Cylinder;
-use hct_plan::{
-    BlendedSmoother, KinematicLimits, RrtConnect, RrtConnectParams, SepticSmoother,
-    TrajectorySmoother,
-};
-use nalgebra::{Isometry3, Unit, Vector3};
+use hct_plan::{BlendedSmoother, SepticSmoother, TrajectorySmoother};
+use nalgebra::{Unit, Vector3};
 
 #[test]
 fn a_still_person_is_never_entered_and_limits_hold() {
@@ -32,32 +26,15 @@ fn a_still_person_is_never_entered_and_limits_hold_passing_through_waypoints() {
 }
 
 fn still_person_trials<S: TrajectorySmoother>(smoother: impl Fn() -> S) {
-    let deg = |v: [f64; 6]| v.iter().map(|d| d.to_radians()).collect::<Vec<_>>();
-    let up = deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
-    let down = deg([25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
-    let limits = KinematicLimits::uniform(6, 1.57, 6.0, 60.0);
+    let up = common::deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
+    let down = common::deg([25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+    let limits = common::jaka_limits();
     let mut rng = SplitMix64::new(11);
     let mut reached = 0;
     let trials = 6;
     for trial in 0..trials {
-        let settings = ControllerSettings::default();
-        let world = world_at_rest(Robot::jaka_zu7().unwrap(), Vec::new(), &up).unwrap();
-        let mut c = Controller::new(
-            world,
-            Isometry3::identity(),
-            limits.clone(),
-            &up,
-            RrtConnect {
-                params: RrtConnectParams {
-                    seed: trial,
-                    ..Default::default()
-                },
-            },
-            smoother(),
-            SsmMonitor::new(settings.ssm).unwrap(),
-            settings,
-        )
-        .unwrap();
+        let mut c = common::jaka_controller(&up, trial, smoother());
+        let settings = *c.settings();
         // A forearm standing still somewhere near the arm's path, not touching its ends.
         let ee_up = c.links_at(&up).unwrap().last().unwrap().a;
         let ee_down = c.links_at(&down).unwrap().last().unwrap().a;
@@ -149,23 +126,10 @@ proptest::proptest! {
         radius in 0.03f64..0.12, length in 0.05f64..0.5, padding in 0.0f64..0.2,
         seed in 0u64..1000,
     ) {
-        let deg = |v: [f64; 6]| v.iter().map(|d| d.to_radians()).collect::<Vec<_>>();
-        let up = deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
-        let down = deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
-        let limits = KinematicLimits::uniform(6, 1.57, 6.0, 60.0);
-        let settings = ControllerSettings::default();
-        let world = world_at_rest(Robot::jaka_zu7().unwrap(), Vec::new(), &up).unwrap();
-        let mut c = Controller::new(
-            world,
-            Isometry3::identity(),
-            limits,
-            &up,
-            RrtConnect { params: RrtConnectParams { seed, ..Default::default() } },
-            SepticSmoother,
-            SsmMonitor::new(settings.ssm).unwrap(),
-            settings,
-        )
-        .unwrap();
+        let up = common::deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
+        let down = common::deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+        let mut c = common::jaka_controller(&up, seed, SepticSmoother);
+        let settings = *c.settings();
         let axis = Vector3::new(ax, ay, az);
         proptest::prop_assume!(axis.norm() > 0.1);
         let person = PersonEstimate {

@@ -1,6 +1,47 @@
 //! What the controller's integration tests share.
 
-use hct_plan::{JointState, KinematicLimits};
+use hct_control::{world_at_rest, Controller, ControllerSettings, SsmMonitor};
+use hct_geom::robot::Robot;
+use hct_plan::{JointState, KinematicLimits, RrtConnect, RrtConnectParams, TrajectorySmoother};
+use nalgebra::Isometry3;
+
+/// Six joint angles in degrees, in radians.
+pub fn deg(v: [f64; 6]) -> Vec<f64> {
+    v.iter().map(|d| d.to_radians()).collect()
+}
+
+/// The tests' JAKA limits: 1.57 rad/s, 6 rad/s², 60 rad/s³ on every joint.
+pub fn jaka_limits() -> KinematicLimits {
+    KinematicLimits::uniform(6, 1.57, 6.0, 60.0)
+}
+
+/// A controller of the JAKA Zu7 at rest at `start` in an empty cell, at its base's
+/// origin, with [`jaka_limits`] and default settings, planning with RRT-Connect seeded
+/// `seed` and retiming with `smoother`.
+pub fn jaka_controller<S: TrajectorySmoother>(
+    start: &[f64],
+    seed: u64,
+    smoother: S,
+) -> Controller<RrtConnect, S, SsmMonitor> {
+    let settings = ControllerSettings::default();
+    let world = world_at_rest(Robot::jaka_zu7().unwrap(), Vec::new(), start).unwrap();
+    Controller::new(
+        world,
+        Isometry3::identity(),
+        jaka_limits(),
+        start,
+        RrtConnect {
+            params: RrtConnectParams {
+                seed,
+                ..Default::default()
+            },
+        },
+        smoother,
+        SsmMonitor::new(settings.ssm).unwrap(),
+        settings,
+    )
+    .unwrap()
+}
 
 /// Commanded sample `s`, a control period `dt` after `prev`, within `limits`: velocity
 /// and acceleration as commanded (0.1 % and 2 % for the interpolation between the plan's

@@ -126,8 +126,9 @@ fn main() {
                             .strip_suffix(&format!("_{robot_name}"))
                             .unwrap_or(&name);
                         records.push(path_record(family, k, &r.path, "shortcut"));
-                        // The raw path: the same seeded search without shortcutting (untimed
-                        // here, not in the table).
+                        // The raw path: the same seeded search without shortcutting,
+                        // untimed (it found a solution above and finds the same one), not in
+                        // the table.
                         let raw = planner_by_name(
                             "rrt_connect",
                             &[
@@ -136,15 +137,19 @@ fn main() {
                             ],
                         )
                         .unwrap()
-                        .solve(
-                            &problem,
-                            &v,
-                            &TimeLimit(Duration::from_secs_f64(seconds)).or(OnSolution),
-                        )
+                        .solve(&problem, &v, &OnSolution)
                         .unwrap();
-                        if raw.status == PlanStatus::ExactSolution {
-                            records.push(path_record(family, k, &raw.path, "raw"));
-                        }
+                        assert_eq!(
+                            raw.status,
+                            PlanStatus::ExactSolution,
+                            "{name} {k}: raw re-plan"
+                        );
+                        assert!(
+                            (raw.stats.length - r.stats.raw_length).abs()
+                                <= 1e-9 * (1.0 + r.stats.raw_length),
+                            "{name} {k}: the raw re-plan found another path"
+                        );
+                        records.push(path_record(family, k, &raw.path, "raw"));
                     }
                     let audit = audit_path(&exact, &r.path, 0.005).unwrap();
                     if audit.colliding > 0 {

@@ -4,7 +4,7 @@
 //! meshes where they touch (`--check meshes`; `capsules`: the envelopes alone, which reject
 //! problems whose start or goal only the envelopes overlap) — and segments are certified by
 //! conservative advancement (`--motion certified`; `discrete`: states every 0.01 rad). One row per planner: problems, start/goal rejected by
-//! the capsules, solved, median and p95 planning time, median path length, median retimed
+//! the checker, solved, median and p95 planning time, median path length, median retimed
 //! duration, and how the retiming ended.
 //!
 //! ```text

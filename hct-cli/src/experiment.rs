@@ -593,7 +593,13 @@ impl Perception {
         )?;
         match body.estimate.as_mut() {
             Some(est) => {
-                let rays = hct_core::tree::refine::keypoint_rays(&views, &keypoints);
+                // Without the keypoints the keypart stage took as unlifted.
+                let mut rays = hct_core::tree::refine::keypoint_rays(&views, &keypoints);
+                rays.retain(|r| !body.unlifted.contains(&r.keypoint));
+                let mut fused = fused;
+                for k in &body.unlifted {
+                    fused[k.index()] = None;
+                }
                 self.padding
                     .update_with_rays(est, &body.clouds, &fused, &rays);
                 self.last = Some((frame.time, est.clone()));

@@ -122,9 +122,10 @@ fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
 /// A camera layout the paper scenes do not have (issue 14: the targets must hold on unseen
 /// layouts): both cameras behind the person, who reaches forwards, away from them. A wrist
 /// hidden behind the body is still detected where it projects; lifted onto the back it
-/// folded the forearm (axis p95 26–69°, separation error p95 +23 to +92 mm at half
-/// resolution, seed 1000). Triangulating the cameras' rays and keeping the torso's points
-/// out of the arms' clouds keeps the forearms right (12.5–13.7°, −31 mm).
+/// folded the forearm (before this session's extensions, `body_errors --layout behind
+/// --scale 0.5`, seed 1000: axis p95 26–69°, separation error p95 +23 to +92 mm over all
+/// keyparts; this test's own figures without the triangulation alone: 21.4°, +54 mm in
+/// scene 1). With them, 11.8–12.5° and −29 to −39 mm.
 #[test]
 fn cameras_behind_the_person_keep_hidden_forearms_right() {
     for scene in Scene::paper_scenes().unwrap().into_iter().take(2) {

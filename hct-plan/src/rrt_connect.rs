@@ -358,19 +358,22 @@ fn search(
             // Connect: grow the other tree towards the new state until it is reached or
             // trapped.
             loop {
-                // A long connection (many extensions, each a motion check) must not run
-                // past the termination either.
-                if stop.should_stop(&Progress {
-                    iterations: stats.iterations,
-                    started,
-                    solved,
-                }) {
-                    stats.states += ta.nodes.len() / dim + tb.nodes.len() / dim;
-                    return None;
-                }
                 match extend(tb, &target, range, v, &mut stats.state_checks) {
                     Grow::Trapped => break,
-                    Grow::Advanced(_) => continue,
+                    // A long connection (many extensions, each a motion check) must not run
+                    // past the termination either; asked between its extensions, so an
+                    // iteration the termination allowed still tries to connect.
+                    Grow::Advanced(_) => {
+                        if stop.should_stop(&Progress {
+                            iterations: stats.iterations,
+                            started,
+                            solved,
+                        }) {
+                            stats.states += ta.nodes.len() / dim + tb.nodes.len() / dim;
+                            return None;
+                        }
+                        continue;
+                    }
                     Grow::Reached(j) => {
                         let mut from_a = ta.path_to_root(new);
                         from_a.reverse();

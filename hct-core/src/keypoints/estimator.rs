@@ -391,12 +391,15 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
 }
 
 /// [`TriangulationSettings`]' correction of one keypoint's lifts, in place: the rays of the
-/// cameras that hold it present and detect it inside the image with at least `gate`
-/// confidence are met by least squares (weighted by confidence); where at least two meet
-/// at a wide enough angle, within `max_ray_distance` of each, in front of every camera and
-/// not in the free space before any camera's measured surface, each lift at least
-/// `occlusion_margin` nearer its camera than the meeting point is replaced by it.
-/// Returns how many lifts were replaced.
+/// cameras that detect it inside the image with at least `gate` confidence this frame —
+/// whether or not their sliding window (Eq. 5) holds it present: a hidden keypoint's
+/// confidence is low on average, and the geometry decides here — are met by least squares
+/// (weighted by confidence); where at least two meet at a wide enough angle, within
+/// `max_ray_distance` of each, in front of every camera and not in the free space before
+/// any camera's measured surface, each lift at least `occlusion_margin` nearer its camera
+/// than the meeting point, and each of those cameras' missing lifts, becomes the meeting
+/// point (so the keypoint is fused there). Returns how many lifts were replaced or added;
+/// errors when `cameras` and `views` differ in length.
 pub fn correct_occluded_lift(
     kp: Keypoint,
     views: &[CameraView<'_>],
@@ -405,6 +408,13 @@ pub fn correct_occluded_lift(
     gate: f64,
 ) -> Result<usize> {
     use nalgebra::{Matrix3, Vector3};
+    if cameras.len() != views.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "camera keypoints vs views",
+            expected: views.len(),
+            got: cameras.len(),
+        });
+    }
     let k = kp.index();
     let mut rays: Vec<(usize, Point3<f64>, Vector3<f64>, f64)> = Vec::new();
     for (i, view) in views.iter().enumerate() {
@@ -425,23 +435,29 @@ pub fn correct_occluded_lift(
     if rays.len() < 2 {
         return Ok(0);
     }
-    let (mut a, mut b, mut wsum) = (Matrix3::zeros(), Vector3::zeros(), 0.0);
+    let (mut a, mut b, mut spread_of) = (Matrix3::zeros(), Vector3::zeros(), Matrix3::zeros());
     for (_, o, d, w) in &rays {
         let p = Matrix3::identity() - d * d.transpose();
         a += *w * p;
         b += *w * (p * o.coords);
-        wsum += w;
+        spread_of += p;
     }
-    // Two unit rays at an angle θ give `a / Σw` a least eigenvalue of at least
-    // (1 − cos θ)/2 … for equal weights; below that of `min_angle` the meeting point is
-    // ill-defined along the rays.
+    if !(a.iter().chain(b.iter()).all(|v| v.is_finite())) {
+        return Ok(0);
+    }
+    // The rays' spread, unweighted (a confident ray beside a doubtful one is still two
+    // directions): two unit rays at an angle θ give `Σ(I − d dᵀ)/n` a least eigenvalue of
+    // (1 − |cos θ|)/2; below that of `min_angle` the meeting point is ill-defined along them.
     let spread = (1.0 - settings.min_angle.cos()) * 0.5;
-    let least = nalgebra::SymmetricEigen::new(a / wsum)
+    let Some(eigen) = nalgebra::SymmetricEigen::try_new(spread_of / rays.len() as f64, 1e-12, 64)
+    else {
+        return Ok(0);
+    };
+    let least = eigen
         .eigenvalues
         .iter()
         .fold(f64::INFINITY, |m, &e| m.min(e));
-    // (NaN from degenerate rays fails too.)
-    if least.is_nan() || least < spread {
+    if least < spread {
         return Ok(0);
     }
     let Some(x) = a.lu().solve(&b).map(Point3::from) else {

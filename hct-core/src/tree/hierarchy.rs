@@ -271,7 +271,8 @@ pub struct TreeSettings {
     /// Extension (issue 14): an arm's cloud loses its points inside the registered torso's
     /// cylinder or within this many metres outside it, a forearm's also those on its upper
     /// arm as registered this frame, before they are registered ([`without_torso_points`],
-    /// [`without_parent_points`]); `None` keeps them (the paper). Default 0.02.
+    /// [`without_parent_points`]); `None` keeps them (the paper). Default 0.02; errors
+    /// unless finite and `>= 0`.
     #[serde(default = "default_torso_band")]
     pub torso_band: Option<f64>,
 }
@@ -1155,10 +1156,13 @@ pub fn estimate_tree(
     model.validate()?;
     settings.icp.validate()?;
     settings.limits.validate()?;
-    if let Some(b) = settings.torso_band.filter(|b| !b.is_finite()) {
+    if let Some(b) = settings
+        .torso_band
+        .filter(|b| !(b.is_finite() && *b >= 0.0))
+    {
         return Err(HctError::InvalidSetting {
             name: "torso_band",
-            reason: format!("must be finite, got {b}"),
+            reason: format!("must be finite and >= 0, got {b}"),
         });
     }
     previous.validate()?;
@@ -1371,8 +1375,9 @@ mod tests {
         clouds
     }
 
-    /// The arms lose their points inside the torso or within the band of its surface; the
-    /// other keyparts keep theirs; a band that is not finite is an error.
+    /// The arms lose their points inside the torso or within the band of its surface, the
+    /// forearms also those on their upper arms; the other keyparts keep theirs; a band that
+    /// is negative or not finite is an error.
     #[test]
     fn arm_points_on_the_torso_are_dropped() {
         let torso = crate::body::CylinderPose {
@@ -1387,43 +1392,70 @@ mod tests {
             Point3::new(0.20, 0.0, 1.1),
             Point3::new(0.0, 0.0, 1.45),
         ];
-        let mut clouds = KeypartClouds::default();
-        for part in [
+        let arms = [
+            Keypart::LeftUpperArm,
             Keypart::LeftLowerArm,
             Keypart::RightUpperArm,
-            Keypart::LeftLowerLeg,
-        ] {
+            Keypart::RightLowerArm,
+        ];
+        let mut clouds = KeypartClouds::default();
+        for part in arms.into_iter().chain([Keypart::LeftLowerLeg]) {
             clouds.clouds[part.index()] = pts.clone();
         }
         let out = without_torso_points(&clouds, &torso, 0.02);
-        for part in [Keypart::LeftLowerArm, Keypart::RightUpperArm] {
+        for part in arms {
             assert_eq!(
                 out.get(part),
                 &[Point3::new(0.20, 0.0, 1.1), Point3::new(0.0, 0.0, 1.45)][..]
             );
         }
         assert_eq!(out.get(Keypart::LeftLowerLeg), &pts[..]);
+        // A forearm also loses its points on its own upper arm (`without_parent_points`); the
+        // upper arm keeps them.
         let model = BodyModel::default();
-        let settings = TreeSettings {
-            torso_band: Some(f64::NAN),
-            ..TreeSettings::default()
+        let mut pose = model.forward_kinematics(&BodyState::default()).unwrap();
+        pose.cylinders[Keypart::Torso.index()] = crate::body::CylinderPose {
+            base: Point3::new(5.0, 5.0, 0.0),
+            ..torso
         };
+        let upper = *pose.cylinder(Keypart::LeftUpperArm);
+        let side = upper
+            .axis
+            .cross(&Vector3::x())
+            .try_normalize(1e-9)
+            .unwrap_or_else(Vector3::y);
+        let mid = upper.base + upper.axis.into_inner() * (0.5 * upper.length);
+        let on_upper = mid + side * upper.radius;
+        let off_upper = mid + side * (upper.radius + 0.05);
+        let mut limb = KeypartClouds::default();
+        for part in [Keypart::LeftLowerArm, Keypart::LeftUpperArm] {
+            limb.clouds[part.index()] = vec![on_upper, off_upper];
+        }
+        let out = without_parent_points(&limb, &pose, 0.02);
+        assert_eq!(out.get(Keypart::LeftLowerArm), &[off_upper][..]);
+        assert_eq!(out.get(Keypart::LeftUpperArm), &[on_upper, off_upper][..]);
         let none = [None; Keypoint::COUNT];
         let seen = [true; Keypart::COUNT];
-        assert!(matches!(
-            estimate_tree(
-                &model,
-                &none,
-                &clouds,
-                &seen,
-                &BodyState::default(),
-                &settings
-            ),
-            Err(HctError::InvalidSetting {
-                name: "torso_band",
-                ..
-            })
-        ));
+        for bad in [f64::NAN, -0.01] {
+            let settings = TreeSettings {
+                torso_band: Some(bad),
+                ..TreeSettings::default()
+            };
+            assert!(matches!(
+                estimate_tree(
+                    &model,
+                    &none,
+                    &clouds,
+                    &seen,
+                    &BodyState::default(),
+                    &settings
+                ),
+                Err(HctError::InvalidSetting {
+                    name: "torso_band",
+                    ..
+                })
+            ));
+        }
     }
 
     /// A leg put back standing hangs straight down from its hip, whatever the torso's lean

@@ -71,6 +71,10 @@ pub struct BodyFrame {
     pub observed: [bool; Keypart::COUNT],
     /// The tree estimate, `None` when the torso could not be placed.
     pub estimate: Option<crate::tree::TreeEstimate>,
+    /// Keypoints the stage took as neither fused nor lifted, whatever the keypoint frame
+    /// says ([`BodySettings::inside_torso`], [`without_lifts_inside`]): a caller that uses
+    /// the frame's lifts after this stage (the padding's rays) drops them too.
+    pub unlifted: Vec<Keypoint>,
 }
 
 /// Algorithm 1, lines 14–28: mask keypoints and trapezoids per camera (Eq. 12–13), label
@@ -152,6 +156,7 @@ pub fn sense_body_with<S: DepthSampler>(
         crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
     // Extension (issue 14): an arm keypoint fused inside the torso was lifted onto it.
     let unlifted;
+    let original = keypoints;
     let keypoints = match settings.inside_torso {
         Some(depth) => {
             let torso = *model
@@ -276,7 +281,9 @@ pub fn sense_body_with<S: DepthSampler>(
         previous,
         &settings.tree,
     )?;
-    // The refinement and the padding see the clouds the children were registered to.
+    // The refinement and the padding see the clouds without the arms' points on the torso
+    // and the forearms' on their upper arms, as the children were registered (here against
+    // the final estimate; the chains' re-segmentation assigns pooled points by distance).
     if let (Some(band), Some(est)) = (settings.tree.torso_band, estimate.as_ref()) {
         clouds = crate::tree::without_parent_points(&clouds, &est.pose, band);
     }
@@ -373,11 +380,16 @@ pub fn sense_body_with<S: DepthSampler>(
             }
         }
     }
+    let unlifted = Keypoint::ALL
+        .into_iter()
+        .filter(|k| original.fused[k.index()].is_some() && keypoints.fused[k.index()].is_none())
+        .collect();
     Ok(BodyFrame {
         labels,
         clouds,
         observed,
         estimate,
+        unlifted,
     })
 }
 

@@ -28,12 +28,9 @@
 use std::time::Duration;
 
 use hct_bench::arg;
-use hct_bench::mbm::{data_dir, pct, Suite};
+use hct_bench::mbm::{data_dir, pct, Checker, Suite};
 use hct_plan::mesh::audit_path;
-use hct_plan::{
-    planner_by_name, CertifiedMotion, DiscreteMotion, MotionValidator, OnSolution, PlanStatus,
-    Termination, TimeLimit, Validity,
-};
+use hct_plan::{planner_by_name, OnSolution, PlanStatus, Termination, TimeLimit, Validity};
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -41,18 +38,10 @@ fn main() {
     let per_family: usize = arg(&args, "--per-family", 10);
     let seed: u64 = arg(&args, "--seed", 1);
     let seconds: f64 = arg(&args, "--seconds", 2.0);
-    let check: String = arg(&args, "--check", "meshes".to_owned());
-    let motion_kind: String = arg(&args, "--motion", "certified".to_owned());
+    let checker = Checker::from_args(&args);
+    let (check, motion_kind) = (&checker.check, &checker.motion);
     let paths_out: String = arg(&args, "--paths-out", String::new());
     let mut records: Vec<String> = Vec::new();
-    assert!(
-        motion_kind == "certified" || motion_kind == "discrete",
-        "--motion certified|discrete"
-    );
-    assert!(
-        check == "meshes" || check == "capsules",
-        "--check meshes|capsules"
-    );
     let suite = Suite::load(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
@@ -74,21 +63,12 @@ fn main() {
                 break;
             };
             let exact = suite.mesh.exact(&capsules);
-            let world = if check == "meshes" { &exact } else { &capsules };
+            let world = checker.world(&capsules, &exact);
             n += 1;
-            let discrete = DiscreteMotion {
-                state: world,
-                resolution: 0.01,
-            };
-            let certified = CertifiedMotion::new(world);
-            let motion: &dyn MotionValidator = if motion_kind == "certified" {
-                &certified
-            } else {
-                &discrete
-            };
+            let motion = checker.motion(world);
             let v = Validity {
                 state: world,
-                motion,
+                motion: &motion,
             };
             let mut planner =
                 planner_by_name("rrt_connect", &[("seed", (seed + k as u64) as f64)]).unwrap();

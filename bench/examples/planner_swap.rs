@@ -21,11 +21,11 @@
 use std::time::Duration;
 
 use hct_bench::arg;
-use hct_bench::mbm::{data_dir, pct, Suite};
+use hct_bench::mbm::{data_dir, pct, Checker, Suite};
 use hct_ffi::ruckig::RuckigSmoother;
 use hct_plan::{
-    CertifiedMotion, DiscreteMotion, JointState, KinematicLimits, MotionValidator, OnSolution,
-    PlanStatus, SmoothStatus, Termination, TimeLimit, TrajectorySmoother, Validity,
+    DiscreteMotion, JointState, KinematicLimits, MotionValidator, OnSolution, PlanStatus,
+    SmoothStatus, Termination, TimeLimit, TrajectorySmoother, Validity,
 };
 
 #[derive(Default)]
@@ -54,16 +54,8 @@ fn main() {
         "rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM".to_owned(),
     );
     let planners: Vec<&str> = planners.split(',').collect();
-    let check: String = arg(&args, "--check", "meshes".to_owned());
-    let motion_kind: String = arg(&args, "--motion", "certified".to_owned());
-    assert!(
-        check == "meshes" || check == "capsules",
-        "--check meshes|capsules"
-    );
-    assert!(
-        motion_kind == "certified" || motion_kind == "discrete",
-        "--motion certified|discrete"
-    );
+    let checker = Checker::from_args(&args);
+    let (check, motion_kind) = (&checker.check, &checker.motion);
     let suite = Suite::load(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
@@ -80,20 +72,11 @@ fn main() {
                 break;
             };
             let exact = suite.mesh.exact(&capsules);
-            let world = if check == "meshes" { &exact } else { &capsules };
-            let discrete = DiscreteMotion {
-                state: world,
-                resolution: 0.01,
-            };
-            let certified = CertifiedMotion::new(world);
-            let motion: &dyn MotionValidator = if motion_kind == "certified" {
-                &certified
-            } else {
-                &discrete
-            };
+            let world = checker.world(&capsules, &exact);
+            let motion = checker.motion(world);
             let v = Validity {
                 state: world,
-                motion,
+                motion: &motion,
             };
             for (name, row) in planners.iter().zip(rows.iter_mut()) {
                 row.problems += 1;

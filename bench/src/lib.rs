@@ -53,8 +53,84 @@ pub mod mbm {
     use hct_core::robot::Robot;
     use hct_plan::mesh::MeshModel;
     use hct_plan::moveit::{load_request, load_scene};
-    use hct_plan::{CollisionWorld, Obstacle, PlanError, Problem};
+    use hct_plan::{
+        CertifiedMotion, CollisionWorld, DiscreteMotion, MotionValidator, Obstacle, PlanError,
+        Problem,
+    };
     use nalgebra::{Isometry3, Vector3};
+
+    /// The checker the MotionBenchMaker examples plan with, from `--check meshes|capsules`
+    /// (default meshes: the capsule envelopes with the collision meshes where they touch;
+    /// capsules: the envelopes alone) and `--motion certified|discrete` (default certified:
+    /// conservative advancement; discrete: states every 0.01 rad). Panics with the usage on
+    /// another value (an example's argument error).
+    #[derive(Debug, Clone)]
+    pub struct Checker {
+        /// `meshes` or `capsules`.
+        pub check: String,
+        /// `certified` or `discrete`.
+        pub motion: String,
+    }
+
+    impl Checker {
+        /// From the command line.
+        pub fn from_args(args: &[String]) -> Checker {
+            let check: String = crate::arg(args, "--check", "meshes".to_owned());
+            let motion: String = crate::arg(args, "--motion", "certified".to_owned());
+            assert!(
+                check == "meshes" || check == "capsules",
+                "--check meshes|capsules"
+            );
+            assert!(
+                motion == "certified" || motion == "discrete",
+                "--motion certified|discrete"
+            );
+            Checker { check, motion }
+        }
+
+        /// The world to check against: `exact` (with the narrow phase) or `capsules`.
+        pub fn world<'a>(
+            &self,
+            capsules: &'a CollisionWorld,
+            exact: &'a CollisionWorld,
+        ) -> &'a CollisionWorld {
+            if self.check == "meshes" {
+                exact
+            } else {
+                capsules
+            }
+        }
+
+        /// The motion validator on `world`.
+        pub fn motion<'a>(&self, world: &'a CollisionWorld) -> Motion<'a> {
+            if self.motion == "certified" {
+                Motion::Certified(CertifiedMotion::new(world))
+            } else {
+                Motion::Discrete(DiscreteMotion {
+                    state: world,
+                    resolution: 0.01,
+                })
+            }
+        }
+    }
+
+    /// [`Checker::motion`]'s validator.
+    #[derive(Debug, Clone, Copy)]
+    pub enum Motion<'a> {
+        /// Conservative advancement.
+        Certified(CertifiedMotion<'a>),
+        /// States every 0.01 rad.
+        Discrete(DiscreteMotion<&'a CollisionWorld>),
+    }
+
+    impl MotionValidator for Motion<'_> {
+        fn is_valid_motion(&self, a: &[f64], b: &[f64]) -> bool {
+            match self {
+                Motion::Certified(m) => m.is_valid_motion(a, b),
+                Motion::Discrete(m) => m.is_valid_motion(a, b),
+            }
+        }
+    }
 
     /// The data folder: `HCT_MBM_DIR`, else `../shared/data/mbm` beside the workspace.
     pub fn data_dir() -> PathBuf {

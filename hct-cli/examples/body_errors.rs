@@ -4,9 +4,17 @@
 //! fixed 1.75 m model costs). With `--arm-dump` it prints every frame in which a forearm's
 //! axis is more than 20° off: the fused and the tree's wrist error, the elbow's angles
 //! against the truth's, the registration's status, the cloud's size and the padding.
+//! `--layout three|behind` adds a third camera behind the person or moves both cameras
+//! behind it; `--no-limb-gate`, `--no-face-from-behind`, `--no-frame-margin`,
+//! `--pad-min-cloud N`, `--no-triangulate`, `--no-inside-torso`, `--no-torso-band` turn
+//! single extensions off. Diagnostics: `--sep-debug` (frames whose separation error
+//! exceeds 50 mm), `--gate-log` (every lift the keypart stage dropped or fused again),
+//! `--keypoint-dump NAME` (frames whose tree error of that keypoint exceeds 150 mm, each
+//! camera's detection and lift), `--part-dump Keypart` (frames whose axis error exceeds
+//! 45°), `--head-dump`, `--cov-dump` (frames whose coverage is below 0.9).
 //!
 //! ```text
-//! cargo run --release -p hct-cli --example body_errors -- [SCENE 1|2|3] [SYSTEM] [--seed N] [--true-model] [--scale X] [--arm-dump]
+//! cargo run --release -p hct-cli --example body_errors -- [SCENE 1|2|3] [SYSTEM] [--seed N] [--layout three|behind] [--true-model] [--scale X] [--arm-dump] [flags above]
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
@@ -117,6 +125,24 @@ fn main() {
         )
         .unwrap();
     }
+    if flag("--no-frame-margin").is_some() {
+        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
+            hct_core::tree::uncertainty::PaddingSettings {
+                frame_margin: false,
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    }
+    if let Some(n) = value("--pad-min-cloud") {
+        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
+            hct_core::tree::uncertainty::PaddingSettings {
+                min_cloud: n.parse().unwrap(),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    }
     if let Some(n) = value("--pixel-stride") {
         perception.settings.preprocess.pixel_stride = n.parse().unwrap();
     }
@@ -131,6 +157,18 @@ fn main() {
     }
     if flag("--no-inside-torso").is_some() {
         perception.settings.inside_torso = None;
+    }
+    if flag("--no-face-from-behind").is_some() {
+        perception.settings.face_from_behind = None;
+    }
+    if flag("--no-limb-gate").is_some() {
+        perception.settings.limb_length_gate = None;
+    }
+    if let (Some(r), Some(a)) = (value("--limb-gate-rel"), value("--limb-gate-abs")) {
+        perception.settings.limb_length_gate = Some(hct_core::tree::sense::LimbLengthGate {
+            relative: r.parse().unwrap(),
+            absolute: a.parse().unwrap(),
+        });
     }
     if flag("--no-torso-band").is_some() {
         perception.settings.tree.torso_band = None;
@@ -152,6 +190,7 @@ fn main() {
     let mut cov = Vec::new();
     let mut pads = Vec::new();
     let mut no_estimate: Vec<f64> = Vec::new();
+    let mut gate_log: Vec<(Keypoint, f64, Option<f64>)> = Vec::new();
     let (mut pointing_used, mut pointing_reported) = (Vec::new(), Vec::new());
     for _ in 0..cell.frame_count() {
         let f = cell.step(&[]).unwrap();
@@ -194,6 +233,19 @@ fn main() {
             }
             pointing_used.push(ang(used));
             pointing_reported.push(ang(&fr.camera));
+        }
+        if let Some(kf) = &body.keypoints {
+            for k in Keypoint::ALL {
+                let err = |f: Option<hct_core::fusion::FusedKeypoint>| {
+                    f.map(|f| (f.position - truth.pose.keypoint(k)).norm())
+                };
+                let (a, b) = (err(keypoints.fused[k.index()]), err(kf.fused[k.index()]));
+                if a != b {
+                    if let Some(a) = a {
+                        gate_log.push((k, a, b));
+                    }
+                }
+            }
         }
         let Some(est) = &body.estimate else {
             // The experiment counts such a frame's coverage as 0.
@@ -246,11 +298,31 @@ fn main() {
                     .fold(f64::INFINITY, f64::min);
                 let eh = est.pose.extremities[1];
                 println!("  true-hand cylinder d {:.3}; est hand base err {:.0} mm axis dot {:.3}; true hand cyl {:?}", dth, (eh.base - th.base).norm() * 1e3, eh.axis.dot(&th.axis), th);
-                let rw = Keypoint::RightWrist;
-                println!("  right wrist tree err {:.0} mm fused {:?} mm; lower-arm padding {:.0} mm; est RLA status {:?}",
+                if let Some(kf) = &body.keypoints {
+                    for k in Keypoint::ALL {
+                        let a = keypoints.fused[k.index()]
+                            .map(|f| ((f.position - truth.pose.keypoint(k)).norm() * 1e3).round());
+                        let b = kf.fused[k.index()]
+                            .map(|f| ((f.position - truth.pose.keypoint(k)).norm() * 1e3).round());
+                        if a != b {
+                            println!("  gated {k:?}: fused err {a:?} -> {b:?}");
+                        }
+                    }
+                }
+                for (rw, la) in [
+                    (Keypoint::LeftWrist, Keypart::LeftLowerArm),
+                    (Keypoint::RightWrist, Keypart::RightLowerArm),
+                ] {
+                    let used = body.keypoints.as_ref().unwrap_or(&keypoints);
+                    let reach = hct_core::tree::uncertainty::cloud_reach(
+                        &est.pose.cylinders[la.index()],
+                        body.clouds.get(la),
+                    );
+                    println!("  {rw:?} tree err {:.0} mm fused {:?} mm; lower-arm padding {:.0} mm; status {:?} pts {} reach {reach:.2}",
                     (est.pose.keypoint(rw) - truth.pose.keypoint(rw)).norm() * 1e3,
-                    keypoints.fused[rw.index()].map(|f| ((f.position - truth.pose.keypoint(rw)).norm() * 1e3).round()),
-                    est.padding[Keypart::RightLowerArm.index()] * 1e3, est.parts[Keypart::RightLowerArm.index()].status);
+                    used.fused[rw.index()].map(|f| ((f.position - truth.pose.keypoint(rw)).norm() * 1e3).round()),
+                    est.padding[la.index()] * 1e3, est.parts[la.index()].status, body.clouds.get(la).len());
+                }
                 println!("t {:.1} err {:.0} d_true {:.3} nearest solid #{si} {:?}; est nearest cyl #{ci} d {:.3}", f.time, e, d_true, solids[si], cd);
             }
         }
@@ -258,6 +330,21 @@ fn main() {
         let samples =
             hct_cli::safety::surface_samples(&solids, hct_cli::safety::SAMPLES_PER_M2, &mut rng);
         cov.push(hct_cli::safety::coverage(&samples, est));
+        if flag("--cov-dump").is_some() && truth.in_workspace.iter().any(|x| *x) {
+            let c = *cov.last().unwrap();
+            if c < 0.9 {
+                let t0 = (est.pose.cylinders[0].center() - truth.pose.cylinders[0].center()).norm()
+                    * 1e3;
+                let inws: Vec<usize> = Keypart::ALL
+                    .iter()
+                    .filter(|p| truth.in_workspace[p.index()])
+                    .map(|p| p.index())
+                    .collect();
+                println!("t {:.1} cov {c:.3} torso err {t0:.0} mm status {:?} pad {:.0} mm; in ws {inws:?}; statuses {:?}",
+                    f.time, est.parts[0].status, est.padding[0] * 1e3,
+                    est.parts.iter().map(|p| format!("{:?}", p.status).chars().next().unwrap()).collect::<String>());
+            }
+        }
         // Which keypart's surface the uncovered samples are (the owner of the nearest
         // true envelope cylinder).
         let padded = hct_cli::safety::padded_cylinders(est);
@@ -311,6 +398,51 @@ fn main() {
                 }
             }
         }
+        if let Some(name) = value("--part-dump") {
+            if let Some(part) = Keypart::ALL.into_iter().find(|p| format!("{p:?}") == *name) {
+                let h = part.index();
+                let (a, b) = (est.pose.cylinders[h].axis, truth.pose.cylinders[h].axis);
+                let ang = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
+                if ang > 45.0 && body.observed[h] && truth.in_workspace[h] {
+                    let used = body.keypoints.as_ref().unwrap_or(&keypoints);
+                    let fe: Vec<_> = part
+                        .keypoints()
+                        .iter()
+                        .map(|k| {
+                            used.fused[k.index()].map(|f| {
+                                ((f.position - truth.pose.keypoint(*k)).norm() * 1e3).round()
+                            })
+                        })
+                        .collect();
+                    let vis: Vec<_> = part
+                        .keypoints()
+                        .iter()
+                        .map(|k| format!("{:?}", truth.cameras[0].visibility[k.index()]))
+                        .collect();
+                    println!("t {:.1} {part:?} axis err {ang:.0} est {:.2?} true {:.2?} status {:?} pts {} node {:?} fused errs {fe:?} vis {vis:?} pad {:.0}",
+                        f.time, a.as_slice(), b.as_slice(), est.parts[h].status, body.clouds.get(part).len(), est.nodes[h], est.padding[h]*1e3);
+                }
+            }
+        }
+        if flag("--head-dump").is_some() {
+            let h = Keypart::Head.index();
+            let (a, b) = (est.pose.cylinders[h].axis, truth.pose.cylinders[h].axis);
+            let ang = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
+            if ang > 30.0 && f.index.is_multiple_of(10) {
+                let used = body.keypoints.as_ref().unwrap_or(&keypoints);
+                let fe: Vec<_> = Keypart::Head
+                    .keypoints()
+                    .iter()
+                    .map(|k| {
+                        used.fused[k.index()]
+                            .map(|f| ((f.position - truth.pose.keypoint(*k)).norm() * 1e3).round())
+                    })
+                    .collect();
+                println!("t {:.1} head axis err {ang:.0} est axis {:.2?} true {:.2?} status {:?} pts {} node {:?} fused face errs {fe:?} head angles est {:.2?} true {:.2?}",
+                    f.time, a.as_slice(), b.as_slice(), est.parts[h].status, body.clouds.get(Keypart::Head).len(), est.nodes[h],
+                    est.state.joint_angles[0], truth.state.joint_angles[0]);
+            }
+        }
         if let Some(name) = value("--keypoint-dump") {
             // Frames where this keypoint's tree error exceeds 150 mm.
             if let Some(k) = Keypoint::ALL
@@ -339,15 +471,33 @@ fn main() {
                         )
                     })
                     .collect();
-                    let det = &detections[0].get(k);
-                    let px = truth.cameras[0].pixels[k.index()];
-                    println!(
-                        "   det conf {:.2} pixel {:.0?} true pixel {:.0?} vis {:?}",
-                        det.confidence,
-                        det.pixel,
-                        px,
-                        truth.cameras[0].visibility[k.index()]
-                    );
+                    for (i, d) in detections.iter().enumerate() {
+                        let det = d.get(k);
+                        let px = truth.cameras[i].pixels[k.index()];
+                        let cam = &keypoints.cameras[i];
+                        let lift_err = cam.lifted[k.index()].map(|p| {
+                            ((f.frames[i].camera.camera_to_world(&p) - t).norm() * 1e3).round()
+                        });
+                        if let Some(p) = cam.lifted[k.index()] {
+                            let w = f.frames[i].camera.camera_to_world(&p);
+                            let elbow = keypoints.fused[Keypoint::RightElbow.index()]
+                                .map(|e| (e.position - w).norm());
+                            println!("   lift: est torso sd {:.3} true torso sd {:.3} from fused elbow {:?} true forearm len {:.3} true elbow err {:?} cam dist lift {:.2} true {:.2}",
+                                est.pose.cylinders[0].signed_distance(&w), truth.pose.cylinders[0].signed_distance(&w), elbow,
+                                (truth.pose.keypoint(Keypoint::RightElbow)-t).norm(),
+                                keypoints.fused[Keypoint::RightElbow.index()].map(|e| (e.position - truth.pose.keypoint(Keypoint::RightElbow)).norm()),
+                                (w.coords - f.frames[i].camera.pose().translation.vector).norm(), (t.coords - f.frames[i].camera.pose().translation.vector).norm());
+                        }
+                        println!(
+                            "   cam {i} det conf {:.2} pixel {:.0?} true pixel {:.0?} vis {:?} present {} lift err {:?}",
+                            det.confidence,
+                            det.pixel,
+                            px,
+                            truth.cameras[i].visibility[k.index()],
+                            cam.present[k.index()],
+                            lift_err
+                        );
+                    }
                     println!("t {:.1} {name} tree {e:.0} fused {fe:?} torso centre {torso:.0} (LS RS LH RH {}) torso status {:?} yaw est/true {:.2}/{:.2}", f.time, others.join(" "), est.parts[0].status, est.state.torso_rotation.z, truth.state.torso_rotation.z);
                 }
             }
@@ -505,6 +655,26 @@ fn main() {
     );
     let all = |v: &[Vec<f64>]| v.iter().flatten().copied().collect::<Vec<_>>();
     let (fa, ta, aa) = (all(&fused), all(&tree), all(&axis));
+    {
+        let good = gate_log.iter().filter(|g| g.1 < 0.08).count();
+        let bad = gate_log.iter().filter(|g| g.1 > 0.15).count();
+        let better = gate_log
+            .iter()
+            .filter(|g| g.2.is_some_and(|b| b < g.1))
+            .count();
+        let dropped = gate_log.iter().filter(|g| g.2.is_none()).count();
+        println!("GATE changed {} keypoints: fused err was <8cm {good}, >15cm {bad}; refused closer {better}, dropped {dropped}", gate_log.len());
+        if flag("--gate-log").is_some() {
+            for g in &gate_log {
+                println!(
+                    "  gate {:?} {:.0} -> {:?}",
+                    g.0,
+                    g.1 * 1e3,
+                    g.2.map(|b| (b * 1e3).round())
+                );
+            }
+        }
+    }
     println!(
         "ALL fused {:.0}/{:.0} mm  tree {:.0}/{:.0} mm  axis {:.1}/{:.1} deg (p50/p95)",
         q(&fa, 0.5),

@@ -572,7 +572,6 @@ impl Perception {
             })
             .collect();
         let keypoints = self.estimator.estimate(&views)?;
-        let fused = keypoints.fused_positions();
         if let Some(shape) = &mut self.shape {
             shape.observe_confident(
                 &keypoints
@@ -593,13 +592,10 @@ impl Perception {
         )?;
         match body.estimate.as_mut() {
             Some(est) => {
-                // Without the keypoints the keypart stage took as unlifted.
-                let mut rays = hct_core::tree::refine::keypoint_rays(&views, &keypoints);
-                rays.retain(|r| !body.unlifted.contains(&r.keypoint));
-                let mut fused = fused;
-                for k in &body.unlifted {
-                    fused[k.index()] = None;
-                }
+                // The lifts the keypart stage kept (it drops implausible ones).
+                let used = body.keypoints.as_ref().unwrap_or(&keypoints);
+                let rays = hct_core::tree::refine::keypoint_rays(&views, used);
+                let fused = used.fused_positions();
                 self.padding
                     .update_with_rays(est, &body.clouds, &fused, &rays);
                 self.last = Some((frame.time, est.clone()));

@@ -211,6 +211,38 @@ fn bad_input_and_nothing_to_see() {
         e,
         Err(hct_core::HctError::DimensionMismatch { .. })
     ));
+    // Settings of the checks on the lifts out of range.
+    for bad in [
+        BodySettings {
+            face_from_behind: Some(1.5),
+            ..Default::default()
+        },
+        BodySettings {
+            face_from_behind: Some(f64::NAN),
+            ..Default::default()
+        },
+        BodySettings {
+            limb_length_gate: Some(hct_core::pipeline::LimbLengthGate {
+                relative: -0.1,
+                absolute: 0.03,
+            }),
+            ..Default::default()
+        },
+    ] {
+        let e = sense_body(
+            &model,
+            &views,
+            kf,
+            &DiscMean::default(),
+            &[],
+            &BodyState::default(),
+            &bad,
+        );
+        assert!(
+            matches!(e, Err(hct_core::HctError::InvalidSetting { .. })),
+            "{e:?}"
+        );
+    }
     // A first frame: nothing is present yet (the window needs more than one frame).
     let b = sense(&model, &views, kf, &[]).unwrap();
     assert!(b.observed.iter().all(|o| !o) && b.estimate.is_none());

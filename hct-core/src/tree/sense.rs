@@ -42,6 +42,59 @@ pub struct BodySettings {
     /// predicted torso's cylinder are taken as unlifted ([`without_lifts_inside`]); `None`:
     /// kept. Default 0.04.
     pub inside_torso: Option<f64>,
+    /// Extension (issue 14): a camera's lift of an elbow, wrist, knee or ankle whose distance
+    /// from its fused parent keypoint differs from the segment's length by more than this
+    /// gate is dropped, and the keypoint fused again from the cameras left
+    /// ([`without_implausible_lifts`]); `None`: kept. Default: 35 % of the length plus 3 cm.
+    pub limb_length_gate: Option<LimbLengthGate>,
+    /// Extension (issue 14): the nose and eye lifts of a camera that views the person from
+    /// behind — its horizontal direction from the shoulders at least `acos(−behind)` from
+    /// the torso's facing — are dropped ([`without_faces_seen_from_behind`]); `None`: kept.
+    /// In `[-1, 1]`; default 0.5 (120°).
+    pub face_from_behind: Option<f64>,
+}
+
+/// The tolerance of [`without_implausible_lifts`]: a lift is plausible when its distance
+/// from the parent keypoint is within `relative · L + absolute` of the segment length `L`.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct LimbLengthGate {
+    /// The share of the segment's length allowed, in `[0, 1]`.
+    pub relative: f64,
+    /// Metres allowed on top (the lifts' noise), `>= 0`.
+    pub absolute: f64,
+}
+
+impl Default for LimbLengthGate {
+    fn default() -> Self {
+        LimbLengthGate {
+            relative: 0.35,
+            absolute: 0.03,
+        }
+    }
+}
+
+impl LimbLengthGate {
+    /// Errors unless `relative` is in `[0, 1]` and `absolute` finite and `>= 0`.
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.relative) {
+            return Err(HctError::InvalidSetting {
+                name: "limb_length_gate.relative",
+                reason: format!("must be in [0, 1], got {}", self.relative),
+            });
+        }
+        if !(self.absolute.is_finite() && self.absolute >= 0.0) {
+            return Err(HctError::InvalidSetting {
+                name: "limb_length_gate.absolute",
+                reason: format!("must be finite and >= 0, got {}", self.absolute),
+            });
+        }
+        Ok(())
+    }
+
+    /// The largest allowed `|d − L|` for a segment of length `length`.
+    pub fn tolerance(&self, length: f64) -> f64 {
+        self.relative * length + self.absolute
+    }
 }
 
 impl Default for BodySettings {
@@ -56,6 +109,8 @@ impl Default for BodySettings {
             torso_turns: vec![-1.0, -0.5, 0.5, 1.0],
             pixel_ray_confidence: Some(0.3),
             inside_torso: Some(0.04),
+            limb_length_gate: Some(LimbLengthGate::default()),
+            face_from_behind: Some(0.5),
         }
     }
 }
@@ -72,9 +127,14 @@ pub struct BodyFrame {
     /// The tree estimate, `None` when the torso could not be placed.
     pub estimate: Option<crate::tree::TreeEstimate>,
     /// Keypoints the stage took as neither fused nor lifted, whatever the keypoint frame
-    /// says ([`BodySettings::inside_torso`], [`without_lifts_inside`]): a caller that uses
-    /// the frame's lifts after this stage (the padding's rays) drops them too.
+    /// says ([`BodySettings::inside_torso`], [`BodySettings::limb_length_gate`],
+    /// [`BodySettings::face_from_behind`]): a caller that uses the frame's lifts after this
+    /// stage (the padding's rays) drops them too.
     pub unlifted: Vec<Keypoint>,
+    /// The keypoint frame the stage used, where its checks changed the one it was given
+    /// (lifts dropped, keypoints fused again); `None`: the one given. A caller that uses the
+    /// lifts after this stage (the padding's rays) takes this one.
+    pub keypoints: Option<KeypointFrame>,
 }
 
 /// Algorithm 1, lines 14–28: mask keypoints and trapezoids per camera (Eq. 12–13), label
@@ -143,6 +203,19 @@ pub fn sense_body_with<S: DepthSampler>(
             reason: format!("must be finite and >= 0, got {d}"),
         });
     }
+    if let Some(g) = &settings.limb_length_gate {
+        g.validate()?;
+    }
+    if let Some(b) = settings
+        .face_from_behind
+        .filter(|b| !(-1.0..=1.0).contains(b))
+    {
+        return Err(HctError::InvalidSetting {
+            name: "face_from_behind",
+            reason: format!("must be in [-1, 1], got {b}"),
+        });
+    }
+
     if views.len() != keypoints.cameras.len() {
         return Err(HctError::DimensionMismatch {
             what: "camera views vs keypoint frame",
@@ -154,31 +227,36 @@ pub fn sense_body_with<S: DepthSampler>(
     let mut fused_positions = keypoints.fused_positions();
     let mut predicted =
         crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
-    // Extension (issue 14): an arm keypoint fused inside the torso was lifted onto it.
-    let unlifted;
+    // Extension (issue 14): an arm keypoint fused inside the torso was lifted onto it; a
+    // limb keypoint lifted farther from (or nearer to) its parent than the limb is long was
+    // lifted onto something else; a face seen from behind was lifted onto the back of the
+    // head.
     let original = keypoints;
-    let keypoints = match settings.inside_torso {
-        Some(depth) => {
-            let torso = *model
-                .forward_kinematics(&predicted)?
-                .cylinder(Keypart::Torso);
-            match without_lifts_inside(keypoints, &torso, depth) {
-                Some(k) => {
-                    unlifted = k;
-                    fused_positions = unlifted.fused_positions();
-                    predicted = crate::tree::predict_state(
-                        model,
-                        &fused_positions,
-                        previous,
-                        &settings.tree.limits,
-                    )?;
-                    &unlifted
-                }
-                None => keypoints,
-            }
+    let mut checked: Option<KeypointFrame> = None;
+    if let Some(depth) = settings.inside_torso {
+        let torso = *model
+            .forward_kinematics(&predicted)?
+            .cylinder(Keypart::Torso);
+        checked = without_lifts_inside(keypoints, &torso, depth);
+    }
+    if let Some(gate) = &settings.limb_length_gate {
+        let current = checked.as_ref().unwrap_or(keypoints);
+        if let Some(k) = without_implausible_lifts(current, views, model, previous, gate)? {
+            checked = Some(k);
         }
-        None => keypoints,
-    };
+    }
+    if let Some(behind) = settings.face_from_behind {
+        let current = checked.as_ref().unwrap_or(keypoints);
+        if let Some(k) = without_faces_seen_from_behind(current, views, behind)? {
+            checked = Some(k);
+        }
+    }
+    if let Some(k) = &checked {
+        fused_positions = k.fused_positions();
+        predicted =
+            crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
+    }
+    let keypoints = checked.as_ref().unwrap_or(keypoints);
     let prior = match settings.prior_below_confidence {
         Some(_) => Some(model.forward_kinematics(&predicted)?.keypoints),
         None => None,
@@ -390,7 +468,183 @@ pub fn sense_body_with<S: DepthSampler>(
         observed,
         estimate,
         unlifted,
+        keypoints: checked,
     })
+}
+
+/// Extension (issue 14): `keypoints` without the cameras' lifts of a limb keypoint (elbow,
+/// wrist, knee, ankle) that disagree with its segment's length, or `None` when there are
+/// none. A segment is rigid: its end keypoint lies `L` from its parent keypoint (`L` from
+/// `model`). Each camera's lift farther from (or nearer to) the fused parent than `L` by
+/// more than `gate`'s tolerance is dropped and the keypoint is fused again from the rest
+/// (Eq. 9–10, the cameras' detection confidences as weights), or is neither fused nor
+/// lifted when none is left — so the refinement takes its detections as pixel rays, behind
+/// what the cameras saw. Where the fused keypoint itself does not fit and its parent moved
+/// farther than it from `previous` (the last estimate), the parent is taken as the wrong
+/// one instead: an elbow or knee is dropped, a shoulder or hip (the torso's) is left as it
+/// is, and the segment's own keypoint is kept. Why: a hidden wrist is detected where it
+/// projects but lifted onto whatever hides it (the back of the person seen from behind,
+/// the upper arm, the wall past the forearm's edge), 0.3–0.7 m from the elbow it hangs
+/// from. Upper limbs are tested before lower ones, and a keypoint whose parent is not fused
+/// is kept.
+pub fn without_implausible_lifts(
+    keypoints: &KeypointFrame,
+    views: &[CameraView<'_>],
+    model: &crate::body::BodyModel,
+    previous: &crate::body::BodyState,
+    gate: &LimbLengthGate,
+) -> Result<Option<KeypointFrame>> {
+    if views.len() != keypoints.cameras.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "camera views vs keypoint frame",
+            expected: keypoints.cameras.len(),
+            got: views.len(),
+        });
+    }
+    let rest = model.forward_kinematics(&crate::body::BodyState::default())?;
+    let previous = model.forward_kinematics(previous)?;
+    let mut out: Option<KeypointFrame> = None;
+    // Upper limbs before lower ones: a wrist is judged against its elbow as checked.
+    let mut limbs: Vec<Keypart> = Keypart::ALL
+        .into_iter()
+        .filter(|p| p.end_keypoint().is_some())
+        .collect();
+    limbs.sort_by_key(|p| p.depth());
+    for part in limbs {
+        let [parent, child] = part.keypoints() else {
+            continue;
+        };
+        let frame = out.as_ref().unwrap_or(keypoints);
+        let (Some(from), Some(fused)) = (
+            frame.fused[parent.index()].map(|f| f.position),
+            frame.fused[child.index()],
+        ) else {
+            continue;
+        };
+        let length = (rest.keypoint(*child) - rest.keypoint(*parent)).norm();
+        let tolerance = gate.tolerance(length);
+        let plausible = |p: &Point3<f64>| ((p - from).norm() - length).abs() <= tolerance;
+        // Either end may be the wrong one: the one that jumped farther from where the
+        // previous estimate put it is (an elbow lifted onto the person's back can still lie
+        // an upper arm's length from the shoulder; a hip lifted onto the table makes the
+        // knee under it look misplaced). A wrong elbow or knee is dropped; a shoulder or
+        // hip is the torso's and is left to its registration, its limb keypoint kept.
+        let jump = |k: Keypoint, p: &Point3<f64>| (p - previous.keypoint(k)).norm();
+        if !plausible(&fused.position) && jump(*parent, &from) > jump(*child, &fused.position) {
+            if part.depth() > 1 {
+                let frame = out.get_or_insert_with(|| keypoints.clone());
+                frame.fused[parent.index()] = None;
+                for c in &mut frame.cameras {
+                    c.lifted[parent.index()] = None;
+                }
+            }
+            continue;
+        }
+        // Each camera's lift on its own: one camera's wrong lift averaged with another's
+        // right one can still look plausible.
+        if let Some(changed) = without_lifts_where(frame, views, *child, |_, p| !plausible(p))? {
+            out = Some(changed);
+        }
+    }
+    Ok(out)
+}
+
+/// `frame` without the cameras' lifts of `k` that `wrong` picks (by camera index and world
+/// position), `k` fused again from the rest (Eq. 9–10, the detection confidences as
+/// weights), or neither fused nor lifted when none is left; `None` when `wrong` picks none.
+fn without_lifts_where(
+    frame: &KeypointFrame,
+    views: &[CameraView<'_>],
+    k: Keypoint,
+    wrong: impl Fn(usize, &Point3<f64>) -> bool,
+) -> Result<Option<KeypointFrame>> {
+    use crate::keypoints::fusion::{ConfidenceWeightedFusion, KeypointFuser, KeypointObservation};
+    let mut kept = Vec::new();
+    let mut dropped = Vec::new();
+    for (i, (view, cam)) in views.iter().zip(&frame.cameras).enumerate() {
+        if let Some(p) = cam.lifted[k.index()] {
+            let position = view.camera.camera_to_world(&p);
+            if wrong(i, &position) {
+                dropped.push(i);
+            } else {
+                kept.push(KeypointObservation {
+                    camera: i,
+                    position,
+                    confidence: view.detections.get(k).confidence,
+                });
+            }
+        }
+    }
+    if dropped.is_empty() {
+        return Ok(None);
+    }
+    let refused = ConfidenceWeightedFusion.fuse(&kept)?;
+    let mut out = frame.clone();
+    for i in dropped {
+        out.cameras[i].lifted[k.index()] = None;
+    }
+    out.fused[k.index()] = refused;
+    if refused.is_none() {
+        for c in &mut out.cameras {
+            c.lifted[k.index()] = None;
+        }
+    }
+    Ok(Some(out))
+}
+
+/// Extension (issue 14): `keypoints` without the nose and eye lifts of the cameras that
+/// view the person from behind — the horizontal direction from the shoulders' midpoint to
+/// the camera at least `acos(-behind)` from the torso's facing (the horizontal
+/// `(left − right shoulder) × up`) — each such keypoint fused again from the other cameras
+/// ([`without_implausible_lifts`] does the same for limbs); `None` when there are none, or
+/// without both shoulders fused. Why: the body model's head turns only with the torso (its
+/// joint pitches and rolls), so the face looks the torso's way; a camera behind the person
+/// that detects the face where it projects lifts it onto the back of the head, a head's
+/// depth short of it, and the head fitted to it pitches the wrong way (measured: a person
+/// looking down at the bench, seen only from behind, fitted with the head 50–60° back).
+pub fn without_faces_seen_from_behind(
+    keypoints: &KeypointFrame,
+    views: &[CameraView<'_>],
+    behind: f64,
+) -> Result<Option<KeypointFrame>> {
+    if views.len() != keypoints.cameras.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "camera views vs keypoint frame",
+            expected: keypoints.cameras.len(),
+            got: views.len(),
+        });
+    }
+    let at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
+    let (Some(l), Some(r)) = (at(Keypoint::LeftShoulder), at(Keypoint::RightShoulder)) else {
+        return Ok(None);
+    };
+    let mut forward = (l - r).cross(&nalgebra::Vector3::z());
+    forward.z = 0.0;
+    let Some(forward) = nalgebra::Unit::try_new(forward, 1e-6) else {
+        return Ok(None);
+    };
+    let mid = nalgebra::center(&l, &r);
+    let from_behind: Vec<bool> = views
+        .iter()
+        .map(|v| {
+            let mut c = v.camera.pose().translation.vector - mid.coords;
+            c.z = 0.0;
+            c.try_normalize(1e-6)
+                .is_some_and(|c| c.dot(&forward) < -behind)
+        })
+        .collect();
+    if !from_behind.iter().any(|b| *b) {
+        return Ok(None);
+    }
+    let mut out = keypoints.clone();
+    let mut changed = false;
+    for k in [Keypoint::Nose, Keypoint::LeftEye, Keypoint::RightEye] {
+        if let Some(next) = without_lifts_where(&out, views, k, |i, _| from_behind[i])? {
+            out = next;
+            changed = true;
+        }
+    }
+    Ok(changed.then_some(out))
 }
 
 /// Extension (issue 14): `keypoints` without the elbows and wrists fused at least `depth`

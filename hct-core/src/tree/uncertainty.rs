@@ -90,6 +90,13 @@ pub struct PaddingSettings {
     pub person_speed: f64,
     /// Largest padding of a held estimate, metres.
     pub max_held: f64,
+    /// A keypart registered but left with fewer cloud points than this (after the arms'
+    /// points on the torso are dropped) is padded as [`unregistered`](Self::unregistered);
+    /// 0: never.
+    pub min_cloud: usize,
+    /// The shape margin is never less than this frame's own `cloud_quantile` of the
+    /// keypart's cloud outside its cylinders (the window's median is the margin otherwise).
+    pub frame_margin: bool,
 }
 
 impl Default for PaddingSettings {
@@ -107,6 +114,8 @@ impl Default for PaddingSettings {
             max: 0.6,
             person_speed: 1.6,
             max_held: 1.5,
+            min_cloud: MIN_REACH_POINTS,
+            frame_margin: true,
         }
     }
 }
@@ -266,10 +275,13 @@ impl PaddingEstimator {
         let s = self.settings;
         for part in Keypart::ALL {
             let j = part.index();
+            // A keypart left with almost no cloud (its points were another part's: the
+            // torso's under a forearm hidden behind it) is placed by its keypoints alone.
             let registered = matches!(
                 estimate.parts[j].status,
                 PartStatus::Converged | PartStatus::IterationLimit
-            );
+            ) && (s.min_cloud == 0 || clouds.get(part).len() >= s.min_cloud);
+            let mut this_frame = 0.0f64;
             if registered {
                 // Outside the keypart's own cylinders and the connectors (a shoulder's
                 // points in an upper arm's cloud lie in the shoulder girdle).
@@ -305,6 +317,7 @@ impl PaddingEstimator {
                         ring.pop_front();
                     }
                     ring.push_back(m);
+                    this_frame = m;
                 }
             }
             let uncertainty = if registered {
@@ -366,9 +379,15 @@ impl PaddingEstimator {
             } else {
                 s.unregistered
             };
-            let margin = self
+            let mut margin = self
                 .margin(part)
                 .max(s.radius_margin[j] * estimate.pose.cylinders[j].radius);
+            if s.frame_margin {
+                // This frame's own cloud reaches at least this far out: a keypart registered
+                // off its points (a torso seen edge-on fitted a hand's breadth behind them)
+                // shows it here first, where the window's median would hide one bad frame.
+                margin = margin.max(this_frame);
+            }
             estimate.padding[j] = (margin + uncertainty).clamp(s.floor, s.max);
         }
     }
@@ -414,15 +433,85 @@ mod tests {
         )
     }
 
+    /// One frame whose cloud lies 6 cm outside its cylinder, after a window of tight ones:
+    /// the window's median margin does not move, but with `frame_margin` the padding
+    /// reaches that frame's cloud; without, it stays the median's.
+    #[test]
+    fn a_frame_whose_cloud_lies_outside_is_padded_to_reach_it() {
+        let (mut est, clouds) = estimate();
+        let exact = est.pose.keypoints.map(Some);
+        let j = Keypart::Torso.index();
+        let c = est.pose.cylinders[j];
+        let mut off = clouds.clone();
+        // The torso's points pushed 6 cm out from its axis.
+        for p in &mut off.clouds[j] {
+            let t = (*p - c.base).dot(&c.axis);
+            let foot = c.base + c.axis.into_inner() * t;
+            let out = (*p - foot).normalize();
+            *p += out * 0.06;
+        }
+        for frame_margin in [true, false] {
+            let settings = PaddingSettings {
+                frame_margin,
+                ..Default::default()
+            };
+            let mut p = PaddingEstimator::new(settings).unwrap();
+            for _ in 0..20 {
+                p.update(&mut est, &clouds, &exact);
+            }
+            let tight = est.padding[j];
+            p.update(&mut est, &off, &exact);
+            if frame_margin {
+                assert!(est.padding[j] >= 0.06 - 1e-9, "{}", est.padding[j]);
+            } else {
+                assert!(
+                    (est.padding[j] - tight).abs() < 1e-9,
+                    "{} vs {tight}",
+                    est.padding[j]
+                );
+            }
+        }
+    }
+
+    /// A keypart registered but left with fewer cloud points than `min_cloud` is padded
+    /// as unregistered; with `min_cloud = 0`, or enough points, as registered.
+    #[test]
+    fn a_keypart_left_without_its_cloud_is_padded_as_unregistered() {
+        let (mut est, clouds) = estimate();
+        let exact = est.pose.keypoints.map(Some);
+        let j = Keypart::RightLowerArm.index();
+        let mut few = clouds.clone();
+        few.clouds[j].truncate(MIN_REACH_POINTS - 1);
+        let settings = PaddingSettings::default();
+        let mut p = PaddingEstimator::new(settings).unwrap();
+        p.update(&mut est, &clouds, &exact);
+        let full = est.padding[j];
+        p.update(&mut est, &few, &exact);
+        let margin = p
+            .margin(Keypart::RightLowerArm)
+            .max(settings.radius_margin[j] * est.pose.cylinders[j].radius);
+        assert!((est.padding[j] - (margin + settings.unregistered)).abs() < 1e-12);
+        assert!(est.padding[j] > full + 0.2);
+        let mut never = PaddingEstimator::new(PaddingSettings {
+            min_cloud: 0,
+            ..settings
+        })
+        .unwrap();
+        never.update(&mut est, &few, &exact);
+        assert!(est.padding[j] < full + 0.05, "{} vs {full}", est.padding[j]);
+    }
+
     /// A head's and a torso's fused keypoints lifted far from their own clouds (onto the
     /// wall) do not pad them; near the cloud they do; a limb counts its keypoints wherever
     /// they are; a head with too few cloud points counts them too.
     #[test]
     fn keypoints_far_from_the_cloud_do_not_pad_the_head_or_torso() {
         let (mut est, clouds) = estimate();
-        // No floor: the differences below are the disagreements themselves.
+        // No floor: the differences below are the disagreements themselves. A head with a
+        // small cloud stays registered here (`min_cloud` has its own test).
         let settings = PaddingSettings {
             floor: 0.0,
+            min_cloud: 0,
             ..Default::default()
         };
         let mut p = PaddingEstimator::new(settings).unwrap();

@@ -125,6 +125,15 @@ fn main() {
         )
         .unwrap();
     }
+    if let Some(x) = value("--one-side") {
+        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
+            hct_core::tree::uncertainty::PaddingSettings {
+                one_side: x.parse().unwrap(),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+    }
     if flag("--no-frame-margin").is_some() {
         perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
             hct_core::tree::uncertainty::PaddingSettings {
@@ -251,6 +260,24 @@ fn main() {
             // The experiment counts such a frame's coverage as 0.
             if truth.in_workspace.iter().any(|x| *x) {
                 no_estimate.push(f.time);
+                if flag("--cov-dump").is_some() {
+                    let seen: Vec<usize> = truth
+                        .cameras
+                        .iter()
+                        .map(|c| {
+                            c.visibility
+                                .iter()
+                                .filter(|v| format!("{v:?}") == "Visible")
+                                .count()
+                        })
+                        .collect();
+                    let present: Vec<usize> = keypoints
+                        .cameras
+                        .iter()
+                        .map(|c| c.present.iter().filter(|p| **p).count())
+                        .collect();
+                    println!("t {:.1} no estimate: visible keypoints per camera {seen:?}, present {present:?}, parts in ws {}", f.time, truth.in_workspace.iter().filter(|x| **x).count());
+                }
             }
             continue;
         };

@@ -97,6 +97,10 @@ pub struct PaddingSettings {
     /// The shape margin is never less than this frame's own `cloud_quantile` of the
     /// keypart's cloud outside its cylinders (the window's median is the margin otherwise).
     pub frame_margin: bool,
+    /// Added to the torso's padding, as a multiple of its radius, when its shoulder and hip
+    /// were fused on one side only (left or right, not both): its turn about that side is
+    /// not fixed. 0: never.
+    pub one_side: f64,
 }
 
 impl Default for PaddingSettings {
@@ -116,6 +120,7 @@ impl Default for PaddingSettings {
             max_held: 1.5,
             min_cloud: MIN_REACH_POINTS,
             frame_margin: true,
+            one_side: 2.0,
         }
     }
 }
@@ -155,6 +160,7 @@ impl PaddingSettings {
             ("padding.max", self.max),
             ("padding.person_speed", self.person_speed),
             ("padding.max_held", self.max_held),
+            ("padding.one_side", self.one_side),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, format!("must be finite and >= 0, got {v}"));
@@ -375,7 +381,21 @@ impl PaddingEstimator {
                 } else {
                     0.0
                 };
-                disagreement + s.unseen_end * unpinned
+                // A torso whose shoulder and hip were fused on one side only: nothing fixes
+                // its turn about that side (a person half out of the image, or edge-on),
+                // so its far side may lie up to a torso's width from where it is drawn.
+                let one_side = part == Keypart::Torso && {
+                    let seen = |k: Keypoint| fused[k.index()].is_some();
+                    let left = seen(Keypoint::LeftShoulder) || seen(Keypoint::LeftHip);
+                    let right = seen(Keypoint::RightShoulder) || seen(Keypoint::RightHip);
+                    left != right
+                };
+                let turn = if one_side {
+                    s.one_side * estimate.pose.cylinders[j].radius
+                } else {
+                    0.0
+                };
+                disagreement + s.unseen_end * unpinned + turn
             } else {
                 s.unregistered
             };
@@ -471,6 +491,46 @@ mod tests {
                 );
             }
         }
+    }
+
+    /// A torso whose shoulder and hip were fused on one side only is padded by `one_side`
+    /// radii more; both sides, or neither, add nothing.
+    #[test]
+    fn a_torso_seen_on_one_side_only_is_padded_for_its_turn() {
+        let (mut est, clouds) = estimate();
+        let settings = PaddingSettings {
+            floor: 0.0,
+            ..Default::default()
+        };
+        let j = Keypart::Torso.index();
+        let radius = est.pose.cylinders[j].radius;
+        let exact = est.pose.keypoints.map(Some);
+        let mut p = PaddingEstimator::new(settings).unwrap();
+        p.update(&mut est, &clouds, &exact);
+        let both = est.padding[j];
+        let mut left_only = exact;
+        for k in [Keypoint::RightShoulder, Keypoint::RightHip] {
+            left_only[k.index()] = None;
+        }
+        p.update(&mut est, &clouds, &left_only);
+        assert!((est.padding[j] - both - settings.one_side * radius).abs() < 1e-9);
+        let mut right_only = exact;
+        for k in [Keypoint::LeftShoulder, Keypoint::LeftHip] {
+            right_only[k.index()] = None;
+        }
+        p.update(&mut est, &clouds, &right_only);
+        assert!((est.padding[j] - both - settings.one_side * radius).abs() < 1e-9);
+        // A shoulder on each side: the turn is fixed.
+        let mut diagonal = exact;
+        for k in [Keypoint::RightShoulder, Keypoint::LeftHip] {
+            diagonal[k.index()] = None;
+        }
+        p.update(&mut est, &clouds, &diagonal);
+        assert!(
+            est.padding[j] < both + 0.05 * radius,
+            "{} vs {both}",
+            est.padding[j]
+        );
     }
 
     /// A keypart registered but left with fewer cloud points than `min_cloud` is padded

@@ -113,6 +113,29 @@ fn body_frame(c: &mut Criterion) {
             })
         },
     );
+    // The same without the checks of the lifts against the body (the limb-length gate and
+    // the face seen from behind): what they cost.
+    let unchecked = BodySettings {
+        limb_length_gate: None,
+        face_from_behind: None,
+        ..settings.clone()
+    };
+    let mut workspace = BodyWorkspace::default();
+    c.bench_function("keypart stage 2 cams 640x480, lifts unchecked", |b| {
+        b.iter(|| {
+            sense_body_with(
+                &mut workspace,
+                &model,
+                black_box(&views),
+                kf,
+                &sampler,
+                &[],
+                &rest,
+                &unchecked,
+            )
+            .unwrap()
+        })
+    });
     // A fresh workspace every frame (`sense_body`): the allocations included.
     c.bench_function("keypart stage, fresh workspace each frame", |b| {
         b.iter(|| {

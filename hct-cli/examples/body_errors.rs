@@ -115,42 +115,23 @@ fn main() {
     if let Some(n) = value("--refine-iterations") {
         perception.settings.refine.iterations = n.parse().unwrap();
     }
+    // The padding's settings, every flag applied to one value.
+    let mut pad = hct_core::tree::uncertainty::PaddingSettings::default();
     if let (Some(a), Some(b)) = (value("--pad-q"), value("--pad-m")) {
-        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
-            hct_core::tree::uncertainty::PaddingSettings {
-                cloud_quantile: a.parse().unwrap(),
-                margin_quantile: b.parse().unwrap(),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        pad.cloud_quantile = a.parse().unwrap();
+        pad.margin_quantile = b.parse().unwrap();
     }
     if let Some(x) = value("--one-side") {
-        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
-            hct_core::tree::uncertainty::PaddingSettings {
-                one_side: x.parse().unwrap(),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        pad.one_side = x.parse().unwrap();
     }
     if flag("--no-frame-margin").is_some() {
-        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
-            hct_core::tree::uncertainty::PaddingSettings {
-                frame_margin: false,
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        pad.frame_margin = false;
     }
     if let Some(n) = value("--pad-min-cloud") {
-        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(
-            hct_core::tree::uncertainty::PaddingSettings {
-                min_cloud: n.parse().unwrap(),
-                ..Default::default()
-            },
-        )
-        .unwrap();
+        pad.min_cloud = n.parse().unwrap();
+    }
+    if pad != hct_core::tree::uncertainty::PaddingSettings::default() {
+        perception.padding = hct_core::tree::uncertainty::PaddingEstimator::new(pad).unwrap();
     }
     if let Some(n) = value("--pixel-stride") {
         perception.settings.preprocess.pixel_stride = n.parse().unwrap();
@@ -506,14 +487,22 @@ fn main() {
                             ((f.frames[i].camera.camera_to_world(&p) - t).norm() * 1e3).round()
                         });
                         if let Some(p) = cam.lifted[k.index()] {
+                            // The lift against the keypoint's parent in its limb, if any.
                             let w = f.frames[i].camera.camera_to_world(&p);
-                            let elbow = keypoints.fused[Keypoint::RightElbow.index()]
-                                .map(|e| (e.position - w).norm());
-                            println!("   lift: est torso sd {:.3} true torso sd {:.3} from fused elbow {:?} true forearm len {:.3} true elbow err {:?} cam dist lift {:.2} true {:.2}",
-                                est.pose.cylinders[0].signed_distance(&w), truth.pose.cylinders[0].signed_distance(&w), elbow,
-                                (truth.pose.keypoint(Keypoint::RightElbow)-t).norm(),
-                                keypoints.fused[Keypoint::RightElbow.index()].map(|e| (e.position - truth.pose.keypoint(Keypoint::RightElbow)).norm()),
-                                (w.coords - f.frames[i].camera.pose().translation.vector).norm(), (t.coords - f.frames[i].camera.pose().translation.vector).norm());
+                            let parent = Keypart::ALL
+                                .into_iter()
+                                .find(|part| part.end_keypoint() == Some(k))
+                                .map(|part| part.keypoints()[0]);
+                            if let Some(q) = parent {
+                                println!(
+                                    "   lift: est torso sd {:.3}, {q:?} fused {:?} m from it (true segment {:.3} m); camera to lift {:.2} m, to truth {:.2} m",
+                                    est.pose.cylinders[0].signed_distance(&w),
+                                    keypoints.fused[q.index()].map(|e| (e.position - w).norm()),
+                                    (truth.pose.keypoint(q) - t).norm(),
+                                    (w.coords - f.frames[i].camera.pose().translation.vector).norm(),
+                                    (t.coords - f.frames[i].camera.pose().translation.vector).norm()
+                                );
+                            }
                         }
                         println!(
                             "   cam {i} det conf {:.2} pixel {:.0?} true pixel {:.0?} vis {:?} present {} lift err {:?}",
@@ -690,7 +679,7 @@ fn main() {
             .filter(|g| g.2.is_some_and(|b| b < g.1))
             .count();
         let dropped = gate_log.iter().filter(|g| g.2.is_none()).count();
-        println!("GATE changed {} keypoints: fused err was <8cm {good}, >15cm {bad}; refused closer {better}, dropped {dropped}", gate_log.len());
+        println!("CHECKS (inside torso, limb length, face from behind) changed {} keypoints: fused err was <8cm {good}, >15cm {bad}; refused closer {better}, dropped {dropped}", gate_log.len());
         if flag("--gate-log").is_some() {
             for g in &gate_log {
                 println!(

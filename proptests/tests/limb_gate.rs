@@ -115,6 +115,10 @@ proptest! {
         prop_assert!(without_implausible_lifts(&kf, &views, &model, &previous, &gate)
             .unwrap()
             .is_none());
+        // The first frame's previous state: the rest pose at the origin.
+        prop_assert!(without_implausible_lifts(&kf, &views, &model, &BodyState::default(), &gate)
+            .unwrap()
+            .is_none());
     }
 
     /// A wrist one camera lifted onto an occluder in front of it (along that camera's ray,
@@ -156,9 +160,13 @@ proptest! {
             .iter()
             .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
             .collect();
-        let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
+        let checked = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
             .unwrap()
             .expect("the occluded lift is dropped");
+        // In front of where the wrist can be: the surface seen there hides it, the ray is
+        // not open.
+        prop_assert!(checked.open.is_empty());
+        let out = checked.frame;
         prop_assert!(out.cameras[0].lifted[wrist.index()].is_none());
         prop_assert_eq!(out.cameras[1].lifted[wrist.index()], kf.cameras[1].lifted[wrist.index()]);
         let f = out.fused[wrist.index()].unwrap();
@@ -176,9 +184,17 @@ proptest! {
         world[0][wrist.index()] = far;
         world[1][wrist.index()] = far;
         let kf = frame(&cams, world);
-        let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate).unwrap().unwrap();
+        let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate).unwrap().unwrap().frame;
         prop_assert!(out.fused[wrist.index()].is_none());
         prop_assert!(out.cameras.iter().all(|c| c.lifted[wrist.index()].is_none()));
+        // Lifted beyond where it can be (the wall past the forearm): dropped, its ray open.
+        let past = w + ray * (2.0 * (length + gate.tolerance(length)) + 0.05);
+        let mut world = [pose.keypoints; 2];
+        world[0][wrist.index()] = past;
+        let kf = frame(&cams, world);
+        let checked = without_implausible_lifts(&kf, &views, &model, &truth, &gate).unwrap().unwrap();
+        prop_assert_eq!(checked.open, vec![(0, wrist)]);
+        prop_assert!(checked.frame.cameras[0].lifted[wrist.index()].is_none());
     }
 
     /// An elbow lifted onto an occluder while its wrist is right (the previous estimate at
@@ -219,7 +235,8 @@ proptest! {
             .collect();
         let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
             .unwrap()
-            .expect("the elbow is dropped");
+            .expect("the elbow is dropped")
+            .frame;
         prop_assert!(out.fused[Keypoint::LeftElbow.index()].is_none());
         prop_assert!(out.cameras.iter().all(|c| c.lifted[Keypoint::LeftElbow.index()].is_none()));
         prop_assert_eq!(out.fused[Keypoint::LeftWrist.index()], kf.fused[Keypoint::LeftWrist.index()]);
@@ -248,18 +265,11 @@ proptest! {
             let eye = mid + Vector3::new((yaw + h).cos() * 3.0, (yaw + h).sin() * 3.0, 0.3);
             Camera::look_at(Default::default(), eye, mid, Vector3::z()).unwrap()
         });
-        // A random state leans the torso, so its facing is the shoulders' (left − right) × up.
-        let mut f = (l - r).cross(&Vector3::z());
-        f.z = 0.0;
-        let facing = f.normalize();
-        let cosine = |c: &Camera| {
-            let mut d = c.pose().translation.vector - mid.coords;
-            d.z = 0.0;
-            d.normalize().dot(&facing)
-        };
-        let back = [cosine(&cams[0]) < -behind, cosine(&cams[1]) < -behind];
+        // The torso only turns (about the vertical) in `state()`, so it faces `yaw` and a
+        // camera at heading `yaw + h` lies `h` from its facing.
+        let back = [a.cos() < -behind, b.cos() < -behind];
         // Away from the boundary, where rounding decides.
-        prop_assume!((cosine(&cams[0]) + behind).abs() > 1e-6 && (cosine(&cams[1]) + behind).abs() > 1e-6);
+        prop_assume!((a.cos() + behind).abs() > 1e-6 && (b.cos() + behind).abs() > 1e-6);
         let kf = frame(&cams, [pose.keypoints; 2]);
         let depth = DepthImage::filled(640, 480, 3.0).unwrap();
         let det = detections();
@@ -267,7 +277,7 @@ proptest! {
             .iter()
             .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
             .collect();
-        let out = without_faces_seen_from_behind(&kf, &views, behind).unwrap();
+        let out = without_faces_seen_from_behind(&kf, &views, &model, behind).unwrap();
         let Some(out) = out else {
             prop_assert!(!back[0] && !back[1]);
             return Ok(());
@@ -296,6 +306,77 @@ proptest! {
             }
         }
     }
+}
+
+proptest! {
+    /// A shoulder lifted half a metre off (its elbow right) that jumped from the previous
+    /// estimate while the elbow did not: the shoulder is the torso's and is kept, and so is
+    /// the elbow — nothing is dropped on the upper arm's account.
+    #[test]
+    fn a_shoulder_that_jumped_does_not_drop_its_elbow(
+        truth in state(),
+        heading in -3.1f64..3.1,
+        gap in 0.3f64..2.0,
+        shift in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0),
+    ) {
+        let model = BodyModel::default();
+        let gate = LimbLengthGate::default();
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let cams = cameras(&pose.cylinder(Keypart::Torso).center(), heading, gap);
+        let (s, e) = (pose.keypoint(Keypoint::LeftShoulder), pose.keypoint(Keypoint::LeftElbow));
+        let dir = Vector3::new(shift.0, shift.1, shift.2);
+        prop_assume!(dir.norm() > 0.1);
+        let moved = s + dir.normalize() * 0.5;
+        let upper = (e - s).norm();
+        prop_assume!(((e - moved).norm() - upper).abs() > gate.tolerance(upper) + 1e-6);
+        let mut world = [pose.keypoints; 2];
+        world[0][Keypoint::LeftShoulder.index()] = moved;
+        world[1][Keypoint::LeftShoulder.index()] = moved;
+        let kf = frame(&cams, world);
+        let depth = DepthImage::filled(640, 480, 3.0).unwrap();
+        let det = detections();
+        let views: Vec<_> = cams
+            .iter()
+            .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
+            .collect();
+        let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate).unwrap();
+        let kept = out.map_or(kf.clone(), |c| c.frame);
+        for k in [Keypoint::LeftShoulder, Keypoint::LeftElbow] {
+            prop_assert_eq!(kept.fused[k.index()], kf.fused[k.index()]);
+        }
+    }
+}
+
+#[test]
+fn bad_settings_of_the_checks_are_errors() {
+    let model = BodyModel::default();
+    let pose = model.forward_kinematics(&BodyState::default()).unwrap();
+    let cams = cameras(&pose.cylinder(Keypart::Torso).center(), 0.0, 1.0);
+    let kf = frame(&cams, [pose.keypoints; 2]);
+    let depth = DepthImage::filled(640, 480, 3.0).unwrap();
+    let det = detections();
+    let views: Vec<_> = cams
+        .iter()
+        .map(|c| CameraView {
+            camera: c,
+            depth: &depth,
+            detections: &det,
+        })
+        .collect();
+    let nan = LimbLengthGate {
+        relative: f64::NAN,
+        absolute: 0.03,
+    };
+    assert!(without_implausible_lifts(&kf, &views, &model, &BodyState::default(), &nan).is_err());
+    for behind in [f64::NAN, 1.5, -2.0] {
+        assert!(without_faces_seen_from_behind(&kf, &views, &model, behind).is_err());
+    }
+    // One view for a two-camera frame.
+    let gate = LimbLengthGate::default();
+    assert!(
+        without_implausible_lifts(&kf, &views[..1], &model, &BodyState::default(), &gate).is_err()
+    );
+    assert!(without_faces_seen_from_behind(&kf, &views[..1], &model, 0.5).is_err());
 }
 
 #[test]

@@ -270,10 +270,24 @@ pub fn pixel_rays(
     keypoints: &crate::keypoints::estimator::KeypointFrame,
     min_confidence: f64,
 ) -> Vec<RayObservation> {
+    pixel_rays_open(views, keypoints, min_confidence, &[])
+}
+
+/// [`pixel_rays`], with the rays of the `(camera, keypoint)` pairs in `open` at `range` 0
+/// (across the ray only): their camera saw a surface behind the keypoint at the pixel (a
+/// lift dropped for lying beyond where the keypoint can be,
+/// [`without_implausible_lifts`](crate::tree::sense::without_implausible_lifts)).
+pub fn pixel_rays_open(
+    views: &[crate::keypoints::estimator::CameraView<'_>],
+    keypoints: &crate::keypoints::estimator::KeypointFrame,
+    min_confidence: f64,
+    open: &[(usize, Keypoint)],
+) -> Vec<RayObservation> {
     views
         .iter()
         .zip(&keypoints.cameras)
-        .flat_map(|(view, ck)| {
+        .enumerate()
+        .flat_map(|(i, (view, ck))| {
             Keypoint::ALL.into_iter().filter_map(move |k| {
                 if ck.lifted[k.index()].is_some() {
                     return None;
@@ -298,6 +312,7 @@ pub fn pixel_rays(
                             .ok()
                     })
                     .map_or(0.0, |p| (p - origin).norm());
+                let range = if open.contains(&(i, k)) { 0.0 } else { range };
                 (d.norm() > 0.0).then(|| RayObservation {
                     keypoint: k,
                     origin,

@@ -48,7 +48,7 @@ pub struct BodySettings {
     /// ([`without_implausible_lifts`]); `None`: kept. Default: 35 % of the length plus 3 cm.
     pub limb_length_gate: Option<LimbLengthGate>,
     /// Extension (issue 14): the nose and eye lifts of a camera that views the person from
-    /// behind — its horizontal direction from the shoulders at least `acos(−behind)` from
+    /// behind — its horizontal direction from the shoulders more than `acos(−behind)` from
     /// the torso's facing — are dropped ([`without_faces_seen_from_behind`]); `None`: kept.
     /// In `[-1, 1]`; default 0.5 (120°).
     pub face_from_behind: Option<f64>,
@@ -126,10 +126,11 @@ pub struct BodyFrame {
     pub observed: [bool; Keypart::COUNT],
     /// The tree estimate, `None` when the torso could not be placed.
     pub estimate: Option<crate::tree::TreeEstimate>,
-    /// Keypoints the stage took as neither fused nor lifted, whatever the keypoint frame
-    /// says ([`BodySettings::inside_torso`], [`BodySettings::limb_length_gate`],
-    /// [`BodySettings::face_from_behind`]): a caller that uses the frame's lifts after this
-    /// stage (the padding's rays) drops them too.
+    /// Keypoints the stage took as neither fused nor lifted in any camera, whatever the
+    /// keypoint frame says ([`BodySettings::inside_torso`], [`BodySettings::limb_length_gate`],
+    /// [`BodySettings::face_from_behind`]). A keypoint that lost only some cameras' lifts
+    /// stays fused and is not listed: a caller that uses the lifts after this stage (the
+    /// padding's rays) takes [`BodyFrame::keypoints`].
     pub unlifted: Vec<Keypoint>,
     /// The keypoint frame the stage used, where its checks changed the one it was given
     /// (lifts dropped, keypoints fused again); `None`: the one given. A caller that uses the
@@ -233,6 +234,7 @@ pub fn sense_body_with<S: DepthSampler>(
     // head.
     let original = keypoints;
     let mut checked: Option<KeypointFrame> = None;
+    let mut open: Vec<(usize, Keypoint)> = Vec::new();
     if let Some(depth) = settings.inside_torso {
         let torso = *model
             .forward_kinematics(&predicted)?
@@ -242,12 +244,13 @@ pub fn sense_body_with<S: DepthSampler>(
     if let Some(gate) = &settings.limb_length_gate {
         let current = checked.as_ref().unwrap_or(keypoints);
         if let Some(k) = without_implausible_lifts(current, views, model, previous, gate)? {
-            checked = Some(k);
+            checked = Some(k.frame);
+            open = k.open;
         }
     }
     if let Some(behind) = settings.face_from_behind {
         let current = checked.as_ref().unwrap_or(keypoints);
-        if let Some(k) = without_faces_seen_from_behind(current, views, behind)? {
+        if let Some(k) = without_faces_seen_from_behind(current, views, model, behind)? {
             checked = Some(k);
         }
     }
@@ -375,7 +378,9 @@ pub fn sense_body_with<S: DepthSampler>(
             Vec::new()
         };
         let pixel_rays = match settings.pixel_ray_confidence {
-            Some(c) if settings.refine_rays => crate::tree::refine::pixel_rays(views, keypoints, c),
+            Some(c) if settings.refine_rays => {
+                crate::tree::refine::pixel_rays_open(views, keypoints, c, &open)
+            }
             _ => Vec::new(),
         };
         let input = crate::tree::refine::RefineInput {
@@ -479,9 +484,11 @@ pub fn sense_body_with<S: DepthSampler>(
 /// more than `gate`'s tolerance is dropped and the keypoint is fused again from the rest
 /// (Eq. 9–10, the cameras' detection confidences as weights), or is neither fused nor
 /// lifted when none is left — so the refinement takes its detections as pixel rays, behind
-/// what the cameras saw. Where the fused keypoint itself does not fit and its parent moved
-/// farther than it from `previous` (the last estimate), the parent is taken as the wrong
-/// one instead: an elbow or knee is dropped, a shoulder or hip (the torso's) is left as it
+/// what the cameras saw (a dropped lift that lay beyond where the keypoint can be is listed
+/// in [`Checked::open`]: the surface seen there is behind the keypoint). Where the fused
+/// keypoint itself does not fit and its parent moved farther than it from `previous` (the
+/// last estimate, both measured after the torso's own move), the parent is taken as the
+/// wrong one instead: an elbow or knee is dropped, a shoulder or hip (the torso's) is left as it
 /// is, and the segment's own keypoint is kept. Why: a hidden wrist is detected where it
 /// projects but lifted onto whatever hides it (the back of the person seen from behind,
 /// the upper arm, the wall past the forearm's edge), 0.3–0.7 m from the elbow it hangs
@@ -493,7 +500,8 @@ pub fn without_implausible_lifts(
     model: &crate::body::BodyModel,
     previous: &crate::body::BodyState,
     gate: &LimbLengthGate,
-) -> Result<Option<KeypointFrame>> {
+) -> Result<Option<Checked>> {
+    gate.validate()?;
     if views.len() != keypoints.cameras.len() {
         return Err(HctError::DimensionMismatch {
             what: "camera views vs keypoint frame",
@@ -503,7 +511,23 @@ pub fn without_implausible_lifts(
     }
     let rest = model.forward_kinematics(&crate::body::BodyState::default())?;
     let previous = model.forward_kinematics(previous)?;
+    // How far the torso's fused keypoints moved from the previous estimate's, on average:
+    // a jump is measured after it, so that the first frame (the previous state a rest pose
+    // at the origin) or a stale held estimate does not make every keypoint jump alike.
+    let torso_moved = {
+        let moved: Vec<_> = Keypart::Torso
+            .keypoints()
+            .iter()
+            .filter_map(|k| keypoints.fused[k.index()].map(|f| f.position - previous.keypoint(*k)))
+            .collect();
+        if moved.is_empty() {
+            nalgebra::Vector3::zeros()
+        } else {
+            moved.iter().sum::<nalgebra::Vector3<f64>>() / moved.len() as f64
+        }
+    };
     let mut out: Option<KeypointFrame> = None;
+    let mut open = Vec::new();
     // Upper limbs before lower ones: a wrist is judged against its elbow as checked.
     let mut limbs: Vec<Keypart> = Keypart::ALL
         .into_iter()
@@ -529,7 +553,7 @@ pub fn without_implausible_lifts(
         // an upper arm's length from the shoulder; a hip lifted onto the table makes the
         // knee under it look misplaced). A wrong elbow or knee is dropped; a shoulder or
         // hip is the torso's and is left to its registration, its limb keypoint kept.
-        let jump = |k: Keypoint, p: &Point3<f64>| (p - previous.keypoint(k)).norm();
+        let jump = |k: Keypoint, p: &Point3<f64>| (p - previous.keypoint(k) - torso_moved).norm();
         if !plausible(&fused.position) && jump(*parent, &from) > jump(*child, &fused.position) {
             if part.depth() > 1 {
                 let frame = out.get_or_insert_with(|| keypoints.clone());
@@ -541,12 +565,58 @@ pub fn without_implausible_lifts(
             continue;
         }
         // Each camera's lift on its own: one camera's wrong lift averaged with another's
-        // right one can still look plausible.
+        // right one can still look plausible. A lift beyond the sphere the keypoint may lie
+        // on (the wall past a forearm's edge) says nothing about where along the ray the
+        // keypoint is, only across it: its ray is open.
+        for (i, (view, cam)) in views.iter().zip(&frame.cameras).enumerate() {
+            if let Some(p) = cam.lifted[child.index()] {
+                let w = view.camera.camera_to_world(&p);
+                if !plausible(&w)
+                    && beyond_sphere(&view.camera.center(), &w, &from, length + tolerance)
+                {
+                    open.push((i, *child));
+                }
+            }
+        }
         if let Some(changed) = without_lifts_where(frame, views, *child, |_, p| !plausible(p))? {
             out = Some(changed);
         }
     }
-    Ok(out)
+    Ok(out.map(|frame| Checked { frame, open }))
+}
+
+/// A keypoint frame after the checks of its lifts against the body
+/// ([`without_implausible_lifts`]), with the detections whose lift lay beyond where the
+/// keypoint can be.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Checked {
+    /// The frame without the dropped lifts.
+    pub frame: KeypointFrame,
+    /// `(camera, keypoint)` of each dropped lift that lay farther along its ray than the
+    /// sphere its parent allows: the surface seen there is behind the keypoint, so the
+    /// refinement takes the detection's ray across only
+    /// ([`pixel_rays_open`](crate::tree::refine::pixel_rays_open)).
+    pub open: Vec<(usize, Keypoint)>,
+}
+
+/// Whether `point`, on the ray from `origin`, lies past the far side of the sphere
+/// (`centre`, `radius`) along it (or past its nearest approach where the ray misses it).
+fn beyond_sphere(
+    origin: &Point3<f64>,
+    point: &Point3<f64>,
+    centre: &Point3<f64>,
+    radius: f64,
+) -> bool {
+    let d = point - origin;
+    let t = d.norm();
+    if t <= 0.0 {
+        return false;
+    }
+    let dir = d / t;
+    let along = (centre - origin).dot(&dir);
+    let across2 = (centre - origin).norm_squared() - along * along;
+    let half = (radius * radius - across2).max(0.0).sqrt();
+    t > along + half
 }
 
 /// `frame` without the cameras' lifts of `k` that `wrong` picks (by camera index and world
@@ -594,10 +664,12 @@ fn without_lifts_where(
 
 /// Extension (issue 14): `keypoints` without the nose and eye lifts of the cameras that
 /// view the person from behind — the horizontal direction from the shoulders' midpoint to
-/// the camera at least `acos(-behind)` from the torso's facing (the horizontal
+/// the camera more than `acos(−behind)` from the torso's facing (the horizontal
 /// `(left − right shoulder) × up`) — each such keypoint fused again from the other cameras
-/// ([`without_implausible_lifts`] does the same for limbs); `None` when there are none, or
-/// without both shoulders fused. Why: the body model's head turns only with the torso (its
+/// ([`without_implausible_lifts`] does the same for limbs); `None` when there are none,
+/// without both shoulders fused, or with them fused nearer each other across the facing
+/// than the model's `shoulder_half_width` (the facing is then unknown). Errors on `behind`
+/// outside `[-1, 1]` (NaN included) or a view count that does not match. Why: the body model's head turns only with the torso (its
 /// joint pitches and rolls), so the face looks the torso's way; a camera behind the person
 /// that detects the face where it projects lifts it onto the back of the head, a head's
 /// depth short of it, and the head fitted to it pitches the wrong way (measured: a person
@@ -605,8 +677,15 @@ fn without_lifts_where(
 pub fn without_faces_seen_from_behind(
     keypoints: &KeypointFrame,
     views: &[CameraView<'_>],
+    model: &crate::body::BodyModel,
     behind: f64,
 ) -> Result<Option<KeypointFrame>> {
+    if !(-1.0..=1.0).contains(&behind) {
+        return Err(HctError::InvalidSetting {
+            name: "face_from_behind",
+            reason: format!("must be in [-1, 1], got {behind}"),
+        });
+    }
     if views.len() != keypoints.cameras.len() {
         return Err(HctError::DimensionMismatch {
             what: "camera views vs keypoint frame",
@@ -618,9 +697,12 @@ pub fn without_faces_seen_from_behind(
     let (Some(l), Some(r)) = (at(Keypoint::LeftShoulder), at(Keypoint::RightShoulder)) else {
         return Ok(None);
     };
+    // Shoulders fused nearer each other, across, than half the model's shoulder width (a
+    // person edge-on, a hidden shoulder lifted onto the other) do not say which way the
+    // torso faces.
     let mut forward = (l - r).cross(&nalgebra::Vector3::z());
     forward.z = 0.0;
-    let Some(forward) = nalgebra::Unit::try_new(forward, 1e-6) else {
+    let Some(forward) = nalgebra::Unit::try_new(forward, model.shoulder_half_width) else {
         return Ok(None);
     };
     let mid = nalgebra::center(&l, &r);

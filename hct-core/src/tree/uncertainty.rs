@@ -19,10 +19,14 @@
 //!   keypoint was not fused or lies inside the torso deeper than the limb is thick (a limb
 //!   whose hand or foot end nobody saw may point anywhere its cloud allows), scaled by the
 //!   share of the limb its cloud does not reach ([`cloud_reach`]: a rigid limb is pinned
-//!   where its cloud is);
+//!   where its cloud is), plus `one_side` torso radii for a torso whose shoulder and hip
+//!   were fused on one side only or on neither (its turn about that side is not fixed);
 //!   for a keypart placed without registration (supplemented, too few points, absent),
-//!   `unregistered`.
+//!   `unregistered`, and at least that for one registered but left with fewer than
+//!   `min_cloud` points.
 //!
+//! With `frame_margin`, the margin is never less than this frame's own `cloud_quantile`
+//! outside distance (the window's median hides one frame registered beside its points).
 //! The sum is clamped into `[floor, max]`. [`PaddingEstimator::update`] writes it into the
 //! estimate's [`TreeEstimate::padding`]. A frame without an estimate reports the last one
 //! held ([`PaddingEstimator::hold`]), its paddings grown at walking speed.
@@ -91,16 +95,31 @@ pub struct PaddingSettings {
     /// Largest padding of a held estimate, metres.
     pub max_held: f64,
     /// A keypart registered but left with fewer cloud points than this (after the arms'
-    /// points on the torso are dropped) is padded as [`unregistered`](Self::unregistered);
-    /// 0: never.
+    /// points on the torso are dropped) is padded at least as much as an
+    /// [`unregistered`](Self::unregistered) one; 0: never.
+    #[serde(default = "default_min_cloud")]
     pub min_cloud: usize,
     /// The shape margin is never less than this frame's own `cloud_quantile` of the
     /// keypart's cloud outside its cylinders (the window's median is the margin otherwise).
+    #[serde(default = "default_true")]
     pub frame_margin: bool,
     /// Added to the torso's padding, as a multiple of its radius, when its shoulder and hip
-    /// were fused on one side only (left or right, not both): its turn about that side is
-    /// not fixed. 0: never.
+    /// were fused on one side only (left or right, not both) or on neither: its turn about
+    /// that side is not fixed. 0: never.
+    #[serde(default = "default_one_side")]
     pub one_side: f64,
+}
+
+fn default_min_cloud() -> usize {
+    MIN_REACH_POINTS
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_one_side() -> f64 {
+    2.0
 }
 
 impl Default for PaddingSettings {
@@ -118,9 +137,9 @@ impl Default for PaddingSettings {
             max: 0.6,
             person_speed: 1.6,
             max_held: 1.5,
-            min_cloud: MIN_REACH_POINTS,
-            frame_margin: true,
-            one_side: 2.0,
+            min_cloud: default_min_cloud(),
+            frame_margin: default_true(),
+            one_side: default_one_side(),
         }
     }
 }
@@ -281,12 +300,14 @@ impl PaddingEstimator {
         let s = self.settings;
         for part in Keypart::ALL {
             let j = part.index();
-            // A keypart left with almost no cloud (its points were another part's: the
-            // torso's under a forearm hidden behind it) is placed by its keypoints alone.
             let registered = matches!(
                 estimate.parts[j].status,
                 PartStatus::Converged | PartStatus::IterationLimit
-            ) && (s.min_cloud == 0 || clouds.get(part).len() >= s.min_cloud);
+            );
+            // A keypart registered but left with almost no cloud (its points were another
+            // part's: the torso's under a forearm hidden behind it) has nothing but its
+            // keypoints to hold it: at least as uncertain as an unregistered one.
+            let cloudless = registered && s.min_cloud > 0 && clouds.get(part).len() < s.min_cloud;
             let mut this_frame = 0.0f64;
             if registered {
                 // Outside the keypart's own cylinders and the connectors (a shoulder's
@@ -381,21 +402,27 @@ impl PaddingEstimator {
                 } else {
                     0.0
                 };
-                // A torso whose shoulder and hip were fused on one side only: nothing fixes
-                // its turn about that side (a person half out of the image, or edge-on),
-                // so its far side may lie up to a torso's width from where it is drawn.
+                // A torso whose shoulder and hip were fused on one side only, or on neither
+                // (tracked from its cloud): nothing fixes its turn about that side (a person
+                // half out of the image, or edge-on), so its far side may lie up to a
+                // torso's width from where it is drawn.
                 let one_side = part == Keypart::Torso && {
                     let seen = |k: Keypoint| fused[k.index()].is_some();
                     let left = seen(Keypoint::LeftShoulder) || seen(Keypoint::LeftHip);
                     let right = seen(Keypoint::RightShoulder) || seen(Keypoint::RightHip);
-                    left != right
+                    !(left && right)
                 };
                 let turn = if one_side {
                     s.one_side * estimate.pose.cylinders[j].radius
                 } else {
                     0.0
                 };
-                disagreement + s.unseen_end * unpinned + turn
+                let registered_uncertainty = disagreement + s.unseen_end * unpinned + turn;
+                if cloudless {
+                    registered_uncertainty.max(s.unregistered)
+                } else {
+                    registered_uncertainty
+                }
             } else {
                 s.unregistered
             };
@@ -493,8 +520,8 @@ mod tests {
         }
     }
 
-    /// A torso whose shoulder and hip were fused on one side only is padded by `one_side`
-    /// radii more; both sides, or neither, add nothing.
+    /// A torso whose shoulder and hip were fused on one side only, or on neither, is padded
+    /// by `one_side` radii more; a keypoint on each side adds nothing.
     #[test]
     fn a_torso_seen_on_one_side_only_is_padded_for_its_turn() {
         let (mut est, clouds) = estimate();
@@ -531,6 +558,13 @@ mod tests {
             "{} vs {both}",
             est.padding[j]
         );
+        // Neither side (a torso tracked from its cloud): not fixed either.
+        let mut neither = exact;
+        for k in Keypart::Torso.keypoints() {
+            neither[k.index()] = None;
+        }
+        p.update(&mut est, &clouds, &neither);
+        assert!((est.padding[j] - both - settings.one_side * radius).abs() < 1e-9);
     }
 
     /// A keypart registered but left with fewer cloud points than `min_cloud` is padded
@@ -778,6 +812,14 @@ mod tests {
             },
             PaddingSettings {
                 unseen_end: f64::NAN,
+                ..PaddingSettings::default()
+            },
+            PaddingSettings {
+                one_side: -1.0,
+                ..PaddingSettings::default()
+            },
+            PaddingSettings {
+                one_side: f64::NAN,
                 ..PaddingSettings::default()
             },
         ] {

@@ -93,11 +93,23 @@ fn body_frame(c: &mut Criterion) {
         b.clouds.clouds.iter().map(Vec::len).sum()
     };
     eprintln!("keypart stage: {points} points after preprocessing");
-    // As a frame loop runs it: one workspace kept across frames.
-    let mut workspace = BodyWorkspace::default();
-    c.bench_function(
-        "keypart stage 2 cams 640x480 (masks+extraction+preprocessing+tree)",
-        |b| {
+    // As a frame loop runs it: one workspace kept across frames; and the same without the
+    // checks of the lifts against the body (the limb-length gate and the face seen from
+    // behind): what they cost.
+    let unchecked = BodySettings {
+        limb_length_gate: None,
+        face_from_behind: None,
+        ..settings.clone()
+    };
+    for (name, settings) in [
+        (
+            "keypart stage 2 cams 640x480 (masks+extraction+preprocessing+tree)",
+            &settings,
+        ),
+        ("keypart stage 2 cams 640x480, lifts unchecked", &unchecked),
+    ] {
+        let mut workspace = BodyWorkspace::default();
+        c.bench_function(name, |b| {
             b.iter(|| {
                 sense_body_with(
                     &mut workspace,
@@ -107,35 +119,12 @@ fn body_frame(c: &mut Criterion) {
                     &sampler,
                     &[],
                     &rest,
-                    &settings,
+                    settings,
                 )
                 .unwrap()
             })
-        },
-    );
-    // The same without the checks of the lifts against the body (the limb-length gate and
-    // the face seen from behind): what they cost.
-    let unchecked = BodySettings {
-        limb_length_gate: None,
-        face_from_behind: None,
-        ..settings.clone()
-    };
-    let mut workspace = BodyWorkspace::default();
-    c.bench_function("keypart stage 2 cams 640x480, lifts unchecked", |b| {
-        b.iter(|| {
-            sense_body_with(
-                &mut workspace,
-                &model,
-                black_box(&views),
-                kf,
-                &sampler,
-                &[],
-                &rest,
-                &unchecked,
-            )
-            .unwrap()
-        })
-    });
+        });
+    }
     // A fresh workspace every frame (`sense_body`): the allocations included.
     c.bench_function("keypart stage, fresh workspace each frame", |b| {
         b.iter(|| {

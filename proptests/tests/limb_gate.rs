@@ -69,6 +69,26 @@ fn frame(cams: &[Camera; 2], world: [[Point3<f64>; Keypoint::COUNT]; 2]) -> Keyp
     KeypointFrame { cameras, fused }
 }
 
+/// A flat depth image and the detections every view shares.
+fn scene() -> (DepthImage, Detections2D) {
+    (DepthImage::filled(640, 480, 3.0).unwrap(), detections())
+}
+
+/// The views of `cams` on `depth` and `det`.
+fn views<'a>(
+    cams: &'a [Camera; 2],
+    depth: &'a DepthImage,
+    det: &'a Detections2D,
+) -> Vec<CameraView<'a>> {
+    cams.iter()
+        .map(|c| CameraView {
+            camera: c,
+            depth,
+            detections: det,
+        })
+        .collect()
+}
+
 fn detections() -> Detections2D {
     Detections2D::new(
         [Keypoint2D {
@@ -106,12 +126,8 @@ proptest! {
             })
         });
         let kf = frame(&cams, world);
-        let depth = DepthImage::filled(640, 480, 3.0).unwrap();
-        let det = detections();
-        let views: Vec<_> = cams
-            .iter()
-            .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
-            .collect();
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
         prop_assert!(without_implausible_lifts(&kf, &views, &model, &previous, &gate)
             .unwrap()
             .is_none());
@@ -154,12 +170,8 @@ proptest! {
         let mut world = [pose.keypoints; 2];
         world[0][wrist.index()] = moved;
         let kf = frame(&cams, world);
-        let depth = DepthImage::filled(640, 480, 3.0).unwrap();
-        let det = detections();
-        let views: Vec<_> = cams
-            .iter()
-            .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
-            .collect();
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
         let checked = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
             .unwrap()
             .expect("the occluded lift is dropped");
@@ -227,12 +239,8 @@ proptest! {
         world[0][Keypoint::LeftElbow.index()] = moved;
         world[1][Keypoint::LeftElbow.index()] = moved;
         let kf = frame(&cams, world);
-        let depth = DepthImage::filled(640, 480, 3.0).unwrap();
-        let det = detections();
-        let views: Vec<_> = cams
-            .iter()
-            .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
-            .collect();
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
         let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
             .unwrap()
             .expect("the elbow is dropped")
@@ -271,12 +279,8 @@ proptest! {
         // Away from the boundary, where rounding decides.
         prop_assume!((a.cos() + behind).abs() > 1e-6 && (b.cos() + behind).abs() > 1e-6);
         let kf = frame(&cams, [pose.keypoints; 2]);
-        let depth = DepthImage::filled(640, 480, 3.0).unwrap();
-        let det = detections();
-        let views: Vec<_> = cams
-            .iter()
-            .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
-            .collect();
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
         let out = without_faces_seen_from_behind(&kf, &views, &model, behind).unwrap();
         let Some(out) = out else {
             prop_assert!(!back[0] && !back[1]);
@@ -333,12 +337,8 @@ proptest! {
         world[0][Keypoint::LeftShoulder.index()] = moved;
         world[1][Keypoint::LeftShoulder.index()] = moved;
         let kf = frame(&cams, world);
-        let depth = DepthImage::filled(640, 480, 3.0).unwrap();
-        let det = detections();
-        let views: Vec<_> = cams
-            .iter()
-            .map(|c| CameraView { camera: c, depth: &depth, detections: &det })
-            .collect();
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
         let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate).unwrap();
         let kept = out.map_or(kf.clone(), |c| c.frame);
         for k in [Keypoint::LeftShoulder, Keypoint::LeftElbow] {
@@ -353,16 +353,8 @@ fn bad_settings_of_the_checks_are_errors() {
     let pose = model.forward_kinematics(&BodyState::default()).unwrap();
     let cams = cameras(&pose.cylinder(Keypart::Torso).center(), 0.0, 1.0);
     let kf = frame(&cams, [pose.keypoints; 2]);
-    let depth = DepthImage::filled(640, 480, 3.0).unwrap();
-    let det = detections();
-    let views: Vec<_> = cams
-        .iter()
-        .map(|c| CameraView {
-            camera: c,
-            depth: &depth,
-            detections: &det,
-        })
-        .collect();
+    let (depth, det) = scene();
+    let views = views(&cams, &depth, &det);
     let nan = LimbLengthGate {
         relative: f64::NAN,
         absolute: 0.03,

@@ -668,7 +668,7 @@ fn without_lifts_where(
 /// `(left − right shoulder) × up`) — each such keypoint fused again from the other cameras
 /// ([`without_implausible_lifts`] does the same for limbs); `None` when there are none,
 /// without both shoulders fused, or with them fused nearer each other across the facing
-/// than the model's `shoulder_half_width` (the facing is then unknown). Errors on `behind`
+/// than a quarter of the model's `shoulder_half_width` (the facing is then unknown). Errors on `behind`
 /// outside `[-1, 1]` (NaN included) or a view count that does not match. Why: the body model's head turns only with the torso (its
 /// joint pitches and rolls), so the face looks the torso's way; a camera behind the person
 /// that detects the face where it projects lifts it onto the back of the head, a head's
@@ -697,12 +697,13 @@ pub fn without_faces_seen_from_behind(
     let (Some(l), Some(r)) = (at(Keypoint::LeftShoulder), at(Keypoint::RightShoulder)) else {
         return Ok(None);
     };
-    // Shoulders fused nearer each other, across, than half the model's shoulder width (a
-    // person edge-on, a hidden shoulder lifted onto the other) do not say which way the
-    // torso faces.
+    // Shoulders fused nearer each other, across, than a quarter of the model's half
+    // shoulder width (a person edge-on, a hidden shoulder lifted onto the other) do not say
+    // which way the torso faces. (Half the half width dropped the check in most frames of a
+    // tall person seen from behind, whose shoulders the cameras fuse closer than they are.)
     let mut forward = (l - r).cross(&nalgebra::Vector3::z());
     forward.z = 0.0;
-    let Some(forward) = nalgebra::Unit::try_new(forward, model.shoulder_half_width) else {
+    let Some(forward) = nalgebra::Unit::try_new(forward, 0.25 * model.shoulder_half_width) else {
         return Ok(None);
     };
     let mid = nalgebra::center(&l, &r);

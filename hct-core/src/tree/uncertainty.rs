@@ -20,10 +20,11 @@
 //!   whose hand or foot end nobody saw may point anywhere its cloud allows), scaled by the
 //!   share of the limb its cloud does not reach ([`cloud_reach`]: a rigid limb is pinned
 //!   where its cloud is), plus `one_side` torso radii for a torso whose shoulder and hip
-//!   were fused on one side only or on neither (its turn about that side is not fixed);
+//!   were fused on one side and nothing of the other (its turn about that side is not
+//!   fixed);
 //!   for a keypart placed without registration (supplemented, too few points, absent),
 //!   `unregistered`, and at least that for one registered but left with fewer than
-//!   `min_cloud` points.
+//!   `min_cloud` points (a limb whose end keypoint two or more cameras lifted excepted).
 //!
 //! With `frame_margin`, the margin is never less than this frame's own `cloud_quantile`
 //! outside distance (the window's median hides one frame registered beside its points).
@@ -95,8 +96,8 @@ pub struct PaddingSettings {
     /// Largest padding of a held estimate, metres.
     pub max_held: f64,
     /// A keypart registered but left with fewer cloud points than this (after the arms'
-    /// points on the torso are dropped) is padded at least as much as an
-    /// [`unregistered`](Self::unregistered) one; 0: never.
+    /// points on the torso are dropped), unless two or more cameras lifted its end keypoint,
+    /// is padded at least as much as an [`unregistered`](Self::unregistered) one; 0: never.
     #[serde(default = "default_min_cloud")]
     pub min_cloud: usize,
     /// The shape margin is never less than this frame's own `cloud_quantile` of the
@@ -104,8 +105,8 @@ pub struct PaddingSettings {
     #[serde(default = "default_true")]
     pub frame_margin: bool,
     /// Added to the torso's padding, as a multiple of its radius, when its shoulder and hip
-    /// were fused on one side only (left or right, not both) or on neither: its turn about
-    /// that side is not fixed. 0: never.
+    /// were fused on one side and nothing of the other: its turn about that side is not
+    /// fixed. 0: never.
     #[serde(default = "default_one_side")]
     pub one_side: f64,
 }
@@ -306,8 +307,21 @@ impl PaddingEstimator {
             );
             // A keypart registered but left with almost no cloud (its points were another
             // part's: the torso's under a forearm hidden behind it) has nothing but its
-            // keypoints to hold it: at least as uncertain as an unregistered one.
-            let cloudless = registered && s.min_cloud > 0 && clouds.get(part).len() < s.min_cloud;
+            // keypoints to hold it: at least as uncertain as an unregistered one, unless two
+            // or more cameras lifted its end keypoint (a forearm whose points were removed
+            // with the robot's beside it, its wrist seen from both sides).
+            let end_views = part.end_keypoint().map(|k| {
+                let seen = rays.iter().filter(|r| r.keypoint == k).count();
+                if rays.is_empty() {
+                    usize::from(fused[k.index()].is_some())
+                } else {
+                    seen
+                }
+            });
+            let cloudless = registered
+                && s.min_cloud > 0
+                && clouds.get(part).len() < s.min_cloud
+                && end_views.is_none_or(|n| n < 2);
             let mut this_frame = 0.0f64;
             if registered {
                 // Outside the keypart's own cylinders and the connectors (a shoulder's
@@ -402,15 +416,19 @@ impl PaddingEstimator {
                 } else {
                     0.0
                 };
-                // A torso whose shoulder and hip were fused on one side only, or on neither
-                // (tracked from its cloud): nothing fixes its turn about that side (a person
-                // half out of the image, or edge-on), so its far side may lie up to a
-                // torso's width from where it is drawn.
+                // A torso whose shoulder and hip were fused on one side and nothing of the
+                // other: nothing fixes its turn about that side (a person half out of the
+                // image, or edge-on), so its far side may lie up to a torso's width from
+                // where it is drawn. (One shoulder alone, the hips behind the table, is
+                // placed at the previous turn, which tracking keeps: padding it so held the
+                // arm in the avoidance scene, 97 of 100.)
                 let one_side = part == Keypart::Torso && {
                     let seen = |k: Keypoint| fused[k.index()].is_some();
-                    let left = seen(Keypoint::LeftShoulder) || seen(Keypoint::LeftHip);
-                    let right = seen(Keypoint::RightShoulder) || seen(Keypoint::RightHip);
-                    !(left && right)
+                    let left = seen(Keypoint::LeftShoulder) && seen(Keypoint::LeftHip);
+                    let right = seen(Keypoint::RightShoulder) && seen(Keypoint::RightHip);
+                    let none_left = !seen(Keypoint::LeftShoulder) && !seen(Keypoint::LeftHip);
+                    let none_right = !seen(Keypoint::RightShoulder) && !seen(Keypoint::RightHip);
+                    (left && none_right) || (right && none_left)
                 };
                 let turn = if one_side {
                     s.one_side * estimate.pose.cylinders[j].radius
@@ -520,8 +538,9 @@ mod tests {
         }
     }
 
-    /// A torso whose shoulder and hip were fused on one side only, or on neither, is padded
-    /// by `one_side` radii more; a keypoint on each side adds nothing.
+    /// A torso whose shoulder and hip were fused on one side and nothing of the other is
+    /// padded by `one_side` radii more; a keypoint on each side, or a shoulder alone, adds
+    /// nothing.
     #[test]
     fn a_torso_seen_on_one_side_only_is_padded_for_its_turn() {
         let (mut est, clouds) = estimate();
@@ -558,17 +577,26 @@ mod tests {
             "{} vs {both}",
             est.padding[j]
         );
-        // Neither side (a torso tracked from its cloud): not fixed either.
-        let mut neither = exact;
-        for k in Keypart::Torso.keypoints() {
-            neither[k.index()] = None;
+        // A shoulder alone (the hips hidden): placed at the tracked turn, not padded for it.
+        let mut shoulder = exact;
+        for k in [
+            Keypoint::RightShoulder,
+            Keypoint::LeftHip,
+            Keypoint::RightHip,
+        ] {
+            shoulder[k.index()] = None;
         }
-        p.update(&mut est, &clouds, &neither);
-        assert!((est.padding[j] - both - settings.one_side * radius).abs() < 1e-9);
+        p.update(&mut est, &clouds, &shoulder);
+        assert!(
+            est.padding[j] < both + 0.05 * radius,
+            "{} vs {both}",
+            est.padding[j]
+        );
     }
 
     /// A keypart registered but left with fewer cloud points than `min_cloud` is padded
-    /// as unregistered; with `min_cloud = 0`, or enough points, as registered.
+    /// as unregistered; with `min_cloud = 0`, enough points, or its end keypoint lifted by
+    /// two cameras, as registered.
     #[test]
     fn a_keypart_left_without_its_cloud_is_padded_as_unregistered() {
         let (mut est, clouds) = estimate();
@@ -593,6 +621,23 @@ mod tests {
         .unwrap();
         never.update(&mut est, &few, &exact);
         assert!(est.padding[j] < full + 0.05, "{} vs {full}", est.padding[j]);
+        // Its wrist lifted by two cameras (exactly): registered as it is; by one: not.
+        let w = est.pose.keypoint(Keypoint::RightWrist);
+        let ray = |origin: Point3<f64>| RayObservation {
+            keypoint: Keypoint::RightWrist,
+            origin,
+            direction: nalgebra::Unit::new_normalize(w - origin),
+            range: (w - origin).norm(),
+            confidence: 0.8,
+        };
+        let two = [
+            ray(w + nalgebra::Vector3::new(2.0, 0.0, 0.5)),
+            ray(w + nalgebra::Vector3::new(0.0, 2.0, 0.5)),
+        ];
+        p.update_with_rays(&mut est, &few, &exact, &two);
+        assert!(est.padding[j] < full + 0.05, "{} vs {full}", est.padding[j]);
+        p.update_with_rays(&mut est, &few, &exact, &two[..1]);
+        assert!(est.padding[j] > full + 0.2);
     }
 
     /// A head's and a torso's fused keypoints lifted far from their own clouds (onto the

@@ -26,8 +26,8 @@
 //!   `unregistered`, and at least that for one registered but left with fewer than
 //!   `min_cloud` points (a limb whose end keypoint two or more cameras lifted excepted).
 //!
-//! With `frame_margin`, the margin is never less than this frame's own `cloud_quantile`
-//! outside distance (the window's median hides one frame registered beside its points).
+//! With `frame_margin`, the margin is never less than this frame's own median outside
+//! distance (the window's median hides one frame registered beside its points).
 //! The sum is clamped into `[floor, max]`. [`PaddingEstimator::update`] writes it into the
 //! estimate's [`TreeEstimate::padding`]. A frame without an estimate reports the last one
 //! held ([`PaddingEstimator::hold`]), its paddings grown at walking speed.
@@ -100,8 +100,9 @@ pub struct PaddingSettings {
     /// is padded at least as much as an [`unregistered`](Self::unregistered) one; 0: never.
     #[serde(default = "default_min_cloud")]
     pub min_cloud: usize,
-    /// The shape margin is never less than this frame's own `cloud_quantile` of the
-    /// keypart's cloud outside its cylinders (the window's median is the margin otherwise).
+    /// The shape margin is never less than this frame's median distance of the keypart's
+    /// cloud outside its cylinders (the window's median of `cloud_quantile`s is the margin
+    /// otherwise).
     #[serde(default = "default_true")]
     pub frame_margin: bool,
     /// Added to the torso's padding, as a multiple of its radius, when its shoulder and hip
@@ -352,13 +353,16 @@ impl PaddingEstimator {
                             .max(0.0)
                     })
                     .collect();
+                // This frame's own median outside distance: a keypart registered beside its
+                // points moves it, a few foreign points in its cloud (a forearm reaching
+                // across the torso's mask) do not.
+                this_frame = quantile(&mut outside, 0.5).unwrap_or(0.0);
                 if let Some(m) = quantile(&mut outside, s.cloud_quantile) {
                     let ring = &mut self.margins[j];
                     if ring.len() == s.window {
                         ring.pop_front();
                     }
                     ring.push_back(m);
-                    this_frame = m;
                 }
             }
             let uncertainty = if registered {
@@ -448,9 +452,11 @@ impl PaddingEstimator {
                 .margin(part)
                 .max(s.radius_margin[j] * estimate.pose.cylinders[j].radius);
             if s.frame_margin {
-                // This frame's own cloud reaches at least this far out: a keypart registered
-                // off its points (a torso seen edge-on fitted a hand's breadth behind them)
-                // shows it here first, where the window's median would hide one bad frame.
+                // Half this frame's own cloud lies at least this far out: a keypart
+                // registered off its points (a torso seen edge-on fitted a hand's breadth
+                // behind them) shows it here first, where the window's median would hide one
+                // bad frame. (The cloud's 90th percentile padded a torso 0.24 m for a
+                // forearm reaching across its mask and held the arm: 97 of 100.)
                 margin = margin.max(this_frame);
             }
             estimate.padding[j] = (margin + uncertainty).clamp(s.floor, s.max);
@@ -500,7 +506,8 @@ mod tests {
 
     /// One frame whose cloud lies 6 cm outside its cylinder, after a window of tight ones:
     /// the window's median margin does not move, but with `frame_margin` the padding
-    /// reaches that frame's cloud; without, it stays the median's.
+    /// reaches that frame's cloud; without, it stays the median's. A fifth of a cloud
+    /// foreign and far out moves neither.
     #[test]
     fn a_frame_whose_cloud_lies_outside_is_padded_to_reach_it() {
         let (mut est, clouds) = estimate();
@@ -525,6 +532,21 @@ mod tests {
                 p.update(&mut est, &clouds, &exact);
             }
             let tight = est.padding[j];
+            // A fifth of the cloud foreign, 0.3 m out (a forearm across the torso's mask):
+            // the median does not move, nor does the padding.
+            let mut foreign = clouds.clone();
+            let n = foreign.clouds[j].len() / 5;
+            for p in foreign.clouds[j].iter_mut().take(n) {
+                let t = (*p - c.base).dot(&c.axis);
+                let foot = c.base + c.axis.into_inner() * t;
+                *p += (*p - foot).normalize() * 0.3;
+            }
+            p.update(&mut est, &foreign, &exact);
+            assert!(
+                est.padding[j] < tight + 0.01,
+                "{} vs {tight}",
+                est.padding[j]
+            );
             p.update(&mut est, &off, &exact);
             if frame_margin {
                 assert!(est.padding[j] >= 0.06 - 1e-9, "{}", est.padding[j]);

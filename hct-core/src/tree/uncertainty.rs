@@ -424,8 +424,7 @@ impl PaddingEstimator {
                 // other: nothing fixes its turn about that side (a person half out of the
                 // image, or edge-on), so its far side may lie up to a torso's width from
                 // where it is drawn. (One shoulder alone, the hips behind the table, is
-                // placed at the previous turn, which tracking keeps: padding it so held the
-                // arm in the avoidance scene, 97 of 100.)
+                // placed at the previous turn, which tracking keeps, and is not padded so.)
                 let one_side = part == Keypart::Torso && {
                     let seen = |k: Keypoint| fused[k.index()].is_some();
                     let left = seen(Keypoint::LeftShoulder) && seen(Keypoint::LeftHip);

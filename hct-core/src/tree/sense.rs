@@ -207,23 +207,11 @@ pub fn sense_body_with<S: DepthSampler>(
     if let Some(g) = &settings.limb_length_gate {
         g.validate()?;
     }
-    if let Some(b) = settings
-        .face_from_behind
-        .filter(|b| !(-1.0..=1.0).contains(b))
-    {
-        return Err(HctError::InvalidSetting {
-            name: "face_from_behind",
-            reason: format!("must be in [-1, 1], got {b}"),
-        });
+    if let Some(b) = settings.face_from_behind {
+        check_face_from_behind(b)?;
     }
 
-    if views.len() != keypoints.cameras.len() {
-        return Err(HctError::DimensionMismatch {
-            what: "camera views vs keypoint frame",
-            expected: keypoints.cameras.len(),
-            got: views.len(),
-        });
-    }
+    check_views(views, keypoints)?;
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
     let mut fused_positions = keypoints.fused_positions();
     let mut predicted =
@@ -502,13 +490,7 @@ pub fn without_implausible_lifts(
     gate: &LimbLengthGate,
 ) -> Result<Option<Checked>> {
     gate.validate()?;
-    if views.len() != keypoints.cameras.len() {
-        return Err(HctError::DimensionMismatch {
-            what: "camera views vs keypoint frame",
-            expected: keypoints.cameras.len(),
-            got: views.len(),
-        });
-    }
+    check_views(views, keypoints)?;
     let rest = model.forward_kinematics(&crate::body::BodyState::default())?;
     let previous = model.forward_kinematics(previous)?;
     // How far the torso's fused keypoints moved from the previous estimate's, on average:
@@ -619,6 +601,29 @@ fn beyond_sphere(
     t > along + half
 }
 
+/// Errors unless there is one view per camera of the keypoint frame.
+fn check_views(views: &[CameraView<'_>], keypoints: &KeypointFrame) -> Result<()> {
+    if views.len() != keypoints.cameras.len() {
+        return Err(HctError::DimensionMismatch {
+            what: "camera views vs keypoint frame",
+            expected: keypoints.cameras.len(),
+            got: views.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Errors unless the face check's threshold (a cosine) is in `[-1, 1]`; NaN is not.
+fn check_face_from_behind(behind: f64) -> Result<()> {
+    if !(-1.0..=1.0).contains(&behind) {
+        return Err(HctError::InvalidSetting {
+            name: "face_from_behind",
+            reason: format!("must be in [-1, 1], got {behind}"),
+        });
+    }
+    Ok(())
+}
+
 /// `frame` without the cameras' lifts of `k` that `wrong` picks (by camera index and world
 /// position), `k` fused again from the rest (Eq. 9–10, the detection confidences as
 /// weights), or neither fused nor lifted when none is left; `None` when `wrong` picks none.
@@ -680,19 +685,8 @@ pub fn without_faces_seen_from_behind(
     model: &crate::body::BodyModel,
     behind: f64,
 ) -> Result<Option<KeypointFrame>> {
-    if !(-1.0..=1.0).contains(&behind) {
-        return Err(HctError::InvalidSetting {
-            name: "face_from_behind",
-            reason: format!("must be in [-1, 1], got {behind}"),
-        });
-    }
-    if views.len() != keypoints.cameras.len() {
-        return Err(HctError::DimensionMismatch {
-            what: "camera views vs keypoint frame",
-            expected: keypoints.cameras.len(),
-            got: views.len(),
-        });
-    }
+    check_face_from_behind(behind)?;
+    check_views(views, keypoints)?;
     let at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
     let (Some(l), Some(r)) = (at(Keypoint::LeftShoulder), at(Keypoint::RightShoulder)) else {
         return Ok(None);

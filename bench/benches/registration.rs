@@ -101,12 +101,23 @@ fn body_frame(c: &mut Criterion) {
         face_from_behind: None,
         ..settings.clone()
     };
+    // ... and without the face keypoints' test against the shoulders alone.
+    let face_unchecked = BodySettings {
+        limb_length_gate: settings
+            .limb_length_gate
+            .map(|g| hct_core::pipeline::LimbLengthGate { face: false, ..g }),
+        ..settings.clone()
+    };
     for (name, settings) in [
         (
             "keypart stage 2 cams 640x480 (masks+extraction+preprocessing+tree)",
             &settings,
         ),
         ("keypart stage 2 cams 640x480, lifts unchecked", &unchecked),
+        (
+            "keypart stage 2 cams 640x480, face lifts unchecked",
+            &face_unchecked,
+        ),
     ] {
         let mut workspace = BodyWorkspace::default();
         c.bench_function(name, |b| {

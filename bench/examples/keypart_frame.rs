@@ -5,6 +5,9 @@
 //! cargo build --release -p hct-bench --example keypart_frame
 //! valgrind --tool=callgrind target/release/examples/keypart_frame 20
 //! ```
+//!
+//! `--no-face-gate` leaves the face keypoints untested against the shoulders,
+//! `--unchecked` every lift untested (the limb-length gate and the face seen from behind).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_core::body::{BodyModel, BodyState};
@@ -19,7 +22,17 @@ fn main() {
     let model = BodyModel::default();
     let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
     let (views, kf) = (f.views(), &f.keypoints);
-    let settings = BodySettings::default();
+    let mut settings = BodySettings::default();
+    let has = |flag: &str| std::env::args().any(|a| a == flag);
+    if has("--no-face-gate") {
+        if let Some(g) = settings.limb_length_gate.as_mut() {
+            g.face = false;
+        }
+    }
+    if has("--unchecked") {
+        settings.limb_length_gate = None;
+        settings.face_from_behind = None;
+    }
     // Working memory kept across frames, as a frame loop keeps it.
     let mut workspace = BodyWorkspace::default();
     let mut times = Vec::with_capacity(n);

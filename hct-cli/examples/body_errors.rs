@@ -5,7 +5,8 @@
 //! axis is more than 20° off: the fused and the tree's wrist error, the elbow's angles
 //! against the truth's, the registration's status, the cloud's size and the padding.
 //! `--layout three|behind` adds a third camera behind the person or moves both cameras
-//! behind it; `--no-limb-gate`, `--no-face-from-behind`, `--no-frame-margin`,
+//! behind it; `--no-limb-gate`, `--no-face-gate`, `--head-tilt-sigma X`,
+//! `--torso-roll-sigma X` (`inf`: no prior), `--no-face-from-behind`, `--no-frame-margin`,
 //! `--pad-min-cloud N`, `--no-triangulate`, `--no-inside-torso`, `--no-torso-band` turn
 //! single extensions off. Diagnostics: `--sep-debug` (frames whose separation error
 //! exceeds 50 mm), `--gate-log` (every lift the keypart stage dropped or fused again),
@@ -22,6 +23,17 @@ use hct_cli::experiment::{quantile, Perceived, Perception};
 use hct_core::body::{BodyState, Keypart, Keypoint};
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
+
+/// The keypoint a limb's end keypoint hangs from.
+fn parent_of(k: Keypoint) -> Keypoint {
+    match k {
+        Keypoint::LeftWrist => Keypoint::LeftElbow,
+        Keypoint::RightWrist => Keypoint::RightElbow,
+        Keypoint::LeftAnkle => Keypoint::LeftKnee,
+        Keypoint::RightAnkle => Keypoint::RightKnee,
+        other => other,
+    }
+}
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
@@ -151,6 +163,17 @@ fn main() {
     if flag("--no-face-from-behind").is_some() {
         perception.settings.face_from_behind = None;
     }
+    if flag("--no-face-gate").is_some() {
+        if let Some(g) = perception.settings.limb_length_gate.as_mut() {
+            g.face = false;
+        }
+    }
+    if let Some(x) = value("--head-tilt-sigma") {
+        perception.settings.refine.head_tilt_sigma = x.parse().unwrap();
+    }
+    if let Some(x) = value("--torso-roll-sigma") {
+        perception.settings.refine.torso_roll_sigma = x.parse().unwrap();
+    }
     if flag("--no-limb-gate").is_some() {
         perception.settings.limb_length_gate = None;
     }
@@ -158,6 +181,7 @@ fn main() {
         perception.settings.limb_length_gate = Some(hct_core::tree::sense::LimbLengthGate {
             relative: r.parse().unwrap(),
             absolute: a.parse().unwrap(),
+            ..Default::default()
         });
     }
     if flag("--no-torso-band").is_some() {
@@ -188,6 +212,7 @@ fn main() {
             keypoints,
             body,
             detections,
+            tentative,
             ..
         } = perception.step(&f, &prev).unwrap();
         let truth = &f.truth;
@@ -330,6 +355,36 @@ fn main() {
                     (est.pose.keypoint(rw) - truth.pose.keypoint(rw)).norm() * 1e3,
                     used.fused[rw.index()].map(|f| ((f.position - truth.pose.keypoint(rw)).norm() * 1e3).round()),
                     est.padding[la.index()] * 1e3, est.parts[la.index()].status, body.clouds.get(la).len());
+                    // The wrist's detected rays against the sphere its elbow allows.
+                    let views: Vec<_> = f
+                        .frames
+                        .iter()
+                        .zip(&detections)
+                        .map(|(fr, d)| hct_core::pipeline::CameraView {
+                            camera: &fr.camera,
+                            depth: &fr.depth,
+                            detections: d,
+                        })
+                        .collect();
+                    let rays = hct_core::tree::refine::pixel_rays(&views, used, 0.1);
+                    for (i, d) in detections.iter().enumerate() {
+                        println!(
+                            "    cam {i} det {:.2} at {:?} lifted {}",
+                            d.get(rw).confidence,
+                            d.get(rw).pixel.coords.as_slice(),
+                            used.cameras[i].lifted[rw.index()].is_some()
+                        );
+                    }
+                    let elbow = [parent_of(rw)].map(|k| est.pose.keypoint(k))[0];
+                    for r in rays.iter().filter(|r| r.keypoint == rw) {
+                        let u = r.direction.into_inner();
+                        let tc = u.dot(&(elbow - r.origin));
+                        let across = ((elbow - r.origin).norm_squared() - tc * tc)
+                            .max(0.0)
+                            .sqrt();
+                        let t_true = (truth.pose.keypoint(rw) - r.origin).norm();
+                        println!("    pixel ray conf {:.2} range {:.3} elbow along {tc:.3} across {across:.3} true wrist at {t_true:.3}", r.confidence, r.range);
+                    }
                 }
                 println!("t {:.1} err {:.0} d_true {:.3} nearest solid #{si} {:?}; est nearest cyl #{ci} d {:.3}", f.time, e, d_true, solids[si], cd);
             }
@@ -338,6 +393,13 @@ fn main() {
         let samples =
             hct_cli::safety::surface_samples(&solids, hct_cli::safety::SAMPLES_PER_M2, &mut rng);
         cov.push(hct_cli::safety::coverage(&samples, est));
+        if flag("--cov-dump").is_some() && tentative {
+            println!(
+                "t {:.1} tentative: coverage {:.3}",
+                f.time,
+                cov.last().unwrap()
+            );
+        }
         if flag("--cov-dump").is_some() && truth.in_workspace.iter().any(|x| *x) {
             let c = *cov.last().unwrap();
             if c < 0.9 {
@@ -436,7 +498,7 @@ fn main() {
             let h = Keypart::Head.index();
             let (a, b) = (est.pose.cylinders[h].axis, truth.pose.cylinders[h].axis);
             let ang = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
-            if ang > 30.0 && f.index.is_multiple_of(10) {
+            if ang > 25.0 && f.index.is_multiple_of(2) {
                 let used = body.keypoints.as_ref().unwrap_or(&keypoints);
                 let fe: Vec<_> = Keypart::Head
                     .keypoints()
@@ -449,6 +511,35 @@ fn main() {
                 println!("t {:.1} head axis err {ang:.0} est axis {:.2?} true {:.2?} status {:?} pts {} node {:?} fused face errs {fe:?} head angles est {:.2?} true {:.2?}",
                     f.time, a.as_slice(), b.as_slice(), est.parts[h].status, body.clouds.get(Keypart::Head).len(), est.nodes[h],
                     est.state.joint_angles[0], truth.state.joint_angles[0]);
+                println!(
+                    "   torso rotation est {:.2?} true {:.2?}",
+                    est.state.torso_rotation.as_slice(),
+                    truth.state.torso_rotation.as_slice()
+                );
+                // Per camera, each face lift's error and its distance from the true head
+                // joint against the true keypoint's (what a radial gate would see).
+                let joint = nalgebra::Point3::from(truth.pose.frames[h].translation.vector);
+                for (i, ck) in used.cameras.iter().enumerate() {
+                    let cam = &f.frames[i].camera;
+                    let row: Vec<String> = Keypart::Head
+                        .keypoints()
+                        .iter()
+                        .map(|k| match ck.lifted[k.index()] {
+                            Some(l) => {
+                                let w = cam.camera_to_world(&l);
+                                let t = truth.pose.keypoint(*k);
+                                format!(
+                                    "{}: err {:.0} radial {:+.0}",
+                                    k.name(),
+                                    (w - t).norm() * 1e3,
+                                    ((w - joint).norm() - (t - joint).norm()) * 1e3
+                                )
+                            }
+                            None => format!("{}: -", k.name()),
+                        })
+                        .collect();
+                    println!("   cam {i}: {}", row.join(", "));
+                }
             }
         }
         if let Some(name) = value("--keypoint-dump") {
@@ -575,7 +666,9 @@ fn main() {
                 keypoints.fused[Keypoint::LeftAnkle.index()].is_some()
             );
         }
-        prev = est.state.clone();
+        if !tentative {
+            prev = est.state.clone();
+        }
     }
     let q = |v: &[f64], p: f64| quantile(v, p).unwrap_or(f64::NAN);
     println!(

@@ -30,6 +30,7 @@ fn main() {
             detections: dets,
             keypoints: kf,
             body,
+            tentative,
             ..
         } = perception.step(&f, &prev).unwrap();
         // Fused keypoint error in mm, "-" when not fused.
@@ -110,7 +111,9 @@ fn main() {
             );
             let lifted: Vec<String> = Keypoint::ALL.iter().map(fused_mm).collect();
             println!("   lifted mm {}", lifted.join(" "));
-            prev = e.state.clone();
+            if !tentative {
+                prev = e.state.clone();
+            }
         }
     }
 }

@@ -346,7 +346,9 @@ pub fn run_avoidance_trial(
         let t1 = Instant::now();
         let person = match &perceived.body.estimate {
             Some(est) => {
-                previous = est.state.clone();
+                if !perceived.tentative {
+                    previous = est.state.clone();
+                }
                 let mut person = tracked_person(&padded_cylinders(est), frame.time, &mut tracker)?;
                 move_absent_with_ancestors(&mut person, est);
                 person

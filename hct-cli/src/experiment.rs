@@ -452,6 +452,10 @@ pub struct Perceived {
     /// Seconds the 2D keypoint detector took (the simulated network; what the latency
     /// budget excludes).
     pub detector_seconds: f64,
+    /// The estimate is tentative ([`hct_core::tree::tentative`]): a person seen before
+    /// the presence windows hold them and before anything was estimated. It is not a
+    /// pose to track from (a trial keeps its previous state).
+    pub tentative: bool,
 }
 
 impl Perception {
@@ -525,6 +529,10 @@ impl Perception {
         if options.background {
             settings.preprocess.background = background_boxes(scene);
         }
+        if let Some(t) = settings.tentative.as_mut() {
+            // The workspace's floor is the floor the person stands on.
+            t.floor = lo[2];
+        }
         settings
     }
 
@@ -590,19 +598,42 @@ impl Perception {
             previous,
             &self.settings,
         )?;
+        let mut tentative = false;
         match body.estimate.as_mut() {
             Some(est) => {
                 // The lifts the keypart stage kept (it drops implausible ones).
                 let used = body.keypoints.as_ref().unwrap_or(&keypoints);
                 let rays = hct_core::tree::refine::keypoint_rays(&views, used);
                 let fused = used.fused_positions();
+                // Every detection of some confidence: a ray only ever raises a padding.
+                let pixel_rays = hct_core::tree::refine::pixel_rays(&views, used, 0.1);
                 self.padding
-                    .update_with_rays(est, &body.clouds, &fused, &rays);
+                    .update_with_pixel_rays(est, &body.clouds, &fused, &rays, &pixel_rays);
+                self.padding.check_jumps(est, frame.time)?;
                 self.last = Some((frame.time, est.clone()));
             }
             None => {
                 if let Some((t, last)) = &self.last {
                     body.estimate = Some(self.padding.hold(last, frame.time - t)?);
+                } else if let Some(ts) = &self.settings.tentative {
+                    // Nobody held yet: the person the detector sees before the presence
+                    // windows do.
+                    let seen = hct_core::tree::tentative::sightings(
+                        &views,
+                        &hct_core::depth::DiscMedian::default(),
+                        &frame.robot_envelopes,
+                        &self.settings.preprocess,
+                        ts.min_confidence,
+                    )?;
+                    let eyes: Vec<_> = views.iter().map(|v| v.camera.center()).collect();
+                    body.estimate = hct_core::tree::tentative::tentative_estimate(
+                        &self.model,
+                        &seen,
+                        &eyes,
+                        &self.settings.tree.limits,
+                        ts,
+                    )?;
+                    tentative = body.estimate.is_some();
                 }
             }
         }
@@ -611,6 +642,7 @@ impl Perception {
             keypoints,
             body,
             detector_seconds,
+            tentative,
         })
     }
 }
@@ -744,6 +776,7 @@ pub fn run_trial(
         let Perceived {
             keypoints: kf,
             body,
+            tentative,
             ..
         } = perception.step(&frame, &previous)?;
         let truth = &frame.truth;
@@ -862,7 +895,7 @@ pub fn run_trial(
                 })
             });
         }
-        if let Some(est) = &body.estimate {
+        if let Some(est) = body.estimate.as_ref().filter(|_| !tentative) {
             previous = est.state.clone();
         }
         // The belief: registered keyparts are observations, the rest only age.

@@ -225,6 +225,7 @@ fn bad_input_and_nothing_to_see() {
             limb_length_gate: Some(hct_core::pipeline::LimbLengthGate {
                 relative: -0.1,
                 absolute: 0.03,
+                face: true,
             }),
             ..Default::default()
         },

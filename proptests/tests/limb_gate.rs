@@ -209,6 +209,40 @@ proptest! {
         prop_assert!(checked.frame.cameras[0].lifted[wrist.index()].is_none());
     }
 
+    /// A face keypoint one camera lifted onto the wall behind the head (along its ray, past
+    /// where the head lets it be from the fused shoulders): that lift is dropped and its ray
+    /// open, the keypoint fused from the other camera; with the face check off it is kept.
+    #[test]
+    fn a_face_keypoint_lifted_onto_the_wall_is_dropped(
+        truth in state(),
+        heading in -3.1f64..3.1,
+        gap in 0.3f64..2.0,
+        k in 0usize..5,
+        past in 1.0f64..2.5,
+    ) {
+        let model = BodyModel::default();
+        let gate = LimbLengthGate::default();
+        let kp = Keypart::Head.keypoints()[k];
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let cams = cameras(&pose.cylinder(Keypart::Torso).center(), heading, gap);
+        let p = pose.keypoint(kp);
+        let eye = Point3::from(cams[0].pose().translation.vector);
+        let mut world = [pose.keypoints; 2];
+        world[0][kp.index()] = p + (p - eye).normalize() * past;
+        let kf = frame(&cams, world);
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
+        let checked = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
+            .unwrap()
+            .expect("the lift on the wall is dropped");
+        prop_assert_eq!(checked.open, vec![(0, kp)]);
+        prop_assert!(checked.frame.cameras[0].lifted[kp.index()].is_none());
+        let f = checked.frame.fused[kp.index()].unwrap();
+        prop_assert!((f.position - p).norm() < 1e-9);
+        let off = LimbLengthGate { face: false, ..gate };
+        prop_assert!(without_implausible_lifts(&kf, &views, &model, &truth, &off).unwrap().is_none());
+    }
+
     /// An elbow lifted onto an occluder while its wrist is right (the previous estimate at
     /// the truth): the elbow, which jumped, is dropped, and the wrist is kept.
     #[test]
@@ -358,6 +392,7 @@ fn bad_settings_of_the_checks_are_errors() {
     let nan = LimbLengthGate {
         relative: f64::NAN,
         absolute: 0.03,
+        face: true,
     };
     assert!(without_implausible_lifts(&kf, &views, &model, &BodyState::default(), &nan).is_err());
     for behind in [f64::NAN, 1.5, -2.0] {
@@ -374,7 +409,13 @@ fn bad_settings_of_the_checks_are_errors() {
 #[test]
 fn the_gate_is_validated() {
     for (relative, absolute) in [(-0.1, 0.03), (1.5, 0.03), (0.3, -0.01), (0.3, f64::NAN)] {
-        assert!(LimbLengthGate { relative, absolute }.validate().is_err());
+        assert!(LimbLengthGate {
+            relative,
+            absolute,
+            face: true
+        }
+        .validate()
+        .is_err());
     }
     assert!(LimbLengthGate::default().validate().is_ok());
 }

@@ -304,6 +304,18 @@ impl DiscMedian {
         validate_radius(radius)?;
         Ok(DiscMedian { radius })
     }
+
+    /// The radius `r`, pixels.
+    pub fn radius(&self) -> f64 {
+        self.radius
+    }
+}
+
+impl Default for DiscMedian {
+    /// `r = 5` pixels, as [`DiscMean`]'s default.
+    fn default() -> Self {
+        DiscMedian { radius: 5.0 }
+    }
 }
 
 impl DepthSampler for DiscMedian {

@@ -2,11 +2,13 @@
 //! supplementation, hierarchical estimation under joint constraints ([`hierarchy`], whose
 //! items are re-exported here), the joint refinement of all 24 DOF after it ([`refine`]),
 //! the whole keypart stage of one frame ([`sense`]), and how far the person may lie outside
-//! each estimated keypart ([`uncertainty`]).
+//! each estimated keypart ([`uncertainty`]), and where a person the presence windows do not
+//! hold yet can be ([`tentative`]).
 
 pub mod hierarchy;
 pub mod refine;
 pub mod sense;
+pub mod tentative;
 pub mod uncertainty;
 
 pub use hierarchy::*;

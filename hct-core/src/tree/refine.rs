@@ -11,6 +11,7 @@
 //! E(x) = Σ_j (n_eff / N_j) Σ_{y ∈ C_j} ρ(r(y, cyl_j(x)) / σ_c)        clouds
 //!      + Σ_k c*_k ρ(‖FK_k(x) − p̄*_k‖ / σ_k)                         fused keypoints
 //!      + Σ_i ((x_i − x̂_i) / σ_a)²                                        prior on the angles
+//!      + (θx_torso / σ_r)² + (θx_head / σ_t)²                            upright sideways
 //! ```
 //!
 //! with `ρ(s) = log(1 + s²)` (Cauchy), `r` the signed point-to-surface distance of a keypart
@@ -60,6 +61,32 @@ pub struct RefineSettings {
     /// With rays, its scale along the ray, metres (the depth is the least known: a surface,
     /// and for a hidden keypoint the occluder's).
     pub depth_sigma: f64,
+    /// Extension (issue 14): the scale of a prior holding the head upright sideways
+    /// (its `θx` about 0), radians; infinite: none. A head is short and nearly as wide as it
+    /// is long, so a cloud seen from one side hardly fixes its axis, and the face keypoints
+    /// one camera lifts (an ear or an eye onto the shoulder or the wall) tilted it sideways
+    /// to its limit; the angle prior about the previous frame then held it there (single
+    /// camera, scene 2: head axis p95 35–41°, θx at −0.57..−0.70 against a true ±0.1–0.3).
+    /// A nod (`θy`) has no such prior: people look down at their work.
+    #[serde(default = "default_head_tilt_sigma")]
+    pub head_tilt_sigma: f64,
+    /// Extension (issue 14): the scale of a prior holding the torso upright sideways (its
+    /// roll `θx` about 0), radians; infinite: none. A torso is a cylinder: its cloud fixes
+    /// its axis, not its turn about it, and a torso leaning forward turned about its own
+    /// axis is the same axis reached by a roll, a smaller lean and another heading (single
+    /// camera, scene 2: heading 1 rad off with roll −0.4, the axis within 2°; the head
+    /// nodding sideways in the world as a result). People lean forward over their work and
+    /// seldom sideways: the prior picks the heading the lean implies.
+    #[serde(default = "default_torso_roll_sigma")]
+    pub torso_roll_sigma: f64,
+}
+
+fn default_head_tilt_sigma() -> f64 {
+    0.3
+}
+
+fn default_torso_roll_sigma() -> f64 {
+    0.2
 }
 
 impl Default for RefineSettings {
@@ -73,6 +100,8 @@ impl Default for RefineSettings {
             angle_sigma: 0.6,
             ray_sigma: 0.02,
             depth_sigma: 0.06,
+            head_tilt_sigma: default_head_tilt_sigma(),
+            torso_roll_sigma: default_torso_roll_sigma(),
         }
     }
 }
@@ -92,6 +121,17 @@ impl RefineSettings {
                 return Err(HctError::InvalidSetting {
                     name,
                     reason: format!("must be finite and > 0, got {v}"),
+                });
+            }
+        }
+        for (name, v) in [
+            ("refine.head_tilt_sigma", self.head_tilt_sigma),
+            ("refine.torso_roll_sigma", self.torso_roll_sigma),
+        ] {
+            if v.is_nan() || v <= 0.0 {
+                return Err(HctError::InvalidSetting {
+                    name,
+                    reason: format!("must be > 0 (infinite: no prior), got {v}"),
                 });
             }
         }
@@ -526,6 +566,22 @@ fn evaluate(
         if let Some((h, g)) = grad.as_mut() {
             h[(i, i)] += wa;
             g[i] += wa * d;
+        }
+    }
+    // Upright sideways: the torso's roll (its θx, after the position) and the head's θx
+    // (the first angle after the torso's six DOF), about 0.
+    for (i, sigma) in [
+        (3, settings.torso_roll_sigma),
+        (6, settings.head_tilt_sigma),
+    ] {
+        if sigma.is_finite() {
+            let wt = 1.0 / (sigma * sigma);
+            let d = x[i];
+            cost += wt * d * d;
+            if let Some((h, g)) = grad.as_mut() {
+                h[(i, i)] += wt;
+                g[i] += wt * d;
+            }
         }
     }
     if let Some((h, _)) = grad.as_mut() {
@@ -967,10 +1023,13 @@ mod tests {
             nodes: &nodes,
             prior: &truth,
         };
+        // (Without the upright priors: the truth's torso rolls 0.05 rad, which they price.)
         let settings = RefineSettings {
             cloud_sigma: 1e3,
             ray_sigma: 0.05,
             depth_sigma: 0.05,
+            torso_roll_sigma: f64::INFINITY,
+            head_tilt_sigma: f64::INFINITY,
             ..RefineSettings::default()
         };
         assert_gradient(&model, &input, &settings, &perturbed(&truth));
@@ -1028,6 +1087,58 @@ mod tests {
                         assert!(*x >= lo - 1e-12 && *x <= hi + 1e-12, "{part:?} {a:?} {r:?}");
                     }
                 }
+            }
+        }
+    }
+
+    /// A head with nothing of it seen (no face keypoint, no cloud) keeps the predicted nod
+    /// and leans back upright sideways, as the two quadratic priors weigh: `θx = θ̂x ·
+    /// σ_t² / (σ_t² + σ_a²)`; without the upright prior (`σ_t = ∞`) it keeps `θ̂x`.
+    #[test]
+    fn an_unseen_heads_sideways_tilt_returns_upright() {
+        let (model, truth, mut keypoints, mut clouds) = scene();
+        for &k in Keypart::Head.keypoints() {
+            keypoints[k.index()] = None;
+        }
+        clouds.clouds[Keypart::Head.index()].clear();
+        let mut prior = truth.clone();
+        prior.set_angles(Keypart::Head, [0.6, 0.4]).unwrap();
+        let nodes = [NodeStatus::Observed; Keypart::COUNT];
+        let input = RefineInput {
+            keypoints: &keypoints,
+            rays: &[],
+            pixel_rays: &[],
+            clouds: &clouds,
+            nodes: &nodes,
+            prior: &prior,
+        };
+        let limits = BodyJointLimits::default();
+        let settings = RefineSettings::default();
+        let r = refine_state(&model, &input, &prior, &limits, &settings).unwrap();
+        let a = r.state.angles(Keypart::Head).unwrap();
+        let (st, sa) = (settings.head_tilt_sigma, settings.angle_sigma);
+        let expected = 0.6 * st * st / (st * st + sa * sa);
+        assert!((a[0] - expected).abs() < 1e-6, "{a:?} vs {expected}");
+        assert!((a[1] - 0.4).abs() < 1e-6, "{a:?}");
+        let free = RefineSettings {
+            head_tilt_sigma: f64::INFINITY,
+            ..settings
+        };
+        let r = refine_state(&model, &input, &prior, &limits, &free).unwrap();
+        let a = r.state.angles(Keypart::Head).unwrap();
+        assert!((a[0] - 0.6).abs() < 1e-6, "{a:?}");
+        for bad in [0.0, -1.0, f64::NAN] {
+            for s in [
+                RefineSettings {
+                    head_tilt_sigma: bad,
+                    ..settings
+                },
+                RefineSettings {
+                    torso_roll_sigma: bad,
+                    ..settings
+                },
+            ] {
+                assert!(refine_state(&model, &input, &prior, &limits, &s).is_err());
             }
         }
     }

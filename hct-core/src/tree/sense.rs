@@ -52,6 +52,12 @@ pub struct BodySettings {
     /// the torso's facing — are dropped ([`without_faces_seen_from_behind`]); `None`: kept.
     /// In `[-1, 1]`; default 0.5 (120°).
     pub face_from_behind: Option<f64>,
+    /// Extension (issue 14): where a frame places no torso and nothing is held, the person
+    /// the detector sees before the presence windows hold them
+    /// ([`tentative_estimate`](crate::tree::tentative::tentative_estimate)); `None`: nobody.
+    /// The keypart stage does not use it: the caller that holds estimates across frames
+    /// decides when a tentative one is due.
+    pub tentative: Option<crate::tree::tentative::TentativeSettings>,
 }
 
 /// The tolerance of [`without_implausible_lifts`]: a lift is plausible when its distance
@@ -62,6 +68,13 @@ pub struct LimbLengthGate {
     pub relative: f64,
     /// Metres allowed on top (the lifts' noise), `>= 0`.
     pub absolute: f64,
+    /// The face keypoints are tested too, against the fused shoulders (default true).
+    #[serde(default = "default_face_gate")]
+    pub face: bool,
+}
+
+fn default_face_gate() -> bool {
+    true
 }
 
 impl Default for LimbLengthGate {
@@ -69,6 +82,7 @@ impl Default for LimbLengthGate {
         LimbLengthGate {
             relative: 0.35,
             absolute: 0.03,
+            face: default_face_gate(),
         }
     }
 }
@@ -111,6 +125,7 @@ impl Default for BodySettings {
             inside_torso: Some(0.04),
             limb_length_gate: Some(LimbLengthGate::default()),
             face_from_behind: Some(0.5),
+            tentative: Some(Default::default()),
         }
     }
 }
@@ -481,7 +496,11 @@ pub fn sense_body_with<S: DepthSampler>(
 /// projects but lifted onto whatever hides it (the back of the person seen from behind,
 /// the upper arm, the wall past the forearm's edge), 0.3–0.7 m from the elbow it hangs
 /// from. Upper limbs are tested before lower ones, and a keypoint whose parent is not fused
-/// is kept.
+/// is kept. The face keypoints are tested last, against the fused shoulders (the head
+/// turns about a joint rigid on the torso: a face keypoint lies within its distance from
+/// that joint, give or take the shoulders' own distance from it, and the gate's
+/// tolerance); without a fused shoulder, or without [`LimbLengthGate::face`], they are
+/// kept.
 pub fn without_implausible_lifts(
     keypoints: &KeypointFrame,
     views: &[CameraView<'_>],
@@ -562,6 +581,48 @@ pub fn without_implausible_lifts(
         }
         if let Some(changed) = without_lifts_where(frame, views, *child, |_, p| !plausible(p))? {
             out = Some(changed);
+        }
+    }
+    // The head is rigid too: a face keypoint lies `L = |k − J|` from the head's joint `J`
+    // however the head turns, and the fused shoulders (their midpoint, or the one fused)
+    // are rigid on the torso, `s` from `J`: a face keypoint lies within `L ± s` of them.
+    // A nose lifted onto the wall behind the head (measured 2.25 m off, one camera) or an
+    // ear onto the shoulder tilted the head to its limit.
+    let frame = out.as_ref().unwrap_or(keypoints);
+    let shoulders = [Keypoint::LeftShoulder, Keypoint::RightShoulder];
+    let fused_shoulders: Vec<(Keypoint, Point3<f64>)> = shoulders
+        .iter()
+        .filter_map(|k| frame.fused[k.index()].map(|f| (*k, f.position)))
+        .collect();
+    let reference = match fused_shoulders.as_slice() {
+        [(l, a), (r, b)] => Some((
+            nalgebra::center(a, b),
+            nalgebra::center(&rest.keypoint(*l), &rest.keypoint(*r)),
+        )),
+        [(k, a)] => Some((*a, rest.keypoint(*k))),
+        _ => None,
+    };
+    if let Some((from, rest_from)) = reference.filter(|_| gate.face) {
+        let joint = Point3::from(rest.frames[Keypart::Head.index()].translation.vector);
+        let s = (rest_from - joint).norm();
+        for &k in Keypart::Head.keypoints() {
+            let frame = out.as_ref().unwrap_or(keypoints);
+            let length = (rest.keypoint(k) - joint).norm();
+            let tolerance = gate.tolerance(length) + s;
+            let plausible = |p: &Point3<f64>| ((p - from).norm() - length).abs() <= tolerance;
+            for (i, (view, cam)) in views.iter().zip(&frame.cameras).enumerate() {
+                if let Some(p) = cam.lifted[k.index()] {
+                    let w = view.camera.camera_to_world(&p);
+                    if !plausible(&w)
+                        && beyond_sphere(&view.camera.center(), &w, &from, length + tolerance)
+                    {
+                        open.push((i, k));
+                    }
+                }
+            }
+            if let Some(changed) = without_lifts_where(frame, views, k, |_, p| !plausible(p))? {
+                out = Some(changed);
+            }
         }
     }
     Ok(out.map(|frame| Checked { frame, open }))

@@ -30,7 +30,9 @@
 //! distance (the window's median hides one frame registered beside its points).
 //! The sum is clamped into `[floor, max]`. [`PaddingEstimator::update`] writes it into the
 //! estimate's [`TreeEstimate::padding`]. A frame without an estimate reports the last one
-//! held ([`PaddingEstimator::hold`]), its paddings grown at walking speed.
+//! held ([`PaddingEstimator::hold`]), its paddings grown at walking speed. A keypart that
+//! moved faster than a person can is padded to cover where it last was plausible as well
+//! ([`PaddingEstimator::check_jumps`]).
 
 use std::collections::VecDeque;
 
@@ -110,6 +112,21 @@ pub struct PaddingSettings {
     /// fixed. 0: never.
     #[serde(default = "default_one_side")]
     pub one_side: f64,
+    /// [`PaddingEstimator::check_jumps`]: the fastest a keypart's ends move, m/s (default
+    /// 2.0, ISO 13855's hand and arm reach speed; infinite: no check).
+    #[serde(default = "default_jump_speed")]
+    pub jump_speed: f64,
+    /// What two estimates of a still keypart may differ by, metres (default 0.1).
+    #[serde(default = "default_jump_slack")]
+    pub jump_slack: f64,
+}
+
+fn default_jump_speed() -> f64 {
+    2.0
+}
+
+fn default_jump_slack() -> f64 {
+    0.1
 }
 
 fn default_min_cloud() -> usize {
@@ -142,6 +159,8 @@ impl Default for PaddingSettings {
             min_cloud: default_min_cloud(),
             frame_margin: default_true(),
             one_side: default_one_side(),
+            jump_speed: default_jump_speed(),
+            jump_slack: default_jump_slack(),
         }
     }
 }
@@ -182,10 +201,17 @@ impl PaddingSettings {
             ("padding.person_speed", self.person_speed),
             ("padding.max_held", self.max_held),
             ("padding.one_side", self.one_side),
+            ("padding.jump_slack", self.jump_slack),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, format!("must be finite and >= 0, got {v}"));
             }
+        }
+        if self.jump_speed.is_nan() || self.jump_speed <= 0.0 {
+            return bad(
+                "padding.jump_speed",
+                format!("must be > 0 (infinite: no check), got {}", self.jump_speed),
+            );
         }
         if self.floor > self.max {
             return bad(
@@ -215,11 +241,64 @@ pub fn cloud_reach(cylinder: &crate::shape::Cylinder, cloud: &[Point3<f64>]) -> 
     quantile(&mut t, 0.9).map_or(0.0, |r| (r / cylinder.length).clamp(0.0, 1.0))
 }
 
+/// Extension (issue 14): how far a limb's end at `end`, hanging from `joint`, may be from
+/// where it is drawn when all that holds it is the detections' rays (`rays`, one-sided: the
+/// end lies at or behind each ray's `range`, the surface its camera saw there; range 0: no
+/// surface known), the limb `length` from `joint` to `end` (its envelope's farthest point
+/// from the joint lies `reach` from it). On each ray the end lies on the chord inside the
+/// sphere of radius `length + slack` about the joint, at or behind the surface; the farthest
+/// chord point from `end`, scaled by `reach / length` (the hand or foot beyond the end turns
+/// with it), bounds how far the limb's envelope moves. The tightest over the rays (the end
+/// lies on every one); `None` without a ray that meets the sphere behind its surface.
+pub fn ray_reach<'a>(
+    joint: &Point3<f64>,
+    end: &Point3<f64>,
+    reach: f64,
+    rays: impl IntoIterator<Item = &'a RayObservation>,
+    slack: f64,
+) -> Option<f64> {
+    let length = (end - joint).norm();
+    if !(length > 1e-6 && reach.is_finite()) {
+        return None;
+    }
+    let radius = length + slack;
+    let scale = (reach / length).max(1.0);
+    rays.into_iter()
+        .filter_map(|r| {
+            let u = r.direction.into_inner();
+            let to = joint - r.origin;
+            let tc = u.dot(&to);
+            let across2 = to.norm_squared() - tc * tc;
+            let h2 = radius * radius - across2;
+            if h2 < 0.0 {
+                return None;
+            }
+            let h = h2.sqrt();
+            let (lo, hi) = ((tc - h).max(r.range.max(0.0)), tc + h);
+            if lo > hi {
+                return None;
+            }
+            let at = |t: f64| r.origin + u * t;
+            Some((at(lo) - end).norm().max((at(hi) - end).norm()) * scale)
+        })
+        .reduce(f64::min)
+}
+
 /// The keypart paddings of a stream of estimates (see the module docs).
 #[derive(Debug, Clone)]
 pub struct PaddingEstimator {
     settings: PaddingSettings,
     margins: Vec<VecDeque<f64>>,
+    anchors: [Option<Anchor>; Keypart::COUNT],
+}
+
+/// Where a keypart was last found plausible ([`PaddingEstimator::check_jumps`]).
+#[derive(Debug, Clone, Copy)]
+struct Anchor {
+    time: f64,
+    base: Point3<f64>,
+    end: Point3<f64>,
+    padding: f64,
 }
 
 /// The `q`-quantile (nearest rank) of `v`, reordered; `None` if empty.
@@ -239,6 +318,7 @@ impl PaddingEstimator {
         Ok(PaddingEstimator {
             settings,
             margins: vec![VecDeque::with_capacity(settings.window); Keypart::COUNT],
+            anchors: [None; Keypart::COUNT],
         })
     }
 
@@ -267,6 +347,79 @@ impl PaddingEstimator {
             part.status = PartStatus::Absent;
         }
         Ok(held)
+    }
+
+    /// Extension (issue 14): plausibility across frames. A keypart whose ends moved
+    /// farther from where it was last found plausible than `jump_speed` allows in the time
+    /// since (plus `jump_slack`) was placed on something else, or the last place was wrong:
+    /// either way the person is in one of the two. Its padding grows to cover both — the
+    /// distance its ends jumped, plus the old place's padding, plus how far the person can
+    /// have moved since (at most `max_held`) — and the old place stays the reference until
+    /// the new one is reachable from it. A plausible keypart becomes its own reference.
+    /// Call it after [`update_with_rays`](Self::update_with_rays), with frame times that
+    /// do not go back; returns which keypart was padded so. Only registered keyparts
+    /// ([`PartStatus::Converged`], [`PartStatus::IterationLimit`]) are checked or become
+    /// references. Errors on a time that is not finite or goes back past a reference.
+    ///
+    /// Why: three cameras once placed a whole arm 0.5 m from the person for two frames, its
+    /// elbow and wrist consistent with each other and its cloud (someone else's points)
+    /// well fitted, so no check within one frame could tell (separation error +228 mm).
+    pub fn check_jumps(
+        &mut self,
+        estimate: &mut TreeEstimate,
+        time: f64,
+    ) -> Result<[bool; Keypart::COUNT]> {
+        let s = self.settings;
+        let mut jumped = [false; Keypart::COUNT];
+        if !time.is_finite() {
+            return Err(HctError::NonFinite {
+                what: "check_jumps time",
+            });
+        }
+        if !s.jump_speed.is_finite() {
+            return Ok(jumped);
+        }
+        if let Some(a) = self.anchors.iter().flatten().find(|a| a.time > time) {
+            return Err(HctError::InvalidSetting {
+                name: "time",
+                reason: format!("{time} is before a reference at {}", a.time),
+            });
+        }
+        for part in Keypart::ALL {
+            let j = part.index();
+            // Only a registration is a measurement: a keypart placed without one (absent,
+            // supplemented, too few points) is a guess, padded as unregistered already, and
+            // a guess that moves (a leg stood up under its hip) is neither evidence nor a
+            // reference.
+            if !matches!(
+                estimate.parts[j].status,
+                PartStatus::Converged | PartStatus::IterationLimit
+            ) {
+                continue;
+            }
+            let c = &estimate.pose.cylinders[j];
+            let (base, end) = (c.base, c.end());
+            let here = Anchor {
+                time,
+                base,
+                end,
+                padding: estimate.padding[j],
+            };
+            let Some(a) = self.anchors[j] else {
+                self.anchors[j] = Some(here);
+                continue;
+            };
+            let reach = s.jump_speed * (time - a.time);
+            let jump = (base - a.base).norm().max((end - a.end).norm());
+            if jump <= reach + s.jump_slack {
+                self.anchors[j] = Some(here);
+                continue;
+            }
+            jumped[j] = true;
+            let cover = (jump + a.padding + reach).min(s.max_held);
+            estimate.padding[j] = estimate.padding[j].max(cover);
+        }
+        Ok(jumped)
     }
 
     /// Records this frame's clouds against the estimate and sets `estimate.padding`.
@@ -298,6 +451,26 @@ impl PaddingEstimator {
         clouds: &KeypartClouds,
         fused: &[Option<Point3<f64>>; Keypoint::COUNT],
         rays: &[RayObservation],
+    ) {
+        self.update_with_pixel_rays(estimate, clouds, fused, rays, &[]);
+    }
+
+    /// As [`PaddingEstimator::update_with_rays`], and a limb registered without a cloud
+    /// (fewer than `min_cloud` points) whose end keypoint was not fused but was detected
+    /// (`pixel_rays`, [`pixel_rays`](crate::tree::refine::pixel_rays)) is padded at least
+    /// by how far along a ray its end may be ([`ray_reach`], the sphere's radius the limb's
+    /// length plus `jump_slack`, what the estimated joint may be off by): nothing but that
+    /// ray holds it.
+    /// Why: both cameras behind the person, a forearm hidden in front of the body, its
+    /// wrist detected 5 px from the truth by one camera and lifted by none, was placed
+    /// 0.3 m off and padded 0.25 m (separation error +78 mm).
+    pub fn update_with_pixel_rays(
+        &mut self,
+        estimate: &mut TreeEstimate,
+        clouds: &KeypartClouds,
+        fused: &[Option<Point3<f64>>; Keypoint::COUNT],
+        rays: &[RayObservation],
+        pixel_rays: &[RayObservation],
     ) {
         let s = self.settings;
         for part in Keypart::ALL {
@@ -440,7 +613,35 @@ impl PaddingEstimator {
                 };
                 let registered_uncertainty = disagreement + s.unseen_end * unpinned + turn;
                 if cloudless {
-                    registered_uncertainty.max(s.unregistered)
+                    // The end along its detected rays, from the joint the limb hangs from.
+                    let along = part
+                        .end_keypoint()
+                        .filter(|k| fused[k.index()].is_none())
+                        .and_then(|k| {
+                            let [parent, _] = part.keypoints() else {
+                                return None;
+                            };
+                            let joint = estimate.pose.keypoint(*parent);
+                            let end = estimate.pose.keypoint(k);
+                            let reach = estimate
+                                .pose
+                                .envelope()
+                                .filter(|(_, owner)| *owner == part)
+                                .flat_map(|(c, _)| {
+                                    [(c.base - joint).norm(), (c.end() - joint).norm()]
+                                })
+                                .fold(0.0, f64::max);
+                            ray_reach(
+                                &joint,
+                                &end,
+                                reach,
+                                pixel_rays.iter().filter(|r| r.keypoint == k),
+                                s.jump_slack,
+                            )
+                        });
+                    registered_uncertainty
+                        .max(s.unregistered)
+                        .max(along.unwrap_or(0.0))
                 } else {
                     registered_uncertainty
                 }
@@ -891,5 +1092,141 @@ mod tests {
         ] {
             assert!(PaddingEstimator::new(bad).is_err());
         }
+    }
+
+    /// The estimate moved rigidly by `d`.
+    fn moved(est: &TreeEstimate, d: nalgebra::Vector3<f64>) -> TreeEstimate {
+        let mut e = est.clone();
+        e.state.torso_position += d;
+        e.pose = BodyModel::default().forward_kinematics(&e.state).unwrap();
+        e
+    }
+
+    /// A body walking at less than the jump speed is never padded; one keypart (every
+    /// keypart here: the whole body) jumping 0.5 m in a 0.1 s frame is, by enough to hold
+    /// its old place grown by its old padding; the old place stays the reference until the
+    /// new one is reachable from it, then the new one is; times that are not finite or go
+    /// back are errors.
+    #[test]
+    fn a_keypart_that_jumps_is_padded_to_cover_where_it_was() {
+        let (base, _) = estimate();
+        let settings = PaddingSettings::default();
+        let mut pad = PaddingEstimator::new(settings).unwrap();
+        let v = nalgebra::Vector3::new(0.9 * settings.jump_speed, 0.0, 0.0);
+        let mut last = base.clone();
+        for f in 0..10 {
+            let t = f as f64 * 0.1;
+            let mut e = moved(&base, v * t);
+            e.padding = [0.03; Keypart::COUNT];
+            let jumped = pad.check_jumps(&mut e, t).unwrap();
+            assert_eq!(jumped, [false; Keypart::COUNT], "frame {f}");
+            assert_eq!(e.padding, [0.03; Keypart::COUNT]);
+            last = e;
+        }
+        // 0.5 m sideways in 0.1 s.
+        let t = 1.0;
+        let mut e = moved(&last, nalgebra::Vector3::new(0.0, 0.5, 0.0) + v * 0.1);
+        e.padding = [0.03; Keypart::COUNT];
+        let jumped = pad.check_jumps(&mut e, t).unwrap();
+        assert_eq!(jumped, [true; Keypart::COUNT]);
+        for part in Keypart::ALL {
+            let j = part.index();
+            let (old, new) = (&last.pose.cylinders[j], &e.pose.cylinders[j]);
+            // Points on the old cylinder's padded surface lie inside the new padded one.
+            for i in 0..64 {
+                let a = i as f64 * 0.7;
+                let z = (i as f64 + 0.5) / 64.0 * old.length;
+                let r = old.radius + last.padding[j];
+                let local = nalgebra::Vector3::new(r * a.cos(), r * a.sin(), z);
+                let p = old.base + old.axis_rotation() * local;
+                assert!(new.signed_distance(&p) <= e.padding[j] + 1e-9, "{part:?}");
+            }
+        }
+        // Still there 0.1 s later: still measured from the old place, still padded.
+        let mut again = e.clone();
+        again.padding = [0.03; Keypart::COUNT];
+        assert_eq!(
+            pad.check_jumps(&mut again, t + 0.1).unwrap(),
+            [true; Keypart::COUNT]
+        );
+        // Once the new place is reachable from the old (0.53 m at 2 m/s plus 0.1 m slack:
+        // 0.22 s after the old one) it is the reference, and staying there is plausible.
+        let mut later = e.clone();
+        later.padding = [0.03; Keypart::COUNT];
+        assert_eq!(
+            pad.check_jumps(&mut later, t + 0.3).unwrap(),
+            [false; Keypart::COUNT]
+        );
+        assert_eq!(later.padding, [0.03; Keypart::COUNT]);
+        let mut stay = later.clone();
+        assert_eq!(
+            pad.check_jumps(&mut stay, t + 0.4).unwrap(),
+            [false; Keypart::COUNT]
+        );
+        // Bad times.
+        assert!(pad.check_jumps(&mut stay, f64::NAN).is_err());
+        assert!(pad.check_jumps(&mut stay, t).is_err());
+        // Infinitely fast people: never padded.
+        let mut free = PaddingEstimator::new(PaddingSettings {
+            jump_speed: f64::INFINITY,
+            ..settings
+        })
+        .unwrap();
+        let mut a = base.clone();
+        free.check_jumps(&mut a, 0.0).unwrap();
+        let mut b = moved(&base, nalgebra::Vector3::new(0.0, 3.0, 0.0));
+        assert_eq!(
+            free.check_jumps(&mut b, 0.1).unwrap(),
+            [false; Keypart::COUNT]
+        );
+        for bad in [0.0, -1.0, f64::NAN] {
+            assert!(PaddingEstimator::new(PaddingSettings {
+                jump_speed: bad,
+                ..settings
+            })
+            .is_err());
+        }
+    }
+
+    /// A forearm left without its cloud and its wrist unfused, but detected on a ray that
+    /// meets the elbow's sphere far from the drawn wrist, is padded to reach along the ray;
+    /// with the wrist fused, or without the ray, it keeps the unregistered padding.
+    #[test]
+    fn a_cloudless_limb_is_padded_along_its_ends_ray() {
+        let (mut est, mut clouds) = estimate();
+        let part = Keypart::LeftLowerArm;
+        clouds.clouds[part.index()].clear();
+        let elbow = est.pose.keypoint(Keypoint::LeftElbow);
+        let wrist = est.pose.keypoint(Keypoint::LeftWrist);
+        let length = (wrist - elbow).norm();
+        // The true wrist swung forward by 90°, seen from 2 m in front of it.
+        let truth = elbow + nalgebra::Vector3::x() * length;
+        let origin = truth + nalgebra::Vector3::new(2.0, 0.0, 0.0);
+        let ray = RayObservation {
+            keypoint: Keypoint::LeftWrist,
+            origin,
+            direction: nalgebra::Unit::new_normalize(truth - origin),
+            range: 0.0,
+            confidence: 0.3,
+        };
+        let mut fused = est.pose.keypoints.map(Some);
+        fused[Keypoint::LeftWrist.index()] = None;
+        let settings = PaddingSettings::default();
+        let mut pad = PaddingEstimator::new(settings).unwrap();
+        pad.update_with_pixel_rays(&mut est, &clouds, &fused, &[], &[ray]);
+        let moved = (truth - wrist).norm();
+        assert!(
+            est.padding[part.index()] >= moved,
+            "{} < {moved}",
+            est.padding[part.index()]
+        );
+        let mut without = est.clone();
+        pad.update_with_pixel_rays(&mut without, &clouds, &fused, &[], &[]);
+        assert!(without.padding[part.index()] < moved);
+        assert!(without.padding[part.index()] >= settings.unregistered);
+        let mut seen = est.clone();
+        fused[Keypoint::LeftWrist.index()] = Some(wrist);
+        pad.update_with_pixel_rays(&mut seen, &clouds, &fused, &[], &[ray]);
+        assert!(seen.padding[part.index()] < moved);
     }
 }

@@ -1,46 +1,20 @@
-//! `hct`: runs the perception pipeline on the simulated cell and writes a report.
+//! `hct`: runs the perception pipeline and the closed loop on the simulated cell and writes a
+//! report.
 //!
 //! ```text
-//! hct [--scene FILE]... [--system NAME]... [--seed N] [--trials N] [--duration S]
-//!     [--resolution-scale X] [--out DIR] [--paper-masks] [--paper-lift]
-//!     [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing]
-//!     [--no-refine-fixed] [--calibration-error DEG] [--quiet]
+//! hct                          both experiments, short (the README's main command)
+//! hct [recognise] [OPTIONS]    the recognition experiment (paper section 5.2)
+//! hct avoid [OPTIONS]          the avoidance experiment (paper section 5.4)
+//! hct --help, hct avoid --help every option, its meaning and its default
 //! ```
 //!
-//! Without `--scene` it runs the paper's three embedded scenes; without `--system`, every
-//! system this build knows (`single-fixed`, `multi-fixed`). Trial `i` of a run with seed
-//! `s` uses seed `trial_seed(s, i)` (a mixing function), the same for every system, so
-//! systems see the same person. Every scene and system name is checked before any trial runs.
-//! `--paper-masks` draws masks from Eq. 12 exactly as written (absent keypoints keep the
-//! detector's guess) instead of the previous estimate below confidence 0.1. `--paper-lift`
-//! lifts keypoints at the depth read (Eq. 7 as written) instead of a limb radius behind it,
-//! and lifts a present keypoint whatever this frame's confidence (not only from 0.1), and
-//! does not triangulate lifts hidden behind an occluder;
-//! `--lift-floor C` sets that confidence floor (default 0.1; the later of it and
-//! `--paper-lift` wins); `--fixed-model` fits the 1.75 m default body instead of the
-//! person's estimated one; `--no-refine` keeps the hierarchical estimate without the joint
-//! 24-DOF refinement. `--no-background` keeps the points on the scene's static boxes in
-//! the keypart clouds (and no longer stands up a leg estimated through one). `--no-pointing`
-//! trusts an active camera's encoders instead of refining its pointing against the room and
-//! the scene's boxes every frame; `--no-refine-fixed` keeps refining the active cameras but
-//! trusts the fixed cameras' extrinsics (by default they are refined too: a fixed camera's
-//! calibration error is a constant offset the same fit finds once). `--calibration-error DEG` gives every camera, fixed or
-//! active, an extrinsic calibration error of that standard deviation per axis, drawn once
-//! per trial and invisible to its reported pose (default: the scenes' figure, 0).
-//! `hct recognise …` is the same run.
-//!
-//! ```text
-//! hct avoid [--system NAME]... [--trials N] [--seed N] [--scene FILE] [--resolution-scale X]
-//!     [--lift-floor C] [--true-person] [--no-pointing] [--no-refine-fixed]
-//!     [--calibration-error DEG] [--out DIR] [--quiet]
-//! ```
-//!
-//! runs the avoidance experiment (the closed loop of the paper's section 5.4) on the embedded
-//! avoidance scene (or `--scene`, which needs an `[avoidance]` table): every phase, `--trials`
-//! trials per phase and system, and writes `avoidance.md` (Table 4 beside the paper's) and
-//! `avoidance.json` into `--out`. `--true-person` gives the controller the simulator's true
-//! person (padded by the body-shape margins) instead of the estimate: the loop's ceiling with
-//! a perfect estimate.
+//! The command line is clap's: every value is checked while parsing (an unknown system, a
+//! trial count of 0, a confidence outside `[0, 1]`, an empty `--out`, a misspelt flag are
+//! errors before any trial runs). `--config FILE` reads a TOML file whose `[recognise]` and
+//! `[avoid]` tables hold the same settings by the same names (`scenes` and `systems` as
+//! lists); a value on the command line wins. Trial `i` of a run with seed `s` uses seed
+//! `trial_seed(s, i)` (a mixing function), the same for every system, so systems see the
+//! same person. `--lift-floor` wins over `--paper-lift`'s floor of 0.
 
 use std::io::Write as _;
 use std::path::PathBuf;
@@ -50,17 +24,281 @@ use hct_cli::experiment::{run_trial, trial_seed, TrialOptions, VisualSystem};
 use hct_cli::report::{self, fmt_opt, mean_sd, Summary};
 use hct_sim::scene::Scene;
 
-struct Args {
+use clap::{Parser, Subcommand};
+use serde::Deserialize;
+
+/// `hct`'s command line (clap). Every value is checked while parsing, before any work.
+#[derive(Parser, Debug)]
+#[command(
+    name = "hct",
+    version,
+    about = "Runs hct's perception and closed loop on the simulated robot cell and writes a report",
+    long_about = "Runs hct's perception and closed loop on the simulated robot cell and writes a \
+report.\n\nPlain `hct` (no arguments) runs both experiments short: the recognition experiment \
+on the first 12 s of the paper's three scenes, then the avoidance experiment (multi-active, one \
+trial per phase), into target/hct-report. `hct [OPTIONS]` and `hct recognise [OPTIONS]` run \
+the recognition experiment; `hct avoid [OPTIONS]` the avoidance experiment. A value given on \
+the command line wins over the same one in `--config FILE`.",
+    args_conflicts_with_subcommands = true,
+    allow_negative_numbers = true
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+    #[command(flatten)]
+    recognise: RecogniseArgs,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// The recognition experiment (paper section 5.2): every scene × system × trial.
+    #[command(allow_negative_numbers = true)]
+    Recognise(RecogniseArgs),
+    /// The avoidance experiment (the closed loop of the paper's section 5.4): every phase of
+    /// the avoidance scene, `--trials` trials per phase and system.
+    #[command(allow_negative_numbers = true)]
+    Avoid(AvoidArgs),
+}
+
+/// The recognition experiment's settings: on the command line, or in the `[recognise]`
+/// table of a `--config` file (the same names).
+#[derive(clap::Args, Debug, Default, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+struct RecogniseArgs {
+    /// A scene file (TOML, `hct-sim/scenes/`); repeat for several. Default: the paper's three.
+    #[arg(long = "scene", value_name = "FILE")]
+    #[serde(rename = "scenes")]
     scenes: Vec<PathBuf>,
+    /// A visual system, `{single,multi}-{fixed,active,greedy,torso}`; repeat for several.
+    /// Default: single-fixed, single-active, multi-fixed, multi-active.
+    #[arg(long = "system", value_name = "NAME", value_parser = system_name)]
+    #[serde(rename = "systems")]
     systems: Vec<String>,
-    seed: u64,
-    trials: usize,
+    /// The run's seed; trial i uses a mix of it and i, the same for every system [default: 1].
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// Trials per scene and system, at least 1 [default: 1].
+    #[arg(long, value_name = "N", value_parser = trials)]
+    trials: Option<usize>,
+    /// Seconds of each scene [default: the scene's; plain `hct`: 12].
+    #[arg(long, value_name = "SECONDS", value_parser = positive("--duration"))]
     duration: Option<f64>,
-    scale: Option<f64>,
-    calibration: Option<f64>,
-    out: PathBuf,
+    /// Scales every camera's resolution [default: the scene's, 1].
+    #[arg(long = "resolution-scale", value_name = "X", value_parser = positive("--resolution-scale"))]
+    resolution_scale: Option<f64>,
+    /// Every camera's extrinsic calibration error, σ per axis in degrees, drawn once per
+    /// trial and invisible to its reported pose [default: the scene's, 0].
+    #[arg(long = "calibration-error", value_name = "DEG", value_parser = calibration_error)]
+    calibration_error: Option<f64>,
+    /// Where the report goes [default: target/hct-report].
+    #[arg(long, value_name = "DIR", value_parser = out_dir)]
+    out: Option<PathBuf>,
+    /// No progress on stderr.
+    #[arg(long)]
     quiet: bool,
-    options: TrialOptions,
+    /// Masks from Eq. 12 as written (absent keypoints keep the detector's guess) instead of
+    /// the previous estimate below confidence 0.1.
+    #[arg(long = "paper-masks")]
+    paper_masks: bool,
+    /// Lifts at the depth read (Eq. 7 as written), whatever the confidence, without
+    /// triangulating hidden lifts.
+    #[arg(long = "paper-lift")]
+    paper_lift: bool,
+    /// Lift a present keypoint only from this frame's confidence (in [0, 1]) [default: 0.1].
+    #[arg(long = "lift-floor", value_name = "CONFIDENCE", value_parser = lift_floor)]
+    lift_floor: Option<f64>,
+    /// Fit the 1.75 m default body instead of the person's estimated one.
+    #[arg(long = "fixed-model")]
+    fixed_model: bool,
+    /// Keep the hierarchical estimate without the joint 24-DOF refinement.
+    #[arg(long = "no-refine")]
+    no_refine: bool,
+    /// Keep the points on the scene's static boxes in the keypart clouds.
+    #[arg(long = "no-background")]
+    no_background: bool,
+    /// Trust the active cameras' encoders instead of refining their pointing.
+    #[arg(long = "no-pointing")]
+    no_pointing: bool,
+    /// Refine the active cameras' pointing but trust the fixed cameras' extrinsics.
+    #[arg(long = "no-refine-fixed")]
+    no_refine_fixed: bool,
+    /// A TOML file whose `[recognise]` table holds any of these settings (kebab-case names;
+    /// `scenes` and `systems` are lists).
+    #[arg(long, value_name = "FILE")]
+    #[serde(skip)]
+    config: Option<PathBuf>,
+}
+
+/// The avoidance experiment's settings: on the command line, or in the `[avoid]` table of a
+/// `--config` file.
+#[derive(clap::Args, Debug, Default, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields, rename_all = "kebab-case")]
+struct AvoidArgs {
+    /// A visual system; repeat for several. Default: multi-active, single-active,
+    /// multi-fixed, single-fixed.
+    #[arg(long = "system", value_name = "NAME", value_parser = system_name)]
+    #[serde(rename = "systems")]
+    systems: Vec<String>,
+    /// Trials per phase and system, at least 1 [default: 1].
+    #[arg(long, value_name = "N", value_parser = trials)]
+    trials: Option<usize>,
+    /// The run's seed [default: 1].
+    #[arg(long, value_name = "N")]
+    seed: Option<u64>,
+    /// A scene file with an `[avoidance]` table [default: the embedded avoidance scene].
+    #[arg(long, value_name = "FILE")]
+    scene: Option<PathBuf>,
+    /// Scales every camera's resolution [default: the scene's, 1].
+    #[arg(long = "resolution-scale", value_name = "X", value_parser = positive("--resolution-scale"))]
+    resolution_scale: Option<f64>,
+    /// Lift a present keypoint only from this frame's confidence (in [0, 1]) [default: 0.1].
+    #[arg(long = "lift-floor", value_name = "CONFIDENCE", value_parser = lift_floor)]
+    lift_floor: Option<f64>,
+    /// Give the controller the simulator's true person (padded by the body-shape margins)
+    /// instead of the estimate: the loop's ceiling with a perfect estimate.
+    #[arg(long = "true-person")]
+    true_person: bool,
+    /// Trust the active cameras' encoders instead of refining their pointing.
+    #[arg(long = "no-pointing")]
+    no_pointing: bool,
+    /// Refine the active cameras' pointing but trust the fixed cameras' extrinsics.
+    #[arg(long = "no-refine-fixed")]
+    no_refine_fixed: bool,
+    /// Every camera's extrinsic calibration error, σ per axis in degrees [default: 0].
+    #[arg(long = "calibration-error", value_name = "DEG", value_parser = calibration_error)]
+    calibration_error: Option<f64>,
+    /// Where `avoidance.md` and `avoidance.json` go [default: target/hct-report].
+    #[arg(long, value_name = "DIR", value_parser = out_dir)]
+    out: Option<PathBuf>,
+    /// No per-trial lines on stderr.
+    #[arg(long)]
+    quiet: bool,
+    /// A TOML file whose `[avoid]` table holds any of these settings.
+    #[arg(long, value_name = "FILE")]
+    #[serde(skip)]
+    config: Option<PathBuf>,
+}
+
+/// A `--config` file: a `[recognise]` and an `[avoid]` table.
+#[derive(Debug, Default, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+struct ConfigFile {
+    recognise: RecogniseArgs,
+    avoid: AvoidArgs,
+}
+
+/// The config file at `path`; errors name the file.
+fn read_config(path: &std::path::Path) -> Result<ConfigFile, String> {
+    let text =
+        std::fs::read_to_string(path).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    let c: ConfigFile =
+        toml::from_str(&text).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    // The file's values get the command line's checks.
+    for name in c.recognise.systems.iter().chain(&c.avoid.systems) {
+        system_name(name).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    }
+    for t in [c.recognise.trials, c.avoid.trials].into_iter().flatten() {
+        trials(&t.to_string()).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    }
+    for c in [c.recognise.calibration_error, c.avoid.calibration_error]
+        .into_iter()
+        .flatten()
+    {
+        calibration_error(&c.to_string())
+            .map_err(|e| format!("--config {}: {e}", path.display()))?;
+    }
+    for l in [c.recognise.lift_floor, c.avoid.lift_floor]
+        .into_iter()
+        .flatten()
+    {
+        lift_floor(&l.to_string()).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    }
+    for (name, v) in [
+        ("duration", c.recognise.duration),
+        ("resolution-scale", c.recognise.resolution_scale),
+        ("resolution-scale", c.avoid.resolution_scale),
+    ] {
+        if let Some(v) = v {
+            positive(name)(&v.to_string())
+                .map_err(|e| format!("--config {}: {e}", path.display()))?;
+        }
+    }
+    for o in [&c.recognise.out, &c.avoid.out].into_iter().flatten() {
+        out_dir(&o.to_string_lossy()).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    }
+    Ok(c)
+}
+
+impl RecogniseArgs {
+    /// The command line's values, the file's where the command line has none.
+    fn or(mut self, file: RecogniseArgs) -> Self {
+        if self.scenes.is_empty() {
+            self.scenes = file.scenes;
+        }
+        if self.systems.is_empty() {
+            self.systems = file.systems;
+        }
+        self.seed = self.seed.or(file.seed);
+        self.trials = self.trials.or(file.trials);
+        self.duration = self.duration.or(file.duration);
+        self.resolution_scale = self.resolution_scale.or(file.resolution_scale);
+        self.calibration_error = self.calibration_error.or(file.calibration_error);
+        self.out = self.out.or(file.out);
+        self.lift_floor = self.lift_floor.or(file.lift_floor);
+        self.quiet |= file.quiet;
+        self.paper_masks |= file.paper_masks;
+        self.paper_lift |= file.paper_lift;
+        self.fixed_model |= file.fixed_model;
+        self.no_refine |= file.no_refine;
+        self.no_background |= file.no_background;
+        self.no_pointing |= file.no_pointing;
+        self.no_refine_fixed |= file.no_refine_fixed;
+        self
+    }
+
+    /// The trial options these settings ask for.
+    fn options(&self) -> TrialOptions {
+        let mut o = TrialOptions::default();
+        if self.paper_masks {
+            o.prior_below_confidence = None;
+        }
+        // `--lift-floor` wins over `--paper-lift`'s floor of 0.
+        if self.paper_lift {
+            o.surface_lift = false;
+            o.min_lift_confidence = 0.0;
+            o.triangulate = false;
+        }
+        if let Some(c) = self.lift_floor {
+            o.min_lift_confidence = c;
+        }
+        o.person_model = !self.fixed_model;
+        o.refine = !self.no_refine;
+        o.background = !self.no_background;
+        o.pointing = !self.no_pointing;
+        o.refine_fixed = !self.no_refine_fixed;
+        o
+    }
+}
+
+impl AvoidArgs {
+    /// The command line's values, the file's where the command line has none.
+    fn or(mut self, file: AvoidArgs) -> Self {
+        if self.systems.is_empty() {
+            self.systems = file.systems;
+        }
+        self.trials = self.trials.or(file.trials);
+        self.seed = self.seed.or(file.seed);
+        self.scene = self.scene.or(file.scene);
+        self.resolution_scale = self.resolution_scale.or(file.resolution_scale);
+        self.lift_floor = self.lift_floor.or(file.lift_floor);
+        self.calibration_error = self.calibration_error.or(file.calibration_error);
+        self.out = self.out.or(file.out);
+        self.true_person |= file.true_person;
+        self.no_pointing |= file.no_pointing;
+        self.no_refine_fixed |= file.no_refine_fixed;
+        self.quiet |= file.quiet;
+        self
+    }
 }
 
 /// Prints one line on stdout. A closed pipe (`hct … | head -n1`) silences the rest of the
@@ -86,12 +324,6 @@ macro_rules! say {
         say_line(format_args!($($t)*))
     };
 }
-
-const USAGE: &str =
-    "usage: hct [--scene FILE]... [--system {single,multi}-{fixed,active,greedy,torso}]... \
-[--seed N] [--trials N] [--duration SECONDS] [--resolution-scale X] [--out DIR] [--paper-masks] \
-[--paper-lift] [--lift-floor CONFIDENCE] [--fixed-model] [--no-refine] [--no-background] [--no-pointing] \
-[--no-refine-fixed] [--calibration-error DEG] [--quiet]";
 
 /// `--out`'s directory; an empty one is an error (`--out ''` wrote into the current
 /// directory).
@@ -122,84 +354,50 @@ fn lift_floor(v: &str) -> Result<f64, String> {
     }
 }
 
-fn parse() -> Result<Args, String> {
-    let mut a = Args {
-        scenes: Vec::new(),
-        systems: Vec::new(),
-        seed: 1,
-        trials: 1,
-        duration: None,
-        scale: None,
-        calibration: None,
-        out: PathBuf::from(REPORT_DIR),
-        quiet: false,
-        options: TrialOptions::default(),
-    };
-    let mut it = std::env::args().skip(1).skip_while(|a| a == "recognise");
-    while let Some(flag) = it.next() {
-        let mut value = |name: &str| it.next().ok_or(format!("{name} needs a value"));
-        match flag.as_str() {
-            "--scene" => a.scenes.push(PathBuf::from(value("--scene")?)),
-            "--system" => a.systems.push(value("--system")?),
-            "--seed" => {
-                a.seed = value("--seed")?
-                    .parse()
-                    .map_err(|e| format!("--seed: {e}"))?
-            }
-            "--trials" => {
-                a.trials = value("--trials")?
-                    .parse()
-                    .map_err(|e| format!("--trials: {e}"))?;
-                if a.trials == 0 {
-                    return Err("--trials must be at least 1".into());
-                }
-            }
-            "--duration" => {
-                let d: f64 = value("--duration")?
-                    .parse()
-                    .map_err(|e| format!("--duration: {e}"))?;
-                a.duration = Some(d);
-            }
-            "--resolution-scale" => {
-                let d: f64 = value("--resolution-scale")?
-                    .parse()
-                    .map_err(|e| format!("--resolution-scale: {e}"))?;
-                a.scale = Some(d);
-            }
-            "--calibration-error" => {
-                a.calibration = Some(calibration_error(&value("--calibration-error")?)?)
-            }
-            "--out" => a.out = out_dir(&value("--out")?)?,
-            "--quiet" => a.quiet = true,
-            "--paper-masks" => a.options.prior_below_confidence = None,
-            "--paper-lift" => {
-                a.options.surface_lift = false;
-                a.options.min_lift_confidence = 0.0;
-                a.options.triangulate = false;
-            }
-            "--lift-floor" => a.options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
-            "--fixed-model" => a.options.person_model = false,
-            "--no-refine" => a.options.refine = false,
-            "--no-background" => a.options.background = false,
-            "--no-pointing" => a.options.pointing = false,
-            "--no-refine-fixed" => a.options.refine_fixed = false,
-            "-h" | "--help" => {
-                say!("{USAGE}");
-                std::process::exit(0);
-            }
-            other => return Err(format!("unknown argument `{other}`\n{USAGE}")),
-        }
+/// `--trials`' value: at least 1.
+fn trials(v: &str) -> Result<usize, String> {
+    match v.parse::<usize>() {
+        Ok(0) => Err("--trials must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("--trials: {e}")),
     }
-    Ok(a)
+}
+
+/// A parser of a finite, positive value named `name`.
+fn positive(name: &'static str) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync {
+    move |v: &str| match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x > 0.0 => Ok(x),
+        Ok(x) => Err(format!("{name}: {x} is not finite and > 0")),
+        Err(e) => Err(format!("{name}: {e}")),
+    }
+}
+
+/// A visual system's name, checked against the ones this build knows.
+fn system_name(v: &str) -> Result<String, String> {
+    if VisualSystem::NAMES.contains(&v) {
+        Ok(v.to_owned())
+    } else {
+        Err(format!(
+            "unknown system `{v}` (known: {})",
+            VisualSystem::NAMES.join(", ")
+        ))
+    }
 }
 
 /// The recognition experiment; `short` (plain `hct`): the first `SHORT_DURATION` seconds of
 /// each scene unless `--duration` says otherwise.
-fn run(short: bool) -> Result<(), String> {
-    let mut args = parse()?;
-    if short && args.duration.is_none() {
-        args.duration = Some(SHORT_DURATION);
-    }
+fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
+    let args = match &args.config {
+        Some(path) => args.clone().or(read_config(path)?.recognise),
+        None => args,
+    };
+    let options = args.options();
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(REPORT_DIR));
+    let (seed, n_trials) = (args.seed.unwrap_or(1), args.trials.unwrap_or(1));
+    let duration = args.duration.or(short.then_some(SHORT_DURATION));
     let mut scenes = if args.scenes.is_empty() {
         Scene::paper_scenes().map_err(|e| e.to_string())?
     } else {
@@ -209,13 +407,13 @@ fn run(short: bool) -> Result<(), String> {
             .collect::<Result<Vec<_>, _>>()?
     };
     for s in &mut scenes {
-        if let Some(d) = args.duration {
+        if let Some(d) = duration {
             s.duration = d;
         }
-        if let Some(x) = args.scale {
+        if let Some(x) = args.resolution_scale {
             s.resolution_scale = x;
         }
-        if let Some(x) = args.calibration {
+        if let Some(x) = args.calibration_error {
             for c in &mut s.cameras {
                 c.limits.calibration_error = x;
             }
@@ -253,15 +451,15 @@ fn run(short: bool) -> Result<(), String> {
         }
     }
     for (scene, name, system) in &runs {
-        for trial in 0..args.trials {
-            let seed = trial_seed(args.seed, trial as u64);
+        for trial in 0..n_trials {
+            let seed = trial_seed(seed, trial as u64);
             let quiet = args.quiet;
             let label = format!(
                 "{} | {} | trial {}/{}",
                 scene.name,
                 name,
                 trial + 1,
-                args.trials
+                n_trials
             );
             let mut progress = |f: usize, n: usize| {
                 if !quiet && (f.is_multiple_of(25) || f == n) {
@@ -272,7 +470,7 @@ fn run(short: bool) -> Result<(), String> {
             // The report's pictures come from each scene's and system's first trial.
             let options = TrialOptions {
                 pictures: trial == 0,
-                ..args.options
+                ..options
             };
             let r = run_trial(scene, system, seed, &options, &mut progress)
                 .map_err(|e| format!("{label}: {e}"))?;
@@ -316,70 +514,35 @@ fn run(short: bool) -> Result<(), String> {
             );
         }
     }
-    report::write(&args.out, &summary, &command)
-        .map_err(|e| format!("cannot write the report to {}: {e}", args.out.display()))?;
-    say!("report: {}", args.out.join("report.md").display());
+    report::write(&out, &summary, &command)
+        .map_err(|e| format!("cannot write the report to {}: {e}", out.display()))?;
+    say!("report: {}", out.join("report.md").display());
     Ok(())
 }
 
-const AVOID_USAGE: &str =
-    "usage: hct avoid [--system {single,multi}-{fixed,active,greedy,torso}]... \
-[--trials N] [--seed N] [--scene FILE] [--resolution-scale X] [--lift-floor CONFIDENCE] \
-[--true-person] [--no-pointing] [--no-refine-fixed] [--calibration-error DEG] [--out DIR] [--quiet]";
-
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
-fn run_avoid(argv: &[String]) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, String> {
-    let mut systems: Vec<String> = Vec::new();
-    let (mut trials, mut seed, mut quiet) = (1usize, 1u64, false);
-    let mut scene_file: Option<PathBuf> = None;
-    let mut scale: Option<f64> = None;
-    let mut calibration: Option<f64> = None;
-    let mut out = PathBuf::from(REPORT_DIR);
+fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, String> {
+    let args = match &args.config {
+        Some(path) => args.clone().or(read_config(path)?.avoid),
+        None => args,
+    };
+    let mut systems = args.systems.clone();
+    let (trials, seed, quiet) = (args.trials.unwrap_or(1), args.seed.unwrap_or(1), args.quiet);
+    let (scene_file, scale, calibration) =
+        (&args.scene, args.resolution_scale, args.calibration_error);
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(REPORT_DIR));
     let mut options = TrialOptions::default();
-    let mut it = argv.iter();
-    while let Some(flag) = it.next() {
-        let mut value = |name: &str| it.next().cloned().ok_or(format!("{name} needs a value"));
-        match flag.as_str() {
-            "--system" => systems.push(value("--system")?),
-            "--trials" => {
-                trials = value("--trials")?
-                    .parse()
-                    .map_err(|e| format!("--trials: {e}"))?;
-                if trials == 0 {
-                    return Err("--trials must be at least 1".into());
-                }
-            }
-            "--seed" => {
-                seed = value("--seed")?
-                    .parse()
-                    .map_err(|e| format!("--seed: {e}"))?
-            }
-            "--scene" => scene_file = Some(PathBuf::from(value("--scene")?)),
-            "--resolution-scale" => {
-                scale = Some(
-                    value("--resolution-scale")?
-                        .parse()
-                        .map_err(|e| format!("--resolution-scale: {e}"))?,
-                )
-            }
-            "--lift-floor" => options.min_lift_confidence = lift_floor(&value("--lift-floor")?)?,
-            "--true-person" => options.true_person = true,
-            "--calibration-error" => {
-                calibration = Some(calibration_error(&value("--calibration-error")?)?)
-            }
-            "--no-pointing" => options.pointing = false,
-            "--no-refine-fixed" => options.refine_fixed = false,
-            "--out" => out = out_dir(&value("--out")?)?,
-            "--quiet" => quiet = true,
-            "-h" | "--help" => {
-                say!("{AVOID_USAGE}");
-                std::process::exit(0);
-            }
-            other => return Err(format!("unknown argument `{other}`\n{AVOID_USAGE}")),
-        }
+    if let Some(c) = args.lift_floor {
+        options.min_lift_confidence = c;
     }
-    let mut base = match &scene_file {
+    options.true_person = args.true_person;
+    options.pointing = !args.no_pointing;
+    options.refine_fixed = !args.no_refine_fixed;
+    let mut base = match scene_file {
         Some(p) => Scene::load(p).map_err(|e| e.to_string())?,
         None => Scene::avoidance_scene().map_err(|e| e.to_string())?,
     };
@@ -465,22 +628,25 @@ const SHORT_DURATION: f64 = 12.0;
 /// (multi-active, one trial per phase) into the same report, its records added to
 /// `results.json` as `avoidance`.
 fn run_both() -> Result<(), String> {
-    run(true)?;
+    run(RecogniseArgs::default(), true)?;
     let out = PathBuf::from(REPORT_DIR);
-    let argv: Vec<String> = ["--system", "multi-active", "--out", REPORT_DIR]
-        .map(String::from)
-        .to_vec();
-    let records = run_avoid(&argv)?;
+    let records = run_avoid(AvoidArgs {
+        systems: vec!["multi-active".into()],
+        out: Some(out.clone()),
+        ..AvoidArgs::default()
+    })?;
     hct_cli::avoid::merge_into_results(&out, &records)
         .map_err(|e| format!("cannot add the avoidance to {}: {e}", out.display()))
 }
 
 fn main() -> ExitCode {
-    let argv: Vec<String> = std::env::args().skip(1).collect();
-    let result = match argv.first().map(String::as_str) {
-        Some("avoid") => run_avoid(&argv[1..]).map(|_| ()),
-        None => run_both(),
-        _ => run(false),
+    let plain = std::env::args_os().len() == 1;
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Some(Command::Avoid(a)) => run_avoid(a).map(|_| ()),
+        Some(Command::Recognise(r)) => run(r, false),
+        None if plain => run_both(),
+        None => run(cli.recognise, false),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

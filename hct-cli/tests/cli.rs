@@ -332,3 +332,113 @@ fn empty_samples_print_as_a_dash_not_nan() {
     let report = std::fs::read_to_string(out.join("report.md")).unwrap();
     assert!(!report.contains("NaN"), "{report}");
 }
+
+/// `--config FILE` (issue 18, part 3): a TOML file's `[recognise]` table sets the run, the
+/// command line wins over it, and a misspelt key or a bad value in it is an error that
+/// names the file before any trial runs; `hct recognise` is the same run as plain flags.
+#[test]
+fn a_config_file_sets_the_run_and_the_command_line_wins() {
+    let dir = out_dir("config");
+    std::fs::create_dir_all(&dir).unwrap();
+    let config = dir.join("run.toml");
+    std::fs::write(
+        &config,
+        "[recognise]\nsystems = [\"single-fixed\"]\nduration = 0.3\nresolution-scale = 0.25\nquiet = true\n",
+    )
+    .unwrap();
+    let out = dir.join("a");
+    let o = hct()
+        .arg("recognise")
+        .arg("--config")
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let results = std::fs::read_to_string(out.join("results.json")).unwrap();
+    assert!(results.contains("single-fixed") && !results.contains("multi-fixed"));
+    // The command line's system wins.
+    let out = dir.join("b");
+    let o = hct()
+        .args(["--system", "multi-fixed", "--config"])
+        .arg(&config)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let results = std::fs::read_to_string(out.join("results.json")).unwrap();
+    assert!(results.contains("multi-fixed") && !results.contains("single-fixed"));
+    // A misspelt key, a bad value: errors naming the file, no report.
+    for (name, text) in [
+        ("typo.toml", "[recognise]\nsytems = [\"single-fixed\"]\n"),
+        ("bad.toml", "[recognise]\nsystems = [\"multi-psychic\"]\n"),
+        ("zero.toml", "[avoid]\ntrials = 0\n"),
+    ] {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = dir.join(format!("out-{name}"));
+        let o = hct()
+            .arg("--config")
+            .arg(&path)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(!o.status.success(), "{name} succeeded");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("--config") && err.contains(name), "{err}");
+        assert!(!out.exists());
+    }
+}
+
+/// `--help` lists every option with its default, for the run and for `avoid`.
+#[test]
+fn help_lists_every_option_and_its_default() {
+    for (sub, flags) in [
+        (
+            &[][..],
+            &[
+                "--scene",
+                "--system",
+                "--seed",
+                "--trials",
+                "--duration",
+                "--resolution-scale",
+                "--calibration-error",
+                "--out",
+                "--quiet",
+                "--paper-masks",
+                "--paper-lift",
+                "--lift-floor",
+                "--fixed-model",
+                "--no-refine",
+                "--no-background",
+                "--no-pointing",
+                "--no-refine-fixed",
+                "--config",
+                "[default: 1]",
+            ][..],
+        ),
+        (
+            &["avoid"][..],
+            &[
+                "--system",
+                "--trials",
+                "--seed",
+                "--scene",
+                "--true-person",
+                "--config",
+                "[default: 1]",
+            ][..],
+        ),
+    ] {
+        let o = hct().args(sub).arg("--help").output().unwrap();
+        assert!(o.status.success());
+        let text = String::from_utf8_lossy(&o.stdout);
+        for f in flags {
+            assert!(text.contains(f), "{sub:?} --help lacks {f}:\n{text}");
+        }
+    }
+}

@@ -189,29 +189,27 @@ struct ConfigFile {
 
 /// The config file at `path`; errors name the file.
 fn read_config(path: &std::path::Path) -> Result<ConfigFile, String> {
-    let text =
-        std::fs::read_to_string(path).map_err(|e| format!("--config {}: {e}", path.display()))?;
-    let c: ConfigFile =
-        toml::from_str(&text).map_err(|e| format!("--config {}: {e}", path.display()))?;
+    let in_file = |e: String| format!("--config {}: {e}", path.display());
+    let text = std::fs::read_to_string(path).map_err(|e| in_file(e.to_string()))?;
+    let c: ConfigFile = toml::from_str(&text).map_err(|e| in_file(e.to_string()))?;
     // The file's values get the command line's checks.
     for name in c.recognise.systems.iter().chain(&c.avoid.systems) {
-        system_name(name).map_err(|e| format!("--config {}: {e}", path.display()))?;
+        system_name(name).map_err(in_file)?;
     }
     for t in [c.recognise.trials, c.avoid.trials].into_iter().flatten() {
-        trials(&t.to_string()).map_err(|e| format!("--config {}: {e}", path.display()))?;
+        trials(&t.to_string()).map_err(in_file)?;
     }
-    for c in [c.recognise.calibration_error, c.avoid.calibration_error]
+    for d in [c.recognise.calibration_error, c.avoid.calibration_error]
         .into_iter()
         .flatten()
     {
-        calibration_error(&c.to_string())
-            .map_err(|e| format!("--config {}: {e}", path.display()))?;
+        calibration_error(&d.to_string()).map_err(in_file)?;
     }
     for l in [c.recognise.lift_floor, c.avoid.lift_floor]
         .into_iter()
         .flatten()
     {
-        lift_floor(&l.to_string()).map_err(|e| format!("--config {}: {e}", path.display()))?;
+        lift_floor(&l.to_string()).map_err(in_file)?;
     }
     for (name, v) in [
         ("duration", c.recognise.duration),
@@ -219,12 +217,11 @@ fn read_config(path: &std::path::Path) -> Result<ConfigFile, String> {
         ("resolution-scale", c.avoid.resolution_scale),
     ] {
         if let Some(v) = v {
-            positive(name)(&v.to_string())
-                .map_err(|e| format!("--config {}: {e}", path.display()))?;
+            positive(name)(&v.to_string()).map_err(in_file)?;
         }
     }
     for o in [&c.recognise.out, &c.avoid.out].into_iter().flatten() {
-        out_dir(&o.to_string_lossy()).map_err(|e| format!("--config {}: {e}", path.display()))?;
+        out_dir(&o.to_string_lossy()).map_err(in_file)?;
     }
     Ok(c)
 }

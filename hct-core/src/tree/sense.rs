@@ -548,14 +548,18 @@ pub fn without_implausible_lifts(
         };
         let length = (rest.keypoint(*child) - rest.keypoint(*parent)).norm();
         let tolerance = gate.tolerance(length);
-        let plausible = |p: &Point3<f64>| ((p - from).norm() - length).abs() <= tolerance;
+        let shell = Shell {
+            centre: from,
+            radius: length,
+            tolerance,
+        };
         // Either end may be the wrong one: the one that jumped farther from where the
         // previous estimate put it is (an elbow lifted onto the person's back can still lie
         // an upper arm's length from the shoulder; a hip lifted onto the table makes the
         // knee under it look misplaced). A wrong elbow or knee is dropped; a shoulder or
         // hip is the torso's and is left to its registration, its limb keypoint kept.
         let jump = |k: Keypoint, p: &Point3<f64>| (p - previous.keypoint(k) - torso_moved).norm();
-        if !plausible(&fused.position) && jump(*parent, &from) > jump(*child, &fused.position) {
+        if !shell.holds(&fused.position) && jump(*parent, &from) > jump(*child, &fused.position) {
             if part.depth() > 1 {
                 let frame = out.get_or_insert_with(|| keypoints.clone());
                 frame.fused[parent.index()] = None;
@@ -565,21 +569,7 @@ pub fn without_implausible_lifts(
             }
             continue;
         }
-        // Each camera's lift on its own: one camera's wrong lift averaged with another's
-        // right one can still look plausible. A lift beyond the sphere the keypoint may lie
-        // on (the wall past a forearm's edge) says nothing about where along the ray the
-        // keypoint is, only across it: its ray is open.
-        for (i, (view, cam)) in views.iter().zip(&frame.cameras).enumerate() {
-            if let Some(p) = cam.lifted[child.index()] {
-                let w = view.camera.camera_to_world(&p);
-                if !plausible(&w)
-                    && beyond_sphere(&view.camera.center(), &w, &from, length + tolerance)
-                {
-                    open.push((i, *child));
-                }
-            }
-        }
-        if let Some(changed) = without_lifts_where(frame, views, *child, |_, p| !plausible(p))? {
+        if let Some(changed) = without_lifts_off_shell(frame, views, *child, &shell, &mut open)? {
             out = Some(changed);
         }
     }
@@ -608,24 +598,54 @@ pub fn without_implausible_lifts(
         for &k in Keypart::Head.keypoints() {
             let frame = out.as_ref().unwrap_or(keypoints);
             let length = (rest.keypoint(k) - joint).norm();
-            let tolerance = gate.tolerance(length) + s;
-            let plausible = |p: &Point3<f64>| ((p - from).norm() - length).abs() <= tolerance;
-            for (i, (view, cam)) in views.iter().zip(&frame.cameras).enumerate() {
-                if let Some(p) = cam.lifted[k.index()] {
-                    let w = view.camera.camera_to_world(&p);
-                    if !plausible(&w)
-                        && beyond_sphere(&view.camera.center(), &w, &from, length + tolerance)
-                    {
-                        open.push((i, k));
-                    }
-                }
-            }
-            if let Some(changed) = without_lifts_where(frame, views, k, |_, p| !plausible(p))? {
+            let shell = Shell {
+                centre: from,
+                radius: length,
+                tolerance: gate.tolerance(length) + s,
+            };
+            if let Some(changed) = without_lifts_off_shell(frame, views, k, &shell, &mut open)? {
                 out = Some(changed);
             }
         }
     }
     Ok(out.map(|frame| Checked { frame, open }))
+}
+
+/// Where a keypoint may lie: within `tolerance` of the sphere of `radius` about `centre`.
+struct Shell {
+    centre: Point3<f64>,
+    radius: f64,
+    tolerance: f64,
+}
+
+impl Shell {
+    fn holds(&self, p: &Point3<f64>) -> bool {
+        ((p - self.centre).norm() - self.radius).abs() <= self.tolerance
+    }
+}
+
+/// `frame` without the cameras' lifts of `k` off `shell`, fused again from the rest
+/// (`None`: none dropped). Each camera's lift on its own: one camera's wrong lift averaged
+/// with another's right one can still look plausible. A dropped lift beyond the shell's
+/// far side (the wall past a forearm's edge) says nothing about where along the ray the
+/// keypoint is, only across it: its `(camera, k)` is added to `open`.
+fn without_lifts_off_shell(
+    frame: &KeypointFrame,
+    views: &[CameraView<'_>],
+    k: Keypoint,
+    shell: &Shell,
+    open: &mut Vec<(usize, Keypoint)>,
+) -> Result<Option<KeypointFrame>> {
+    for (i, (view, cam)) in views.iter().zip(&frame.cameras).enumerate() {
+        if let Some(p) = cam.lifted[k.index()] {
+            let w = view.camera.camera_to_world(&p);
+            let far = shell.radius + shell.tolerance;
+            if !shell.holds(&w) && beyond_sphere(&view.camera.center(), &w, &shell.centre, far) {
+                open.push((i, k));
+            }
+        }
+    }
+    without_lifts_where(frame, views, k, |_, p| !shell.holds(p))
 }
 
 /// A keypoint frame after the checks of its lifts against the body

@@ -12,7 +12,7 @@
 //! exceeds 50 mm), `--gate-log` (every lift the keypart stage dropped or fused again),
 //! `--keypoint-dump NAME` (frames whose tree error of that keypoint exceeds 150 mm, each
 //! camera's detection and lift), `--part-dump Keypart` (frames whose axis error exceeds
-//! 45°), `--head-dump`, `--cov-dump` (frames whose coverage is below 0.9).
+//! 45°, or `--part-dump-min DEG`), `--head-dump`, `--cov-dump` (frames whose coverage is below 0.9).
 //!
 //! ```text
 //! cargo run --release -p hct-cli --example body_errors -- [SCENE 1|2|3] [SYSTEM] [--seed N] [--layout three|behind] [--true-model] [--scale X] [--arm-dump] [flags above]
@@ -473,7 +473,8 @@ fn main() {
                 let h = part.index();
                 let (a, b) = (est.pose.cylinders[h].axis, truth.pose.cylinders[h].axis);
                 let ang = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
-                if ang > 45.0 && body.observed[h] && truth.in_workspace[h] {
+                let min: f64 = value("--part-dump-min").map_or(45.0, |v| v.parse().unwrap());
+                if ang > min && body.observed[h] && truth.in_workspace[h] {
                     let used = body.keypoints.as_ref().unwrap_or(&keypoints);
                     let fe: Vec<_> = part
                         .keypoints()

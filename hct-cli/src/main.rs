@@ -16,7 +16,7 @@
 //! `trial_seed(s, i)` (a mixing function), the same for every system, so systems see the
 //! same person. `--lift-floor` wins over `--paper-lift`'s floor of 0.
 
-use std::io::Write as _;
+use std::io::{IsTerminal as _, Write as _};
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -458,10 +458,24 @@ fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
                 trial + 1,
                 n_trials
             );
+            // A progress bar on a terminal; plain lines every 100 frames otherwise (a log).
+            let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+                let b = indicatif::ProgressBar::new(0);
+                b.set_style(
+                    indicatif::ProgressStyle::with_template(
+                        "[{msg}] {bar:30} frame {pos}/{len} {elapsed}",
+                    )
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+                );
+                b.set_message(label.clone());
+                b
+            });
             let mut progress = |f: usize, n: usize| {
-                if !quiet && (f.is_multiple_of(25) || f == n) {
-                    eprint!("\r[{label}] frame {f}/{n}");
-                    let _ = std::io::stderr().flush();
+                if let Some(b) = &bar {
+                    b.set_length(n as u64);
+                    b.set_position(f as u64);
+                } else if !quiet && (f.is_multiple_of(100) || f == n) {
+                    eprintln!("[{label}] frame {f}/{n}");
                 }
             };
             // The report's pictures come from each scene's and system's first trial.
@@ -471,8 +485,11 @@ fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
             };
             let r = run_trial(scene, system, seed, &options, &mut progress)
                 .map_err(|e| format!("{label}: {e}"))?;
+            if let Some(b) = &bar {
+                b.finish();
+            }
             if !quiet {
-                eprintln!(" ({:.1} s)", r.seconds);
+                eprintln!("[{label}] done in {:.1} s", r.seconds);
             }
             summary.trials.push(r);
         }

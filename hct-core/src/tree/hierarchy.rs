@@ -357,6 +357,14 @@ pub enum PartStatus {
     Absent,
 }
 
+impl PartStatus {
+    /// Whether the keypart was registered to its cloud ([`PartStatus::Converged`] or
+    /// [`PartStatus::IterationLimit`]), not placed from keypoints or kept.
+    pub fn registered(self) -> bool {
+        matches!(self, PartStatus::Converged | PartStatus::IterationLimit)
+    }
+}
+
 /// One keypart's outcome.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct PartOutcome {
@@ -371,7 +379,7 @@ pub struct PartOutcome {
 }
 
 impl PartOutcome {
-    fn without_registration(status: PartStatus, points: usize) -> Self {
+    pub(crate) fn without_registration(status: PartStatus, points: usize) -> Self {
         PartOutcome {
             status,
             rms: f64::NAN,

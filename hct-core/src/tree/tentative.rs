@@ -9,7 +9,7 @@
 //! standing on the floor at this frame's confident detections, lifted at their depth, and
 //! pads every keypart by [`TentativeSettings::padding`]: where a person whose keypoints are
 //! there can be, not an estimate of their pose (every keypart is reported
-//! [`PartStatus::Absent`](crate::tree::PartStatus::Absent)).
+//! [`PartStatus::Absent`]).
 
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
@@ -225,12 +225,7 @@ pub fn tentative_estimate(
         std::array::from_fn(|k| mean_of(Keypoint::ALL[k]));
     let state = crate::tree::predict_state(model, &sighted, &state, limits)?;
     let pose = model.forward_kinematics(&state)?;
-    let part = PartOutcome {
-        status: PartStatus::Absent,
-        rms: f64::NAN,
-        points: 0,
-        iterations: 0,
-    };
+    let part = PartOutcome::without_registration(PartStatus::Absent, 0);
     Ok(Some(TreeEstimate {
         state,
         pose,

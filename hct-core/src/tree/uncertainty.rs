@@ -391,10 +391,7 @@ impl PaddingEstimator {
             // supplemented, too few points) is a guess, padded as unregistered already, and
             // a guess that moves (a leg stood up under its hip) is neither evidence nor a
             // reference.
-            if !matches!(
-                estimate.parts[j].status,
-                PartStatus::Converged | PartStatus::IterationLimit
-            ) {
+            if !estimate.parts[j].status.registered() {
                 continue;
             }
             let c = &estimate.pose.cylinders[j];
@@ -475,10 +472,7 @@ impl PaddingEstimator {
         let s = self.settings;
         for part in Keypart::ALL {
             let j = part.index();
-            let registered = matches!(
-                estimate.parts[j].status,
-                PartStatus::Converged | PartStatus::IterationLimit
-            );
+            let registered = estimate.parts[j].status.registered();
             // A keypart registered but left with almost no cloud (its points were another
             // part's: the torso's under a forearm hidden behind it) has nothing but its
             // keypoints to hold it: at least as uncertain as an unregistered one, unless two

@@ -7,7 +7,7 @@
 //! `--layout three|behind` adds a third camera behind the person or moves both cameras
 //! behind it; `--no-limb-gate`, `--no-face-gate`, `--head-tilt-sigma X`,
 //! `--torso-roll-sigma X` (`inf`: no prior), `--no-face-from-behind`, `--no-frame-margin`,
-//! `--pad-min-cloud N`, `--no-triangulate`, `--no-inside-torso`, `--no-torso-band` turn
+//! `--pad-min-cloud N`, `--no-triangulate`, `--no-inside-torso` (or `--inside-torso M`), `--no-ray-start` (or `--ray-start-confidence C`), `--no-torso-band` (or `--torso-band M`), `--limb-band M|none` turn
 //! single extensions off. Diagnostics: `--sep-debug` (frames whose separation error
 //! exceeds 50 mm), `--gate-log` (every lift the keypart stage dropped or fused again),
 //! `--keypoint-dump NAME` (frames whose tree error of that keypoint exceeds 150 mm, each
@@ -160,6 +160,18 @@ fn main() {
     if flag("--no-inside-torso").is_some() {
         perception.settings.inside_torso = None;
     }
+    if let Some(x) = value("--inside-torso") {
+        perception.settings.inside_torso = Some(x.parse().unwrap());
+    }
+    if flag("--no-ray-start").is_some() {
+        perception.settings.ray_start = None;
+    }
+    if let (Some(rs), Some(c)) = (
+        perception.settings.ray_start.as_mut(),
+        value("--ray-start-confidence"),
+    ) {
+        rs.min_confidence = c.parse().unwrap();
+    }
     if flag("--no-face-from-behind").is_some() {
         perception.settings.face_from_behind = None;
     }
@@ -186,6 +198,12 @@ fn main() {
     }
     if flag("--no-torso-band").is_some() {
         perception.settings.tree.torso_band = None;
+    }
+    if let Some(x) = value("--torso-band") {
+        perception.settings.tree.torso_band = Some(x.parse().unwrap());
+    }
+    if let Some(x) = value("--limb-band") {
+        perception.settings.tree.limb_band = x.parse().ok();
     }
     if flag("--true-model").is_some() {
         perception.model = cell.motion().model().clone();
@@ -474,7 +492,10 @@ fn main() {
                 let (a, b) = (est.pose.cylinders[h].axis, truth.pose.cylinders[h].axis);
                 let ang = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
                 let min: f64 = value("--part-dump-min").map_or(45.0, |v| v.parse().unwrap());
-                if ang > min && body.observed[h] && truth.in_workspace[h] {
+                if ang > min
+                    && (flag("--part-dump-all").is_some()
+                        || (body.observed[h] && truth.in_workspace[h]))
+                {
                     let used = body.keypoints.as_ref().unwrap_or(&keypoints);
                     let fe: Vec<_> = part
                         .keypoints()
@@ -490,8 +511,50 @@ fn main() {
                         .iter()
                         .map(|k| format!("{:?}", truth.cameras[0].visibility[k.index()]))
                         .collect();
-                    println!("t {:.1} {part:?} axis err {ang:.0} est {:.2?} true {:.2?} status {:?} pts {} node {:?} fused errs {fe:?} vis {vis:?} pad {:.0}",
-                        f.time, a.as_slice(), b.as_slice(), est.parts[h].status, body.clouds.get(part).len(), est.nodes[h], est.padding[h]*1e3);
+                    // Which true solid each of the part's cloud points lies on (0 chest,
+                    // 1 abdomen, 2-3 shoulder caps, 4 neck, 5 head, 6-9 arms, 10-13 legs,
+                    // 14-15 hands, then feet), and how far outside the estimated torso and shoulder girdle.
+                    let solids = hct_sim::person::human_shapes(&truth.pose, cell.motion().height());
+                    let mut on = std::collections::BTreeMap::<usize, usize>::new();
+                    let mut torso_sd: Vec<f64> = Vec::new();
+                    for p in body.clouds.get(part) {
+                        let (i, _) = solids
+                            .iter()
+                            .enumerate()
+                            .map(|(i, s)| (i, s.signed_distance(p)))
+                            .min_by(|a, b| a.1.total_cmp(&b.1))
+                            .unwrap();
+                        *on.entry(i).or_default() += 1;
+                        torso_sd.push(
+                            est.pose.cylinders[0]
+                                .signed_distance(p)
+                                .min(est.pose.connectors[1].signed_distance(p))
+                                * 1e3,
+                        );
+                    }
+                    torso_sd.sort_by(f64::total_cmp);
+                    let q = |x: f64| {
+                        torso_sd
+                            .get(((torso_sd.len().max(1) - 1) as f64 * x) as usize)
+                            .copied()
+                            .unwrap_or(f64::NAN)
+                    };
+                    let ends: Vec<String> = part
+                        .keypoints()
+                        .iter()
+                        .map(|k| {
+                            format!(
+                                "{:?} est {:.2?} true {:.2?}",
+                                k,
+                                est.pose.keypoint(*k).coords.as_slice(),
+                                truth.pose.keypoint(*k).coords.as_slice()
+                            )
+                        })
+                        .collect();
+                    println!("   {}", ends.join("; "));
+                    println!("   cloud on solids {on:?}; torso-or-girdle sd p10/p50/p90 {:.0}/{:.0}/{:.0} mm", q(0.1), q(0.5), q(0.9));
+                    println!("t {:.1} {part:?} axis err {ang:.0} est {:.2?} true {:.2?} status {:?} pts {} node {:?} fused errs {fe:?} vis {vis:?} pad {:.0} observed {} in workspace {}",
+                        f.time, a.as_slice(), b.as_slice(), est.parts[h].status, body.clouds.get(part).len(), est.nodes[h], est.padding[h]*1e3, body.observed[h], truth.in_workspace[h]);
                 }
             }
         }

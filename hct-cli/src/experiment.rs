@@ -610,6 +610,7 @@ impl Perception {
                 self.padding
                     .update_with_pixel_rays(est, &body.clouds, &fused, &rays, &pixel_rays);
                 self.padding.check_jumps(est, frame.time)?;
+                self.padding.grow_unseen(est, &fused, frame.time)?;
                 self.last = Some((frame.time, est.clone()));
             }
             None => {

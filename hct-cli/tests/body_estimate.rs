@@ -148,3 +148,40 @@ fn cameras_behind_the_person_keep_hidden_forearms_right() {
         assert!(sep <= 0.0, "{}: separation error p95 {sep}", scene.name);
     }
 }
+
+/// One camera behind the person (issue 14's single-camera targets on an unseen layout): the
+/// arm reaching forward is hidden by the torso for seconds. Its elbow and wrist are detected
+/// where they project, lifted onto the back and dropped; before the ray starts, the wider
+/// torso band, the shank band and the unseen limbs' padding (`body_errors 1|2 single-fixed
+/// --seed 1000 --layout behind --scale 0.5`) the arm was fitted across the back: tree p95
+/// 476 / 461 mm, axis p95 100 / 102°, separation error p99 +386 / +331 mm. With them (this
+/// test's own figures) 86 / 79 mm, 23.0 / 22.3°, +21 / −5 mm. The targets for one camera:
+/// separation error p99 within +40 mm, tree p95 within 150 mm; the axis p95 (target 25°) is
+/// held to 30° here.
+#[test]
+fn one_camera_behind_the_person_keeps_the_hidden_arm_covered() {
+    for scene in Scene::paper_scenes().unwrap().into_iter().take(2) {
+        let mut scene = scene.clone();
+        scene.resolution_scale = 0.5;
+        for (c, (y, heading)) in scene.cameras.iter_mut().zip([(1.0, -135.0), (-1.0, 135.0)]) {
+            c.position = [2.4, y, 1.6];
+            c.heading = heading;
+        }
+        let sys = VisualSystem::single_fixed();
+        let r = run_trial(&scene, &sys, 1000, &TrialOptions::default(), &mut |_, _| {}).unwrap();
+        let m = &r.metrics;
+        let axis = m.axis_deg.quantile(0.95).unwrap();
+        let tree = m.tree_mm.quantile(0.95).unwrap();
+        let sep = m
+            .separation_error_mm
+            .quantile(0.99)
+            .unwrap_or(f64::NEG_INFINITY);
+        eprintln!(
+            "{}: axis p95 {axis:.1}°, tree p95 {tree:.0} mm, separation error p99 {sep:.0} mm",
+            scene.name
+        );
+        assert!(sep <= 40.0, "{}: separation error p99 {sep}", scene.name);
+        assert!(tree <= 150.0, "{}: tree p95 {tree}", scene.name);
+        assert!(axis <= 30.0, "{}: axis p95 {axis}", scene.name);
+    }
+}

@@ -269,30 +269,48 @@ pub struct TreeSettings {
     /// has at 1 cm.
     pub max_points: usize,
     /// Extension (issue 14): an arm's cloud loses its points inside the registered torso's
-    /// cylinder or within this many metres outside it, a forearm's also those on its upper
-    /// arm as registered this frame, before they are registered ([`without_torso_points`],
-    /// [`without_parent_points`]); `None` keeps them (the paper). Default 0.02; errors
-    /// unless finite and `>= 0`.
+    /// cylinder or its shoulder girdle, or within this many metres outside either, before
+    /// it is registered ([`without_torso_points`]); `None` keeps them (the paper). Default
+    /// 0.06: a cylinder cannot follow a torso wider than it is deep, whose surface lies up
+    /// to a few centimetres either side of it (and the registered cylinder sits where the
+    /// seen side puts it). Errors unless finite and `>= 0`.
     #[serde(default = "default_torso_band")]
     pub torso_band: Option<f64>,
+    /// Extension (issue 14): a forearm's or shank's cloud loses its points inside its upper
+    /// segment's cylinder, as registered this frame, or within this many metres outside it
+    /// ([`without_parent_points`]); `None` keeps them. Default 0.02 (a limb's cylinder
+    /// fits its limb). Errors unless finite and `>= 0`.
+    #[serde(default = "default_limb_band")]
+    pub limb_band: Option<f64>,
 }
 
 fn default_torso_band() -> Option<f64> {
+    Some(0.06)
+}
+
+fn default_limb_band() -> Option<f64> {
     Some(0.02)
 }
 
-/// Extension (issue 14): `clouds` without the arms' points inside `torso` or within `band`
-/// metres of its surface. An arm's image mask covers whatever the camera sees where the arm
-/// projects: a forearm reaching forward seen from behind, or lying across the chest seen
-/// from the side, projects onto the torso, and its cloud is then torso surface, to which
-/// the registration folds the arm. The arm's own surface lies at least its diameter
-/// outside the torso's wherever it passes in front of it, so the points on the torso are
-/// the torso's. The other keyparts' clouds are kept as they are.
+/// Extension (issue 14): `clouds` without the arms' points inside `pose`'s torso or its
+/// shoulder girdle ([`BodyPose::connectors`](crate::body::BodyPose::connectors)), or within
+/// `band` metres of either's surface. An arm's image mask covers whatever the camera sees
+/// where the arm projects: a forearm reaching forward seen from behind, or lying across the
+/// chest seen from the side, projects onto the torso, and its cloud is then torso surface,
+/// to which the registration folds the arm; an upper arm hidden behind the torso projects
+/// onto the top of the shoulder it hangs from, a ridge across the body to which the
+/// registration turns the arm sideways. Points that close to the torso are taken as the
+/// torso's: an arm against the torso loses its nearer side (its far side and its keypoints
+/// still place it), an upper arm its first few centimetres inside the girdle's reach past
+/// the joint. The other keyparts' clouds are kept as they are; only the torso and the
+/// girdle of `pose` are read.
 pub fn without_torso_points(
     clouds: &KeypartClouds,
-    torso: &crate::body::CylinderPose,
+    pose: &crate::body::BodyPose,
     band: f64,
 ) -> KeypartClouds {
+    let torso = pose.cylinder(Keypart::Torso);
+    let girdle = &pose.connectors[1];
     let mut out = clouds.clone();
     for part in [
         Keypart::LeftUpperArm,
@@ -300,30 +318,43 @@ pub fn without_torso_points(
         Keypart::RightUpperArm,
         Keypart::RightLowerArm,
     ] {
-        out.clouds[part.index()].retain(|p| torso.signed_distance(p) > band);
+        out.clouds[part.index()]
+            .retain(|p| torso.signed_distance(p) > band && girdle.signed_distance(p) > band);
     }
     out
 }
 
-/// Extension (issue 14): [`without_torso_points`] against `pose`'s torso, and each forearm
-/// without its points inside its upper arm's cylinder or within `band` of it — the
-/// forearm's mask ends at the elbow's pixel, and a forearm pointing away from the camera
-/// is foreshortened behind its own upper arm, whose points it would otherwise take.
+/// Extension (issue 14): [`without_torso_points`] against `pose` with `torso_band`, and
+/// each forearm and shank without its points inside its upper segment's cylinder or within
+/// `limb_band` of it — a lower limb's mask ends at the elbow's or knee's pixel, and a forearm
+/// pointing away from the camera is foreshortened behind its own upper arm, a shank seen
+/// from above behind its thigh, whose points it would otherwise take. `None` skips either.
 pub fn without_parent_points(
     clouds: &KeypartClouds,
     pose: &crate::body::BodyPose,
-    band: f64,
+    torso_band: Option<f64>,
+    limb_band: Option<f64>,
 ) -> KeypartClouds {
-    let mut out = without_torso_points(clouds, pose.cylinder(Keypart::Torso), band);
-    for (forearm, upper) in [
-        (Keypart::LeftLowerArm, Keypart::LeftUpperArm),
-        (Keypart::RightLowerArm, Keypart::RightUpperArm),
-    ] {
-        let c = pose.cylinder(upper);
-        out.clouds[forearm.index()].retain(|p| c.signed_distance(p) > band);
+    let mut out = match torso_band {
+        Some(band) => without_torso_points(clouds, pose, band),
+        None => clouds.clone(),
+    };
+    if let Some(band) = limb_band {
+        for (lower, upper) in LOWER_LIMBS {
+            let c = pose.cylinder(upper);
+            out.clouds[lower.index()].retain(|p| c.signed_distance(p) > band);
+        }
     }
     out
 }
+
+/// Each lower limb with its upper segment.
+const LOWER_LIMBS: [(Keypart, Keypart); 4] = [
+    (Keypart::LeftLowerArm, Keypart::LeftUpperArm),
+    (Keypart::RightLowerArm, Keypart::RightUpperArm),
+    (Keypart::LeftLowerLeg, Keypart::LeftUpperLeg),
+    (Keypart::RightLowerLeg, Keypart::RightUpperLeg),
+];
 
 impl Default for TreeSettings {
     fn default() -> Self {
@@ -335,6 +366,7 @@ impl Default for TreeSettings {
             chain_rounds: 2,
             max_points: 400,
             torso_band: default_torso_band(),
+            limb_band: default_limb_band(),
         }
     }
 }
@@ -650,10 +682,6 @@ pub fn predict_state(
         frames[part.index()] = child_frame(model, part, &parent, angles);
     }
     Ok(state)
-}
-
-fn is_forearm(part: Keypart) -> bool {
-    matches!(part, Keypart::LeftLowerArm | Keypart::RightLowerArm)
 }
 
 fn is_upper_leg(part: Keypart) -> bool {
@@ -1164,14 +1192,16 @@ pub fn estimate_tree(
     model.validate()?;
     settings.icp.validate()?;
     settings.limits.validate()?;
-    if let Some(b) = settings
-        .torso_band
-        .filter(|b| !(b.is_finite() && *b >= 0.0))
-    {
-        return Err(HctError::InvalidSetting {
-            name: "torso_band",
-            reason: format!("must be finite and >= 0, got {b}"),
-        });
+    for (name, band) in [
+        ("torso_band", settings.torso_band),
+        ("limb_band", settings.limb_band),
+    ] {
+        if let Some(b) = band.filter(|b| !(b.is_finite() && *b >= 0.0)) {
+            return Err(HctError::InvalidSetting {
+                name,
+                reason: format!("must be finite and >= 0, got {b}"),
+            });
+        }
     }
     previous.validate()?;
     let nodes = supplement(observed);
@@ -1260,8 +1290,7 @@ pub fn estimate_tree(
     let pruned;
     let clouds = match settings.torso_band {
         Some(band) => {
-            let torso = *model.forward_kinematics(&state)?.cylinder(Keypart::Torso);
-            pruned = without_torso_points(clouds, &torso, band);
+            pruned = without_torso_points(clouds, &model.forward_kinematics(&state)?, band);
             &pruned
         }
         None => clouds,
@@ -1307,10 +1336,10 @@ pub fn estimate_tree(
         };
         let start = frame.limits.clamp(part, start);
         let own: Vec<Point3<f64>>;
-        let cloud = match (frame.torso_band, part.parent()) {
-            // A forearm's points on its upper arm, as registered this frame, are the upper
-            // arm's (`without_parent_points`).
-            (Some(band), Some(upper)) if is_forearm(part) => {
+        let cloud = match (frame.limb_band, part.parent()) {
+            // A forearm's or shank's points on its upper segment, as registered this frame,
+            // are the upper segment's (`without_parent_points`).
+            (Some(band), Some(upper)) if LOWER_LIMBS.iter().any(|l| l.0 == part) => {
                 let c = limb_cylinder(model, upper, &parent);
                 own = clouds
                     .get(part)
@@ -1383,23 +1412,28 @@ mod tests {
         clouds
     }
 
-    /// The arms lose their points inside the torso or within the band of its surface, the
-    /// forearms also those on their upper arms; the other keyparts keep theirs; a band that
-    /// is negative or not finite is an error.
+    /// The arms lose their points inside the torso or its shoulder girdle or within the band
+    /// of either's surface, the forearms also those on their upper arms; the other keyparts
+    /// keep theirs; a band that is negative or not finite is an error.
     #[test]
     fn arm_points_on_the_torso_are_dropped() {
-        let torso = crate::body::CylinderPose {
-            base: Point3::new(0.0, 0.0, 0.8),
-            axis: nalgebra::Unit::new_normalize(Vector3::z()),
-            radius: 0.15,
-            length: 0.6,
-        };
+        let model = BodyModel::default();
+        let standing = model.forward_kinematics(&BodyState::default()).unwrap();
+        let torso = *standing.cylinder(Keypart::Torso);
+        let girdle = standing.connectors[1];
+        let mid = torso.center();
+        let front = standing.frames[0].rotation * Vector3::x();
+        let up = torso.axis.into_inner();
         let pts = vec![
-            Point3::new(0.10, 0.0, 1.1),
-            Point3::new(0.16, 0.0, 1.1),
-            Point3::new(0.20, 0.0, 1.1),
-            Point3::new(0.0, 0.0, 1.45),
+            // Inside the torso, within the band outside it, beyond the band.
+            mid + front * (torso.radius - 0.05),
+            mid + front * (torso.radius + 0.01),
+            mid + front * (torso.radius + 0.05),
+            // On top of the shoulder girdle, within the band, and well above it.
+            girdle.center() + up * (girdle.radius + 0.01),
+            girdle.center() + up * (girdle.radius + 0.3),
         ];
+        let kept = [pts[2], pts[4]];
         let arms = [
             Keypart::LeftUpperArm,
             Keypart::LeftLowerArm,
@@ -1410,22 +1444,16 @@ mod tests {
         for part in arms.into_iter().chain([Keypart::LeftLowerLeg]) {
             clouds.clouds[part.index()] = pts.clone();
         }
-        let out = without_torso_points(&clouds, &torso, 0.02);
+        let out = without_torso_points(&clouds, &standing, 0.02);
         for part in arms {
-            assert_eq!(
-                out.get(part),
-                &[Point3::new(0.20, 0.0, 1.1), Point3::new(0.0, 0.0, 1.45)][..]
-            );
+            assert_eq!(out.get(part), &kept[..]);
         }
         assert_eq!(out.get(Keypart::LeftLowerLeg), &pts[..]);
         // A forearm also loses its points on its own upper arm (`without_parent_points`); the
-        // upper arm keeps them.
-        let model = BodyModel::default();
-        let mut pose = model.forward_kinematics(&BodyState::default()).unwrap();
-        pose.cylinders[Keypart::Torso.index()] = crate::body::CylinderPose {
-            base: Point3::new(5.0, 5.0, 0.0),
-            ..torso
-        };
+        // upper arm keeps them (the torso and the girdle moved out of the way).
+        let mut pose = standing.clone();
+        pose.cylinders[Keypart::Torso.index()].base = Point3::new(5.0, 5.0, 0.0);
+        pose.connectors[1].base = Point3::new(5.0, 5.0, 0.0);
         let upper = *pose.cylinder(Keypart::LeftUpperArm);
         let side = upper
             .axis
@@ -1439,30 +1467,49 @@ mod tests {
         for part in [Keypart::LeftLowerArm, Keypart::LeftUpperArm] {
             limb.clouds[part.index()] = vec![on_upper, off_upper];
         }
-        let out = without_parent_points(&limb, &pose, 0.02);
+        let out = without_parent_points(&limb, &pose, Some(0.02), Some(0.02));
         assert_eq!(out.get(Keypart::LeftLowerArm), &[off_upper][..]);
         assert_eq!(out.get(Keypart::LeftUpperArm), &[on_upper, off_upper][..]);
+        assert_eq!(without_parent_points(&limb, &pose, Some(0.02), None), limb);
+        // A shank likewise on its thigh.
+        let thigh = *pose.cylinder(Keypart::RightUpperLeg);
+        let on_thigh = thigh.center() + Vector3::x() * thigh.radius;
+        let mut leg = KeypartClouds::default();
+        leg.clouds[Keypart::RightLowerLeg.index()] = vec![on_thigh];
+        let out = without_parent_points(&leg, &pose, None, Some(0.02));
+        assert!(out.get(Keypart::RightLowerLeg).is_empty());
         let none = [None; Keypoint::COUNT];
         let seen = [true; Keypart::COUNT];
         for bad in [f64::NAN, -0.01] {
-            let settings = TreeSettings {
-                torso_band: Some(bad),
-                ..TreeSettings::default()
-            };
-            assert!(matches!(
-                estimate_tree(
+            for (name, settings) in [
+                (
+                    "torso_band",
+                    TreeSettings {
+                        torso_band: Some(bad),
+                        ..TreeSettings::default()
+                    },
+                ),
+                (
+                    "limb_band",
+                    TreeSettings {
+                        limb_band: Some(bad),
+                        ..TreeSettings::default()
+                    },
+                ),
+            ] {
+                let r = estimate_tree(
                     &model,
                     &none,
                     &clouds,
                     &seen,
                     &BodyState::default(),
-                    &settings
-                ),
-                Err(HctError::InvalidSetting {
-                    name: "torso_band",
-                    ..
-                })
-            ));
+                    &settings,
+                );
+                assert!(
+                    matches!(r, Err(HctError::InvalidSetting { name: n, .. }) if n == name),
+                    "{name}"
+                );
+            }
         }
     }
 

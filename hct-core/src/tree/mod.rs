@@ -6,6 +6,7 @@
 //! hold yet can be ([`tentative`]).
 
 pub mod hierarchy;
+pub mod ray_start;
 pub mod refine;
 pub mod sense;
 pub mod tentative;

@@ -38,6 +38,14 @@ pub struct BodySettings {
     /// ([`pixel_rays`](crate::tree::refine::pixel_rays)); `None`: not (nor a value that is
     /// not finite: no detection's confidence compares above NaN). Default 0.3.
     pub pixel_ray_confidence: Option<f64>,
+    /// Extension (issue 14): an elbow, wrist, knee or ankle that no camera lifted but one
+    /// detected (a pixel ray) starts the hierarchical pass, and the refinement's prior,
+    /// where its ray meets the sphere about its parent keypoint, not in front of the surface
+    /// seen at its pixel nor inside the predicted torso by more than
+    /// [`inside_torso`](Self::inside_torso)
+    /// ([`keypoints_on_rays`](crate::tree::ray_start::keypoints_on_rays)); `None`: such a
+    /// limb starts at its last angles (a lower one straight).
+    pub ray_start: Option<crate::tree::ray_start::RayStartSettings>,
     /// Extension (issue 14): elbows and wrists fused this many metres or more inside the
     /// predicted torso's cylinder are taken as unlifted ([`without_lifts_inside`]); `None`:
     /// kept. Default 0.04.
@@ -122,7 +130,8 @@ impl Default for BodySettings {
             refine_rays: true,
             torso_turns: vec![-1.0, -0.5, 0.5, 1.0],
             pixel_ray_confidence: Some(0.3),
-            inside_torso: Some(0.04),
+            ray_start: Some(Default::default()),
+            inside_torso: Some(0.0),
             limb_length_gate: Some(LimbLengthGate::default()),
             face_from_behind: Some(0.5),
             tentative: Some(Default::default()),
@@ -357,19 +366,53 @@ pub fn sense_body_with<S: DepthSampler>(
         clouds.clouds[part.index()] =
             chosen.map_or_else(Vec::new, |c| c.iter().map(|&i| pts[i]).collect());
     }
+    // Detected, not lifted: the refinement's pixel rays, and (from weaker detections up)
+    // the hierarchical pass's starts for the limb ends among them.
+    let pixel_rays = match settings.pixel_ray_confidence {
+        Some(c) if settings.refine_rays => {
+            crate::tree::refine::pixel_rays_open(views, keypoints, c, &open)
+        }
+        _ => Vec::new(),
+    };
+    // The prediction (the refinement's prior) then starts those limbs there too.
+    let tree_keypoints = match &settings.ray_start {
+        Some(rs) => {
+            rs.validate()?;
+            let weak =
+                crate::tree::refine::pixel_rays_open(views, keypoints, rs.min_confidence, &open);
+            let placed = crate::tree::ray_start::keypoints_on_rays(
+                model,
+                &fused_positions,
+                &weak,
+                &model.forward_kinematics(&predicted)?,
+                rs.slack,
+                settings.inside_torso.unwrap_or(f64::INFINITY),
+            )?;
+            if placed != fused_positions {
+                predicted =
+                    crate::tree::predict_state(model, &placed, previous, &settings.tree.limits)?;
+            }
+            placed
+        }
+        None => fused_positions,
+    };
     let mut estimate = crate::tree::estimate_tree(
         model,
-        &fused_positions,
+        &tree_keypoints,
         &clouds,
         &observed,
         previous,
         &settings.tree,
     )?;
     // The refinement and the padding see the clouds without the arms' points on the torso
-    // and the forearms' on their upper arms, as the children were registered (here against
+    // and the lower limbs' on their upper segments, as the children were registered (here against
     // the final estimate; the chains' re-segmentation assigns pooled points by distance).
-    if let (Some(band), Some(est)) = (settings.tree.torso_band, estimate.as_ref()) {
-        clouds = crate::tree::without_parent_points(&clouds, &est.pose, band);
+    if let Some(est) = estimate.as_ref() {
+        let t = &settings.tree;
+        if t.torso_band.is_some() || t.limb_band.is_some() {
+            clouds =
+                crate::tree::without_parent_points(&clouds, &est.pose, t.torso_band, t.limb_band);
+        }
     }
     if let Some(est) = estimate.as_mut().filter(|_| settings.refine.iterations > 0) {
         let fused_with_confidence = keypoints
@@ -379,12 +422,6 @@ pub fn sense_body_with<S: DepthSampler>(
             crate::tree::refine::keypoint_rays(views, keypoints)
         } else {
             Vec::new()
-        };
-        let pixel_rays = match settings.pixel_ray_confidence {
-            Some(c) if settings.refine_rays => {
-                crate::tree::refine::pixel_rays_open(views, keypoints, c, &open)
-            }
-            _ => Vec::new(),
         };
         let input = crate::tree::refine::RefineInput {
             rays: &rays,

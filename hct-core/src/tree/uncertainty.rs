@@ -32,7 +32,8 @@
 //! estimate's [`TreeEstimate::padding`]. A frame without an estimate reports the last one
 //! held ([`PaddingEstimator::hold`]), its paddings grown at walking speed. A keypart that
 //! moved faster than a person can is padded to cover where it last was plausible as well
-//! ([`PaddingEstimator::check_jumps`]).
+//! ([`PaddingEstimator::check_jumps`]), and an arm nothing placed this frame to cover how
+//! far it can have moved since it was last registered ([`PaddingEstimator::grow_unseen`]).
 
 use std::collections::VecDeque;
 
@@ -41,7 +42,7 @@ use serde::{Deserialize, Serialize};
 
 use super::hierarchy::{PartStatus, TreeEstimate};
 use super::refine::RayObservation;
-use crate::body::{Keypart, Keypoint};
+use crate::body::{BodyPose, Keypart, Keypoint};
 use crate::keyparts::labels::KeypartClouds;
 use hct_geom::error::{HctError, Result};
 
@@ -301,6 +302,39 @@ struct Anchor {
     padding: f64,
 }
 
+/// The upper and lower arms: the parts [`PaddingEstimator::grow_unseen`] grows.
+fn is_arm(part: Keypart) -> bool {
+    matches!(
+        part,
+        Keypart::LeftUpperArm
+            | Keypart::LeftLowerArm
+            | Keypart::RightUpperArm
+            | Keypart::RightLowerArm
+    )
+}
+
+/// How far from `part`'s estimated axis the person's limb can lie, given the registered
+/// keyparts of `estimate`: the lengths of `part` (with its hand or foot) and of its
+/// unregistered ancestors up to the nearest registered one, plus the distance from `part`'s
+/// joint to the joint where that chain leaves the registered ancestor.
+fn limb_reach(estimate: &TreeEstimate, part: Keypart) -> f64 {
+    let pose = &estimate.pose;
+    let extremity = BodyPose::EXTREMITY_LIMBS
+        .iter()
+        .position(|&p| p == part)
+        .map_or(0.0, |i| pose.extremities[i].length);
+    let mut reach = pose.cylinder(part).length + extremity;
+    let mut top = part;
+    while let Some(parent) = top.parent() {
+        if parent.depth() == 0 || estimate.parts[parent.index()].status.registered() {
+            break;
+        }
+        reach += pose.cylinder(parent).length;
+        top = parent;
+    }
+    reach + (pose.cylinder(part).base - pose.cylinder(top).base).norm()
+}
+
 /// The `q`-quantile (nearest rank) of `v`, reordered; `None` if empty.
 fn quantile(v: &mut [f64], q: f64) -> Option<f64> {
     if v.is_empty() {
@@ -417,6 +451,73 @@ impl PaddingEstimator {
             estimate.padding[j] = estimate.padding[j].max(cover);
         }
         Ok(jumped)
+    }
+
+    /// Extension (issue 14): time since an arm was last seen. An upper or lower arm neither
+    /// registered this frame nor with its end keypoint in `fused` is placed by a guess (its
+    /// last angles on this frame's parent), while the person's arm moves on at up to
+    /// `jump_speed` (ISO 13855's hand and arm speed): its padding grows to cover where the limb was last registered
+    /// ([`check_jumps`](Self::check_jumps)'s reference) and how far it can have moved since
+    /// — the distance from there to the guess, plus the reference's padding, plus
+    /// `jump_speed` times the time since — but never past `max_held` nor past where the
+    /// limb can reach: its chain's length from the nearest registered ancestor (a hand or
+    /// foot included) plus how far the guess's joint lies from where the chain leaves that
+    /// ancestor (every point within that reach of the chain's root lies that close to the
+    /// guess's axis). A limb never registered keeps its padding. Call it after
+    /// [`check_jumps`](Self::check_jumps), with the same time; returns which limb was padded
+    /// so. Errors on a time that is not finite or goes back past a reference.
+    ///
+    /// Why: seen by one camera from behind, an arm reaching forward is hidden by the torso
+    /// for seconds, its elbow and wrist detected without confidence; the guess stays where
+    /// the arm was while the hand reaches 0.5 m on (separation error +250 mm with the
+    /// fixed `unregistered` padding). Legs are left at their padding: a shank hidden behind
+    /// a table for a whole task grew to its full reach (0.7 m) above the table, and the arm
+    /// waited (avoidance, multi-active, 25 trials per phase: 98 → 48 of 100 completed).
+    pub fn grow_unseen(
+        &mut self,
+        estimate: &mut TreeEstimate,
+        fused: &[Option<Point3<f64>>; Keypoint::COUNT],
+        time: f64,
+    ) -> Result<[bool; Keypart::COUNT]> {
+        let s = self.settings;
+        let mut grown = [false; Keypart::COUNT];
+        if !time.is_finite() {
+            return Err(HctError::NonFinite {
+                what: "grow_unseen time",
+            });
+        }
+        if !s.jump_speed.is_finite() {
+            return Ok(grown);
+        }
+        for part in Keypart::ALL {
+            let j = part.index();
+            let seen = estimate.parts[j].status.registered()
+                || part
+                    .end_keypoint()
+                    .is_some_and(|k| fused[k.index()].is_some());
+            if seen || !is_arm(part) {
+                continue;
+            }
+            let Some(a) = self.anchors[j] else {
+                continue;
+            };
+            if a.time > time {
+                return Err(HctError::InvalidSetting {
+                    name: "time",
+                    reason: format!("{time} is before a reference at {}", a.time),
+                });
+            }
+            let c = &estimate.pose.cylinders[j];
+            let jump = (c.base - a.base).norm().max((c.end() - a.end).norm());
+            let cover = (jump + a.padding + s.jump_speed * (time - a.time))
+                .min(s.max_held)
+                .min(limb_reach(estimate, part));
+            if cover > estimate.padding[j] {
+                estimate.padding[j] = cover;
+                grown[j] = true;
+            }
+        }
+        Ok(grown)
     }
 
     /// Records this frame's clouds against the estimate and sets `estimate.padding`.
@@ -1180,6 +1281,70 @@ mod tests {
             })
             .is_err());
         }
+    }
+
+    /// A forearm registered at t = 0, then for a second neither registered nor placed by a
+    /// fused wrist, is padded by how far it can have moved (the guess's distance from the
+    /// reference, its padding, 2 m/s since), never past its reach from the registered
+    /// elbow (forearm and hand); with its wrist fused, or registered, it is not; a limb
+    /// never registered keeps its padding; a bad time is an error.
+    #[test]
+    fn an_unseen_limb_is_padded_by_how_far_it_can_have_moved() {
+        let (base, _) = estimate();
+        let settings = PaddingSettings::default();
+        let mut pad = PaddingEstimator::new(settings).unwrap();
+        let mut first = base.clone();
+        first.padding = [0.03; Keypart::COUNT];
+        pad.check_jumps(&mut first, 0.0).unwrap();
+        let part = Keypart::LeftLowerArm;
+        let j = part.index();
+        let wrist = Keypoint::LeftWrist.index();
+        let mut fused = base.pose.keypoints.map(Some);
+        fused[wrist] = None;
+        let unseen = |t: f64| {
+            let mut e = base.clone();
+            e.padding = [0.03; Keypart::COUNT];
+            e.parts[j].status = PartStatus::TooFewPoints;
+            (e, t)
+        };
+        let (mut e, t) = unseen(0.1);
+        pad.check_jumps(&mut e, t).unwrap();
+        let grown = pad.grow_unseen(&mut e, &fused, t).unwrap();
+        let mut expect = [false; Keypart::COUNT];
+        expect[j] = true;
+        assert_eq!(grown, expect);
+        assert!((e.padding[j] - (0.03 + settings.jump_speed * 0.1)).abs() < 1e-12);
+        // A second later: the forearm's reach from its registered elbow bounds it.
+        let (mut e, t) = unseen(1.1);
+        pad.grow_unseen(&mut e, &fused, t).unwrap();
+        let reach = e.pose.cylinders[j].length + e.pose.extremities[0].length;
+        assert!(
+            (e.padding[j] - reach).abs() < 1e-12,
+            "{} vs {reach}",
+            e.padding[j]
+        );
+        // Its wrist fused, or the forearm registered: seen, not grown.
+        let (mut e, t) = unseen(1.1);
+        assert_eq!(
+            pad.grow_unseen(&mut e, &base.pose.keypoints.map(Some), t)
+                .unwrap(),
+            [false; Keypart::COUNT]
+        );
+        let mut e = base.clone();
+        e.padding = [0.03; Keypart::COUNT];
+        assert_eq!(
+            pad.grow_unseen(&mut e, &fused, 1.1).unwrap(),
+            [false; Keypart::COUNT]
+        );
+        // Never registered: nothing to grow from.
+        let mut fresh = PaddingEstimator::new(settings).unwrap();
+        let (mut e, t) = unseen(1.1);
+        assert_eq!(
+            fresh.grow_unseen(&mut e, &fused, t).unwrap(),
+            [false; Keypart::COUNT]
+        );
+        assert!(pad.grow_unseen(&mut e, &fused, f64::NAN).is_err());
+        assert!(pad.grow_unseen(&mut e, &fused, -1.0).is_err());
     }
 
     /// A forearm left without its cloud and its wrist unfused, but detected on a ray that

@@ -119,6 +119,18 @@ fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
     }
 }
 
+/// `scene` at half resolution with both cameras moved behind the person (who works around
+/// x = 1.4 facing −x), as `body_errors --layout behind --scale 0.5` moves them.
+fn behind_at_half_resolution(scene: &Scene) -> Scene {
+    let mut scene = scene.clone();
+    scene.resolution_scale = 0.5;
+    for (c, (y, heading)) in scene.cameras.iter_mut().zip([(1.0, -135.0), (-1.0, 135.0)]) {
+        c.position = [2.4, y, 1.6];
+        c.heading = heading;
+    }
+    scene
+}
+
 /// A camera layout the paper scenes do not have (issue 14: the targets must hold on unseen
 /// layouts): both cameras behind the person, who reaches forwards, away from them. A wrist
 /// hidden behind the body is still detected where it projects; lifted onto the back it
@@ -129,12 +141,7 @@ fn shape_margins_cover_the_simulated_body_at_its_own_pose() {
 #[test]
 fn cameras_behind_the_person_keep_hidden_forearms_right() {
     for scene in Scene::paper_scenes().unwrap().into_iter().take(2) {
-        let mut scene = scene.clone();
-        scene.resolution_scale = 0.5;
-        for (c, (y, heading)) in scene.cameras.iter_mut().zip([(1.0, -135.0), (-1.0, 135.0)]) {
-            c.position = [2.4, y, 1.6];
-            c.heading = heading;
-        }
+        let scene = behind_at_half_resolution(&scene);
         let sys = VisualSystem::multi_fixed(&scene);
         let r = run_trial(&scene, &sys, 1000, &TrialOptions::default(), &mut |_, _| {}).unwrap();
         let m = &r.metrics;
@@ -161,12 +168,7 @@ fn cameras_behind_the_person_keep_hidden_forearms_right() {
 #[test]
 fn one_camera_behind_the_person_keeps_the_hidden_arm_covered() {
     for scene in Scene::paper_scenes().unwrap().into_iter().take(2) {
-        let mut scene = scene.clone();
-        scene.resolution_scale = 0.5;
-        for (c, (y, heading)) in scene.cameras.iter_mut().zip([(1.0, -135.0), (-1.0, 135.0)]) {
-            c.position = [2.4, y, 1.6];
-            c.heading = heading;
-        }
+        let scene = behind_at_half_resolution(&scene);
         let sys = VisualSystem::single_fixed();
         let r = run_trial(&scene, &sys, 1000, &TrialOptions::default(), &mut |_, _| {}).unwrap();
         let m = &r.metrics;

@@ -180,6 +180,27 @@ mod tests {
         }
     }
 
+    /// The settings are validated: a slack that is negative or not finite, a confidence
+    /// outside `[0, 1]` are errors; the defaults pass.
+    #[test]
+    fn the_settings_are_validated() {
+        assert!(RayStartSettings::default().validate().is_ok());
+        for (slack, min_confidence) in [
+            (-0.01, 0.1),
+            (f64::NAN, 0.1),
+            (f64::INFINITY, 0.1),
+            (0.03, 1.5),
+            (0.03, f64::NAN),
+        ] {
+            assert!(RayStartSettings {
+                slack,
+                min_confidence
+            }
+            .validate()
+            .is_err());
+        }
+    }
+
     /// A ray through the sphere gives both crossings without a seen surface, only the far
     /// one when the near one lies in front of the surface seen, and the sphere's nearest
     /// point when it passes outside; a bad length gives none.

@@ -234,6 +234,9 @@ pub fn sense_body_with<S: DepthSampler>(
     if let Some(b) = settings.face_from_behind {
         check_face_from_behind(b)?;
     }
+    if let Some(rs) = &settings.ray_start {
+        rs.validate()?;
+    }
 
     check_views(views, keypoints)?;
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
@@ -377,7 +380,6 @@ pub fn sense_body_with<S: DepthSampler>(
     // The prediction (the refinement's prior) then starts those limbs there too.
     let tree_keypoints = match &settings.ray_start {
         Some(rs) => {
-            rs.validate()?;
             let weak =
                 crate::tree::refine::pixel_rays_open(views, keypoints, rs.min_confidence, &open);
             let placed = crate::tree::ray_start::keypoints_on_rays(

@@ -302,6 +302,13 @@ struct Anchor {
     padding: f64,
 }
 
+impl Anchor {
+    /// How far `c`'s ends lie from this reference's, the farther of the two.
+    fn jump(&self, c: &crate::body::CylinderPose) -> f64 {
+        (c.base - self.base).norm().max((c.end() - self.end).norm())
+    }
+}
+
 /// The upper and lower arms: the parts [`PaddingEstimator::grow_unseen`] grows.
 fn is_arm(part: Keypart) -> bool {
     matches!(
@@ -383,6 +390,24 @@ impl PaddingEstimator {
         Ok(held)
     }
 
+    /// Whether the checks against the references are on (`jump_speed` finite); errors on
+    /// a `time` that is not finite (named `what`) or is before a reference.
+    fn references_hold_at(&self, time: f64, what: &'static str) -> Result<bool> {
+        if !time.is_finite() {
+            return Err(HctError::NonFinite { what });
+        }
+        if !self.settings.jump_speed.is_finite() {
+            return Ok(false);
+        }
+        if let Some(a) = self.anchors.iter().flatten().find(|a| a.time > time) {
+            return Err(HctError::InvalidSetting {
+                name: "time",
+                reason: format!("{time} is before a reference at {}", a.time),
+            });
+        }
+        Ok(true)
+    }
+
     /// Extension (issue 14): plausibility across frames. A keypart whose ends moved
     /// farther from where it was last found plausible than `jump_speed` allows in the time
     /// since (plus `jump_slack`) was placed on something else, or the last place was wrong:
@@ -405,19 +430,8 @@ impl PaddingEstimator {
     ) -> Result<[bool; Keypart::COUNT]> {
         let s = self.settings;
         let mut jumped = [false; Keypart::COUNT];
-        if !time.is_finite() {
-            return Err(HctError::NonFinite {
-                what: "check_jumps time",
-            });
-        }
-        if !s.jump_speed.is_finite() {
+        if !self.references_hold_at(time, "check_jumps time")? {
             return Ok(jumped);
-        }
-        if let Some(a) = self.anchors.iter().flatten().find(|a| a.time > time) {
-            return Err(HctError::InvalidSetting {
-                name: "time",
-                reason: format!("{time} is before a reference at {}", a.time),
-            });
         }
         for part in Keypart::ALL {
             let j = part.index();
@@ -441,7 +455,7 @@ impl PaddingEstimator {
                 continue;
             };
             let reach = s.jump_speed * (time - a.time);
-            let jump = (base - a.base).norm().max((end - a.end).norm());
+            let jump = a.jump(c);
             if jump <= reach + s.jump_slack {
                 self.anchors[j] = Some(here);
                 continue;
@@ -481,12 +495,7 @@ impl PaddingEstimator {
     ) -> Result<[bool; Keypart::COUNT]> {
         let s = self.settings;
         let mut grown = [false; Keypart::COUNT];
-        if !time.is_finite() {
-            return Err(HctError::NonFinite {
-                what: "grow_unseen time",
-            });
-        }
-        if !s.jump_speed.is_finite() {
+        if !self.references_hold_at(time, "grow_unseen time")? {
             return Ok(grown);
         }
         for part in Keypart::ALL {
@@ -501,14 +510,7 @@ impl PaddingEstimator {
             let Some(a) = self.anchors[j] else {
                 continue;
             };
-            if a.time > time {
-                return Err(HctError::InvalidSetting {
-                    name: "time",
-                    reason: format!("{time} is before a reference at {}", a.time),
-                });
-            }
-            let c = &estimate.pose.cylinders[j];
-            let jump = (c.base - a.base).norm().max((c.end() - a.end).norm());
+            let jump = a.jump(&estimate.pose.cylinders[j]);
             let cover = (jump + a.padding + s.jump_speed * (time - a.time))
                 .min(s.max_held)
                 .min(limb_reach(estimate, part));

@@ -7,7 +7,8 @@
 //! ```
 //!
 //! `--no-face-gate` leaves the face keypoints untested against the shoulders,
-//! `--unchecked` every lift untested (the limb-length gate and the face seen from behind).
+//! `--unchecked` every lift untested (the limb-length gate and the face seen from behind),
+//! `--stride N` extracts every N-th pixel of each row and column.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_core::body::{BodyModel, BodyState};
@@ -32,6 +33,14 @@ fn main() {
     if has("--unchecked") {
         settings.limb_length_gate = None;
         settings.face_from_behind = None;
+    }
+    // `--stride N`: every N-th pixel of each row and column becomes a point.
+    if let Some(n) = std::env::args()
+        .skip_while(|a| a != "--stride")
+        .nth(1)
+        .map(|s| s.parse().expect("a stride"))
+    {
+        settings.preprocess.pixel_stride = n;
     }
     // Working memory kept across frames, as a frame loop keeps it.
     let mut workspace = BodyWorkspace::default();

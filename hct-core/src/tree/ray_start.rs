@@ -128,13 +128,17 @@ pub fn keypoints_on_rays(
     slack: f64,
     inside: f64,
 ) -> Result<[Option<Point3<f64>>; Keypoint::COUNT]> {
-    for (name, v, inf_ok) in [("ray_start", slack, false), ("inside_torso", inside, true)] {
-        if !(v >= 0.0 && (inf_ok || v.is_finite())) {
-            return Err(HctError::InvalidSetting {
-                name,
-                reason: format!("must be finite and >= 0, got {v}"),
-            });
-        }
+    if !(slack.is_finite() && slack >= 0.0) {
+        return Err(HctError::InvalidSetting {
+            name: "ray_start.slack",
+            reason: format!("must be finite and >= 0, got {slack}"),
+        });
+    }
+    if inside.is_nan() || inside < 0.0 {
+        return Err(HctError::InvalidSetting {
+            name: "inside_torso",
+            reason: format!("must be >= 0 (infinite: no test), got {inside}"),
+        });
     }
     let torso = predicted.cylinder(Keypart::Torso);
     let predicted = &predicted.keypoints;

@@ -46,9 +46,10 @@ pub struct BodySettings {
     /// ([`keypoints_on_rays`](crate::tree::ray_start::keypoints_on_rays)); `None`: such a
     /// limb starts at its last angles (a lower one straight).
     pub ray_start: Option<crate::tree::ray_start::RayStartSettings>,
-    /// Extension (issue 14): elbows and wrists fused this many metres or more inside the
-    /// predicted torso's cylinder are taken as unlifted ([`without_lifts_inside`]); `None`:
-    /// kept. Default 0.04.
+    /// Extension (issue 14): elbows and wrists fused more than this many metres inside the
+    /// predicted torso's cylinder are taken as unlifted ([`without_lifts_inside`]), and the
+    /// ray starts place no limb end deeper than this; `None`: kept (and no such test). Default
+    /// 0 (0.04 before the ray starts: a dropped lift now still places its keypoint).
     pub inside_torso: Option<f64>,
     /// Extension (issue 14): a camera's lift of an elbow, wrist, knee or ankle whose distance
     /// from its fused parent keypoint differs from the segment's length by more than this

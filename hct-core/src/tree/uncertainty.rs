@@ -322,8 +322,10 @@ fn is_arm(part: Keypart) -> bool {
 
 /// How far from `part`'s estimated axis the person's limb can lie, given the registered
 /// keyparts of `estimate`: the lengths of `part` (with its hand or foot) and of its
-/// unregistered ancestors up to the nearest registered one, plus the distance from `part`'s
-/// joint to the joint where that chain leaves the registered ancestor.
+/// unregistered ancestors up to the nearest registered one (or the torso, registered or
+/// not), plus the distance from `part`'s joint to the joint where that chain leaves that
+/// ancestor, plus the ancestor's own padding (the joint is where the ancestor is, which its
+/// padding bounds: a jumped ancestor's covers where it was).
 fn limb_reach(estimate: &TreeEstimate, part: Keypart) -> f64 {
     let pose = &estimate.pose;
     let extremity = BodyPose::EXTREMITY_LIMBS
@@ -339,7 +341,8 @@ fn limb_reach(estimate: &TreeEstimate, part: Keypart) -> f64 {
         reach += pose.cylinder(parent).length;
         top = parent;
     }
-    reach + (pose.cylinder(part).base - pose.cylinder(top).base).norm()
+    let ancestor = top.parent().map_or(0, Keypart::index);
+    reach + (pose.cylinder(part).base - pose.cylinder(top).base).norm() + estimate.padding[ancestor]
 }
 
 /// The `q`-quantile (nearest rank) of `v`, reordered; `None` if empty.
@@ -477,9 +480,10 @@ impl PaddingEstimator {
     /// limb can reach: its chain's length from the nearest registered ancestor (a hand or
     /// foot included) plus how far the guess's joint lies from where the chain leaves that
     /// ancestor (every point within that reach of the chain's root lies that close to the
-    /// guess's axis). A limb never registered keeps its padding. Call it after
+    /// guess's axis) plus that ancestor's padding. A limb never registered keeps its padding. Call it after
     /// [`check_jumps`](Self::check_jumps), with the same time; returns which limb was padded
-    /// so. Errors on a time that is not finite or goes back past a reference.
+    /// so; with an infinite `jump_speed` (no references) nothing grows. Errors on a time that
+    /// is not finite or goes back past a reference.
     ///
     /// Why: seen by one camera from behind, an arm reaching forward is hidden by the torso
     /// for seconds, its elbow and wrist detected without confidence; the guess stays where
@@ -1288,7 +1292,7 @@ mod tests {
     /// A forearm registered at t = 0, then for a second neither registered nor placed by a
     /// fused wrist, is padded by how far it can have moved (the guess's distance from the
     /// reference, its padding, 2 m/s since), never past its reach from the registered
-    /// elbow (forearm and hand); with its wrist fused, or registered, it is not; a limb
+    /// elbow (forearm and hand, and the upper arm's padding); with its wrist fused, or registered, it is not; a limb
     /// never registered keeps its padding; a bad time is an error.
     #[test]
     fn an_unseen_limb_is_padded_by_how_far_it_can_have_moved() {
@@ -1316,10 +1320,12 @@ mod tests {
         expect[j] = true;
         assert_eq!(grown, expect);
         assert!((e.padding[j] - (0.03 + settings.jump_speed * 0.1)).abs() < 1e-12);
-        // A second later: the forearm's reach from its registered elbow bounds it.
+        // A second later: the forearm's reach from its registered elbow bounds it (with the
+        // upper arm's padding: the elbow is where the upper arm is).
         let (mut e, t) = unseen(1.1);
         pad.grow_unseen(&mut e, &fused, t).unwrap();
-        let reach = e.pose.cylinders[j].length + e.pose.extremities[0].length;
+        let upper = Keypart::LeftUpperArm.index();
+        let reach = e.pose.cylinders[j].length + e.pose.extremities[0].length + e.padding[upper];
         assert!(
             (e.padding[j] - reach).abs() < 1e-12,
             "{} vs {reach}",

@@ -370,15 +370,9 @@ pub fn sense_body_with<S: DepthSampler>(
         clouds.clouds[part.index()] =
             chosen.map_or_else(Vec::new, |c| c.iter().map(|&i| pts[i]).collect());
     }
-    // Detected, not lifted: the refinement's pixel rays, and (from weaker detections up)
-    // the hierarchical pass's starts for the limb ends among them.
-    let pixel_rays = match settings.pixel_ray_confidence {
-        Some(c) if settings.refine_rays => {
-            crate::tree::refine::pixel_rays_open(views, keypoints, c, &open)
-        }
-        _ => Vec::new(),
-    };
-    // The prediction (the refinement's prior) then starts those limbs there too.
+    // Detected, not lifted (from weak detections up): the hierarchical pass's starts for the
+    // limb ends among them; the prediction (the refinement's prior) starts those limbs there
+    // too.
     let tree_keypoints = match &settings.ray_start {
         Some(rs) => {
             let weak =
@@ -425,6 +419,12 @@ pub fn sense_body_with<S: DepthSampler>(
             crate::tree::refine::keypoint_rays(views, keypoints)
         } else {
             Vec::new()
+        };
+        let pixel_rays = match settings.pixel_ray_confidence {
+            Some(c) if settings.refine_rays => {
+                crate::tree::refine::pixel_rays_open(views, keypoints, c, &open)
+            }
+            _ => Vec::new(),
         };
         let input = crate::tree::refine::RefineInput {
             rays: &rays,

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# The whole test suite: formatting, lints (warnings are errors), every crate's tests,
+# The whole test suite: formatting, lints and docs (warnings are errors), every crate's tests,
 # property tests and doctests. `.ci/run` calls exactly this. Fails loudly on the first error.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -42,6 +42,10 @@ echo "== cargo clippy --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets --locked -- -D warnings
 cargo clippy -p hct-ffi --features ompl,ruckig --all-targets --locked -- -D warnings
 cargo clippy -p hct-bench --features ffi --all-targets --locked -- -D warnings
+
+echo "== cargo doc --no-deps (warnings are errors)"
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --locked
+RUSTDOCFLAGS="-D warnings" cargo doc -p hct-ffi --features ompl,ruckig --no-deps --locked
 
 echo "== cargo test"
 log=$(mktemp)

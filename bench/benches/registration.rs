@@ -122,7 +122,7 @@ fn body_frame(c: &mut Criterion) {
         let mut workspace = BodyWorkspace::default();
         c.bench_function(name, |b| {
             b.iter(|| {
-                sense_body_with(
+                let frame = sense_body_with(
                     &mut workspace,
                     &model,
                     black_box(&views),
@@ -132,7 +132,10 @@ fn body_frame(c: &mut Criterion) {
                     &rest,
                     settings,
                 )
-                .unwrap()
+                .unwrap();
+                black_box(&frame);
+                // As a frame loop does: the output's buffers go back for the next frame.
+                workspace.recycle(frame);
             })
         });
     }

@@ -8,7 +8,8 @@
 //!
 //! `--no-face-gate` leaves the face keypoints untested against the shoulders,
 //! `--unchecked` every lift untested (the limb-length gate and the face seen from behind),
-//! `--stride N` extracts every N-th pixel of each row and column.
+//! `--stride N` extracts every N-th pixel of each row and column, `--no-recycle` drops each
+//! frame's output instead of handing it back to the workspace.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_core::body::{BodyModel, BodyState};
@@ -61,6 +62,10 @@ fn main() {
         .unwrap();
         times.push(t.elapsed().as_secs_f64() * 1e3);
         points = b.clouds.clouds.iter().map(Vec::len).sum();
+        // As a frame loop does: the output's buffers go back for the next frame.
+        if !has("--no-recycle") {
+            workspace.recycle(b);
+        }
     }
     times.sort_by(f64::total_cmp);
     let q = |f: f64| times[((n - 1) as f64 * f) as usize];

@@ -237,7 +237,7 @@ fn tracked_person(
     })
 }
 
-/// A keypart the tree did not estimate this frame ([`PartStatus::Absent`]: its previous
+/// A keypart the tree did not estimate this frame ([`PartStatus::Absent`](hct_core::tree::PartStatus::Absent): its previous
 /// angles kept, or a leg placed standing under its hip) moves with its nearest estimated
 /// ancestor in the tree (the torso for a leg whose thigh is absent too): its placed pose
 /// is no measurement, and the tracker's velocity for it is mostly the jumps between its
@@ -434,6 +434,7 @@ pub fn run_avoidance_trial(
             perceived.body.estimate.as_ref().map(|e| &e.pose.cylinders),
             &registered,
         )?;
+        perception.recycle(perceived.body);
         let t_gaze = Instant::now();
         let now = frame.time + dt;
         let arm = PlannedArm {

@@ -459,6 +459,12 @@ pub struct Perceived {
 }
 
 impl Perception {
+    /// Hands a frame's keypart output back when the caller is done with it, so the next
+    /// [`step`](Self::step) reuses its buffers ([`BodyWorkspace::recycle`]).
+    pub fn recycle(&mut self, body: hct_core::pipeline::BodyFrame) {
+        self.workspace.recycle(body);
+    }
+
     /// Perception for `scene`'s cameras with the detector seeded by `seed`, set up as
     /// `options` say (settings from [`Perception::trial_settings`]).
     pub fn new(scene: &Scene, seed: u64, options: &TrialOptions) -> Result<Self, TrialError> {
@@ -914,6 +920,7 @@ pub fn run_trial(
             body.estimate.as_ref().map(|e| &e.pose.cylinders),
             &registered,
         )?;
+        perception.recycle(body);
         let t_gaze = Instant::now();
         let arm = PlannedArm {
             robot: cell.robot(),

@@ -484,7 +484,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
     }
 
     /// The static world plus the person as predicted over the next `ahead` seconds (each
-    /// part at [`prediction_times`](Self::prediction_times)), each grown by the
+    /// part at `prediction_times`), each grown by the
     /// prediction's margin and the planning clearance, at most by `caps[i]`, in the robot's
     /// base frame.
     pub fn world_with_person(

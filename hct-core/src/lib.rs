@@ -64,3 +64,29 @@ pub mod keypart {
 }
 
 pub use error::{HctError, Result};
+
+/// The types a program composing a pipeline reaches for, in one `use`:
+///
+/// ```
+/// use hct_core::prelude::*;
+/// let model = BodyModel::default();
+/// let pose = model.forward_kinematics(&BodyState::default())?;
+/// assert_eq!(pose.cylinders.len(), Keypart::COUNT);
+/// let _fuse: &dyn KeypointFuser = &ConfidenceWeightedFusion;
+/// # Ok::<(), HctError>(())
+/// ```
+pub mod prelude {
+    pub use crate::body::{BodyModel, BodyPose, BodyState, CylinderPose, Keypart, Keypoint};
+    pub use crate::camera::{Camera, Intrinsics};
+    pub use crate::depth::{DepthImage, DepthSampler, DiscMean, DiscMedian};
+    pub use crate::error::{HctError, Result};
+    pub use crate::fusion::{
+        ConfidenceWeightedFusion, FusedKeypoint, KeypointFuser, KeypointObservation,
+    };
+    pub use crate::heatmap::{Detections2D, Keypoint2D};
+    pub use crate::pipeline::{
+        sense_body, sense_body_with, BodyFrame, BodySettings, BodyWorkspace, CameraView,
+        HeatmapDetector, HeatmapModel, KeypointDetector, KeypointEstimator, KeypointFrame,
+    };
+    pub use crate::tree::{NodeStatus, PartStatus, TreeEstimate};
+}

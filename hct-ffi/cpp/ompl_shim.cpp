@@ -159,7 +159,12 @@ rust::Vec<rust::String> planner_params(rust::Str planner) {
     std::vector<std::string> names;
     p->params().getParamNames(names);
     rust::Vec<rust::String> v;
-    for (const auto &n : names) v.push_back(rust::String(n));
+    // "name\tsuggestion": OMPL's range suggestion ("min:step:max", or "a,b,..." for a
+    // choice), empty where the parameter has none.
+    for (const auto &n : names) {
+        std::string suggestion = p->params().hasParam(n) ? p->params()[n].getRangeSuggestion() : "";
+        v.push_back(rust::String(n + "\t" + suggestion));
+    }
     return v;
 }
 

@@ -1,10 +1,10 @@
 //! # hct-ffi — OMPL and ruckig behind hct-plan's interfaces
 //!
-//! * feature `ompl`: [`ompl::OmplPlanner`], OMPL 1.5's geometric planners (RRTConnect,
-//!   RRTstar, PRM, BITstar, … [`ompl::ompl_planner_names`]) through a `cxx` bridge, with
+//! * feature `ompl`: `ompl::OmplPlanner`, OMPL 1.5's geometric planners (RRTConnect,
+//!   RRTstar, PRM, BITstar, … `ompl::ompl_planner_names`) through a `cxx` bridge, with
 //!   hct-plan's validity checkers and termination as callbacks, OMPL's log routed into the
 //!   `log` facade and its RNG seeded per run. Needs Debian's `libompl-dev` (OMPL 1.5.2).
-//! * feature `ruckig`: [`ruckig::RuckigSmoother`], jerk-limited retiming on the official
+//! * feature `ruckig`: `ruckig::RuckigSmoother`, jerk-limited retiming on the official
 //!   ruckig crate (C++ via cxx), chained state-to-state, every sample collision-checked.
 //! * [`planner_by_name`]: native planners and `ompl:<Name>` in one call, so an experiment
 //!   swaps planners in one line.
@@ -14,9 +14,7 @@ pub mod ompl;
 #[cfg(feature = "ruckig")]
 pub mod ruckig;
 
-#[cfg(not(feature = "ompl"))]
-use hct_plan::PlanError;
-use hct_plan::{Planner, Result};
+use hct_plan::{PlanError, Planner, Result};
 
 /// A planner by name: hct-plan's native ones (`rrt_connect`, …) or `ompl:<OMPL class name>`
 /// (with feature `ompl`), with named parameters.
@@ -29,6 +27,28 @@ pub fn planner_by_name(name: &str, params: &[(&str, f64)]) -> Result<Box<dyn Pla
             name.to_owned(),
             "hct-ffi was built without the `ompl` feature".to_owned(),
         )),
-        None => hct_plan::planner_by_name(name, params),
+        // An unknown native name: say what else there is.
+        None => hct_plan::planner_by_name(name, params).map_err(|e| match e {
+            PlanError::UnknownPlanner(name, native) => {
+                PlanError::UnknownPlanner(name, format!("{native}; {}", ompl_names()))
+            }
+            other => other,
+        }),
     }
+}
+
+/// The OMPL planners a name can pick, for an error message.
+#[cfg(feature = "ompl")]
+fn ompl_names() -> String {
+    let names: Vec<String> = ompl::ompl_planner_names()
+        .iter()
+        .map(|n| format!("ompl:{n}"))
+        .collect();
+    names.join(", ")
+}
+
+/// The OMPL planners a name can pick, for an error message.
+#[cfg(not(feature = "ompl"))]
+fn ompl_names() -> String {
+    "ompl:<Name> with the `ompl` feature".to_owned()
 }

@@ -161,8 +161,51 @@ pub fn ompl_planner_names() -> Vec<String> {
 
 /// An OMPL planner's parameter names. Errors on an unknown planner.
 pub fn ompl_planner_params(planner: &str) -> Result<Vec<String>> {
+    Ok(ompl_param_ranges(planner)?
+        .into_iter()
+        .map(|(name, _)| name)
+        .collect())
+}
+
+/// An OMPL planner's parameters with the range OMPL suggests for each (`"min:step:max"`, or
+/// `"a,b,…"` for a choice; empty for none). Errors on an unknown planner.
+fn ompl_param_ranges(planner: &str) -> Result<Vec<(String, String)>> {
     let _guard = ompl_lock();
-    ffi::planner_params(planner).map_err(|_| unknown(planner))
+    let raw = ffi::planner_params(planner).map_err(|_| unknown(planner))?;
+    Ok(raw
+        .into_iter()
+        .map(|s| match s.split_once('\t') {
+            Some((n, r)) => (n.to_owned(), r.to_owned()),
+            None => (s, String::new()),
+        })
+        .collect())
+}
+
+/// Whether `v` is allowed by OMPL's range suggestion `range`: not below a `min:step:max`
+/// range's minimum, one of an `a,b,…` choice's values; anything where the suggestion does
+/// not parse as numbers (OMPL enforces no range itself: a negative `range` was accepted
+/// and solved).
+fn within_suggestion(v: f64, range: &str) -> std::result::Result<(), String> {
+    let nums = |sep: char| -> Option<Vec<f64>> {
+        range
+            .split(sep)
+            .map(|x| x.trim().parse::<f64>().ok())
+            .collect()
+    };
+    if range.contains(':') {
+        if let Some(lo) = nums(':').and_then(|n| n.first().copied()) {
+            if v < lo {
+                return Err(format!("must be >= {lo} (OMPL's range {range})"));
+            }
+        }
+    } else if range.contains(',') {
+        if let Some(choices) = nums(',') {
+            if !choices.contains(&v) {
+                return Err(format!("must be one of {range}"));
+            }
+        }
+    }
+    Ok(())
 }
 
 fn unknown(planner: &str) -> PlanError {
@@ -233,7 +276,8 @@ impl OmplPlanner {
             let _guard = ompl_lock();
             ffi::install_log_handler();
         }
-        let known = ompl_planner_params(planner)?;
+        let ranges = ompl_param_ranges(planner)?;
+        let known: Vec<String> = ranges.iter().map(|(n, _)| n.clone()).collect();
         let mut p = OmplPlanner {
             planner: planner.to_owned(),
             name: format!("ompl:{planner}"),
@@ -272,6 +316,11 @@ impl OmplPlanner {
                     if !v.is_finite() {
                         return Err(bad("must be finite"));
                     }
+                    let range = ranges
+                        .iter()
+                        .find(|(n, _)| n == k)
+                        .map_or("", |(_, r)| r.as_str());
+                    within_suggestion(v, range).map_err(|r| bad(&r))?;
                     p.params.push((k.to_owned(), format!("{v}")));
                 }
                 _ => {

@@ -152,6 +152,22 @@ fn bad_names_and_parameters_are_errors() {
     assert!(OmplPlanner::new("RRTConnect", &[("seed", -1.0)]).is_err());
     assert!(OmplPlanner::new("RRTConnect", &[("simplify", 0.5)]).is_err());
     assert!(OmplPlanner::new("RRTConnect", &[("range", f64::NAN)]).is_err());
+    // Below OMPL's suggested minimum, or off a choice: errors.
+    match OmplPlanner::new("RRTstar", &[("range", -1.0)]) {
+        Err(PlanError::InvalidParameter { name, .. }) => assert_eq!(name, "range"),
+        other => panic!("{other:?}"),
+    }
+    assert!(OmplPlanner::new("RRT", &[("goal_bias", -0.1)]).is_err());
+    assert!(OmplPlanner::new("RRTConnect", &[("intermediate_states", 0.5)]).is_err());
+    assert!(OmplPlanner::new("RRTstar", &[("range", 0.5), ("goal_bias", 0.1)]).is_ok());
+    // An unknown native name lists the OMPL planners too.
+    match planner_by_name("rrt_conect", &[]) {
+        Err(PlanError::UnknownPlanner(_, known)) => {
+            assert!(known.contains("rrt_connect") && known.contains("ompl:RRTConnect"))
+        }
+        Err(other) => panic!("{other:?}"),
+        Ok(p) => panic!("{} built", p.name()),
+    }
     let mut planner = OmplPlanner::new("RRTConnect", &[]).unwrap();
     let mut p = square([0.1, 0.1], [0.9, 0.1]);
     p.start.push(0.0);

@@ -23,3 +23,16 @@ pub mod scheduler;
 pub mod smooth;
 
 pub use error::{GazeError, Result};
+
+/// The types a program that points cameras reaches for, in one `use` (the schedulers, their
+/// input and decision, the belief and the arm's forecast).
+pub mod prelude {
+    pub use crate::belief::{BeliefSettings, HumanBelief, PartBelief};
+    pub use crate::error::{GazeError, Result};
+    pub use crate::risk::{ArmForecast, PlannedArm, StaticArm};
+    pub use crate::scheduler::{
+        FixedGaze, GazeDecision, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings,
+        RecedingHorizon, TorsoGaze, ViewModel,
+    };
+    pub use crate::smooth::{SmoothSettings, Smoothed};
+}

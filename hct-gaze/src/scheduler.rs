@@ -121,7 +121,8 @@ impl GazeScheduler for TorsoGaze {
 }
 
 /// Which keyparts a camera would see.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ViewModel {
     /// A keypart's centre must project at least this far inside the image, pixels.
     pub margin: f64,
@@ -138,8 +139,10 @@ impl Default for ViewModel {
     }
 }
 
-/// Settings of [`RecedingHorizon`].
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// Settings of [`RecedingHorizon`]. Loads from a file: a field left out takes its default,
+/// an unknown one is an error.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct HorizonSettings {
     /// Steps `M` after the current one.
     pub horizon: usize,
@@ -710,5 +713,25 @@ impl GazeScheduler for RecedingHorizon {
             information: best.information,
             plan: best.plan,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The settings load from a file: the defaults round-trip, a file that names a few
+    /// fields keeps the defaults elsewhere, an unknown field is an error.
+    #[test]
+    fn horizon_settings_load_from_json_with_defaults() {
+        let d = HorizonSettings::default();
+        let text = serde_json::to_string(&d).unwrap();
+        assert_eq!(serde_json::from_str::<HorizonSettings>(&text).unwrap(), d);
+        let partial: HorizonSettings =
+            serde_json::from_str(r#"{"horizon": 3, "view": {}}"#).unwrap();
+        assert_eq!(partial.horizon, 3);
+        assert_eq!(partial.view, d.view);
+        assert_eq!(partial.gamma, d.gamma);
+        assert!(serde_json::from_str::<HorizonSettings>(r#"{"horizn": 3}"#).is_err());
     }
 }

@@ -81,6 +81,15 @@ pub enum HctError {
         /// Its message.
         reason: String,
     },
+    /// An input used again where a fresh one was due (a simulated detector's truth asked
+    /// for a second frame without being set again).
+    #[error("stale {what}: {reason}")]
+    Stale {
+        /// What is stale.
+        what: &'static str,
+        /// Why, and what to do.
+        reason: String,
+    },
     /// A name (keypoint, keypart, joint, ...) that hct does not know.
     #[error("unknown {what} `{name}`")]
     Unknown {

@@ -53,6 +53,34 @@ pub use smooth::{
 pub use validity::{DiscreteMotion, FnState, MotionValidator, StateValidator, Validity};
 pub use world::{person_obstacles, CollisionWorld, NarrowPhase, Obstacle};
 
+/// The types a program that plans reaches for, in one `use`:
+///
+/// ```
+/// use hct_plan::prelude::*;
+/// let mut planner = planner_by_name("rrt_connect", &[("seed", 7.0)])?;
+/// let problem = Problem {
+///     bounds: vec![(0.0, 1.0); 2],
+///     start: vec![0.1, 0.1],
+///     goals: vec![vec![0.9, 0.9]],
+/// };
+/// // Free everywhere but a wall at x = 0.5 below y = 0.7.
+/// let state = FnState(|q: &[f64]| !((q[0] - 0.5).abs() < 0.02 && q[1] < 0.7));
+/// let motion = DiscreteMotion { state, resolution: 0.005 };
+/// let validity = Validity { state: &state, motion: &motion };
+/// let r = planner.solve(&problem, &validity, &IterationLimit(10_000))?;
+/// assert_eq!(r.status, PlanStatus::ExactSolution);
+/// # Ok::<(), PlanError>(())
+/// ```
+pub mod prelude {
+    pub use crate::{
+        path_length, planner_by_name, shortcut, CertifiedMotion, CollisionWorld, DiscreteMotion,
+        FnState, IterationLimit, KinematicLimits, MotionValidator, Obstacle, PlanError, PlanResult,
+        PlanStats, PlanStatus, Planner, Problem, Progress, Result, RrtConnect, RrtConnectParams,
+        SmoothResult, SmoothStatus, StateValidator, Termination, TimeLimit, TimedTrajectory,
+        TrajectorySmoother, Validity,
+    };
+}
+
 /// A motion planner (OMPL's `base::Planner`): `solve` answers a problem under injected
 /// validity until the termination condition says stop.
 pub trait Planner {

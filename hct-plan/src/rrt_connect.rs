@@ -11,8 +11,10 @@ use crate::problem::{PlanResult, PlanStats, PlanStatus, Problem, Progress, Termi
 use crate::validity::Validity;
 use crate::Planner;
 
-/// RRT-Connect's parameters.
-#[derive(Debug, Clone, Copy, PartialEq)]
+/// RRT-Connect's parameters. Loads from a file: a field left out takes its default, an
+/// unknown one is an error.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct RrtConnectParams {
     /// Longest extension step, radians (joint-space Euclidean); 0 means 0.2 × the bounds'
     /// diagonal, OMPL's default.
@@ -102,9 +104,12 @@ fn dist(a: &[f64], b: &[f64]) -> f64 {
         .sqrt()
 }
 
-/// Joint-space length of a path.
+/// Joint-space length of a path (`0.0` for fewer than two states: a float `sum` of
+/// nothing is `-0.0`).
 pub fn path_length(path: &[Vec<f64>]) -> f64 {
-    path.windows(2).map(|w| dist(&w[0], &w[1])).sum()
+    path.windows(2)
+        .map(|w| dist(&w[0], &w[1]))
+        .fold(0.0, |a, b| a + b)
 }
 
 fn extend(tree: &mut Tree, target: &[f64], range: f64, v: &Validity<'_>, checks: &mut u64) -> Grow {

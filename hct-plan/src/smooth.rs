@@ -102,9 +102,11 @@ pub enum SmoothStatus {
     /// passing through them collided, or (the blended smoother) the limits left no room to
     /// blend there — and no sample collides.
     StopsAt(Vec<usize>),
-    /// Even stopping at every waypoint, this sample collides (possible only when the start
-    /// state is moving off the path): the trajectory is returned for inspection, not for
-    /// execution.
+    /// Even stopping at every waypoint, this sample collides: the start state is moving
+    /// off the path, or a straight segment of the path itself collides at the samples'
+    /// spacing (a path accepted by a coarser motion check, e.g. `DiscreteMotion` at a
+    /// resolution larger than the gaps it passes; certified motion never does this). The
+    /// trajectory is returned for inspection, not for execution.
     Collides {
         /// Index of the first colliding sample.
         sample: usize,

@@ -530,3 +530,31 @@ fn a_long_chain_builds_and_the_checked_pairs_are_those_that_move_relative() {
     }
     assert!(moving > 0 && moving < n * n);
 }
+
+/// A path of fewer than two states has length `+0.0` (not the `-0.0` a float sum of nothing
+/// gives); a path's length is the sum of its steps.
+#[test]
+fn path_length_of_short_paths_is_zero() {
+    assert!(hct_plan::path_length(&[]).is_sign_positive());
+    assert_eq!(hct_plan::path_length(&[]), 0.0);
+    assert_eq!(hct_plan::path_length(&[vec![1.0, 2.0]]), 0.0);
+    let l = hct_plan::path_length(&[vec![0.0, 0.0], vec![3.0, 4.0], vec![3.0, 5.0]]);
+    assert!((l - 6.0).abs() < 1e-12);
+}
+
+/// RRT-Connect's parameters load from a file (YAML here, as MoveIt's are): the defaults
+/// round-trip, a partial file keeps the defaults elsewhere, an unknown key is an error.
+#[test]
+fn rrt_connect_params_load_from_yaml_with_defaults() {
+    use hct_plan::RrtConnectParams;
+    let d = RrtConnectParams::default();
+    let text = serde_norway::to_string(&d).unwrap();
+    assert_eq!(
+        serde_norway::from_str::<RrtConnectParams>(&text).unwrap(),
+        d
+    );
+    let partial: RrtConnectParams = serde_norway::from_str("range: 0.3\nbest_of: 4\n").unwrap();
+    assert_eq!((partial.range, partial.best_of), (0.3, 4));
+    assert_eq!(partial.goal_bias, d.goal_bias);
+    assert!(serde_norway::from_str::<RrtConnectParams>("rnage: 0.3\n").is_err());
+}

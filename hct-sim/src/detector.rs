@@ -26,6 +26,8 @@ pub struct SimHeatmapModel {
     spec: DetectorSpec,
     rng: SplitMix64,
     truth: Vec<CameraTruth>,
+    /// Per camera, whether the truth set last was already detected.
+    used: Vec<bool>,
 }
 
 impl SimHeatmapModel {
@@ -35,12 +37,17 @@ impl SimHeatmapModel {
             spec,
             rng: SplitMix64::new(seed ^ 0xDE7E_C70A),
             truth: Vec::new(),
+            used: Vec::new(),
         }
     }
 
-    /// This frame's ground truth (call before the detector runs on the frame).
+    /// This frame's ground truth (call before the detector runs on the frame). Each camera
+    /// is detected once per truth: a second `infer` for a camera before the next
+    /// `set_truth` is an error ([`HctError::Stale`]), not the last frame's keypoints again.
     pub fn set_truth(&mut self, truth: &FrameTruth) {
         self.truth.clone_from(&truth.cameras);
+        self.used.clear();
+        self.used.resize(truth.cameras.len(), false);
     }
 
     /// Per keypoint `(pixel, confidence)` as the network would report them, before heatmaps.
@@ -119,6 +126,16 @@ impl HeatmapModel for SimHeatmapModel {
                 expected: camera + 1,
                 got: self.truth.len(),
             })?;
+        // A camera detected twice on one truth: the caller skipped `set_truth` for a frame
+        // and would get the last frame's keypoints.
+        if std::mem::replace(&mut self.used[camera], true) {
+            return Err(HctError::Stale {
+                what: "simulated detector truth",
+                reason: format!(
+                    "camera {camera} was already detected on it; call set_truth with each frame's truth"
+                ),
+            });
+        }
         let (w, h) = (frame.depth.width() as f64, frame.depth.height() as f64);
         let drawn = self.draw(&truth);
         // The person crop: in-image keypoints' box, 15 % margin, widened to 3:4.

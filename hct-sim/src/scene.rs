@@ -268,7 +268,10 @@ pub struct CameraSpec {
     /// Initial tilt, degrees (positive looks down).
     #[serde(default)]
     pub tilt: f64,
-    /// Whether the mount is fixed (never moves).
+    /// Whether the mount is fixed: it ignores pan/tilt commands and holds its initial pose,
+    /// and it has no pointing error (a fixed camera is calibrated where it stands; the
+    /// servos' `limits.pointing_error` applies to active mounts only, redrawn on each move;
+    /// the extrinsic calibration error, `limits.calibration_error`, applies to both).
     #[serde(default)]
     pub fixed: bool,
     /// Intrinsics at full resolution (default: the D435 colour stream at 640×480, with

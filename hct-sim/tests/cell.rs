@@ -152,3 +152,28 @@ fn a_calibration_error_moves_fixed_cameras_too_and_nothing_else() {
     }
     assert!(sc.validate().is_err());
 }
+
+/// The detector's truth travels with each frame: detecting a camera again before the next
+/// frame's truth is set is an error, not the last frame's keypoints; the first detection
+/// without any truth is one too.
+#[test]
+fn a_stale_detector_truth_is_an_error() {
+    let sc = scene(1, 0.5);
+    let mut cell = Cell::new(&sc, 4).unwrap();
+    let mut det = HeatmapDetector {
+        model: SimHeatmapModel::new(sc.detector, 4),
+        decode: Default::default(),
+    };
+    let f = cell.step(&[]).unwrap();
+    assert!(det.detect(0, &f.frames[0]).is_err());
+    det.model.set_truth(&f.truth);
+    det.detect(0, &f.frames[0]).unwrap();
+    det.detect(1, &f.frames[1]).unwrap();
+    let g = cell.step(&[]).unwrap();
+    match det.detect(0, &g.frames[0]) {
+        Err(hct_core::HctError::Stale { .. }) => {}
+        other => panic!("{other:?}"),
+    }
+    det.model.set_truth(&g.truth);
+    det.detect(0, &g.frames[0]).unwrap();
+}

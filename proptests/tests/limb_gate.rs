@@ -209,6 +209,65 @@ proptest! {
         prop_assert!(checked.frame.cameras[0].lifted[wrist.index()].is_none());
     }
 
+    /// A torso keypoint lifted off its rest distances from all three others (a far hip
+    /// lifted past the person): the camera that lifted it there loses that lift and the
+    /// keypoint is fused from the other camera; with both cameras wrong it is neither fused
+    /// nor lifted. The other torso keypoints are untouched.
+    #[test]
+    fn a_torso_keypoint_off_the_others_distances_is_dropped(
+        truth in state(),
+        heading in -3.1f64..3.1,
+        gap in 0.3f64..2.0,
+        k in 0usize..4,
+        (dx, dy, dz) in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0),
+        size in 0.6f64..1.5,
+    ) {
+        let model = BodyModel::default();
+        let gate = LimbLengthGate::default();
+        let pose = model.forward_kinematics(&truth).unwrap();
+        let torso = Keypart::Torso.keypoints();
+        let kp = torso[k];
+        let shift = Vector3::new(dx, dy, dz);
+        prop_assume!(shift.norm() > 0.1);
+        let moved = pose.keypoint(kp) + shift.normalize() * size;
+        // Only where the move breaks all three distances, and so does half of it (the
+        // fused keypoint while one camera lifts it right).
+        let half = Point3::from((moved.coords + pose.keypoint(kp).coords) / 2.0);
+        prop_assume!(torso.iter().filter(|&&o| o != kp).all(|&o| {
+            let rest = (pose.keypoint(o) - pose.keypoint(kp)).norm();
+            [moved, half].iter().all(|p| {
+                ((p - pose.keypoint(o)).norm() - rest).abs() > gate.tolerance(rest) + 1e-6
+            })
+        }));
+        let cams = cameras(&pose.cylinder(Keypart::Torso).center(), heading, gap);
+        let (depth, det) = scene();
+        let views = views(&cams, &depth, &det);
+        let mut world = [pose.keypoints; 2];
+        world[0][kp.index()] = moved;
+        let kf = frame(&cams, world);
+        let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
+            .unwrap()
+            .expect("the wrong lift is dropped")
+            .frame;
+        prop_assert!(out.cameras[0].lifted[kp.index()].is_none());
+        let f = out.fused[kp.index()].unwrap();
+        prop_assert!((f.position - pose.keypoint(kp)).norm() < 1e-9);
+        for &o in torso.iter().filter(|&&o| o != kp) {
+            prop_assert_eq!(out.fused[o.index()], kf.fused[o.index()]);
+        }
+        world[1][kp.index()] = moved;
+        let kf = frame(&cams, world);
+        let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
+            .unwrap()
+            .expect("the wrong lifts are dropped")
+            .frame;
+        prop_assert!(out.fused[kp.index()].is_none());
+        prop_assert!(out.cameras.iter().all(|c| c.lifted[kp.index()].is_none()));
+        for &o in torso.iter().filter(|&&o| o != kp) {
+            prop_assert_eq!(out.fused[o.index()], kf.fused[o.index()]);
+        }
+    }
+
     /// A face keypoint one camera lifted onto the wall behind the head (along its ray, past
     /// where the head lets it be from the fused shoulders): that lift is dropped and its ray
     /// open, the keypoint fused from the other camera; with the face check off it is kept.
@@ -348,8 +407,9 @@ proptest! {
 
 proptest! {
     /// A shoulder lifted half a metre off (its elbow right) that jumped from the previous
-    /// estimate while the elbow did not: the shoulder is the torso's and is kept, and so is
-    /// the elbow — nothing is dropped on the upper arm's account.
+    /// estimate while the elbow did not: nothing is dropped on the upper arm's account —
+    /// the elbow is kept, and the shoulder, the torso's, is kept too unless the torso's own
+    /// check (its distances from the other torso keypoints) unfuses it.
     #[test]
     fn a_shoulder_that_jumped_does_not_drop_its_elbow(
         truth in state(),
@@ -375,9 +435,10 @@ proptest! {
         let views = views(&cams, &depth, &det);
         let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate).unwrap();
         let kept = out.map_or(kf.clone(), |c| c.frame);
-        for k in [Keypoint::LeftShoulder, Keypoint::LeftElbow] {
-            prop_assert_eq!(kept.fused[k.index()], kf.fused[k.index()]);
-        }
+        let e = Keypoint::LeftElbow.index();
+        prop_assert_eq!(kept.fused[e], kf.fused[e]);
+        let s = Keypoint::LeftShoulder.index();
+        prop_assert!(kept.fused[s].is_none() || kept.fused[s] == kf.fused[s]);
     }
 }
 

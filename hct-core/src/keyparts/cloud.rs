@@ -173,17 +173,28 @@ fn voxel_filter_packed(
     let mask = (1usize << table_bits) - 1;
     cells.clear();
     sums.clear();
+    // Neighbouring pixels mostly fall in one voxel: a point in the previous point's voxel
+    // is added to it without a probe (the same sums, in the same order).
+    let mut last = (u64::MAX, 0usize);
     for (p, &cell) in points.iter().zip(keys.iter()) {
+        if cell == last.0 {
+            let e = &mut sums[last.1];
+            e.0 += p.coords;
+            e.1 += 1;
+            continue;
+        }
         let mut h = (cell.wrapping_mul(0x9e37_79b9_7f4a_7c15) >> (64 - table_bits)) as usize;
         loop {
             let (g, slot) = table[h];
             if g != gen {
                 table[h] = (gen, cells.len() as u32);
+                last = (cell, cells.len());
                 cells.push(cell);
                 sums.push((p.coords, 1));
                 break;
             }
             if cells[slot as usize] == cell {
+                last = (cell, slot as usize);
                 let e = &mut sums[slot as usize];
                 e.0 += p.coords;
                 e.1 += 1;
@@ -887,6 +898,7 @@ impl BackgroundBox {
 
 /// Settings of the preprocessing chain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct PreprocessSettings {
     /// Voxel edge, metres (0.01).
     pub voxel: f64,

@@ -39,6 +39,7 @@ pub enum Correspondence {
 
 /// ICP settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct IcpSettings {
     /// Iteration limit.
     pub max_iterations: usize,

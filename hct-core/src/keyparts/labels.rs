@@ -45,6 +45,17 @@ impl LabelImage {
     /// ends up with the nearest keypart that covers it — at most one. Only the window that
     /// the trapezoids cover is stored.
     pub fn draw(width: u32, height: u32, trapezoids: &[Trapezoid]) -> Result<Self> {
+        Self::draw_reusing(width, height, trapezoids, None)
+    }
+
+    /// [`draw`](Self::draw) into `old`'s buffers (an image of an earlier frame, its
+    /// contents overwritten): a frame loop that hands its images back allocates none.
+    pub fn draw_reusing(
+        width: u32,
+        height: u32,
+        trapezoids: &[Trapezoid],
+        old: Option<LabelImage>,
+    ) -> Result<Self> {
         if width == 0 || height == 0 {
             return Err(HctError::Empty {
                 what: "label image",
@@ -83,8 +94,11 @@ impl LabelImage {
             cols = (0, 0);
         }
         let ww = (cols.1 - cols.0) as usize;
-        let mut labels = vec![NO_PART; ww * (rows.1 - rows.0) as usize];
-        let mut spans = vec![(width, 0u32); (rows.1 - rows.0) as usize];
+        let (mut labels, mut spans) = old.map_or((Vec::new(), Vec::new()), |o| (o.labels, o.spans));
+        labels.clear();
+        labels.resize(ww * (rows.1 - rows.0) as usize, NO_PART);
+        spans.clear();
+        spans.resize((rows.1 - rows.0) as usize, (width, 0u32));
         let mut painted = [0usize; Keypart::COUNT];
         for (t, c, (u0, u1, v0, v1)) in boxes {
             for v in v0 as usize..=v1 as usize {

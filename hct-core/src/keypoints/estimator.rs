@@ -274,6 +274,11 @@ impl<S: DepthSampler, F: KeypointFuser> KeypointEstimator<S, F> {
         &self.sampler
     }
 
+    /// The fuser (Eq. 9–10's stage).
+    pub fn fuser(&self) -> &F {
+        &self.fuser
+    }
+
     /// Number of cameras.
     pub fn cameras(&self) -> usize {
         self.cameras

@@ -81,6 +81,7 @@ pub fn supplement(observed: &[bool; Keypart::COUNT]) -> [NodeStatus; Keypart::CO
 /// A shoulder's reach across the body (θx up to 1.4 with the arm raised forward) is
 /// allowed always.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct BodyJointLimits {
     /// `[[(lo, hi) of θx, (lo, hi) of θy]; 9]`, head first.
     pub limits: [[(f64, f64); 2]; Keypart::COUNT - 1],
@@ -249,6 +250,7 @@ impl BodyJointLimits {
 
 /// Settings of hierarchical estimation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
 pub struct TreeSettings {
     /// ICP of the torso, and iteration limit, tolerance and minimum points for the children.
     pub icp: IcpSettings,
@@ -309,19 +311,24 @@ pub fn without_torso_points(
     pose: &crate::body::BodyPose,
     band: f64,
 ) -> KeypartClouds {
+    let mut out = clouds.clone();
+    drop_torso_points(&mut out, pose, band);
+    out
+}
+
+/// [`without_torso_points`] in place.
+pub fn drop_torso_points(clouds: &mut KeypartClouds, pose: &crate::body::BodyPose, band: f64) {
     let torso = pose.cylinder(Keypart::Torso);
     let girdle = &pose.connectors[1];
-    let mut out = clouds.clone();
     for part in [
         Keypart::LeftUpperArm,
         Keypart::LeftLowerArm,
         Keypart::RightUpperArm,
         Keypart::RightLowerArm,
     ] {
-        out.clouds[part.index()]
+        clouds.clouds[part.index()]
             .retain(|p| torso.signed_distance(p) > band && girdle.signed_distance(p) > band);
     }
-    out
 }
 
 /// Extension (issue 14): [`without_torso_points`] against `pose` with `torso_band`, and
@@ -335,17 +342,27 @@ pub fn without_parent_points(
     torso_band: Option<f64>,
     limb_band: Option<f64>,
 ) -> KeypartClouds {
-    let mut out = match torso_band {
-        Some(band) => without_torso_points(clouds, pose, band),
-        None => clouds.clone(),
-    };
+    let mut out = clouds.clone();
+    drop_parent_points(&mut out, pose, torso_band, limb_band);
+    out
+}
+
+/// [`without_parent_points`] in place (no copy of the clouds a frame loop would drop).
+pub fn drop_parent_points(
+    clouds: &mut KeypartClouds,
+    pose: &crate::body::BodyPose,
+    torso_band: Option<f64>,
+    limb_band: Option<f64>,
+) {
+    if let Some(band) = torso_band {
+        drop_torso_points(clouds, pose, band);
+    }
     if let Some(band) = limb_band {
         for (lower, upper) in LOWER_LIMBS {
             let c = pose.cylinder(upper);
-            out.clouds[lower.index()].retain(|p| c.signed_distance(p) > band);
+            clouds.clouds[lower.index()].retain(|p| c.signed_distance(p) > band);
         }
     }
-    out
 }
 
 /// Each lower limb with its upper segment.
@@ -1208,19 +1225,18 @@ pub fn estimate_tree(
     if nodes[0] == NodeStatus::Absent {
         return Ok(None);
     }
-    let thinned;
-    let clouds =
-        if settings.max_points > 0 && clouds.clouds.iter().any(|c| c.len() > settings.max_points) {
-            let mut t = KeypartClouds::default();
-            for (out, c) in t.clouds.iter_mut().zip(&clouds.clouds) {
-                let step = c.len().div_ceil(settings.max_points).max(1);
-                *out = c.iter().step_by(step).copied().collect();
-            }
-            thinned = t;
-            &thinned
-        } else {
-            clouds
-        };
+    let given = clouds;
+    let thinned = (settings.max_points > 0
+        && given.clouds.iter().any(|c| c.len() > settings.max_points))
+    .then(|| {
+        let mut t = KeypartClouds::default();
+        for (out, c) in t.clouds.iter_mut().zip(&given.clouds) {
+            let step = c.len().div_ceil(settings.max_points).max(1);
+            *out = c.iter().step_by(step).copied().collect();
+        }
+        t
+    });
+    let clouds = thinned.as_ref().unwrap_or(given);
     // Extension (issue 15): a torso whose cloud was seen but none of whose shoulders and
     // hips were fused (a tall person's shoulders above the image, the hips behind a table)
     // is tracked: registered from the previous frame's pose, and kept only if that
@@ -1290,7 +1306,15 @@ pub fn estimate_tree(
     let pruned;
     let clouds = match settings.torso_band {
         Some(band) => {
-            pruned = without_torso_points(clouds, &model.forward_kinematics(&state)?, band);
+            let pose = model.forward_kinematics(&state)?;
+            // The thinned copy is this call's own: pruned in place, not copied again.
+            pruned = match thinned {
+                Some(mut t) => {
+                    drop_torso_points(&mut t, &pose, band);
+                    t
+                }
+                None => without_torso_points(given, &pose, band),
+            };
             &pruned
         }
         None => clouds,

@@ -8,8 +8,10 @@ use crate::keypoints::depth::DepthSampler;
 use crate::keypoints::estimator::{CameraView, KeypointFrame};
 use hct_geom::error::{HctError, Result};
 
-/// Settings of the keypart stage ([`sense_body`]).
-#[derive(Debug, Clone, PartialEq)]
+/// Settings of the keypart stage ([`sense_body`]). Loads from a file (JSON, TOML, …): a
+/// field left out takes its default ([`BodySettings::default`]), an unknown one is an error.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct BodySettings {
     /// Voxel, pass-through, clustering and robot-removal settings.
     pub preprocess: crate::keyparts::cloud::PreprocessSettings,
@@ -72,6 +74,7 @@ pub struct BodySettings {
 /// The tolerance of [`without_implausible_lifts`]: a lift is plausible when its distance
 /// from the parent keypoint is within `relative · L + absolute` of the segment length `L`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct LimbLengthGate {
     /// The share of the segment's length allowed, in `[0, 1]`.
     pub relative: f64,
@@ -202,6 +205,21 @@ pub struct BodyWorkspace {
     raw: crate::keyparts::labels::KeypartClouds,
     voxels: Vec<Point3<f64>>,
     scratch: crate::keyparts::cloud::CloudScratch,
+    /// A handed-back frame's clouds and label images, whose buffers the next frame fills.
+    spare_clouds: crate::keyparts::labels::KeypartClouds,
+    spare_labels: Vec<crate::keyparts::labels::LabelImage>,
+}
+
+impl BodyWorkspace {
+    /// Hands a frame's output back once the caller is done with it: the next
+    /// [`sense_body_with`] fills its clouds' and label images' buffers instead of allocating
+    /// new ones (a frame's output is a few hundred kilobytes; allocated and freed every
+    /// frame, the allocator returns it to the system and faults it in again, measured at
+    /// 5–7 % of the stage's time). Changes no result.
+    pub fn recycle(&mut self, frame: BodyFrame) {
+        self.spare_clouds = frame.clouds;
+        self.spare_labels = frame.labels;
+    }
 }
 
 /// [`sense_body`] with its working memory in `workspace`.
@@ -217,7 +235,7 @@ pub fn sense_body_with<S: DepthSampler>(
     settings: &BodySettings,
 ) -> Result<BodyFrame> {
     use crate::keyparts::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
-    use crate::keyparts::labels::{extract_clouds_strided, KeypartClouds, LabelImage};
+    use crate::keyparts::labels::{extract_clouds_strided, LabelImage};
     use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
     settings.preprocess.validate()?;
     if let Some(d) = settings
@@ -284,8 +302,11 @@ pub fn sense_body_with<S: DepthSampler>(
         raw,
         voxels: pts,
         scratch,
+        spare_clouds,
+        spare_labels,
     } = workspace;
     raw.clear();
+    let mut spare_images = std::mem::take(spare_labels).into_iter();
     let mut labels = Vec::with_capacity(views.len());
     let mut observed = [false; Keypart::COUNT];
     for (view, ck) in views.iter().zip(&keypoints.cameras) {
@@ -307,7 +328,7 @@ pub fn sense_body_with<S: DepthSampler>(
             }
         }
         let k = view.camera.intrinsics();
-        let img = LabelImage::draw(k.width, k.height, &traps)?;
+        let img = LabelImage::draw_reusing(k.width, k.height, &traps, spare_images.next())?;
         extract_clouds_strided(
             view.camera,
             view.depth,
@@ -337,7 +358,7 @@ pub fn sense_body_with<S: DepthSampler>(
             .any(|(lo, hi, c)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]) && c.contains(p))
     };
     let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
-    let mut clouds = KeypartClouds::default();
+    let mut clouds = std::mem::take(spare_clouds);
     for part in Keypart::ALL {
         voxel_filter_with(raw.get(part), pre.voxel, scratch, pts)?;
         // `pass_through`, `remove_robot` and the background boxes in place, in one pass.
@@ -367,8 +388,11 @@ pub fn sense_body_with<S: DepthSampler>(
             Some(axis) => select_cluster(pts, &clusters, axis),
             None => clusters.first().map(Vec::as_slice),
         };
-        clouds.clouds[part.index()] =
-            chosen.map_or_else(Vec::new, |c| c.iter().map(|&i| pts[i]).collect());
+        let out = &mut clouds.clouds[part.index()];
+        out.clear();
+        if let Some(c) = chosen {
+            out.extend(c.iter().map(|&i| pts[i]));
+        }
     }
     // Detected, not lifted (from weak detections up): the hierarchical pass's starts for the
     // limb ends among them; the prediction (the refinement's prior) starts those limbs there
@@ -407,8 +431,7 @@ pub fn sense_body_with<S: DepthSampler>(
     if let Some(est) = estimate.as_ref() {
         let t = &settings.tree;
         if t.torso_band.is_some() || t.limb_band.is_some() {
-            clouds =
-                crate::tree::without_parent_points(&clouds, &est.pose, t.torso_band, t.limb_band);
+            crate::tree::drop_parent_points(&mut clouds, &est.pose, t.torso_band, t.limb_band);
         }
     }
     if let Some(est) = estimate.as_mut().filter(|_| settings.refine.iterations > 0) {
@@ -567,7 +590,7 @@ pub fn without_implausible_lifts(
             moved.iter().sum::<nalgebra::Vector3<f64>>() / moved.len() as f64
         }
     };
-    let mut out: Option<KeypointFrame> = None;
+    let mut out = without_torso_outlier(keypoints, views, &rest, gate)?;
     let mut open = Vec::new();
     // Upper limbs before lower ones: a wrist is judged against its elbow as checked.
     let mut limbs: Vec<Keypart> = Keypart::ALL
@@ -662,6 +685,78 @@ impl Shell {
     fn holds(&self, p: &Point3<f64>) -> bool {
         ((p - self.centre).norm() - self.radius).abs() <= self.tolerance
     }
+}
+
+/// Extension (issue 14): the torso is rigid, so its four keypoints keep their rest
+/// distances from each other, give or take `gate`'s tolerance (which also covers the
+/// difference a person's height makes). Of three or four fused torso keypoints, one whose
+/// distance to every other is off while the others agree among themselves is a wrong
+/// lift (a far hip lifted past the person, 0.3–0.5 m off, by a camera at the side): its
+/// cameras' lifts off the others' shells are dropped and it is fused again from the rest
+/// ([`without_lifts_where`]). `None` when no keypoint is dropped; with two fused keypoints
+/// that disagree there is no telling which is wrong, and both are kept.
+fn without_torso_outlier(
+    keypoints: &KeypointFrame,
+    views: &[CameraView<'_>],
+    rest: &crate::body::BodyPose,
+    gate: &LimbLengthGate,
+) -> Result<Option<KeypointFrame>> {
+    let fused: Vec<(Keypoint, Point3<f64>)> = Keypart::Torso
+        .keypoints()
+        .iter()
+        .filter_map(|&k| keypoints.fused[k.index()].map(|f| (k, f.position)))
+        .collect();
+    if fused.len() < 3 {
+        return Ok(None);
+    }
+    let shell = |(a, pa): (Keypoint, Point3<f64>), b: Keypoint| {
+        let radius = (rest.keypoint(a) - rest.keypoint(b)).norm();
+        Shell {
+            centre: pa,
+            radius,
+            tolerance: gate.tolerance(radius),
+        }
+    };
+    // Each pair's misfit in units of its tolerance (above 1: the pair disagrees).
+    let misfit = |x: (Keypoint, Point3<f64>), y: (Keypoint, Point3<f64>)| {
+        let s = shell(x, y.0);
+        ((y.1 - s.centre).norm() - s.radius).abs() / s.tolerance.max(1e-9)
+    };
+    let n = fused.len();
+    let pairs = || (0..n).flat_map(move |a| (a + 1..n).map(move |b| (a, b)));
+    let score = |i: usize| -> f64 {
+        pairs()
+            .filter(|&(a, b)| a == i || b == i)
+            .map(|(a, b)| misfit(fused[a], fused[b]))
+            .sum()
+    };
+    // The candidate: the keypoint of the largest summed misfit. It is the outlier when a
+    // pair of it disagrees, every pair without it agrees, and it stands out from the
+    // runner-up by a quarter of a tolerance (a triangle with one long side is ambiguous
+    // between the side's two ends unless the third side tells them apart).
+    let mut scores: Vec<(usize, f64)> = (0..n).map(|i| (i, score(i))).collect();
+    scores.sort_by(|x, y| y.1.total_cmp(&x.1));
+    let (i, best) = scores[0];
+    let clear = best - scores[1].1 > 0.25;
+    let disagrees = pairs()
+        .filter(|&(a, b)| a == i || b == i)
+        .any(|(a, b)| misfit(fused[a], fused[b]) > 1.0);
+    let rest_agree = pairs()
+        .filter(|&(a, b)| a != i && b != i)
+        .all(|(a, b)| misfit(fused[a], fused[b]) <= 1.0);
+    if !(clear && disagrees && rest_agree) {
+        return Ok(None);
+    }
+    let k = fused[i].0;
+    let others: Vec<Shell> = fused
+        .iter()
+        .enumerate()
+        .filter(|(j, _)| *j != i)
+        .map(|(_, &o)| shell(o, k))
+        .collect();
+    without_lifts_where(keypoints, views, k, |_, p| {
+        others.iter().any(|s| !s.holds(p))
+    })
 }
 
 /// `frame` without the cameras' lifts of `k` off `shell`, fused again from the rest
@@ -920,6 +1015,28 @@ mod tests {
     use super::*;
     use crate::keyparts::cloud::BackgroundBox;
     use nalgebra::Vector3;
+
+    /// The settings load from a file: the defaults round-trip, a file that names a few
+    /// fields (a nested one among them) keeps the defaults elsewhere, and an unknown field is
+    /// an error.
+    #[test]
+    fn body_settings_load_from_json_with_defaults() {
+        let d = BodySettings::default();
+        let text = serde_json::to_string(&d).unwrap();
+        assert_eq!(serde_json::from_str::<BodySettings>(&text).unwrap(), d);
+        let partial: BodySettings =
+            serde_json::from_str(r#"{"preprocess": {"voxel": 0.02}, "inside_torso": 0.05}"#)
+                .unwrap();
+        assert_eq!(partial.preprocess.voxel, 0.02);
+        assert_eq!(partial.inside_torso, Some(0.05));
+        assert_eq!(partial.tree, d.tree);
+        assert_eq!(partial.limb_length_gate, d.limb_length_gate);
+        assert_eq!(
+            partial.preprocess.cluster_tolerance,
+            d.preprocess.cluster_tolerance
+        );
+        assert!(serde_json::from_str::<BodySettings>(r#"{"voxel": 0.02}"#).is_err());
+    }
 
     /// An elbow or wrist fused well inside the torso is neither fused nor lifted after the
     /// check; one outside it, or barely inside (a hand on the belly), is kept; with none

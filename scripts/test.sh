@@ -67,6 +67,8 @@ cargo run --release --locked -q -p hct-core --example keypoints -- --frames 20 >
 cargo run --release --locked -q -p hct-geom --example robots >/dev/null
 cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/snapshot >/dev/null
 cargo run --release --locked -q -p hct-gaze --example closed_loop >/dev/null
+cargo run --release --locked -q -p hct-gaze --example user_gaze >/dev/null
+cargo run --release --locked -q -p hct-plan --example user_planner >/dev/null
 cargo run --release --locked -q -p hct-control --example avoid_box >/dev/null
 cargo run --release --locked -q -p hct-bench --example occupancy -- --reps 1 >/dev/null
 cargo run --release --locked -q -p hct-bench --example mbm -- --robot panda --per-family 1 --seconds 0.2 >/dev/null

@@ -28,7 +28,7 @@
 use std::time::Duration;
 
 use hct_bench::arg;
-use hct_bench::mbm::{data_dir, pct, Checker, Suite};
+use hct_bench::mbm::{data_dir, load_suite, pct, Checker};
 use hct_plan::mesh::audit_path;
 use hct_plan::{planner_by_name, OnSolution, PlanStatus, Termination, TimeLimit, Validity};
 
@@ -42,7 +42,7 @@ fn main() {
     let (check, motion_kind) = (&checker.check, &checker.motion);
     let paths_out: String = arg(&args, "--paths-out", String::new());
     let mut records: Vec<String> = Vec::new();
-    let suite = Suite::load(&data_dir(), &robot_name).unwrap_or_else(|e| {
+    let suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
     });

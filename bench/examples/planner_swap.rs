@@ -21,7 +21,7 @@
 use std::time::Duration;
 
 use hct_bench::arg;
-use hct_bench::mbm::{data_dir, pct, Checker, Suite};
+use hct_bench::mbm::{data_dir, load_suite, pct, Checker};
 use hct_ffi::ruckig::RuckigSmoother;
 use hct_plan::{
     DiscreteMotion, JointState, KinematicLimits, MotionValidator, OnSolution, PlanStatus,
@@ -56,7 +56,7 @@ fn main() {
     let planners: Vec<&str> = planners.split(',').collect();
     let checker = Checker::from_args(&args);
     let (check, motion_kind) = (&checker.check, &checker.motion);
-    let suite = Suite::load(&data_dir(), &robot_name).unwrap_or_else(|e| {
+    let suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
     });

@@ -48,16 +48,8 @@ pub fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
 /// examples.
 pub mod mbm {
     use std::path::{Path, PathBuf};
-    use std::sync::Arc;
 
-    use hct_core::robot::Robot;
-    use hct_plan::mesh::MeshModel;
-    use hct_plan::moveit::{load_request, load_scene};
-    use hct_plan::{
-        CertifiedMotion, CollisionWorld, DiscreteMotion, MotionValidator, Obstacle, PlanError,
-        Problem,
-    };
-    use nalgebra::{Isometry3, Vector3};
+    use hct_plan::{CertifiedMotion, CollisionWorld, DiscreteMotion, MotionValidator};
 
     /// The checker the MotionBenchMaker examples plan with, from `--check meshes|capsules`
     /// (default meshes: the capsule envelopes with the collision meshes where they touch;
@@ -140,109 +132,14 @@ pub mod mbm {
         )
     }
 
-    /// One robot's problems, extracted once into `bench/out/mbm/<robot>` with the system
-    /// `tar` (bzip2).
-    pub struct Suite {
-        /// `ur5` or `panda`.
-        pub robot_name: String,
-        /// The robot with its SRDF.
-        pub robot: Robot,
-        /// Joint bounds.
-        pub bounds: Vec<(f64, f64)>,
-        /// Scene-family folders, sorted.
-        pub families: Vec<PathBuf>,
-        /// The robot's collision meshes and primitives (parry3d), for the exact narrow
-        /// phase and the path audit.
-        pub mesh: Arc<MeshModel>,
-    }
+    /// One robot's problems ([`hct_plan::mbm::MbmSuite`]), extracted once into
+    /// `bench/out/mbm/<robot>`.
+    pub type Suite = hct_plan::mbm::MbmSuite;
 
-    impl Suite {
-        /// Loads `robot_name`'s suite from `dir`. Errors (as text) when the data is absent.
-        pub fn load(dir: &Path, robot_name: &str) -> Result<Suite, String> {
-            if !dir.is_dir() {
-                return Err(format!(
-                    "MotionBenchMaker data not found at {} (set HCT_MBM_DIR)",
-                    dir.display()
-                ));
-            }
-            let out = Path::new(env!("CARGO_MANIFEST_DIR"))
-                .join("out/mbm")
-                .join(robot_name);
-            if !out.join("problems").is_dir() {
-                std::fs::create_dir_all(&out).map_err(|e| e.to_string())?;
-                let st = std::process::Command::new("tar")
-                    .arg("xjf")
-                    .arg(dir.join(robot_name).join("problems.tar.bz2"))
-                    .arg("-C")
-                    .arg(&out)
-                    .status()
-                    .map_err(|e| format!("cannot run tar: {e}"))?;
-                if !st.success() {
-                    return Err("tar could not extract the problems".into());
-                }
-            }
-            let mut robot =
-                Robot::from_urdf_file(&dir.join(robot_name).join(format!("{robot_name}.urdf")))
-                    .map_err(|e| e.to_string())?;
-            robot
-                .apply_srdf_file(&dir.join(robot_name).join(format!("{robot_name}.srdf")))
-                .map_err(|e| e.to_string())?;
-            let bounds = robot
-                .active_joints()
-                .map(|j| (j.limits.lower, j.limits.upper))
-                .collect();
-            let mut families: Vec<_> = std::fs::read_dir(out.join("problems"))
-                .map_err(|e| e.to_string())?
-                .filter_map(|e| e.ok().map(|e| e.path()))
-                .collect();
-            families.sort();
-            let mesh = Arc::new(MeshModel::new(&robot).map_err(|e| e.to_string())?);
-            Ok(Suite {
-                robot_name: robot_name.to_owned(),
-                mesh,
-                robot,
-                bounds,
-                families,
-            })
-        }
-
-        /// Problem `k` (from 1) of `family`: its collision world and start/goal, or `None`
-        /// past the family's last problem.
-        pub fn problem(
-            &self,
-            family: &Path,
-            k: usize,
-        ) -> Result<Option<(CollisionWorld, Problem)>, PlanError> {
-            let (scene, req) = (
-                family.join(format!("scene{k:04}.yaml")),
-                family.join(format!("request{k:04}.yaml")),
-            );
-            if !scene.exists() {
-                return Ok(None);
-            }
-            let mut world = CollisionWorld::new(self.robot.clone(), 0.0)?;
-            if self.robot_name == "ur5" {
-                // The pedestal the UR5 stands on (not in its URDF; see the data's README).
-                world.add_obstacle(Obstacle::Box {
-                    pose: Isometry3::translation(0.0, 0.0, 0.4572),
-                    half: Vector3::new(0.2, 0.2, 0.4572),
-                })?;
-                world.allow_contact("base_link", 0)?;
-                world.allow_contact("shoulder_link", 0)?;
-            }
-            for (_, o) in load_scene(&scene)? {
-                world.add_obstacle(o)?;
-            }
-            let (start, goal) = load_request(&req, &self.robot)?;
-            Ok(Some((
-                world,
-                Problem {
-                    bounds: self.bounds.clone(),
-                    start,
-                    goals: vec![goal],
-                },
-            )))
-        }
+    /// [`Suite::load`] with the bench's extraction folder; errors as text.
+    pub fn load_suite(dir: &Path, robot_name: &str) -> Result<Suite, String> {
+        let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("out/mbm");
+        Suite::load(dir, robot_name, &out).map_err(|e| e.to_string())
     }
 
     /// The `p`-quantile (nearest rank) of `v`; NaN when empty.

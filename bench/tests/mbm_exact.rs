@@ -4,7 +4,7 @@
 //! capsules alone (conservative) reject some, which is why the narrow phase exists.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_bench::mbm::{data_dir, Suite};
+use hct_bench::mbm::{data_dir, load_suite};
 use hct_plan::StateValidator;
 
 #[test]
@@ -20,7 +20,7 @@ fn starts_and_goals_are_valid_on_the_meshes() {
         return;
     }
     for robot in ["ur5", "panda"] {
-        let suite = Suite::load(&dir, robot).unwrap();
+        let suite = load_suite(&dir, robot).unwrap();
         let (mut n, mut capsule_rejects) = (0, 0);
         for fam in &suite.families {
             for k in 1..=4 {
@@ -41,4 +41,33 @@ fn starts_and_goals_are_valid_on_the_meshes() {
         eprintln!("{robot}: {n} states valid on the meshes, {capsule_rejects} rejected by the capsules alone");
         assert!(capsule_rejects > 0);
     }
+}
+
+/// The library loader says plainly when the data is not there, and extracts where told:
+/// a fresh folder gets the problems; a family past its last problem is `None`.
+#[test]
+fn the_suite_loader_reports_absent_data_and_extracts_where_told() {
+    let missing = std::path::Path::new("/nonexistent/mbm");
+    let out = std::env::temp_dir().join(format!("hct-mbm-{}", std::process::id()));
+    match hct_plan::mbm::MbmSuite::load(missing, "panda", &out) {
+        Err(hct_plan::PlanError::Load { reason, .. }) => assert!(reason.contains("not found")),
+        Err(e) => panic!("{e}"),
+        Ok(_) => panic!("loaded from nowhere"),
+    }
+    let dir = data_dir();
+    if !dir.is_dir() {
+        assert!(
+            std::env::var_os("HCT_REQUIRE_MBM").is_none(),
+            "MBM data absent"
+        );
+        return;
+    }
+    let suite = hct_plan::mbm::MbmSuite::load(&dir, "panda", &out).unwrap();
+    assert!(out.join("panda/problems").is_dir());
+    assert!(!suite.families.is_empty());
+    assert!(suite
+        .problem(&suite.families[0], 100_000)
+        .unwrap()
+        .is_none());
+    let _ = std::fs::remove_dir_all(&out);
 }

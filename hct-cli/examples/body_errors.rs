@@ -5,7 +5,7 @@
 //! axis is more than 20° off: the fused and the tree's wrist error, the elbow's angles
 //! against the truth's, the registration's status, the cloud's size and the padding.
 //! `--layout three|behind` adds a third camera behind the person or moves both cameras
-//! behind it; `--no-limb-gate`, `--no-face-gate`, `--head-tilt-sigma X`,
+//! behind it; `--no-limb-gate`, `--no-face-gate`, `--no-torso-gate`, `--head-tilt-sigma X`,
 //! `--torso-roll-sigma X` (`inf`: no prior), `--no-face-from-behind`, `--no-frame-margin`,
 //! `--pad-min-cloud N`, `--no-triangulate`, `--no-inside-torso` (or `--inside-torso M`), `--no-ray-start` (or `--ray-start-confidence C`), `--no-torso-band` (or `--torso-band M`), `--limb-band M|none` turn
 //! single extensions off. Diagnostics: `--sep-debug` (frames whose separation error
@@ -174,6 +174,11 @@ fn main() {
     }
     if flag("--no-face-from-behind").is_some() {
         perception.settings.face_from_behind = None;
+    }
+    if flag("--no-torso-gate").is_some() {
+        if let Some(g) = perception.settings.limb_length_gate.as_mut() {
+            g.torso = false;
+        }
     }
     if flag("--no-face-gate").is_some() {
         if let Some(g) = perception.settings.limb_length_gate.as_mut() {

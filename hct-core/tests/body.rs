@@ -226,6 +226,7 @@ fn bad_input_and_nothing_to_see() {
                 relative: -0.1,
                 absolute: 0.03,
                 face: true,
+                torso: true,
             }),
             ..Default::default()
         },

@@ -181,10 +181,12 @@ fn ompl_param_ranges(planner: &str) -> Result<Vec<(String, String)>> {
         .collect())
 }
 
-/// Whether `v` is allowed by OMPL's range suggestion `range`: not below a `min:step:max`
-/// range's minimum, one of an `a,b,…` choice's values; anything where the suggestion does
-/// not parse as numbers (OMPL enforces no range itself: a negative `range` was accepted
-/// and solved).
+/// Whether `v` is allowed by OMPL's range suggestion `range`. OMPL enforces no range
+/// itself (a negative `range` was accepted and solved) and its suggestions are hints for a
+/// GUI (PRM's `max_nearest_neighbors` suggests `8:1000` and works with 5), so only what
+/// cannot be meant is refused: a negative value where the suggested range starts at 0 or
+/// above (lengths, probabilities, counts), and a value off a choice (`0,1` for a flag).
+/// Anything where the suggestion does not parse as numbers passes.
 fn within_suggestion(v: f64, range: &str) -> std::result::Result<(), String> {
     let nums = |sep: char| -> Option<Vec<f64>> {
         range
@@ -194,8 +196,8 @@ fn within_suggestion(v: f64, range: &str) -> std::result::Result<(), String> {
     };
     if range.contains(':') {
         if let Some(lo) = nums(':').and_then(|n| n.first().copied()) {
-            if v < lo {
-                return Err(format!("must be >= {lo} (OMPL's range {range})"));
+            if lo >= 0.0 && v < 0.0 {
+                return Err(format!("must be >= 0 (OMPL's suggested range {range})"));
             }
         }
     } else if range.contains(',') {

@@ -158,6 +158,8 @@ fn bad_names_and_parameters_are_errors() {
         other => panic!("{other:?}"),
     }
     assert!(OmplPlanner::new("RRT", &[("goal_bias", -0.1)]).is_err());
+    // A value below OMPL's suggested minimum but not negative is OMPL's to judge.
+    assert!(OmplPlanner::new("PRM", &[("max_nearest_neighbors", 5.0)]).is_ok());
     assert!(OmplPlanner::new("RRTConnect", &[("intermediate_states", 0.5)]).is_err());
     assert!(OmplPlanner::new("RRTstar", &[("range", 0.5), ("goal_bias", 0.1)]).is_ok());
     // An unknown native name lists the OMPL planners too.

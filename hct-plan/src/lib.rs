@@ -24,6 +24,8 @@ pub mod bound;
 pub mod certified;
 pub mod error;
 #[cfg(feature = "mesh")]
+pub mod mbm;
+#[cfg(feature = "mesh")]
 pub mod mesh;
 pub mod moveit;
 pub mod nn;
@@ -31,6 +33,7 @@ pub mod occupancy;
 pub mod problem;
 pub mod registry;
 pub mod rrt_connect;
+pub mod session;
 pub mod smooth;
 pub mod validity;
 pub mod world;
@@ -46,6 +49,7 @@ pub use problem::{
 };
 pub use registry::planner_by_name;
 pub use rrt_connect::{path_length, shortcut, shortcut_until, RrtConnect, RrtConnectParams};
+pub use session::PlanSession;
 pub use smooth::{
     JointState, KinematicLimits, SepticSmoother, SmoothResult, SmoothStatus, TimedTrajectory,
     TrajectorySmoother,
@@ -75,9 +79,9 @@ pub mod prelude {
     pub use crate::{
         path_length, planner_by_name, shortcut, CertifiedMotion, CollisionWorld, DiscreteMotion,
         FnState, IterationLimit, KinematicLimits, MotionValidator, Obstacle, PlanError, PlanResult,
-        PlanStats, PlanStatus, Planner, Problem, Progress, Result, RrtConnect, RrtConnectParams,
-        SmoothResult, SmoothStatus, StateValidator, Termination, TimeLimit, TimedTrajectory,
-        TrajectorySmoother, Validity,
+        PlanSession, PlanStats, PlanStatus, Planner, Problem, Progress, Result, RrtConnect,
+        RrtConnectParams, SmoothResult, SmoothStatus, StateValidator, Termination, TimeLimit,
+        TimedTrajectory, TrajectorySmoother, Validity,
     };
 }
 

@@ -558,3 +558,61 @@ fn rrt_connect_params_load_from_yaml_with_defaults() {
     assert_eq!(partial.goal_bias, d.goal_bias);
     assert!(serde_norway::from_str::<RrtConnectParams>("rnage: 0.3\n").is_err());
 }
+
+/// `PlanSession`: a malformed problem is an error; an invalid start or every goal invalid
+/// is the finished outcome; a claimed solution that is not valid, or does not reach a goal,
+/// is reported as a crash; checks and iterations are counted and the length filled in.
+#[test]
+fn plan_session_does_the_bookkeeping() {
+    use hct_plan::PlanSession;
+    // A wall at x = 0.5 for y < 0.7.
+    let state = FnState(|q: &[f64]| !((q[0] - 0.5).abs() < 0.02 && q[1] < 0.7));
+    let motion = DiscreteMotion {
+        state,
+        resolution: 0.005,
+    };
+    let v = Validity {
+        state: &state,
+        motion: &motion,
+    };
+    let problem = |start: [f64; 2], goal: [f64; 2]| Problem {
+        bounds: vec![(0.0, 1.0); 2],
+        start: start.to_vec(),
+        goals: vec![goal.to_vec()],
+    };
+    let bad = problem([0.1, 0.1], [1.5, 0.1]);
+    assert!(PlanSession::start(&bad, &v).is_err());
+    let p = problem([0.5, 0.1], [0.9, 0.1]);
+    let mut s = PlanSession::start(&p, &v).unwrap();
+    assert_eq!(
+        s.valid_goals().unwrap_err().status,
+        PlanStatus::InvalidStart
+    );
+    let p = problem([0.1, 0.1], [0.5, 0.2]);
+    let mut s = PlanSession::start(&p, &v).unwrap();
+    assert_eq!(s.valid_goals().unwrap_err().status, PlanStatus::InvalidGoal);
+    let p = problem([0.1, 0.1], [0.9, 0.1]);
+    let mut s = PlanSession::start(&p, &v).unwrap();
+    let goals = s.valid_goals().unwrap();
+    assert!(!s.motion_valid(&p.start, &goals[0]));
+    s.iterate();
+    assert_eq!(s.progress().iterations, 1);
+    // Straight through the wall: claimed, caught.
+    let through = vec![p.start.clone(), goals[0].clone()];
+    let r = s.finish(PlanStatus::ExactSolution, through);
+    assert_eq!(r.status, PlanStatus::Crash);
+    assert_eq!(r.stats.state_checks, 3);
+    // Over the wall: valid.
+    let s = PlanSession::start(&p, &v).unwrap();
+    let over = vec![p.start.clone(), vec![0.5, 0.8], goals[0].clone()];
+    let r = s.finish(PlanStatus::ExactSolution, over.clone());
+    assert_eq!(r.status, PlanStatus::ExactSolution);
+    assert!((r.stats.length - hct_plan::path_length(&over)).abs() < 1e-12);
+    // A valid path that stops short of the goal is not a solution either.
+    let s = PlanSession::start(&p, &v).unwrap();
+    let short = vec![p.start.clone(), vec![0.3, 0.1]];
+    assert_eq!(
+        s.finish(PlanStatus::ExactSolution, short).status,
+        PlanStatus::Crash
+    );
+}

@@ -127,8 +127,9 @@ impl HeatmapModel for SimHeatmapModel {
                 got: self.truth.len(),
             })?;
         // A camera detected twice on one truth: the caller skipped `set_truth` for a frame
-        // and would get the last frame's keypoints.
-        if std::mem::replace(&mut self.used[camera], true) {
+        // and would get the last frame's keypoints. (Marked used once the detection
+        // succeeds: a retry after an error reports that error again.)
+        if self.used[camera] {
             return Err(HctError::Stale {
                 what: "simulated detector truth",
                 reason: format!(
@@ -182,6 +183,7 @@ impl HeatmapModel for SimHeatmapModel {
                 heat.splat_gaussian(i, centre, self.spec.sigma, *conf)?;
             }
         }
+        self.used[camera] = true;
         Ok((heat, crop))
     }
 }

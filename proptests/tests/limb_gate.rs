@@ -221,6 +221,8 @@ proptest! {
         k in 0usize..4,
         (dx, dy, dz) in (-1.0f64..1.0, -1.0f64..1.0, -1.0f64..1.0),
         size in 0.6f64..1.5,
+        unfused in 0usize..3,
+        three in any::<bool>(),
     ) {
         let model = BodyModel::default();
         let gate = LimbLengthGate::default();
@@ -242,9 +244,25 @@ proptest! {
         let cams = cameras(&pose.cylinder(Keypart::Torso).center(), heading, gap);
         let (depth, det) = scene();
         let views = views(&cams, &depth, &det);
+        // Three fused torso keypoints (one of the others neither fused nor lifted) as well
+        // as four.
+        let others: Vec<Keypoint> = torso.iter().copied().filter(|&o| o != kp).collect();
+        let gone = three.then_some(others[unfused]);
+        let unfuse = |mut kf: hct_core::pipeline::KeypointFrame, o: Keypoint| {
+            kf.fused[o.index()] = None;
+            for c in &mut kf.cameras {
+                c.lifted[o.index()] = None;
+            }
+            kf
+        };
+        let seen = |kf| match gone {
+            Some(o) => unfuse(kf, o),
+            None => kf,
+        };
+        let torso: Vec<Keypoint> = torso.iter().copied().filter(|&o| Some(o) != gone).collect();
         let mut world = [pose.keypoints; 2];
         world[0][kp.index()] = moved;
-        let kf = frame(&cams, world);
+        let kf = seen(frame(&cams, world));
         let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
             .unwrap()
             .expect("the wrong lift is dropped")
@@ -256,7 +274,7 @@ proptest! {
             prop_assert_eq!(out.fused[o.index()], kf.fused[o.index()]);
         }
         world[1][kp.index()] = moved;
-        let kf = frame(&cams, world);
+        let kf = seen(frame(&cams, world));
         let out = without_implausible_lifts(&kf, &views, &model, &truth, &gate)
             .unwrap()
             .expect("the wrong lifts are dropped")
@@ -266,6 +284,18 @@ proptest! {
         for &o in torso.iter().filter(|&&o| o != kp) {
             prop_assert_eq!(out.fused[o.index()], kf.fused[o.index()]);
         }
+        // With the torso check off, or with only two torso keypoints fused (no telling
+        // which is wrong), the torso keypoint stays as fused.
+        let off = LimbLengthGate { torso: false, ..gate };
+        let kept = without_implausible_lifts(&kf, &views, &model, &truth, &off)
+            .unwrap()
+            .map_or(kf.clone(), |c| c.frame);
+        prop_assert_eq!(kept.fused[kp.index()], kf.fused[kp.index()]);
+        let two = torso.iter().filter(|&&o| o != kp).skip(1).fold(kf.clone(), |kf, &o| unfuse(kf, o));
+        let kept = without_implausible_lifts(&two, &views, &model, &truth, &gate)
+            .unwrap()
+            .map_or(two.clone(), |c| c.frame);
+        prop_assert_eq!(kept.fused[kp.index()], two.fused[kp.index()]);
     }
 
     /// A face keypoint one camera lifted onto the wall behind the head (along its ray, past
@@ -454,6 +484,7 @@ fn bad_settings_of_the_checks_are_errors() {
         relative: f64::NAN,
         absolute: 0.03,
         face: true,
+        torso: true,
     };
     assert!(without_implausible_lifts(&kf, &views, &model, &BodyState::default(), &nan).is_err());
     for behind in [f64::NAN, 1.5, -2.0] {
@@ -473,7 +504,8 @@ fn the_gate_is_validated() {
         assert!(LimbLengthGate {
             relative,
             absolute,
-            face: true
+            face: true,
+            torso: true,
         }
         .validate()
         .is_err());

@@ -898,7 +898,7 @@ impl BackgroundBox {
 
 /// Settings of the preprocessing chain.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PreprocessSettings {
     /// Voxel edge, metres (0.01).
     pub voxel: f64,

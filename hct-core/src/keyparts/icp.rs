@@ -39,7 +39,7 @@ pub enum Correspondence {
 
 /// ICP settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct IcpSettings {
     /// Iteration limit.
     pub max_iterations: usize,

@@ -81,7 +81,7 @@ pub fn supplement(observed: &[bool; Keypart::COUNT]) -> [NodeStatus; Keypart::CO
 /// A shoulder's reach across the body (θx up to 1.4 with the arm raised forward) is
 /// allowed always.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct BodyJointLimits {
     /// `[[(lo, hi) of θx, (lo, hi) of θy]; 9]`, head first.
     pub limits: [[(f64, f64); 2]; Keypart::COUNT - 1],
@@ -250,7 +250,7 @@ impl BodyJointLimits {
 
 /// Settings of hierarchical estimation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TreeSettings {
     /// ICP of the torso, and iteration limit, tolerance and minimum points for the children.
     pub icp: IcpSettings,

@@ -19,7 +19,7 @@ use nalgebra::Point3;
 
 /// Settings of the ray starts ([`BodySettings::ray_start`](crate::tree::sense::BodySettings::ray_start)).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RayStartSettings {
     /// How far in front of the surface seen at its pixel a limb end may be placed, metres
     /// (depth noise and the limb's own radius; default 0.03).

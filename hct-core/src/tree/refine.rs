@@ -42,7 +42,7 @@ type Vect = SVector<f64, BODY_DOF>;
 
 /// Settings of the joint refinement.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct RefineSettings {
     /// Levenberg–Marquardt iterations at most (0 turns the refinement off).
     pub iterations: usize,

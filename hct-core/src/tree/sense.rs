@@ -8,8 +8,13 @@ use crate::keypoints::depth::DepthSampler;
 use crate::keypoints::estimator::{CameraView, KeypointFrame};
 use hct_geom::error::{HctError, Result};
 
-/// Settings of the keypart stage ([`sense_body`]). Loads from a file (JSON, TOML, …): a
-/// field left out takes its default ([`BodySettings::default`]), an unknown one is an error.
+/// Settings of the keypart stage ([`sense_body`]). Loads from a file (JSON, TOML, YAML): a
+/// field left out takes its default ([`BodySettings::default`]), an unknown one, at any
+/// depth, is an error. An extension on by default (an `Option` that is `Some`) is switched
+/// off by `null` in JSON or YAML; TOML has no null, so a TOML file can set such a field but
+/// not switch it off. JSON has no infinity: an infinite σ (no prior, e.g.
+/// [`RefineSettings::torso_roll_sigma`](crate::tree::refine::RefineSettings::torso_roll_sigma))
+/// is written as `null` and cannot be read back; write a large finite value instead.
 #[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BodySettings {
@@ -74,7 +79,7 @@ pub struct BodySettings {
 /// The tolerance of [`without_implausible_lifts`]: a lift is plausible when its distance
 /// from the parent keypoint is within `relative · L + absolute` of the segment length `L`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct LimbLengthGate {
     /// The share of the segment's length allowed, in `[0, 1]`.
     pub relative: f64,
@@ -83,9 +88,17 @@ pub struct LimbLengthGate {
     /// The face keypoints are tested too, against the fused shoulders (default true).
     #[serde(default = "default_face_gate")]
     pub face: bool,
+    /// The torso keypoints are tested against each other first (default true; see
+    /// [`without_implausible_lifts`]).
+    #[serde(default = "default_torso_gate")]
+    pub torso: bool,
 }
 
 fn default_face_gate() -> bool {
+    true
+}
+
+fn default_torso_gate() -> bool {
     true
 }
 
@@ -95,6 +108,7 @@ impl Default for LimbLengthGate {
             relative: 0.35,
             absolute: 0.03,
             face: default_face_gate(),
+            torso: default_torso_gate(),
         }
     }
 }
@@ -545,7 +559,9 @@ pub fn sense_body_with<S: DepthSampler>(
 
 /// Extension (issue 14): `keypoints` without the cameras' lifts of a limb keypoint (elbow,
 /// wrist, knee, ankle) that disagree with its segment's length, or `None` when there are
-/// none. A segment is rigid: its end keypoint lies `L` from its parent keypoint (`L` from
+/// none. First (with [`LimbLengthGate::torso`]), a torso keypoint that is a wrong lift by
+/// the torso's own rigid distances is dropped (`without_torso_outlier`), and the limbs are
+/// judged against the torso keypoints as checked. A segment is rigid: its end keypoint lies `L` from its parent keypoint (`L` from
 /// `model`). Each camera's lift farther from (or nearer to) the fused parent than `L` by
 /// more than `gate`'s tolerance is dropped and the keypoint is fused again from the rest
 /// (Eq. 9–10, the cameras' detection confidences as weights), or is neither fused nor
@@ -575,14 +591,22 @@ pub fn without_implausible_lifts(
     check_views(views, keypoints)?;
     let rest = model.forward_kinematics(&crate::body::BodyState::default())?;
     let previous = model.forward_kinematics(previous)?;
-    // How far the torso's fused keypoints moved from the previous estimate's, on average:
-    // a jump is measured after it, so that the first frame (the previous state a rest pose
-    // at the origin) or a stale held estimate does not make every keypoint jump alike.
+    // A torso keypoint that does not fit the others first (`gate.torso`).
+    let mut out = if gate.torso {
+        without_torso_outlier(keypoints, views, &rest, gate)?
+    } else {
+        None
+    };
+    // How far the torso's fused keypoints (as checked) moved from the previous estimate's,
+    // on average: a jump is measured after it, so that the first frame (the previous state
+    // a rest pose at the origin) or a stale held estimate does not make every keypoint jump
+    // alike.
     let torso_moved = {
+        let checked = out.as_ref().unwrap_or(keypoints);
         let moved: Vec<_> = Keypart::Torso
             .keypoints()
             .iter()
-            .filter_map(|k| keypoints.fused[k.index()].map(|f| f.position - previous.keypoint(*k)))
+            .filter_map(|k| checked.fused[k.index()].map(|f| f.position - previous.keypoint(*k)))
             .collect();
         if moved.is_empty() {
             nalgebra::Vector3::zeros()
@@ -590,7 +614,6 @@ pub fn without_implausible_lifts(
             moved.iter().sum::<nalgebra::Vector3<f64>>() / moved.len() as f64
         }
     };
-    let mut out = without_torso_outlier(keypoints, views, &rest, gate)?;
     let mut open = Vec::new();
     // Upper limbs before lower ones: a wrist is judged against its elbow as checked.
     let mut limbs: Vec<Keypart> = Keypart::ALL
@@ -689,12 +712,15 @@ impl Shell {
 
 /// Extension (issue 14): the torso is rigid, so its four keypoints keep their rest
 /// distances from each other, give or take `gate`'s tolerance (which also covers the
-/// difference a person's height makes). Of three or four fused torso keypoints, one whose
-/// distance to every other is off while the others agree among themselves is a wrong
-/// lift (a far hip lifted past the person, 0.3–0.5 m off, by a camera at the side): its
-/// cameras' lifts off the others' shells are dropped and it is fused again from the rest
-/// ([`without_lifts_where`]). `None` when no keypoint is dropped; with two fused keypoints
-/// that disagree there is no telling which is wrong, and both are kept.
+/// difference a person's height makes). Of three or four fused torso keypoints, the one of
+/// the largest summed misfit (each pair's distance error over its tolerance) is a wrong
+/// lift when one of its pairs is off, every pair without it fits, and its sum exceeds the
+/// runner-up's by a quarter of a tolerance — a far hip lifted onto the near thigh by a
+/// camera at the side can still lie a hip width from the near hip, but not a diagonal
+/// from the near shoulder. Its cameras' lifts off the others' shells are dropped and it is
+/// fused again from the rest ([`without_lifts_where`]). `None` when no keypoint is
+/// dropped; with two fused keypoints that disagree there is no telling which is wrong, and
+/// both are kept.
 fn without_torso_outlier(
     keypoints: &KeypointFrame,
     views: &[CameraView<'_>],
@@ -1036,6 +1062,11 @@ mod tests {
             d.preprocess.cluster_tolerance
         );
         assert!(serde_json::from_str::<BodySettings>(r#"{"voxel": 0.02}"#).is_err());
+        // A misspelt field inside a nested table too.
+        assert!(serde_json::from_str::<BodySettings>(r#"{"preprocess": {"voxl": 0.02}}"#).is_err());
+        // An extension switched off.
+        let off: BodySettings = serde_json::from_str(r#"{"limb_length_gate": null}"#).unwrap();
+        assert!(off.limb_length_gate.is_none());
     }
 
     /// An elbow or wrist fused well inside the torso is neither fused nor lifted after the

@@ -23,7 +23,7 @@ use hct_geom::error::{HctError, Result};
 
 /// Settings of [`tentative_estimate`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TentativeSettings {
     /// A detection is a sighting when this frame's confidence is at least this (in
     /// `[0, 1]`; default 0.5: the detector's guesses for hidden keypoints sit lower).

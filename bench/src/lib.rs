@@ -139,7 +139,7 @@ pub mod mbm {
     /// [`Suite::load`] with the bench's extraction folder; errors as text.
     pub fn load_suite(dir: &Path, robot_name: &str) -> Result<Suite, String> {
         let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("out/mbm");
-        Suite::load(dir, robot_name, &out).map_err(|e| e.to_string())
+        Suite::load(dir, robot_name, &out).map_err(|e| format!("{e} (set HCT_MBM_DIR)"))
     }
 
     /// The `p`-quantile (nearest rank) of `v`; NaN when empty.

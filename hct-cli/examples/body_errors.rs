@@ -195,11 +195,13 @@ fn main() {
         perception.settings.limb_length_gate = None;
     }
     if let (Some(r), Some(a)) = (value("--limb-gate-rel"), value("--limb-gate-abs")) {
-        perception.settings.limb_length_gate = Some(hct_core::tree::sense::LimbLengthGate {
-            relative: r.parse().unwrap(),
-            absolute: a.parse().unwrap(),
-            ..Default::default()
-        });
+        // The switches read above (`--no-face-gate`, `--no-torso-gate`) stay as they are.
+        let gate = perception
+            .settings
+            .limb_length_gate
+            .get_or_insert_with(Default::default);
+        gate.relative = r.parse().unwrap();
+        gate.absolute = a.parse().unwrap();
     }
     if flag("--no-torso-band").is_some() {
         perception.settings.tree.torso_band = None;

@@ -8,8 +8,8 @@
 //!
 //! The user's scheduler, `NearestPart`, points every active camera at the keypart whose
 //! belief (its capsule grown by its σ) comes nearest the arm over the next second: a
-//! ten-line policy with no horizon and no information term. Each cycle prints where both
-//! schedulers' cameras end up and whether they see the forearm.
+//! ten-line policy with no horizon and no information term. After 15 cycles it prints,
+//! per scheduler, where the cameras ended up and the cycle they first saw the forearm.
 #![allow(clippy::unwrap_used, clippy::expect_used, missing_docs)]
 
 use hct_core::body::Keypart;

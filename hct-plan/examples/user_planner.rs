@@ -61,7 +61,6 @@ impl Planner for ViaPoint {
             }
             for g in &goals {
                 if s.motion_valid(&via, g) {
-                    s.mark_solved();
                     let path = vec![start.clone(), via, g.clone()];
                     return Ok(s.finish(PlanStatus::ExactSolution, path));
                 }

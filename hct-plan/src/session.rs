@@ -2,8 +2,9 @@
 //! [`PlanSession`] validates the problem, checks the start and the goals (the
 //! [`PlanStatus::InvalidStart`] / [`PlanStatus::InvalidGoal`] outcomes), counts validity
 //! checks and iterations into [`PlanStats`], gives the [`Progress`] a [`Termination`]
-//! reads, and finishes with a [`PlanResult`] whose path is re-checked (an invalid segment is
-//! [`PlanStatus::Crash`], never a silent success).
+//! reads, and finishes with a [`PlanResult`] whose path is re-checked (an invalid state or
+//! segment is [`PlanStatus::Crash`], never a silent success; a valid path that misses the
+//! goal is an [`PlanStatus::ApproximateSolution`]).
 //!
 //! ```
 //! use hct_plan::prelude::*;
@@ -112,8 +113,8 @@ impl<'a> PlanSession<'a> {
         self.stats.iterations += 1;
     }
 
-    /// Records that an exact solution exists (a `Termination` such as
-    /// [`OnSolution`](crate::OnSolution) reads it).
+    /// Records that an exact solution exists, for a planner that goes on improving it (a
+    /// `Termination` such as [`OnSolution`](crate::OnSolution) reads it).
     pub fn mark_solved(&mut self) {
         self.solved = true;
     }
@@ -132,25 +133,37 @@ impl<'a> PlanSession<'a> {
         stop.should_stop(&self.progress())
     }
 
-    /// The result: the wall time and the path's length filled in, and a path claimed as an
-    /// [`PlanStatus::ExactSolution`] re-checked state by state and segment by segment (an
-    /// invalid one, or one that does not run from the start to a goal, becomes
-    /// [`PlanStatus::Crash`]). `raw_length` keeps a value the planner set, else the length.
+    /// The result, with the wall time and the path's length filled in. A path claimed as an
+    /// [`PlanStatus::ExactSolution`] is re-checked: a state outside the problem's bounds (or
+    /// of the wrong dimension), an invalid state or an invalid segment makes it
+    /// [`PlanStatus::Crash`] (a bug, reported, not hidden); a valid path whose ends are not
+    /// the start and a goal (within 1e-9 rad) is an [`PlanStatus::ApproximateSolution`]. As
+    /// [`PlanResult::path`] says, the path (and its lengths) is kept only for an exact or
+    /// approximate solution. `raw_length` keeps a value the planner set, else the length.
     pub fn finish(self, status: PlanStatus, path: Vec<Vec<f64>>) -> PlanResult {
         self.finish_ref(status, path)
     }
 
-    fn finish_ref(&self, status: PlanStatus, path: Vec<Vec<f64>>) -> PlanResult {
+    fn finish_ref(&self, status: PlanStatus, mut path: Vec<Vec<f64>>) -> PlanResult {
+        let status = match status {
+            PlanStatus::ExactSolution if !self.path_valid(&path) => PlanStatus::Crash,
+            PlanStatus::ExactSolution if !self.path_ends_right(&path) => {
+                PlanStatus::ApproximateSolution
+            }
+            other => other,
+        };
         let mut stats = self.stats;
+        if !matches!(
+            status,
+            PlanStatus::ExactSolution | PlanStatus::ApproximateSolution
+        ) {
+            path.clear();
+            stats.raw_length = 0.0;
+        }
         stats.length = path_length(&path);
         if stats.raw_length == 0.0 {
             stats.raw_length = stats.length;
         }
-        let status = if status == PlanStatus::ExactSolution && !self.path_holds(&path) {
-            PlanStatus::Crash
-        } else {
-            status
-        };
         stats.seconds = self.started.elapsed().as_secs_f64();
         PlanResult {
             status,
@@ -159,14 +172,37 @@ impl<'a> PlanSession<'a> {
         }
     }
 
-    /// The path starts at the start, ends at a goal, and every state and segment is valid.
-    fn path_holds(&self, path: &[Vec<f64>]) -> bool {
+    /// Every state within the bounds and valid, every segment valid; not empty.
+    fn path_valid(&self, path: &[Vec<f64>]) -> bool {
         let v = self.validity;
-        let ends = path.first() == Some(&self.problem.start)
-            && path.last().is_some_and(|l| self.problem.goals.contains(l));
-        ends && path.iter().all(|q| v.state.is_valid(q))
+        let bounds = &self.problem.bounds;
+        let inside = |q: &Vec<f64>| {
+            q.len() == bounds.len()
+                && q.iter()
+                    .zip(bounds)
+                    .all(|(x, (lo, hi))| (*lo..=*hi).contains(x))
+        };
+        !path.is_empty()
+            && path.iter().all(|q| inside(q) && v.state.is_valid(q))
             && path
                 .windows(2)
                 .all(|w| v.motion.is_valid_motion(&w[0], &w[1]))
+    }
+
+    /// The path starts at the start and ends at a goal, within 1e-9.
+    fn path_ends_right(&self, path: &[Vec<f64>]) -> bool {
+        let near = |a: &[f64], b: &[f64]| {
+            a.len() == b.len()
+                && a.iter()
+                    .zip(b)
+                    .map(|(x, y)| (x - y) * (x - y))
+                    .sum::<f64>()
+                    .sqrt()
+                    <= 1e-9
+        };
+        let (Some(first), Some(last)) = (path.first(), path.last()) else {
+            return false;
+        };
+        near(first, &self.problem.start) && self.problem.goals.iter().any(|g| near(last, g))
     }
 }

@@ -560,8 +560,10 @@ fn rrt_connect_params_load_from_yaml_with_defaults() {
 }
 
 /// `PlanSession`: a malformed problem is an error; an invalid start or every goal invalid
-/// is the finished outcome; a claimed solution that is not valid, or does not reach a goal,
-/// is reported as a crash; checks and iterations are counted and the length filled in.
+/// is the finished outcome; a claimed solution that is not valid (a state or segment in
+/// collision, a state outside the bounds) is reported as a crash with no path, one that is
+/// valid but stops short of the goal as approximate; checks and iterations are counted and
+/// the length filled in.
 #[test]
 fn plan_session_does_the_bookkeeping() {
     use hct_plan::PlanSession;
@@ -601,18 +603,36 @@ fn plan_session_does_the_bookkeeping() {
     let through = vec![p.start.clone(), goals[0].clone()];
     let r = s.finish(PlanStatus::ExactSolution, through);
     assert_eq!(r.status, PlanStatus::Crash);
+    assert!(r.path.is_empty() && r.stats.length == 0.0);
     assert_eq!(r.stats.state_checks, 3);
+    // Around the wall but outside the bounds: caught too.
+    let s = PlanSession::start(&p, &v).unwrap();
+    let outside = vec![p.start.clone(), vec![0.5, 1.2], goals[0].clone()];
+    assert_eq!(
+        s.finish(PlanStatus::ExactSolution, outside).status,
+        PlanStatus::Crash
+    );
     // Over the wall: valid.
     let s = PlanSession::start(&p, &v).unwrap();
     let over = vec![p.start.clone(), vec![0.5, 0.8], goals[0].clone()];
     let r = s.finish(PlanStatus::ExactSolution, over.clone());
     assert_eq!(r.status, PlanStatus::ExactSolution);
     assert!((r.stats.length - hct_plan::path_length(&over)).abs() < 1e-12);
-    // A valid path that stops short of the goal is not a solution either.
+    // A valid path that stops short of the goal is approximate, kept for inspection; one
+    // that ends within 1e-9 of it is exact.
     let s = PlanSession::start(&p, &v).unwrap();
     let short = vec![p.start.clone(), vec![0.3, 0.1]];
+    let r = s.finish(PlanStatus::ExactSolution, short);
+    assert_eq!(r.status, PlanStatus::ApproximateSolution);
+    assert_eq!(r.path.len(), 2);
+    let s = PlanSession::start(&p, &v).unwrap();
+    let near = vec![p.start.clone(), vec![0.5, 0.8], vec![0.9, 0.1 + 1e-12]];
     assert_eq!(
-        s.finish(PlanStatus::ExactSolution, short).status,
-        PlanStatus::Crash
+        s.finish(PlanStatus::ExactSolution, near).status,
+        PlanStatus::ExactSolution
     );
+    // A timeout keeps no path.
+    let s = PlanSession::start(&p, &v).unwrap();
+    let r = s.finish(PlanStatus::Timeout, over);
+    assert!(r.path.is_empty() && r.stats.raw_length == 0.0);
 }

@@ -416,6 +416,7 @@ type FxBuild = std::hash::BuildHasherDefault<FxHasher>;
 
 /// An axis-aligned box.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct Aabb {
     /// Lower corner.
     pub min: Point3<f64>,
@@ -877,6 +878,7 @@ pub fn select_cluster<'a>(
 /// cloud and is registered onto it (measured in the avoidance scene: thighs and shanks
 /// 0.4–0.8 m from the person, and the arm held back by them).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub struct BackgroundBox {
     /// Centre in the world, metres.
     pub center: Point3<f64>,

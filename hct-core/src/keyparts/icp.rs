@@ -23,7 +23,7 @@ use hct_geom::error::{ensure_finite, HctError, Result};
 
 /// How data points are paired with the model.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Correspondence {
     /// Closest point on the analytic capped cylinder surface.
     Surface,

@@ -69,6 +69,8 @@ cargo run --release --locked -q -p hct-sim --example snapshot -- 3 5.0 target/sn
 cargo run --release --locked -q -p hct-gaze --example closed_loop >/dev/null
 cargo run --release --locked -q -p hct-gaze --example user_gaze >/dev/null
 cargo run --release --locked -q -p hct-plan --example user_planner >/dev/null
+cargo run --release --locked -q -p hct-plan --example jaka_plan -- --seed 3 >/dev/null
+cargo run --release --locked -q -p hct-user >/dev/null
 cargo run --release --locked -q -p hct-control --example avoid_box >/dev/null
 cargo run --release --locked -q -p hct-bench --example occupancy -- --reps 1 >/dev/null
 cargo run --release --locked -q -p hct-bench --example mbm -- --robot panda --per-family 1 --seconds 0.2 >/dev/null

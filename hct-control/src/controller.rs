@@ -23,6 +23,12 @@ use crate::ssm::{SsmSettings, StopTime};
 /// overlap there are disabled (envelopes fatter than their links touch in every pose, the
 /// JAKA's among them), and links resting on an obstacle there (a base on its pedestal) may
 /// touch that obstacle. Errors on a bad `rest`.
+///
+/// The capsules decide, with no narrow phase behind them: against the JAKA's boxes
+/// ([`CollisionWorld::with_geometry`]) certified motion steps by the few millimetres
+/// between boxes the capsules overlap, and in the avoidance loop a replan ran out of its
+/// 0.2 s in nearly every blocked cycle (300–1300 iterations; multi-active, 25 trials per
+/// phase: 0 of 100 successes against 99 of 100 with the capsules).
 pub fn world_at_rest(
     robot: hct_geom::robot::Robot,
     obstacles: Vec<Obstacle>,

@@ -1,5 +1,6 @@
 //! Prints, for seeded random JAKA Zu7 configurations, how many are free of self collision
-//! under the capsule envelopes, and which link pairs collide most.
+//! under the capsule envelopes, which link pairs collide most, and how many are free under
+//! the links' boxes behind the capsules (`CollisionWorld::with_geometry`, zero padding).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_geom::robot::Robot;
@@ -17,11 +18,14 @@ fn main() {
     let mut counts = std::collections::BTreeMap::new();
     let n = 2000;
     let mut free = 0;
+    let boxes = hct_plan::CollisionWorld::with_geometry(robot.clone(), 0.0).unwrap();
+    let mut free_boxes = 0;
     for _ in 0..n {
         let q: Vec<f64> = robot
             .active_joints()
             .map(|j| rng.range(j.limits.lower.max(-3.2), j.limits.upper.min(3.2)))
             .collect();
+        free_boxes += usize::from(hct_plan::StateValidator::is_valid(&boxes, &q));
         let poses = robot.link_poses(&q).unwrap();
         let w: Vec<_> = caps
             .iter()
@@ -51,4 +55,5 @@ fn main() {
     for (k, v) in counts {
         println!("{k:?}: {v}");
     }
+    println!("{free_boxes} of {n} free of self collision under the boxes");
 }

@@ -25,7 +25,7 @@ fn main() -> Result<(), hct_plan::PlanError> {
         .position(|a| a == "--seed")
         .and_then(|i| args.get(i + 1))
         .map_or(1.0, |s| s.parse().expect("--seed takes a whole number"));
-    let mut world = CollisionWorld::new(Robot::jaka_zu7()?, 0.01)?;
+    let mut world = CollisionWorld::with_geometry(Robot::jaka_zu7()?, 0.01)?;
     let with_box = !args.iter().any(|a| a == "--no-box");
     if with_box {
         world.add_obstacle(Obstacle::Box {

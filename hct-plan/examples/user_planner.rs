@@ -5,8 +5,8 @@
 //! cargo run --release -p hct-plan --example user_planner -- [--seed N]
 //! ```
 //!
-//! `--seed` (default 5) draws the start and goal and seeds both planners. (Seeds 1, 3 and 4
-//! give problems neither solves in 20 000 iterations: `jaka_plan` times out on them too.)
+//! `--seed` (default 5) draws the start and goal and seeds both planners. The world checks
+//! the arm's own collision geometry behind its capsules (`CollisionWorld::with_geometry`).
 //!
 //! The user's planner, `ViaPoint`, tries the straight motion, then paths through one random
 //! via state (seeded), until the termination says stop: complete only for problems that one
@@ -77,7 +77,7 @@ fn main() -> Result<()> {
         .position(|a| a == "--seed")
         .and_then(|i| args.get(i + 1))
         .map_or(5, |s| s.parse().expect("--seed takes a whole number"));
-    let mut world = CollisionWorld::new(Robot::jaka_zu7()?, 0.01)?;
+    let mut world = CollisionWorld::with_geometry(Robot::jaka_zu7()?, 0.01)?;
     world.add_obstacle(Obstacle::Box {
         pose: Isometry3::translation(0.45, 0.0, 0.35),
         half: Vector3::new(0.08, 0.25, 0.08),

@@ -52,6 +52,13 @@ pub enum PlanError {
     /// A trajectory smoother failed on its input (limits, a path it cannot time).
     #[error("trajectory smoothing: {0}")]
     Smoothing(String),
+    /// No configuration within the joint limits puts the link at the pose goal
+    /// ([`Problem::to_pose`](crate::Problem::to_pose)).
+    #[error("no configuration within the joint limits puts `{link}` at the pose")]
+    Unreachable {
+        /// The goal's link.
+        link: String,
+    },
     /// An error from hct-core (robot model, geometry).
     #[error(transparent)]
     Core(#[from] hct_geom::HctError),

@@ -23,6 +23,7 @@ pub mod blend;
 pub mod bound;
 pub mod certified;
 pub mod error;
+pub mod ik;
 #[cfg(feature = "mesh")]
 pub mod mbm;
 #[cfg(feature = "mesh")]
@@ -42,6 +43,7 @@ pub use blend::BlendedSmoother;
 pub use bound::MotionBound;
 pub use certified::{Certified, CertifiedMotion};
 pub use error::{PlanError, Result};
+pub use ik::{solve_ik, IkSettings, PoseGoal};
 pub use occupancy::{CellState, InsertStats, OccupancyMap, OccupancySettings};
 pub use problem::{
     Cancel, Either, IterationLimit, OnSolution, PlanResult, PlanStats, PlanStatus, Problem,
@@ -77,11 +79,11 @@ pub use world::{person_obstacles, CollisionWorld, NarrowPhase, Obstacle};
 /// ```
 pub mod prelude {
     pub use crate::{
-        path_length, planner_by_name, shortcut, CertifiedMotion, CollisionWorld, DiscreteMotion,
-        FnState, IterationLimit, KinematicLimits, MotionValidator, Obstacle, PlanError, PlanResult,
-        PlanSession, PlanStats, PlanStatus, Planner, Problem, Progress, Result, RrtConnect,
-        RrtConnectParams, SmoothResult, SmoothStatus, StateValidator, Termination, TimeLimit,
-        TimedTrajectory, TrajectorySmoother, Validity,
+        path_length, planner_by_name, shortcut, solve_ik, CertifiedMotion, CollisionWorld,
+        DiscreteMotion, FnState, IkSettings, IterationLimit, KinematicLimits, MotionValidator,
+        Obstacle, PlanError, PlanResult, PlanSession, PlanStats, PlanStatus, Planner, PoseGoal,
+        Problem, Progress, Result, RrtConnect, RrtConnectParams, SmoothResult, SmoothStatus,
+        StateValidator, Termination, TimeLimit, TimedTrajectory, TrajectorySmoother, Validity,
     };
 }
 

@@ -254,6 +254,22 @@ impl MeshModel {
     }
 }
 
+impl CollisionWorld {
+    /// A world for `robot` checked against its own collision geometry: the capsule
+    /// envelopes grown by `padding` are the broad phase, the URDF's boxes, cylinders,
+    /// spheres and meshes (a [`MeshModel`]) the narrow phase, with `padding` as its margin.
+    ///
+    /// Capsules that contain a box reach past it by up to half its cross-section's diagonal:
+    /// on the JAKA Zu7 (boxes around its meshes) the capsules alone leave 27 % of random
+    /// configurations free and RRT-Connect solved 11 of 26 random queries in 20 000
+    /// iterations; its boxes leave 62 % free and it solved all 26 (issue 15). Errors as
+    /// [`CollisionWorld::new`] and [`MeshModel::new`] do.
+    pub fn with_geometry(robot: Robot, padding: f64) -> Result<CollisionWorld> {
+        let model = Arc::new(MeshModel::new(&robot)?);
+        Ok(model.exact(&CollisionWorld::new(robot, padding)?))
+    }
+}
+
 /// Whether two posed shapes come within `margin` (unsupported pairs: yes).
 fn touch(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape, margin: f64) -> bool {
     if margin <= 0.0 {

@@ -636,3 +636,49 @@ fn plan_session_does_the_bookkeeping() {
     let r = s.finish(PlanStatus::Timeout, over);
     assert!(r.path.is_empty() && r.stats.raw_length == 0.0);
 }
+
+/// Issue 15's first obstacle: random queries on the JAKA around a sphere. Against its
+/// boxes (`CollisionWorld::with_geometry`) every one is solved in 20 000 iterations with
+/// certified motion; against the capsules alone 11 of these 26 were (measured with
+/// `bench/examples/jaka_queries.rs`).
+#[cfg(feature = "mesh")]
+#[test]
+fn random_jaka_queries_plan_against_its_boxes() {
+    let mut world = CollisionWorld::with_geometry(Robot::jaka_zu7().unwrap(), 0.01).unwrap();
+    world
+        .add_obstacle(Obstacle::Sphere {
+            centre: nalgebra::Point3::new(0.4, 0.0, 0.4),
+            radius: 0.1,
+        })
+        .unwrap();
+    let bounds: Vec<(f64, f64)> = world
+        .robot()
+        .active_joints()
+        .map(|j| (j.limits.lower, j.limits.upper))
+        .collect();
+    let mut rng = hct_geom::rng::SplitMix64::new(7);
+    let motion = hct_plan::CertifiedMotion::new(&world);
+    let validity = Validity {
+        state: &world,
+        motion: &motion,
+    };
+    for i in 0..26 {
+        let mut draw = || loop {
+            let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
+            if hct_plan::StateValidator::is_valid(&world, &q) {
+                break q;
+            }
+        };
+        let (start, goal) = (draw(), draw());
+        let problem = Problem {
+            bounds: bounds.clone(),
+            start,
+            goals: vec![goal],
+        };
+        let mut planner = planner_by_name("rrt_connect", &[("seed", f64::from(i))]).unwrap();
+        let r = planner
+            .solve(&problem, &validity, &IterationLimit(20_000))
+            .unwrap();
+        assert_eq!(r.status, PlanStatus::ExactSolution, "query {i}");
+    }
+}

@@ -24,6 +24,7 @@ const CRATES: &[(&str, &str)] = &[
     ("hct-onnx", "hct-onnx"),
     ("hct-ffi", "hct-ffi"),
     ("bench", "hct-bench"),
+    ("examples/user", "hct-user"),
 ];
 
 /// Which hct crates each may depend on (normal dependencies), as ARCHITECTURE.md states.
@@ -53,6 +54,8 @@ const ALLOWED: &[(&str, &[&str])] = &[
             "hct-geom", "hct-core", "hct-plan", "hct-sim", "hct-gaze", "hct-ffi",
         ],
     ),
+    // A user's crate: the public API of the pipeline, the simulator and the planners.
+    ("hct-user", &["hct-core", "hct-sim", "hct-plan"]),
 ];
 
 /// The code of a file: comments dropped, the trailing test module cut off.

@@ -694,6 +694,7 @@ pub fn refine_state(
     let mut h = Mat::zeros();
     let mut g = Vect::zeros();
     let mut cost = evaluate(model, input, &state, settings, Some((&mut h, &mut g)))?;
+    let (mut hn, mut gn) = (Mat::zeros(), Vect::zeros());
     let start_cost = cost;
     let mut lambda = 1e-3;
     let mut iterations = 0;
@@ -731,16 +732,21 @@ pub fn refine_state(
                 lambda *= 10.0;
                 continue;
             };
-            let cn = evaluate(model, input, &sn, settings, None)?;
+            // The trial's normal equations come with its cost (most trials are accepted,
+            // and the cost does not depend on them): an accepted step is not evaluated
+            // twice.
+            hn.fill(0.0);
+            gn.fill(0.0);
+            let cn = evaluate(model, input, &sn, settings, Some((&mut hn, &mut gn)))?;
             if cn < cost {
                 x = xn;
                 state = sn;
                 lambda = (lambda * 0.3).max(1e-7);
                 accepted = true;
                 let improvement = cost - cn;
-                h = Mat::zeros();
-                g = Vect::zeros();
-                cost = evaluate(model, input, &state, settings, Some((&mut h, &mut g)))?;
+                std::mem::swap(&mut h, &mut hn);
+                std::mem::swap(&mut g, &mut gn);
+                cost = cn;
                 if improvement < 1e-4 * cost.max(1e-12) {
                     return Ok(Refined {
                         state,

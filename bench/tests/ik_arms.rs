@@ -59,6 +59,13 @@ fn pose_goals_on_the_ur5_and_the_panda() {
             )
             .unwrap();
             assert_eq!(few.len(), many.len(), "{name}: {few:?} vs {many:?}");
+            for m in &many {
+                assert!(
+                    few.iter()
+                        .any(|f| f.iter().zip(m).all(|(x, y)| wrap(x - y).abs() < 1e-3)),
+                    "{name}: {m:?} not among {few:?}"
+                );
+            }
             for s in &few {
                 assert!(robot.within_limits(s), "{name}: {s:?}");
                 let at = robot.link_poses(s).unwrap()[li];

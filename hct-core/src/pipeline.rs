@@ -31,7 +31,8 @@ use crate::fusion::{ConfidenceWeightedFusion, KeypointFuser};
 /// The lifts are checked as [`BodySettings`] says (the limb-length gate
 /// [`BodySettings::limb_length_gate`], the torso check, the face seen from behind, a
 /// keypoint inside the torso): [`BodyFrame::keypoints`] holds the keypoints as checked when
-/// a check dropped one, and the tree is fitted to those.
+/// a check dropped one, and the tree is fitted to those. `examples/user` runs one on the
+/// simulated cell; the example below shows the pieces.
 ///
 /// ```
 /// use hct_core::pipeline::{BodyPipeline, BodySettings, KeypointEstimator, KeypointPipeline};
@@ -60,7 +61,7 @@ use crate::fusion::{ConfidenceWeightedFusion, KeypointFuser};
 /// ```
 pub struct BodyPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion> {
     /// The detector and the keypoint estimator.
-    pub keypoints: KeypointPipeline<D, S, F>,
+    pub stages: KeypointPipeline<D, S, F>,
     /// The body model the tree is fitted with.
     pub model: BodyModel,
     /// The keypart stage's settings.
@@ -74,18 +75,15 @@ pub struct BodyPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion> {
 }
 
 impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, F> {
-    /// A pipeline of these stages; errors on invalid settings.
+    /// A pipeline of these stages; errors on invalid settings ([`BodySettings::validate`]).
     pub fn new(
-        keypoints: KeypointPipeline<D, S, F>,
+        stages: KeypointPipeline<D, S, F>,
         model: BodyModel,
         settings: BodySettings,
     ) -> Result<Self> {
-        settings.preprocess.validate()?;
-        if let Some(g) = &settings.limb_length_gate {
-            g.validate()?;
-        }
+        settings.validate()?;
         Ok(BodyPipeline {
-            keypoints,
+            stages,
             model,
             settings,
             previous: BodyState::default(),
@@ -102,10 +100,12 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
     /// Errors as the stages do: a wrong number of frames, frames whose sizes disagree with
     /// their cameras, invalid settings.
     pub fn process(&mut self, frames: &[RgbdFrame], robot: &[Capsule]) -> Result<&BodyFrame> {
+        // A frame that fails leaves no stale keypoints behind (its body is gone too).
+        self.last_keypoints = None;
         let detections = frames
             .iter()
             .enumerate()
-            .map(|(i, f)| self.keypoints.detector.detect(i, f))
+            .map(|(i, f)| self.stages.detector.detect(i, f))
             .collect::<Result<Vec<_>>>()?;
         let views: Vec<CameraView<'_>> = frames
             .iter()
@@ -116,7 +116,7 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
                 detections: d,
             })
             .collect();
-        let keypoints = self.keypoints.estimator.estimate(&views)?;
+        let keypoints = self.stages.estimator.estimate(&views)?;
         if let Some(last) = self.last.take() {
             self.workspace.recycle(last);
         }
@@ -125,7 +125,7 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
             &self.model,
             &views,
             &keypoints,
-            self.keypoints.estimator.sampler(),
+            self.stages.estimator.sampler(),
             robot,
             &self.previous,
             &self.settings,
@@ -155,8 +155,10 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
             .or(self.last_keypoints.as_ref())
     }
 
-    /// Forgets the tracked state: the next frame starts from the rest pose.
+    /// Forgets the tracked state (a new sequence): the next frame starts from the rest pose,
+    /// and the estimator's presence windows start empty.
     pub fn reset(&mut self) {
+        self.stages.estimator.reset();
         self.previous = BodyState::default();
         self.last = None;
         self.last_keypoints = None;

@@ -85,5 +85,10 @@ fn main() -> Result<(), hct_plan::PlanError> {
         r.stats.length,
         r.stats.raw_length
     );
+    // The test script runs this: anything but a solution fails it.
+    if r.status != hct_plan::PlanStatus::ExactSolution {
+        eprintln!("error: no solution ({:?})", r.status);
+        std::process::exit(1);
+    }
     Ok(())
 }

@@ -34,7 +34,8 @@ pub struct PoseGoal {
 #[serde(default, deny_unknown_fields)]
 pub struct IkSettings {
     /// Starts of the local solver (64): the reference (or the zero configuration clamped
-    /// into the limits) first, then seeded uniform draws within the limits.
+    /// into the limits) first, then seeded uniform draws within the limits (a revolute
+    /// joint over one turn from its lower limit, a continuous one over a turn).
     pub starts: usize,
     /// Iterations per start at most (100).
     pub max_iterations: usize,
@@ -70,8 +71,8 @@ impl Default for IkSettings {
 }
 
 impl IkSettings {
-    /// Errors on zero starts, iterations or solutions, or a tolerance that is not finite and
-    /// positive.
+    /// Errors on zero starts, iterations or solutions (or more than 10^6), or a tolerance
+    /// that is not finite and positive.
     pub fn validate(&self) -> Result<()> {
         let bad = |name: &str, value: f64, reason: &str| {
             Err(PlanError::InvalidParameter {
@@ -87,6 +88,13 @@ impl IkSettings {
         ] {
             if v == 0 {
                 return bad(name, 0.0, "must be >= 1");
+            }
+            if v > 1_000_000 {
+                return bad(
+                    name,
+                    v as f64,
+                    "must be at most 10^6 (one call would run for hours)",
+                );
             }
         }
         for (name, v) in [
@@ -162,14 +170,15 @@ fn wrap(x: f64) -> f64 {
 }
 
 /// The configurations that put `goal.link` at `goal.pose`, within the robot's joint
-/// limits, nearest to `reference` first (to the zero configuration without one). Joints
-/// not on the chain to the link keep the reference's values (zero without one, clamped into
-/// their limits).
+/// limits, nearest to `reference` first (without one, to the zero configuration clamped
+/// into the limits): one per branch the starts reach, each revolute joint at its copy
+/// nearest the reference (every copy with [`IkSettings::all_turns`]). Joints not on the
+/// chain to the link keep the reference's values (likewise without one).
 ///
 /// An empty list is an outcome: no start converged to a pose within the tolerances (the
 /// pose is out of reach, or only reached outside the limits). Errors on an unknown link, a
 /// non-finite pose, a reference of the wrong length or not finite, a held joint that is not
-/// on the chain or outside its limits, or invalid settings.
+/// on the chain or outside its limits, a reference outside the limits, or invalid settings.
 pub fn solve_ik(
     robot: &Robot,
     goal: &PoseGoal,
@@ -207,6 +216,17 @@ pub fn solve_ik(
                     reason: format!("needs {dof} finite values, got {r:?}"),
                 });
             }
+            if let Some((i, (v, l))) = r
+                .iter()
+                .zip(&limits)
+                .enumerate()
+                .find(|(_, (v, l))| **v < l.0 || **v > l.1)
+            {
+                return Err(PlanError::InvalidProblem {
+                    field: "reference",
+                    reason: format!("joint {i} = {v} is outside its limits {l:?}"),
+                });
+            }
             r.to_vec()
         }
         None => limits.iter().map(|&(lo, hi)| 0f64.clamp(lo, hi)).collect(),
@@ -240,13 +260,15 @@ pub fn solve_ik(
         let mut q = base.clone();
         if s > 0 {
             for c in &free {
+                // Within the limits: a revolute joint over one turn from its lower limit
+                // (every angle once), a continuous one over (−π, π], a slide its travel.
                 let (lo, hi) = limits[c.q];
-                let (lo, hi) = (lo.max(-std::f64::consts::PI), hi.min(std::f64::consts::PI));
-                q[c.q] = if lo < hi {
-                    rng.range(lo, hi)
-                } else {
-                    limits[c.q].0
+                let (lo, hi) = match c.kind {
+                    JointKind::Continuous => (-std::f64::consts::PI, std::f64::consts::PI),
+                    JointKind::Revolute => (lo, hi.min(lo + std::f64::consts::TAU)),
+                    _ => (lo, hi),
                 };
+                q[c.q] = if lo < hi { rng.range(lo, hi) } else { lo };
             }
         }
         if let Some((i, v)) = settings.fixed {
@@ -256,7 +278,8 @@ pub fn solve_ik(
             continue;
         };
         // Into the limits by whole turns, nearest the reference; none fits: discarded.
-        let Some(q) = into_limits(&q, &base, &chain, &limits) else {
+        let held = settings.fixed.map(|(i, _)| i);
+        let Some(q) = into_limits(&q, &base, &chain, &limits, held) else {
             continue;
         };
         let same = |a: &[f64], b: &[f64]| {
@@ -272,11 +295,31 @@ pub fn solve_ik(
     let mut out: Vec<Vec<f64>> = Vec::new();
     for b in &branches {
         if settings.all_turns {
-            expand_turns(b, &chain, &limits, settings.max_solutions, &mut out);
+            // Each branch's copies (at most `max_solutions` of them, the branch itself
+            // first); the nearest of all are kept below.
+            let mut copies = vec![b.clone()];
+            let held = settings.fixed.map(|(i, _)| i);
+            expand_turns(
+                b,
+                &chain,
+                &limits,
+                held,
+                settings.max_solutions,
+                &mut copies,
+            );
+            out.extend(copies);
         } else {
             out.push(b.clone());
         }
     }
+    let same = |a: &[f64], b: &[f64]| a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1e-9);
+    let mut unique: Vec<Vec<f64>> = Vec::new();
+    for q in out {
+        if !unique.iter().any(|u| same(u, &q)) {
+            unique.push(q);
+        }
+    }
+    let mut out = unique;
     let distance = |q: &[f64]| -> f64 { q.iter().zip(&base).map(|(a, b)| (a - b).powi(2)).sum() };
     out.sort_by(|a, b| distance(a).total_cmp(&distance(b)));
     out.truncate(settings.max_solutions);
@@ -365,17 +408,26 @@ fn converge(
     Ok(within(&e).then_some(q))
 }
 
-/// `q` with each revolute joint on the chain moved by whole turns into its limits (the copy
-/// nearest `reference`); `None` when a joint has no copy within them.
+/// The whole turns `k` for which `x + 2πk` may lie within `[lo, hi]` (one more either side
+/// for rounding), at most a thousand either way.
+fn turns_within(x: f64, lo: f64, hi: f64) -> std::ops::RangeInclusive<i32> {
+    let t = std::f64::consts::TAU;
+    let k = |v: f64| ((v - x) / t).clamp(-1000.0, 1000.0);
+    (k(lo).floor() as i32 - 1)..=(k(hi).ceil() as i32 + 1)
+}
+
+/// `q` with each revolute joint on the chain but the held one moved by whole turns into its
+/// limits (the copy nearest `reference`); `None` when a joint has no copy within them.
 fn into_limits(
     q: &[f64],
     reference: &[f64],
     chain: &[ChainJoint],
     limits: &[(f64, f64)],
+    held: Option<usize>,
 ) -> Option<Vec<f64>> {
     let t = std::f64::consts::TAU;
     let mut out = q.to_vec();
-    for c in chain {
+    for c in chain.iter().filter(|c| Some(c.q) != held) {
         let (lo, hi) = limits[c.q];
         let v = q[c.q];
         out[c.q] = match c.kind {
@@ -385,7 +437,7 @@ fn into_limits(
                 // The copy nearest the reference, then the nearest copy inside the limits.
                 let near = reference[c.q] + wrap(v - reference[c.q]);
                 let mut best: Option<f64> = None;
-                for k in -3..=3 {
+                for k in turns_within(near, lo, hi) {
                     let x = near + t * f64::from(k);
                     if x >= lo - 1e-12 && x <= hi + 1e-12 {
                         let x = x.clamp(lo, hi);
@@ -407,14 +459,18 @@ fn expand_turns(
     q: &[f64],
     chain: &[ChainJoint],
     limits: &[(f64, f64)],
+    held: Option<usize>,
     cap: usize,
     out: &mut Vec<Vec<f64>>,
 ) {
     let t = std::f64::consts::TAU;
     let mut options: Vec<(usize, Vec<f64>)> = Vec::new();
-    for c in chain.iter().filter(|c| c.kind == JointKind::Revolute) {
+    let revolute = chain
+        .iter()
+        .filter(|c| c.kind == JointKind::Revolute && Some(c.q) != held);
+    for c in revolute {
         let (lo, hi) = limits[c.q];
-        let copies: Vec<f64> = (-3..=3)
+        let copies: Vec<f64> = turns_within(q[c.q], lo, hi)
             .map(|k| q[c.q] + t * f64::from(k))
             .filter(|x| *x >= lo && *x <= hi)
             .collect();
@@ -447,10 +503,29 @@ fn expand_turns(
 }
 
 impl Problem {
+    /// The robot's joint limits as a problem's bounds, a continuous joint's (±∞ in the
+    /// robot) as two turns either side of zero: a problem needs finite bounds
+    /// ([`Problem::validate`]), and a planner moves along the shorter way anyway.
+    pub fn joint_bounds(robot: &Robot) -> Vec<(f64, f64)> {
+        let turns = 2.0 * std::f64::consts::TAU;
+        robot
+            .active_joints()
+            .map(|j| {
+                let (lo, hi) = (j.limits.lower, j.limits.upper);
+                (
+                    if lo.is_finite() { lo } else { -turns },
+                    if hi.is_finite() { hi } else { turns },
+                )
+            })
+            .collect()
+    }
+
     /// A problem from `start` to every configuration [`solve_ik`] finds for `goal` (nearest
     /// the start first), within the robot's joint limits as the bounds. Which of the goals
     /// are free of collision is the planner's to check ([`PlanStatus::InvalidGoal`] when
     /// none is).
+    ///
+    /// A continuous joint's bounds are one turn either side of the start.
     ///
     /// Errors as [`solve_ik`] does, on a start outside the limits, and with
     /// [`PlanError::Unreachable`] when no configuration within the limits reaches the pose.
@@ -462,16 +537,23 @@ impl Problem {
         goal: &PoseGoal,
         settings: &IkSettings,
     ) -> Result<Problem> {
+        if start.len() != robot.dof() || !robot.within_limits(start) {
+            return Err(PlanError::InvalidProblem {
+                field: "start",
+                reason: format!(
+                    "{start:?} is not a configuration of the robot's {} joints within their limits",
+                    robot.dof()
+                ),
+            });
+        }
+        // A continuous joint's bounds one turn either side of the start: its solutions lie
+        // within half a turn of it.
         let bounds: Vec<(f64, f64)> = robot
             .active_joints()
-            .map(|j| {
-                // Continuous joints: one turn either side (a problem needs finite bounds).
-                let (lo, hi) = (j.limits.lower, j.limits.upper);
-                if lo.is_finite() && hi.is_finite() {
-                    (lo, hi)
-                } else {
-                    (-2.0 * std::f64::consts::PI, 2.0 * std::f64::consts::PI)
-                }
+            .zip(start)
+            .map(|(j, &v)| match j.kind {
+                JointKind::Continuous => (v - std::f64::consts::TAU, v + std::f64::consts::TAU),
+                _ => (j.limits.lower, j.limits.upper),
             })
             .collect();
         let goals = solve_ik(robot, goal, Some(start), settings)?;
@@ -562,7 +644,15 @@ mod tests {
             };
             let few = solve_ik(&robot, &goal, None, &IkSettings::default()).unwrap();
             let all = solve_ik(&robot, &goal, None, &many).unwrap();
+            // The same branches, not only as many.
             assert_eq!(few.len(), all.len(), "{few:?} vs {all:?}");
+            for a in &all {
+                assert!(
+                    few.iter()
+                        .any(|f| f.iter().zip(a).all(|(x, y)| wrap(x - y).abs() < 1e-3)),
+                    "{a:?} not among {few:?}"
+                );
+            }
         }
     }
 
@@ -608,6 +698,45 @@ mod tests {
     }
 
     #[test]
+    fn continuous_and_prismatic_joints_get_finite_bounds_and_solutions() {
+        let urdf = r#"<robot name="r"><link name="a"/><link name="b"/><link name="c"/>
+            <joint name="j1" type="continuous"><parent link="a"/><child link="b"/>
+              <axis xyz="0 0 1"/></joint>
+            <joint name="j2" type="prismatic"><parent link="b"/><child link="c"/>
+              <origin xyz="0.5 0 0"/><axis xyz="1 0 0"/>
+              <limit lower="0" upper="0.3" velocity="1" effort="1"/></joint></robot>"#;
+        let robot = Robot::from_urdf_str(urdf, None).unwrap();
+        let bounds = Problem::joint_bounds(&robot);
+        assert!(bounds
+            .iter()
+            .all(|(lo, hi)| lo.is_finite() && hi.is_finite()));
+        assert_eq!(bounds[1], (0.0, 0.3));
+        let q = [std::f64::consts::FRAC_PI_2 + std::f64::consts::TAU, 0.1];
+        let li = robot.link_index("c").unwrap();
+        let goal = PoseGoal {
+            link: "c".into(),
+            pose: robot.link_poses(&q).unwrap()[li],
+        };
+        let p = Problem::to_pose(&robot, &[0.0, 0.0], &goal, &IkSettings::default()).unwrap();
+        // One branch: the continuous joint's copy nearest the start, the slide within its
+        // limits.
+        assert_eq!(p.goals.len(), 1);
+        let g = &p.goals[0];
+        assert!((g[0] - std::f64::consts::FRAC_PI_2).abs() < 1e-6, "{g:?}");
+        assert!((g[1] - 0.1).abs() < 1e-6, "{g:?}");
+        // Beyond the slide's limit: unreachable.
+        let far = robot.link_poses(&[0.0, 0.5]).unwrap()[li];
+        let far = PoseGoal {
+            link: "c".into(),
+            pose: far,
+        };
+        assert!(matches!(
+            Problem::to_pose(&robot, &[0.0, 0.0], &far, &IkSettings::default()),
+            Err(PlanError::Unreachable { .. })
+        ));
+    }
+
+    #[test]
     fn a_held_joint_keeps_its_value_and_all_turns_lists_copies() {
         let robot = jaka();
         let link = tip(&robot);
@@ -638,5 +767,42 @@ mod tests {
         assert!(copies.iter().all(|s| robot.within_limits(s)));
         let problem = Problem::to_pose(&robot, &q, &goal, &IkSettings::default()).unwrap();
         assert_eq!(problem.goals, branches);
+        // A held joint keeps the value it is held at, also where a copy a turn away would
+        // be nearer the reference, and has no copies of its own.
+        let q = vec![0.4, 1.2, -0.9, 1.9, 0.7, 4.0];
+        let goal = PoseGoal {
+            link: goal.link.clone(),
+            pose: robot.link_poses(&q).unwrap()[li],
+        };
+        for all_turns in [false, true] {
+            let held = IkSettings {
+                fixed: Some((5, 4.0)),
+                all_turns,
+                ..IkSettings::default()
+            };
+            let sols = solve_ik(&robot, &goal, None, &held).unwrap();
+            assert!(!sols.is_empty());
+            assert!(sols.iter().all(|s| s[5] == 4.0), "{sols:?}");
+        }
+        // Under a cap smaller than all copies, the nearest are kept: the same nearest
+        // solution as without copies, and no farther one before a nearer.
+        let capped = IkSettings {
+            all_turns: true,
+            max_solutions: 3,
+            ..IkSettings::default()
+        };
+        let nearest = solve_ik(&robot, &goal, Some(&q), &capped).unwrap();
+        let plain = solve_ik(&robot, &goal, Some(&q), &IkSettings::default()).unwrap();
+        assert_eq!(nearest.len(), 3);
+        assert_eq!(nearest[0], plain[0]);
+        let d = |s: &[f64]| -> f64 { s.iter().zip(&q).map(|(a, b)| (a - b).powi(2)).sum() };
+        assert!(nearest.windows(2).all(|w| d(&w[0]) <= d(&w[1])));
+        assert!(solve_ik(
+            &robot,
+            &goal,
+            Some(&[0.0, 9.0, 0.0, 0.0, 0.0, 0.0]),
+            &capped
+        )
+        .is_err());
     }
 }

@@ -260,10 +260,15 @@ impl CollisionWorld {
     /// spheres and meshes (a [`MeshModel`]) the narrow phase, with `padding` as its margin.
     ///
     /// Capsules that contain a box reach past it by up to half its cross-section's diagonal:
-    /// on the JAKA Zu7 (boxes around its meshes) the capsules alone leave 27 % of random
-    /// configurations free and RRT-Connect solved 11 of 26 random queries in 20 000
-    /// iterations; its boxes leave 62 % free and it solved all 26 (issue 15). Errors as
-    /// [`CollisionWorld::new`] and [`MeshModel::new`] do.
+    /// on the JAKA Zu7 (boxes around its meshes; its SRDF's pairs disabled; 1 cm padding; a
+    /// 0.1 m ball in front, `bench/examples/jaka_queries.rs`) the capsules alone leave 27 % of
+    /// random configurations free and RRT-Connect solved 11 of 26 random queries in 20 000
+    /// iterations; the boxes behind them leave 62 % free and it solved all 26 (issue 15).
+    /// The price: certified motion steps by the exact distances, millimetres where boxes
+    /// come close, so a query near obstacles costs more checks; the closed loop's world
+    /// disables the pairs whose capsules overlap at rest instead and keeps the capsules
+    /// alone (`hct_control::world_at_rest` says why). Errors as [`CollisionWorld::new`]
+    /// and [`MeshModel::new`] do.
     pub fn with_geometry(robot: Robot, padding: f64) -> Result<CollisionWorld> {
         let model = Arc::new(MeshModel::new(&robot)?);
         Ok(model.exact(&CollisionWorld::new(robot, padding)?))

@@ -51,7 +51,7 @@ fn one_call_gives_what_the_stages_give_and_tracks_the_person() {
     let mut errors = Vec::new();
     for _ in 0..40 {
         let f = cell.step(&[]).unwrap();
-        pipeline.keypoints.detector.model.set_truth(&f.truth);
+        pipeline.stages.detector.model.set_truth(&f.truth);
         let got = pipeline.process(&f.frames, &f.robot_envelopes).unwrap();
         det.model.set_truth(&f.truth);
         let detections: Vec<_> = (0..n)

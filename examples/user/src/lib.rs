@@ -2,7 +2,7 @@
 //! a planner for the planner interface. See the crate's README.
 
 use hct_core::depth::{DepthImage, DepthSampler};
-use hct_core::error::Result as CoreResult;
+use hct_core::error::{HctError, Result as CoreResult};
 use hct_core::fusion::{FusedKeypoint, KeypointFuser, KeypointObservation};
 use hct_core::rng::SplitMix64;
 use hct_plan::prelude::*;
@@ -18,6 +18,17 @@ pub struct NearQuartile {
 
 impl DepthSampler for NearQuartile {
     fn sample(&self, depth: &DepthImage, pixel: &Point2<f64>) -> CoreResult<Option<f64>> {
+        if !(self.radius.is_finite() && self.radius > 0.0 && self.radius <= 64.0) {
+            return Err(HctError::InvalidSetting {
+                name: "radius",
+                reason: format!("must be in (0, 64] pixels, got {}", self.radius),
+            });
+        }
+        if !(pixel.x.is_finite() && pixel.y.is_finite()) {
+            return Err(HctError::NonFinite {
+                what: "keypoint pixel",
+            });
+        }
         let r = self.radius.ceil() as i64;
         let (u0, v0) = (pixel.x.round() as i64, pixel.y.round() as i64);
         let mut seen: Vec<f32> = Vec::new();

@@ -31,7 +31,7 @@ fn errors<S: DepthSampler, F: KeypointFuser>(s: S, f: F, frames: usize) -> Out<[
     let (mut cell, mut fused, mut tree) = (Cell::new(&scene, 4)?, Vec::new(), Vec::new());
     for _ in 0..frames {
         let frame = cell.step(&[])?;
-        pipeline.keypoints.detector.model.set_truth(&frame.truth);
+        pipeline.stages.detector.model.set_truth(&frame.truth);
         pipeline.process(&frame.frames, &frame.robot_envelopes)?;
         let truth = &frame.truth.pose.keypoints;
         for (k, t) in pipeline
@@ -119,6 +119,14 @@ fn main() -> Out<()> {
     ];
     for mut planner in planners {
         let r = planner.solve(&problem, &validity, &IterationLimit(20_000))?;
+        if r.status != PlanStatus::ExactSolution {
+            return Err(format!(
+                "{} did not solve the pose goal: {:?}",
+                planner.name(),
+                r.status
+            )
+            .into());
+        }
         let length = path_length(&r.path);
         println!(
             "  {:<12} {:?}, {} states, {length:.2} rad",

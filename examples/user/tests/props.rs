@@ -7,8 +7,8 @@ use nalgebra::{Point2, Point3};
 use proptest::prelude::*;
 
 proptest! {
-    /// The sample is a depth the disc sees, at or nearer than the disc's median; `None`
-    /// exactly when the disc sees no valid depth.
+    /// The sample is the first quartile of the depths the disc sees (at or nearer than its
+    /// median); `None` exactly when the disc sees no valid depth.
     #[test]
     fn near_quartile_is_a_near_depth_of_the_disc(
         cells in proptest::collection::vec(prop_oneof![Just(0.0f32), 0.3f32..5.0], 64),
@@ -29,7 +29,8 @@ proptest! {
         match sampler.sample(&image, &Point2::new(u, v)).unwrap() {
             None => prop_assert!(disc.is_empty()),
             Some(d) => {
-                prop_assert!(disc.iter().any(|&x| f64::from(x) == d));
+                // The first quartile of what the disc sees: no farther than its median.
+                prop_assert_eq!(d, f64::from(disc[disc.len() / 4]));
                 prop_assert!(d <= f64::from(disc[disc.len() / 2]));
             }
         }

@@ -76,6 +76,32 @@ pub struct BodySettings {
     pub tentative: Option<crate::tree::tentative::TentativeSettings>,
 }
 
+impl BodySettings {
+    /// Errors on the settings [`sense_body_with`] refuses: the preprocessing's
+    /// ([`PreprocessSettings::validate`](crate::keyparts::cloud::PreprocessSettings::validate)),
+    /// an `inside_torso` depth that is not finite and non-negative, the limb-length gate's,
+    /// the face-from-behind threshold's and the ray starts'.
+    pub fn validate(&self) -> Result<()> {
+        self.preprocess.validate()?;
+        if let Some(d) = self.inside_torso.filter(|d| !(d.is_finite() && *d >= 0.0)) {
+            return Err(HctError::InvalidSetting {
+                name: "inside_torso",
+                reason: format!("must be finite and >= 0, got {d}"),
+            });
+        }
+        if let Some(g) = &self.limb_length_gate {
+            g.validate()?;
+        }
+        if let Some(b) = self.face_from_behind {
+            check_face_from_behind(b)?;
+        }
+        if let Some(rs) = &self.ray_start {
+            rs.validate()?;
+        }
+        Ok(())
+    }
+}
+
 /// The tolerance of [`without_implausible_lifts`]: a lift is plausible when its distance
 /// from the parent keypoint is within `relative · L + absolute` of the segment length `L`.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -251,25 +277,7 @@ pub fn sense_body_with<S: DepthSampler>(
     use crate::keyparts::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
     use crate::keyparts::labels::{extract_clouds_strided, LabelImage};
     use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
-    settings.preprocess.validate()?;
-    if let Some(d) = settings
-        .inside_torso
-        .filter(|d| !(d.is_finite() && *d >= 0.0))
-    {
-        return Err(HctError::InvalidSetting {
-            name: "inside_torso",
-            reason: format!("must be finite and >= 0, got {d}"),
-        });
-    }
-    if let Some(g) = &settings.limb_length_gate {
-        g.validate()?;
-    }
-    if let Some(b) = settings.face_from_behind {
-        check_face_from_behind(b)?;
-    }
-    if let Some(rs) = &settings.ray_start {
-        rs.validate()?;
-    }
+    settings.validate()?;
 
     check_views(views, keypoints)?;
     let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));

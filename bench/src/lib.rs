@@ -132,6 +132,22 @@ pub mod mbm {
         )
     }
 
+    /// The data folder when it is there; without it `None`, after saying so on stderr —
+    /// or a panic when `HCT_REQUIRE_MBM` is set (CI, where the data must be found).
+    pub fn data_dir_or_skip() -> Option<PathBuf> {
+        let dir = data_dir();
+        if dir.is_dir() {
+            return Some(dir);
+        }
+        let msg = format!(
+            "MotionBenchMaker data not found at {} (set HCT_MBM_DIR)",
+            dir.display()
+        );
+        assert!(std::env::var_os("HCT_REQUIRE_MBM").is_none(), "{msg}");
+        eprintln!("SKIPPED: {msg}");
+        None
+    }
+
     /// One robot's problems ([`hct_plan::mbm::MbmSuite`]), extracted once into
     /// `bench/out/mbm/<robot>`.
     pub type Suite = hct_plan::mbm::MbmSuite;

@@ -5,7 +5,7 @@
 //! count. Skipped, saying so, without the data (`HCT_MBM_DIR`).
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_bench::mbm::{data_dir, load_suite};
+use hct_bench::mbm::{data_dir_or_skip, load_suite};
 use hct_core::rng::SplitMix64;
 use hct_plan::{solve_ik, IkSettings, PoseGoal};
 
@@ -16,16 +16,9 @@ fn wrap(x: f64) -> f64 {
 
 #[test]
 fn pose_goals_on_the_ur5_and_the_panda() {
-    let dir = data_dir();
-    if !dir.is_dir() {
-        let msg = format!(
-            "MotionBenchMaker data not found at {} (set HCT_MBM_DIR)",
-            dir.display()
-        );
-        assert!(std::env::var_os("HCT_REQUIRE_MBM").is_none(), "{msg}");
-        eprintln!("SKIPPED: {msg}");
+    let Some(dir) = data_dir_or_skip() else {
         return;
-    }
+    };
     for (name, link, held) in [("ur5", "tool0", None), ("panda", "panda_hand", Some(6))] {
         let suite = load_suite(&dir, name).unwrap();
         let robot = &suite.robot;

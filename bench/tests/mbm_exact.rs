@@ -4,21 +4,14 @@
 //! capsules alone (conservative) reject some, which is why the narrow phase exists.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
-use hct_bench::mbm::{data_dir, load_suite};
+use hct_bench::mbm::{data_dir, data_dir_or_skip, load_suite};
 use hct_plan::StateValidator;
 
 #[test]
 fn starts_and_goals_are_valid_on_the_meshes() {
-    let dir = data_dir();
-    if !dir.is_dir() {
-        let msg = format!(
-            "MotionBenchMaker data not found at {} (set HCT_MBM_DIR)",
-            dir.display()
-        );
-        assert!(std::env::var_os("HCT_REQUIRE_MBM").is_none(), "{msg}");
-        eprintln!("SKIPPED: {msg}");
+    let Some(dir) = data_dir_or_skip() else {
         return;
-    }
+    };
     for robot in ["ur5", "panda"] {
         let suite = load_suite(&dir, robot).unwrap();
         let (mut n, mut capsule_rejects) = (0, 0);

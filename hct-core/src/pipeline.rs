@@ -102,21 +102,8 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
     pub fn process(&mut self, frames: &[RgbdFrame], robot: &[Capsule]) -> Result<&BodyFrame> {
         // A frame that fails leaves no stale keypoints behind (its body is gone too).
         self.last_keypoints = None;
-        let detections = frames
-            .iter()
-            .enumerate()
-            .map(|(i, f)| self.stages.detector.detect(i, f))
-            .collect::<Result<Vec<_>>>()?;
-        let views: Vec<CameraView<'_>> = frames
-            .iter()
-            .zip(&detections)
-            .map(|(f, d)| CameraView {
-                camera: &f.camera,
-                depth: &f.depth,
-                detections: d,
-            })
-            .collect();
-        let keypoints = self.stages.estimator.estimate(&views)?;
+        let (detections, keypoints) = self.stages.process(frames)?;
+        let views = camera_views(frames, &detections);
         if let Some(last) = self.last.take() {
             self.workspace.recycle(last);
         }

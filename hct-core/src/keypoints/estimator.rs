@@ -523,16 +523,26 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> KeypointPipeline<D,
             .enumerate()
             .map(|(i, f)| self.detector.detect(i, f))
             .collect::<Result<Vec<_>>>()?;
-        let views: Vec<CameraView<'_>> = frames
-            .iter()
-            .zip(&detections)
-            .map(|(f, d)| CameraView {
-                camera: &f.camera,
-                depth: &f.depth,
-                detections: d,
-            })
-            .collect();
-        let keypoints = self.estimator.estimate(&views)?;
+        let keypoints = self
+            .estimator
+            .estimate(&camera_views(frames, &detections))?;
         Ok((detections, keypoints))
     }
+}
+
+/// Each frame's camera and depth with its detections, as the estimator and the keypart
+/// stage take them (pairs up to the shorter list).
+pub fn camera_views<'a>(
+    frames: &'a [RgbdFrame],
+    detections: &'a [Detections2D],
+) -> Vec<CameraView<'a>> {
+    frames
+        .iter()
+        .zip(detections)
+        .map(|(f, d)| CameraView {
+            camera: &f.camera,
+            depth: &f.depth,
+            detections: d,
+        })
+        .collect()
 }

@@ -64,3 +64,48 @@ fn the_suite_loader_reports_absent_data_and_extracts_where_told() {
         .is_none());
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The pairs the suite stops checking ([`hct_plan::mbm::MbmSuite::never_touching`], proved
+/// by the sweep) keep their meshes apart at 10⁴ random states of the whole joint range; the
+/// UR5's wrist and force–torque sensor, whose capsules overlap in every state, are among
+/// them.
+#[test]
+fn pairs_certified_never_to_touch_stay_apart_on_the_meshes() {
+    use hct_plan::NarrowPhase;
+    let Some(dir) = data_dir_or_skip() else {
+        return;
+    };
+    for robot in ["ur5", "panda"] {
+        let suite = load_suite(&dir, robot).unwrap();
+        let r = &suite.robot;
+        let names: Vec<String> = suite
+            .never_touching
+            .iter()
+            .map(|&(a, b)| format!("{}-{}", r.links()[a].name, r.links()[b].name))
+            .collect();
+        eprintln!("{robot}: never touching {names:?}");
+        if robot == "ur5" {
+            assert!(
+                names.contains(&"wrist_2_link-fts_robotside".to_owned()),
+                "{names:?}"
+            );
+        }
+        let mut rng = hct_core::rng::SplitMix64::new(9);
+        for _ in 0..10_000 {
+            let q: Vec<f64> = suite
+                .bounds
+                .iter()
+                .map(|&(lo, hi)| rng.range(lo, hi))
+                .collect();
+            let poses = r.link_poses(&q).unwrap();
+            for &(a, b) in &suite.never_touching {
+                assert!(
+                    !suite.mesh.links_touch(a, &poses[a], b, &poses[b], 0.0),
+                    "{robot}: {}-{} touch at {q:?}",
+                    r.links()[a].name,
+                    r.links()[b].name
+                );
+            }
+        }
+    }
+}

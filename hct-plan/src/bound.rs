@@ -6,12 +6,30 @@
 //! prismatic joint moves it by its own displacement.
 
 use hct_geom::robot::{JointKind, Robot};
+use hct_geom::shape::Capsule;
+use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
 /// Per link, the movable joints above it as `(configuration index, speed bound per unit of
 /// that joint)`.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct MotionBound {
     per_link: Vec<Vec<(usize, f64)>>,
+    /// Per configuration index: the joint's child link, its axis in that link's frame, and
+    /// whether it slides.
+    joints: Vec<(usize, Unit<Vector3<f64>>, bool)>,
+}
+
+/// Speed bounds at one state of a segment, for steps from it (see
+/// [`MotionBound::at_state`]): per link, the speed of its farthest point about each joint
+/// above it at this state.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct LocalBound {
+    /// Per link, aligned with the joints above it: `|dq_i|` times the largest distance of
+    /// the link's padded capsules from joint `i`'s axis now (a slide: `|dq_i|`).
+    terms: Vec<Vec<f64>>,
+    /// Per link, aligned likewise: `|dq_i|` for a revolute joint, 0 for a slide (how fast
+    /// its lever can grow, per unit of the link's speed).
+    turns: Vec<Vec<f64>>,
 }
 
 impl MotionBound {
@@ -22,7 +40,11 @@ impl MotionBound {
         // joint's axis point to this link's frame origin).
         let mut chain: Vec<Vec<(usize, bool, f64)>> = vec![Vec::new(); n];
         let mut qi = 0;
+        let mut joints = Vec::new();
         for j in robot.joints() {
+            if j.kind != JointKind::Fixed {
+                joints.push((j.child, j.axis, j.kind == JointKind::Prismatic));
+            }
             let mut step = j.origin.translation.vector.norm();
             let mut list = chain[j.parent].clone();
             match j.kind {
@@ -62,7 +84,97 @@ impl MotionBound {
                     .collect()
             })
             .collect();
-        MotionBound { per_link }
+        MotionBound { per_link, joints }
+    }
+
+    /// The speed bounds at the state whose link poses are `poses` and whose capsules (in
+    /// the world, padded) are `capsules`, for the segment displacement `dq`. A point of link
+    /// `l` moves about joint `i` at `|dq_i|` times its distance from `i`'s axis; that
+    /// distance is at most the farthest capsule point's now, and changes only through the
+    /// joints between `i` and `l`, so by at most `u ·` [`MotionBound::link_speed`] after a
+    /// further fraction `u` of the segment. [`MotionBound::local_step`] turns this into a
+    /// step.
+    pub fn at_state(
+        &self,
+        poses: &[Isometry3<f64>],
+        capsules: &[(usize, Capsule)],
+        dq: &[f64],
+    ) -> LocalBound {
+        let mut far: Vec<Vec<f64>> = self.per_link.iter().map(|l| vec![0.0; l.len()]).collect();
+        for (l, c) in capsules {
+            for (slot, &(q, _)) in far[*l].iter_mut().zip(&self.per_link[*l]) {
+                let (child, axis, slides) = self.joints[q];
+                if slides {
+                    *slot = 1.0;
+                    continue;
+                }
+                let o: Point3<f64> = poses[child] * Point3::origin();
+                let u = poses[child].rotation * axis.into_inner();
+                let off = |p: &Point3<f64>| {
+                    let v = p - o;
+                    (v - u * v.dot(&u)).norm()
+                };
+                *slot = slot.max(off(&c.a).max(off(&c.b)) + c.radius);
+            }
+        }
+        let terms = far
+            .iter()
+            .zip(&self.per_link)
+            .map(|(f, l)| {
+                f.iter()
+                    .zip(l)
+                    .map(|(r, &(q, _))| r * dq[q].abs())
+                    .collect()
+            })
+            .collect();
+        let turns = self
+            .per_link
+            .iter()
+            .map(|l| {
+                l.iter()
+                    .map(|&(q, _)| if self.joints[q].2 { 0.0 } else { dq[q].abs() })
+                    .collect()
+            })
+            .collect();
+        LocalBound { terms, turns }
+    }
+
+    /// How far along the segment (as a fraction) link `link` certainly stays out of reach
+    /// of a static obstacle `d` away, from the state of `local`: the larger of the
+    /// configuration-independent step `d /` [`MotionBound::link_speed`] and the step of the
+    /// state's own levers, which grow as the links move.
+    pub fn link_step(&self, local: &LocalBound, link: usize, dq: &[f64], d: f64) -> f64 {
+        let v = self.link_speed(link, dq);
+        let v0: f64 = local.terms[link].iter().sum();
+        let growth = v * local.turns[link].iter().sum::<f64>();
+        step_for(d, v, v0, growth)
+    }
+
+    /// [`MotionBound::link_step`] for links `a` and `b`, `d` apart: the joints above one
+    /// and not the other move them apart or together.
+    pub fn pair_step(&self, local: &LocalBound, a: usize, b: usize, dq: &[f64], d: f64) -> f64 {
+        let side = |x: usize, y: usize| -> (f64, f64, f64) {
+            let (lx, ly) = (&self.per_link[x], &self.per_link[y]);
+            let mut speed = 0.0;
+            let mut v0 = 0.0;
+            let mut turns = 0.0;
+            for (k, &(q, r)) in lx.iter().enumerate() {
+                if !ly.iter().any(|(p, _)| *p == q) {
+                    speed += r * dq[q].abs();
+                    v0 += local.terms[x][k];
+                    turns += local.turns[x][k];
+                }
+            }
+            (speed, v0, turns)
+        };
+        let (sa, va, ta) = side(a, b);
+        let (sb, vb, tb) = side(b, a);
+        step_for(d, sa + sb, va + vb, sa * ta + sb * tb)
+    }
+
+    /// The step for a separation `d` (see [`MotionBound::link_step`]).
+    pub fn local_step(d: f64, v0: f64, growth: f64) -> f64 {
+        local_step(d, v0, growth)
     }
 
     /// A bound on how fast any point of `link` moves per unit of segment parameter along
@@ -86,6 +198,23 @@ impl MotionBound {
         last(a) != last(b)
     }
 
+    /// The movable joints between links `a` and `b` (above one and not the other) as
+    /// `(configuration index, speed bound per unit of that joint)`: the only joints that
+    /// change their relative pose, each moving one link against the other by at most its
+    /// bound. [`MotionBound::pair_speed`] is their weighted sum.
+    pub fn relative_joints(&self, a: usize, b: usize) -> Vec<(usize, f64)> {
+        let (la, lb) = (&self.per_link[a], &self.per_link[b]);
+        let only = |x: &[(usize, f64)], y: &[(usize, f64)]| -> Vec<(usize, f64)> {
+            x.iter()
+                .filter(|(q, _)| !y.iter().any(|(p, _)| p == q))
+                .copied()
+                .collect()
+        };
+        let mut out = only(la, lb);
+        out.extend(only(lb, la));
+        out
+    }
+
     /// A bound on how fast the separation of links `a` and `b` can shrink per unit of
     /// segment parameter: the joints above one but not the other.
     pub fn pair_speed(&self, a: usize, b: usize, dq: &[f64]) -> f64 {
@@ -98,4 +227,27 @@ impl MotionBound {
         };
         only(la, lb) + only(lb, la)
     }
+}
+
+/// The largest `s` with `v0·s + growth·s²/2 ≤ d`: the fraction a separation `d` lasts when
+/// the speed starts at `v0` and grows by at most `growth` per unit fraction (`+∞` when
+/// nothing moves).
+fn local_step(d: f64, v0: f64, growth: f64) -> f64 {
+    if growth > 0.0 {
+        2.0 * d / (v0 + (v0 * v0 + 2.0 * growth * d).sqrt())
+    } else if v0 > 0.0 {
+        d / v0
+    } else {
+        f64::INFINITY
+    }
+}
+
+/// The larger of the configuration-independent step `d / speed` and the local one.
+fn step_for(d: f64, speed: f64, v0: f64, growth: f64) -> f64 {
+    let global = if speed > 0.0 {
+        d / speed
+    } else {
+        f64::INFINITY
+    };
+    global.max(local_step(d, v0, growth))
 }

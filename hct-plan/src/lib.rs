@@ -31,6 +31,7 @@ pub mod mesh;
 pub mod moveit;
 pub mod nn;
 pub mod occupancy;
+pub mod pairs;
 pub mod problem;
 pub mod registry;
 pub mod rrt_connect;
@@ -45,6 +46,7 @@ pub use certified::{Certified, CertifiedMotion};
 pub use error::{PlanError, Result};
 pub use ik::{solve_ik, IkSettings, PoseGoal};
 pub use occupancy::{CellState, InsertStats, OccupancyMap, OccupancySettings};
+pub use pairs::{PairSweep, PairVerdict};
 pub use problem::{
     Cancel, Either, IterationLimit, OnSolution, PlanResult, PlanStats, PlanStatus, Problem,
     Progress, Termination, TimeLimit,

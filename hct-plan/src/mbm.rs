@@ -26,6 +26,7 @@ use nalgebra::{Isometry3, Vector3};
 use crate::error::{PlanError, Result};
 use crate::mesh::MeshModel;
 use crate::moveit::{load_request, load_scene};
+use crate::pairs::PairSweep;
 use crate::problem::Problem;
 use crate::world::{CollisionWorld, Obstacle};
 
@@ -42,6 +43,10 @@ pub struct MbmSuite {
     /// The robot's collision meshes and primitives (parry3d), for the exact narrow phase
     /// and the path audit.
     pub mesh: Arc<MeshModel>,
+    /// Self-collision link pairs whose collision geometry is certified never to touch
+    /// ([`CollisionWorld::never_touching_pairs`] on the meshes, no padding): the problems'
+    /// worlds do not check them.
+    pub never_touching: Vec<(usize, usize)>,
 }
 
 fn load_error(file: &Path, reason: impl std::fmt::Display) -> PlanError {
@@ -92,19 +97,24 @@ impl MbmSuite {
             .collect();
         families.sort();
         let mesh = Arc::new(MeshModel::new(&robot)?);
+        let never_touching = mesh
+            .exact(&CollisionWorld::new(robot.clone(), 0.0)?)
+            .never_touching_pairs(&PairSweep::default())?;
         Ok(MbmSuite {
             robot_name: robot_name.to_owned(),
             robot,
             bounds,
             families,
             mesh,
+            never_touching,
         })
     }
 
     /// Problem `k` (from 1) of `family`: its collision world (the scene's obstacles, no
     /// padding) and start/goal, or `None` past the family's last problem. The UR5 stands on a
     /// pedestal its URDF lacks (see the data's README): a 0.4 × 0.4 × 0.914 m box under it,
-    /// which its base and shoulder links may touch.
+    /// which its base and shoulder links may touch. The suite's never-touching pairs are not
+    /// checked (with or without the narrow phase: their meshes cannot touch).
     pub fn problem(&self, family: &Path, k: usize) -> Result<Option<(CollisionWorld, Problem)>> {
         let (scene, req) = (
             family.join(format!("scene{k:04}.yaml")),
@@ -114,6 +124,7 @@ impl MbmSuite {
             return Ok(None);
         }
         let mut world = CollisionWorld::new(self.robot.clone(), 0.0)?;
+        world.ignore_link_pairs(&self.never_touching);
         if self.robot_name == "ur5" {
             world.add_obstacle(Obstacle::Box {
                 pose: Isometry3::translation(0.0, 0.0, 0.4572),

@@ -125,6 +125,81 @@ fn coarse_polytope(points: &[Vector]) -> Option<SharedShape> {
     SharedShape::convex_hull(&verts)
 }
 
+/// Triangles per convex piece aimed at by [`convex_pieces`], and the most pieces.
+const TRIANGLES_PER_PIECE: usize = 32;
+const MAX_PIECES: usize = 32;
+
+/// The mesh as a compound of convex pieces whose union contains it: its triangles clustered
+/// by centroid (k-means, farthest-point seeded, so deterministic), each piece the convex hull
+/// of its triangles' vertices. A triangle lies in the hull of its own vertices, so every
+/// triangle lies in its piece. `None` for a mesh too small to split or a piece parry cannot
+/// build (the level is then left out).
+fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<SharedShape> {
+    let k = (triangles.len() / TRIANGLES_PER_PIECE).min(MAX_PIECES);
+    if k < 2 {
+        return None;
+    }
+    let centroid =
+        |t: &[u32; 3]| (verts[t[0] as usize] + verts[t[1] as usize] + verts[t[2] as usize]) / 3.0;
+    let c: Vec<Vector> = triangles.iter().map(centroid).collect();
+    // Farthest-point seeds from the first centroid.
+    let mut centres = vec![c[0]];
+    let mut near: Vec<f64> = c.iter().map(|p| (*p - c[0]).length_squared()).collect();
+    while centres.len() < k {
+        let (i, _) = near.iter().enumerate().max_by(|a, b| a.1.total_cmp(b.1))?;
+        let s = c[i];
+        centres.push(s);
+        for (n, p) in near.iter_mut().zip(&c) {
+            *n = n.min((*p - s).length_squared());
+        }
+    }
+    let mut label = vec![0usize; c.len()];
+    for _ in 0..20 {
+        let mut moved = false;
+        for (l, p) in label.iter_mut().zip(&c) {
+            let best = (0..centres.len())
+                .min_by(|&a, &b| {
+                    (*p - centres[a])
+                        .length_squared()
+                        .total_cmp(&(*p - centres[b]).length_squared())
+                })
+                .unwrap_or(0);
+            moved |= best != *l;
+            *l = best;
+        }
+        let mut sum = vec![(Vector::ZERO, 0usize); centres.len()];
+        for (l, p) in label.iter().zip(&c) {
+            sum[*l].0 += *p;
+            sum[*l].1 += 1;
+        }
+        for (ctr, (s, n)) in centres.iter_mut().zip(&sum) {
+            if *n > 0 {
+                *ctr = *s / *n as f64;
+            }
+        }
+        if !moved {
+            break;
+        }
+    }
+    let mut pieces = Vec::with_capacity(centres.len());
+    for g in 0..centres.len() {
+        let mut idx: Vec<u32> = triangles
+            .iter()
+            .zip(&label)
+            .filter(|(_, l)| **l == g)
+            .flat_map(|(t, _)| t.iter().copied())
+            .collect();
+        if idx.is_empty() {
+            continue;
+        }
+        idx.sort_unstable();
+        idx.dedup();
+        let pts: Vec<Vector> = idx.iter().map(|&i| verts[i as usize]).collect();
+        pieces.push((Pose::IDENTITY, SharedShape::convex_hull(&pts)?));
+    }
+    (pieces.len() >= 2).then(|| SharedShape::compound(pieces))
+}
+
 /// One link's collision elements.
 #[derive(Clone)]
 struct LinkShapes(Vec<Element>);
@@ -196,6 +271,7 @@ impl MeshModel {
                             }
                             levels.push(hull);
                         }
+                        levels.extend(convex_pieces(&verts, &m.triangles));
                         let shape = SharedShape::trimesh_with_flags(
                             verts,
                             m.triangles.clone(),
@@ -267,11 +343,15 @@ impl CollisionWorld {
     /// The price: certified motion steps by the exact distances, millimetres where boxes
     /// come close, so a query near obstacles costs more checks; the closed loop's world
     /// disables the pairs whose capsules overlap at rest instead and keeps the capsules
-    /// alone (`hct_control::world_at_rest` says why). Errors as [`CollisionWorld::new`]
-    /// and [`MeshModel::new`] do.
+    /// alone (`hct_control::world_at_rest` says why). Self pairs whose geometry is
+    /// certified never to come within `padding` ([`CollisionWorld::never_touching_pairs`])
+    /// are not checked. Errors as [`CollisionWorld::new`] and [`MeshModel::new`] do.
     pub fn with_geometry(robot: Robot, padding: f64) -> Result<CollisionWorld> {
         let model = Arc::new(MeshModel::new(&robot)?);
-        Ok(model.exact(&CollisionWorld::new(robot, padding)?))
+        let mut world = model.exact(&CollisionWorld::new(robot, padding)?);
+        let never = world.never_touching_pairs(&crate::pairs::PairSweep::default())?;
+        world.ignore_link_pairs(&never);
+        Ok(world)
     }
 }
 
@@ -494,4 +574,74 @@ pub fn audit_path(exact: &CollisionWorld, path: &[Vec<f64>], step: f64) -> Resul
         }
     }
     Ok(report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A bent tube: a ring of `n` vertices swept along a quarter circle in `m` steps, its
+    /// triangles joining consecutive rings (an L-shaped link, not convex).
+    fn bent_tube(n: u32, m: u32) -> (Vec<Vector>, Vec<[u32; 3]>) {
+        let mut v = Vec::new();
+        for i in 0..=m {
+            let a = std::f64::consts::FRAC_PI_2 * f64::from(i) / f64::from(m);
+            let (centre, tangent) = (
+                Vector::new(0.3 * a.cos(), 0.3 * a.sin(), 0.0),
+                Vector::new(-a.sin(), a.cos(), 0.0),
+            );
+            let normal = Vector::new(0.0, 0.0, 1.0);
+            let side = tangent.cross(normal);
+            for k in 0..n {
+                let b = std::f64::consts::TAU * f64::from(k) / f64::from(n);
+                v.push(centre + (normal * b.cos() + side * b.sin()) * 0.04);
+            }
+        }
+        let mut t = Vec::new();
+        for i in 0..m {
+            for k in 0..n {
+                let (a, b) = (i * n + k, i * n + (k + 1) % n);
+                t.push([a, b, a + n]);
+                t.push([b, b + n, a + n]);
+            }
+        }
+        (v, t)
+    }
+
+    #[test]
+    fn convex_pieces_contain_every_triangle_and_bound_its_distance() {
+        let (v, t) = bent_tube(16, 24);
+        let pieces = convex_pieces(&v, &t).unwrap();
+        let mesh = SharedShape::trimesh(v.clone(), t.clone()).unwrap();
+        let hull = SharedShape::convex_hull(&v).unwrap();
+        let id = Pose::IDENTITY;
+        for tri in &t {
+            let [a, b, c] = tri.map(|i| v[i as usize]);
+            for p in [a, b, c, (a + b + c) / 3.0, (a + b) * 0.5, (b + c) * 0.5] {
+                assert!(pieces.contains_point(&id, p), "{p:?} outside the pieces");
+            }
+        }
+        // The pieces are never farther than the mesh's surface (apart from the pieces means
+        // apart from the mesh), and tighter than the hull: the bend's inside is outside them.
+        let mut rng = hct_geom::rng::SplitMix64::new(2);
+        let mut inside_hull_only = 0;
+        for _ in 0..2000 {
+            let p = Vector::new(
+                rng.range(0.0, 0.3),
+                rng.range(0.0, 0.3),
+                rng.range(-0.04, 0.04),
+            );
+            let (dp, dm) = (
+                pieces.distance_to_point(&id, p, true),
+                mesh.distance_to_point(&id, p, false),
+            );
+            assert!(dp <= dm + 1e-9, "{p:?}: pieces {dp} > mesh {dm}");
+            inside_hull_only +=
+                usize::from(hull.contains_point(&id, p) && !pieces.contains_point(&id, p));
+        }
+        assert!(inside_hull_only > 100, "{inside_hull_only}");
+        // Too few triangles to split: no level.
+        let (v, t) = bent_tube(4, 4);
+        assert!(convex_pieces(&v, &t).is_none());
+    }
 }

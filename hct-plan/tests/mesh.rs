@@ -206,3 +206,87 @@ fn speed_bounds_cover_the_motion_of_every_envelope_point() {
         }
     }
 }
+
+/// The state's own levers ([`hct_plan::MotionBound::at_state`]) bound the motion as the
+/// configuration-independent speeds do: from a random state of a random segment, over the
+/// step `link_step` grants for a separation `d`, no point of a link's envelopes (axis ends
+/// and a point on each capsule's surface) moves more than `d`, and over `pair_step`'s no
+/// two points of a checked pair close by more than `d`. And the local step is longer than
+/// the global one in most cases (else it would not pay).
+#[test]
+fn local_speed_bounds_cover_the_motion_and_step_further() {
+    let (world, _) = jaka();
+    let robot = world.robot();
+    let bound = hct_plan::MotionBound::new(robot, 0.0);
+    let mut rng = SplitMix64::new(11);
+    let (mut longer, mut cases) = (0, 0);
+    // Points of each link in its frame: capsule ends and a surface point beside each.
+    let points: Vec<Vec<Point3<f64>>> = robot
+        .envelopes()
+        .iter()
+        .map(|caps| {
+            caps.iter()
+                .flat_map(|c| {
+                    let n = (c.b - c.a).cross(&Vector3::new(0.3, -0.5, 0.8));
+                    let n = if n.norm() > 1e-9 {
+                        n.normalize()
+                    } else {
+                        Vector3::x()
+                    };
+                    [c.a, c.b, c.a + n * c.radius, c.b - n * c.radius]
+                })
+                .collect()
+        })
+        .collect();
+    for _ in 0..300 {
+        let a = random_q(&world, &mut rng);
+        let b: Vec<f64> = a.iter().map(|x| x + rng.range(-1.0, 1.0)).collect();
+        let dq: Vec<f64> = a.iter().zip(&b).map(|(x, y)| y - x).collect();
+        let t = rng.range(0.0, 0.9);
+        let at = |s: f64| -> Vec<Isometry3<f64>> {
+            let q: Vec<f64> = a.iter().zip(&dq).map(|(x, d)| x + d * s).collect();
+            robot.link_poses(&q).unwrap()
+        };
+        let p0 = at(t);
+        let qt: Vec<f64> = a.iter().zip(&dq).map(|(x, d)| x + d * t).collect();
+        let caps = robot.world_envelopes(&qt, 0.0).unwrap();
+        let local = bound.at_state(&p0, &caps, &dq);
+        let d = rng.range(0.002, 0.2);
+        for l in 0..robot.links().len() {
+            if points[l].is_empty() {
+                continue;
+            }
+            let s = bound.link_step(&local, l, &dq, d).min(1.0 - t);
+            let v = bound.link_speed(l, &dq);
+            cases += 1;
+            longer += usize::from(v > 0.0 && s > d / v * 1.05);
+            for k in 1..=8 {
+                let p1 = at(t + s * f64::from(k) / 8.0);
+                for p in &points[l] {
+                    let moved = (p0[l] * p - p1[l] * p).norm();
+                    assert!(moved <= d + 1e-9, "link {l}: moved {moved} > {d}");
+                }
+            }
+        }
+        for (la, lb) in world.checked_link_pairs() {
+            let s = bound.pair_step(&local, la, lb, &dq, d).min(1.0 - t);
+            for k in 1..=8 {
+                let p1 = at(t + s * f64::from(k) / 8.0);
+                for x in &points[la] {
+                    for y in &points[lb] {
+                        let before = (p0[la] * x - p0[lb] * y).norm();
+                        let after = (p1[la] * x - p1[lb] * y).norm();
+                        assert!(
+                            after >= before - d - 1e-9,
+                            "{la}-{lb}: {before} -> {after}, d {d}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+    assert!(
+        2 * longer > cases,
+        "local step longer in {longer} of {cases}"
+    );
+}

@@ -13,15 +13,20 @@ use hct_core::robot::Robot;
 use hct_plan::prelude::*;
 use nalgebra::Point3;
 
+/// RRT-Connect on random JAKA Zu7 queries, capsules against boxes.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Random valid queries per world.
+    #[arg(long, default_value_t = 26)]
+    queries: usize,
+    /// RRT-Connect iterations per query.
+    #[arg(long, default_value_t = 20_000)]
+    iterations: u64,
+}
+
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str, default: usize| -> usize {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1))
-            .map_or(default, |s| s.parse().expect("a whole number"))
-    };
-    let (queries, iterations) = (arg("--queries", 26), arg("--iterations", 20_000));
+    let cli = <Cli as clap::Parser>::parse();
+    let (queries, iterations) = (cli.queries, cli.iterations);
     let robot = Robot::jaka_zu7()?;
     let sphere = Obstacle::Sphere {
         centre: Point3::new(0.4, 0.0, 0.4),
@@ -67,7 +72,7 @@ fn main() -> Result<()> {
             };
             let mut planner = planner_by_name("rrt_connect", &[("seed", i as f64)])?;
             let t = std::time::Instant::now();
-            let r = planner.solve(&problem, &validity, &IterationLimit(iterations as u64))?;
+            let r = planner.solve(&problem, &validity, &IterationLimit(iterations))?;
             times.push(t.elapsed().as_secs_f64() * 1e3);
             solved += usize::from(r.status == PlanStatus::ExactSolution);
         }

@@ -17,30 +17,44 @@ use hct_core::depth::DiscMean;
 use hct_core::pipeline::{sense_body_with, BodySettings, BodyWorkspace};
 use hct_core::synth;
 
+/// The keypart stage on one seeded synthetic frame, N times.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Frames.
+    #[arg(default_value_t = 20)]
+    n: usize,
+    /// Leaves the face keypoints untested against the shoulders.
+    #[arg(long)]
+    no_face_gate: bool,
+    /// Leaves every lift untested (the limb-length gate and the face seen from behind).
+    #[arg(long)]
+    unchecked: bool,
+    /// Extracts every N-th pixel of each row and column.
+    #[arg(long)]
+    stride: Option<u32>,
+    /// Drops each frame's output instead of handing it back to the workspace.
+    #[arg(long)]
+    no_recycle: bool,
+}
+
 fn main() {
-    let n: usize = std::env::args()
-        .nth(1)
-        .map_or(20, |s| s.parse().expect("a count"));
+    let cli = <Cli as clap::Parser>::parse();
+    let n = cli.n;
     let model = BodyModel::default();
     let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
     let (views, kf) = (f.views(), &f.keypoints);
     let mut settings = BodySettings::default();
-    let has = |flag: &str| std::env::args().any(|a| a == flag);
-    if has("--no-face-gate") {
+    if cli.no_face_gate {
         if let Some(g) = settings.limb_length_gate.as_mut() {
             g.face = false;
         }
     }
-    if has("--unchecked") {
+    if cli.unchecked {
         settings.limb_length_gate = None;
         settings.face_from_behind = None;
     }
     // `--stride N`: every N-th pixel of each row and column becomes a point.
-    if let Some(n) = std::env::args()
-        .skip_while(|a| a != "--stride")
-        .nth(1)
-        .map(|s| s.parse().expect("a stride"))
-    {
+    if let Some(n) = cli.stride {
         settings.preprocess.pixel_stride = n;
     }
     // Working memory kept across frames, as a frame loop keeps it.
@@ -63,7 +77,7 @@ fn main() {
         times.push(t.elapsed().as_secs_f64() * 1e3);
         points = b.clouds.clouds.iter().map(Vec::len).sum();
         // As a frame loop does: the output's buffers go back for the next frame.
-        if !has("--no-recycle") {
+        if !cli.no_recycle {
             workspace.recycle(b);
         }
     }

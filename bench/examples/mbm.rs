@@ -13,8 +13,12 @@
 //! `--motion discrete` checks states 0.01 rad apart.
 //!
 //! ```text
-//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--check meshes|capsules] [--motion certified|discrete] [--paths-out FILE]
+//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--range R] [--check meshes|capsules] [--motion certified|discrete] [--paths-out FILE]
 //! ```
+//!
+//! `--range R` sets RRT-Connect's extension range in radians (default 0: the planner's
+//! default, 0.2 × the bounds' diagonal as OMPL's; on these arms' ±2π joints that is 5–6 rad,
+//! and 0.5 solved more: issue 17's note).
 //!
 //! `--paths-out FILE` writes every returned path, and the same seeded search's raw path
 //! (re-planned without shortcutting, outside the table's timing), as a JSON list of
@@ -27,26 +31,65 @@
 
 use std::time::Duration;
 
-use hct_bench::arg;
 use hct_bench::mbm::{data_dir, load_suite, pct, Checker};
 use hct_plan::mesh::audit_path;
 use hct_plan::{planner_by_name, OnSolution, PlanStatus, Termination, TimeLimit, Validity};
 
+/// Native RRT-Connect on the MotionBenchMaker problems, every solved path audited on the
+/// meshes.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// The robot's suite.
+    #[arg(long, default_value = "ur5", value_parser = ["ur5", "panda"])]
+    robot: String,
+    /// Problems per scene family (from the first; a family has 100).
+    #[arg(long, default_value_t = 10)]
+    per_family: usize,
+    /// Seed: problem k plans with seed + k.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Planning time limit per problem, seconds.
+    #[arg(long, default_value_t = 2.0)]
+    seconds: f64,
+    /// RRT-Connect's extension range, radians (0: its default, 0.2 × the bounds' diagonal).
+    #[arg(long, default_value_t = 0.0)]
+    range: f64,
+    #[command(flatten)]
+    checker: Checker,
+    /// Writes every returned path (and its raw search path) as JSON records here.
+    #[arg(long)]
+    paths_out: Option<std::path::PathBuf>,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let robot_name: String = arg(&args, "--robot", "ur5".to_owned());
-    let per_family: usize = arg(&args, "--per-family", 10);
-    let seed: u64 = arg(&args, "--seed", 1);
-    let seconds: f64 = arg(&args, "--seconds", 2.0);
-    let checker = Checker::from_args(&args);
-    let (check, motion_kind) = (&checker.check, &checker.motion);
-    let paths_out: String = arg(&args, "--paths-out", String::new());
+    let cli = <Cli as clap::Parser>::parse();
+    let (robot_name, per_family, seed, seconds, range) = (
+        cli.robot.clone(),
+        cli.per_family,
+        cli.seed,
+        cli.seconds,
+        cli.range,
+    );
+    let checker = cli.checker.clone();
+    let (check, motion_kind) = (checker.check, checker.motion);
+    let paths_out = cli.paths_out.clone();
+    let with_range = |mut p: Vec<(&'static str, f64)>| {
+        if range > 0.0 {
+            p.push(("range", range));
+        }
+        p
+    };
     let mut records: Vec<String> = Vec::new();
     let suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
     });
-    println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, checked with {check} (no padding), motions {motion_kind} (discrete: every 0.01 rad); audit on the meshes every 0.005 rad");
+    let range_text = if range > 0.0 {
+        format!("range {range} rad")
+    } else {
+        "range 0.2 × the bounds' diagonal".to_owned()
+    };
+    println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, {range_text}, checked with {check} (no padding), motions {motion_kind} (discrete: every 0.01 rad); audit on the meshes every 0.005 rad");
     println!("(times: median and p95 over every planned problem, a timeout counting as the limit; and the median over the solved ones)");
     println!("| family | problems | start/goal rejected | solved | median ms | p95 ms | median ms solved | median length raw → shortcut (rad) | paths colliding in the audit |");
     println!("|---|---|---|---|---|---|---|---|---|");
@@ -70,8 +113,11 @@ fn main() {
                 state: world,
                 motion: &motion,
             };
-            let mut planner =
-                planner_by_name("rrt_connect", &[("seed", (seed + k as u64) as f64)]).unwrap();
+            let mut planner = planner_by_name(
+                "rrt_connect",
+                &with_range(vec![("seed", (seed + k as u64) as f64)]),
+            )
+            .unwrap();
             let r = planner
                 .solve(
                     &problem,
@@ -101,7 +147,7 @@ fn main() {
                     solved_times.push(r.stats.seconds * 1e3);
                     raw.push(r.stats.raw_length);
                     short.push(r.stats.length);
-                    if !paths_out.is_empty() {
+                    if paths_out.is_some() {
                         let family = name
                             .strip_suffix(&format!("_{robot_name}"))
                             .unwrap_or(&name);
@@ -111,10 +157,10 @@ fn main() {
                         // the table.
                         let raw = planner_by_name(
                             "rrt_connect",
-                            &[
+                            &with_range(vec![
                                 ("seed", (seed + k as u64) as f64),
                                 ("shortcut_attempts", 0.0),
-                            ],
+                            ]),
                         )
                         .unwrap()
                         .solve(&problem, &v, &OnSolution)
@@ -163,10 +209,10 @@ fn main() {
         pct(&mut all_times, 0.95),
         pct(&mut all_solved_times, 0.5)
     );
-    if !paths_out.is_empty() {
-        std::fs::write(&paths_out, format!("[\n{}\n]\n", records.join(",\n")))
-            .unwrap_or_else(|e| panic!("writing {paths_out}: {e}"));
-        println!("{} paths written to {paths_out}", records.len());
+    if let Some(out) = &paths_out {
+        std::fs::write(out, format!("[\n{}\n]\n", records.join(",\n")))
+            .unwrap_or_else(|e| panic!("writing {}: {e}", out.display()));
+        println!("{} paths written to {}", records.len(), out.display());
     }
 }
 

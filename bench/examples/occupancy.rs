@@ -19,17 +19,28 @@ use std::io::{Read, Write};
 use std::path::Path;
 use std::time::Instant;
 
-use hct_bench::arg;
 use hct_plan::occupancy::{OccupancyMap, OccupancySettings};
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
 use nalgebra::{Point2, Point3};
 
+/// hct's half of the OctoMap comparison.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Cell size, metres.
+    #[arg(long, default_value_t = 0.02)]
+    resolution: f64,
+    /// Repeats of each timing (the median is printed).
+    #[arg(long, default_value_t = 7)]
+    reps: usize,
+    /// OctoMap's occupied cell centres (written by the C++ half) to compare with.
+    #[arg(long)]
+    compare: Option<std::path::PathBuf>,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let resolution: f64 = arg(&args, "--resolution", 0.02);
-    let reps: usize = arg(&args, "--reps", 7);
-    let compare: String = arg(&args, "--compare", String::new());
+    let cli = <Cli as clap::Parser>::parse();
+    let (resolution, reps) = (cli.resolution, cli.reps);
     let out = Path::new(env!("CARGO_MANIFEST_DIR")).join("out");
     std::fs::create_dir_all(&out).unwrap();
 
@@ -98,9 +109,9 @@ fn main() {
         map.memory().0,
         path.display()
     );
-    if !compare.is_empty() {
+    if let Some(compare) = &cli.compare {
         let mut bytes = Vec::new();
-        std::fs::File::open(&compare)
+        std::fs::File::open(compare)
             .unwrap()
             .read_to_end(&mut bytes)
             .unwrap();

@@ -11,8 +11,11 @@
 //! cargo run --release -p hct-bench --features ffi --example planner_swap -- \
 //!     [--robot panda|ur5] [--per-family N] [--seconds T] [--seed S] \
 //!     [--planners rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM] \
-//!     [--check meshes|capsules] [--motion certified|discrete]
+//!     [--check meshes|capsules] [--motion certified|discrete] [--range R]
 //! ```
+//!
+//! `--range R` gives the native RRT-Connect and OMPL's RRT planners the same extension
+//! range in radians (default 0: each its own, 0.2 × the bounds' diagonal in both).
 //!
 //! Retiming limits: the URDF's joint velocity limits, 5 rad/s² and 50 rad/s³ on every joint
 //! (hct's choice: the URDFs give no acceleration or jerk), control period 4 ms.
@@ -20,7 +23,6 @@
 
 use std::time::Duration;
 
-use hct_bench::arg;
 use hct_bench::mbm::{data_dir, load_suite, pct, Checker};
 use hct_ffi::ruckig::RuckigSmoother;
 use hct_plan::{
@@ -42,19 +44,52 @@ struct Row {
     path_fails_fine: usize,
 }
 
+/// The same MotionBenchMaker problems and checker, planners swapped by name.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// The robot's suite.
+    #[arg(long, default_value = "panda", value_parser = ["ur5", "panda"])]
+    robot: String,
+    /// Problems per scene family (from the first; a family has 100).
+    #[arg(long, default_value_t = 5)]
+    per_family: usize,
+    /// Planning time limit per problem, seconds.
+    #[arg(long, default_value_t = 1.0)]
+    seconds: f64,
+    /// Seed: problem k plans with seed + k.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The extension range of the RRT planners, radians (0: each planner's default).
+    #[arg(long, default_value_t = 0.0)]
+    range: f64,
+    /// Planners by name, comma-separated (native names or `ompl:<OMPL class>`).
+    #[arg(
+        long,
+        default_value = "rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM"
+    )]
+    planners: String,
+    #[command(flatten)]
+    checker: Checker,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let robot_name: String = arg(&args, "--robot", "panda".to_owned());
-    let per_family: usize = arg(&args, "--per-family", 5);
-    let seconds: f64 = arg(&args, "--seconds", 1.0);
-    let seed: u64 = arg(&args, "--seed", 1);
-    let planners: String = arg(
-        &args,
-        "--planners",
-        "rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM".to_owned(),
+    let cli = <Cli as clap::Parser>::parse();
+    let (robot_name, per_family, seconds, seed, range) = (
+        cli.robot.clone(),
+        cli.per_family,
+        cli.seconds,
+        cli.seed,
+        cli.range,
     );
-    let planners: Vec<&str> = planners.split(',').collect();
-    let checker = Checker::from_args(&args);
+    let planners: Vec<&str> = cli.planners.split(',').collect();
+    // Every name is checked before any work starts.
+    for name in &planners {
+        if let Err(e) = hct_ffi::planner_by_name(name, &[]) {
+            eprintln!("--planners: {e}");
+            std::process::exit(2);
+        }
+    }
+    let checker = cli.checker.clone();
     let (check, motion_kind) = (&checker.check, &checker.motion);
     let suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
@@ -82,11 +117,15 @@ fn main() {
                 row.problems += 1;
                 let s = (seed + k as u64) as f64;
                 // Optimising planners stop at their first solution, like the native one.
-                let params: Vec<(&str, f64)> = if name.starts_with("ompl:") {
+                let mut params: Vec<(&str, f64)> = if name.starts_with("ompl:") {
                     vec![("seed", s), ("first_solution", 1.0)]
                 } else {
                     vec![("seed", s)]
                 };
+                // One range for every planner that takes one (0: each its own default).
+                if range > 0.0 && (*name == "rrt_connect" || name.contains("RRT")) {
+                    params.push(("range", range));
+                }
                 let mut planner = hct_ffi::planner_by_name(name, &params).unwrap();
                 let stop = TimeLimit(Duration::from_secs_f64(seconds)).or(OnSolution);
                 let r = planner.solve(&problem, &v, &stop).unwrap();

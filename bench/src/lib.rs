@@ -28,21 +28,6 @@ pub fn hrnet_heatmaps(seed: u64) -> Heatmaps {
     hm
 }
 
-/// The value after `name` in `args`, parsed, else `default` (examples' flag parsing).
-///
-/// # Panics
-/// On a value that does not parse (examples only).
-pub fn arg<T: std::str::FromStr>(args: &[String], name: &str, default: T) -> T {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| {
-            v.parse()
-                .unwrap_or_else(|_| panic!("bad value for {name}: {v}"))
-        })
-        .unwrap_or(default)
-}
-
 /// MotionBenchMaker problems (`../shared/data/mbm`, or `HCT_MBM_DIR`): robots, scene
 /// families, and one problem's collision world, shared by the `mbm` and `planner_swap`
 /// examples.
@@ -51,42 +36,63 @@ pub mod mbm {
 
     use hct_plan::{CertifiedMotion, CollisionWorld, DiscreteMotion, MotionValidator};
 
-    /// The checker the MotionBenchMaker examples plan with, from `--check meshes|capsules`
-    /// (default meshes: the capsule envelopes with the collision meshes where they touch;
-    /// capsules: the envelopes alone) and `--motion certified|discrete` (default certified:
-    /// conservative advancement; discrete: states every 0.01 rad). Panics with the usage on
-    /// another value (an example's argument error).
-    #[derive(Debug, Clone)]
+    /// What the MotionBenchMaker examples check states against.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+    pub enum Check {
+        /// The capsule envelopes with the collision meshes where they touch.
+        Meshes,
+        /// The envelopes alone (conservative).
+        Capsules,
+    }
+
+    /// How the MotionBenchMaker examples check segments.
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+    pub enum MotionKind {
+        /// Conservative advancement: every state of a segment certified.
+        Certified,
+        /// States every 0.01 rad.
+        Discrete,
+    }
+
+    /// The checker the MotionBenchMaker examples plan with: `--check meshes|capsules`
+    /// (default meshes) and `--motion certified|discrete` (default certified), flattened
+    /// into each example's command line.
+    #[derive(Debug, Clone, clap::Args)]
     pub struct Checker {
-        /// `meshes` or `capsules`.
-        pub check: String,
-        /// `certified` or `discrete`.
-        pub motion: String,
+        /// States against the meshes (behind the capsules) or the capsules alone.
+        #[arg(long, value_enum, default_value = "meshes")]
+        pub check: Check,
+        /// Segments certified by conservative advancement, or states every 0.01 rad.
+        #[arg(long, value_enum, default_value = "certified")]
+        pub motion: MotionKind,
+    }
+
+    impl std::fmt::Display for Check {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(match self {
+                Check::Meshes => "meshes",
+                Check::Capsules => "capsules",
+            })
+        }
+    }
+
+    impl std::fmt::Display for MotionKind {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(match self {
+                MotionKind::Certified => "certified",
+                MotionKind::Discrete => "discrete",
+            })
+        }
     }
 
     impl Checker {
-        /// From the command line.
-        pub fn from_args(args: &[String]) -> Checker {
-            let check: String = crate::arg(args, "--check", "meshes".to_owned());
-            let motion: String = crate::arg(args, "--motion", "certified".to_owned());
-            assert!(
-                check == "meshes" || check == "capsules",
-                "--check meshes|capsules"
-            );
-            assert!(
-                motion == "certified" || motion == "discrete",
-                "--motion certified|discrete"
-            );
-            Checker { check, motion }
-        }
-
         /// The world to check against: `exact` (with the narrow phase) or `capsules`.
         pub fn world<'a>(
             &self,
             capsules: &'a CollisionWorld,
             exact: &'a CollisionWorld,
         ) -> &'a CollisionWorld {
-            if self.check == "meshes" {
+            if self.check == Check::Meshes {
                 exact
             } else {
                 capsules
@@ -95,7 +101,7 @@ pub mod mbm {
 
         /// The motion validator on `world`.
         pub fn motion<'a>(&self, world: &'a CollisionWorld) -> Motion<'a> {
-            if self.motion == "certified" {
+            if self.motion == MotionKind::Certified {
                 Motion::Certified(CertifiedMotion::new(world))
             } else {
                 Motion::Discrete(DiscreteMotion {

@@ -30,6 +30,9 @@ pub struct LocalBound {
     /// Per link, aligned likewise: `|dq_i|` for a revolute joint, 0 for a slide (how fast
     /// its lever can grow, per unit of the link's speed).
     turns: Vec<Vec<f64>>,
+    /// Per link: its configuration-independent speed, the sum of its terms, and the sum of
+    /// its turns times that speed (what [`MotionBound::link_step`] needs, once per state).
+    link: Vec<(f64, f64, f64)>,
 }
 
 impl MotionBound {
@@ -117,7 +120,7 @@ impl MotionBound {
                 *slot = slot.max(off(&c.a).max(off(&c.b)) + c.radius);
             }
         }
-        let terms = far
+        let terms: Vec<Vec<f64>> = far
             .iter()
             .zip(&self.per_link)
             .map(|(f, l)| {
@@ -127,7 +130,7 @@ impl MotionBound {
                     .collect()
             })
             .collect();
-        let turns = self
+        let turns: Vec<Vec<f64>> = self
             .per_link
             .iter()
             .map(|l| {
@@ -136,17 +139,23 @@ impl MotionBound {
                     .collect()
             })
             .collect();
-        LocalBound { terms, turns }
+        let link = (0..self.per_link.len())
+            .map(|l| {
+                let v = self.link_speed(l, dq);
+                let v0: f64 = terms[l].iter().sum();
+                let growth = v * turns[l].iter().sum::<f64>();
+                (v, v0, growth)
+            })
+            .collect();
+        LocalBound { terms, turns, link }
     }
 
     /// How far along the segment (as a fraction) link `link` certainly stays out of reach
     /// of a static obstacle `d` away, from the state of `local`: the larger of the
     /// configuration-independent step `d /` [`MotionBound::link_speed`] and the step of the
     /// state's own levers, which grow as the links move.
-    pub fn link_step(&self, local: &LocalBound, link: usize, dq: &[f64], d: f64) -> f64 {
-        let v = self.link_speed(link, dq);
-        let v0: f64 = local.terms[link].iter().sum();
-        let growth = v * local.turns[link].iter().sum::<f64>();
+    pub fn link_step(&self, local: &LocalBound, link: usize, d: f64) -> f64 {
+        let (v, v0, growth) = local.link[link];
         step_for(d, v, v0, growth)
     }
 

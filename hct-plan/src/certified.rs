@@ -217,14 +217,14 @@ impl<'a> CertifiedMotion<'a> {
                     w.narrow.as_ref()?;
                     touching.push((Pair::Obstacle(l, k), link_speed[l]));
                 } else {
-                    step = step.min(w.bound.link_step(&local, l, dq, d));
+                    step = step.min(w.bound.link_step(&local, l, d));
                 }
             }
             // Map cells have no narrow phase: touching collides.
             if map[l] <= 0.0 {
                 return None;
             }
-            step = step.min(w.bound.link_step(&local, l, dq, map[l]));
+            step = step.min(w.bound.link_step(&local, l, map[l]));
         }
         for (a, b, d) in pairs {
             let v = w.bound.pair_speed(a, b, dq);
@@ -261,7 +261,7 @@ impl<'a> CertifiedMotion<'a> {
                 None => cache.push((p, d, t)),
             }
             step = step.min(match p {
-                Pair::Obstacle(l, _) => w.bound.link_step(&local, l, dq, d),
+                Pair::Obstacle(l, _) => w.bound.link_step(&local, l, d),
                 Pair::Links(a, b) => w.bound.pair_step(&local, a, b, dq, d),
             });
         }

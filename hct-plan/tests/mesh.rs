@@ -256,7 +256,7 @@ fn local_speed_bounds_cover_the_motion_and_step_further() {
             if points[l].is_empty() {
                 continue;
             }
-            let s = bound.link_step(&local, l, &dq, d).min(1.0 - t);
+            let s = bound.link_step(&local, l, d).min(1.0 - t);
             let v = bound.link_speed(l, &dq);
             cases += 1;
             longer += usize::from(v > 0.0 && s > d / v * 1.05);

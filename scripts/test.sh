@@ -76,12 +76,22 @@ cargo run --release --locked -q -p hct-bench --example occupancy -- --reps 1 >/d
 cargo run --release --locked -q -p hct-bench --example mbm -- --robot panda --per-family 1 --seconds 0.2 >/dev/null
 # The bench examples parse with clap, as the CLI does: a misspelt flag or an unknown planner
 # is an error before any work starts (issue 18).
-for bad in "mbm --per-famly 1" "jaka_queries --querys 2" "keypart_frame --strid 2" "planner_swap --planners rrt_conect"; do
-    if target/release/examples/$bad >/dev/null 2>&1; then
-        echo "error: the bench example accepted: $bad"
+# Each line: the word the refusal must name, then the command.
+while read -r token bad; do
+    set +e
+    err=$(target/release/examples/$bad 2>&1 >/dev/null)
+    rc=$?
+    set -e
+    if [ "$rc" -ne 2 ] || ! grep -q -- "$token" <<<"$err"; then
+        echo "error: the bench example did not refuse \`$bad\` (exit $rc): $err"
         exit 1
     fi
-done
+done <<'BAD'
+--per-famly mbm --per-famly 1
+--querys jaka_queries --querys 2
+--strid keypart_frame --strid 2
+rrt_conect planner_swap --planners rrt_conect
+BAD
 cargo run --release --locked -q -p hct-ffi --features ompl,ruckig --example ompl_planners -- RRTConnect BITstar >/dev/null
 cargo run --release --locked -q -p hct-onnx --example detect >/dev/null
 cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null

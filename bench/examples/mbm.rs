@@ -17,8 +17,8 @@
 //! ```
 //!
 //! `--range R` sets RRT-Connect's extension range in radians (default 0: the planner's
-//! default, 0.2 × the bounds' diagonal as OMPL's; on these arms' ±2π joints that is 5–6 rad,
-//! and 0.5 solved more: issue 17's note).
+//! default, 0.2 × the bounds' diagonal as OMPL's: 3.1 rad on the UR5, 2.7 on the Panda; 0.5
+//! solved more: issue 17's note).
 //!
 //! `--paths-out FILE` writes every returned path, and the same seeded search's raw path
 //! (re-planned without shortcutting, outside the table's timing), as a JSON list of
@@ -177,7 +177,9 @@ fn main() {
                         );
                         records.push(path_record(family, k, &raw.path, "raw"));
                     }
-                    let audit = audit_path(&exact, &r.path, 0.005).unwrap();
+                    // Every self pair the SRDF leaves, those proved never to touch included.
+                    let audit_world = suite.audit_world(&capsules).unwrap();
+                    let audit = audit_path(&audit_world, &r.path, 0.005).unwrap();
                     if audit.colliding > 0 {
                         bad += 1;
                         if std::env::var_os("HCT_MBM_CONTACTS").is_some() {

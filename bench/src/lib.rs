@@ -41,7 +41,8 @@ pub mod mbm {
     pub enum Check {
         /// The capsule envelopes with the collision meshes where they touch.
         Meshes,
-        /// The envelopes alone (conservative).
+        /// The envelopes alone (conservative; the suite's worlds still skip the self pairs
+        /// proved on the meshes never to touch).
         Capsules,
     }
 

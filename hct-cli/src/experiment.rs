@@ -41,8 +41,13 @@ use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
 
 /// Pipeline options of a trial.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrialOptions {
+    /// The body estimate's settings the trial starts from (`hct --config`'s `[body]`
+    /// table); `None`: [`BodySettings::default`]. The scene's workspace, background boxes
+    /// and floor, and the options below, are applied over them
+    /// ([`Perception::trial_settings`]).
+    pub body: Option<Box<BodySettings>>,
     /// Mask keypoints below this detector confidence come from the previous estimate (see
     /// [`BodySettings::prior_below_confidence`]); `None` runs Eq. 12 as written
     /// (`hct --paper-masks`).
@@ -98,6 +103,7 @@ pub struct TrialOptions {
 impl Default for TrialOptions {
     fn default() -> Self {
         TrialOptions {
+            body: None,
             prior_below_confidence: Some(0.1),
             surface_lift: true,
             min_lift_confidence: 0.1,
@@ -521,9 +527,10 @@ impl Perception {
     /// the lowest 3 cm (the floor is not part of anyone), and `options`' mask prior.
     pub fn trial_settings(scene: &Scene, options: &TrialOptions) -> BodySettings {
         let (lo, hi) = (scene.cell.workspace_min, scene.cell.workspace_max);
+        let base = options.body.as_deref().cloned().unwrap_or_default();
         let mut settings = BodySettings {
             prior_below_confidence: options.prior_below_confidence,
-            ..BodySettings::default()
+            ..base
         };
         if !options.refine {
             settings.refine.iterations = 0;

@@ -12,7 +12,10 @@
 //! trial count of 0, a confidence outside `[0, 1]`, an empty `--out`, a misspelt flag are
 //! errors before any trial runs). `--config FILE` reads a TOML file whose `[recognise]` and
 //! `[avoid]` tables hold the same settings by the same names (`scenes` and `systems` as
-//! lists); a value on the command line wins. Trial `i` of a run with seed `s` uses seed
+//! lists); a value on the command line wins. Its `[body]` table holds the body estimate's
+//! settings (`hct_core::pipeline::BodySettings` by its field names, checked by
+//! `BodySettings::validate`), the base both experiments apply the scene and the switches
+//! over. Trial `i` of a run with seed `s` uses seed
 //! `trial_seed(s, i)` (a mixing function), the same for every system, so systems see the
 //! same person. `--lift-floor` wins over `--paper-lift`'s floor of 0.
 
@@ -38,7 +41,8 @@ report.\n\nPlain `hct` (no arguments) runs both experiments short: the recogniti
 on the first 12 s of the paper's three scenes, then the avoidance experiment (multi-active, one \
 trial per phase), into target/hct-report. `hct [OPTIONS]` and `hct recognise [OPTIONS]` run \
 the recognition experiment; `hct avoid [OPTIONS]` the avoidance experiment. A value given on \
-the command line wins over the same one in `--config FILE`.",
+the command line wins over the same one in `--config FILE`, whose `[body]` table sets the body \
+estimate (hct_core::pipeline::BodySettings by its field names) for both.",
     args_conflicts_with_subcommands = true,
     allow_negative_numbers = true
 )]
@@ -179,12 +183,15 @@ struct AvoidArgs {
     config: Option<PathBuf>,
 }
 
-/// A `--config` file: a `[recognise]` and an `[avoid]` table.
+/// A `--config` file: a `[recognise]` and an `[avoid]` table, and a `[body]` table with the
+/// body estimate's settings (`hct_core::pipeline::BodySettings`, its field names; a field
+/// left out keeps its default) for both experiments.
 #[derive(Debug, Default, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 struct ConfigFile {
     recognise: RecogniseArgs,
     avoid: AvoidArgs,
+    body: Option<hct_core::pipeline::BodySettings>,
 }
 
 /// The config file at `path`; errors name the file.
@@ -192,6 +199,9 @@ fn read_config(path: &std::path::Path) -> Result<ConfigFile, String> {
     let in_file = |e: String| format!("--config {}: {e}", path.display());
     let text = std::fs::read_to_string(path).map_err(|e| in_file(e.to_string()))?;
     let c: ConfigFile = toml::from_str(&text).map_err(|e| in_file(e.to_string()))?;
+    if let Some(b) = &c.body {
+        b.validate().map_err(|e| in_file(format!("[body]: {e}")))?;
+    }
     // The file's values get the command line's checks.
     for name in c.recognise.systems.iter().chain(&c.avoid.systems) {
         system_name(name).map_err(in_file)?;
@@ -384,11 +394,15 @@ fn system_name(v: &str) -> Result<String, String> {
 /// The recognition experiment; `short` (plain `hct`): the first `SHORT_DURATION` seconds of
 /// each scene unless `--duration` says otherwise.
 fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
-    let args = match &args.config {
-        Some(path) => args.clone().or(read_config(path)?.recognise),
-        None => args,
+    let (args, body) = match &args.config {
+        Some(path) => {
+            let c = read_config(path)?;
+            (args.clone().or(c.recognise), c.body)
+        }
+        None => (args, None),
     };
-    let options = args.options();
+    let mut options = args.options();
+    options.body = body.map(Box::new);
     let out = args
         .out
         .clone()
@@ -481,7 +495,7 @@ fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
             // The report's pictures come from each scene's and system's first trial.
             let options = TrialOptions {
                 pictures: trial == 0,
-                ..options
+                ..options.clone()
             };
             let r = run_trial(scene, system, seed, &options, &mut progress)
                 .map_err(|e| format!("{label}: {e}"))?;
@@ -537,9 +551,12 @@ fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
 fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, String> {
-    let args = match &args.config {
-        Some(path) => args.clone().or(read_config(path)?.avoid),
-        None => args,
+    let (args, body) = match &args.config {
+        Some(path) => {
+            let c = read_config(path)?;
+            (args.clone().or(c.avoid), c.body)
+        }
+        None => (args, None),
     };
     let mut systems = args.systems.clone();
     let (trials, seed, quiet) = (args.trials.unwrap_or(1), args.seed.unwrap_or(1), args.quiet);
@@ -549,7 +566,10 @@ fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
         .out
         .clone()
         .unwrap_or_else(|| PathBuf::from(REPORT_DIR));
-    let mut options = TrialOptions::default();
+    let mut options = TrialOptions {
+        body: body.map(Box::new),
+        ..TrialOptions::default()
+    };
     if let Some(c) = args.lift_floor {
         options.min_lift_confidence = c;
     }

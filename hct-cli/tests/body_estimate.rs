@@ -57,6 +57,7 @@ fn the_paper_options_turn_the_extensions_off() {
     let sys = VisualSystem::multi_fixed(&scene);
     let ours = run_trial(&scene, &sys, 3, &TrialOptions::default(), &mut |_, _| {}).unwrap();
     let paper = TrialOptions {
+        body: None,
         prior_below_confidence: None,
         surface_lift: false,
         min_lift_confidence: 0.0,
@@ -186,4 +187,29 @@ fn one_camera_behind_the_person_keeps_the_hidden_arm_covered() {
         assert!(tree <= 150.0, "{}: tree p95 {tree}", scene.name);
         assert!(axis <= 30.0, "{}: axis p95 {axis}", scene.name);
     }
+}
+
+/// `TrialOptions::body` (`hct --config`'s `[body]` table) is what the trial's body estimate
+/// starts from: no refinement asked for there gives the run `refine: false` gives, and
+/// differs from the default's.
+#[test]
+fn the_body_settings_of_the_options_reach_the_trial() {
+    let mut scene = Scene::paper_scenes().unwrap()[0].clone();
+    scene.duration = 1.0;
+    scene.resolution_scale = 0.5;
+    let sys = VisualSystem::multi_fixed(&scene);
+    let run = |o: &TrialOptions| run_trial(&scene, &sys, 5, o, &mut |_, _| {}).unwrap();
+    let mut body = hct_core::pipeline::BodySettings::default();
+    body.refine.iterations = 0;
+    let from_body = run(&TrialOptions {
+        body: Some(Box::new(body)),
+        ..TrialOptions::default()
+    });
+    let switched = run(&TrialOptions {
+        refine: false,
+        ..TrialOptions::default()
+    });
+    let default = run(&TrialOptions::default());
+    assert_eq!(from_body.metrics.tree_mm, switched.metrics.tree_mm);
+    assert_ne!(from_body.metrics.tree_mm, default.metrics.tree_mm);
 }

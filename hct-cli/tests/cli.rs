@@ -334,8 +334,9 @@ fn empty_samples_print_as_a_dash_not_nan() {
 }
 
 /// `--config FILE` (issue 18, part 3): a TOML file's `[recognise]` table sets the run, the
-/// command line wins over it, and a misspelt key or a bad value in it is an error that
-/// names the file before any trial runs; `hct recognise` is the same run as plain flags.
+/// command line wins over it, and a misspelt key or a bad value in it — in its `[body]`
+/// table too — is an error that names the file before any trial runs; `hct recognise` is
+/// the same run as plain flags.
 #[test]
 fn a_config_file_sets_the_run_and_the_command_line_wins() {
     let dir = out_dir("config");
@@ -375,6 +376,8 @@ fn a_config_file_sets_the_run_and_the_command_line_wins() {
         ("typo.toml", "[recognise]\nsytems = [\"single-fixed\"]\n"),
         ("bad.toml", "[recognise]\nsystems = [\"multi-psychic\"]\n"),
         ("zero.toml", "[avoid]\ntrials = 0\n"),
+        ("body_typo.toml", "[body]\ninside_torsoo = 0.1\n"),
+        ("body_bad.toml", "[body]\ninside_torso = -1.0\n"),
     ] {
         let path = dir.join(name);
         std::fs::write(&path, text).unwrap();

@@ -9,6 +9,8 @@ use hct_geom::robot::{JointKind, Robot};
 use hct_geom::shape::Capsule;
 use nalgebra::{Isometry3, Point3, Unit, Vector3};
 
+use crate::error::{PlanError, Result};
+
 /// Per link, the movable joints above it as `(configuration index, speed bound per unit of
 /// that joint)`.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -30,6 +32,9 @@ pub struct LocalBound {
     /// Per link, aligned likewise: `|dq_i|` for a revolute joint, 0 for a slide (how fast
     /// its lever can grow, per unit of the link's speed).
     turns: Vec<Vec<f64>>,
+    /// Per link, aligned likewise: the configuration-independent speed bound's term
+    /// `rᵢ |dq_i|`.
+    speeds: Vec<Vec<f64>>,
     /// Per link: its configuration-independent speed, the sum of its terms, and the sum of
     /// its turns times that speed (what [`MotionBound::link_step`] needs, once per state).
     link: Vec<(f64, f64, f64)>,
@@ -95,14 +100,33 @@ impl MotionBound {
     /// `l` moves about joint `i` at `|dq_i|` times its distance from `i`'s axis; that
     /// distance is at most the farthest capsule point's now, and changes only through the
     /// joints between `i` and `l`, so by at most `u ·` [`MotionBound::link_speed`] after a
-    /// further fraction `u` of the segment. [`MotionBound::local_step`] turns this into a
-    /// step.
+    /// further fraction `u` of the segment. [`MotionBound::link_step`] and
+    /// [`MotionBound::pair_step`] turn this into steps. Errors when `poses`, `dq` or a
+    /// capsule's link do not fit the robot the bound was built for.
     pub fn at_state(
         &self,
         poses: &[Isometry3<f64>],
         capsules: &[(usize, Capsule)],
         dq: &[f64],
-    ) -> LocalBound {
+    ) -> Result<LocalBound> {
+        let links = self.per_link.len();
+        if poses.len() != links || dq.len() != self.joints.len() {
+            return Err(PlanError::InvalidProblem {
+                field: "local speed bound",
+                reason: format!(
+                    "{} poses and {} joint displacements for {links} links and {} joints",
+                    poses.len(),
+                    dq.len(),
+                    self.joints.len()
+                ),
+            });
+        }
+        if let Some((l, _)) = capsules.iter().find(|(l, _)| *l >= links) {
+            return Err(PlanError::InvalidProblem {
+                field: "local speed bound",
+                reason: format!("a capsule of link {l} of {links}"),
+            });
+        }
         let mut far: Vec<Vec<f64>> = self.per_link.iter().map(|l| vec![0.0; l.len()]).collect();
         for (l, c) in capsules {
             for (slot, &(q, _)) in far[*l].iter_mut().zip(&self.per_link[*l]) {
@@ -120,16 +144,20 @@ impl MotionBound {
                 *slot = slot.max(off(&c.a).max(off(&c.b)) + c.radius);
             }
         }
-        let terms: Vec<Vec<f64>> = far
-            .iter()
-            .zip(&self.per_link)
-            .map(|(f, l)| {
-                f.iter()
-                    .zip(l)
-                    .map(|(r, &(q, _))| r * dq[q].abs())
-                    .collect()
-            })
-            .collect();
+        let per_term = |f: &dyn Fn(usize, f64, usize) -> f64| -> Vec<Vec<f64>> {
+            self.per_link
+                .iter()
+                .enumerate()
+                .map(|(l, list)| {
+                    list.iter()
+                        .enumerate()
+                        .map(|(k, &(q, r))| f(l, r, k) * dq[q].abs())
+                        .collect()
+                })
+                .collect()
+        };
+        let terms = per_term(&|l, _, k| far[l][k]);
+        let speeds = per_term(&|_, r, _| r);
         let turns: Vec<Vec<f64>> = self
             .per_link
             .iter()
@@ -139,37 +167,47 @@ impl MotionBound {
                     .collect()
             })
             .collect();
-        let link = (0..self.per_link.len())
+        let link = (0..links)
             .map(|l| {
-                let v = self.link_speed(l, dq);
+                let v: f64 = speeds[l].iter().sum();
                 let v0: f64 = terms[l].iter().sum();
                 let growth = v * turns[l].iter().sum::<f64>();
                 (v, v0, growth)
             })
             .collect();
-        LocalBound { terms, turns, link }
+        Ok(LocalBound {
+            terms,
+            turns,
+            speeds,
+            link,
+        })
     }
 
     /// How far along the segment (as a fraction) link `link` certainly stays out of reach
     /// of a static obstacle `d` away, from the state of `local`: the larger of the
     /// configuration-independent step `d /` [`MotionBound::link_speed`] and the step of the
-    /// state's own levers, which grow as the links move.
+    /// state's own levers, which grow as the links move. 0 for a link `local` does not
+    /// know (no progress: the conservative answer).
     pub fn link_step(&self, local: &LocalBound, link: usize, d: f64) -> f64 {
-        let (v, v0, growth) = local.link[link];
-        step_for(d, v, v0, growth)
+        local
+            .link
+            .get(link)
+            .map_or(0.0, |&(v, v0, growth)| step_for(d, v, v0, growth))
     }
 
     /// [`MotionBound::link_step`] for links `a` and `b`, `d` apart: the joints above one
-    /// and not the other move them apart or together.
-    pub fn pair_step(&self, local: &LocalBound, a: usize, b: usize, dq: &[f64], d: f64) -> f64 {
+    /// and not the other move them apart or together. 0 for a link the bound does not know.
+    pub fn pair_step(&self, local: &LocalBound, a: usize, b: usize, d: f64) -> f64 {
+        let links = self.per_link.len().min(local.terms.len());
+        if a >= links || b >= links {
+            return 0.0;
+        }
         let side = |x: usize, y: usize| -> (f64, f64, f64) {
             let (lx, ly) = (&self.per_link[x], &self.per_link[y]);
-            let mut speed = 0.0;
-            let mut v0 = 0.0;
-            let mut turns = 0.0;
-            for (k, &(q, r)) in lx.iter().enumerate() {
+            let (mut speed, mut v0, mut turns) = (0.0, 0.0, 0.0);
+            for (k, &(q, _)) in lx.iter().enumerate() {
                 if !ly.iter().any(|(p, _)| *p == q) {
-                    speed += r * dq[q].abs();
+                    speed += local.speeds[x][k];
                     v0 += local.terms[x][k];
                     turns += local.turns[x][k];
                 }
@@ -242,7 +280,9 @@ impl MotionBound {
 /// the speed starts at `v0` and grows by at most `growth` per unit fraction (`+∞` when
 /// nothing moves).
 fn local_step(d: f64, v0: f64, growth: f64) -> f64 {
-    if growth > 0.0 {
+    if d == f64::INFINITY {
+        f64::INFINITY
+    } else if growth > 0.0 {
         2.0 * d / (v0 + (v0 * v0 + 2.0 * growth * d).sqrt())
     } else if v0 > 0.0 {
         d / v0

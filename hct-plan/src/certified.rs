@@ -207,7 +207,7 @@ impl<'a> CertifiedMotion<'a> {
             }
         }
         // First the pairs the capsules keep apart (cheap), collecting those that touch.
-        let local = w.bound.at_state(poses, &world_caps, dq);
+        let local = w.bound.at_state(poses, &world_caps, dq).ok()?;
         let mut step = f64::INFINITY;
         let mut touching: Vec<(Pair, f64)> = Vec::new();
         for l in 0..nl {
@@ -232,7 +232,7 @@ impl<'a> CertifiedMotion<'a> {
                 w.narrow.as_ref()?;
                 touching.push((Pair::Links(a, b), v));
             } else {
-                step = step.min(w.bound.pair_step(&local, a, b, dq, d));
+                step = step.min(w.bound.pair_step(&local, a, b, d));
             }
         }
         let narrow = w.narrow.as_ref();
@@ -262,7 +262,7 @@ impl<'a> CertifiedMotion<'a> {
             }
             step = step.min(match p {
                 Pair::Obstacle(l, _) => w.bound.link_step(&local, l, d),
-                Pair::Links(a, b) => w.bound.pair_step(&local, a, b, dq, d),
+                Pair::Links(a, b) => w.bound.pair_step(&local, a, b, d),
             });
         }
         Some(step)

@@ -110,6 +110,17 @@ impl MbmSuite {
         })
     }
 
+    /// `world` (a problem's, from [`MbmSuite::problem`]) with every self pair the robot's SRDF
+    /// leaves checked — the never-touching ones back — and the suite's meshes as its narrow
+    /// phase: the world an audit re-checks a planned path in, taking nothing from the sweep.
+    /// Errors as [`CollisionWorld::new`] does.
+    pub fn audit_world(&self, world: &CollisionWorld) -> Result<CollisionWorld> {
+        let fresh = CollisionWorld::new(world.robot().clone(), world.padding())?;
+        let mut full = world.clone();
+        full.self_pairs = fresh.self_pairs;
+        Ok(self.mesh.exact(&full))
+    }
+
     /// Problem `k` (from 1) of `family`: its collision world (the scene's obstacles, no
     /// padding) and start/goal, or `None` past the family's last problem. The UR5 stands on a
     /// pedestal its URDF lacks (see the data's README): a 0.4 × 0.4 × 0.914 m box under it,

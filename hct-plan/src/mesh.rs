@@ -49,9 +49,11 @@ pub fn to_pose(iso: &Isometry3<f64>) -> Pose {
 
 /// One collision element: its pose in the link frame and its shape at levels of detail,
 /// coarse to exact, each containing the next: a primitive is one level; a mesh is its
-/// convex hull and the TriMesh, with a polytope of few faces around the hull first when the
-/// hull has many vertices (a GJK query costs in proportion to them). Apart at one level
-/// means apart at all finer ones.
+/// convex hull, a compound of convex pieces of its triangles ([`convex_pieces`], when it
+/// has enough of them) and the TriMesh, with a polytope of few faces around the hull first
+/// when the hull has many vertices (a GJK query costs in proportion to them). Apart at one
+/// level means apart at all finer ones; a hull or piece that does not contain its points
+/// is left out ([`containing_hull`]).
 #[derive(Clone)]
 struct Element {
     origin: Isometry3<f64>,
@@ -122,7 +124,29 @@ fn coarse_polytope(points: &[Vector]) -> Option<SharedShape> {
             }
         }
     }
-    SharedShape::convex_hull(&verts)
+    containing_hull(&verts)
+}
+
+/// The convex hull of `points` when parry builds one that contains every point (within
+/// 1e-9 of their extent), else `None`. parry treats a nearly flat set as flat and hulls its
+/// projection, which can leave a point slightly off the plane outside; and it asserts on
+/// some degenerate sets (caught here: the level is then left out, the answer stays exact).
+fn containing_hull(points: &[Vector]) -> Option<SharedShape> {
+    let hull = std::panic::catch_unwind(|| SharedShape::convex_hull(points))
+        .ok()
+        .flatten()?;
+    let (lo, hi) = points.iter().fold(
+        (
+            Vector::splat(f64::INFINITY),
+            Vector::splat(f64::NEG_INFINITY),
+        ),
+        |(lo, hi), p| (lo.min(*p), hi.max(*p)),
+    );
+    let tolerance = 1e-9 * (hi - lo).length().max(1e-9);
+    points
+        .iter()
+        .all(|p| hull.distance_to_point(&Pose::IDENTITY, *p, true) <= tolerance)
+        .then_some(hull)
 }
 
 /// Triangles per convex piece aimed at by [`convex_pieces`], and the most pieces.
@@ -132,8 +156,9 @@ const MAX_PIECES: usize = 32;
 /// The mesh as a compound of convex pieces whose union contains it: its triangles clustered
 /// by centroid (k-means, farthest-point seeded, so deterministic), each piece the convex hull
 /// of its triangles' vertices. A triangle lies in the hull of its own vertices, so every
-/// triangle lies in its piece. `None` for a mesh too small to split or a piece parry cannot
-/// build (the level is then left out).
+/// triangle lies in its piece (each piece checked to contain them, [`containing_hull`]).
+/// `None` for a mesh too small to split or a piece that cannot be built so (the level is
+/// then left out).
 fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<SharedShape> {
     let k = (triangles.len() / TRIANGLES_PER_PIECE).min(MAX_PIECES);
     if k < 2 {
@@ -195,7 +220,7 @@ fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<SharedShape
         idx.sort_unstable();
         idx.dedup();
         let pts: Vec<Vector> = idx.iter().map(|&i| verts[i as usize]).collect();
-        pieces.push((Pose::IDENTITY, SharedShape::convex_hull(&pts)?));
+        pieces.push((Pose::IDENTITY, containing_hull(&pts)?));
     }
     (pieces.len() >= 2).then(|| SharedShape::compound(pieces))
 }
@@ -262,7 +287,7 @@ impl MeshModel {
                     Geometry::Mesh(m, path) => {
                         let verts: Vec<Vector> = m.vertices.iter().map(point).collect();
                         let mut levels = Vec::new();
-                        if let Some(hull) = SharedShape::convex_hull(&verts) {
+                        if let Some(hull) = containing_hull(&verts) {
                             let many = hull
                                 .as_convex_polyhedron()
                                 .is_some_and(|h| h.points().len() > COARSE_ABOVE);
@@ -643,5 +668,34 @@ mod tests {
         // Too few triangles to split: no level.
         let (v, t) = bent_tube(4, 4);
         assert!(convex_pieces(&v, &t).is_none());
+    }
+
+    /// A 10 cm flat patch with one vertex 0.3 mm off its plane: parry hulls it as flat and
+    /// leaves that vertex outside, so no hull is used; a hull that holds its points is.
+    #[test]
+    fn a_hull_that_leaves_a_point_out_is_not_used() {
+        let mut v: Vec<Vector> = (0..100)
+            .map(|i| Vector::new(0.01 * f64::from(i % 10), 0.01 * f64::from(i / 10), 0.0))
+            .collect();
+        v[55].z = 0.0003;
+        // parry 0.26 leaves the lifted vertex 0.3 mm outside its hull.
+        let raw_misses = SharedShape::convex_hull(&v)
+            .is_some_and(|h| h.distance_to_point(&Pose::IDENTITY, v[55], true) > 1e-9);
+        if raw_misses {
+            assert!(containing_hull(&v).is_none());
+        }
+        if let Some(h) = containing_hull(&v) {
+            for p in &v {
+                assert!(
+                    h.distance_to_point(&Pose::IDENTITY, *p, true) <= 1e-9,
+                    "{p:?}"
+                );
+            }
+        }
+        let cube: Vec<Vector> = (0..8)
+            .map(|i| Vector::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
+            .collect();
+        assert!(containing_hull(&cube).is_some());
+        assert!(containing_hull(&[]).is_none());
     }
 }

@@ -51,7 +51,7 @@ impl Default for PairSweep {
 }
 
 impl PairSweep {
-    /// Errors on a zero budget or more than 3 joints.
+    /// Errors on a budget of 0 or above 10⁷ evaluations, or more than 3 joints.
     pub fn validate(&self) -> Result<()> {
         if self.max_evaluations == 0 || self.max_evaluations > 10_000_000 {
             return Err(PlanError::InvalidParameter {
@@ -297,6 +297,27 @@ mod tests {
     /// A box at the root, a ball swung about z on an arm of `reach` metres (one joint), and
     /// a second ball two and three joints further out.
     fn arm(reach: f64) -> CollisionWorld {
+        arm_with(reach, JOINT_KINDS[0])
+    }
+
+    /// The first joint's kind and limits, and the last joint's, as URDF.
+    const JOINT_KINDS: [(&str, &str); 3] = [
+        (
+            r#"type="revolute"><limit lower="-3" upper="3" velocity="1" effort="1"/"#,
+            r#"type="revolute"><limit lower="-1" upper="1" velocity="1" effort="1"/"#,
+        ),
+        // More than a turn: the sweep covers one.
+        (
+            r#"type="revolute"><limit lower="-4" upper="4" velocity="1" effort="1"/"#,
+            r#"type="prismatic"><limit lower="0" upper="0.1" velocity="1" effort="1"/"#,
+        ),
+        (
+            r#"type="continuous""#,
+            r#"type="revolute"><limit lower="-1" upper="1" velocity="1" effort="1"/"#,
+        ),
+    ];
+
+    fn arm_with(reach: f64, (first, last): (&str, &str)) -> CollisionWorld {
         let urdf = format!(
             r#"<robot name="r">
             <link name="base"><collision><geometry><box size="0.2 0.2 0.2"/></geometry></collision></link>
@@ -304,14 +325,14 @@ mod tests {
             <link name="mid"/>
             <link name="tip"><collision><origin xyz="0.2 0 0"/><geometry><sphere radius="0.03"/></geometry></collision></link>
             <link name="far"><collision><origin xyz="0.2 0 0"/><geometry><sphere radius="0.03"/></geometry></collision></link>
-            <joint name="j1" type="revolute"><parent link="base"/><child link="swing"/>
-              <axis xyz="0 0 1"/><limit lower="-3" upper="3" velocity="1" effort="1"/></joint>
+            <joint name="j1" {first}><parent link="base"/><child link="swing"/>
+              <axis xyz="0 0 1"/></joint>
             <joint name="j2" type="revolute"><parent link="swing"/><child link="mid"/>
               <origin xyz="{reach} 0 0.3"/><axis xyz="0 1 0"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
             <joint name="j3" type="revolute"><parent link="mid"/><child link="tip"/>
               <axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
-            <joint name="j4" type="revolute"><parent link="tip"/><child link="far"/>
-              <origin xyz="0.2 0 0"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1" effort="1"/></joint>
+            <joint name="j4" {last}><parent link="tip"/><child link="far"/>
+              <origin xyz="0.2 0 0"/><axis xyz="1 0 0"/></joint>
             </robot>"#
         );
         CollisionWorld::new(Robot::from_urdf_str(&urdf, None).unwrap(), 0.0).unwrap()
@@ -328,7 +349,8 @@ mod tests {
         let far = arm(0.3);
         let (b, sw) = (link(&far, "base"), link(&far, "swing"));
         assert_eq!(far.sweep_pair(b, sw, &s).unwrap(), PairVerdict::Never);
-        // 0.17 m out: clear along the box's faces, into it across its corners.
+        // 0.17 m out: the ball reaches into the box across its corners (and its capsule
+        // into the box's capsule at every angle).
         let near = arm(0.17);
         assert_eq!(near.sweep_pair(b, sw, &s).unwrap(), PairVerdict::Touches);
         // Four joints from the base to `far`: more than the sweep takes.
@@ -351,8 +373,11 @@ mod tests {
 
     #[test]
     fn dropped_pairs_never_touch_and_only_they_are_dropped() {
-        for reach in [0.17, 0.3, 0.5] {
-            let mut w = arm(reach);
+        for (reach, kinds) in [0.17, 0.3, 0.5]
+            .into_iter()
+            .flat_map(|r| JOINT_KINDS.map(|k| (r, k)))
+        {
+            let mut w = arm_with(reach, kinds);
             let before = w.checked_link_pairs();
             let never = w.never_touching_pairs(&PairSweep::default()).unwrap();
             // The sweep is sound: no random state brings a dropped pair together.
@@ -360,7 +385,10 @@ mod tests {
             let bounds: Vec<(f64, f64)> = w
                 .robot()
                 .active_joints()
-                .map(|j| (j.limits.lower, j.limits.upper))
+                .map(|j| {
+                    let t = std::f64::consts::TAU;
+                    (j.limits.lower.max(-t), j.limits.upper.min(t))
+                })
                 .collect();
             for _ in 0..5000 {
                 let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();

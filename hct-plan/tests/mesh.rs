@@ -250,7 +250,7 @@ fn local_speed_bounds_cover_the_motion_and_step_further() {
         let p0 = at(t);
         let qt: Vec<f64> = a.iter().zip(&dq).map(|(x, d)| x + d * t).collect();
         let caps = robot.world_envelopes(&qt, 0.0).unwrap();
-        let local = bound.at_state(&p0, &caps, &dq);
+        let local = bound.at_state(&p0, &caps, &dq).unwrap();
         let d = rng.range(0.002, 0.2);
         for l in 0..robot.links().len() {
             if points[l].is_empty() {
@@ -269,7 +269,7 @@ fn local_speed_bounds_cover_the_motion_and_step_further() {
             }
         }
         for (la, lb) in world.checked_link_pairs() {
-            let s = bound.pair_step(&local, la, lb, &dq, d).min(1.0 - t);
+            let s = bound.pair_step(&local, la, lb, d).min(1.0 - t);
             for k in 1..=8 {
                 let p1 = at(t + s * f64::from(k) / 8.0);
                 for x in &points[la] {

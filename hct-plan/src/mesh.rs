@@ -52,17 +52,31 @@ pub fn to_pose(iso: &Isometry3<f64>) -> Pose {
 /// convex hull, a compound of convex pieces of its triangles ([`convex_pieces`], when it
 /// has enough of them) and the TriMesh, with a polytope of few faces around the hull first
 /// when the hull has many vertices (a GJK query costs in proportion to them). Apart at one
-/// level means apart at all finer ones; a hull or piece that does not contain its points
-/// is left out ([`containing_hull`]).
+/// level by more than its excess means apart at all finer ones ([`outer_hull`]).
 #[derive(Clone)]
 struct Element {
     origin: Isometry3<f64>,
-    levels: Vec<SharedShape>,
+    levels: Vec<Level>,
+}
+
+/// One level of an element: a shape, and how far the element's points may lie outside it
+/// (0 for a primitive or the mesh itself; a hull parry built slightly short of its points,
+/// [`outer_hull`], reports by how much).
+#[derive(Clone)]
+struct Level {
+    shape: SharedShape,
+    excess: f64,
+}
+
+impl Level {
+    fn exact(shape: SharedShape) -> Level {
+        Level { shape, excess: 0.0 }
+    }
 }
 
 impl Element {
-    fn level(&self, i: usize) -> &dyn Shape {
-        self.levels[i.min(self.levels.len() - 1)].as_ref()
+    fn level(&self, i: usize) -> &Level {
+        &self.levels[i.min(self.levels.len() - 1)]
     }
 }
 
@@ -72,7 +86,7 @@ const COARSE_ABOVE: usize = 256;
 /// The polytope bounded by the supporting planes of `points` in 62 fixed directions (a
 /// Fibonacci sphere plus the six axes): it contains the points' hull, with a few dozen
 /// vertices. `None` if it cannot be built.
-fn coarse_polytope(points: &[Vector]) -> Option<SharedShape> {
+fn coarse_polytope(points: &[Vector]) -> Option<Level> {
     let mut dirs: Vec<Vector3<f64>> = vec![
         Vector3::x(),
         -Vector3::x(),
@@ -124,17 +138,24 @@ fn coarse_polytope(points: &[Vector]) -> Option<SharedShape> {
             }
         }
     }
-    containing_hull(&verts)
+    let shape = catch_hull(&verts)?;
+    Some(Level {
+        excess: excess(&shape, points),
+        shape,
+    })
 }
 
-/// The convex hull of `points` when parry builds one that contains every point (within
-/// 1e-9 of their extent), else `None`. parry treats a nearly flat set as flat and hulls its
-/// projection, which can leave a point slightly off the plane outside; and it asserts on
-/// some degenerate sets (caught here: the level is then left out, the answer stays exact).
-fn containing_hull(points: &[Vector]) -> Option<SharedShape> {
-    let hull = std::panic::catch_unwind(|| SharedShape::convex_hull(points))
+/// parry's convex hull of `points`; `None` when it cannot build one, or asserts on a
+/// degenerate set (caught: the level is then left out, the answer stays exact).
+fn catch_hull(points: &[Vector]) -> Option<SharedShape> {
+    std::panic::catch_unwind(|| SharedShape::convex_hull(points))
         .ok()
-        .flatten()?;
+        .flatten()
+}
+
+/// How far the farthest of `points` lies outside `shape`, with a rounding allowance of
+/// 1e-9 of their extent.
+fn excess(shape: &SharedShape, points: &[Vector]) -> f64 {
     let (lo, hi) = points.iter().fold(
         (
             Vector::splat(f64::INFINITY),
@@ -142,11 +163,25 @@ fn containing_hull(points: &[Vector]) -> Option<SharedShape> {
         ),
         |(lo, hi), p| (lo.min(*p), hi.max(*p)),
     );
-    let tolerance = 1e-9 * (hi - lo).length().max(1e-9);
+    let slack = 1e-9 * (hi - lo).length().max(1e-9);
     points
         .iter()
-        .all(|p| hull.distance_to_point(&Pose::IDENTITY, *p, true) <= tolerance)
-        .then_some(hull)
+        .map(|p| shape.distance_to_point(&Pose::IDENTITY, *p, true))
+        .fold(0.0, f64::max)
+        + slack
+}
+
+/// The convex hull of `points` as a level, with how far any of them lies outside it: parry
+/// treats a nearly flat set as flat and hulls its projection, and rounds, so a point can
+/// lie outside its hull (by up to 40 µm on the MotionBenchMaker UR5's and Panda's meshes,
+/// 15 of 278 hulls). The points (and so the triangles between them, the hull being convex)
+/// lie within `excess` of the hull. `None` when parry builds none.
+fn outer_hull(points: &[Vector]) -> Option<Level> {
+    let shape = catch_hull(points)?;
+    Some(Level {
+        excess: excess(&shape, points),
+        shape,
+    })
 }
 
 /// Triangles per convex piece aimed at by [`convex_pieces`], and the most pieces.
@@ -156,10 +191,10 @@ const MAX_PIECES: usize = 32;
 /// The mesh as a compound of convex pieces whose union contains it: its triangles clustered
 /// by centroid (k-means, farthest-point seeded, so deterministic), each piece the convex hull
 /// of its triangles' vertices. A triangle lies in the hull of its own vertices, so every
-/// triangle lies in its piece (each piece checked to contain them, [`containing_hull`]).
-/// `None` for a mesh too small to split or a piece that cannot be built so (the level is
-/// then left out).
-fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<SharedShape> {
+/// triangle lies in its piece, up to the piece's [`outer_hull`] excess (the level's is the
+/// largest). `None` for a mesh too small to split or a piece parry cannot build (the level
+/// is then left out).
+fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<Level> {
     let k = (triangles.len() / TRIANGLES_PER_PIECE).min(MAX_PIECES);
     if k < 2 {
         return None;
@@ -207,6 +242,7 @@ fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<SharedShape
         }
     }
     let mut pieces = Vec::with_capacity(centres.len());
+    let mut worst = 0.0f64;
     for g in 0..centres.len() {
         let mut idx: Vec<u32> = triangles
             .iter()
@@ -220,9 +256,14 @@ fn convex_pieces(verts: &[Vector], triangles: &[[u32; 3]]) -> Option<SharedShape
         idx.sort_unstable();
         idx.dedup();
         let pts: Vec<Vector> = idx.iter().map(|&i| verts[i as usize]).collect();
-        pieces.push((Pose::IDENTITY, containing_hull(&pts)?));
+        let piece = outer_hull(&pts)?;
+        worst = worst.max(piece.excess);
+        pieces.push((Pose::IDENTITY, piece.shape));
     }
-    (pieces.len() >= 2).then(|| SharedShape::compound(pieces))
+    (pieces.len() >= 2).then(|| Level {
+        shape: SharedShape::compound(pieces),
+        excess: worst,
+    })
 }
 
 /// One link's collision elements.
@@ -287,8 +328,9 @@ impl MeshModel {
                     Geometry::Mesh(m, path) => {
                         let verts: Vec<Vector> = m.vertices.iter().map(point).collect();
                         let mut levels = Vec::new();
-                        if let Some(hull) = containing_hull(&verts) {
+                        if let Some(hull) = outer_hull(&verts) {
                             let many = hull
+                                .shape
                                 .as_convex_polyhedron()
                                 .is_some_and(|h| h.points().len() > COARSE_ABOVE);
                             if many {
@@ -304,7 +346,7 @@ impl MeshModel {
                         )
                         .map_err(|e| bad(format!("mesh {}: {e:?}", path.display())))?;
                         triangles += m.triangles.len();
-                        levels.push(shape);
+                        levels.push(Level::exact(shape));
                         shapes.push(Element {
                             origin: c.origin,
                             levels,
@@ -314,7 +356,7 @@ impl MeshModel {
                 };
                 shapes.push(Element {
                     origin,
-                    levels: vec![shape],
+                    levels: vec![Level::exact(shape)],
                 });
             }
             links.push(LinkShapes(shapes));
@@ -330,6 +372,7 @@ impl MeshModel {
             .filter(|e| e.levels.len() > 1)
             .map(|e| {
                 e.levels[0]
+                    .shape
                     .as_convex_polyhedron()
                     .map_or(0, |h| h.points().len())
             })
@@ -390,10 +433,19 @@ fn touch(p1: &Pose, s1: &dyn Shape, p2: &Pose, s2: &dyn Shape, margin: f64) -> b
 }
 
 /// Whether two elements come within `margin`: level by level, coarse to exact, stopping
-/// at the first level that keeps them apart.
+/// at the first level that keeps them apart by more than `margin` and the levels' excess.
 fn elements_touch(pa: &Pose, a: &Element, pb: &Pose, b: &Element, margin: f64) -> bool {
     let n = a.levels.len().max(b.levels.len());
-    (0..n).all(|i| touch(pa, a.level(i), pb, b.level(i), margin))
+    (0..n).all(|i| {
+        let (la, lb) = (a.level(i), b.level(i));
+        touch(
+            pa,
+            la.shape.as_ref(),
+            pb,
+            lb.shape.as_ref(),
+            margin + la.excess + lb.excess,
+        )
+    })
 }
 
 /// A lower bound on the separation of two elements: the distance at the coarsest level that
@@ -402,12 +454,15 @@ fn element_distance(pa: &Pose, a: &Element, pb: &Pose, b: &Element) -> f64 {
     let n = a.levels.len().max(b.levels.len());
     let mut d = 0.0;
     for i in 0..n {
-        d = query::distance(pa, a.level(i), pb, b.level(i)).unwrap_or(0.0);
+        let (la, lb) = (a.level(i), b.level(i));
+        d = query::distance(pa, la.shape.as_ref(), pb, lb.shape.as_ref()).unwrap_or(0.0)
+            - la.excess
+            - lb.excess;
         if d > 0.0 {
             return d;
         }
     }
-    d
+    d.max(0.0)
 }
 
 /// An obstacle as an element (convex: no hull).
@@ -417,7 +472,7 @@ fn obstacle_element(obstacle: &Obstacle) -> (Pose, Element) {
         pose,
         Element {
             origin: Isometry3::identity(),
-            levels: vec![exact],
+            levels: vec![Level::exact(exact)],
         },
     )
 }
@@ -637,6 +692,8 @@ mod tests {
     fn convex_pieces_contain_every_triangle_and_bound_its_distance() {
         let (v, t) = bent_tube(16, 24);
         let pieces = convex_pieces(&v, &t).unwrap();
+        assert!(pieces.excess < 1e-6, "{}", pieces.excess);
+        let pieces = pieces.shape;
         let mesh = SharedShape::trimesh(v.clone(), t.clone()).unwrap();
         let hull = SharedShape::convex_hull(&v).unwrap();
         let id = Pose::IDENTITY;
@@ -671,31 +728,32 @@ mod tests {
     }
 
     /// A 10 cm flat patch with one vertex 0.3 mm off its plane: parry hulls it as flat and
-    /// leaves that vertex outside, so no hull is used; a hull that holds its points is.
+    /// leaves that vertex outside; the level says by how much, and every point lies within
+    /// that of it. A cube's hull holds its corners (excess at rounding level).
     #[test]
-    fn a_hull_that_leaves_a_point_out_is_not_used() {
+    fn a_hull_reports_how_far_its_points_lie_outside() {
         let mut v: Vec<Vector> = (0..100)
             .map(|i| Vector::new(0.01 * f64::from(i % 10), 0.01 * f64::from(i / 10), 0.0))
             .collect();
         v[55].z = 0.0003;
-        // parry 0.26 leaves the lifted vertex 0.3 mm outside its hull.
-        let raw_misses = SharedShape::convex_hull(&v)
-            .is_some_and(|h| h.distance_to_point(&Pose::IDENTITY, v[55], true) > 1e-9);
-        if raw_misses {
-            assert!(containing_hull(&v).is_none());
+        let h = outer_hull(&v).unwrap();
+        for p in &v {
+            assert!(
+                h.shape.distance_to_point(&Pose::IDENTITY, *p, true) <= h.excess,
+                "{p:?}"
+            );
         }
-        if let Some(h) = containing_hull(&v) {
-            for p in &v {
-                assert!(
-                    h.distance_to_point(&Pose::IDENTITY, *p, true) <= 1e-9,
-                    "{p:?}"
-                );
-            }
-        }
+        // parry 0.26 leaves the lifted vertex outside: the excess shows it.
+        let out = h.shape.distance_to_point(&Pose::IDENTITY, v[55], true);
+        assert!(
+            h.excess >= out && (out == 0.0 || h.excess >= 0.0003 * 0.99),
+            "{out} {}",
+            h.excess
+        );
         let cube: Vec<Vector> = (0..8)
             .map(|i| Vector::new(f64::from(i & 1), f64::from((i >> 1) & 1), f64::from(i >> 2)))
             .collect();
-        assert!(containing_hull(&cube).is_some());
-        assert!(containing_hull(&[]).is_none());
+        assert!(outer_hull(&cube).unwrap().excess < 1e-8);
+        assert!(outer_hull(&[]).is_none());
     }
 }

@@ -19,25 +19,30 @@ pub struct MotionBound {
     /// Per configuration index: the joint's child link, its axis in that link's frame, and
     /// whether it slides.
     joints: Vec<(usize, Unit<Vector3<f64>>, bool)>,
+    /// Where each link's entries start in a [`LocalBound`]'s flat buffers (one more entry
+    /// than links: the total at the end).
+    offsets: Vec<usize>,
 }
 
 /// Speed bounds at one state of a segment, for steps from it (see
 /// [`MotionBound::at_state`]): per link, the speed of its farthest point about each joint
-/// above it at this state.
+/// above it at this state. Its buffers are reused by [`MotionBound::at_state_into`].
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct LocalBound {
-    /// Per link, aligned with the joints above it: `|dq_i|` times the largest distance of
-    /// the link's padded capsules from joint `i`'s axis now (a slide: `|dq_i|`).
-    terms: Vec<Vec<f64>>,
-    /// Per link, aligned likewise: `|dq_i|` for a revolute joint, 0 for a slide (how fast
-    /// its lever can grow, per unit of the link's speed).
-    turns: Vec<Vec<f64>>,
-    /// Per link, aligned likewise: the configuration-independent speed bound's term
-    /// `rᵢ |dq_i|`.
-    speeds: Vec<Vec<f64>>,
+    /// Per link (at `offsets[l]..offsets[l + 1]`), aligned with the joints above it:
+    /// `|dq_i|` times the largest distance of the link's padded capsules from joint `i`'s
+    /// axis now (a slide: `|dq_i|`).
+    terms: Vec<f64>,
+    /// Aligned likewise: `|dq_i|` for a revolute joint, 0 for a slide (how fast its lever
+    /// can grow, per unit of the link's speed).
+    turns: Vec<f64>,
+    /// Aligned likewise: the configuration-independent speed bound's term `rᵢ |dq_i|`.
+    speeds: Vec<f64>,
     /// Per link: its configuration-independent speed, the sum of its terms, and the sum of
     /// its turns times that speed (what [`MotionBound::link_step`] needs, once per state).
     link: Vec<(f64, f64, f64)>,
+    /// Per joint: a point of its axis and its direction in the world, now.
+    axes: Vec<(Point3<f64>, Vector3<f64>)>,
 }
 
 impl MotionBound {
@@ -80,7 +85,7 @@ impl MotionBound {
             }
             chain[j.child] = list;
         }
-        let per_link = (0..n)
+        let per_link: Vec<Vec<(usize, f64)>> = (0..n)
             .map(|l| {
                 let extent = robot.envelopes()[l]
                     .iter()
@@ -92,7 +97,18 @@ impl MotionBound {
                     .collect()
             })
             .collect();
-        MotionBound { per_link, joints }
+        let mut offsets = Vec::with_capacity(n + 1);
+        let mut total = 0;
+        for l in &per_link {
+            offsets.push(total);
+            total += l.len();
+        }
+        offsets.push(total);
+        MotionBound {
+            per_link,
+            joints,
+            offsets,
+        }
     }
 
     /// The speed bounds at the state whose link poses are `poses` and whose capsules (in
@@ -109,6 +125,20 @@ impl MotionBound {
         capsules: &[(usize, Capsule)],
         dq: &[f64],
     ) -> Result<LocalBound> {
+        let mut out = LocalBound::default();
+        self.at_state_into(poses, capsules, dq, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`MotionBound::at_state`] into `out`, reusing its buffers (a certified walk asks
+    /// once per step).
+    pub fn at_state_into(
+        &self,
+        poses: &[Isometry3<f64>],
+        capsules: &[(usize, Capsule)],
+        dq: &[f64],
+        out: &mut LocalBound,
+    ) -> Result<()> {
         let links = self.per_link.len();
         if poses.len() != links || dq.len() != self.joints.len() {
             return Err(PlanError::InvalidProblem {
@@ -127,16 +157,25 @@ impl MotionBound {
                 reason: format!("a capsule of link {l} of {links}"),
             });
         }
-        let mut far: Vec<Vec<f64>> = self.per_link.iter().map(|l| vec![0.0; l.len()]).collect();
+        let total = self.offsets[links];
+        out.axes.clear();
+        out.axes.extend(self.joints.iter().map(|&(child, axis, _)| {
+            (
+                poses[child] * Point3::origin(),
+                poses[child].rotation * axis.into_inner(),
+            )
+        }));
+        // The farthest capsule point from each joint's axis, per link (in `terms` first).
+        out.terms.clear();
+        out.terms.resize(total, 0.0);
         for (l, c) in capsules {
-            for (slot, &(q, _)) in far[*l].iter_mut().zip(&self.per_link[*l]) {
-                let (child, axis, slides) = self.joints[q];
-                if slides {
+            let range = self.offsets[*l]..self.offsets[*l + 1];
+            for (slot, &(q, _)) in out.terms[range].iter_mut().zip(&self.per_link[*l]) {
+                if self.joints[q].2 {
                     *slot = 1.0;
                     continue;
                 }
-                let o: Point3<f64> = poses[child] * Point3::origin();
-                let u = poses[child].rotation * axis.into_inner();
+                let (o, u) = out.axes[q];
                 let off = |p: &Point3<f64>| {
                     let v = p - o;
                     (v - u * v.dot(&u)).norm()
@@ -144,43 +183,27 @@ impl MotionBound {
                 *slot = slot.max(off(&c.a).max(off(&c.b)) + c.radius);
             }
         }
-        let per_term = |f: &dyn Fn(usize, f64, usize) -> f64| -> Vec<Vec<f64>> {
-            self.per_link
-                .iter()
-                .enumerate()
-                .map(|(l, list)| {
-                    list.iter()
-                        .enumerate()
-                        .map(|(k, &(q, r))| f(l, r, k) * dq[q].abs())
-                        .collect()
-                })
-                .collect()
-        };
-        let terms = per_term(&|l, _, k| far[l][k]);
-        let speeds = per_term(&|_, r, _| r);
-        let turns: Vec<Vec<f64>> = self
-            .per_link
-            .iter()
-            .map(|l| {
-                l.iter()
-                    .map(|&(q, _)| if self.joints[q].2 { 0.0 } else { dq[q].abs() })
-                    .collect()
-            })
-            .collect();
-        let link = (0..links)
-            .map(|l| {
-                let v: f64 = speeds[l].iter().sum();
-                let v0: f64 = terms[l].iter().sum();
-                let growth = v * turns[l].iter().sum::<f64>();
-                (v, v0, growth)
-            })
-            .collect();
-        Ok(LocalBound {
-            terms,
-            turns,
-            speeds,
-            link,
-        })
+        out.turns.clear();
+        out.speeds.clear();
+        out.link.clear();
+        for (l, list) in self.per_link.iter().enumerate() {
+            let base = self.offsets[l];
+            let (mut v, mut v0, mut turn) = (0.0, 0.0, 0.0);
+            for (k, &(q, r)) in list.iter().enumerate() {
+                let a = dq[q].abs();
+                let t = &mut out.terms[base + k];
+                *t *= a;
+                v0 += *t;
+                let speed = r * a;
+                v += speed;
+                out.speeds.push(speed);
+                let grows = if self.joints[q].2 { 0.0 } else { a };
+                turn += grows;
+                out.turns.push(grows);
+            }
+            out.link.push((v, v0, v * turn));
+        }
+        Ok(())
     }
 
     /// How far along the segment (as a fraction) link `link` certainly stays out of reach
@@ -198,24 +221,18 @@ impl MotionBound {
     /// [`MotionBound::link_step`] for links `a` and `b`, `d` apart: the joints above one
     /// and not the other move them apart or together. 0 for a link the bound does not know.
     pub fn pair_step(&self, local: &LocalBound, a: usize, b: usize, d: f64) -> f64 {
-        let links = self.per_link.len().min(local.terms.len());
-        if a >= links || b >= links {
+        let links = self.per_link.len();
+        if a >= links || b >= links || local.terms.len() != self.offsets[links] {
             return 0.0;
         }
-        let side = |x: usize, y: usize| -> (f64, f64, f64) {
-            let (lx, ly) = (&self.per_link[x], &self.per_link[y]);
-            let (mut speed, mut v0, mut turns) = (0.0, 0.0, 0.0);
-            for (k, &(q, _)) in lx.iter().enumerate() {
-                if !ly.iter().any(|(p, _)| *p == q) {
-                    speed += local.speeds[x][k];
-                    v0 += local.terms[x][k];
-                    turns += local.turns[x][k];
-                }
-            }
-            (speed, v0, turns)
+        let c = self.shared(a, b);
+        let side = |x: usize| -> (f64, f64, f64) {
+            let range = self.offsets[x] + c..self.offsets[x + 1];
+            let sum = |v: &[f64]| v[range.clone()].iter().sum::<f64>();
+            (sum(&local.speeds), sum(&local.terms), sum(&local.turns))
         };
-        let (sa, va, ta) = side(a, b);
-        let (sb, vb, tb) = side(b, a);
+        let (sa, va, ta) = side(a);
+        let (sb, vb, tb) = side(b);
         step_for(d, sa + sb, va + vb, sa * ta + sb * tb)
     }
 
@@ -250,29 +267,34 @@ impl MotionBound {
     /// change their relative pose, each moving one link against the other by at most its
     /// bound. [`MotionBound::pair_speed`] is their weighted sum.
     pub fn relative_joints(&self, a: usize, b: usize) -> Vec<(usize, f64)> {
-        let (la, lb) = (&self.per_link[a], &self.per_link[b]);
-        let only = |x: &[(usize, f64)], y: &[(usize, f64)]| -> Vec<(usize, f64)> {
-            x.iter()
-                .filter(|(q, _)| !y.iter().any(|(p, _)| p == q))
-                .copied()
-                .collect()
-        };
-        let mut out = only(la, lb);
-        out.extend(only(lb, la));
+        let c = self.shared(a, b);
+        let mut out = self.per_link[a][c..].to_vec();
+        out.extend_from_slice(&self.per_link[b][c..]);
         out
+    }
+
+    /// How many joints links `a` and `b` share above them: each link's list is the path of
+    /// movable joints from the root, so the shared ones are a common prefix (the path to
+    /// their lowest common ancestor) and the rest of each list lies above it alone.
+    fn shared(&self, a: usize, b: usize) -> usize {
+        self.per_link[a]
+            .iter()
+            .zip(&self.per_link[b])
+            .take_while(|(x, y)| x.0 == y.0)
+            .count()
     }
 
     /// A bound on how fast the separation of links `a` and `b` can shrink per unit of
     /// segment parameter: the joints above one but not the other.
     pub fn pair_speed(&self, a: usize, b: usize, dq: &[f64]) -> f64 {
-        let (la, lb) = (&self.per_link[a], &self.per_link[b]);
-        let only = |x: &[(usize, f64)], y: &[(usize, f64)]| -> f64 {
-            x.iter()
-                .filter(|(q, _)| !y.iter().any(|(p, _)| p == q))
+        let c = self.shared(a, b);
+        let only = |x: usize| -> f64 {
+            self.per_link[x][c..]
+                .iter()
                 .map(|&(q, r)| r * dq[q].abs())
                 .sum()
         };
-        only(la, lb) + only(lb, la)
+        only(a) + only(b)
     }
 }
 

@@ -102,6 +102,7 @@ impl<'a> CertifiedMotion<'a> {
         let mut t = 0.0;
         let mut q = a.to_vec();
         let mut cache = Vec::new();
+        let mut local = crate::bound::LocalBound::default();
         for _ in 0..self.max_steps {
             for ((qi, x), d) in q.iter_mut().zip(a).zip(&dq) {
                 *qi = x + d * t;
@@ -109,7 +110,8 @@ impl<'a> CertifiedMotion<'a> {
             let Ok(poses) = w.robot.link_poses(&q) else {
                 return Certified::Collides;
             };
-            let Some(step) = self.free_step(&poses, &dq, &link_speed, t, &mut cache) else {
+            let Some(step) = self.free_step(&poses, &dq, &link_speed, t, &mut cache, &mut local)
+            else {
                 return Certified::Collides;
             };
             if t + step >= 1.0 {
@@ -134,6 +136,7 @@ impl<'a> CertifiedMotion<'a> {
         link_speed: &[f64],
         t: f64,
         cache: &mut Vec<(Pair, f64, f64)>,
+        local: &mut crate::bound::LocalBound,
     ) -> Option<f64> {
         let w = self.world;
         let nl = w.robot.links().len();
@@ -206,8 +209,31 @@ impl<'a> CertifiedMotion<'a> {
                 None => pairs.push((*la, *lb, d)),
             }
         }
+        // The step a pair `d` apart grants: the configuration-independent one where that
+        // reaches the segment's end, else the longer of it and the local one (the state's
+        // levers, computed once, on first need; a shorter step than allowed is still free).
+        let mut ready = false;
+        let mut grant = |who: Who, d: f64| -> Option<f64> {
+            let v = match who {
+                Who::Link(l) => link_speed[l],
+                Who::Pair(_, _, v) => v,
+            };
+            let global = if v > 0.0 { d / v } else { f64::INFINITY };
+            // Within two such steps of the end the state's levers would save at most one
+            // step; they cost more than that (measured on the JAKA's random queries).
+            if global >= LOCAL_BELOW * remaining {
+                return Some(global);
+            }
+            if !ready {
+                w.bound.at_state_into(poses, &world_caps, dq, local).ok()?;
+                ready = true;
+            }
+            Some(match who {
+                Who::Link(l) => w.bound.link_step(local, l, d),
+                Who::Pair(a, b, _) => w.bound.pair_step(local, a, b, d),
+            })
+        };
         // First the pairs the capsules keep apart (cheap), collecting those that touch.
-        let local = w.bound.at_state(poses, &world_caps, dq).ok()?;
         let mut step = f64::INFINITY;
         let mut touching: Vec<(Pair, f64)> = Vec::new();
         for l in 0..nl {
@@ -217,14 +243,14 @@ impl<'a> CertifiedMotion<'a> {
                     w.narrow.as_ref()?;
                     touching.push((Pair::Obstacle(l, k), link_speed[l]));
                 } else {
-                    step = step.min(w.bound.link_step(&local, l, d));
+                    step = step.min(grant(Who::Link(l), d)?);
                 }
             }
             // Map cells have no narrow phase: touching collides.
             if map[l] <= 0.0 {
                 return None;
             }
-            step = step.min(w.bound.link_step(&local, l, map[l]));
+            step = step.min(grant(Who::Link(l), map[l])?);
         }
         for (a, b, d) in pairs {
             let v = w.bound.pair_speed(a, b, dq);
@@ -232,7 +258,7 @@ impl<'a> CertifiedMotion<'a> {
                 w.narrow.as_ref()?;
                 touching.push((Pair::Links(a, b), v));
             } else {
-                step = step.min(w.bound.pair_step(&local, a, b, d));
+                step = step.min(grant(Who::Pair(a, b, v), d)?);
             }
         }
         let narrow = w.narrow.as_ref();
@@ -261,12 +287,24 @@ impl<'a> CertifiedMotion<'a> {
                 None => cache.push((p, d, t)),
             }
             step = step.min(match p {
-                Pair::Obstacle(l, _) => w.bound.link_step(&local, l, d),
-                Pair::Links(a, b) => w.bound.pair_step(&local, a, b, d),
+                Pair::Obstacle(l, _) => grant(Who::Link(l), d)?,
+                Pair::Links(a, b) => grant(Who::Pair(a, b, v), d)?,
             });
         }
         Some(step)
     }
+}
+
+/// The local bound is computed only where a pair's configuration-independent step is
+/// shorter than this share of the rest of the segment.
+const LOCAL_BELOW: f64 = 0.5;
+
+/// Whose step [`CertifiedMotion::free_step`] grants: a link against a static obstacle, or
+/// a pair of links (with their configuration-independent pair speed).
+#[derive(Debug, Clone, Copy)]
+enum Who {
+    Link(usize),
+    Pair(usize, usize, f64),
 }
 
 /// A pair the narrow phase measures: `(link, obstacle)` or `(link, link)`.

@@ -6,6 +6,9 @@
 //! 0.58 µs; a free 0.87 rad segment 48 µs certified, 58 µs at 10 mrad; a blocked one about
 //! 1 µs either way; septic 20 µs, blended 74 µs (115 µs checked).
 //!
+//! With the MotionBenchMaker data (`HCT_MBM_DIR`), the UR5's and the Panda's state check
+//! and certified segment on their meshes too (issue 17).
+//!
 //! Run: `cargo bench -p hct-bench --bench planning`.
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
@@ -126,5 +129,77 @@ fn planning(c: &mut Criterion) {
     );
 }
 
-criterion_group!(benches, planning);
+/// The MotionBenchMaker UR5 and Panda (issue 17): a state check and a certified segment on
+/// the meshes, over seeded states of the first problem of each robot's `table_pick`
+/// family: 64 random states within the bounds (valid and not), and 16 segments of 0.3 rad
+/// from the problem's start towards random states. Skipped when the data is absent.
+fn mbm_checks(c: &mut Criterion) {
+    let Some(dir) = hct_bench::mbm::data_dir_or_skip() else {
+        return;
+    };
+    for robot in ["ur5", "panda"] {
+        let suite = hct_bench::mbm::load_suite(&dir, robot).unwrap();
+        let family = suite
+            .families
+            .iter()
+            .find(|f| f.to_string_lossy().contains("table_pick"))
+            .unwrap()
+            .clone();
+        let (world, problem) = suite.problem(&family, 1).unwrap().unwrap();
+        let exact = suite.mesh.exact(&world);
+        let mut rng = hct_core::rng::SplitMix64::new(3);
+        let mut draw = || -> Vec<f64> {
+            suite
+                .bounds
+                .iter()
+                .map(|&(lo, hi)| rng.range(lo, hi))
+                .collect()
+        };
+        let states: Vec<Vec<f64>> = (0..64).map(|_| draw()).collect();
+        let segments: Vec<(Vec<f64>, Vec<f64>)> = (0..16)
+            .map(|_| {
+                let to = draw();
+                let d: f64 = to
+                    .iter()
+                    .zip(&problem.start)
+                    .map(|(a, b)| (a - b) * (a - b))
+                    .sum::<f64>()
+                    .sqrt();
+                let s = (0.3 / d).min(1.0);
+                let end = problem
+                    .start
+                    .iter()
+                    .zip(&to)
+                    .map(|(a, b)| a + (b - a) * s)
+                    .collect();
+                (problem.start.clone(), end)
+            })
+            .collect();
+        c.bench_function(
+            &format!("is_valid, {robot}, meshes, 64 random states"),
+            |bch| {
+                bch.iter(|| {
+                    states
+                        .iter()
+                        .filter(|q| exact.is_valid(black_box(q)))
+                        .count()
+                })
+            },
+        );
+        let motion = CertifiedMotion::new(&exact);
+        c.bench_function(
+            &format!("certified segment, {robot}, meshes, 16 of 0.3 rad from the start"),
+            |bch| {
+                bch.iter(|| {
+                    segments
+                        .iter()
+                        .filter(|(a, b)| motion.is_valid_motion(black_box(a), black_box(b)))
+                        .count()
+                })
+            },
+        );
+    }
+}
+
+criterion_group!(benches, planning, mbm_checks);
 criterion_main!(benches);

@@ -4,16 +4,18 @@
 //! and the audit: every returned path re-checked, untimed, against the collision meshes
 //! (parry3d, states every 0.005 rad along each segment), counting the paths that collide.
 //!
-//! `--check capsules` plans with the capsule envelopes alone (conservative: they contain
-//! the meshes); `--check meshes` (default) re-checks the pairs the capsules say touch on
-//! the meshes (exact, as the problems were generated).
+//! `--check pieces` (default) re-checks the pairs the capsules say touch on the meshes'
+//! convex pieces (conservative: they contain the meshes; no TriMesh query); `--check
+//! meshes` on the meshes themselves (exact, as the problems were generated); `--check
+//! capsules` plans with the capsule envelopes alone (conservative). The audit is on the
+//! meshes whatever the check.
 //!
 //! `--motion certified` (default) checks segments by conservative advancement
 //! ([`CertifiedMotion`]: every state between the checked ones is certified free);
 //! `--motion discrete` checks states 0.01 rad apart.
 //!
 //! ```text
-//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--range R] [--check meshes|capsules] [--motion certified|discrete] [--paths-out FILE]
+//! cargo run --release -p hct-bench --example mbm -- [--robot ur5|panda] [--per-family N] [--seed S] [--seconds T] [--range R] [--check pieces|meshes|capsules] [--motion certified|discrete] [--paths-out FILE]
 //! ```
 //!
 //! `--range R` sets RRT-Connect's extension range in radians (default 0: the planner's
@@ -105,8 +107,7 @@ fn main() {
             let Some((capsules, problem)) = suite.problem(fam, k).unwrap() else {
                 break;
             };
-            let exact = suite.mesh.exact(&capsules);
-            let world = checker.world(&capsules, &exact);
+            let world = &checker.world(&suite, &capsules);
             n += 1;
             let motion = checker.motion(world);
             let v = Validity {

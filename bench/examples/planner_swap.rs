@@ -1,8 +1,9 @@
 //! The planner-swap experiment: the same MotionBenchMaker problems, the same collision
 //! checker, different planners by name, each solved path retimed by ruckig. The checker is
-//! by default the one the problems were made for — the capsule envelopes with the collision
-//! meshes where they touch (`--check meshes`; `capsules`: the envelopes alone, which reject
-//! problems whose start or goal only the envelopes overlap) — and segments are certified by
+//! by default the capsule envelopes with the collision meshes' convex pieces where they
+//! touch (`--check pieces`, conservative; `meshes`: the meshes themselves, as the problems
+//! were made; `capsules`: the envelopes alone, which reject problems whose start or goal
+//! only the envelopes overlap) — and segments are certified by
 //! conservative advancement (`--motion certified`; `discrete`: states every 0.01 rad). One row per planner: problems, start/goal rejected by
 //! the checker, solved, median and p95 planning time, median path length, median retimed
 //! duration, and how the retiming ended.
@@ -11,7 +12,7 @@
 //! cargo run --release -p hct-bench --features ffi --example planner_swap -- \
 //!     [--robot panda|ur5] [--per-family N] [--seconds T] [--seed S] \
 //!     [--planners rrt_connect,ompl:RRTConnect,ompl:BITstar,ompl:PRM] \
-//!     [--check meshes|capsules] [--motion certified|discrete] [--range R]
+//!     [--check pieces|meshes|capsules] [--motion certified|discrete] [--range R]
 //! ```
 //!
 //! `--range R` gives the native RRT-Connect and OMPL's RRT planners the same extension
@@ -106,8 +107,7 @@ fn main() {
             let Some((capsules, problem)) = suite.problem(fam, k).unwrap() else {
                 break;
             };
-            let exact = suite.mesh.exact(&capsules);
-            let world = checker.world(&capsules, &exact);
+            let world = &checker.world(&suite, &capsules);
             let motion = checker.motion(world);
             let v = Validity {
                 state: world,

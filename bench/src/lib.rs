@@ -39,7 +39,11 @@ pub mod mbm {
     /// What the MotionBenchMaker examples check states against.
     #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
     pub enum Check {
-        /// The capsule envelopes with the collision meshes where they touch.
+        /// The capsule envelopes with the meshes' convex pieces where they touch
+        /// ([`hct_plan::mesh::MeshModel::conservative`]: never "free" where the meshes
+        /// touch, and no TriMesh query).
+        Pieces,
+        /// The capsule envelopes with the collision meshes where they touch (exact).
         Meshes,
         /// The envelopes alone (conservative; the suite's worlds still skip the self pairs
         /// proved on the meshes never to touch).
@@ -55,13 +59,14 @@ pub mod mbm {
         Discrete,
     }
 
-    /// The checker the MotionBenchMaker examples plan with: `--check meshes|capsules`
-    /// (default meshes) and `--motion certified|discrete` (default certified), flattened
+    /// The checker the MotionBenchMaker examples plan with: `--check pieces|meshes|capsules`
+    /// (default pieces) and `--motion certified|discrete` (default certified), flattened
     /// into each example's command line.
     #[derive(Debug, Clone, clap::Args)]
     pub struct Checker {
-        /// States against the meshes (behind the capsules) or the capsules alone.
-        #[arg(long, value_enum, default_value = "meshes")]
+        /// States against the meshes' convex pieces or the meshes themselves (behind the
+        /// capsules), or the capsules alone.
+        #[arg(long, value_enum, default_value = "pieces")]
         pub check: Check,
         /// Segments certified by conservative advancement, or states every 0.01 rad.
         #[arg(long, value_enum, default_value = "certified")]
@@ -71,6 +76,7 @@ pub mod mbm {
     impl std::fmt::Display for Check {
         fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
             f.write_str(match self {
+                Check::Pieces => "pieces",
                 Check::Meshes => "meshes",
                 Check::Capsules => "capsules",
             })
@@ -87,16 +93,13 @@ pub mod mbm {
     }
 
     impl Checker {
-        /// The world to check against: `exact` (with the narrow phase) or `capsules`.
-        pub fn world<'a>(
-            &self,
-            capsules: &'a CollisionWorld,
-            exact: &'a CollisionWorld,
-        ) -> &'a CollisionWorld {
-            if self.check == Check::Meshes {
-                exact
-            } else {
-                capsules
+        /// The world to check against, from a problem's capsule world: with the suite's
+        /// pieces or meshes as its narrow phase, or the capsules alone.
+        pub fn world(&self, suite: &Suite, capsules: &CollisionWorld) -> CollisionWorld {
+            match self.check {
+                Check::Pieces => suite.pieces.exact(capsules),
+                Check::Meshes => suite.mesh.exact(capsules),
+                Check::Capsules => capsules.clone(),
             }
         }
 

@@ -109,3 +109,43 @@ fn pairs_certified_never_to_touch_stay_apart_on_the_meshes() {
         }
     }
 }
+
+/// The conservative narrow phase ([`hct_plan::mesh::MeshModel::conservative`], the meshes'
+/// convex pieces) never calls a state free that the meshes call colliding (2000 random
+/// states per robot in the first problem of each family), and keeps every start and goal
+/// of those problems valid.
+#[test]
+fn the_pieces_never_clear_what_the_meshes_reject() {
+    use hct_plan::StateValidator;
+    let Some(dir) = data_dir_or_skip() else {
+        return;
+    };
+    for robot in ["ur5", "panda"] {
+        let suite = load_suite(&dir, robot).unwrap();
+        let mut rng = hct_core::rng::SplitMix64::new(4);
+        let (mut both, mut only_meshes) = (0, 0);
+        for fam in &suite.families {
+            let (world, problem) = suite.problem(fam, 1).unwrap().unwrap();
+            let (pieces, meshes) = (suite.pieces.exact(&world), suite.mesh.exact(&world));
+            for q in std::iter::once(&problem.start).chain(&problem.goals) {
+                assert!(pieces.is_valid(q), "{robot} {}: {q:?}", fam.display());
+            }
+            for _ in 0..2000 / suite.families.len() {
+                let q: Vec<f64> = suite
+                    .bounds
+                    .iter()
+                    .map(|&(lo, hi)| rng.range(lo, hi))
+                    .collect();
+                let (p, m) = (pieces.is_valid(&q), meshes.is_valid(&q));
+                assert!(
+                    !p || m,
+                    "{robot} {}: pieces free, meshes not, {q:?}",
+                    fam.display()
+                );
+                both += usize::from(p);
+                only_meshes += usize::from(m && !p);
+            }
+        }
+        eprintln!("{robot}: {both} states free on both, {only_meshes} free on the meshes only");
+    }
+}

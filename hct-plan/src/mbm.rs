@@ -43,6 +43,9 @@ pub struct MbmSuite {
     /// The robot's collision meshes and primitives (parry3d), for the exact narrow phase
     /// and the path audit.
     pub mesh: Arc<MeshModel>,
+    /// The same model ending at its convex pieces ([`MeshModel::conservative`]): a
+    /// narrow phase for planning that never says "free" where the meshes touch.
+    pub pieces: Arc<MeshModel>,
     /// Self-collision link pairs whose collision geometry is certified never to touch
     /// ([`CollisionWorld::never_touching_pairs`] on the meshes, no padding): the problems'
     /// worlds do not check them.
@@ -100,12 +103,14 @@ impl MbmSuite {
         let never_touching = mesh
             .exact(&CollisionWorld::new(robot.clone(), 0.0)?)
             .never_touching_pairs(&PairSweep::default())?;
+        let pieces = Arc::new(mesh.conservative());
         Ok(MbmSuite {
             robot_name: robot_name.to_owned(),
             robot,
             bounds,
             families,
             mesh,
+            pieces,
             never_touching,
         })
     }

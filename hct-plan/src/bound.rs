@@ -157,7 +157,7 @@ impl MotionBound {
                 reason: format!("a capsule of link {l} of {links}"),
             });
         }
-        let total = self.offsets[links];
+        let total = self.offsets.get(links).copied().unwrap_or(0);
         out.axes.clear();
         out.axes.extend(self.joints.iter().map(|&(child, axis, _)| {
             (

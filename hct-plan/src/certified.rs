@@ -12,13 +12,14 @@
 //! displacement. For a pair of links only the joints above one and not the other move them
 //! relative to each other.
 //!
-//! From each checked state a second, local bound steps further where it can
+//! Where a pair's configuration-independent step is under half the rest of the segment, a
+//! second, local bound from the checked state steps further where it can
 //! ([`MotionBound::at_state`](crate::bound::MotionBound::at_state)): the speed about a
 //! joint is the link's farthest envelope point's distance from that joint's axis *now*,
 //! and that distance grows no faster than the link moves, so a separation `d` lasts the
-//! `s` with `v₀·s + g·s²/2 = d`. The step taken is the longer of the two; on the
-//! MotionBenchMaker UR5 and Panda problems it took 121 and 37 steps per certified segment
-//! against 208 and 59 with the configuration-independent bound alone.
+//! `s` with `v₀·s + g·s²/2 = d`. The step taken is the longer of the two. Computed at every
+//! state, it took 121 and 37 steps per certified segment on the MotionBenchMaker UR5 and
+//! Panda problems against 208 and 59 with the configuration-independent bound alone.
 //!
 //! Distances: capsule distances where the capsules are apart (a lower bound: they contain
 //! the geometry); where they touch, the narrow phase's exact distance, or — without one —

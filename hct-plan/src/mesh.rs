@@ -1,6 +1,7 @@
 //! The robots' collision geometry itself — triangle meshes and URDF primitives — as an exact
-//! [`NarrowPhase`] behind the capsule broad phase, and the audit of planned paths against it
-//! (parry3d, feature `mesh`).
+//! [`NarrowPhase`] behind the capsule broad phase (or a conservative one that stops at the
+//! meshes' convex pieces, [`MeshModel::conservative`]), and the audit of planned paths
+//! against it (parry3d, feature `mesh`).
 //!
 //! parry 0.26 speaks glam; hct's API stays nalgebra, converted here at the boundary.
 //!
@@ -142,10 +143,8 @@ fn coarse_polytope(points: &[Vector]) -> Option<Level> {
         }
     }
     let shape = catch_hull(&verts)?;
-    Some(Level {
-        excess: excess(&shape, points),
-        shape,
-    })
+    let excess = excess(&shape, points);
+    excess.is_finite().then_some(Level { excess, shape })
 }
 
 /// parry's convex hull of `points`; `None` when it cannot build one, or asserts on a
@@ -169,7 +168,15 @@ fn excess(shape: &SharedShape, points: &[Vector]) -> f64 {
     let slack = 1e-9 * (hi - lo).length().max(1e-9);
     points
         .iter()
-        .map(|p| shape.distance_to_point(&Pose::IDENTITY, *p, true))
+        .map(|p| {
+            let d = shape.distance_to_point(&Pose::IDENTITY, *p, true);
+            // A NaN (a degenerate hull) must not shrink the excess.
+            if d.is_nan() {
+                f64::INFINITY
+            } else {
+                d
+            }
+        })
         .fold(0.0, f64::max)
         + slack
 }
@@ -181,10 +188,8 @@ fn excess(shape: &SharedShape, points: &[Vector]) -> f64 {
 /// lie within `excess` of the hull. `None` when parry builds none.
 fn outer_hull(points: &[Vector]) -> Option<Level> {
     let shape = catch_hull(points)?;
-    Some(Level {
-        excess: excess(&shape, points),
-        shape,
-    })
+    let excess = excess(&shape, points);
+    excess.is_finite().then_some(Level { excess, shape })
 }
 
 /// Triangles per convex piece aimed at by [`convex_pieces`], and the most pieces.
@@ -474,8 +479,10 @@ fn elements_touch(pa: &Pose, a: &Element, pb: &Pose, b: &Element, margin: f64) -
     })
 }
 
-/// A lower bound on the separation of two elements: the distance at the coarsest level that
-/// keeps them apart, else the exact distance (0 when unsupported: the conservative answer).
+/// A lower bound on the separation of two elements: the distance, less both excesses, at
+/// the coarsest level that keeps them apart by more than that, else 0 (the last level
+/// touches: in the full model the TriMesh, exact; in a conservative one the pieces; or the
+/// query is unsupported).
 fn element_distance(pa: &Pose, a: &Element, pb: &Pose, b: &Element) -> f64 {
     let n = a.levels.len().max(b.levels.len());
     let mut d = 0.0;
@@ -782,5 +789,65 @@ mod tests {
             .collect();
         assert!(outer_hull(&cube).unwrap().excess < 1e-8);
         assert!(outer_hull(&[]).is_none());
+    }
+
+    /// The patch above as a mesh element (a 10 × 10 grid of triangles, hull, pieces and
+    /// TriMesh): a small box around the lifted vertex, 0.25 mm above parry's flat hull, is
+    /// found touching — by the full model at its TriMesh and by the conservative one at its
+    /// pieces — because neither hull level keeps them apart by more than its excess; a box
+    /// 5 mm above is apart at both.
+    #[test]
+    fn a_point_outside_parrys_hull_is_not_missed() {
+        let mut v: Vec<Vector> = (0..100)
+            .map(|i| Vector::new(0.01 * f64::from(i % 10), 0.01 * f64::from(i / 10), 0.0))
+            .collect();
+        v[55].z = 0.0003;
+        let mut t = Vec::new();
+        for y in 0..9u32 {
+            for x in 0..9u32 {
+                let a = y * 10 + x;
+                t.push([a, a + 1, a + 10]);
+                t.push([a + 1, a + 11, a + 10]);
+            }
+        }
+        let hull = outer_hull(&v).unwrap();
+        let pieces = convex_pieces(&v, &t).unwrap();
+        let mesh = SharedShape::trimesh(v.clone(), t).unwrap();
+        let full = Element {
+            origin: Isometry3::identity(),
+            levels: vec![hull.clone(), pieces.clone(), Level::exact(mesh)],
+            pieces: true,
+        };
+        let conservative = Element {
+            levels: vec![hull, pieces],
+            pieces: false,
+            ..full.clone()
+        };
+        let id = Pose::IDENTITY;
+        let boxed = |z: f64| {
+            let (pose, e) = obstacle_element(&Obstacle::Box {
+                pose: Isometry3::translation(v[55].x, v[55].y, z),
+                half: Vector3::new(0.0005, 0.0005, 0.00005),
+            });
+            (pose, e)
+        };
+        // What the excess guards against: parry's hull alone keeps the near box apart.
+        let (p, b) = boxed(0.0003);
+        assert!(!touch(
+            &id,
+            full.levels[0].shape.as_ref(),
+            &p,
+            b.levels[0].shape.as_ref(),
+            0.0
+        ));
+        for e in [&full, &conservative] {
+            let (p, b) = boxed(0.0003);
+            assert!(elements_touch(&id, e, &p, &b, 0.0));
+            assert_eq!(element_distance(&id, e, &p, &b), 0.0);
+            let (p, b) = boxed(0.005);
+            assert!(!elements_touch(&id, e, &p, &b, 0.0));
+            let d = element_distance(&id, e, &p, &b);
+            assert!(d > 0.0 && d <= 0.005 - 0.0003 - 0.00005 + 1e-9, "{d}");
+        }
     }
 }

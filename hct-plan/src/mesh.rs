@@ -761,15 +761,21 @@ mod tests {
         assert!(convex_pieces(&v, &t).is_none());
     }
 
+    /// A 10 × 10 grid of vertices 1 cm apart in z = 0, vertex 55 lifted 0.3 mm.
+    fn lifted_patch() -> Vec<Vector> {
+        let mut v: Vec<Vector> = (0..100)
+            .map(|i| Vector::new(0.01 * f64::from(i % 10), 0.01 * f64::from(i / 10), 0.0))
+            .collect();
+        v[55].z = 0.0003;
+        v
+    }
+
     /// A 10 cm flat patch with one vertex 0.3 mm off its plane: parry hulls it as flat and
     /// leaves that vertex outside; the level says by how much, and every point lies within
     /// that of it. A cube's hull holds its corners (excess at rounding level).
     #[test]
     fn a_hull_reports_how_far_its_points_lie_outside() {
-        let mut v: Vec<Vector> = (0..100)
-            .map(|i| Vector::new(0.01 * f64::from(i % 10), 0.01 * f64::from(i / 10), 0.0))
-            .collect();
-        v[55].z = 0.0003;
+        let v = lifted_patch();
         let h = outer_hull(&v).unwrap();
         for p in &v {
             assert!(
@@ -798,10 +804,7 @@ mod tests {
     /// 5 mm above is apart at both.
     #[test]
     fn a_point_outside_parrys_hull_is_not_missed() {
-        let mut v: Vec<Vector> = (0..100)
-            .map(|i| Vector::new(0.01 * f64::from(i % 10), 0.01 * f64::from(i / 10), 0.0))
-            .collect();
-        v[55].z = 0.0003;
+        let v = lifted_patch();
         let mut t = Vec::new();
         for y in 0..9u32 {
             for x in 0..9u32 {

@@ -236,11 +236,6 @@ impl MotionBound {
         step_for(d, sa + sb, va + vb, sa * ta + sb * tb)
     }
 
-    /// The step for a separation `d` (see [`MotionBound::link_step`]).
-    pub fn local_step(d: f64, v0: f64, growth: f64) -> f64 {
-        local_step(d, v0, growth)
-    }
-
     /// A bound on how fast any point of `link` moves per unit of segment parameter along
     /// `dq` (the segment's joint displacement).
     pub fn link_speed(&self, link: usize, dq: &[f64]) -> f64 {

@@ -186,7 +186,92 @@ fn mbm_checks(c: &mut Criterion) {
                 })
             },
         );
+        // The batched screen (8 lanes, f32) against its scalar f64 reference, same states.
+        let screen = std::sync::Arc::new(
+            hct_plan::batch::BallScreen::from_capsules(&suite.robot, 0.5).unwrap(),
+        );
+        let scene = screen.scene(&exact).unwrap();
+        let nl = suite.robot.links().len();
+        let (gl, gp) = (vec![0.0f64; nl], vec![0.0f64; scene.pairs().len()]);
+        let (gl32, gp32) = (vec![0.0f32; nl], vec![0.0f32; scene.pairs().len()]);
+        let lanes: Vec<Vec<[f32; hct_plan::batch::LANES]>> = states
+            .chunks(hct_plan::batch::LANES)
+            .map(|c| {
+                let refs: Vec<&[f64]> = c.iter().map(Vec::as_slice).collect();
+                hct_plan::batch::to_lanes(&refs, suite.robot.dof())
+            })
+            .collect();
+        let mut scratch = hct_plan::batch::Scratch::default();
+        c.bench_function(
+            &format!("ball screen, {robot}, batched f32, 64 random states"),
+            |bch| {
+                bch.iter(|| {
+                    lanes
+                        .iter()
+                        .map(|l| {
+                            screen
+                                .clear_lanes(&scene, black_box(l), 0xFF, &gl32, &gp32, &mut scratch)
+                                .unwrap()
+                                .count_ones()
+                        })
+                        .sum::<u32>()
+                })
+            },
+        );
+        // The same code one state a pass (the other lanes masked off): what batching buys.
+        let single: Vec<Vec<[f32; hct_plan::batch::LANES]>> = states
+            .iter()
+            .map(|q| hct_plan::batch::to_lanes(&[q.as_slice()], suite.robot.dof()))
+            .collect();
+        c.bench_function(
+            &format!("ball screen, {robot}, f32 one state a pass, 64 random states"),
+            |bch| {
+                bch.iter(|| {
+                    single
+                        .iter()
+                        .map(|l| {
+                            screen
+                                .clear_lanes(&scene, black_box(l), 0b1, &gl32, &gp32, &mut scratch)
+                                .unwrap()
+                                .count_ones()
+                        })
+                        .sum::<u32>()
+                })
+            },
+        );
+        c.bench_function(
+            &format!("ball screen, {robot}, scalar f64, 64 random states"),
+            |bch| {
+                bch.iter(|| {
+                    states
+                        .iter()
+                        .filter(|q| screen.clears_scalar(&scene, &exact, black_box(q), &gl, &gp))
+                        .count()
+                })
+            },
+        );
         let motion = CertifiedMotion::new(&exact);
+        let mut screened = exact.clone();
+        screened.set_ball_screen(Some(screen.clone())).unwrap();
+        for (name, world) in [("swept", &exact), ("swept + screen", &screened)] {
+            let m = CertifiedMotion {
+                sweep: 0.02,
+                ..CertifiedMotion::new(world)
+            };
+            c.bench_function(
+                &format!(
+                    "certified segment, {robot}, meshes, {name}, 16 of 0.3 rad from the start"
+                ),
+                |bch| {
+                    bch.iter(|| {
+                        segments
+                            .iter()
+                            .filter(|(a, b)| m.is_valid_motion(black_box(a), black_box(b)))
+                            .count()
+                    })
+                },
+            );
+        }
         c.bench_function(
             &format!("certified segment, {robot}, meshes, 16 of 0.3 rad from the start"),
             |bch| {

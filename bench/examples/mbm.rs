@@ -82,16 +82,39 @@ fn main() {
         p
     };
     let mut records: Vec<String> = Vec::new();
-    let suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
+    let mut suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
     });
+    let fit = std::time::Instant::now();
+    checker.prepare(&mut suite).unwrap_or_else(|e| {
+        eprintln!("{e}");
+        std::process::exit(2);
+    });
+    let spheres = checker.spheres;
+    {
+        use hct_bench::mbm::{BatchBalls, SphereUse};
+        if checker.batch == BatchBalls::Mesh && spheres == SphereUse::None {
+            eprintln!("--batch mesh needs --spheres touch, distances or only");
+            std::process::exit(2);
+        }
+    }
+    if spheres != hct_bench::mbm::SphereUse::None {
+        println!(
+            "sphere envelopes ({spheres}): {} balls, fitted in {:.2} s",
+            suite
+                .pieces
+                .balls()
+                .map_or(0, |b| b.iter().map(Vec::len).sum::<usize>()),
+            fit.elapsed().as_secs_f64()
+        );
+    }
     let range_text = if range > 0.0 {
         format!("range {range} rad")
     } else {
         "range 0.2 × the bounds' diagonal".to_owned()
     };
-    println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, {range_text}, checked with {check} (no padding), motions {motion_kind} (discrete: every 0.01 rad); audit on the meshes every 0.005 rad");
+    println!("native rrt_connect on MotionBenchMaker {robot_name}: {per_family} problems per family, seed {seed}, {seconds} s limit, {range_text}, checked with {check} (no padding), motions {motion_kind} (discrete: every 0.01 rad; certified: swept check {} m, batched screen {}, sphere envelopes {spheres}); audit on the meshes every 0.005 rad", checker.sweep, checker.batch);
     println!("(times: median and p95 over every planned problem, a timeout counting as the limit; and the median over the solved ones)");
     println!("| family | problems | start/goal rejected | solved | median ms | p95 ms | median ms solved | median length raw → shortcut (rad) | paths colliding in the audit |");
     println!("|---|---|---|---|---|---|---|---|---|");

@@ -92,7 +92,11 @@ fn main() {
     }
     let checker = cli.checker.clone();
     let (check, motion_kind) = (&checker.check, &checker.motion);
-    let suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
+    let mut suite = load_suite(&data_dir(), &robot_name).unwrap_or_else(|e| {
+        eprintln!("{e}");
+        std::process::exit(2);
+    });
+    checker.prepare(&mut suite).unwrap_or_else(|e| {
         eprintln!("{e}");
         std::process::exit(2);
     });

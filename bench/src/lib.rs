@@ -71,6 +71,65 @@ pub mod mbm {
         /// Segments certified by conservative advancement, or states every 0.01 rad.
         #[arg(long, value_enum, default_value = "certified")]
         pub motion: MotionKind,
+        /// Sphere envelopes in front of the pieces (`--check pieces` only): none, for the
+        /// touch tests, or for the touch tests and the distances.
+        #[arg(long, value_enum, default_value = "none")]
+        pub spheres: SphereUse,
+        /// The certified check's swept pre-check, metres of inflation (0: off;
+        /// [`CertifiedMotion::sweep`]).
+        #[arg(long, default_value_t = 0.02)]
+        pub sweep: f64,
+        /// The swept check asks a batched sphere screen first ([`hct_plan::batch`]; unused
+        /// with `--sweep 0`): none, balls along the envelope capsules, or the balls fitted
+        /// to the meshes (`--spheres` other than none).
+        #[arg(long, value_enum, default_value = "capsules")]
+        pub batch: BatchBalls,
+    }
+
+    /// Where the MotionBenchMaker examples use sphere envelopes ([`hct_plan::spheres`]).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+    pub enum SphereUse {
+        /// Not at all.
+        None,
+        /// Links whose balls are apart are apart without a GJK query.
+        Touch,
+        /// That, and distances stop at the balls where they are apart.
+        Distances,
+        /// The balls are the whole narrow phase (no GJK; conservative).
+        Only,
+    }
+
+    /// Which balls the batched screen uses ([`Checker::batch`]).
+    #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+    pub enum BatchBalls {
+        /// No screen.
+        None,
+        /// Balls along the envelope capsules ([`hct_plan::batch::BallScreen::from_capsules`],
+        /// spacing 0.5 of the radius).
+        Capsules,
+        /// The balls fitted to the meshes (the `--spheres` fit).
+        Mesh,
+    }
+
+    impl std::fmt::Display for BatchBalls {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(match self {
+                BatchBalls::None => "none",
+                BatchBalls::Capsules => "capsules",
+                BatchBalls::Mesh => "mesh",
+            })
+        }
+    }
+
+    impl std::fmt::Display for SphereUse {
+        fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+            f.write_str(match self {
+                SphereUse::None => "none",
+                SphereUse::Touch => "touch",
+                SphereUse::Distances => "distances",
+                SphereUse::Only => "only",
+            })
+        }
     }
 
     impl std::fmt::Display for Check {
@@ -93,20 +152,57 @@ pub mod mbm {
     }
 
     impl Checker {
+        /// Fits the sphere envelopes the checker asks for onto `suite`'s planning model.
+        pub fn prepare(&self, suite: &mut Suite) -> Result<(), String> {
+            use hct_plan::mesh::BallUse;
+            match self.batch {
+                BatchBalls::None => {}
+                BatchBalls::Capsules => {
+                    let s = hct_plan::batch::BallScreen::from_capsules(&suite.robot, 0.5)
+                        .map_err(|e| e.to_string())?;
+                    suite.screen = Some(std::sync::Arc::new(s));
+                }
+                BatchBalls::Mesh => {}
+            }
+            let usage = match self.spheres {
+                SphereUse::None => return Ok(()),
+                SphereUse::Touch => BallUse::Screen,
+                SphereUse::Distances => BallUse::Distances,
+                SphereUse::Only => BallUse::Only,
+            };
+            suite
+                .with_spheres(&hct_plan::spheres::SphereSettings::default(), usage)
+                .map_err(|e| e.to_string())?;
+            if self.batch == BatchBalls::Mesh {
+                if let Some(b) = suite.pieces.shared_balls() {
+                    suite.with_screen(b).map_err(|e| e.to_string())?;
+                }
+            }
+            Ok(())
+        }
+
         /// The world to check against, from a problem's capsule world: with the suite's
         /// pieces or meshes as its narrow phase, or the capsules alone.
         pub fn world(&self, suite: &Suite, capsules: &CollisionWorld) -> CollisionWorld {
-            match self.check {
+            let mut w = match self.check {
                 Check::Pieces => suite.pieces.exact(capsules),
                 Check::Meshes => suite.mesh.exact(capsules),
                 Check::Capsules => capsules.clone(),
+            };
+            if self.batch != BatchBalls::None {
+                // The suite's own robot: the screen always fits its worlds.
+                let _ = w.set_ball_screen(suite.screen.clone());
             }
+            w
         }
 
         /// The motion validator on `world`.
         pub fn motion<'a>(&self, world: &'a CollisionWorld) -> Motion<'a> {
             if self.motion == MotionKind::Certified {
-                Motion::Certified(CertifiedMotion::new(world))
+                Motion::Certified(CertifiedMotion {
+                    sweep: self.sweep,
+                    ..CertifiedMotion::new(world)
+                })
             } else {
                 Motion::Discrete(DiscreteMotion {
                     state: world,

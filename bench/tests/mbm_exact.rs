@@ -149,3 +149,181 @@ fn the_pieces_never_clear_what_the_meshes_reject() {
         eprintln!("{robot}: {both} states free on both, {only_meshes} free on the meshes only");
     }
 }
+
+/// The sphere envelopes of the UR5's and the Panda's links ([`hct_plan::spheres`]) hold
+/// every probe point of the meshes, and the planning model with them in front
+/// ([`hct_plan::mbm::MbmSuite::with_spheres`]) sits between the pieces and the meshes: it
+/// frees every state the pieces free and no state the meshes reject (1000 random states
+/// per robot over the first problem of each family).
+#[test]
+fn sphere_envelopes_hold_the_meshes_and_sit_between_pieces_and_meshes() {
+    use hct_plan::spheres::{check_containment, SphereSettings};
+    use hct_plan::StateValidator;
+    let Some(dir) = data_dir_or_skip() else {
+        return;
+    };
+    for robot in ["ur5", "panda"] {
+        let mut suite = load_suite(&dir, robot).unwrap();
+        let plain = suite.pieces.clone();
+        suite
+            .with_spheres(&SphereSettings::default(), hct_plan::mesh::BallUse::Screen)
+            .unwrap();
+        let balls = suite.pieces.balls().unwrap();
+        let mut total = 0;
+        for (link, b) in suite.robot.links().iter().zip(balls) {
+            assert_eq!(check_containment(link, b, 2), None, "{robot} {}", link.name);
+            total += b.len();
+        }
+        assert!(total > suite.robot.links().len(), "{robot}: {total} balls");
+        let mut rng = hct_core::rng::SplitMix64::new(8);
+        let (mut gained, mut n) = (0, 0);
+        for fam in &suite.families {
+            let (world, _) = suite.problem(fam, 1).unwrap().unwrap();
+            let (pieces, balled, meshes) = (
+                plain.exact(&world),
+                suite.pieces.exact(&world),
+                suite.mesh.exact(&world),
+            );
+            for _ in 0..1000 / suite.families.len() {
+                let q: Vec<f64> = suite
+                    .bounds
+                    .iter()
+                    .map(|&(lo, hi)| rng.range(lo, hi))
+                    .collect();
+                let (p, b, m) = (
+                    pieces.is_valid(&q),
+                    balled.is_valid(&q),
+                    meshes.is_valid(&q),
+                );
+                assert!(
+                    !p || b,
+                    "{robot} {}: pieces free, balls not, {q:?}",
+                    fam.display()
+                );
+                assert!(
+                    !b || m,
+                    "{robot} {}: balls free, meshes not, {q:?}",
+                    fam.display()
+                );
+                gained += usize::from(b && !p);
+                n += 1;
+            }
+        }
+        eprintln!(
+            "{robot}: {total} balls; {gained} of {n} states freed by the balls over the pieces"
+        );
+    }
+}
+
+/// The batched sphere screen over balls along the capsules
+/// ([`hct_plan::batch::BallScreen::from_capsules`], the `mbm` example's default) agrees
+/// with its `f64` reference on 10⁵ seeded states per robot (a lane the batch clears the
+/// reference clears; the other way within the `f32` slack, under 1 %), and the swept check
+/// gives the same answer with it as without on 10⁴ segments per robot across the families'
+/// first problems. The UR5's base and upper arm, 15 mm apart on the meshes with balls that
+/// overlap in every state, are left to the exact model.
+#[test]
+fn the_batched_screen_agrees_on_1e5_states_and_1e4_motions() {
+    use hct_plan::batch::{to_lanes, BallScreen, Scratch, LANES};
+    use hct_plan::CertifiedMotion;
+    let Some(dir) = data_dir_or_skip() else {
+        return;
+    };
+    for robot in ["ur5", "panda"] {
+        let suite = load_suite(&dir, robot).unwrap();
+        let screen = std::sync::Arc::new(BallScreen::from_capsules(&suite.robot, 0.5).unwrap());
+        let names: Vec<String> = screen
+            .deferred()
+            .iter()
+            .map(|&(a, b)| {
+                format!(
+                    "{}-{}",
+                    suite.robot.links()[a].name,
+                    suite.robot.links()[b].name
+                )
+            })
+            .collect();
+        if robot == "ur5" {
+            assert!(
+                names.contains(&"base_link-upper_arm_link".to_owned()),
+                "{names:?}"
+            );
+        }
+        let nl = suite.robot.links().len();
+        let mut rng = hct_core::rng::SplitMix64::new(17);
+        let mut scratch = Scratch::default();
+        let (mut states, mut cleared, mut scalar_only) = (0, 0, 0);
+        let (mut segs, mut same_free) = (0, 0);
+        let per_family_batches = 100_000 / LANES / suite.families.len() + 1;
+        let per_family_segs = 10_000 / suite.families.len() + 1;
+        for fam in &suite.families {
+            let (caps, _) = suite.problem(fam, 1).unwrap().unwrap();
+            let world = suite.pieces.exact(&caps);
+            let scene = screen.scene(&world).unwrap();
+            let random = |rng: &mut hct_core::rng::SplitMix64| -> Vec<f64> {
+                suite
+                    .bounds
+                    .iter()
+                    .map(|&(lo, hi)| rng.range(lo, hi))
+                    .collect()
+            };
+            for _ in 0..per_family_batches {
+                let qs: Vec<Vec<f64>> = (0..LANES).map(|_| random(&mut rng)).collect();
+                let refs: Vec<&[f64]> = qs.iter().map(Vec::as_slice).collect();
+                let lanes = to_lanes(&refs, suite.robot.dof());
+                let gl = vec![0.0; nl];
+                let gp = vec![0.0; scene.pairs().len()];
+                let (gl32, gp32) = (vec![0.0f32; nl], vec![0.0f32; scene.pairs().len()]);
+                let m = screen
+                    .clear_lanes(&scene, &lanes, 0xFF, &gl32, &gp32, &mut scratch)
+                    .unwrap();
+                for (l, q) in qs.iter().enumerate() {
+                    let b = m & (1 << l) != 0;
+                    let s = screen.clears_scalar(&scene, &world, q, &gl, &gp);
+                    assert!(
+                        !b || s,
+                        "{robot}: the batch clears what the reference does not: {q:?}"
+                    );
+                    cleared += usize::from(b);
+                    scalar_only += usize::from(s && !b);
+                    states += 1;
+                }
+            }
+            let mut screened = world.clone();
+            screened.set_ball_screen(Some(screen.clone())).unwrap();
+            let plain = CertifiedMotion {
+                sweep: 0.02,
+                ..CertifiedMotion::new(&world)
+            };
+            let with = CertifiedMotion {
+                sweep: 0.02,
+                ..CertifiedMotion::new(&screened)
+            };
+            for _ in 0..per_family_segs {
+                // Segments as the planner extends them: 0.5 rad at most.
+                let a = random(&mut rng);
+                let b: Vec<f64> = a
+                    .iter()
+                    .zip(&suite.bounds)
+                    .map(|(x, &(lo, hi))| (x + rng.range(-0.5, 0.5)).clamp(lo, hi))
+                    .collect();
+                let s = with.swept(&a, &b);
+                assert_eq!(s, plain.swept(&a, &b), "{robot}: {a:?} -> {b:?}");
+                same_free += usize::from(s);
+                segs += 1;
+            }
+        }
+        eprintln!(
+            "{robot}: deferred {names:?}; {cleared} of {states} states cleared by the batch \
+             ({scalar_only} by the reference only); {same_free} of {segs} segments swept free, \
+             the same with and without the screen"
+        );
+        assert!(states >= 100_000 && segs >= 10_000);
+        assert!(cleared > states / 20, "{robot}: {cleared} of {states}");
+        assert!(
+            scalar_only * 100 < states,
+            "{robot}: {scalar_only} of {states}"
+        );
+        assert!(same_free > 0);
+    }
+}

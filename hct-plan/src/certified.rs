@@ -25,7 +25,13 @@
 //! the geometry); where they touch, the narrow phase's exact distance, or — without one —
 //! the state counts as colliding, as it does for [`StateValidator`].
 
+use std::sync::Arc;
+
+use hct_geom::query::segment_segment_distance;
 use nalgebra::Isometry3;
+
+use crate::batch::LANES;
+use crate::world::NarrowPhase;
 
 use crate::validity::{MotionValidator, StateValidator};
 use crate::world::CollisionWorld;
@@ -57,7 +63,23 @@ pub struct CertifiedMotion<'a> {
     pub max_steps: usize,
     /// Spacing of the quick state checks before the walk, radians (0: none).
     pub prefilter: f64,
+    /// The swept check's inflation, metres (0: none): before the walk, states are checked
+    /// close enough that no point moves more than this between one and the nearest, each
+    /// with every pair's margin grown by how far its points can move ([`Self::swept`]).
+    /// Where every pair clears that, the segment is free without the walk; where one does
+    /// not, the walk decides.
+    pub sweep: f64,
 }
+
+/// Buffers of one swept check's states.
+#[derive(Default)]
+struct SweepScratch {
+    caps: Vec<hct_geom::shape::Capsule>,
+    cleared: Vec<(usize, usize)>,
+}
+
+/// The most states the swept check takes on one segment (beyond, the walk decides).
+pub const MAX_SWEEP_STATES: usize = 256;
 
 impl<'a> CertifiedMotion<'a> {
     /// Defaults for `world`.
@@ -67,6 +89,7 @@ impl<'a> CertifiedMotion<'a> {
             min_fraction: 1e-5,
             max_steps: 20_000,
             prefilter: 0.05,
+            sweep: 0.0,
         }
     }
 
@@ -100,6 +123,9 @@ impl<'a> CertifiedMotion<'a> {
         let link_speed: Vec<f64> = (0..w.robot.links().len())
             .map(|l| w.bound.link_speed(l, &dq))
             .collect();
+        if self.swept_free(a, &dq, &link_speed) {
+            return Certified::Free;
+        }
         let mut t = 0.0;
         let mut q = a.to_vec();
         let mut cache = Vec::new();
@@ -124,6 +150,210 @@ impl<'a> CertifiedMotion<'a> {
             t += step;
         }
         Certified::Inconclusive
+    }
+
+    /// Whether the swept check alone ([`Self::sweep`], before any walk) certifies the
+    /// segment `a`–`b` free: `false` where it is off, undecided, or an end is out of
+    /// limits. [`Self::check`] runs it after the prefilter; this is its answer on its own,
+    /// for tests and for measuring how often it decides.
+    pub fn swept(&self, a: &[f64], b: &[f64]) -> bool {
+        let w = self.world;
+        if a.len() != b.len() || !(w.robot.within_limits(a) && w.robot.within_limits(b)) {
+            return false;
+        }
+        let dq: Vec<f64> = a.iter().zip(b).map(|(x, y)| y - x).collect();
+        let link_speed: Vec<f64> = (0..w.robot.links().len())
+            .map(|l| w.bound.link_speed(l, &dq))
+            .collect();
+        self.swept_free(a, &dq, &link_speed)
+    }
+
+    /// The swept check: whether states `1/n` apart along `a + t·dq` — `n` the least that
+    /// keeps every link's points within [`Self::sweep`] of the nearest state (`n ≥ speed /
+    /// 2·sweep`) — all keep each pair apart by the padding plus what its points can move in
+    /// half a spacing (`speed / 2n`, per link against obstacles, per pair's relative speed
+    /// for self pairs). Any state between lies within half a spacing of a checked one, so
+    /// `true` certifies the segment. The capsules decide first; the narrow phase is asked
+    /// only where they come within the grown margin (its balls, where it has them, answer
+    /// most of those). `false` (undecided) where a pair does not clear its margin, there is
+    /// an occupancy map or no narrow phase, or more than [`MAX_SWEEP_STATES`] states would
+    /// be needed.
+    fn swept_free(&self, a: &[f64], dq: &[f64], link_speed: &[f64]) -> bool {
+        let w = self.world;
+        if !(self.sweep > 0.0 && self.sweep.is_finite()) || w.occupancy.is_some() {
+            return false;
+        }
+        let Some(narrow) = w.narrow.as_ref() else {
+            return false;
+        };
+        let pair_speed: Vec<f64> = w
+            .self_pairs
+            .iter()
+            .map(|&(i, j)| w.bound.pair_speed(w.capsules[i].0, w.capsules[j].0, dq))
+            .collect();
+        let fastest = link_speed
+            .iter()
+            .chain(&pair_speed)
+            .fold(0.0f64, |m, v| m.max(*v));
+        let n = (fastest / (2.0 * self.sweep)).ceil().max(1.0);
+        if n.is_nan() || n > MAX_SWEEP_STATES as f64 {
+            return false;
+        }
+        let n = n as usize;
+        let half = 0.5 / n as f64;
+        let mut q = a.to_vec();
+        // Ends first, then bisection order: an undecided state is found early.
+        let mut order = vec![0, n];
+        let mut queue = std::collections::VecDeque::from([(0usize, n)]);
+        while let Some((lo, hi)) = queue.pop_front() {
+            if hi - lo >= 2 {
+                let mid = (lo + hi) / 2;
+                order.push(mid);
+                queue.push_back((lo, mid));
+                queue.push_back((mid, hi));
+            }
+        }
+        let at = |i: usize, q: &mut Vec<f64>| {
+            let t = i as f64 / n as f64;
+            for ((qi, x), d) in q.iter_mut().zip(a).zip(dq) {
+                *qi = x + d * t;
+            }
+        };
+        let mut scratch = SweepScratch::default();
+        let Some(screen) = w.screen.as_ref() else {
+            return order.into_iter().all(|i| {
+                at(i, &mut q);
+                self.state_clears(
+                    narrow,
+                    &q,
+                    link_speed,
+                    &pair_speed,
+                    half,
+                    None,
+                    &mut scratch,
+                )
+            });
+        };
+        // The batched screen first, LANES states at a time; the states it leaves undecided
+        // go through the capsules and the narrow phase.
+        let Ok(scene) = screen.scene(w) else {
+            return false;
+        };
+        let grow_link: Vec<f32> = link_speed.iter().map(|v| (v * half) as f32).collect();
+        let grow_pair: Vec<f32> = scene
+            .pairs()
+            .iter()
+            .map(|&(la, lb)| (w.bound.pair_speed(la, lb, dq) * half) as f32)
+            .collect();
+        let mut lanes = vec![[0.0f32; LANES]; a.len()];
+        let mut batch = crate::batch::Scratch::default();
+        for chunk in order.chunks(LANES) {
+            for (l, &i) in chunk.iter().enumerate() {
+                at(i, &mut q);
+                for (lane, v) in lanes.iter_mut().zip(&q) {
+                    lane[l] = *v as f32;
+                }
+            }
+            for l in chunk.len()..LANES {
+                for lane in lanes.iter_mut() {
+                    lane[l] = lane[0];
+                }
+            }
+            let active = u8::MAX >> (LANES - chunk.len());
+            let cleared = screen
+                .clear_lanes(&scene, &lanes, active, &grow_link, &grow_pair, &mut batch)
+                .unwrap_or(0);
+
+            for (l, &i) in chunk.iter().enumerate() {
+                // A cleared state still needs the pairs the screen leaves to the exact model.
+                let only = if cleared & (1 << l) != 0 {
+                    if scene.deferred().is_empty() {
+                        continue;
+                    }
+                    Some(scene.deferred())
+                } else {
+                    None
+                };
+                at(i, &mut q);
+                if !self.state_clears(
+                    narrow,
+                    &q,
+                    link_speed,
+                    &pair_speed,
+                    half,
+                    only,
+                    &mut scratch,
+                ) {
+                    return false;
+                }
+            }
+        }
+        true
+    }
+
+    /// One state of the swept check ([`Self::swept_free`]) through the capsules and the
+    /// narrow phase: whether every pair clears the padding plus what its points can move in
+    /// `half` of the segment — with `only`, just those link pairs.
+    #[allow(clippy::too_many_arguments)]
+    fn state_clears(
+        &self,
+        narrow: &Arc<dyn NarrowPhase>,
+        q: &[f64],
+        link_speed: &[f64],
+        pair_speed: &[f64],
+        half: f64,
+        only: Option<&[(usize, usize)]>,
+        scratch: &mut SweepScratch,
+    ) -> bool {
+        let w = self.world;
+        let Ok(poses) = w.robot.link_poses(q) else {
+            return false;
+        };
+        let world_caps = &mut scratch.caps;
+        world_caps.clear();
+        world_caps.extend(w.capsules.iter().map(|(l, c)| c.transformed(&poses[*l])));
+        // The (link, obstacle) and link pairs the narrow phase cleared at this state.
+        let cleared = &mut scratch.cleared;
+        cleared.clear();
+        let obstacles = if only.is_some() { 0 } else { w.capsules.len() };
+        for ((l, _), c) in w.capsules.iter().zip(world_caps.iter()).take(obstacles) {
+            let grow = link_speed[*l] * half;
+            for (k, o) in w.obstacles.iter().enumerate() {
+                if w.allowed(*l, k) || cleared.contains(&(*l, k)) {
+                    continue;
+                }
+                if o.distance_lower_bound(c, &w.balls[k]) > grow || w.obstacle_distance(k, c) > grow
+                {
+                    continue;
+                }
+                if narrow.link_touches_obstacle(*l, &poses[*l], o, w.padding + grow) {
+                    return false;
+                }
+                cleared.push((*l, k));
+            }
+        }
+        let no = w.obstacles.len();
+        for (&(i, j), v) in w.self_pairs.iter().zip(pair_speed) {
+            let (la, lb) = (w.capsules[i].0, w.capsules[j].0);
+            if only.is_some_and(|o| !o.contains(&(la, lb))) {
+                continue;
+            }
+            let (ca, cb) = (&world_caps[i], &world_caps[j]);
+            let grow = v * half;
+            if segment_segment_distance(&ca.a, &ca.b, &cb.a, &cb.b) - ca.radius - cb.radius > grow {
+                continue;
+            }
+            // Link pairs share `cleared` with obstacles, offset past them.
+            let key = (la, no + lb);
+            if cleared.contains(&key) {
+                continue;
+            }
+            if narrow.links_touch(la, &poses[la], lb, &poses[lb], w.padding + grow) {
+                return false;
+            }
+            cleared.push(key);
+        }
+        true
     }
 
     /// How far along the segment (as a fraction) the state at `poses` (at fraction `t`)

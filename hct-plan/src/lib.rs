@@ -19,6 +19,7 @@
 //! [`OccupancyMap`] (OctoMap's log-odds semantics on a sparse block grid) that the
 //! [`CollisionWorld`] checks the arm against.
 
+pub mod batch;
 pub mod blend;
 pub mod bound;
 pub mod certified;
@@ -37,6 +38,7 @@ pub mod registry;
 pub mod rrt_connect;
 pub mod session;
 pub mod smooth;
+pub mod spheres;
 pub mod validity;
 pub mod world;
 

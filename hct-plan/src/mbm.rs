@@ -50,6 +50,9 @@ pub struct MbmSuite {
     /// ([`CollisionWorld::never_touching_pairs`] on the meshes, no padding): the problems'
     /// worlds do not check them.
     pub never_touching: Vec<(usize, usize)>,
+    /// The batched sphere screen ([`MbmSuite::with_screen`] builds it;
+    /// [`CollisionWorld::set_ball_screen`] puts it in a problem's world).
+    pub screen: Option<Arc<crate::batch::BallScreen>>,
 }
 
 fn load_error(file: &Path, reason: impl std::fmt::Display) -> PlanError {
@@ -112,7 +115,31 @@ impl MbmSuite {
             mesh,
             pieces,
             never_touching,
+            screen: None,
         })
+    }
+
+    /// Puts sphere envelopes in front of the planning model [`MbmSuite::pieces`]
+    /// ([`MeshModel::with_spheres`], used as `usage` says); the meshes the audit uses stay
+    /// as they are. Errors as [`MeshModel::with_spheres`] does.
+    pub fn with_spheres(
+        &mut self,
+        settings: &crate::spheres::SphereSettings,
+        usage: crate::mesh::BallUse,
+    ) -> Result<()> {
+        let pieces = (*self.pieces)
+            .clone()
+            .with_spheres(&self.robot, settings, usage)?;
+        self.pieces = Arc::new(pieces);
+        Ok(())
+    }
+
+    /// Builds the batched sphere screen [`MbmSuite::screen`] over `balls` (per link, as
+    /// [`crate::spheres::robot_balls`] or [`crate::spheres::capsule_balls`] give them).
+    /// Errors as [`crate::batch::BallScreen::new`] does.
+    pub fn with_screen(&mut self, balls: Arc<Vec<Vec<crate::spheres::Ball>>>) -> Result<()> {
+        self.screen = Some(Arc::new(crate::batch::BallScreen::new(&self.robot, balls)?));
+        Ok(())
     }
 
     /// `world` (a problem's, from [`MbmSuite::problem`]) with every self pair the robot's SRDF

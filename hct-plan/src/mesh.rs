@@ -21,6 +21,7 @@ use parry3d_f64::query;
 use parry3d_f64::shape::{Ball, Capsule, Cuboid, Cylinder, Shape, SharedShape, TriMeshFlags};
 
 use crate::error::{PlanError, Result};
+use crate::spheres::{self, SphereSettings};
 use crate::world::{CollisionWorld, NarrowPhase, Obstacle};
 
 fn vector(v: &Vector3<f64>) -> Vector {
@@ -285,6 +286,26 @@ struct LinkShapes(Vec<Element>);
 pub struct MeshModel {
     links: Vec<LinkShapes>,
     triangles: usize,
+    /// Per link, balls that hold its geometry ([`MeshModel::with_spheres`]), in front of
+    /// the elements.
+    balls: Option<Arc<Vec<Vec<spheres::Ball>>>>,
+    /// How the queries use the balls.
+    ball_use: BallUse,
+}
+
+/// How a [`MeshModel`] with sphere envelopes ([`MeshModel::with_spheres`]) uses them.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum BallUse {
+    /// As a screen: links whose balls are apart by more than the margin are apart without a
+    /// GJK query; distances are the elements' own.
+    #[default]
+    Screen,
+    /// That, and a distance query stops at the balls where they are apart (a looser lower
+    /// bound: certified motion takes shorter steps, each for less).
+    Distances,
+    /// The balls are the model: touch and distance answers are the balls' alone, never the
+    /// elements'. Conservative (the balls hold the geometry), and free of GJK.
+    Only,
 }
 
 impl std::fmt::Debug for MeshModel {
@@ -293,6 +314,13 @@ impl std::fmt::Debug for MeshModel {
             .field("links", &self.links.len())
             .field("elements", &self.elements())
             .field("triangles", &self.triangles)
+            .field(
+                "balls",
+                &self
+                    .balls
+                    .as_ref()
+                    .map(|b| b.iter().map(Vec::len).sum::<usize>()),
+            )
             .finish()
     }
 }
@@ -373,7 +401,87 @@ impl MeshModel {
             }
             links.push(LinkShapes(shapes));
         }
-        Ok(MeshModel { links, triangles })
+        Ok(MeshModel {
+            links,
+            triangles,
+            balls: None,
+            ball_use: BallUse::Screen,
+        })
+    }
+
+    /// This model with a layer of balls in front of each link's elements
+    /// ([`crate::spheres`], fitted to `robot`'s links with `settings`): links whose balls
+    /// are apart by more than the margin are apart without a GJK query, and more as `usage`
+    /// says ([`BallUse`]). Errors as
+    /// [`spheres::link_balls`] does, or if `robot` has another number of links than the
+    /// model.
+    pub fn with_spheres(
+        mut self,
+        robot: &Robot,
+        settings: &SphereSettings,
+        usage: BallUse,
+    ) -> Result<MeshModel> {
+        if robot.links().len() != self.links.len() {
+            return Err(PlanError::InvalidProblem {
+                field: "robot",
+                reason: format!(
+                    "{} links, the model has {}",
+                    robot.links().len(),
+                    self.links.len()
+                ),
+            });
+        }
+        self.balls = Some(Arc::new(spheres::robot_balls(robot.links(), settings)?));
+        self.ball_use = usage;
+        Ok(self)
+    }
+
+    /// The balls of each link, shared (for a [`crate::batch::BallScreen`]), if the model
+    /// has them.
+    pub fn shared_balls(&self) -> Option<Arc<Vec<Vec<spheres::Ball>>>> {
+        self.balls.clone()
+    }
+
+    /// The balls of each link, if the model has them.
+    pub fn balls(&self) -> Option<&[Vec<spheres::Ball>]> {
+        self.balls.as_deref().map(Vec::as_slice)
+    }
+
+    /// The two links' balls' lower bound on their separation (stopping once below `stop`),
+    /// or `None` without balls.
+    fn link_balls_distance(
+        &self,
+        a: usize,
+        pose_a: &Isometry3<f64>,
+        b: usize,
+        pose_b: &Isometry3<f64>,
+        stop: f64,
+    ) -> Option<f64> {
+        let balls = self.balls.as_ref()?;
+        Some(spheres::balls_distance(
+            balls.get(a)?,
+            pose_a,
+            balls.get(b)?,
+            pose_b,
+            stop,
+        ))
+    }
+
+    /// The link's balls' lower bound on its separation from `obstacle`, or `None`.
+    fn obstacle_balls_distance(
+        &self,
+        link: usize,
+        pose: &Isometry3<f64>,
+        obstacle: &Obstacle,
+        stop: f64,
+    ) -> Option<f64> {
+        let balls = self.balls.as_ref()?;
+        Some(spheres::balls_obstacle_distance(
+            balls.get(link)?,
+            pose,
+            obstacle,
+            stop,
+        ))
     }
 
     /// This model with every mesh that has convex pieces ending at them: the TriMesh is
@@ -498,17 +606,25 @@ fn element_distance(pa: &Pose, a: &Element, pb: &Pose, b: &Element) -> f64 {
     d.max(0.0)
 }
 
-/// An obstacle as an element (convex: no hull).
-fn obstacle_element(obstacle: &Obstacle) -> (Pose, Element) {
-    let (pose, exact) = obstacle_shape(obstacle);
-    (
-        pose,
-        Element {
-            origin: Isometry3::identity(),
-            levels: vec![Level::exact(exact)],
-            pieces: false,
-        },
-    )
+/// Whether an element comes within `margin` of a posed convex shape (an obstacle): level
+/// by level as [`elements_touch`].
+fn element_touches_shape(pa: &Pose, a: &Element, pb: &Pose, b: &dyn Shape, margin: f64) -> bool {
+    a.levels
+        .iter()
+        .all(|la| touch(pa, la.shape.as_ref(), pb, b, margin + la.excess))
+}
+
+/// A lower bound on the separation of an element and a posed convex shape, as
+/// [`element_distance`].
+fn element_shape_distance(pa: &Pose, a: &Element, pb: &Pose, b: &dyn Shape) -> f64 {
+    let mut d = 0.0;
+    for la in &a.levels {
+        d = query::distance(pa, la.shape.as_ref(), pb, b).unwrap_or(0.0) - la.excess;
+        if d > 0.0 {
+            return d;
+        }
+    }
+    d.max(0.0)
 }
 
 impl NarrowPhase for MeshModel {
@@ -523,6 +639,11 @@ impl NarrowPhase for MeshModel {
         let (Some(la), Some(lb)) = (self.links.get(a), self.links.get(b)) else {
             return true;
         };
+        if let Some(d) = self.link_balls_distance(a, pose_a, b, pose_b, margin) {
+            if d > margin || self.ball_use == BallUse::Only {
+                return d <= margin;
+            }
+        }
         la.0.iter().any(|ea| {
             let pa = to_pose(&(pose_a * ea.origin));
             lb.0.iter()
@@ -540,9 +661,15 @@ impl NarrowPhase for MeshModel {
         let Some(l) = self.links.get(link) else {
             return true;
         };
-        let (op, o) = obstacle_element(obstacle);
-        l.0.iter()
-            .any(|e| elements_touch(&to_pose(&(pose * e.origin)), e, &op, &o, margin))
+        if let Some(d) = self.obstacle_balls_distance(link, pose, obstacle, margin) {
+            if d > margin || self.ball_use == BallUse::Only {
+                return d <= margin;
+            }
+        }
+        let (op, o) = obstacle_shape(obstacle);
+        l.0.iter().any(|e| {
+            element_touches_shape(&to_pose(&(pose * e.origin)), e, &op, o.as_shape(), margin)
+        })
     }
 
     fn links_distance(
@@ -555,6 +682,13 @@ impl NarrowPhase for MeshModel {
         let (Some(la), Some(lb)) = (self.links.get(a), self.links.get(b)) else {
             return 0.0;
         };
+        if self.ball_use != BallUse::Screen {
+            if let Some(d) = self.link_balls_distance(a, pose_a, b, pose_b, 0.0) {
+                if d > 0.0 || self.ball_use == BallUse::Only {
+                    return d;
+                }
+            }
+        }
         let mut best = f64::INFINITY;
         for ea in &la.0 {
             let pa = to_pose(&(pose_a * ea.origin));
@@ -575,38 +709,62 @@ impl NarrowPhase for MeshModel {
         let Some(l) = self.links.get(link) else {
             return 0.0;
         };
-        let (op, o) = obstacle_element(obstacle);
+        if self.ball_use != BallUse::Screen {
+            if let Some(d) = self.obstacle_balls_distance(link, pose, obstacle, 0.0) {
+                if d > 0.0 || self.ball_use == BallUse::Only {
+                    return d;
+                }
+            }
+        }
+        let (op, o) = obstacle_shape(obstacle);
         l.0.iter()
-            .map(|e| element_distance(&to_pose(&(pose * e.origin)), e, &op, &o))
+            .map(|e| element_shape_distance(&to_pose(&(pose * e.origin)), e, &op, o.as_shape()))
             .fold(f64::INFINITY, f64::min)
     }
 }
 
-/// An obstacle as a parry shape and its pose.
-fn obstacle_shape(obstacle: &Obstacle) -> (Pose, SharedShape) {
-    {
-        let ident = Pose::IDENTITY;
-        match obstacle {
-            Obstacle::Sphere { centre, radius } => (
-                Pose::from_translation(point(centre)),
-                SharedShape::new(Ball::new(*radius)),
-            ),
-            Obstacle::Capsule(c) => (
-                ident,
-                SharedShape::new(Capsule::new(point(&c.a), point(&c.b), c.radius)),
-            ),
-            Obstacle::Box { pose, half } => {
-                (to_pose(pose), SharedShape::new(Cuboid::new(vector(half))))
-            }
-            Obstacle::Cylinder {
-                pose,
-                radius,
-                half_length,
-            } => (
-                to_pose(&(pose * y_to_z())),
-                SharedShape::new(Cylinder::new(*half_length, *radius)),
-            ),
+/// An obstacle's parry shape, held by value (no allocation per query).
+enum ObstacleShape {
+    Ball(Ball),
+    Capsule(Capsule),
+    Cuboid(Cuboid),
+    Cylinder(Cylinder),
+}
+
+impl ObstacleShape {
+    fn as_shape(&self) -> &dyn Shape {
+        match self {
+            ObstacleShape::Ball(s) => s,
+            ObstacleShape::Capsule(s) => s,
+            ObstacleShape::Cuboid(s) => s,
+            ObstacleShape::Cylinder(s) => s,
         }
+    }
+}
+
+/// An obstacle as a parry shape and its pose.
+fn obstacle_shape(obstacle: &Obstacle) -> (Pose, ObstacleShape) {
+    match obstacle {
+        Obstacle::Sphere { centre, radius } => (
+            Pose::from_translation(point(centre)),
+            ObstacleShape::Ball(Ball::new(*radius)),
+        ),
+        Obstacle::Capsule(c) => (
+            Pose::IDENTITY,
+            ObstacleShape::Capsule(Capsule::new(point(&c.a), point(&c.b), c.radius)),
+        ),
+        Obstacle::Box { pose, half } => (
+            to_pose(pose),
+            ObstacleShape::Cuboid(Cuboid::new(vector(half))),
+        ),
+        Obstacle::Cylinder {
+            pose,
+            radius,
+            half_length,
+        } => (
+            to_pose(&(pose * y_to_z())),
+            ObstacleShape::Cylinder(Cylinder::new(*half_length, *radius)),
+        ),
     }
 }
 
@@ -828,11 +986,10 @@ mod tests {
         };
         let id = Pose::IDENTITY;
         let boxed = |z: f64| {
-            let (pose, e) = obstacle_element(&Obstacle::Box {
+            obstacle_shape(&Obstacle::Box {
                 pose: Isometry3::translation(v[55].x, v[55].y, z),
                 half: Vector3::new(0.0005, 0.0005, 0.00005),
-            });
-            (pose, e)
+            })
         };
         // What the excess guards against: parry's hull alone keeps the near box apart.
         let (p, b) = boxed(0.0003);
@@ -840,16 +997,16 @@ mod tests {
             &id,
             full.levels[0].shape.as_ref(),
             &p,
-            b.levels[0].shape.as_ref(),
+            b.as_shape(),
             0.0
         ));
         for e in [&full, &conservative] {
             let (p, b) = boxed(0.0003);
-            assert!(elements_touch(&id, e, &p, &b, 0.0));
-            assert_eq!(element_distance(&id, e, &p, &b), 0.0);
+            assert!(element_touches_shape(&id, e, &p, b.as_shape(), 0.0));
+            assert_eq!(element_shape_distance(&id, e, &p, b.as_shape()), 0.0);
             let (p, b) = boxed(0.005);
-            assert!(!elements_touch(&id, e, &p, &b, 0.0));
-            let d = element_distance(&id, e, &p, &b);
+            assert!(!element_touches_shape(&id, e, &p, b.as_shape(), 0.0));
+            let d = element_shape_distance(&id, e, &p, b.as_shape());
             assert!(d > 0.0 && d <= 0.005 - 0.0003 - 0.00005 + 1e-9, "{d}");
         }
     }

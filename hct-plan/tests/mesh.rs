@@ -290,3 +290,276 @@ fn local_speed_bounds_cover_the_motion_and_step_further() {
         "local step longer in {longer} of {cases}"
     );
 }
+
+/// The JAKA's sphere envelopes ([`hct_plan::spheres`]) hold every probe point of every
+/// link's geometry, and the model with them in front never clears a state the model
+/// without them rejects, nor the reverse (the JAKA's geometry is the elements
+/// themselves, so the balls may only skip queries, not change answers).
+#[test]
+fn sphere_envelopes_hold_the_links_and_keep_the_answers() {
+    use hct_plan::spheres::{check_containment, robot_balls, SphereSettings};
+    let (mut caps, mesh) = jaka();
+    let settings = SphereSettings::default();
+    let balls = robot_balls(caps.robot().links(), &settings).unwrap();
+    for (link, b) in caps.robot().links().iter().zip(&balls) {
+        assert_eq!(check_containment(link, b, 6), None, "link {}", link.name);
+        assert!(b.len() <= settings.max_per_link);
+    }
+    assert!(balls.iter().map(Vec::len).sum::<usize>() > caps.robot().links().len());
+    let with = Arc::new(
+        (*mesh)
+            .clone()
+            .with_spheres(caps.robot(), &settings, hct_plan::mesh::BallUse::Distances)
+            .unwrap(),
+    );
+    assert!(with.balls().is_some());
+    caps.add_obstacle(Obstacle::Box {
+        pose: Isometry3::translation(0.45, 0.0, 0.3),
+        half: Vector3::new(0.1, 0.3, 0.3),
+    })
+    .unwrap();
+    caps.add_obstacle(plate(&caps)).unwrap();
+    let (plain, balled) = (mesh.exact(&caps), with.exact(&caps));
+    let mut rng = SplitMix64::new(21);
+    let (mut free, mut n) = (0, 0);
+    for _ in 0..600 {
+        let q = random_q(&caps, &mut rng);
+        let v = plain.is_valid(&q);
+        assert_eq!(balled.is_valid(&q), v, "{q:?}");
+        free += usize::from(v);
+        n += 1;
+    }
+    assert!(free > 50 && free < n, "{free} of {n} free");
+    // A model for another robot is an error, not a wrong fit.
+    let other = Robot::from_urdf_str(
+        r#"<robot name="one"><link name="a"><collision><geometry><sphere radius="0.1"/></geometry></collision></link></robot>"#,
+        None,
+    )
+    .unwrap();
+    assert!((*mesh)
+        .clone()
+        .with_spheres(&other, &settings, hct_plan::mesh::BallUse::Screen)
+        .is_err());
+}
+
+/// The swept check ([`CertifiedMotion::sweep`]) never certifies a segment on which the
+/// meshes collide at 0.5 mrad steps, decides a good share of the free ones on its own, and
+/// leaves the segment through the plate undecided.
+#[test]
+fn the_swept_check_never_certifies_a_colliding_segment() {
+    use hct_plan::spheres::SphereSettings;
+    let (mut caps, mesh) = jaka();
+    caps.add_obstacle(plate(&caps)).unwrap();
+    caps.add_obstacle(Obstacle::Box {
+        pose: Isometry3::translation(0.45, 0.0, 0.3),
+        half: Vector3::new(0.1, 0.3, 0.3),
+    })
+    .unwrap();
+    for c in [
+        [0.4, 0.3, 0.4],
+        [-0.3, 0.4, 0.5],
+        [0.0, -0.45, 0.3],
+        [0.3, -0.3, 0.7],
+    ] {
+        caps.add_obstacle(Obstacle::Sphere {
+            centre: Point3::from(c),
+            radius: 0.12,
+        })
+        .unwrap();
+    }
+    let balled = Arc::new(
+        (*mesh)
+            .clone()
+            .with_spheres(
+                caps.robot(),
+                &SphereSettings::default(),
+                hct_plan::mesh::BallUse::Screen,
+            )
+            .unwrap(),
+    );
+    let exact = balled.exact(&caps);
+    let swept = CertifiedMotion {
+        prefilter: 0.0,
+        sweep: 0.01,
+        ..CertifiedMotion::new(&exact)
+    };
+    let off = CertifiedMotion {
+        sweep: 0.0,
+        ..swept
+    };
+    let a = [-0.5, 1.2, -1.0, 0.5, 1.57, 0.0];
+    let b = [0.5, 1.2, -1.0, 0.5, 1.57, 0.0];
+    assert!(!swept.swept(&a, &b), "through the plate");
+    assert_ne!(swept.check(&a, &b), Certified::Free);
+    assert!(!off.swept(&a, &a), "off is never certain");
+    let finer = DiscreteMotion {
+        state: &exact,
+        resolution: 0.0005,
+    };
+    let mut rng = SplitMix64::new(12);
+    let (mut by_sweep, mut colliding, mut n) = (0, 0, 0);
+    while n < 120 {
+        let a = random_q(&exact, &mut rng);
+        if !exact.is_valid(&a) {
+            continue;
+        }
+        // Short and long segments: the long ones often pass through an obstacle.
+        let span = if n % 2 == 0 { 0.3 } else { 1.2 };
+        let b: Vec<f64> = a.iter().map(|x| x + rng.range(-span, span)).collect();
+        if !exact.robot().within_limits(&b) || !exact.is_valid(&b) {
+            continue;
+        }
+        n += 1;
+        let fine_free = finer.is_valid_motion(&a, &b);
+        colliding += usize::from(!fine_free);
+        if swept.swept(&a, &b) {
+            by_sweep += 1;
+            assert!(fine_free, "swept free but colliding: {a:?} -> {b:?}");
+            assert_eq!(swept.check(&a, &b), Certified::Free);
+        }
+        if swept.check(&a, &b) == Certified::Free {
+            assert!(fine_free, "{a:?} -> {b:?}");
+        }
+    }
+    assert!(by_sweep > 30, "the sweep decided only {by_sweep} of {n}");
+    assert!(colliding > 5, "only {colliding} of {n} segments collide");
+    eprintln!("swept: {by_sweep} of {n} decided by the sweep, {colliding} collide");
+}
+
+/// The batched sphere screen ([`hct_plan::batch`]) against its `f64` reference and the
+/// swept check without it, on the JAKA among every obstacle shape: a lane the batch clears
+/// the reference clears (16 000 seeded states, random growths; they disagree the other
+/// way on under 1 %, within the `f32` slack); with balls along the capsules the swept
+/// check gives the same answer with the screen as without on 2000 segments, and what it
+/// certifies is free at 0.5 mrad; bad batches are errors, a NaN lane is never cleared.
+#[test]
+fn the_batched_screen_agrees_with_its_reference_and_keeps_the_swept_answers() {
+    use hct_plan::batch::{to_lanes, BallScreen, Scratch, LANES};
+    let (mut caps, mesh) = jaka();
+    caps.add_obstacle(plate(&caps)).unwrap();
+    caps.add_obstacle(Obstacle::Box {
+        pose: Isometry3::new(Vector3::new(0.45, 0.0, 0.3), Vector3::new(0.2, 0.4, 0.1)),
+        half: Vector3::new(0.1, 0.3, 0.3),
+    })
+    .unwrap();
+    caps.add_obstacle(Obstacle::Sphere {
+        centre: Point3::new(-0.3, 0.4, 0.5),
+        radius: 0.12,
+    })
+    .unwrap();
+    caps.add_obstacle(Obstacle::Capsule(
+        hct_geom::shape::Capsule::new(
+            Point3::new(0.0, -0.45, 0.1),
+            Point3::new(0.1, -0.4, 0.6),
+            0.06,
+        )
+        .unwrap(),
+    ))
+    .unwrap();
+    caps.add_obstacle(Obstacle::Cylinder {
+        pose: Isometry3::new(Vector3::new(0.3, -0.3, 0.7), Vector3::new(0.5, 0.0, 0.0)),
+        radius: 0.08,
+        half_length: 0.15,
+    })
+    .unwrap();
+    let exact = mesh.exact(&caps);
+    let screen = Arc::new(BallScreen::from_capsules(exact.robot(), 0.5).unwrap());
+    let scene = screen.scene(&exact).unwrap();
+    let nl = exact.robot().links().len();
+    let mut rng = SplitMix64::new(31);
+    let mut scratch = Scratch::default();
+    let (mut cleared, mut scalar_only, mut n) = (0, 0, 0);
+    for _ in 0..2000 {
+        let qs: Vec<Vec<f64>> = (0..LANES).map(|_| random_q(&exact, &mut rng)).collect();
+        let refs: Vec<&[f64]> = qs.iter().map(Vec::as_slice).collect();
+        let lanes = to_lanes(&refs, exact.robot().dof());
+        let gl: Vec<f64> = (0..nl).map(|_| rng.range(0.0, 0.02)).collect();
+        let gp: Vec<f64> = (0..scene.pairs().len())
+            .map(|_| rng.range(0.0, 0.02))
+            .collect();
+        let (gl32, gp32): (Vec<f32>, Vec<f32>) = (
+            gl.iter().map(|v| *v as f32).collect(),
+            gp.iter().map(|v| *v as f32).collect(),
+        );
+        let m = screen
+            .clear_lanes(&scene, &lanes, 0xFF, &gl32, &gp32, &mut scratch)
+            .unwrap();
+        for (l, q) in qs.iter().enumerate() {
+            let b = m & (1 << l) != 0;
+            let s = screen.clears_scalar(&scene, &exact, q, &gl, &gp);
+            assert!(
+                !b || s,
+                "the batch clears what the reference does not: {q:?}"
+            );
+            cleared += usize::from(b);
+            scalar_only += usize::from(s && !b);
+            n += 1;
+        }
+    }
+    assert!(cleared > n / 20, "{cleared} of {n} cleared");
+    assert!(
+        scalar_only * 100 < n,
+        "{scalar_only} of {n} cleared by the reference only"
+    );
+    // A NaN lane is never cleared, a lane outside the mask neither; bad sizes are errors.
+    let q0 = random_q(&exact, &mut rng);
+    let mut bad = q0.clone();
+    bad[2] = f64::NAN;
+    let lanes = to_lanes(&[&bad, &q0], exact.robot().dof());
+    let (gl, gp) = (vec![0.0f32; nl], vec![0.0f32; scene.pairs().len()]);
+    let m = screen
+        .clear_lanes(&scene, &lanes, 0b1, &gl, &gp, &mut scratch)
+        .unwrap();
+    assert_eq!(m, 0);
+    assert!(screen
+        .clear_lanes(&scene, &lanes[..2], 0xFF, &gl, &gp, &mut scratch)
+        .is_err());
+    assert!(screen
+        .clear_lanes(&scene, &lanes, 0xFF, &gl[..1], &gp, &mut scratch)
+        .is_err());
+    // The swept check: the same answers with the screen as without.
+    let mut screened = exact.clone();
+    screened.set_ball_screen(Some(screen.clone())).unwrap();
+    let plain = CertifiedMotion {
+        prefilter: 0.0,
+        sweep: 0.02,
+        ..CertifiedMotion::new(&exact)
+    };
+    let with = CertifiedMotion {
+        prefilter: 0.0,
+        sweep: 0.02,
+        ..CertifiedMotion::new(&screened)
+    };
+    let finer = DiscreteMotion {
+        state: &exact,
+        resolution: 0.0005,
+    };
+    let (mut free, mut segs) = (0, 0);
+    while segs < 2000 {
+        let a = random_q(&exact, &mut rng);
+        let span = if segs % 2 == 0 { 0.3 } else { 1.0 };
+        let b: Vec<f64> = a.iter().map(|x| x + rng.range(-span, span)).collect();
+        if !exact.robot().within_limits(&b) {
+            continue;
+        }
+        segs += 1;
+        let s = with.swept(&a, &b);
+        assert_eq!(s, plain.swept(&a, &b), "{a:?} -> {b:?}");
+        if s {
+            free += 1;
+            if free % 10 == 0 {
+                assert!(finer.is_valid_motion(&a, &b), "{a:?} -> {b:?}");
+            }
+        }
+    }
+    eprintln!("screen: {cleared} of {n} states cleared ({scalar_only} by the reference only); {free} of {segs} segments swept free");
+    assert!(free > 200, "{free} of {segs} swept free");
+    // Another robot's world is an error.
+    let other = Robot::from_urdf_str(
+        r#"<robot name="one"><link name="a"><collision><geometry><sphere radius="0.1"/></geometry></collision></link></robot>"#,
+        None,
+    )
+    .unwrap();
+    let mut lone = CollisionWorld::new(other, 0.0).unwrap();
+    assert!(lone.set_ball_screen(Some(screen)).is_err());
+}

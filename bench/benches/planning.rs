@@ -251,13 +251,14 @@ fn mbm_checks(c: &mut Criterion) {
             },
         );
         let motion = CertifiedMotion::new(&exact);
-        let mut screened = exact.clone();
-        screened.set_ball_screen(Some(screen.clone())).unwrap();
-        for (name, world) in [("swept", &exact), ("swept + screen", &screened)] {
-            let m = CertifiedMotion {
-                sweep: 0.02,
-                ..CertifiedMotion::new(world)
-            };
+        let swept = CertifiedMotion {
+            sweep: 0.02,
+            ..CertifiedMotion::new(&exact)
+        };
+        for (name, m) in [
+            ("swept", swept),
+            ("swept + screen", swept.with_screen(&screen).unwrap()),
+        ] {
             c.bench_function(
                 &format!(
                     "certified segment, {robot}, meshes, {name}, 16 of 0.3 rad from the start"

@@ -92,13 +92,6 @@ fn main() {
         std::process::exit(2);
     });
     let spheres = checker.spheres;
-    {
-        use hct_bench::mbm::{BatchBalls, SphereUse};
-        if checker.batch == BatchBalls::Mesh && spheres == SphereUse::None {
-            eprintln!("--batch mesh needs --spheres touch, distances or only");
-            std::process::exit(2);
-        }
-    }
     if spheres != hct_bench::mbm::SphereUse::None {
         println!(
             "sphere envelopes ({spheres}): {} balls, fitted in {:.2} s",
@@ -132,7 +125,7 @@ fn main() {
             };
             let world = &checker.world(&suite, &capsules);
             n += 1;
-            let motion = checker.motion(world);
+            let motion = checker.motion(world, &suite);
             let v = Validity {
                 state: world,
                 motion: &motion,

@@ -112,7 +112,7 @@ fn main() {
                 break;
             };
             let world = &checker.world(&suite, &capsules);
-            let motion = checker.motion(world);
+            let motion = checker.motion(world, &suite);
             let v = Validity {
                 state: world,
                 motion: &motion,

@@ -152,9 +152,13 @@ pub mod mbm {
     }
 
     impl Checker {
-        /// Fits the sphere envelopes the checker asks for onto `suite`'s planning model.
+        /// Fits the sphere envelopes the checker asks for onto `suite`'s planning model and
+        /// builds its batched screen. Errors on `--batch mesh` without `--spheres`.
         pub fn prepare(&self, suite: &mut Suite) -> Result<(), String> {
             use hct_plan::mesh::BallUse;
+            if self.batch == BatchBalls::Mesh && self.spheres == SphereUse::None {
+                return Err("--batch mesh needs --spheres touch, distances or only".to_owned());
+            }
             match self.batch {
                 BatchBalls::None => {}
                 BatchBalls::Capsules => {
@@ -184,25 +188,32 @@ pub mod mbm {
         /// The world to check against, from a problem's capsule world: with the suite's
         /// pieces or meshes as its narrow phase, or the capsules alone.
         pub fn world(&self, suite: &Suite, capsules: &CollisionWorld) -> CollisionWorld {
-            let mut w = match self.check {
+            match self.check {
                 Check::Pieces => suite.pieces.exact(capsules),
                 Check::Meshes => suite.mesh.exact(capsules),
                 Check::Capsules => capsules.clone(),
-            };
-            if self.batch != BatchBalls::None {
-                // The suite's own robot: the screen always fits its worlds.
-                let _ = w.set_ball_screen(suite.screen.clone());
             }
-            w
         }
 
-        /// The motion validator on `world`.
-        pub fn motion<'a>(&self, world: &'a CollisionWorld) -> Motion<'a> {
+        /// The motion validator on `world` (a world of `suite`'s, from [`Checker::world`]):
+        /// certified motion asks the suite's batched screen first where `--batch` asks for
+        /// one.
+        pub fn motion<'a>(&self, world: &'a CollisionWorld, suite: &'a Suite) -> Motion<'a> {
             if self.motion == MotionKind::Certified {
-                Motion::Certified(CertifiedMotion {
+                let m = CertifiedMotion {
                     sweep: self.sweep,
                     ..CertifiedMotion::new(world)
-                })
+                };
+                let m = match (self.batch, suite.screen.as_deref()) {
+                    (BatchBalls::None, _) | (_, None) => m,
+                    // The suite's own robot: the screen fits its worlds; if not, say so and
+                    // go on without it (the same answers, only slower).
+                    (_, Some(s)) => m.with_screen(s).unwrap_or_else(|e| {
+                        eprintln!("batched screen not used: {e}");
+                        m
+                    }),
+                };
+                Motion::Certified(m)
             } else {
                 Motion::Discrete(DiscreteMotion {
                     state: world,

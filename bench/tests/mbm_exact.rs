@@ -289,16 +289,11 @@ fn the_batched_screen_agrees_on_1e5_states_and_1e4_motions() {
                     states += 1;
                 }
             }
-            let mut screened = world.clone();
-            screened.set_ball_screen(Some(screen.clone())).unwrap();
             let plain = CertifiedMotion {
                 sweep: 0.02,
                 ..CertifiedMotion::new(&world)
             };
-            let with = CertifiedMotion {
-                sweep: 0.02,
-                ..CertifiedMotion::new(&screened)
-            };
+            let with = plain.with_screen(&screen).unwrap();
             for _ in 0..per_family_segs {
                 // Segments as the planner extends them: 0.5 rad at most.
                 let a = random(&mut rng);

@@ -15,7 +15,7 @@
 //! seeded states).
 //!
 //! [`crate::CertifiedMotion`] uses it in its swept check ([`crate::CertifiedMotion::sweep`])
-//! where the world has one ([`CollisionWorld::set_ball_screen`]).
+//! where it has one ([`crate::CertifiedMotion::with_screen`]).
 
 // Lane loops index several arrays at once (what the compiler vectorises), and `!(d > m)`
 // keeps a NaN distance touching: both lints argue against the point of this module.
@@ -35,8 +35,13 @@ pub const LANES: usize = 8;
 
 /// Added to every margin, metres: more than the `f32` rounding of a pose through a chain of
 /// a few metres (about 1e-6 m) and of a distance, so the batch never clears what the `f64`
-/// reference does not.
+/// reference does not — for joint values and link positions within [`MAX_ABS`].
 pub const SLACK: f32 = 1e-4;
+
+/// The largest joint value (rad or m) and link coordinate (m) a lane may have to be cleared:
+/// there `f32`'s half ulp is 3.8e-6, well inside [`SLACK`] over a few metres of chain; a
+/// lane beyond is left undecided (NaN included).
+pub const MAX_ABS: f32 = 64.0;
 
 type Lane = [f32; LANES];
 
@@ -152,6 +157,8 @@ pub struct Scene {
     /// The world's link pairs the screen leaves to the exact model.
     deferred: Vec<(usize, usize)>,
     padding: f32,
+    /// The screen's link and ball counts (a scene is read by the screen that built it).
+    sizes: (usize, usize),
 }
 
 impl Scene {
@@ -278,8 +285,9 @@ impl BallScreen {
         Ok(screen)
     }
 
-    /// The link pairs (not disabled by the robot, both with balls) whose balls touch at
-    /// more than [`DEFER_SHARE`] of [`DEFER_SAMPLES`] seeded configurations.
+    /// The link pairs (both with balls) whose balls touch at more than [`DEFER_SHARE`] of
+    /// [`DEFER_SAMPLES`] seeded configurations; [`BallScreen::scene`] defers those of them
+    /// a world checks.
     fn always_touching(&self) -> Vec<(usize, usize)> {
         let nl = self.balls.len();
         let mut rng = hct_geom::rng::SplitMix64::new(0x5eed_ba11);
@@ -356,7 +364,7 @@ impl BallScreen {
 
     /// `world`'s obstacles, allowed contacts and self pairs (capsule pairs merged per link
     /// pair) as the screen reads them. Errors when `world`'s robot has another number of
-    /// links or joints than the screen's.
+    /// links or joints than the screen's, or a link with envelopes has no balls.
     pub fn scene(&self, world: &CollisionWorld) -> Result<Scene> {
         if world.robot.links().len() != self.robot.links().len()
             || world.robot.dof() != self.robot.dof()
@@ -364,6 +372,17 @@ impl BallScreen {
             return Err(PlanError::InvalidProblem {
                 field: "world",
                 reason: "its robot is not the screen's".to_owned(),
+            });
+        }
+        // A link the world checks must have balls, or the screen would clear it unseen.
+        if let Some((l, _)) = world
+            .capsules
+            .iter()
+            .find(|(l, _)| self.balls.get(*l).is_none_or(Vec::is_empty))
+        {
+            return Err(PlanError::InvalidProblem {
+                field: "balls",
+                reason: format!("link {l} has envelopes but no balls"),
             });
         }
         let shapes = world
@@ -433,6 +452,7 @@ impl BallScreen {
             pairs,
             deferred,
             padding: world.padding as f32,
+            sizes: (self.balls.len(), self.r.len()),
         })
     }
 
@@ -527,12 +547,13 @@ impl BallScreen {
         if q.len() != self.robot.dof()
             || grow_link.len() != nl
             || grow_pair.len() != scene.pairs.len()
+            || scene.sizes != (self.balls.len(), self.r.len())
         {
             return Err(PlanError::InvalidProblem {
                 field: "batch",
                 reason: format!(
                     "{} joints, {} link and {} pair growths for a robot of {} joints and {nl} \
-                     links with {} pairs",
+                     links with {} pairs (or a scene of another screen)",
                     q.len(),
                     grow_link.len(),
                     grow_pair.len(),
@@ -549,8 +570,9 @@ impl BallScreen {
         // Lanes already undecided (or not asked).
         let mut bad: u8 = !active & full;
         for (l, lane) in (0..LANES).zip(0u32..) {
-            let finite = q.iter().all(|j| j[l].is_finite());
-            if !finite {
+            // Beyond MAX_ABS the f32 rounding could exceed SLACK: undecided.
+            let small = q.iter().all(|j| j[l].abs() <= MAX_ABS);
+            if !small {
                 bad |= 1 << lane;
             }
         }
@@ -588,6 +610,19 @@ impl BallScreen {
                 let (ox, oy, oz) = (&mut scratch.wx[i], &mut scratch.wy[i], &mut scratch.wz[i]);
                 place(self.cx[i], self.cy[i], self.cz[i], ox, oy, oz);
             }
+        }
+        for link in 0..nl {
+            for l in 0..LANES {
+                let far = !(scratch.bx[link][l].abs() <= MAX_ABS
+                    && scratch.by[link][l].abs() <= MAX_ABS
+                    && scratch.bz[link][l].abs() <= MAX_ABS);
+                if far {
+                    bad |= 1 << l;
+                }
+            }
+        }
+        if bad == full {
+            return Ok(0);
         }
         let lane_mask = |v: &[bool; LANES]| -> u8 {
             v.iter()
@@ -684,6 +719,9 @@ impl BallScreen {
         grow_link: &[f64],
         grow_pair: &[f64],
     ) -> bool {
+        if scene.sizes != (self.balls.len(), self.r.len()) {
+            return false;
+        }
         let Ok(poses) = self.robot.link_poses(q) else {
             return false;
         };

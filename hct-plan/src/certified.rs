@@ -69,6 +69,10 @@ pub struct CertifiedMotion<'a> {
     /// Where every pair clears that, the segment is free without the walk; where one does
     /// not, the walk decides.
     pub sweep: f64,
+    /// The batched sphere screen the swept check asks first, 8 states a pass
+    /// ([`crate::batch::BallScreen`]; `None`: the capsules and the narrow phase at each
+    /// state). Set it through [`Self::with_screen`], which checks that it fits the world.
+    pub screen: Option<&'a crate::batch::BallScreen>,
 }
 
 /// Buffers of one swept check's states.
@@ -90,7 +94,19 @@ impl<'a> CertifiedMotion<'a> {
             max_steps: 20_000,
             prefilter: 0.05,
             sweep: 0.0,
+            screen: None,
         }
+    }
+
+    /// This validator with `screen` asked first in the swept check. Errors when the screen
+    /// does not fit the world ([`crate::batch::BallScreen::scene`]: another robot, or a
+    /// link with envelopes but no balls).
+    pub fn with_screen(self, screen: &'a crate::batch::BallScreen) -> crate::Result<Self> {
+        screen.scene(self.world)?;
+        Ok(CertifiedMotion {
+            screen: Some(screen),
+            ..self
+        })
     }
 
     /// Checks the segment `a`–`b`, with the reason when it is not free. The walk starts
@@ -220,7 +236,7 @@ impl<'a> CertifiedMotion<'a> {
             }
         };
         let mut scratch = SweepScratch::default();
-        let Some(screen) = w.screen.as_ref() else {
+        let Some(screen) = self.screen else {
             return order.into_iter().all(|i| {
                 at(i, &mut q);
                 self.state_clears(

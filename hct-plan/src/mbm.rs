@@ -51,7 +51,7 @@ pub struct MbmSuite {
     /// worlds do not check them.
     pub never_touching: Vec<(usize, usize)>,
     /// The batched sphere screen ([`MbmSuite::with_screen`] builds it;
-    /// [`CollisionWorld::set_ball_screen`] puts it in a problem's world).
+    /// [`crate::CertifiedMotion::with_screen`] has the swept check ask it).
     pub screen: Option<Arc<crate::batch::BallScreen>>,
 }
 

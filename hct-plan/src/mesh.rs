@@ -414,7 +414,8 @@ impl MeshModel {
     /// are apart by more than the margin are apart without a GJK query, and more as `usage`
     /// says ([`BallUse`]). Errors as
     /// [`spheres::link_balls`] does, or if `robot` has another number of links than the
-    /// model.
+    /// model. `robot` must be the one the model was built from: only its link count is
+    /// checked (balls fitted to another robot's links would not hold these).
     pub fn with_spheres(
         mut self,
         robot: &Robot,
@@ -448,7 +449,7 @@ impl MeshModel {
     }
 
     /// The two links' balls' lower bound on their separation (stopping once below `stop`),
-    /// or `None` without balls.
+    /// or `None` where either has none.
     fn link_balls_distance(
         &self,
         a: usize,
@@ -458,13 +459,12 @@ impl MeshModel {
         stop: f64,
     ) -> Option<f64> {
         let balls = self.balls.as_ref()?;
-        Some(spheres::balls_distance(
-            balls.get(a)?,
-            pose_a,
-            balls.get(b)?,
-            pose_b,
-            stop,
-        ))
+        let (ba, bb) = (balls.get(a)?, balls.get(b)?);
+        // A link without balls is asked of its elements.
+        if ba.is_empty() || bb.is_empty() {
+            return None;
+        }
+        Some(spheres::balls_distance(ba, pose_a, bb, pose_b, stop))
     }
 
     /// The link's balls' lower bound on its separation from `obstacle`, or `None`.
@@ -475,12 +475,12 @@ impl MeshModel {
         obstacle: &Obstacle,
         stop: f64,
     ) -> Option<f64> {
-        let balls = self.balls.as_ref()?;
+        let balls = self.balls.as_ref()?.get(link)?;
+        if balls.is_empty() {
+            return None;
+        }
         Some(spheres::balls_obstacle_distance(
-            balls.get(link)?,
-            pose,
-            obstacle,
-            stop,
+            balls, pose, obstacle, stop,
         ))
     }
 
@@ -685,7 +685,7 @@ impl NarrowPhase for MeshModel {
         if self.ball_use != BallUse::Screen {
             if let Some(d) = self.link_balls_distance(a, pose_a, b, pose_b, 0.0) {
                 if d > 0.0 || self.ball_use == BallUse::Only {
-                    return d;
+                    return d.max(0.0);
                 }
             }
         }
@@ -712,7 +712,7 @@ impl NarrowPhase for MeshModel {
         if self.ball_use != BallUse::Screen {
             if let Some(d) = self.obstacle_balls_distance(link, pose, obstacle, 0.0) {
                 if d > 0.0 || self.ball_use == BallUse::Only {
-                    return d;
+                    return d.max(0.0);
                 }
             }
         }

@@ -398,7 +398,8 @@ pub fn link_balls(link: &Link, settings: &SphereSettings) -> Result<Vec<Ball>> {
 /// evenly along the axis at most `spacing × radius` apart, each of radius
 /// `√(r² + (gap/2)²)` so that consecutive balls cover the cylinder between them and the
 /// end balls its caps. Their union holds the capsule, and so whatever the capsule holds,
-/// at most `√(1 + spacing²/4) − 1` of the radius beyond it (3 % at spacing 0.5). Errors
+/// at most `√(1 + spacing²/4) − 1` of the radius beyond it (3 % at spacing 0.5; more for a
+/// capsule longer than 4096 such gaps, whose gaps are widened to 4096). Errors
 /// on a non-finite capsule or a spacing not in (0, 2].
 pub fn capsule_balls(capsules: &[hct_geom::shape::Capsule], spacing: f64) -> Result<Vec<Ball>> {
     if !(spacing.is_finite() && spacing > 0.0 && spacing <= 2.0) {
@@ -536,7 +537,12 @@ pub fn balls_distance(
             if lim > 0.0 && d2 >= lim * lim {
                 continue;
             }
-            best = best.min(d2.sqrt() - rr);
+            let d = d2.sqrt() - rr;
+            // A NaN (a bad pose) touches.
+            if d.is_nan() {
+                return f64::NEG_INFINITY;
+            }
+            best = best.min(d);
             if best < stop {
                 return best;
             }
@@ -582,7 +588,12 @@ pub fn balls_obstacle_distance(
     let mut best = f64::INFINITY;
     for b in balls {
         let p = Point3::from(m * b.centre.coords + t);
-        best = best.min(point_obstacle_distance(&p, &local) - b.radius);
+        let d = point_obstacle_distance(&p, &local) - b.radius;
+        // A NaN (a bad pose or obstacle) touches.
+        if d.is_nan() {
+            return f64::NEG_INFINITY;
+        }
+        best = best.min(d);
         if best < stop {
             return best;
         }

@@ -257,8 +257,6 @@ pub struct CollisionWorld {
     pub(crate) occupancy: Option<Arc<OccupancyMap>>,
     /// The exact check of pairs the capsules say touch.
     pub(crate) narrow: Option<Arc<dyn NarrowPhase>>,
-    /// The batched sphere screen the swept check asks first ([`crate::batch`]).
-    pub(crate) screen: Option<Arc<crate::batch::BallScreen>>,
     /// Speed bounds for certified motion checking.
     pub(crate) bound: crate::bound::MotionBound,
 }
@@ -308,7 +306,6 @@ impl CollisionWorld {
             allowed: Vec::new(),
             occupancy: None,
             narrow: None,
-            screen: None,
             bound,
             robot,
         })
@@ -379,23 +376,6 @@ impl CollisionWorld {
     /// The narrow phase, if any.
     pub fn narrow_phase(&self) -> Option<&Arc<dyn NarrowPhase>> {
         self.narrow.as_ref()
-    }
-
-    /// Sets (or removes) the batched sphere screen ([`crate::batch::BallScreen`]) that
-    /// [`crate::CertifiedMotion`]'s swept check asks before the capsules and the narrow
-    /// phase. Errors when its robot has another number of links or joints than this
-    /// world's.
-    pub fn set_ball_screen(&mut self, screen: Option<Arc<crate::batch::BallScreen>>) -> Result<()> {
-        if let Some(s) = &screen {
-            s.scene(self)?;
-        }
-        self.screen = screen;
-        Ok(())
-    }
-
-    /// The batched sphere screen, if any.
-    pub fn ball_screen(&self) -> Option<&Arc<crate::batch::BallScreen>> {
-        self.screen.as_ref()
     }
 
     /// Whether the pair the capsules say touches really does (the narrow phase's answer, or

@@ -391,12 +391,23 @@ fn the_swept_check_never_certifies_a_colliding_segment() {
     let b = [0.5, 1.2, -1.0, 0.5, 1.57, 0.0];
     assert!(!swept.swept(&a, &b), "through the plate");
     assert_ne!(swept.check(&a, &b), Certified::Free);
-    assert!(!off.swept(&a, &a), "off is never certain");
+    // The oracle is the model without the balls, so a ball that failed to hold its link
+    // would show.
+    let plain = mesh.exact(&caps);
     let finer = DiscreteMotion {
-        state: &exact,
+        state: &plain,
         resolution: 0.0005,
     };
     let mut rng = SplitMix64::new(12);
+    // A free state held still is swept free, with the sweep on and never with it off.
+    let rest = loop {
+        let q = random_q(&plain, &mut rng);
+        if plain.is_valid(&q) {
+            break q;
+        }
+    };
+    assert!(swept.swept(&rest, &rest), "{rest:?}");
+    assert!(!off.swept(&rest, &rest));
     let (mut by_sweep, mut colliding, mut n) = (0, 0, 0);
     while n < 120 {
         let a = random_q(&exact, &mut rng);
@@ -502,15 +513,33 @@ fn the_batched_screen_agrees_with_its_reference_and_keeps_the_swept_answers() {
         "{scalar_only} of {n} cleared by the reference only"
     );
     // A NaN lane is never cleared, a lane outside the mask neither; bad sizes are errors.
-    let q0 = random_q(&exact, &mut rng);
+    let q0 = loop {
+        let q = random_q(&exact, &mut rng);
+        let (gl, gp) = (vec![0.01; nl], vec![0.01; scene.pairs().len()]);
+        if screen.clears_scalar(&scene, &exact, &q, &gl, &gp) {
+            break q;
+        }
+    };
     let mut bad = q0.clone();
     bad[2] = f64::NAN;
     let lanes = to_lanes(&[&bad, &q0], exact.robot().dof());
     let (gl, gp) = (vec![0.0f32; nl], vec![0.0f32; scene.pairs().len()]);
     let m = screen
-        .clear_lanes(&scene, &lanes, 0b1, &gl, &gp, &mut scratch)
+        .clear_lanes(&scene, &lanes, 0xFF, &gl, &gp, &mut scratch)
         .unwrap();
-    assert_eq!(m, 0);
+    assert_eq!(m & 1, 0, "the NaN lane");
+    assert_eq!(m, 0xFE, "the free lanes");
+    let m = screen
+        .clear_lanes(&scene, &lanes, 0b100, &gl, &gp, &mut scratch)
+        .unwrap();
+    assert_eq!(m, 0b100, "only the asked lane");
+    let mut far = q0.clone();
+    far[0] = 1e4;
+    let lanes_far = to_lanes(&[&far, &q0], exact.robot().dof());
+    let m = screen
+        .clear_lanes(&scene, &lanes_far, 0b11, &gl, &gp, &mut scratch)
+        .unwrap();
+    assert_eq!(m, 0b10, "a joint value past MAX_ABS is undecided");
     assert!(screen
         .clear_lanes(&scene, &lanes[..2], 0xFF, &gl, &gp, &mut scratch)
         .is_err());
@@ -518,18 +547,12 @@ fn the_batched_screen_agrees_with_its_reference_and_keeps_the_swept_answers() {
         .clear_lanes(&scene, &lanes, 0xFF, &gl[..1], &gp, &mut scratch)
         .is_err());
     // The swept check: the same answers with the screen as without.
-    let mut screened = exact.clone();
-    screened.set_ball_screen(Some(screen.clone())).unwrap();
     let plain = CertifiedMotion {
         prefilter: 0.0,
         sweep: 0.02,
         ..CertifiedMotion::new(&exact)
     };
-    let with = CertifiedMotion {
-        prefilter: 0.0,
-        sweep: 0.02,
-        ..CertifiedMotion::new(&screened)
-    };
+    let with = plain.with_screen(&screen).unwrap();
     let finer = DiscreteMotion {
         state: &exact,
         resolution: 0.0005,
@@ -560,6 +583,159 @@ fn the_batched_screen_agrees_with_its_reference_and_keeps_the_swept_answers() {
         None,
     )
     .unwrap();
-    let mut lone = CollisionWorld::new(other, 0.0).unwrap();
-    assert!(lone.set_ball_screen(Some(screen)).is_err());
+    let lone = CollisionWorld::new(other, 0.0).unwrap();
+    assert!(CertifiedMotion::new(&lone).with_screen(&screen).is_err());
+}
+
+/// With the balls used for distances ([`hct_plan::mesh::BallUse::Distances`]) or as the
+/// whole model (`Only`), a distance is never more than the elements' own (the balls hold
+/// the links) and never negative; `Only` never calls touching links apart.
+#[test]
+fn ball_distances_never_exceed_the_elements() {
+    use hct_plan::mesh::BallUse;
+    use hct_plan::spheres::SphereSettings;
+    use hct_plan::NarrowPhase;
+    let (caps, mesh) = jaka();
+    let robot = caps.robot();
+    let models: Vec<_> = [BallUse::Distances, BallUse::Only]
+        .into_iter()
+        .map(|u| {
+            (*mesh)
+                .clone()
+                .with_spheres(robot, &SphereSettings::default(), u)
+                .unwrap()
+        })
+        .collect();
+    let obstacle = Obstacle::Box {
+        pose: Isometry3::translation(0.4, 0.1, 0.4),
+        half: Vector3::new(0.15, 0.1, 0.2),
+    };
+    let mut rng = SplitMix64::new(41);
+    let nl = robot.links().len();
+    let (mut smaller, mut n) = (0, 0);
+    for _ in 0..200 {
+        let q = random_q(&caps, &mut rng);
+        let poses = robot.link_poses(&q).unwrap();
+        for a in 0..nl {
+            let d0 = mesh.link_obstacle_distance(a, &poses[a], &obstacle);
+            let t0 = mesh.link_touches_obstacle(a, &poses[a], &obstacle, 0.0);
+            for m in &models {
+                let d = m.link_obstacle_distance(a, &poses[a], &obstacle);
+                assert!(d <= d0 + 1e-9 && d >= 0.0, "link {a}: {d} against {d0}");
+                assert!(!t0 || m.link_touches_obstacle(a, &poses[a], &obstacle, 0.0));
+                smaller += usize::from(d < d0 - 1e-6);
+                n += 1;
+            }
+            for b in a + 2..nl {
+                let d0 = mesh.links_distance(a, &poses[a], b, &poses[b]);
+                let t0 = mesh.links_touch(a, &poses[a], b, &poses[b], 0.0);
+                for m in &models {
+                    let d = m.links_distance(a, &poses[a], b, &poses[b]);
+                    assert!(
+                        d <= d0 + 1e-9 && d >= 0.0,
+                        "links {a}-{b}: {d} against {d0}"
+                    );
+                    assert!(!t0 || m.links_touch(a, &poses[a], b, &poses[b], 0.0));
+                }
+            }
+        }
+    }
+    assert!(
+        smaller > n / 10,
+        "the balls bound {smaller} of {n} below the elements"
+    );
+}
+
+/// The batched screen on a small arm with a prismatic joint and links whose balls always
+/// touch (so the screen defers them): the batch agrees with its reference, and the swept
+/// check gives the same answers with the screen as without, deferred pairs included.
+#[test]
+fn the_screen_handles_prismatic_joints_and_deferred_pairs() {
+    use hct_plan::batch::{to_lanes, BallScreen, Scratch, LANES};
+    let urdf = r#"<robot name="slider">
+      <link name="base"><collision><geometry><cylinder radius="0.08" length="0.2"/></geometry></collision></link>
+      <link name="carriage"><collision><origin xyz="0 0 0.1"/><geometry><cylinder radius="0.06" length="0.2"/></geometry></collision></link>
+      <link name="arm"><collision><origin xyz="0.2 0 0"/><geometry><box size="0.4 0.06 0.06"/></geometry></collision></link>
+      <link name="hand"><collision><origin xyz="0.12 0 0"/><geometry><box size="0.2 0.05 0.05"/></geometry></collision></link>
+      <joint name="lift" type="prismatic"><parent link="base"/><child link="carriage"/><origin xyz="0 0 0.1"/><axis xyz="0 0 1"/><limit lower="0" upper="0.5" effort="1" velocity="1"/></joint>
+      <joint name="turn" type="revolute"><parent link="carriage"/><child link="arm"/><origin xyz="0 0 0.25" rpy="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+      <joint name="wrist" type="revolute"><parent link="arm"/><child link="hand"/><origin xyz="0.4 0 0"/><axis xyz="0 1 0"/><limit lower="-2.5" upper="2.5" effort="1" velocity="1"/></joint>
+    </robot>"#;
+    let robot = Robot::from_urdf_str(urdf, None).unwrap();
+    let mesh = Arc::new(MeshModel::new(&robot).unwrap());
+    let mut caps = CollisionWorld::new(robot, 0.0).unwrap();
+    caps.add_obstacle(Obstacle::Box {
+        pose: Isometry3::translation(0.45, 0.3, 0.45),
+        half: Vector3::new(0.1, 0.1, 0.1),
+    })
+    .unwrap();
+    caps.add_obstacle(Obstacle::Sphere {
+        centre: Point3::new(-0.4, -0.2, 0.4),
+        radius: 0.1,
+    })
+    .unwrap();
+    let exact = mesh.exact(&caps);
+    let screen = Arc::new(BallScreen::from_capsules(exact.robot(), 0.5).unwrap());
+    let scene = screen.scene(&exact).unwrap();
+    assert!(
+        !scene.deferred().is_empty(),
+        "adjacent links' balls always touch"
+    );
+    let nl = exact.robot().links().len();
+    let mut rng = SplitMix64::new(8);
+    let mut scratch = Scratch::default();
+    let (mut cleared, mut n) = (0, 0);
+    for _ in 0..500 {
+        let qs: Vec<Vec<f64>> = (0..LANES).map(|_| random_q(&exact, &mut rng)).collect();
+        let refs: Vec<&[f64]> = qs.iter().map(Vec::as_slice).collect();
+        let lanes = to_lanes(&refs, exact.robot().dof());
+        let (gl, gp) = (vec![0.0; nl], vec![0.0; scene.pairs().len()]);
+        let (gl32, gp32) = (vec![0.0f32; nl], vec![0.0f32; scene.pairs().len()]);
+        let m = screen
+            .clear_lanes(&scene, &lanes, 0xFF, &gl32, &gp32, &mut scratch)
+            .unwrap();
+        for (l, q) in qs.iter().enumerate() {
+            let b = m & (1 << l) != 0;
+            assert!(
+                !b || screen.clears_scalar(&scene, &exact, q, &gl, &gp),
+                "{q:?}"
+            );
+            cleared += usize::from(b);
+            n += 1;
+        }
+    }
+    assert!(cleared > n / 10, "{cleared} of {n}");
+    let plain = CertifiedMotion {
+        prefilter: 0.0,
+        sweep: 0.01,
+        ..CertifiedMotion::new(&exact)
+    };
+    let with = plain.with_screen(&screen).unwrap();
+    let finer = DiscreteMotion {
+        state: &exact,
+        resolution: 0.0005,
+    };
+    let (mut free, mut blocked) = (0, 0);
+    let limits: Vec<(f64, f64)> = exact
+        .robot()
+        .active_joints()
+        .map(|j| (j.limits.lower, j.limits.upper))
+        .collect();
+    for _ in 0..400 {
+        let a = random_q(&exact, &mut rng);
+        let b: Vec<f64> = a
+            .iter()
+            .zip(&limits)
+            .map(|(x, &(lo, hi))| (x + rng.range(-0.4, 0.4)).clamp(lo, hi))
+            .collect();
+        let s = with.swept(&a, &b);
+        assert_eq!(s, plain.swept(&a, &b), "{a:?} -> {b:?}");
+        if s {
+            free += 1;
+            assert!(finer.is_valid_motion(&a, &b), "{a:?} -> {b:?}");
+        } else {
+            blocked += 1;
+        }
+    }
+    assert!(free > 20 && blocked > 20, "{free} free, {blocked} not");
 }

@@ -26,6 +26,7 @@ struct Cli {
 
 fn main() -> Result<()> {
     let cli = <Cli as clap::Parser>::parse();
+    hct_bench::init_logger();
     let (queries, iterations) = (cli.queries, cli.iterations);
     let robot = Robot::jaka_zu7()?;
     let sphere = Obstacle::Sphere {

@@ -65,6 +65,7 @@ struct Cli {
 
 fn main() {
     let cli = <Cli as clap::Parser>::parse();
+    hct_bench::init_logger();
     let (robot_name, per_family, seed, seconds, range) = (
         cli.robot.clone(),
         cli.per_family,

@@ -75,6 +75,7 @@ struct Cli {
 
 fn main() {
     let cli = <Cli as clap::Parser>::parse();
+    hct_bench::init_logger();
     let (robot_name, per_family, seconds, seed, range) = (
         cli.robot.clone(),
         cli.per_family,

@@ -284,3 +284,11 @@ pub mod mbm {
         v[((v.len() as f64 * p).ceil() as usize).clamp(1, v.len()) - 1]
     }
 }
+
+/// Prints the library's log (OMPL's through hct-ffi, hct's warnings) on stderr, filtered by
+/// `RUST_LOG` (default `warn`): what the examples call first.
+pub fn init_logger() {
+    // A second call (a test harness that already set one) keeps the first logger.
+    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn"))
+        .try_init();
+}

@@ -23,8 +23,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use hct_control::{
-    BoundCarrier, Controller, ControllerSettings, PersonEstimate, PersonPart, PersonTracker,
-    SsmMonitor,
+    BoundCarrier, Controller, PersonEstimate, PersonPart, PersonTracker, SsmMonitor,
 };
 use hct_core::body::{BodyState, Keypart};
 use hct_core::tree::uncertainty::SHAPE_MARGINS;
@@ -293,12 +292,14 @@ pub fn run_avoidance_trial(
         cell.waypoints()[ph.to].clone(),
     );
     let limits = cell_limits(&cell);
-    let mut settings = ControllerSettings::default();
+    // The file's controller and planner, with the loop's own reaction time and the
+    // trial's seed.
+    let mut settings = options.settings.controller;
     settings.ssm.reaction_time = dt + LATENCY_BUDGET;
     let planner = RrtConnect {
         params: hct_plan::RrtConnectParams {
             seed,
-            ..Default::default()
+            ..options.settings.planner
         },
     };
     let mut controller = Controller::new(
@@ -314,12 +315,12 @@ pub fn run_avoidance_trial(
     let nominal = SepticSmoother::segment_duration(&from, &to, &settings.timing.apply(&limits));
     let deadline = spec.arm_start + TIME_FACTOR * nominal;
     let mut perception = Perception::new(&scene, seed, options)?;
-    let mut tracker = PersonTracker::new(Default::default())?;
+    let mut tracker = PersonTracker::new(options.settings.tracker)?;
     // Its own tracker: the estimate's must not move the true person's velocities.
-    let mut truth_tracker = PersonTracker::new(Default::default())?;
+    let mut truth_tracker = PersonTracker::new(options.settings.tracker)?;
     let mut carrier = BoundCarrier::default();
-    let mut belief = initial_belief(&scene, &perception.model)?;
-    let mut scheduler = scheduler_for(system)?;
+    let mut belief = initial_belief(&scene, &perception.model, options.settings.belief)?;
+    let mut scheduler = scheduler_for(system, &options.settings)?;
     let mut previous = BodyState::default();
     let mut pending: Vec<Option<(f64, f64)>> = Vec::new();
     let mut stage = StageMs::default();
@@ -535,11 +536,13 @@ pub const PAPER_TABLE4: [(&str, usize); 4] = [
 ];
 
 /// Writes `avoidance.md` (Table 4 beside the paper's, the loop's figures per system and
-/// phase) and `avoidance.json` (`{"command", "avoidance": [records]}`) into `dir`.
+/// phase) and `avoidance.json` (`{"command", "settings": every library setting of the run,
+/// "avoidance": [records]}`) into `dir`.
 pub fn write_report(
     dir: &std::path::Path,
     records: &[AvoidanceRecord],
     command: &str,
+    settings: &crate::settings::RunSettings,
 ) -> std::io::Result<()> {
     use std::fmt::Write as _;
     std::fs::create_dir_all(dir)?;
@@ -730,7 +733,8 @@ pub fn write_report(
     );
     std::fs::write(dir.join("avoidance.md"), md)?;
     std::fs::write(dir.join("avoidance.svg"), avoidance_svg(records))?;
-    let json = serde_json::json!({ "command": command, "avoidance": records });
+    let json =
+        serde_json::json!({ "command": command, "settings": settings, "avoidance": records });
     std::fs::write(
         dir.join("avoidance.json"),
         serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?,

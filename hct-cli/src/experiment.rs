@@ -20,6 +20,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
+use crate::settings::RunSettings;
 use crate::stats::Sample;
 use hct_core::body::{BodyModel, BodyShapeEstimator, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
@@ -33,9 +34,9 @@ use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
 use hct_gaze::risk::PlannedArm;
 use hct_gaze::scheduler::{
-    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, HorizonSettings, RecedingHorizon, TorsoGaze,
+    FixedGaze, GazeInput, GazeScheduler, GreedyGaze, RecedingHorizon, TorsoGaze,
 };
-use hct_gaze::smooth::{SmoothSettings, Smoothed};
+use hct_gaze::smooth::Smoothed;
 use hct_sim::cell::Cell;
 use hct_sim::detector::SimHeatmapModel;
 use hct_sim::scene::Scene;
@@ -43,11 +44,12 @@ use hct_sim::scene::Scene;
 /// Pipeline options of a trial.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct TrialOptions {
-    /// The body estimate's settings the trial starts from (`hct --config`'s `[body]`
-    /// table); `None`: [`BodySettings::default`]. The scene's workspace, background boxes
-    /// and floor, and the options below, are applied over them
-    /// ([`Perception::trial_settings`]).
-    pub body: Option<Box<BodySettings>>,
+    /// Every stage's settings the trial starts from (`hct --config`'s tables; default:
+    /// each library default). The scene's workspace, background boxes and floor, and the
+    /// options below, are applied over the body estimate's
+    /// ([`Perception::trial_settings`]); see [`RunSettings`] for the other values a trial
+    /// sets itself.
+    pub settings: Box<RunSettings>,
     /// Mask keypoints below this detector confidence come from the previous estimate (see
     /// [`BodySettings::prior_below_confidence`]); `None` runs Eq. 12 as written
     /// (`hct --paper-masks`).
@@ -103,7 +105,7 @@ pub struct TrialOptions {
 impl Default for TrialOptions {
     fn default() -> Self {
         TrialOptions {
-            body: None,
+            settings: Box::default(),
             prior_below_confidence: Some(0.1),
             surface_lift: true,
             min_lift_confidence: 0.1,
@@ -482,7 +484,7 @@ impl Perception {
             estimator = estimator.with_surface_depths(model.keypoint_surface_depths())?;
         }
         if options.triangulate {
-            estimator = estimator.with_triangulation(Some(Default::default()))?;
+            estimator = estimator.with_triangulation(Some(options.settings.triangulation))?;
         }
         Ok(Perception {
             detector: HeatmapDetector {
@@ -494,11 +496,11 @@ impl Perception {
             settings,
             workspace: BodyWorkspace::default(),
             shape: if options.person_model {
-                Some(BodyShapeEstimator::new(Default::default())?)
+                Some(BodyShapeEstimator::new(options.settings.shape)?)
             } else {
                 None
             },
-            padding: PaddingEstimator::new(Default::default())?,
+            padding: PaddingEstimator::new(options.settings.padding)?,
             last: None,
             pointing: if options.pointing {
                 let statics = StaticScene {
@@ -509,7 +511,7 @@ impl Perception {
                     boxes: background_boxes(scene),
                 };
                 Some((
-                    PointingTracker::new(statics, Default::default())?,
+                    PointingTracker::new(statics, options.settings.pointing)?,
                     scene
                         .cameras
                         .iter()
@@ -527,7 +529,7 @@ impl Perception {
     /// the lowest 3 cm (the floor is not part of anyone), and `options`' mask prior.
     pub fn trial_settings(scene: &Scene, options: &TrialOptions) -> BodySettings {
         let (lo, hi) = (scene.cell.workspace_min, scene.cell.workspace_max);
-        let base = options.body.as_deref().cloned().unwrap_or_default();
+        let base = options.settings.body.clone();
         let mut settings = BodySettings {
             prior_below_confidence: options.prior_below_confidence,
             ..base
@@ -574,7 +576,17 @@ impl Perception {
                         .get(i)
                         .copied()
                         .unwrap_or(false)
-                        .then(|| tracker.camera(i, &f.camera, &f.depth).ok())
+                        .then(|| {
+                            tracker
+                                .camera(i, &f.camera, &f.depth)
+                                .inspect_err(|e| {
+                                    log::debug!(
+                                        target: "hct_cli",
+                                        "camera {i}: pointing not refined ({e}); its reported pose is used"
+                                    );
+                                })
+                                .ok()
+                        })
                         .flatten()
                         .filter(|fix| fix.status == PointingStatus::Refined)
                 })
@@ -677,19 +689,18 @@ pub fn background_boxes(scene: &Scene) -> Vec<hct_core::cloud::BackgroundBox> {
 
 /// The human belief a trial starts from: centred in the scene's workspace at 1 m height
 /// (clamped into it), shaped by `model`.
-pub fn initial_belief(scene: &Scene, model: &BodyModel) -> Result<HumanBelief, TrialError> {
+pub fn initial_belief(
+    scene: &Scene,
+    model: &BodyModel,
+    settings: BeliefSettings,
+) -> Result<HumanBelief, TrialError> {
     let (lo, hi) = (scene.cell.workspace_min, scene.cell.workspace_max);
     let centre = nalgebra::Point3::new(
         0.5 * (lo[0] + hi[0]),
         0.5 * (lo[1] + hi[1]),
         1.0f64.clamp(lo[2], hi[2]),
     );
-    Ok(HumanBelief::new(
-        centre,
-        model,
-        0.0,
-        BeliefSettings::default(),
-    )?)
+    Ok(HumanBelief::new(centre, model, 0.0, settings)?)
 }
 
 /// The mounts' commands for the cell's next frame: `scheduler` on the cell's mounts, the
@@ -715,19 +726,23 @@ pub fn decide_gaze(
 
 /// The gaze scheduler of `system`: none for a fixed one; the receding-horizon or greedy
 /// scheduler behind the command QP for an active one.
-pub fn scheduler_for(system: &VisualSystem) -> Result<Box<dyn GazeScheduler>, TrialError> {
+pub fn scheduler_for(
+    system: &VisualSystem,
+    settings: &RunSettings,
+) -> Result<Box<dyn GazeScheduler>, TrialError> {
+    settings.command.validate()?;
     Ok(match system.kind {
         SystemKind::Fixed => Box::new(FixedGaze),
         SystemKind::Active(Scheduler::RecedingHorizon) => Box::new(Smoothed::new(
-            RecedingHorizon::new(HorizonSettings::default())?,
-            SmoothSettings::default(),
+            RecedingHorizon::new(settings.horizon)?,
+            settings.command,
         )),
         SystemKind::Active(Scheduler::Greedy) => Box::new(Smoothed::new(
-            GreedyGaze::new(HorizonSettings::default())?,
-            SmoothSettings::default(),
+            GreedyGaze::new(settings.horizon)?,
+            settings.command,
         )),
         SystemKind::Active(Scheduler::Torso) => {
-            Box::new(Smoothed::new(TorsoGaze, SmoothSettings::default()))
+            Box::new(Smoothed::new(TorsoGaze, settings.command))
         }
     })
 }
@@ -775,8 +790,8 @@ pub fn run_trial(
     };
     let mut previous = BodyState::default();
     let mut metrics = Metrics::default();
-    let mut belief = initial_belief(&scene_sys, &perception.model)?;
-    let mut scheduler = scheduler_for(system)?;
+    let mut belief = initial_belief(&scene_sys, &perception.model, options.settings.belief)?;
+    let mut scheduler = scheduler_for(system, &options.settings)?;
     let mut gaze_time = 0.0;
     let mut travel = 0.0;
     let mut visible = 0usize;

@@ -10,6 +10,7 @@ pub mod experiment;
 pub mod picture;
 pub mod report;
 pub mod safety;
+pub mod settings;
 pub mod stats;
 
 pub use experiment::{

@@ -25,6 +25,7 @@ use std::process::ExitCode;
 
 use hct_cli::experiment::{run_trial, trial_seed, TrialOptions, VisualSystem};
 use hct_cli::report::{self, fmt_opt, mean_sd, Summary};
+use hct_cli::settings::RunSettings;
 use hct_sim::scene::Scene;
 
 use clap::{Parser, Subcommand};
@@ -41,8 +42,14 @@ report.\n\nPlain `hct` (no arguments) runs both experiments short: the recogniti
 on the first 12 s of the paper's three scenes, then the avoidance experiment (multi-active, one \
 trial per phase), into target/hct-report. `hct [OPTIONS]` and `hct recognise [OPTIONS]` run \
 the recognition experiment; `hct avoid [OPTIONS]` the avoidance experiment. A value given on \
-the command line wins over the same one in `--config FILE`, whose `[body]` table sets the body \
-estimate (hct_core::pipeline::BodySettings by its field names) for both.",
+the command line wins over the same one in `--config FILE`. Beside its `[recognise]` and \
+`[avoid]` tables, that file sets every library setting of both experiments, one table per \
+stage, each by its settings struct's field names (hct_cli::settings::RunSettings): `[body]`, \
+`[padding]`, `[shape]`, `[pointing]`, `[triangulation]`, `[horizon]`, `[command]`, `[belief]`, \
+`[controller]`, `[planner]`, `[tracker]`; results.json records them all.\n\nThe library's \
+warnings go to stderr; `RUST_LOG=debug hct ...` also shows its diagnostics (replans that \
+failed, cameras whose pointing could not be refined), `RUST_LOG=hct_control=debug` one \
+crate's.",
     args_conflicts_with_subcommands = true,
     allow_negative_numbers = true
 )]
@@ -183,25 +190,45 @@ struct AvoidArgs {
     config: Option<PathBuf>,
 }
 
-/// A `--config` file: a `[recognise]` and an `[avoid]` table, and a `[body]` table with the
-/// body estimate's settings (`hct_core::pipeline::BodySettings`, its field names; a field
-/// left out keeps its default) for both experiments.
-#[derive(Debug, Default, Deserialize)]
-#[serde(default, deny_unknown_fields)]
+/// A `--config` file: a `[recognise]` and an `[avoid]` table with the command lines'
+/// settings, and the library's settings for both experiments in the tables of
+/// [`RunSettings`] (`[body]`, `[padding]`, `[shape]`, `[pointing]`, `[triangulation]`,
+/// `[horizon]`, `[command]`, `[belief]`, `[controller]`, `[planner]`, `[tracker]`: each
+/// settings struct by its field names; a table or field left out keeps its default).
+#[derive(Debug, Default)]
 struct ConfigFile {
     recognise: RecogniseArgs,
     avoid: AvoidArgs,
-    body: Option<hct_core::pipeline::BodySettings>,
+    settings: RunSettings,
 }
 
-/// The config file at `path`; errors name the file.
+/// The config file at `path`; errors name the file (and the table).
 fn read_config(path: &std::path::Path) -> Result<ConfigFile, String> {
     let in_file = |e: String| format!("--config {}: {e}", path.display());
     let text = std::fs::read_to_string(path).map_err(|e| in_file(e.to_string()))?;
-    let c: ConfigFile = toml::from_str(&text).map_err(|e| in_file(e.to_string()))?;
-    if let Some(b) = &c.body {
-        b.validate().map_err(|e| in_file(format!("[body]: {e}")))?;
-    }
+    // The command lines' tables apart, the rest is the library's (unknown tables and keys
+    // are errors in both).
+    let mut table: toml::Table = toml::from_str(&text).map_err(|e| in_file(e.to_string()))?;
+    let mut take = |name: &str| table.remove(name);
+    let recognise: RecogniseArgs = take("recognise")
+        .map(|v| v.try_into())
+        .transpose()
+        .map_err(|e| in_file(format!("[recognise]: {e}")))?
+        .unwrap_or_default();
+    let avoid: AvoidArgs = take("avoid")
+        .map(|v| v.try_into())
+        .transpose()
+        .map_err(|e| in_file(format!("[avoid]: {e}")))?
+        .unwrap_or_default();
+    let settings: RunSettings = toml::Value::Table(table)
+        .try_into()
+        .map_err(|e| in_file(e.to_string()))?;
+    settings.validate().map_err(in_file)?;
+    let c = ConfigFile {
+        recognise,
+        avoid,
+        settings,
+    };
     // The file's values get the command line's checks.
     for name in c.recognise.systems.iter().chain(&c.avoid.systems) {
         system_name(name).map_err(in_file)?;
@@ -394,15 +421,15 @@ fn system_name(v: &str) -> Result<String, String> {
 /// The recognition experiment; `short` (plain `hct`): the first `SHORT_DURATION` seconds of
 /// each scene unless `--duration` says otherwise.
 fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
-    let (args, body) = match &args.config {
+    let (args, settings) = match &args.config {
         Some(path) => {
             let c = read_config(path)?;
-            (args.clone().or(c.recognise), c.body)
+            (args.clone().or(c.recognise), c.settings)
         }
-        None => (args, None),
+        None => (args, RunSettings::default()),
     };
     let mut options = args.options();
-    options.body = body.map(Box::new);
+    *options.settings = settings;
     let out = args
         .out
         .clone()
@@ -542,7 +569,7 @@ fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
             );
         }
     }
-    report::write(&out, &summary, &command)
+    report::write(&out, &summary, &command, &options.settings)
         .map_err(|e| format!("cannot write the report to {}: {e}", out.display()))?;
     say!("report: {}", out.join("report.md").display());
     Ok(())
@@ -551,12 +578,12 @@ fn run(args: RecogniseArgs, short: bool) -> Result<(), String> {
 /// `hct avoid`: the avoidance experiment (the closed loop, paper section 5.4): every phase
 /// of the avoidance scene, `--trials` trials per phase and system.
 fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, String> {
-    let (args, body) = match &args.config {
+    let (args, settings) = match &args.config {
         Some(path) => {
             let c = read_config(path)?;
-            (args.clone().or(c.avoid), c.body)
+            (args.clone().or(c.avoid), c.settings)
         }
-        None => (args, None),
+        None => (args, RunSettings::default()),
     };
     let mut systems = args.systems.clone();
     let (trials, seed, quiet) = (args.trials.unwrap_or(1), args.seed.unwrap_or(1), args.quiet);
@@ -567,7 +594,7 @@ fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
         .clone()
         .unwrap_or_else(|| PathBuf::from(REPORT_DIR));
     let mut options = TrialOptions {
-        body: body.map(Box::new),
+        settings: Box::new(settings),
         ..TrialOptions::default()
     };
     if let Some(c) = args.lift_floor {
@@ -613,25 +640,44 @@ fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
         resolved.push(system);
     }
     let mut records = Vec::new();
+    // A progress bar over the trials on a terminal (each trial's line printed above it);
+    // the lines alone otherwise (a log).
+    let bar = (!quiet && std::io::stderr().is_terminal()).then(|| {
+        let b = indicatif::ProgressBar::new((resolved.len() * phases.len() * trials) as u64);
+        b.set_style(
+            indicatif::ProgressStyle::with_template("[avoid] {bar:30} trial {pos}/{len} {elapsed}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        b
+    });
     for system in &resolved {
         for (p, phase) in phases.iter().enumerate() {
             for trial in 0..trials {
                 let s = trial_seed(seed, (p * trials + trial) as u64);
                 let r = hct_cli::avoid::run_avoidance_trial(&base, p, system, trial, s, &options)
                     .map_err(|e| format!("{} | {phase} | trial {trial}: {e}", system.name))?;
-                if !quiet {
-                    eprintln!(
-                        "[{} | {phase} | trial {}/{trials}] success {} contact {} least separation {:.3} m",
-                        system.name,
-                        trial + 1,
-                        r.success,
-                        r.contact,
-                        r.min_true_separation_m
-                    );
+                let line = format!(
+                    "[{} | {phase} | trial {}/{trials}] success {} contact {} least separation {:.3} m",
+                    system.name,
+                    trial + 1,
+                    r.success,
+                    r.contact,
+                    r.min_true_separation_m
+                );
+                match &bar {
+                    Some(b) => {
+                        b.println(line);
+                        b.inc(1);
+                    }
+                    None if !quiet => eprintln!("{line}"),
+                    None => {}
                 }
                 records.push(r);
             }
         }
+    }
+    if let Some(b) = &bar {
+        b.finish_and_clear();
     }
     for system in &resolved {
         let rs: Vec<_> = records.iter().filter(|r| r.system == system.name).collect();
@@ -645,7 +691,7 @@ fn run_avoid(args: AvoidArgs) -> Result<Vec<hct_cli::avoid::AvoidanceRecord>, St
         );
     }
     let command = std::env::args().collect::<Vec<_>>().join(" ");
-    hct_cli::avoid::write_report(&out, &records, &command)
+    hct_cli::avoid::write_report(&out, &records, &command, &options.settings)
         .map_err(|e| format!("cannot write the report to {}: {e}", out.display()))?;
     say!("report: {}", out.join("avoidance.md").display());
     Ok(records)
@@ -674,6 +720,8 @@ fn run_both() -> Result<(), String> {
 }
 
 fn main() -> ExitCode {
+    // The library's warnings (and, with `RUST_LOG`, its diagnostics) on stderr.
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let plain = std::env::args_os().len() == 1;
     let cli = Cli::parse();
     let result = match cli.command {

@@ -588,11 +588,17 @@ pub fn accuracy_svg(summary: &Summary) -> String {
     s
 }
 
-/// Writes `report.md`, `accuracy.svg`, `results.json` (`{"command", "trials": [one
-/// record per recognition trial], "avoidance": []}`; plain `hct` fills `avoidance`) and,
+/// Writes `report.md`, `accuracy.svg`, `results.json` (`{"command", "settings": every
+/// library setting of the run, "trials": [one record per recognition trial],
+/// "avoidance": []}`; plain `hct` fills `avoidance`) and,
 /// for each trial that kept its views, `STEM-errors.svg`, `STEM-worst.png` and
 /// `STEM-typical.png` ([`picture_stem`]) into `dir` (created).
-pub fn write(dir: &Path, summary: &Summary, command: &str) -> std::io::Result<()> {
+pub fn write(
+    dir: &Path,
+    summary: &Summary,
+    command: &str,
+    settings: &crate::settings::RunSettings,
+) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.md"), markdown(summary, command))?;
     std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary))?;
@@ -612,6 +618,7 @@ pub fn write(dir: &Path, summary: &Summary, command: &str) -> std::io::Result<()
     }
     let json = serde_json::to_string_pretty(&serde_json::json!({
         "command": command,
+        "settings": settings,
         "trials": summary.trials,
         "avoidance": [],
     }))

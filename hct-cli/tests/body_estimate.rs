@@ -57,7 +57,7 @@ fn the_paper_options_turn_the_extensions_off() {
     let sys = VisualSystem::multi_fixed(&scene);
     let ours = run_trial(&scene, &sys, 3, &TrialOptions::default(), &mut |_, _| {}).unwrap();
     let paper = TrialOptions {
-        body: None,
+        settings: Box::default(),
         prior_below_confidence: None,
         surface_lift: false,
         min_lift_confidence: 0.0,
@@ -202,7 +202,10 @@ fn the_body_settings_of_the_options_reach_the_trial() {
     let mut body = hct_core::pipeline::BodySettings::default();
     body.refine.iterations = 0;
     let from_body = run(&TrialOptions {
-        body: Some(Box::new(body)),
+        settings: Box::new(hct_cli::settings::RunSettings {
+            body,
+            ..Default::default()
+        }),
         ..TrialOptions::default()
     });
     let switched = run(&TrialOptions {

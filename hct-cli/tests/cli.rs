@@ -229,7 +229,13 @@ fn avoid_checks_its_arguments_before_any_trial_and_writes_table_4() {
         ],
     };
     let out = out_dir("avoid-report");
-    hct_cli::avoid::write_report(&out, std::slice::from_ref(&record), "hct avoid").unwrap();
+    hct_cli::avoid::write_report(
+        &out,
+        std::slice::from_ref(&record),
+        "hct avoid",
+        &Default::default(),
+    )
+    .unwrap();
     let md = std::fs::read_to_string(out.join("avoidance.md")).unwrap();
     assert!(md.contains("| multi-active | 1/1 | 12 | 0 | 0 |"), "{md}");
     assert!(md.contains("p50 3.0 ms, p99 9.0 ms"), "{md}");
@@ -344,7 +350,8 @@ fn a_config_file_sets_the_run_and_the_command_line_wins() {
     let config = dir.join("run.toml");
     std::fs::write(
         &config,
-        "[recognise]\nsystems = [\"single-fixed\"]\nduration = 0.3\nresolution-scale = 0.25\nquiet = true\n",
+        "[recognise]\nsystems = [\"single-fixed\"]\nduration = 0.3\nresolution-scale = 0.25\nquiet = true\n\
+         [belief]\nmeasurement_sigma = 0.05\n[controller.ssm]\nintrusion = 0.2\n",
     )
     .unwrap();
     let out = dir.join("a");
@@ -359,6 +366,11 @@ fn a_config_file_sets_the_run_and_the_command_line_wins() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let results = std::fs::read_to_string(out.join("results.json")).unwrap();
     assert!(results.contains("single-fixed") && !results.contains("multi-fixed"));
+    // The library's tables reach the run and its record.
+    let json: serde_json::Value = serde_json::from_str(&results).unwrap();
+    assert_eq!(json["settings"]["belief"]["measurement_sigma"], 0.05);
+    assert_eq!(json["settings"]["controller"]["ssm"]["intrusion"], 0.2);
+    assert_eq!(json["settings"]["command"]["cycles"], 3, "a default kept");
     // The command line's system wins.
     let out = dir.join("b");
     let o = hct()
@@ -378,6 +390,10 @@ fn a_config_file_sets_the_run_and_the_command_line_wins() {
         ("zero.toml", "[avoid]\ntrials = 0\n"),
         ("body_typo.toml", "[body]\ninside_torsoo = 0.1\n"),
         ("body_bad.toml", "[body]\ninside_torso = -1.0\n"),
+        ("planner_typo.toml", "[planner]\ngoal_biass = 0.1\n"),
+        ("planner_bad.toml", "[planner]\ngoal_bias = 2.0\n"),
+        ("ssm_typo.toml", "[controller.ssm]\nreaction = 0.1\n"),
+        ("table_typo.toml", "[horizons]\nbeam = 4\n"),
     ] {
         let path = dir.join(name);
         std::fs::write(&path, text).unwrap();

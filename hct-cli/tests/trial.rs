@@ -144,7 +144,7 @@ fn the_report_shows_the_errors_over_time_and_the_worst_and_typical_frames() {
         trials: vec![with],
     };
     let dir = std::env::temp_dir().join(format!("hct-report-pictures-{}", std::process::id()));
-    hct_cli::report::write(&dir, &summary, "hct --test").unwrap();
+    hct_cli::report::write(&dir, &summary, "hct --test", &Default::default()).unwrap();
     let stem = hct_cli::report::picture_stem(&scene.name, &sys.name);
     assert_eq!(stem, "reach__b_-multi-fixed");
     let md = std::fs::read_to_string(dir.join("report.md")).unwrap();

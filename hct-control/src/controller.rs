@@ -64,7 +64,7 @@ pub fn world_at_rest(
 
 /// Controller settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct ControllerSettings {
     /// The period the arm is commanded at, seconds.
     pub control_period: f64,
@@ -251,11 +251,9 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             );
         }
         let scale = ScaleLimits::for_limits(&limits, &settings.timing)?;
-        let bounds = world
-            .robot()
-            .active_joints()
-            .map(|j| (j.limits.lower, j.limits.upper))
-            .collect();
+        // Finite bounds also for a continuous joint (two turns either side of zero), which
+        // `Problem::validate` accepts.
+        let bounds = Problem::joint_bounds(world.robot());
         Ok(Controller {
             planned_limits: settings.timing.apply(&limits),
             world,
@@ -623,6 +621,13 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
             *plan = Some(r.status);
             times.plan_ms += 1e3 * t0.elapsed().as_secs_f64();
             if !r.status.is_solved() {
+                log::debug!(
+                    target: "hct_control",
+                    "replan {}: {:?} after {:.1} ms; the arm holds its stop",
+                    self.replans,
+                    r.status,
+                    1e3 * t0.elapsed().as_secs_f64()
+                );
                 return Ok(None);
             }
             r.path
@@ -637,6 +642,11 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         )?;
         times.retime_ms += 1e3 * t1.elapsed().as_secs_f64();
         if !r.status.is_executable() {
+            log::debug!(
+                target: "hct_control",
+                "the retimed path is not executable ({:?}); the arm holds its stop",
+                r.status
+            );
             return Ok(None);
         }
         if path.len() > 2 && !from_kept {

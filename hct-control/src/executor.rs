@@ -26,7 +26,7 @@ use crate::error::{invalid, Result};
 /// The fractions of the joint limits a plan is timed within; the rest is the speed scale's
 /// room to brake.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TimingFractions {
     /// Of the velocity limit.
     pub velocity: f64,

@@ -28,7 +28,7 @@ use crate::executor::ScaleLimits;
 
 /// The terms that do not come from the estimate.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct SsmSettings {
     /// `v_h` of a part that is not tracked (ISO 13855's walking approach), m/s.
     pub human_speed: f64,

@@ -20,7 +20,7 @@ use crate::person::{PersonEstimate, PersonPart};
 
 /// Tracker settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct TrackerSettings {
     /// The filter's position gain `α`, (0, 1].
     pub alpha: f64,

@@ -8,6 +8,7 @@
 mod common;
 
 use hct_control::{ControlStatus, PersonEstimate, PersonPart};
+use hct_geom::robot::Robot;
 use hct_geom::shape::Cylinder;
 use hct_plan::BlendedSmoother;
 use nalgebra::{Unit, Vector3};
@@ -26,10 +27,15 @@ struct Outcome {
 /// the first `present` cycles of 0.1 s; every sample within the joint limits and (while
 /// the forearm is there) clear of its padded cylinder.
 fn trial(seed: u64, present: usize, cycles: usize) -> Outcome {
+    trial_of(Robot::jaka_zu7().unwrap(), seed, present, cycles)
+}
+
+/// [`trial`] for another six-joint robot.
+fn trial_of(robot: Robot, seed: u64, present: usize, cycles: usize) -> Outcome {
     let up = common::deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
     let down = common::deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
     let limits = common::jaka_limits();
-    let mut c = common::jaka_controller(&up, seed, BlendedSmoother::default());
+    let mut c = common::robot_controller(robot, &up, seed, BlendedSmoother::default());
     // Across the end effector's way at the middle of the straight joint motion.
     let mid: Vec<f64> = up.iter().zip(&down).map(|(a, b)| 0.5 * (a + b)).collect();
     let ee = c.links_at(&mid).unwrap().last().unwrap().a;
@@ -113,6 +119,25 @@ fn a_withdrawn_forearm_lets_the_arm_go_straight() {
         );
         assert!(k < 60, "seed {seed}: reached only at cycle {k}");
     }
+}
+
+/// A JAKA whose last joint turns without limits (a continuous joint, ±∞ in the URDF):
+/// the controller's replans get finite bounds for it and plan around the forearm.
+#[test]
+fn a_continuous_joint_is_planned_within_finite_bounds() {
+    let urdf = include_str!("../../hct-geom/robots/jaka_zu7.urdf").replace(
+        r#"<joint name="joint_6" type="revolute">"#,
+        r#"<joint name="joint_6" type="continuous">"#,
+    );
+    let mut robot = Robot::from_urdf_str(&urdf, None).unwrap();
+    robot
+        .apply_srdf(include_str!("../../hct-geom/robots/jaka_zu7.srdf"))
+        .unwrap();
+    let last = robot.active_joints().last().unwrap();
+    assert!(last.limits.upper.is_infinite(), "{:?}", last.limits);
+    let o = trial_of(robot, 0, 20, 120);
+    assert!(o.replans > 0, "the forearm forced no plan");
+    assert!(o.reached.is_some(), "the goal was not reached");
 }
 
 /// A forearm that stays: the arm waits for it about as long as the detour costs over the

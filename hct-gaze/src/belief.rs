@@ -25,7 +25,8 @@ use hct_core::geometry::Capsule;
 use crate::error::{GazeError, Result};
 
 /// Settings of the belief.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct BeliefSettings {
     /// σ of a keypart never observed, metres.
     pub initial_sigma: f64,

@@ -28,7 +28,8 @@ use crate::error::{GazeError, Result};
 use crate::scheduler::{GazeDecision, GazeInput, GazeScheduler};
 
 /// Settings of the command QP.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct SmoothSettings {
     /// Cycles of look-ahead.
     pub cycles: usize,
@@ -48,6 +49,28 @@ impl Default for SmoothSettings {
             jerk_weight: 1e-4,
             rest_weight: 1e-2,
         }
+    }
+}
+
+impl SmoothSettings {
+    /// Errors unless `cycles` and `substeps` are at least 1 and both weights finite and
+    /// ≥ 0.
+    pub fn validate(&self) -> Result<()> {
+        if self.cycles == 0
+            || self.substeps == 0
+            || !(self.jerk_weight.is_finite() && self.jerk_weight >= 0.0)
+            || !(self.rest_weight.is_finite() && self.rest_weight >= 0.0)
+        {
+            return Err(GazeError::InvalidSetting {
+                name: "smooth",
+                reason: format!(
+                    "cycles, substeps >= 1 and finite weights >= 0, got {} cycles, {} substeps, \
+                     weights {} and {}",
+                    self.cycles, self.substeps, self.jerk_weight, self.rest_weight
+                ),
+            });
+        }
+        Ok(())
     }
 }
 
@@ -116,13 +139,7 @@ fn check_axis_input(
             what: "command smoothing input",
         });
     }
-    if s.cycles == 0 || s.substeps == 0 || !(s.jerk_weight >= 0.0 && s.rest_weight >= 0.0) {
-        return Err(GazeError::InvalidSetting {
-            name: "smooth",
-            reason: "cycles, substeps >= 1 and weights >= 0".into(),
-        });
-    }
-    Ok(())
+    s.validate()
 }
 
 /// Builds the QP of one axis (input already checked; `target` already clamped).
@@ -259,6 +276,11 @@ fn read_out(
             (theta.clamp(range.0, range.1), SmoothOutcome::Solved)
         }
         _ => {
+            log::warn!(
+                target: "hct_gaze",
+                "the command QP ended {:?}: the axis steps toward its target at its top speed",
+                solver.solution.status
+            );
             let reach = max_speed * dt;
             let step = (target - angle).clamp(-reach, reach);
             (

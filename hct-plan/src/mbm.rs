@@ -91,10 +91,8 @@ impl MbmSuite {
         }
         let mut robot = Robot::from_urdf_file(&robot_dir.join(format!("{robot_name}.urdf")))?;
         robot.apply_srdf_file(&robot_dir.join(format!("{robot_name}.srdf")))?;
-        let bounds = robot
-            .active_joints()
-            .map(|j| (j.limits.lower, j.limits.upper))
-            .collect();
+        // Finite bounds also for a continuous joint (two turns either side of zero).
+        let bounds = Problem::joint_bounds(&robot);
         let problems = out.join("problems");
         let mut families: Vec<_> = std::fs::read_dir(&problems)
             .map_err(|e| load_error(&problems, e))?

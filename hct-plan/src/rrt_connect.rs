@@ -48,6 +48,28 @@ impl Default for RrtConnectParams {
     }
 }
 
+impl RrtConnectParams {
+    /// Errors unless `goal_bias` lies in `[0, 1]` and `range` is finite and ≥ 0
+    /// ([`PlanError::InvalidParameter`], naming the parameter).
+    pub fn validate(&self) -> Result<()> {
+        if !(0.0..=1.0).contains(&self.goal_bias) {
+            return Err(PlanError::InvalidParameter {
+                name: "goal_bias".to_owned(),
+                value: self.goal_bias,
+                reason: "must be in [0, 1]".to_owned(),
+            });
+        }
+        if !(self.range.is_finite() && self.range >= 0.0) {
+            return Err(PlanError::InvalidParameter {
+                name: "range".to_owned(),
+                value: self.range,
+                reason: "must be finite and >= 0 (0: 0.2 × the bounds' diagonal)".to_owned(),
+            });
+        }
+        Ok(())
+    }
+}
+
 /// The RRT-Connect planner.
 #[derive(Debug, Clone, Default)]
 pub struct RrtConnect {
@@ -211,14 +233,7 @@ impl Planner for RrtConnect {
     ) -> Result<PlanResult> {
         problem.validate()?;
         let p = self.params;
-        let params_ok = (0.0..=1.0).contains(&p.goal_bias) && p.range.is_finite() && p.range >= 0.0;
-        if !params_ok {
-            return Err(PlanError::InvalidParameter {
-                name: "goal_bias/range".to_owned(),
-                value: p.goal_bias,
-                reason: "goal_bias must be in [0, 1] and range >= 0".to_owned(),
-            });
-        }
+        p.validate()?;
         let started = Instant::now();
         let mut stats = PlanStats::default();
         let done = |status, path: Vec<Vec<f64>>, mut stats: PlanStats| {

@@ -11,72 +11,43 @@ use hct_sim::cell::{Cell, Visibility};
 use hct_sim::render::render;
 use hct_sim::scene::Scene;
 
-fn crc32(data: &[u8]) -> u32 {
-    let mut c = 0xFFFF_FFFFu32;
-    for &b in data {
-        c ^= b as u32;
-        for _ in 0..8 {
-            c = if c & 1 != 0 {
-                0xEDB8_8320 ^ (c >> 1)
-            } else {
-                c >> 1
-            };
-        }
-    }
-    !c
+/// The snapshot's command line.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// A paper scene (1, 2 or 3) or a scene file (TOML).
+    #[arg(default_value = "1")]
+    scene: String,
+    /// Time into the scene, seconds.
+    #[arg(default_value_t = 0.0)]
+    time: f64,
+    /// Folder for the PNG files.
+    #[arg(default_value = "target/snapshot")]
+    out: std::path::PathBuf,
 }
 
-/// A minimal RGB PNG (zlib "stored" blocks, no compression).
-fn png(w: u32, h: u32, rgb: &[u8]) -> Vec<u8> {
-    let mut raw = Vec::with_capacity((w as usize * 3 + 1) * h as usize);
-    for row in rgb.chunks(w as usize * 3) {
-        raw.push(0);
-        raw.extend_from_slice(row);
-    }
-    let mut z = vec![0x78, 0x01];
-    for (i, chunk) in raw.chunks(65535).enumerate() {
-        let last = (i + 1) * 65535 >= raw.len();
-        z.push(last as u8);
-        let n = chunk.len() as u16;
-        z.extend_from_slice(&n.to_le_bytes());
-        z.extend_from_slice(&(!n).to_le_bytes());
-        z.extend_from_slice(chunk);
-    }
-    let (mut a, mut b) = (1u32, 0u32);
-    for &x in &raw {
-        a = (a + x as u32) % 65521;
-        b = (b + a) % 65521;
-    }
-    z.extend_from_slice(&((b << 16) | a).to_be_bytes());
-    let mut out = b"\x89PNG\r\n\x1a\n".to_vec();
-    let mut chunk = |kind: &[u8], data: &[u8]| {
-        out.extend_from_slice(&(data.len() as u32).to_be_bytes());
-        let mut body = kind.to_vec();
-        body.extend_from_slice(data);
-        out.extend_from_slice(&body);
-        out.extend_from_slice(&crc32(&body).to_be_bytes());
-    };
-    let mut ihdr = Vec::new();
-    ihdr.extend_from_slice(&w.to_be_bytes());
-    ihdr.extend_from_slice(&h.to_be_bytes());
-    ihdr.extend_from_slice(&[8, 2, 0, 0, 0]);
-    chunk(b"IHDR", &ihdr);
-    chunk(b"IDAT", &z);
-    chunk(b"IEND", &[]);
-    out
+/// Writes an 8-bit RGB image as a PNG file.
+fn write_png(path: &std::path::Path, w: u32, h: u32, rgb: &[u8]) {
+    let file = std::io::BufWriter::new(std::fs::File::create(path).unwrap());
+    let mut encoder = png::Encoder::new(file, w, h);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder
+        .write_header()
+        .unwrap()
+        .write_image_data(rgb)
+        .unwrap();
 }
 
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
+    let cli = <Cli as clap::Parser>::parse();
     let scenes = Scene::paper_scenes().unwrap();
-    let scene = match args.get(1).map(String::as_str) {
-        None | Some("1") => scenes[0].clone(),
-        Some("2") => scenes[1].clone(),
-        Some("3") => scenes[2].clone(),
-        Some(path) => Scene::load(std::path::Path::new(path)).unwrap(),
+    let scene = match cli.scene.as_str() {
+        "1" => scenes[0].clone(),
+        "2" => scenes[1].clone(),
+        "3" => scenes[2].clone(),
+        path => Scene::load(std::path::Path::new(path)).unwrap(),
     };
-    let time: f64 = args.get(2).map_or(0.0, |t| t.parse().unwrap());
-    let out = std::path::PathBuf::from(args.get(3).map_or("target/snapshot", String::as_str));
+    let (time, out) = (cli.time, cli.out);
     std::fs::create_dir_all(&out).unwrap();
     let mut cell = Cell::new(&scene, 1).unwrap();
     let n = (time * scene.fps).round() as usize;
@@ -124,16 +95,18 @@ fn main() {
                 }
             }
         }
-        std::fs::write(
-            out.join(format!("cam{}_depth.png", i + 1)),
-            png(w, h, &depth_rgb),
-        )
-        .unwrap();
-        std::fs::write(
-            out.join(format!("cam{}_labels.png", i + 1)),
-            png(w, h, &label_rgb),
-        )
-        .unwrap();
+        write_png(
+            &out.join(format!("cam{}_depth.png", i + 1)),
+            w,
+            h,
+            &depth_rgb,
+        );
+        write_png(
+            &out.join(format!("cam{}_labels.png", i + 1)),
+            w,
+            h,
+            &label_rgb,
+        );
     }
     println!(
         "{} at t = {:.1} s: person height {:.2} m, torso at {:.2?}, in workspace {:?}; wrote {}",

@@ -2,6 +2,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_core::body::Keypoint;
+use hct_core::camera::Camera;
 use hct_core::depth::{DepthImage, DiscMean};
 use hct_core::fusion::{
     effectiveness_factor, fused_confidence, fusion_cost, ConfidenceWeightedFusion, KeypointFuser,
@@ -10,8 +11,8 @@ use hct_core::fusion::{
 use hct_core::heatmap::{Detections2D, Keypoint2D};
 use hct_core::pipeline::{CameraView, KeypointEstimator};
 use hct_core::presence::PresenceSettings;
-use hct_proptests::{camera, point};
-use nalgebra::Point2;
+use hct_proptests::{camera, intrinsics, point, unit_vector};
+use nalgebra::{Point2, Vector3};
 use proptest::prelude::*;
 
 fn observations(max: usize) -> impl Strategy<Value = Vec<KeypointObservation>> {
@@ -112,17 +113,48 @@ proptest! {
         prop_assert!(frame.fused[Keypoint::Nose.index()].is_none(), "zero confidence is absent");
     }
 
-    /// Two cameras that see the same world point with different confidences fuse to it.
+    /// Two cameras placed anywhere around a world point, each detecting it at its own pixel
+    /// (the point projected through its intrinsics and pose) and lifting it from its own
+    /// depth image, fuse to it through the estimator (Eq. 7, then Eq. 9 with N = 2). The
+    /// cameras take part: a wrong projection, lift or pose moves the fused point off the
+    /// target.
     #[test]
-    fn agreeing_cameras_fuse_to_the_common_point(
-        a in camera(), b in camera(), target in point(1.0),
-        ca in 0.05f64..=1.0, cb in 0.05f64..=1.0,
+    fn two_cameras_lifting_their_own_pixels_fuse_to_the_common_point(
+        ka in intrinsics(), kb in intrinsics(), target in point(1.0),
+        eyes in prop::collection::vec((unit_vector(), 0.5f64..5.0, point(0.1)), 2),
+        ca in 0.5f64..=1.0, cb in 0.5f64..=1.0,
     ) {
-        let obs: Vec<_> = [(&a, ca), (&b, cb)].iter().enumerate().map(|(i, (cam, c))| {
-            let pc = cam.world_to_camera(&target);
-            KeypointObservation { camera: i, position: cam.camera_to_world(&pc), confidence: *c }
-        }).collect();
-        let f = ConfidenceWeightedFusion.fuse(&obs).unwrap().unwrap();
-        prop_assert!((f.position - target).norm() < 1e-9);
+        let cams: Vec<Camera> = eyes
+            .iter()
+            .zip([ka, kb])
+            .map(|((dir, dist, aim), k)| {
+                Camera::look_at(k, target + dir * *dist, target + aim.coords, Vector3::z())
+            })
+            .collect::<Result<_, _>>()
+            .map_err(|e| TestCaseError::reject(e.to_string()))?;
+        let mut depths = Vec::new();
+        let mut dets = Vec::new();
+        for (cam, conf) in cams.iter().zip([ca, cb]) {
+            let k = *cam.intrinsics();
+            let px = cam.project(&target).filter(|p| {
+                p.x >= 2.0 && p.y >= 2.0 && p.x <= f64::from(k.width) - 3.0 && p.y <= f64::from(k.height) - 3.0
+            });
+            prop_assume!(px.is_some(), "the target is out of a camera's view");
+            let z = cam.world_to_camera(&target).z;
+            depths.push(DepthImage::filled(k.width, k.height, z as f32).unwrap());
+            let mut pts = [Keypoint2D { pixel: px.unwrap(), confidence: 0.0 }; Keypoint::COUNT];
+            pts[Keypoint::LeftWrist.index()].confidence = conf;
+            dets.push(Detections2D::new(pts).unwrap());
+        }
+        let settings = PresenceSettings { window: 1, gamma: 0.5, alpha: 0.4 };
+        let mut est = KeypointEstimator::new(2, settings, DiscMean::new(2.0).unwrap(), ConfidenceWeightedFusion).unwrap();
+        let views: Vec<_> = (0..2)
+            .map(|i| CameraView { camera: &cams[i], depth: &depths[i], detections: &dets[i] })
+            .collect();
+        let frame = est.estimate(&views).unwrap();
+        let fused = frame.fused[Keypoint::LeftWrist.index()].unwrap();
+        prop_assert_eq!(fused.views, 2);
+        // The depth images hold f32: a relative rounding of 6e-8 of up to 5.2 m.
+        prop_assert!((fused.position - target).norm() < 1e-5, "{} from {}", fused.position, target);
     }
 }

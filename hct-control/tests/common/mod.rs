@@ -18,13 +18,24 @@ pub fn jaka_limits() -> KinematicLimits {
 /// A controller of the JAKA Zu7 at rest at `start` in an empty cell, at its base's
 /// origin, with [`jaka_limits`] and default settings, planning with RRT-Connect seeded
 /// `seed` and retiming with `smoother`.
+#[allow(dead_code)] // each test file compiles its own copy; detour.rs goes through robot_controller
 pub fn jaka_controller<S: TrajectorySmoother>(
     start: &[f64],
     seed: u64,
     smoother: S,
 ) -> Controller<RrtConnect, S, SsmMonitor> {
+    robot_controller(Robot::jaka_zu7().unwrap(), start, seed, smoother)
+}
+
+/// [`jaka_controller`] for another six-joint robot.
+pub fn robot_controller<S: TrajectorySmoother>(
+    robot: Robot,
+    start: &[f64],
+    seed: u64,
+    smoother: S,
+) -> Controller<RrtConnect, S, SsmMonitor> {
     let settings = ControllerSettings::default();
-    let world = world_at_rest(Robot::jaka_zu7().unwrap(), Vec::new(), start).unwrap();
+    let world = world_at_rest(robot, Vec::new(), start).unwrap();
     Controller::new(
         world,
         Isometry3::identity(),

@@ -32,6 +32,7 @@ use hct_geom::error::{HctError, Result};
 
 /// Settings of [`BodyShapeEstimator`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ShapeSettings {
     /// Samples kept per segment.
     pub window: usize,

@@ -108,7 +108,8 @@ pub struct KeypointEstimator<S = DiscMean, F = ConfidenceWeightedFusion> {
 /// more cameras detect the keypoint, their rays through the detected pixels meet at the
 /// joint whether or not it is hidden; where they meet consistently, a lift that lies well
 /// in front of the meeting point is the occluder's, and the meeting point replaces it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct TriangulationSettings {
     /// A ray farther than this from the rays' least-squares meeting point makes them
     /// inconsistent (a swapped or misplaced detection): nothing is corrected, metres.

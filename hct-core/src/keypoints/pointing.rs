@@ -209,7 +209,7 @@ fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f
 
 /// Settings of [`refine_pointing`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(default)]
+#[serde(default, deny_unknown_fields)]
 pub struct PointingSettings {
     /// Every `stride`-th pixel in each direction is used.
     pub stride: u32,

@@ -62,6 +62,7 @@ pub const SHAPE_MARGINS: [f64; Keypart::COUNT] =
 
 /// Settings of [`PaddingEstimator`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct PaddingSettings {
     /// The quantile of one frame's outside distances recorded, in `[0, 1]`.
     pub cloud_quantile: f64,

@@ -732,146 +732,16 @@ pub fn write_report(
          wrist as a circle; the least true separation over time](avoidance.svg)\n"
     );
     std::fs::write(dir.join("avoidance.md"), md)?;
-    std::fs::write(dir.join("avoidance.svg"), avoidance_svg(records))?;
+    std::fs::write(
+        dir.join("avoidance.svg"),
+        crate::figure::avoidance_svg(records)?,
+    )?;
     let json =
         serde_json::json!({ "command": command, "settings": settings, "avoidance": records });
     std::fs::write(
         dir.join("avoidance.json"),
         serde_json::to_string_pretty(&json).map_err(std::io::Error::other)?,
     )
-}
-
-/// An SVG polyline through `points` (page coordinates), one line of text.
-fn polyline(
-    points: impl Iterator<Item = (f64, f64)>,
-    colour: &str,
-    width: f64,
-    opacity: f64,
-) -> String {
-    let pts: Vec<String> = points.map(|(x, y)| format!("{x:.1},{y:.1}")).collect();
-    format!(
-        "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"{width}\" opacity=\"{opacity}\"/>\n",
-        pts.join(" ")
-    )
-}
-
-/// The figure of `avoidance.md`: one panel per phase with the end effector's `y–z` path of
-/// every trial (a colour per system) and the held wrist as a circle of a forearm's radius,
-/// as in the paper's figure; below, the least true separation over time of every trial.
-pub fn avoidance_svg(records: &[AvoidanceRecord]) -> String {
-    use std::fmt::Write as _;
-    let colours = [
-        "#4477aa", "#ee6677", "#228833", "#ccbb44", "#66ccee", "#aa3377",
-    ];
-    let mut systems: Vec<&str> = Vec::new();
-    let mut phases: Vec<&str> = Vec::new();
-    for r in records {
-        if !systems.contains(&r.system.as_str()) {
-            systems.push(&r.system);
-        }
-        if !phases.contains(&r.phase.as_str()) {
-            phases.push(&r.phase);
-        }
-    }
-    let colour = |sys: &str| colours[systems.iter().position(|s| *s == sys).unwrap_or(0) % 6];
-    let (panel, gap, top) = (220.0, 20.0, 30.0);
-    let w = 40.0 + phases.len().max(1) as f64 * (panel + gap) + 140.0;
-    let (sep_top, sep_h) = (top + panel + 60.0, 180.0);
-    let h = sep_top + sep_h + 40.0;
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{h:.0}\" font-family=\"sans-serif\" font-size=\"11\">\n"
-    );
-    let finite = |v: f64| v.is_finite();
-    for (k, phase) in phases.iter().enumerate() {
-        let rs: Vec<&AvoidanceRecord> = records.iter().filter(|r| r.phase == *phase).collect();
-        // A square window around every path and the wrist, equal scales on y and z.
-        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
-        for r in &rs {
-            for p in r.ee_yz.iter().chain([&[r.wrist[1], r.wrist[2]]]) {
-                if finite(p[0]) && finite(p[1]) {
-                    for a in 0..2 {
-                        lo[a] = lo[a].min(p[a]);
-                        hi[a] = hi[a].max(p[a]);
-                    }
-                }
-            }
-        }
-        if !(lo[0].is_finite() && hi[0].is_finite()) {
-            continue;
-        }
-        let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(0.1) * 1.15;
-        let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
-        let x0 = 40.0 + k as f64 * (panel + gap);
-        // y to the right as seen from the person (−y on the page's right).
-        let px = |y: f64| x0 + panel * (0.5 - (y - c[0]) / span);
-        let py = |z: f64| top + panel * (0.5 - (z - c[1]) / span);
-        let _ = writeln!(
-            s,
-            "<rect x=\"{x0:.1}\" y=\"{top}\" width=\"{panel}\" height=\"{panel}\" fill=\"none\" stroke=\"#999\"/><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{phase}</text>",
-            x0 + panel / 2.0,
-            top - 8.0
-        );
-        for r in &rs {
-            let pts = r
-                .ee_yz
-                .iter()
-                .filter(|p| finite(p[0]) && finite(p[1]))
-                .map(|p| (px(p[0]), py(p[1])));
-            s.push_str(&polyline(pts, colour(&r.system), 1.2, 0.8));
-        }
-        if let Some(r) = rs.first() {
-            let radius = 0.04 / span * panel;
-            let _ = writeln!(
-                s,
-                "<circle cx=\"{:.1}\" cy=\"{:.1}\" r=\"{radius:.1}\" fill=\"#bbb\" stroke=\"#333\"/>",
-                px(r.wrist[1]),
-                py(r.wrist[2])
-            );
-        }
-        let _ = writeln!(
-            s,
-            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\" fill=\"#666\">y (m), {:.2} m across</text>",
-            x0 + panel / 2.0,
-            top + panel + 14.0,
-            span
-        );
-    }
-    // Least true separation over time.
-    let t_max = records
-        .iter()
-        .flat_map(|r| r.separation.iter().map(|p| p[0]))
-        .fold(1.0f64, f64::max);
-    let d_max = 0.6;
-    let sw = w - 180.0;
-    let sx = |t: f64| 40.0 + sw * (t / t_max);
-    let sy = |d: f64| sep_top + sep_h * (1.0 - (d / d_max).clamp(0.0, 1.0));
-    let _ = writeln!(
-        s,
-        "<rect x=\"40\" y=\"{sep_top}\" width=\"{sw:.1}\" height=\"{sep_h}\" fill=\"none\" stroke=\"#999\"/><text x=\"40\" y=\"{:.1}\">least true separation (m, 0–{d_max}) over time (s, 0–{t_max:.1})</text>",
-        sep_top - 8.0
-    );
-    for r in records {
-        let pts = r
-            .separation
-            .iter()
-            .filter(|p| finite(p[1]))
-            .map(|p| (sx(p[0]), sy(p[1])));
-        s.push_str(&polyline(pts, colour(&r.system), 1.0, 0.6));
-    }
-    for (i, sys) in systems.iter().enumerate() {
-        let y = top + 14.0 * i as f64;
-        let x = w - 130.0;
-        let _ = writeln!(
-            s,
-            "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"10\" height=\"10\" fill=\"{}\"/><text x=\"{:.1}\" y=\"{:.1}\">{sys}</text>",
-            y - 9.0,
-            colour(sys),
-            x + 14.0,
-            y
-        );
-    }
-    s.push_str("</svg>\n");
-    s
 }
 
 /// Adds `records` to `dir/results.json` as its `avoidance` list and links `avoidance.md`

@@ -7,6 +7,7 @@
 
 pub mod avoid;
 pub mod experiment;
+pub mod figure;
 pub mod picture;
 pub mod report;
 pub mod safety;

@@ -109,23 +109,6 @@ pub fn paper_column(scene: Option<&str>, scenes: &[String]) -> Option<usize> {
     }
 }
 
-/// `text` with XML's five special characters escaped (scene and system names are the
-/// user's).
-pub fn xml_escape(text: &str) -> String {
-    let mut out = String::with_capacity(text.len());
-    for c in text.chars() {
-        match c {
-            '<' => out.push_str("&lt;"),
-            '>' => out.push_str("&gt;"),
-            '&' => out.push_str("&amp;"),
-            '"' => out.push_str("&quot;"),
-            '\'' => out.push_str("&apos;"),
-            c => out.push(c),
-        }
-    }
-    out
-}
-
 /// A table header with one column per keypart after a `system` column.
 fn keypart_header(s: &mut String) {
     let _ = write!(s, "| system |");
@@ -390,204 +373,6 @@ pub fn picture_stem(scene: &str, system: &str) -> String {
         .collect()
 }
 
-/// The errors of one trial over time (two panels: millimetres, degrees); each panel's scale
-/// spans 1.2 times the 2nd to the 98th percentile of its values (and 0), values beyond are
-/// drawn at its edge.
-pub fn timeline_svg(views: &crate::picture::TrialViews, title: &str) -> String {
-    let (w, h) = (760.0, 420.0);
-    let (left, right, top) = (60.0, 150.0, 24.0);
-    let panel = 160.0;
-    let gap = 40.0;
-    let tl = &views.timeline;
-    let t0 = tl.first().map_or(0.0, |f| f.time);
-    let t1 = tl.last().map_or(1.0, |f| f.time).max(t0 + 1e-9);
-    let x = |t: f64| left + (w - left - right) * (t - t0) / (t1 - t0);
-    type Pick = fn(&crate::picture::FrameErrors) -> Option<f64>;
-    let mm: [(&str, &str, Pick); 3] = [
-        ("fused keypoints", "#4477aa", |f| f.fused_mm),
-        ("tree keypoints", "#ee3322", |f| f.tree_mm),
-        ("separation error", "#222222", |f| f.separation_error_mm),
-    ];
-    let deg: [(&str, &str, Pick); 1] = [("keypart axis", "#228833", |f| f.axis_deg)];
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n<text x=\"{left}\" y=\"16\">{}</text>\n",
-        xml_escape(title)
-    );
-    for (k, (series, unit, y0)) in [(&mm[..], "mm", top), (&deg[..], "°", top + panel + gap)]
-        .into_iter()
-        .enumerate()
-    {
-        let values: Vec<f64> = series
-            .iter()
-            .flat_map(|(_, _, f)| tl.iter().filter_map(f))
-            .filter(|v| v.is_finite())
-            .collect();
-        let lo = (1.2 * crate::stats::quantile(&values, 0.02).unwrap_or(0.0)).min(0.0);
-        let hi = (1.2 * crate::stats::quantile(&values, 0.98).unwrap_or(1.0)).max(lo + 1.0);
-        let y = |v: f64| y0 + panel * (1.0 - ((v - lo) / (hi - lo)).clamp(0.0, 1.0));
-        for i in 0..=4 {
-            let v = lo + (hi - lo) * i as f64 / 4.0;
-            let _ = writeln!(
-                s,
-                "<line x1=\"{left}\" x2=\"{:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"#ddd\"/><text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"end\">{v:.0}</text>",
-                w - right,
-                y(v),
-                y(v),
-                left - 6.0,
-                y(v) + 4.0
-            );
-        }
-        let _ = writeln!(
-            s,
-            "<text x=\"14\" y=\"{:.1}\" transform=\"rotate(-90 14 {:.1})\" text-anchor=\"middle\">{unit}</text>",
-            y0 + panel / 2.0,
-            y0 + panel / 2.0
-        );
-        for (n, (name, colour, f)) in series.iter().enumerate() {
-            let mut d = String::new();
-            let mut pen = false;
-            for fr in tl {
-                match f(fr).filter(|v| v.is_finite()) {
-                    Some(v) => {
-                        let _ = write!(
-                            d,
-                            "{}{:.1},{:.1} ",
-                            if pen { "L" } else { "M" },
-                            x(fr.time),
-                            y(v)
-                        );
-                        pen = true;
-                    }
-                    None => pen = false,
-                }
-            }
-            let _ = writeln!(
-                s,
-                "<path d=\"{d}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"1.2\"/>\n<rect x=\"{:.1}\" y=\"{:.1}\" width=\"12\" height=\"3\" fill=\"{colour}\"/><text x=\"{:.1}\" y=\"{:.1}\">{name}</text>",
-                w - right + 12.0,
-                y0 + 20.0 * n as f64 + 8.0,
-                w - right + 30.0,
-                y0 + 20.0 * n as f64 + 12.0
-            );
-        }
-        if k == 1 {
-            let _ = writeln!(
-                s,
-                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">time (s)</text>",
-                (left + w - right) / 2.0,
-                y0 + panel + 30.0
-            );
-        }
-        for i in 0..=5 {
-            let t = t0 + (t1 - t0) * i as f64 / 5.0;
-            let _ = writeln!(
-                s,
-                "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{t:.1}</text>",
-                x(t),
-                y0 + panel + 14.0
-            );
-        }
-    }
-    s.push_str("</svg>\n");
-    s
-}
-
-/// The accuracy figure: grouped bars per scene (mean ± sd per system), the paper's value as
-/// a tick where it has one.
-pub fn accuracy_svg(summary: &Summary) -> String {
-    let (w, h) = (760.0, 380.0);
-    let (left, right, top, bottom) = (60.0, 170.0, 20.0, 50.0);
-    let groups: Vec<Option<&str>> = summary
-        .scenes
-        .iter()
-        .map(|s| Some(s.as_str()))
-        .chain([None])
-        .collect();
-    let colours = [
-        "#4477aa", "#ee6677", "#228833", "#ccbb44", "#66ccee", "#aa3377",
-    ];
-    let plot_w = w - left - right;
-    let plot_h = h - top - bottom;
-    let gw = plot_w / groups.len() as f64;
-    let nsys = summary.systems.len().max(1) as f64;
-    let bw = 0.8 * gw / nsys;
-    let y = |a: f64| top + plot_h * (1.0 - a.clamp(0.0, 1.0));
-    let mut s = format!(
-        "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w}\" height=\"{h}\" font-family=\"sans-serif\" font-size=\"12\">\n"
-    );
-    for t in 0..=5 {
-        let a = t as f64 / 5.0;
-        let (x2, ya, xt, yt) = (left + plot_w, y(a), left - 6.0, y(a) + 4.0);
-        let _ = writeln!(
-            s,
-            "<line x1=\"{left}\" x2=\"{x2}\" y1=\"{ya:.1}\" y2=\"{ya:.1}\" stroke=\"#ddd\"/><text x=\"{xt}\" y=\"{yt:.1}\" text-anchor=\"end\">{a:.1}</text>"
-        );
-    }
-    for (g, scene) in groups.iter().enumerate() {
-        let x0 = left + g as f64 * gw + 0.1 * gw;
-        for (k, sy) in summary.systems.iter().enumerate() {
-            let acc = summary.accuracies(*scene, sy);
-            let Some((m, sd)) = mean_sd(&acc) else {
-                continue;
-            };
-            let x = x0 + k as f64 * bw;
-            let c = colours[k % colours.len()];
-            let _ = writeln!(
-                s,
-                "<rect x=\"{x:.1}\" y=\"{:.1}\" width=\"{:.1}\" height=\"{:.1}\" fill=\"{c}\"/>",
-                y(m),
-                bw * 0.9,
-                y(0.0) - y(m)
-            );
-            let xm = x + 0.45 * bw;
-            let _ = writeln!(
-                s,
-                "<line x1=\"{xm:.1}\" x2=\"{xm:.1}\" y1=\"{:.1}\" y2=\"{:.1}\" stroke=\"black\"/>",
-                y(m - sd),
-                y(m + sd)
-            );
-            let col = paper_column(*scene, &summary.scenes);
-            if let (Some(col), Some((_, paper))) = (col, PAPER_TABLE2.iter().find(|(n, _)| n == sy))
-            {
-                if col < 4 {
-                    let (xb, yp) = (x + 0.9 * bw, y(paper[col]));
-                    let _ = writeln!(
-                        s,
-                        "<line x1=\"{x:.1}\" x2=\"{xb:.1}\" y1=\"{yp:.1}\" y2=\"{yp:.1}\" stroke=\"black\" stroke-width=\"2\" stroke-dasharray=\"3,2\"/>"
-                    );
-                }
-            }
-        }
-        let label = xml_escape(scene.unwrap_or("total"));
-        let _ = writeln!(
-            s,
-            "<text x=\"{:.1}\" y=\"{:.1}\" text-anchor=\"middle\">{label}</text>",
-            left + (g as f64 + 0.5) * gw,
-            h - bottom + 18.0
-        );
-    }
-    for (k, sy) in summary.systems.iter().enumerate() {
-        let c = colours[k % colours.len()];
-        let yy = top + 20.0 * k as f64;
-        let sy = xml_escape(sy);
-        let _ = writeln!(
-            s,
-            "<rect x=\"{:.1}\" y=\"{yy:.1}\" width=\"12\" height=\"12\" fill=\"{c}\"/><text x=\"{:.1}\" y=\"{:.1}\">{sy}</text>",
-            w - right + 15.0,
-            w - right + 32.0,
-            yy + 10.0
-        );
-    }
-    let _ = writeln!(
-        s,
-        "<text x=\"{:.1}\" y=\"{:.1}\">dashed: paper</text>\n<text x=\"{left}\" y=\"{:.1}\">keypart recognition accuracy (mean ± sd over trials)</text>\n</svg>",
-        w - right + 15.0,
-        top + 20.0 * nsys + 10.0,
-        h - 8.0
-    );
-    s
-}
-
 /// Writes `report.md`, `accuracy.svg`, `results.json` (`{"command", "settings": every
 /// library setting of the run, "trials": [one record per recognition trial],
 /// "avoidance": []}`; plain `hct` fills `avoidance`) and,
@@ -601,13 +386,16 @@ pub fn write(
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.md"), markdown(summary, command))?;
-    std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary))?;
+    std::fs::write(
+        dir.join("accuracy.svg"),
+        crate::figure::accuracy_svg(summary)?,
+    )?;
     for (t, stem) in viewed_trials(summary) {
         let Some(views) = &t.views else { continue };
         let title = format!("{} — {}: errors per frame", t.scene, t.system);
         std::fs::write(
             dir.join(format!("{stem}-errors.svg")),
-            timeline_svg(views, &title),
+            crate::figure::timeline_svg(views, &title)?,
         )?;
         for (what, shot) in [("worst", &views.worst), ("typical", &views.typical)] {
             if let Some(shot) = shot {

@@ -6,7 +6,8 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 use hct_cli::experiment::trial_seed;
-use hct_cli::report::{accuracy_svg, paper_column, xml_escape, Summary};
+use hct_cli::figure::accuracy_svg;
+use hct_cli::report::{paper_column, Summary};
 
 fn hct() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hct"))
@@ -128,6 +129,7 @@ fn scene_names_are_escaped_in_the_figure_and_custom_scenes_get_no_paper_value() 
         svg.contains("a&lt;b &amp; c") && !svg.contains("a<b"),
         "{svg}"
     );
+    roxmltree::Document::parse(&svg).unwrap();
     // One custom scene in the first position is not the paper's scene 1.
     assert_eq!(paper_column(Some("a<b & c"), &["a<b & c".into()]), None);
     assert_eq!(paper_column(None, &["a<b & c".into()]), None);
@@ -141,8 +143,9 @@ fn scene_names_are_escaped_in_the_figure_and_custom_scenes_get_no_paper_value() 
         systems: vec!["single-fixed".into()],
         trials: Vec::new(),
     };
-    assert!(!accuracy_svg(&empty).contains("a<b"));
-    assert_eq!(xml_escape("<'&\">"), "&lt;&apos;&amp;&quot;&gt;");
+    let svg = accuracy_svg(&empty).unwrap();
+    assert!(!svg.contains("a<b"));
+    roxmltree::Document::parse(&svg).unwrap();
 }
 
 #[test]

@@ -3,7 +3,8 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_cli::experiment::{run_trial, VisualSystem};
-use hct_cli::report::{accuracy_svg, markdown, Summary};
+use hct_cli::figure::accuracy_svg;
+use hct_cli::report::{markdown, Summary};
 use hct_core::body::Keypart;
 use hct_sim::scene::Scene;
 
@@ -88,9 +89,25 @@ fn report_has_the_tables_and_the_figure() {
         let row = format!("| {} | {acc:.4} ± 0.0000 |", t.system);
         assert!(md.contains(&row), "no `{row}` in the report");
     }
-    let svg = accuracy_svg(&summary);
-    assert!(svg.starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
-    assert_eq!(svg.matches("<rect").count(), 2 * 2 + 2); // 2 systems × (scene + total) + legend
+    let svg = accuracy_svg(&summary).unwrap();
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    assert_eq!(doc.root_element().tag_name().name(), "svg");
+    // Per system a bar for the scene and one for the total, and its legend's swatch.
+    for colour in ["#4477AA", "#EE6677"] {
+        let bars = doc
+            .descendants()
+            .filter(|n| n.has_tag_name("rect") && n.attribute("fill") == Some(colour))
+            .count();
+        assert_eq!(bars, 2 + 1, "{colour}");
+    }
+    let texts: Vec<&str> = doc
+        .descendants()
+        .filter_map(|n| n.text())
+        .map(str::trim)
+        .collect();
+    for name in [scene.name.as_str(), "total", "single-fixed", "multi-fixed"] {
+        assert!(texts.contains(&name), "no label {name}: {texts:?}");
+    }
 }
 
 #[test]
@@ -154,6 +171,21 @@ fn the_report_shows_the_errors_over_time_and_the_worst_and_typical_frames() {
         assert!(std::fs::metadata(dir.join(&name)).unwrap().len() > 100);
     }
     let svg = std::fs::read_to_string(dir.join(format!("{stem}-errors.svg"))).unwrap();
-    assert!(svg.contains("reach &lt;b&gt;") && svg.matches("<path").count() == 4);
+    assert!(svg.contains("reach &lt;b&gt;"));
+    let doc = roxmltree::Document::parse(&svg).unwrap();
+    let texts: Vec<&str> = doc
+        .descendants()
+        .filter_map(|n| n.text())
+        .map(str::trim)
+        .collect();
+    for name in [
+        "fused keypoints",
+        "tree keypoints",
+        "separation error",
+        "keypart axis",
+        "time (s)",
+    ] {
+        assert!(texts.contains(&name), "no {name}: {texts:?}");
+    }
     std::fs::remove_dir_all(&dir).unwrap();
 }

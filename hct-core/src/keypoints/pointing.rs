@@ -201,10 +201,8 @@ fn box_frame(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> (Vector3<f64
 
 /// [`box_surface_distance`] with the yaw's sine `s` and cosine `c` given.
 fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f64 {
-    let (_, e) = box_frame(b, s, c, p);
-    let outside = Vector3::new(e.x.max(0.0), e.y.max(0.0), e.z.max(0.0)).norm();
-    let inside = e.x.max(e.y).max(e.z).min(0.0);
-    (outside + inside).abs()
+    let (q, _) = box_frame(b, s, c, p);
+    hct_geom::query::point_box_signed_distance(&q, &b.half).abs()
 }
 
 /// Settings of [`refine_pointing`].

@@ -75,6 +75,8 @@ pub struct Callbacks<'a> {
     started: Instant,
     state_checks: u64,
     motion_checks: u64,
+    /// Times the planner polled its termination condition: its iterations.
+    polls: u64,
     panic: Option<String>,
 }
 
@@ -119,8 +121,10 @@ fn should_stop(cb: &mut Callbacks<'_>, solved: bool) -> bool {
     if cb.panic.is_some() {
         return true;
     }
+    cb.polls += 1;
     let progress = Progress {
-        iterations: cb.motion_checks,
+        iterations: cb.polls,
+        motion_checks: cb.motion_checks,
         started: cb.started,
         solved,
     };
@@ -408,6 +412,7 @@ impl Planner for OmplPlanner {
             started,
             state_checks: 0,
             motion_checks: 0,
+            polls: 0,
             panic: None,
         };
         let _guard = ompl_lock();
@@ -440,7 +445,8 @@ impl Planner for OmplPlanner {
         Ok(PlanResult {
             status,
             stats: PlanStats {
-                iterations: cb.motion_checks,
+                iterations: cb.polls,
+                motion_checks: cb.motion_checks,
                 states: reply.states as usize,
                 state_checks: cb.state_checks,
                 seconds: started.elapsed().as_secs_f64(),

@@ -268,3 +268,29 @@ fn ompl_log_reaches_the_log_facade() {
     let lines = logger.0.lock().unwrap();
     assert!(lines.iter().any(|l| l.contains("RRTConnect")), "{lines:?}");
 }
+
+/// A planner swap under the same budget: `MotionCheckLimit` counts the same thing (calls of
+/// the motion validator) under the native planner and OMPL's, and `IterationLimit` each
+/// planner's own iterations (OMPL's: the polls of its termination condition). On a goal
+/// that cannot be reached both run to the budget and stop there.
+#[test]
+fn the_limits_count_the_same_units_under_the_native_planner_and_ompl() {
+    use hct_plan::{IterationLimit, MotionCheckLimit};
+    let p = square([0.1, 0.1], [0.9, 0.1]);
+    for name in ["rrt_connect", "ompl:RRTConnect"] {
+        let mut planner = planner_by_name(name, &[("range", 0.1), ("seed", 3.0)]).unwrap();
+        // (OMPL calls the nearest miss an approximate solution.)
+        let r = run(planner.as_mut(), &p, closed, &MotionCheckLimit(400)).unwrap();
+        assert!(!r.status.is_solved(), "{name}: {:?}", r.status);
+        // Read at each poll: one connection's extensions may run a little past it.
+        assert!(
+            (400..=440).contains(&r.stats.motion_checks),
+            "{name}: {} motion checks",
+            r.stats.motion_checks
+        );
+        let r = run(planner.as_mut(), &p, closed, &IterationLimit(60)).unwrap();
+        assert!(!r.status.is_solved(), "{name}: {:?}", r.status);
+        assert_eq!(r.stats.iterations, 60, "{name}");
+        assert!(r.stats.motion_checks > 0, "{name}");
+    }
+}

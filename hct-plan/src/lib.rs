@@ -50,8 +50,8 @@ pub use ik::{solve_ik, IkSettings, PoseGoal};
 pub use occupancy::{CellState, InsertStats, OccupancyMap, OccupancySettings};
 pub use pairs::{PairSweep, PairVerdict};
 pub use problem::{
-    Cancel, Either, IterationLimit, OnSolution, PlanResult, PlanStats, PlanStatus, Problem,
-    Progress, Termination, TimeLimit,
+    Cancel, Either, IterationLimit, MotionCheckLimit, OnSolution, PlanResult, PlanStats,
+    PlanStatus, Problem, Progress, Termination, TimeLimit,
 };
 pub use registry::planner_by_name;
 pub use rrt_connect::{path_length, shortcut, shortcut_until, RrtConnect, RrtConnectParams};
@@ -84,10 +84,11 @@ pub use world::{person_obstacles, CollisionWorld, NarrowPhase, Obstacle};
 pub mod prelude {
     pub use crate::{
         path_length, planner_by_name, shortcut, solve_ik, CertifiedMotion, CollisionWorld,
-        DiscreteMotion, FnState, IkSettings, IterationLimit, KinematicLimits, MotionValidator,
-        Obstacle, PlanError, PlanResult, PlanSession, PlanStats, PlanStatus, Planner, PoseGoal,
-        Problem, Progress, Result, RrtConnect, RrtConnectParams, SmoothResult, SmoothStatus,
-        StateValidator, Termination, TimeLimit, TimedTrajectory, TrajectorySmoother, Validity,
+        DiscreteMotion, FnState, IkSettings, IterationLimit, KinematicLimits, MotionCheckLimit,
+        MotionValidator, Obstacle, PlanError, PlanResult, PlanSession, PlanStats, PlanStatus,
+        Planner, PoseGoal, Problem, Progress, Result, RrtConnect, RrtConnectParams, SmoothResult,
+        SmoothStatus, StateValidator, Termination, TimeLimit, TimedTrajectory, TrajectorySmoother,
+        Validity,
     };
 }
 

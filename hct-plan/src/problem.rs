@@ -107,8 +107,12 @@ impl PlanStatus {
 /// Counters a planner reports.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct PlanStats {
-    /// Main-loop iterations.
+    /// Main-loop iterations (what [`IterationLimit`] counts).
     pub iterations: u64,
+    /// Motion checks: calls of the motion validator, by the search and by the path's
+    /// simplification (what [`MotionCheckLimit`] counts; the same unit under every planner).
+    #[serde(default)]
+    pub motion_checks: u64,
     /// States in the trees (or roadmap).
     pub states: usize,
     /// State validity checks.
@@ -135,8 +139,10 @@ pub struct PlanResult {
 /// What a termination condition sees.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Progress {
-    /// Iterations so far.
+    /// The planner's main-loop iterations so far.
     pub iterations: u64,
+    /// Motion checks so far (calls of the motion validator).
+    pub motion_checks: u64,
     /// When planning began.
     pub started: Instant,
     /// Whether an exact solution exists yet.
@@ -168,13 +174,30 @@ impl Termination for TimeLimit {
     }
 }
 
-/// Stops after this many iterations.
+/// Stops after this many of the planner's own main-loop iterations: RRT-Connect's
+/// sample–extend–connect rounds; through hct-ffi's OMPL bridge, the times the planner polled
+/// its termination condition (OMPL's planners poll it once per iteration). What an
+/// iteration costs differs between planners, so a swap of planners under the same limit
+/// changes the budget: compare planners under a [`MotionCheckLimit`] or a [`TimeLimit`].
 #[derive(Debug, Clone, Copy)]
 pub struct IterationLimit(pub u64);
 
 impl Termination for IterationLimit {
     fn should_stop(&self, p: &Progress) -> bool {
         p.iterations >= self.0
+    }
+}
+
+/// Stops after this many motion checks (calls of the motion validator): the same unit under
+/// every planner, native or OMPL, and deterministic, so the budget of a planner swap. It is
+/// read when the planner polls its termination, so the checks of one step (a connection's
+/// extensions) may run a little past it.
+#[derive(Debug, Clone, Copy)]
+pub struct MotionCheckLimit(pub u64);
+
+impl Termination for MotionCheckLimit {
+    fn should_stop(&self, p: &Progress) -> bool {
+        p.motion_checks >= self.0
     }
 }
 

@@ -1,6 +1,7 @@
 //! Native RRT-Connect (Kuffner & LaValle 2000) with goal bias, k-d-tree nearest neighbours,
 //! seeded shortcutting and a final re-check of every segment.
 
+use std::cell::Cell;
 use std::time::Instant;
 
 use hct_geom::rng::SplitMix64;
@@ -8,7 +9,7 @@ use hct_geom::rng::SplitMix64;
 use crate::error::{PlanError, Result};
 use crate::nn::KdTree;
 use crate::problem::{PlanResult, PlanStats, PlanStatus, Problem, Progress, Termination};
-use crate::validity::Validity;
+use crate::validity::{MotionValidator, Validity};
 use crate::Planner;
 
 /// RRT-Connect's parameters. Loads from a file: a field left out takes its default, an
@@ -236,8 +237,18 @@ impl Planner for RrtConnect {
         p.validate()?;
         let started = Instant::now();
         let mut stats = PlanStats::default();
+        // Every motion check counted, the search's and the shortcuts' alike.
+        let counted = CountedMotion {
+            inner: v.motion,
+            checks: Cell::new(0),
+        };
+        let v = &Validity {
+            state: v.state,
+            motion: &counted,
+        };
         let done = |status, path: Vec<Vec<f64>>, mut stats: PlanStats| {
             stats.seconds = started.elapsed().as_secs_f64();
+            stats.motion_checks = counted.checks.get();
             Ok(PlanResult {
                 status,
                 path,
@@ -285,9 +296,12 @@ impl Planner for RrtConnect {
         for k in 0..p.best_of.max(1) {
             let seed = if k == 0 { p.seed } else { seeds.next_u64() };
             let solved = best.is_some();
-            let found = search(
-                problem, &goals, v, stop, range, seed, p, started, solved, &mut stats,
-            );
+            let clock = Clock {
+                started,
+                solved,
+                motion_checks: &counted.checks,
+            };
+            let found = search(problem, &goals, v, stop, range, seed, p, &clock, &mut stats);
             match found {
                 Some(path) => {
                     if best
@@ -318,8 +332,40 @@ impl Planner for RrtConnect {
     }
 }
 
+/// A motion validator that counts its calls (for [`Progress::motion_checks`]).
+struct CountedMotion<'a> {
+    inner: &'a dyn MotionValidator,
+    checks: Cell<u64>,
+}
+
+impl MotionValidator for CountedMotion<'_> {
+    fn is_valid_motion(&self, a: &[f64], b: &[f64]) -> bool {
+        self.checks.set(self.checks.get() + 1);
+        self.inner.is_valid_motion(a, b)
+    }
+}
+
+/// What a search tells its termination besides its iterations: when planning began,
+/// whether an earlier search found a path, and the motion checks so far.
+struct Clock<'a> {
+    started: Instant,
+    solved: bool,
+    motion_checks: &'a Cell<u64>,
+}
+
+impl Clock<'_> {
+    fn progress(&self, iterations: u64) -> Progress {
+        Progress {
+            iterations,
+            motion_checks: self.motion_checks.get(),
+            started: self.started,
+            solved: self.solved,
+        }
+    }
+}
+
 /// One RRT-Connect search with `seed`, its path shortcut; `None` when `stop` ends it first
-/// (`solved`: an earlier search found a path, which `stop` is told). Adds to `stats`
+/// (`clock.solved`: an earlier search found a path, which `stop` is told). Adds to `stats`
 /// (iterations, checks, states; the raw length of the first path found).
 #[allow(clippy::too_many_arguments)]
 fn search(
@@ -330,8 +376,7 @@ fn search(
     range: f64,
     seed: u64,
     p: RrtConnectParams,
-    started: Instant,
-    solved: bool,
+    clock: &Clock<'_>,
     stats: &mut PlanStats,
 ) -> Option<Vec<Vec<f64>>> {
     let dim = problem.dim();
@@ -346,12 +391,7 @@ fn search(
     let mut a_is_start = true;
     let mut sample = vec![0.0; dim];
     while solution.is_none() {
-        let progress = Progress {
-            iterations: stats.iterations,
-            started,
-            solved,
-        };
-        if stop.should_stop(&progress) {
+        if stop.should_stop(&clock.progress(stats.iterations)) {
             stats.states += start_tree.nodes.len() / dim + goal_tree.nodes.len() / dim;
             return None;
         }
@@ -384,11 +424,7 @@ fn search(
                     // past the termination either; asked between its extensions, so an
                     // iteration the termination allowed still tries to connect.
                     Grow::Advanced(_) => {
-                        if stop.should_stop(&Progress {
-                            iterations: stats.iterations,
-                            started,
-                            solved,
-                        }) {
+                        if stop.should_stop(&clock.progress(stats.iterations)) {
                             stats.states += ta.nodes.len() / dim + tb.nodes.len() / dim;
                             return None;
                         }
@@ -421,11 +457,7 @@ fn search(
     // path; a deadline or a cancel stops the attempts where they are).
     let iterations = stats.iterations;
     shortcut_until(&mut path, v, p.shortcut_attempts, &mut rng, &mut || {
-        stop.should_stop(&Progress {
-            iterations,
-            started,
-            solved,
-        })
+        stop.should_stop(&clock.progress(iterations))
     });
     Some(path)
 }

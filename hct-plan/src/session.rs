@@ -101,10 +101,10 @@ impl<'a> PlanSession<'a> {
         self.validity.state.is_valid(q)
     }
 
-    /// Whether the straight motion `a → b` is valid (counted as one check; what the motion
-    /// validator checks inside is its own).
+    /// Whether the straight motion `a → b` is valid (counted as one motion check; what the
+    /// motion validator checks inside is its own).
     pub fn motion_valid(&mut self, a: &[f64], b: &[f64]) -> bool {
-        self.stats.state_checks += 1;
+        self.stats.motion_checks += 1;
         self.validity.motion.is_valid_motion(a, b)
     }
 
@@ -123,6 +123,7 @@ impl<'a> PlanSession<'a> {
     pub fn progress(&self) -> Progress {
         Progress {
             iterations: self.stats.iterations,
+            motion_checks: self.stats.motion_checks,
             started: self.started,
             solved: self.solved,
         }

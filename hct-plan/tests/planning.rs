@@ -604,7 +604,8 @@ fn plan_session_does_the_bookkeeping() {
     let r = s.finish(PlanStatus::ExactSolution, through);
     assert_eq!(r.status, PlanStatus::Crash);
     assert!(r.path.is_empty() && r.stats.length == 0.0);
-    assert_eq!(r.stats.state_checks, 3);
+    // The start and the goal checked, the motion between them.
+    assert_eq!((r.stats.state_checks, r.stats.motion_checks), (2, 1));
     // Around the wall but outside the bounds: caught too.
     let s = PlanSession::start(&p, &v).unwrap();
     let outside = vec![p.start.clone(), vec![0.5, 1.2], goals[0].clone()];

@@ -18,9 +18,10 @@ use hct_core::camera::{Camera, Intrinsics};
 use hct_core::geometry::{segment_segment_distance, Capsule};
 use hct_core::mount::{PanTiltMount, PanTiltState};
 
+use crate::beam::{best, candidate_targets, Combos, Forecast, Node, Search};
 use crate::belief::HumanBelief;
 use crate::error::{GazeError, Result};
-use crate::risk::{interval_distances, part_collision_probability, ArmForecast};
+use crate::risk::ArmForecast;
 
 /// What a scheduler sees each cycle.
 pub struct GazeInput<'a> {
@@ -270,17 +271,6 @@ impl GazeScheduler for GreedyGaze {
     }
 }
 
-#[derive(Debug, Clone)]
-struct Node {
-    states: Vec<PanTiltState>,
-    sigma: [f64; Keypart::COUNT],
-    objective: f64,
-    /// `−λ Σ_m γ^m Σ_j ln σ_j^m` so far (ranks the beam beside the objective).
-    information: f64,
-    to_go: f64,
-    plan: Vec<Vec<(f64, f64)>>,
-}
-
 impl RecedingHorizon {
     /// A scheduler; errors on invalid settings.
     pub fn new(settings: HorizonSettings) -> Result<Self> {
@@ -298,16 +288,16 @@ impl RecedingHorizon {
 }
 
 /// Whether the segment from `eye` to `target` passes through `cap`.
-fn blocks(eye: &Point3<f64>, target: &Point3<f64>, cap: &Capsule) -> bool {
+pub(crate) fn blocks(eye: &Point3<f64>, target: &Point3<f64>, cap: &Capsule) -> bool {
     segment_segment_distance(eye, target, &cap.a, &cap.b) < cap.radius
 }
 
-fn adjacent(a: Keypart, b: Keypart) -> bool {
+pub(crate) fn adjacent(a: Keypart, b: Keypart) -> bool {
     a == b || a.parent() == Some(b) || b.parent() == Some(a)
 }
 
 /// Whether `camera` sees `p` inside its image (with `margin`) and depth range.
-fn in_view(camera: &Camera, p: &Point3<f64>, view: &ViewModel) -> bool {
+pub(crate) fn in_view(camera: &Camera, p: &Point3<f64>, view: &ViewModel) -> bool {
     let c = camera.world_to_camera(p);
     if c.z < view.depth_range.0 || c.z > view.depth_range.1 {
         return false;
@@ -327,378 +317,27 @@ impl GazeScheduler for RecedingHorizon {
     }
 
     fn decide(&mut self, input: &GazeInput<'_>) -> Result<GazeDecision> {
-        let n = input.mounts.len();
-        if input.states.len() != n || input.intrinsics.len() != n {
-            return Err(GazeError::DimensionMismatch {
-                what: "mounts, states and intrinsics",
-                expected: n,
-                got: input.states.len().min(input.intrinsics.len()),
-            });
-        }
-        if !(input.dt.is_finite() && input.dt > 0.0 && input.time.is_finite()) {
-            return Err(GazeError::NonFinite {
-                what: "time or cycle period",
-            });
-        }
+        check_input(input)?;
         let s = &self.settings;
-        let m_steps = s.horizon;
-        let belief = input.belief;
-        let bs = belief.settings();
-        // Distances per interval m = 0..=M, independent of where the cameras look.
-        let dist = interval_distances(
-            belief,
-            input.arm,
-            input.time,
-            input.dt,
-            m_steps,
-            s.arm_samples,
-        );
-        // The keyparts' means at step m (moved on at their velocities while they coast).
-        let centres_at = |m: usize| -> Vec<Point3<f64>> {
-            Keypart::ALL
-                .iter()
-                .map(|&part| {
-                    let c = belief.capsule_at(part, input.time + input.dt * m as f64);
-                    nalgebra::center(&c.a, &c.b)
-                })
-                .collect()
-        };
-        // Targets aim where the keyparts will be half way through the horizon; each step
-        // sees them where they will be then.
-        let centres = centres_at(m_steps.div_ceil(2));
-        let step_centres: Vec<Vec<Point3<f64>>> = (1..=m_steps.max(1)).map(centres_at).collect();
-        // Occlusion per camera, step and keypart, from the mount's centre (the optical
-        // offset is centimetres): the arm at the step's time, the other keyparts' means.
-        let occluded: Vec<Vec<[bool; Keypart::COUNT]>> = input
-            .mounts
-            .iter()
-            .map(|mount| {
-                let eye = Point3::from(mount.base().translation.vector);
-                (1..=m_steps.max(1))
-                    .map(|m| {
-                        let t = input.time + input.dt * m as f64;
-                        let arm = input.arm.envelopes(t);
-                        let at_m = &step_centres[m - 1];
-                        std::array::from_fn(|j| {
-                            let part = Keypart::ALL[j];
-                            let target = at_m[j];
-                            arm.iter().any(|c| blocks(&eye, &target, c))
-                                || Keypart::ALL.iter().any(|&o| {
-                                    !adjacent(part, o) && {
-                                        let oc = belief.capsule_at(o, t);
-                                        // Only keyparts nearer than this one occlude it.
-                                        (at_m[o.index()] - eye).norm() < (target - eye).norm()
-                                            && blocks(&eye, &target, &oc)
-                                    }
-                                })
-                        })
-                    })
-                    .collect()
-            })
-            .collect();
-        // Risk of each keypart at the end of the horizon if never seen: ranks targets.
-        let horizon_t = input.dt * (m_steps + 1) as f64;
-        let mut risk: Vec<(f64, usize)> = (0..Keypart::COUNT)
-            .map(|j| {
-                let d = dist.iter().map(|d| d[j]).fold(f64::INFINITY, f64::min);
-                let sig = bs.grown(Keypart::ALL[j], belief.parts()[j].sigma, horizon_t);
-                (part_collision_probability(d, sig), j)
-            })
-            .collect();
-        risk.sort_by(|a, b| b.0.total_cmp(&a.0));
-        // The most uncertain keyparts (largest σ first).
-        let mut uncertain: Vec<usize> = (0..Keypart::COUNT).collect();
-        uncertain.sort_by(|&a, &b| belief.parts()[b].sigma.total_cmp(&belief.parts()[a].sigma));
-        // Candidate targets per camera: hold; the riskiest keyparts; the body; the
-        // risk-weighted centre of the body (keeps several risky keyparts in one view); the
-        // arm's tool and the point between it and the body.
-        let body_centre = centres[Keypart::Torso.index()];
-        let total_risk: f64 = risk.iter().map(|r| r.0).sum();
-        let weighted_centre = if total_risk > 1e-12 {
-            risk.iter().fold(Point3::origin(), |acc, &(p, j)| {
-                acc + centres[j].coords * (p / total_risk)
-            })
-        } else {
-            body_centre
-        };
-        let tool = input
-            .arm
-            .envelopes(input.time + input.dt)
-            .last()
-            .map(|c| c.b);
-        let mut candidates: Vec<Vec<(f64, f64)>> = Vec::with_capacity(n);
-        for (mount, state) in input.mounts.iter().zip(input.states) {
-            let mut c = vec![(state.pan, state.tilt)];
-            if !mount.is_fixed() {
-                let mut aims: Vec<Point3<f64>> = risk
-                    .iter()
-                    .take(s.risky_targets)
-                    .map(|&(_, j)| centres[j])
-                    .collect();
-                aims.extend(
-                    uncertain
-                        .iter()
-                        .take(s.uncertain_targets)
-                        .map(|&j| centres[j]),
-                );
-                aims.push(body_centre);
-                aims.push(weighted_centre);
-                aims.extend(tool);
-                aims.extend(tool.map(|t| nalgebra::center(&t, &body_centre)));
-                for p in aims {
-                    if let Ok((a, _)) = mount.aim_at(&p) {
-                        if c.iter()
-                            .all(|q| (q.0 - a.0).abs() + (q.1 - a.1).abs() > 0.02)
-                        {
-                            c.push(a);
-                        }
-                    }
-                }
-            }
-            candidates.push(c);
-        }
-        // Interval 0 happens before the cameras can see anything new.
-        let sigma0: [f64; Keypart::COUNT] = std::array::from_fn(|j| belief.parts()[j].sigma);
-        let log_safe = |d: f64, sig: f64| (-part_collision_probability(d, sig)).ln_1p();
-        let mut beam = vec![Node {
-            states: input.states.to_vec(),
-            sigma: sigma0,
-            objective: (0..Keypart::COUNT)
-                .map(|j| log_safe(dist[0][j], sigma0[j]))
-                .sum(),
-            information: 0.0,
-            to_go: 0.0,
-            plan: Vec::new(),
-        }];
-        // (Saturating: a code never exceeds the product of the counts, and past
-        // `max_joint_combinations` only single digits are changed, so many cameras cannot
-        // overflow it.)
-        let combos: usize = candidates
-            .iter()
-            .map(Vec::len)
-            .fold(1usize, usize::saturating_mul);
-        // Mixed-radix place of each camera's candidate index in a combination's code.
-        let place: Vec<usize> = candidates
-            .iter()
-            .scan(1usize, |acc, c| {
-                let p = *acc;
-                *acc = acc.saturating_mul(c.len());
-                Some(p)
-            })
-            .collect();
-        let steps = m_steps.max(1);
-        // Terminal value: a camera still turning when the horizon ends gets credit for what
-        // its target would show (a servo may need longer than M cycles for a large turn,
-        // and without this every sequence that starts turning scores like holding).
-        let mut target_masks: Vec<Vec<u16>> = Vec::with_capacity(n);
-        for c in 0..n {
-            let mut v = Vec::with_capacity(candidates[c].len());
-            for &(pan, tilt) in &candidates[c] {
-                let cam = Camera::new(input.intrinsics[c], input.mounts[c].camera_pose(pan, tilt))?;
-                let mut mask = 0u16;
-                for j in 0..Keypart::COUNT {
-                    if !occluded[c][steps - 1][j]
-                        && in_view(&cam, &step_centres[steps - 1][j], &s.view)
-                    {
-                        mask |= 1 << j;
-                    }
-                }
-                v.push(mask);
-            }
-            target_masks.push(v);
-        }
-        for m in 1..=steps {
-            // With M = 0 the one step still scores the interval after it.
-            let d = &dist[m.min(dist.len() - 1)];
-            let weight = s.gamma.powi(m as i32);
-            // (objective, information and value to go, node, combination, seen mask,
-            // information) of every child.
-            let mut children: Vec<(f64, f64, usize, usize, u16, f64)> =
-                Vec::with_capacity(beam.len() * combos.min(s.max_joint_combinations));
-            // Per node and camera and candidate: the servo state and what it would see;
-            // the cameras only interact through "seen by any".
-            let mut moved: Vec<Vec<Vec<(PanTiltState, u16, i32)>>> = Vec::with_capacity(beam.len());
+        // What the horizon holds whatever the cameras do; the keyparts by their risk at its
+        // end if never seen (they rank the candidates).
+        let forecast = Forecast::new(s, input);
+        let risk = forecast.ranked_risk(input.belief, input.dt * (s.horizon + 1) as f64);
+        let candidates = candidate_targets(s, input, &forecast, &risk);
+        let combos = Combos::new(&candidates);
+        let search = Search::new(s, input, &forecast, &candidates, &combos)?;
+        // The beam search over joint target sequences, one step per cycle.
+        let mut beam = vec![Node::root(input, &forecast)];
+        for m in 1..=forecast.step_centres.len() {
+            let mut children =
+                Vec::with_capacity(beam.len() * combos.count.min(s.max_joint_combinations));
+            let mut moved = Vec::with_capacity(beam.len());
             for (b, node) in beam.iter().enumerate() {
-                let mut per_cam = Vec::with_capacity(n);
-                for c in 0..n {
-                    let mut v = Vec::with_capacity(candidates[c].len());
-                    for &target in &candidates[c] {
-                        let st = input.mounts[c].step_with(
-                            &node.states[c],
-                            target,
-                            input.dt,
-                            s.servo_substeps,
-                        )?;
-                        let cam = Camera::new(
-                            input.intrinsics[c],
-                            input.mounts[c].camera_pose(st.pan, st.tilt),
-                        )?;
-                        let mut mask = 0u16;
-                        for j in 0..Keypart::COUNT {
-                            if !occluded[c][m - 1][j]
-                                && in_view(&cam, &step_centres[m - 1][j], &s.view)
-                            {
-                                mask |= 1 << j;
-                            }
-                        }
-                        // Cycles still needed to reach the target after this step.
-                        let left = (target.0 - st.pan).abs().max((target.1 - st.tilt).abs());
-                        let per_cycle = input.mounts[c].limits().max_speed * input.dt;
-                        let reach = (left / per_cycle).ceil().min(1000.0) as i32;
-                        v.push((st, mask, reach));
-                    }
-                    per_cam.push(v);
-                }
-                // The step's term per keypart, seen or not, and the value of seeing it once
-                // a camera reaches its target (discounted by the cycles that takes).
-                let mut gain = [[0.0; 2]; Keypart::COUNT];
-                let mut info = [[0.0; 2]; Keypart::COUNT];
-                let mut later = [0.0; Keypart::COUNT];
-                for j in 0..Keypart::COUNT {
-                    let g = bs.grown(Keypart::ALL[j], node.sigma[j], input.dt);
-                    let seen = bs.observed(g);
-                    gain[j] = [weight * log_safe(d[j], g), weight * log_safe(d[j], seen)];
-                    info[j] = [
-                        -weight * s.information_weight * g.ln(),
-                        -weight * s.information_weight * seen.ln(),
-                    ];
-                    let g2 = bs.grown(Keypart::ALL[j], g, input.dt);
-                    let seen2 = bs.observed(g2);
-                    later[j] = weight
-                        * s.gamma
-                        * (log_safe(d[j], seen2) - log_safe(d[j], g2)
-                            + s.information_weight * (g2 / seen2).ln());
-                }
-                // (objective, information + value to go, mask, information) of a combination.
-                let score = |combo: usize| {
-                    let mut code = combo;
-                    let mut mask = 0u16;
-                    let mut reach = [i32::MAX; Keypart::COUNT];
-                    for c in 0..n {
-                        let k = code % candidates[c].len();
-                        code /= candidates[c].len();
-                        let (_, seen, cycles) = per_cam[c][k];
-                        mask |= seen;
-                        let tm = target_masks[c][k];
-                        for (j, r) in reach.iter_mut().enumerate() {
-                            if tm >> j & 1 == 1 {
-                                *r = (*r).min(cycles);
-                            }
-                        }
-                    }
-                    let mut obj = node.objective
-                        + (0..Keypart::COUNT)
-                            .map(|j| gain[j][usize::from(mask >> j & 1 == 1)])
-                            .sum::<f64>();
-                    let information = node.information
-                        + (0..Keypart::COUNT)
-                            .map(|j| info[j][usize::from(mask >> j & 1 == 1)])
-                            .sum::<f64>();
-                    if m == 1 && s.switch_cost > 0.0 {
-                        let mut code = combo;
-                        for (cands, st) in candidates.iter().zip(input.states) {
-                            let k = code % cands.len();
-                            code /= cands.len();
-                            let (p, t) = cands[k];
-                            obj -= s.switch_cost * ((p - st.pan).abs() + (t - st.tilt).abs());
-                        }
-                    }
-                    // Heuristic value to go: ranks the beam at every step (and picks the
-                    // final sequence); not part of the reported objective.
-                    let h: f64 = (0..Keypart::COUNT)
-                        .filter(|&j| mask >> j & 1 == 0 && reach[j] < i32::MAX)
-                        .map(|j| later[j] * s.gamma.powi(reach[j]))
-                        .sum();
-                    (obj, information + h, mask, information)
-                };
-                let push = |combo: usize, children: &mut Vec<_>| {
-                    let (obj, ranked, mask, information) = score(combo);
-                    children.push((obj, ranked, b, combo, mask, information));
-                };
-                if combos <= s.max_joint_combinations {
-                    for combo in 0..combos {
-                        push(combo, &mut children);
-                    }
-                } else {
-                    // Coordinate ascent from every camera continuing its last target.
-                    let mut code = 0;
-                    for c in 0..n {
-                        let k = node
-                            .plan
-                            .last()
-                            .and_then(|t| candidates[c].iter().position(|q| *q == t[c]))
-                            .unwrap_or(0);
-                        code += k * place[c];
-                    }
-                    let total = |combo: usize| {
-                        let (o, r, _, _) = score(combo);
-                        o + r
-                    };
-                    let mut best = total(code);
-                    for _ in 0..2 {
-                        for c in 0..n {
-                            let digit = code / place[c] % candidates[c].len();
-                            let base = code - digit * place[c];
-                            for k in 0..candidates[c].len() {
-                                let v = total(base + k * place[c]);
-                                if v > best {
-                                    best = v;
-                                    code = base + k * place[c];
-                                }
-                            }
-                        }
-                    }
-                    push(code, &mut children);
-                    for c in 0..n {
-                        let digit = code / place[c] % candidates[c].len();
-                        let base = code - digit * place[c];
-                        for k in (0..candidates[c].len()).filter(|&k| k != digit) {
-                            push(base + k * place[c], &mut children);
-                        }
-                    }
-                }
-                moved.push(per_cam);
+                moved.push(search.children(b, node, m, &mut children)?);
             }
-            children.sort_by(|a, b| (b.0 + b.1).total_cmp(&(a.0 + a.1)));
-            children.truncate(s.beam);
-            beam = children
-                .into_iter()
-                .map(|(objective, ranked, b, combo, mask, information)| {
-                    let node = &beam[b];
-                    let mut code = combo;
-                    let mut states = Vec::with_capacity(n);
-                    let mut targets = Vec::with_capacity(n);
-                    for c in 0..n {
-                        let k = code % candidates[c].len();
-                        code /= candidates[c].len();
-                        states.push(moved[b][c][k].0);
-                        targets.push(candidates[c][k]);
-                    }
-                    let sigma = std::array::from_fn(|j| {
-                        let g = bs.grown(Keypart::ALL[j], node.sigma[j], input.dt);
-                        if mask >> j & 1 == 1 {
-                            bs.observed(g)
-                        } else {
-                            g
-                        }
-                    });
-                    let mut plan = node.plan.clone();
-                    plan.push(targets);
-                    Node {
-                        states,
-                        sigma,
-                        objective,
-                        information,
-                        to_go: ranked - information,
-                        plan,
-                    }
-                })
-                .collect();
+            beam = search.advance(&beam, &moved, children);
         }
-        let best = beam.into_iter().next().ok_or(GazeError::InvalidSetting {
-            name: "beam",
-            reason: "empty".into(),
-        })?;
+        let best = best(beam)?;
         let first = best.plan.first().cloned().unwrap_or_default();
         let commands = input
             .mounts
@@ -714,6 +353,25 @@ impl GazeScheduler for RecedingHorizon {
             plan: best.plan,
         })
     }
+}
+
+/// Errors unless there is one state and one set of intrinsics per mount and the time and
+/// cycle period are finite (the period positive).
+fn check_input(input: &GazeInput<'_>) -> Result<()> {
+    let n = input.mounts.len();
+    if input.states.len() != n || input.intrinsics.len() != n {
+        return Err(GazeError::DimensionMismatch {
+            what: "mounts, states and intrinsics",
+            expected: n,
+            got: input.states.len().min(input.intrinsics.len()),
+        });
+    }
+    if !(input.dt.is_finite() && input.dt > 0.0 && input.time.is_finite()) {
+        return Err(GazeError::NonFinite {
+            what: "time or cycle period",
+        });
+    }
+    Ok(())
 }
 
 #[cfg(test)]

@@ -80,7 +80,7 @@ fn icp(c: &mut Criterion) {
 fn body_frame(c: &mut Criterion) {
     use hct_core::body::{BodyModel, BodyState};
     use hct_core::depth::DiscMean;
-    use hct_core::pipeline::{sense_body, sense_body_with, BodySettings, BodyWorkspace};
+    use hct_core::pipeline::{sense_body, sense_body_with, BodyInput, BodySettings, BodyWorkspace};
     use hct_core::synth;
     let model = BodyModel::default();
     let f = synth::SyntheticFrame::new(1, 2, 5).unwrap();
@@ -89,7 +89,18 @@ fn body_frame(c: &mut Criterion) {
     let sampler = DiscMean::default();
     let rest = BodyState::default();
     let points: usize = {
-        let b = sense_body(&model, &views, kf, &sampler, &[], &rest, &settings).unwrap();
+        let b = sense_body(
+            &BodyInput {
+                model: &model,
+                views: &views,
+                keypoints: kf,
+                sampler: &sampler,
+                robot: &[],
+                previous: &rest,
+            },
+            &settings,
+        )
+        .unwrap();
         b.clouds.clouds.iter().map(Vec::len).sum()
     };
     eprintln!("keypart stage: {points} points after preprocessing");
@@ -124,12 +135,14 @@ fn body_frame(c: &mut Criterion) {
             b.iter(|| {
                 let frame = sense_body_with(
                     &mut workspace,
-                    &model,
-                    black_box(&views),
-                    kf,
-                    &sampler,
-                    &[],
-                    &rest,
+                    &BodyInput {
+                        model: &model,
+                        views: black_box(&views),
+                        keypoints: kf,
+                        sampler: &sampler,
+                        robot: &[],
+                        previous: &rest,
+                    },
                     settings,
                 )
                 .unwrap();
@@ -143,12 +156,14 @@ fn body_frame(c: &mut Criterion) {
     c.bench_function("keypart stage, fresh workspace each frame", |b| {
         b.iter(|| {
             sense_body(
-                &model,
-                black_box(&views),
-                kf,
-                &sampler,
-                &[],
-                &rest,
+                &BodyInput {
+                    model: &model,
+                    views: black_box(&views),
+                    keypoints: kf,
+                    sampler: &sampler,
+                    robot: &[],
+                    previous: &rest,
+                },
                 &settings,
             )
             .unwrap()

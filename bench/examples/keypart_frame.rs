@@ -14,7 +14,7 @@
 
 use hct_core::body::{BodyModel, BodyState};
 use hct_core::depth::DiscMean;
-use hct_core::pipeline::{sense_body_with, BodySettings, BodyWorkspace};
+use hct_core::pipeline::{sense_body_with, BodyInput, BodySettings, BodyWorkspace};
 use hct_core::synth;
 
 /// The keypart stage on one seeded synthetic frame, N times.
@@ -65,12 +65,14 @@ fn main() {
         let t = std::time::Instant::now();
         let b = sense_body_with(
             &mut workspace,
-            &model,
-            &views,
-            kf,
-            &DiscMean::default(),
-            &[],
-            &BodyState::default(),
+            &BodyInput {
+                model: &model,
+                views: &views,
+                keypoints: kf,
+                sampler: &DiscMean::default(),
+                robot: &[],
+                previous: &BodyState::default(),
+            },
             &settings,
         )
         .unwrap();

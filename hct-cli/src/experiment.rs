@@ -25,8 +25,8 @@ use crate::stats::Sample;
 use hct_core::body::{BodyModel, BodyShapeEstimator, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
 use hct_core::pipeline::{
-    sense_body_with, BodySettings, BodyWorkspace, CameraView, HeatmapDetector, KeypointDetector,
-    KeypointEstimator,
+    sense_body_with, BodyInput, BodySettings, BodyWorkspace, CameraView, HeatmapDetector,
+    KeypointDetector, KeypointEstimator,
 };
 use hct_core::pointing::{PointingStatus, PointingTracker, StaticScene};
 use hct_core::tree::uncertainty::PaddingEstimator;
@@ -615,12 +615,14 @@ impl Perception {
         }
         let mut body = sense_body_with(
             &mut self.workspace,
-            &self.model,
-            &views,
-            &keypoints,
-            &DiscMean::default(),
-            &frame.robot_envelopes,
-            previous,
+            &BodyInput {
+                model: &self.model,
+                views: &views,
+                keypoints: &keypoints,
+                sampler: &DiscMean::default(),
+                robot: &frame.robot_envelopes,
+                previous,
+            },
             &self.settings,
         )?;
         let mut tentative = false;

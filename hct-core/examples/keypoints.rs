@@ -18,7 +18,7 @@ use std::time::Instant;
 
 use hct_core::body::{BodyModel, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
-use hct_core::pipeline::{sense_body, BodySettings, CameraView, KeypointEstimator};
+use hct_core::pipeline::{sense_body, BodyInput, BodySettings, CameraView, KeypointEstimator};
 use hct_core::synth;
 
 fn arg(args: &[String], name: &str, default: u64) -> u64 {
@@ -79,12 +79,14 @@ fn main() -> Result<(), hct_core::HctError> {
         }
         let t = Instant::now();
         let body = sense_body(
-            &model,
-            &views,
-            &out,
-            &DiscMean::default(),
-            &[],
-            &previous,
+            &BodyInput {
+                model: &model,
+                views: &views,
+                keypoints: &out,
+                sampler: &DiscMean::default(),
+                robot: &[],
+                previous: &previous,
+            },
             &BodySettings::default(),
         )?;
         body_time += t.elapsed().as_secs_f64();

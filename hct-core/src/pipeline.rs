@@ -109,12 +109,14 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
         }
         let frame = sense_body_with(
             &mut self.workspace,
-            &self.model,
-            &views,
-            &keypoints,
-            self.stages.estimator.sampler(),
-            robot,
-            &self.previous,
+            &BodyInput {
+                model: &self.model,
+                views: &views,
+                keypoints: &keypoints,
+                sampler: self.stages.estimator.sampler(),
+                robot,
+                previous: &self.previous,
+            },
             &self.settings,
         )?;
         if let Some(est) = &frame.estimate {

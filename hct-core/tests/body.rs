@@ -17,12 +17,14 @@ fn sense(
     robot: &[hct_core::geometry::Capsule],
 ) -> hct_core::Result<hct_core::pipeline::BodyFrame> {
     sense_body(
-        model,
-        views,
-        kf,
-        &DiscMean::default(),
-        robot,
-        &BodyState::default(),
+        &hct_core::pipeline::BodyInput {
+            model,
+            views,
+            keypoints: kf,
+            sampler: &DiscMean::default(),
+            robot,
+            previous: &BodyState::default(),
+        },
         &BodySettings::default(),
     )
 }
@@ -165,12 +167,14 @@ fn background_boxes_never_reach_registration() {
     settings.preprocess.background = vec![table];
     let run = |settings: &BodySettings| {
         sense_body(
-            &model,
-            &views,
-            kf,
-            &DiscMean::default(),
-            &[],
-            &BodyState::default(),
+            &hct_core::pipeline::BodyInput {
+                model: &model,
+                views: &views,
+                keypoints: kf,
+                sampler: &DiscMean::default(),
+                robot: &[],
+                previous: &BodyState::default(),
+            },
             settings,
         )
     };
@@ -230,14 +234,29 @@ fn bad_input_and_nothing_to_see() {
             }),
             ..Default::default()
         },
+        // A depth pass-through that passes nothing, or reaches behind the camera.
+        BodySettings {
+            depth_range: (6.0, 0.2),
+            ..Default::default()
+        },
+        BodySettings {
+            depth_range: (-0.1, 6.0),
+            ..Default::default()
+        },
+        BodySettings {
+            depth_range: (f64::NAN, 6.0),
+            ..Default::default()
+        },
     ] {
         let e = sense_body(
-            &model,
-            &views,
-            kf,
-            &DiscMean::default(),
-            &[],
-            &BodyState::default(),
+            &hct_core::pipeline::BodyInput {
+                model: &model,
+                views: &views,
+                keypoints: kf,
+                sampler: &DiscMean::default(),
+                robot: &[],
+                previous: &BodyState::default(),
+            },
             &bad,
         );
         assert!(

@@ -7,8 +7,8 @@ use hct_core::body::{BodyModel, BodyState};
 use hct_core::depth::DiscMean;
 use hct_core::fusion::ConfidenceWeightedFusion;
 use hct_core::pipeline::{
-    sense_body_with, BodyPipeline, BodySettings, BodyWorkspace, CameraView, HeatmapDetector,
-    KeypointDetector, KeypointEstimator, KeypointPipeline,
+    sense_body_with, BodyInput, BodyPipeline, BodySettings, BodyWorkspace, CameraView,
+    HeatmapDetector, KeypointDetector, KeypointEstimator, KeypointPipeline,
 };
 use hct_sim::cell::Cell;
 use hct_sim::detector::SimHeatmapModel;
@@ -70,12 +70,14 @@ fn one_call_gives_what_the_stages_give_and_tracks_the_person() {
         let keypoints = est.estimate(&views).unwrap();
         let want = sense_body_with(
             &mut workspace,
-            &model,
-            &views,
-            &keypoints,
-            est.sampler(),
-            &f.robot_envelopes,
-            &previous,
+            &BodyInput {
+                model: &model,
+                views: &views,
+                keypoints: &keypoints,
+                sampler: est.sampler(),
+                robot: &f.robot_envelopes,
+                previous: &previous,
+            },
             &settings,
         )
         .unwrap();

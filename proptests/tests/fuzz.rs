@@ -414,12 +414,14 @@ fn fuzz_estimator_and_sense_body() {
                 return;
             };
             if let Ok(body) = sense_body(
-                &model,
-                &views,
-                &frame,
-                &sampler,
-                &[],
-                &previous,
+                &hct_core::pipeline::BodyInput {
+                    model: &model,
+                    views: &views,
+                    keypoints: &frame,
+                    sampler: &sampler,
+                    robot: &[],
+                    previous: &previous,
+                },
                 &BodySettings::default(),
             ) {
                 if let Some(est) = body.estimate {

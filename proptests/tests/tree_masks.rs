@@ -118,7 +118,7 @@ proptest! {
     fn registered_tree_stays_connected(seed in 0u64..10_000) {
         let model = BodyModel::default();
         let f = synth::SyntheticFrame::new(seed, 2, 4).unwrap();
-        let body = sense_body(&model, &f.views(), &f.keypoints, &DiscMean::default(), &[], &BodyState::default(), &BodySettings::default()).unwrap();
+        let body = sense_body(&hct_core::pipeline::BodyInput { model: &model, views: &f.views(), keypoints: &f.keypoints, sampler: &DiscMean::default(), robot: &[], previous: &BodyState::default() }, &BodySettings::default()).unwrap();
         let e = body.estimate.unwrap();
         for part in Keypart::ALL.into_iter().skip(1) {
             let joint = part.joint().unwrap().position(&e.pose.keypoints);

@@ -23,7 +23,7 @@ pub struct BodySettings {
     /// Hierarchical estimation settings.
     pub tree: crate::tree::TreeSettings,
     /// Depth pass-through at extraction, metres (D435: 0.2–10 m; default `(0.2, 6.0)`).
-    pub depth_range: Option<(f64, f64)>,
+    pub depth_range: (f64, f64),
     /// Extension: mask keypoints that are neither fused nor detected with at least this
     /// confidence come from the previous estimate instead of the detector's guess
     /// ([`mask_keypoints_with_prior`](crate::keyparts::masks::mask_keypoints_with_prior)); `None`
@@ -83,6 +83,13 @@ impl BodySettings {
     /// the face-from-behind threshold's and the ray starts'.
     pub fn validate(&self) -> Result<()> {
         self.preprocess.validate()?;
+        let (near, far) = self.depth_range;
+        if !(near.is_finite() && near >= 0.0 && near < far) {
+            return Err(HctError::InvalidSetting {
+                name: "depth_range",
+                reason: format!("must be 0 <= near < far with near finite, got ({near}, {far})"),
+            });
+        }
         if let Some(d) = self.inside_torso.filter(|d| !(d.is_finite() && *d >= 0.0)) {
             return Err(HctError::InvalidSetting {
                 name: "inside_torso",
@@ -168,7 +175,7 @@ impl Default for BodySettings {
         BodySettings {
             preprocess: Default::default(),
             tree: Default::default(),
-            depth_range: None,
+            depth_range: (0.2, 6.0),
             prior_below_confidence: None,
             refine: Default::default(),
             refine_rays: true,
@@ -217,24 +224,28 @@ pub struct BodyFrame {
 /// Allocates its working memory afresh; a loop over frames should keep a [`BodyWorkspace`]
 /// and call [`sense_body_with`].
 pub fn sense_body<S: DepthSampler>(
-    model: &crate::body::BodyModel,
-    views: &[CameraView<'_>],
-    keypoints: &KeypointFrame,
-    sampler: &S,
-    robot: &[hct_geom::shape::Capsule],
-    previous: &crate::body::BodyState,
+    input: &BodyInput<'_, S>,
     settings: &BodySettings,
 ) -> Result<BodyFrame> {
-    sense_body_with(
-        &mut BodyWorkspace::default(),
-        model,
-        views,
-        keypoints,
-        sampler,
-        robot,
-        previous,
-        settings,
-    )
+    sense_body_with(&mut BodyWorkspace::default(), input, settings)
+}
+
+/// What the keypart stage senses one frame from.
+#[derive(Clone, Copy)]
+pub struct BodyInput<'a, S> {
+    /// The body model fitted.
+    pub model: &'a crate::body::BodyModel,
+    /// The cameras' views of the frame (the keypoint stage's input).
+    pub views: &'a [CameraView<'a>],
+    /// The frame's keypoints (the keypoint stage's output).
+    pub keypoints: &'a KeypointFrame,
+    /// The depth under a mask keypoint (Eq. 6).
+    pub sampler: &'a S,
+    /// The robot's link envelopes at its current joint state (already padded, or padded here
+    /// by `preprocess.robot_padding`); their points are dropped.
+    pub robot: &'a [hct_geom::shape::Capsule],
+    /// The last estimate: the tree's start and the checks' reference.
+    pub previous: &'a crate::body::BodyState,
 }
 
 /// Working memory of the keypart stage (raw keypart clouds, the voxel filter's and the
@@ -263,32 +274,146 @@ impl BodyWorkspace {
 }
 
 /// [`sense_body`] with its working memory in `workspace`.
-#[allow(clippy::too_many_arguments)]
 pub fn sense_body_with<S: DepthSampler>(
     workspace: &mut BodyWorkspace,
-    model: &crate::body::BodyModel,
-    views: &[CameraView<'_>],
-    keypoints: &KeypointFrame,
-    sampler: &S,
-    robot: &[hct_geom::shape::Capsule],
-    previous: &crate::body::BodyState,
+    input: &BodyInput<'_, S>,
     settings: &BodySettings,
 ) -> Result<BodyFrame> {
-    use crate::keyparts::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
-    use crate::keyparts::labels::{extract_clouds_strided, LabelImage};
-    use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
     settings.validate()?;
+    check_views(input.views, input.keypoints)?;
+    let model = input.model;
+    let checked = check_keypoints(input, settings)?;
+    let keypoints = checked.frame.as_ref().unwrap_or(input.keypoints);
+    let mut predicted = checked.predicted;
+    let BodyWorkspace {
+        raw,
+        voxels,
+        scratch,
+        spare_clouds,
+        spare_labels,
+    } = workspace;
+    let (labels, observed) = label_and_extract(
+        input,
+        keypoints,
+        &predicted,
+        settings,
+        std::mem::take(spare_labels),
+        raw,
+    )?;
+    let mut clouds = std::mem::take(spare_clouds);
+    keypart_clouds(
+        model,
+        keypoints,
+        input.robot,
+        &settings.preprocess,
+        raw,
+        voxels,
+        scratch,
+        &mut clouds,
+    )?;
+    // Detected, not lifted (from weak detections up): the hierarchical pass's starts for the
+    // limb ends among them; the prediction (the refinement's prior) starts those limbs there
+    // too.
+    let tree_keypoints = match &settings.ray_start {
+        Some(rs) => {
+            let weak = crate::tree::refine::pixel_rays_open(
+                input.views,
+                keypoints,
+                rs.min_confidence,
+                &checked.open,
+            );
+            let placed = crate::tree::ray_start::keypoints_on_rays(
+                model,
+                &checked.fused_positions,
+                &weak,
+                &model.forward_kinematics(&predicted)?,
+                rs.slack,
+                settings.inside_torso.unwrap_or(f64::INFINITY),
+            )?;
+            if placed != checked.fused_positions {
+                predicted = crate::tree::predict_state(
+                    model,
+                    &placed,
+                    input.previous,
+                    &settings.tree.limits,
+                )?;
+            }
+            placed
+        }
+        None => checked.fused_positions,
+    };
+    let mut estimate = crate::tree::estimate_tree(
+        model,
+        &tree_keypoints,
+        &clouds,
+        &observed,
+        input.previous,
+        &settings.tree,
+    )?;
+    // The refinement and the padding see the clouds without the arms' points on the torso
+    // and the lower limbs' on their upper segments, as the children were registered (here against
+    // the final estimate; the chains' re-segmentation assigns pooled points by distance).
+    if let Some(est) = estimate.as_ref() {
+        let t = &settings.tree;
+        if t.torso_band.is_some() || t.limb_band.is_some() {
+            crate::tree::drop_parent_points(&mut clouds, &est.pose, t.torso_band, t.limb_band);
+        }
+    }
+    if let Some(est) = estimate.as_mut().filter(|_| settings.refine.iterations > 0) {
+        let sources = RefineSources {
+            views: input.views,
+            keypoints,
+            open: &checked.open,
+            clouds: &clouds,
+            predicted: &predicted,
+        };
+        refine_estimate(model, est, &sources, settings)?;
+    }
+    if let Some(est) = estimate.as_mut() {
+        legs_out_of_boxes(model, est, &settings.preprocess.background)?;
+    }
+    let original = input.keypoints;
+    let unlifted = Keypoint::ALL
+        .into_iter()
+        .filter(|k| original.fused[k.index()].is_some() && keypoints.fused[k.index()].is_none())
+        .collect();
+    Ok(BodyFrame {
+        labels,
+        clouds,
+        observed,
+        estimate,
+        unlifted,
+        keypoints: checked.frame,
+    })
+}
 
-    check_views(views, keypoints)?;
-    let depth_range = settings.depth_range.unwrap_or((0.2, 6.0));
+/// The keypoint frame after the stage's checks, and what follows from it.
+struct CheckedKeypoints {
+    /// The frame with the implausible lifts dropped; `None`: the frame given passed.
+    frame: Option<KeypointFrame>,
+    /// Keypoints whose dropped lift lay beyond where the keypoint can be (the surface seen
+    /// there is behind it: [`Checked::open`]).
+    open: Vec<(usize, Keypoint)>,
+    /// The checked frame's fused positions.
+    fused_positions: [Option<Point3<f64>>; Keypoint::COUNT],
+    /// The tree's state predicted from them and the last estimate.
+    predicted: crate::body::BodyState,
+}
+
+/// Extensions (issue 14): an arm keypoint fused inside the torso was lifted onto it
+/// ([`BodySettings::inside_torso`]); a limb keypoint lifted farther from (or nearer to) its
+/// parent than the limb is long was lifted onto something else
+/// ([`BodySettings::limb_length_gate`]); a face seen from behind was lifted onto the back of
+/// the head ([`BodySettings::face_from_behind`]). Each check runs on the frame the ones
+/// before it left.
+fn check_keypoints<S>(
+    input: &BodyInput<'_, S>,
+    settings: &BodySettings,
+) -> Result<CheckedKeypoints> {
+    let (model, keypoints, previous) = (input.model, input.keypoints, input.previous);
     let mut fused_positions = keypoints.fused_positions();
     let mut predicted =
         crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
-    // Extension (issue 14): an arm keypoint fused inside the torso was lifted onto it; a
-    // limb keypoint lifted farther from (or nearer to) its parent than the limb is long was
-    // lifted onto something else; a face seen from behind was lifted onto the back of the
-    // head.
-    let original = keypoints;
     let mut checked: Option<KeypointFrame> = None;
     let mut open: Vec<(usize, Keypoint)> = Vec::new();
     if let Some(depth) = settings.inside_torso {
@@ -299,14 +424,14 @@ pub fn sense_body_with<S: DepthSampler>(
     }
     if let Some(gate) = &settings.limb_length_gate {
         let current = checked.as_ref().unwrap_or(keypoints);
-        if let Some(k) = without_implausible_lifts(current, views, model, previous, gate)? {
+        if let Some(k) = without_implausible_lifts(current, input.views, model, previous, gate)? {
             checked = Some(k.frame);
             open = k.open;
         }
     }
     if let Some(behind) = settings.face_from_behind {
         let current = checked.as_ref().unwrap_or(keypoints);
-        if let Some(k) = without_faces_seen_from_behind(current, views, model, behind)? {
+        if let Some(k) = without_faces_seen_from_behind(current, input.views, model, behind)? {
             checked = Some(k);
         }
     }
@@ -315,23 +440,42 @@ pub fn sense_body_with<S: DepthSampler>(
         predicted =
             crate::tree::predict_state(model, &fused_positions, previous, &settings.tree.limits)?;
     }
-    let keypoints = checked.as_ref().unwrap_or(keypoints);
+    Ok(CheckedKeypoints {
+        frame: checked,
+        open,
+        fused_positions,
+        predicted,
+    })
+}
+
+/// Algorithm 1, lines 14–21, per camera: the mask keypoints (Eq. 12, the prediction
+/// `predicted` standing in below [`BodySettings::prior_below_confidence`]), the trapezoids
+/// (Eq. 13) of the keyparts present in the camera, the label image in depth order (into
+/// `spare` images' buffers), and the labelled pixels' points appended to `raw`. Also which
+/// keyparts are present in some camera (`E_j = 1`).
+fn label_and_extract<S: DepthSampler>(
+    input: &BodyInput<'_, S>,
+    keypoints: &KeypointFrame,
+    predicted: &crate::body::BodyState,
+    settings: &BodySettings,
+    spare: Vec<crate::keyparts::labels::LabelImage>,
+    raw: &mut crate::keyparts::labels::KeypartClouds,
+) -> Result<(
+    Vec<crate::keyparts::labels::LabelImage>,
+    [bool; Keypart::COUNT],
+)> {
+    use crate::keyparts::labels::{extract_clouds_strided, LabelImage};
+    use crate::keyparts::masks::{mask_keypoints_with_prior, trapezoid};
+    let model = input.model;
     let prior = match settings.prior_below_confidence {
-        Some(_) => Some(model.forward_kinematics(&predicted)?.keypoints),
+        Some(_) => Some(model.forward_kinematics(predicted)?.keypoints),
         None => None,
     };
-    let BodyWorkspace {
-        raw,
-        voxels: pts,
-        scratch,
-        spare_clouds,
-        spare_labels,
-    } = workspace;
     raw.clear();
-    let mut spare_images = std::mem::take(spare_labels).into_iter();
-    let mut labels = Vec::with_capacity(views.len());
+    let mut spare_images = spare.into_iter();
+    let mut labels = Vec::with_capacity(input.views.len());
     let mut observed = [false; Keypart::COUNT];
-    for (view, ck) in views.iter().zip(&keypoints.cameras) {
+    for (view, ck) in input.views.iter().zip(&keypoints.cameras) {
         let kps = mask_keypoints_with_prior(
             view.camera,
             view.detections,
@@ -345,7 +489,7 @@ pub fn sense_body_with<S: DepthSampler>(
                 continue;
             }
             observed[part.index()] = true;
-            if let Some(t) = trapezoid(part, view.camera, model, &kps, view.depth, sampler)? {
+            if let Some(t) = trapezoid(part, view.camera, model, &kps, view.depth, input.sampler)? {
                 traps.push(t);
             }
         }
@@ -355,13 +499,31 @@ pub fn sense_body_with<S: DepthSampler>(
             view.camera,
             view.depth,
             &img,
-            depth_range,
+            settings.depth_range,
             settings.preprocess.pixel_stride,
             raw,
         )?;
         labels.push(img);
     }
-    let pre = &settings.preprocess;
+    Ok((labels, observed))
+}
+
+/// Algorithm 1, lines 22–26, per keypart: the raw cloud voxel-filtered, passed through the
+/// workspace, without the robot's (padded) links and the background boxes, clustered, and
+/// the cluster along the keypart's fused keypoints kept (the first cluster where it has
+/// none) into `clouds`.
+#[allow(clippy::too_many_arguments)]
+fn keypart_clouds(
+    model: &crate::body::BodyModel,
+    keypoints: &KeypointFrame,
+    robot: &[hct_geom::shape::Capsule],
+    pre: &crate::keyparts::cloud::PreprocessSettings,
+    raw: &crate::keyparts::labels::KeypartClouds,
+    pts: &mut Vec<Point3<f64>>,
+    scratch: &mut crate::keyparts::cloud::CloudScratch,
+    clouds: &mut crate::keyparts::labels::KeypartClouds,
+) -> Result<()> {
+    use crate::keyparts::cloud::{euclidean_clusters_with, select_cluster, voxel_filter_with};
     // The padded links with their bounding boxes: most points are far from every link
     // and are let through by two comparisons per axis instead of a segment distance.
     let padded: Vec<_> = robot
@@ -380,7 +542,6 @@ pub fn sense_body_with<S: DepthSampler>(
             .any(|(lo, hi, c)| (0..3).all(|i| p[i] >= lo[i] && p[i] <= hi[i]) && c.contains(p))
     };
     let fused_at = |k: Keypoint| keypoints.fused[k.index()].map(|f| f.position);
-    let mut clouds = std::mem::take(spare_clouds);
     for part in Keypart::ALL {
         voxel_filter_with(raw.get(part), pre.voxel, scratch, pts)?;
         // `pass_through`, `remove_robot` and the background boxes in place, in one pass.
@@ -416,153 +577,123 @@ pub fn sense_body_with<S: DepthSampler>(
             out.extend(c.iter().map(|&i| pts[i]));
         }
     }
-    // Detected, not lifted (from weak detections up): the hierarchical pass's starts for the
-    // limb ends among them; the prediction (the refinement's prior) starts those limbs there
-    // too.
-    let tree_keypoints = match &settings.ray_start {
-        Some(rs) => {
-            let weak =
-                crate::tree::refine::pixel_rays_open(views, keypoints, rs.min_confidence, &open);
-            let placed = crate::tree::ray_start::keypoints_on_rays(
-                model,
-                &fused_positions,
-                &weak,
-                &model.forward_kinematics(&predicted)?,
-                rs.slack,
-                settings.inside_torso.unwrap_or(f64::INFINITY),
-            )?;
-            if placed != fused_positions {
-                predicted =
-                    crate::tree::predict_state(model, &placed, previous, &settings.tree.limits)?;
-            }
-            placed
-        }
-        None => fused_positions,
+    Ok(())
+}
+
+/// What the joint refinement fits the tree to.
+struct RefineSources<'a> {
+    views: &'a [CameraView<'a>],
+    keypoints: &'a KeypointFrame,
+    open: &'a [(usize, Keypoint)],
+    clouds: &'a crate::keyparts::labels::KeypartClouds,
+    predicted: &'a crate::body::BodyState,
+}
+
+/// Extension (issue 14): the joint refinement of all 24 DOF of `est` (its state and pose
+/// replaced) against the clouds, the fused keypoints (per camera ray with
+/// [`BodySettings::refine_rays`]), the detected-not-lifted keypoints' pixel rays and the
+/// prediction. A torso seen from one side turns about its axis with little cost to its
+/// cloud, and the shoulder or hip it hides is lifted onto whatever is in front of it: the
+/// start may sit in the wrong turn. The starts with the torso turned by
+/// [`BodySettings::torso_turns`] (limbs re-aimed along their world directions) are scored by
+/// the refinement's cost, and the best one, where it scores below the hierarchical pass's
+/// start, is refined too; the lower final cost wins. A turn that is not finite, or a start
+/// that cannot be built, is skipped.
+fn refine_estimate(
+    model: &crate::body::BodyModel,
+    est: &mut crate::tree::TreeEstimate,
+    src: &RefineSources<'_>,
+    settings: &BodySettings,
+) -> Result<()> {
+    let fused_with_confidence = src
+        .keypoints
+        .fused
+        .map(|f| f.map(|f| (f.position, f.confidence)));
+    let rays = if settings.refine_rays {
+        crate::tree::refine::keypoint_rays(src.views, src.keypoints)
+    } else {
+        Vec::new()
     };
-    let mut estimate = crate::tree::estimate_tree(
-        model,
-        &tree_keypoints,
-        &clouds,
-        &observed,
-        previous,
-        &settings.tree,
-    )?;
-    // The refinement and the padding see the clouds without the arms' points on the torso
-    // and the lower limbs' on their upper segments, as the children were registered (here against
-    // the final estimate; the chains' re-segmentation assigns pooled points by distance).
-    if let Some(est) = estimate.as_ref() {
-        let t = &settings.tree;
-        if t.torso_band.is_some() || t.limb_band.is_some() {
-            crate::tree::drop_parent_points(&mut clouds, &est.pose, t.torso_band, t.limb_band);
+    let pixel_rays = match settings.pixel_ray_confidence {
+        Some(c) if settings.refine_rays => {
+            crate::tree::refine::pixel_rays_open(src.views, src.keypoints, c, src.open)
+        }
+        _ => Vec::new(),
+    };
+    let input = crate::tree::refine::RefineInput {
+        rays: &rays,
+        pixel_rays: &pixel_rays,
+        keypoints: &fused_with_confidence,
+        clouds: src.clouds,
+        nodes: &est.nodes,
+        prior: src.predicted,
+    };
+    let refine_from = |start: &crate::body::BodyState| {
+        crate::tree::refine::refine_state(model, &input, start, &est.limits, &settings.refine)
+    };
+    let mut refined = refine_from(&est.state)?;
+    let mut best_start: Option<(f64, crate::body::BodyState)> = None;
+    for &turn in settings.torso_turns.iter().filter(|t| t.is_finite()) {
+        let Ok(start) = crate::tree::refine::turned_torso(model, &est.state, &est.limits, turn)
+        else {
+            continue;
+        };
+        let cost =
+            crate::tree::refine::refine_cost(model, &input, &start, &est.limits, &settings.refine)?;
+        if best_start.as_ref().is_none_or(|(c, _)| cost < *c) {
+            best_start = Some((cost, start));
         }
     }
-    if let Some(est) = estimate.as_mut().filter(|_| settings.refine.iterations > 0) {
-        let fused_with_confidence = keypoints
-            .fused
-            .map(|f| f.map(|f| (f.position, f.confidence)));
-        let rays = if settings.refine_rays {
-            crate::tree::refine::keypoint_rays(views, keypoints)
-        } else {
-            Vec::new()
-        };
-        let pixel_rays = match settings.pixel_ray_confidence {
-            Some(c) if settings.refine_rays => {
-                crate::tree::refine::pixel_rays_open(views, keypoints, c, &open)
-            }
-            _ => Vec::new(),
-        };
-        let input = crate::tree::refine::RefineInput {
-            rays: &rays,
-            pixel_rays: &pixel_rays,
-            keypoints: &fused_with_confidence,
-            clouds: &clouds,
-            nodes: &est.nodes,
-            prior: &predicted,
-        };
-        let refine_from = |start: &crate::body::BodyState| {
-            crate::tree::refine::refine_state(model, &input, start, &est.limits, &settings.refine)
-        };
-        let mut refined = refine_from(&est.state)?;
-        // Extension (issue 14): a torso seen from one side turns about its axis with little
-        // cost to its cloud, and the shoulder or hip it hides is lifted onto whatever is in
-        // front of it: the start may sit in the wrong turn. The starts with the torso
-        // turned by `settings.torso_turns` (limbs re-aimed along their world directions)
-        // are scored by the refinement's cost, and the best one, where it scores below the
-        // hierarchical pass's start, is refined too; the lower final cost wins. A turn that
-        // is not finite, or a start that cannot be built, is skipped.
-        let mut best_start: Option<(f64, crate::body::BodyState)> = None;
-        for &turn in settings.torso_turns.iter().filter(|t| t.is_finite()) {
-            let Ok(start) = crate::tree::refine::turned_torso(model, &est.state, &est.limits, turn)
-            else {
-                continue;
-            };
-            let cost = crate::tree::refine::refine_cost(
-                model,
-                &input,
-                &start,
-                &est.limits,
-                &settings.refine,
-            )?;
-            if best_start.as_ref().is_none_or(|(c, _)| cost < *c) {
-                best_start = Some((cost, start));
+    if let Some((cost, start)) = best_start {
+        if cost < refined.cost.0 {
+            let other = refine_from(&start)?;
+            if other.cost.1 < refined.cost.1 {
+                refined = other;
             }
         }
-        if let Some((cost, start)) = best_start {
-            if cost < refined.cost.0 {
-                let other = refine_from(&start)?;
-                if other.cost.1 < refined.cost.1 {
-                    refined = other;
+    }
+    est.state = refined.state;
+    est.pose = model.forward_kinematics(&est.state)?;
+    Ok(())
+}
+
+/// Extension (issue 15): nobody is inside the cell's static geometry. A leg whose axis
+/// passes through a background box was registered to someone else's points seen above it
+/// (a withdrawing forearm over the table, under the leg's image mask): its registration is
+/// discarded (status absent, padded as unregistered) and it is placed as an unseen leg is,
+/// standing under its hip — unless standing puts it inside a box too (a knee up on the
+/// table), where it keeps its registered pose, its status absent.
+fn legs_out_of_boxes(
+    model: &crate::body::BodyModel,
+    est: &mut crate::tree::TreeEstimate,
+    background: &[crate::keyparts::cloud::BackgroundBox],
+) -> Result<()> {
+    let through = |est: &crate::tree::TreeEstimate, leg: &[Keypart]| {
+        leg.iter().any(|&p| {
+            let c = est.pose.cylinder(p);
+            background
+                .iter()
+                .any(|b| segment_meets_box(&c.base, &c.end(), b))
+        })
+    };
+    for thigh in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
+        let leg: Vec<Keypart> = [Some(thigh), crate::tree::shank_of(thigh)]
+            .into_iter()
+            .flatten()
+            .collect();
+        if through(est, &leg) {
+            let mut stood = est.clone();
+            crate::tree::stand_leg(model, &mut stood, thigh)?;
+            if through(&stood, &leg) {
+                for p in &leg {
+                    est.parts[p.index()] = stood.parts[p.index()];
                 }
-            }
-        }
-        est.state = refined.state;
-        est.pose = model.forward_kinematics(&est.state)?;
-    }
-    // Extension (issue 15): nobody is inside the cell's static geometry. A leg whose axis
-    // passes through a background box was registered to someone else's points seen above
-    // it (a withdrawing forearm over the table, under the leg's image mask): its
-    // registration is discarded (status absent, padded as unregistered) and it is placed as
-    // an unseen leg is, standing under its hip — unless standing puts it inside a box too
-    // (a knee up on the table), where it keeps its registered pose, its status absent.
-    if let Some(est) = estimate.as_mut() {
-        let through = |est: &crate::tree::TreeEstimate, leg: &[Keypart]| {
-            leg.iter().any(|&p| {
-                let c = est.pose.cylinder(p);
-                pre.background
-                    .iter()
-                    .any(|b| segment_meets_box(&c.base, &c.end(), b))
-            })
-        };
-        for thigh in [Keypart::LeftUpperLeg, Keypart::RightUpperLeg] {
-            let leg: Vec<Keypart> = [Some(thigh), crate::tree::shank_of(thigh)]
-                .into_iter()
-                .flatten()
-                .collect();
-            if through(est, &leg) {
-                let mut stood = est.clone();
-                crate::tree::stand_leg(model, &mut stood, thigh)?;
-                if through(&stood, &leg) {
-                    for p in &leg {
-                        est.parts[p.index()] = stood.parts[p.index()];
-                    }
-                } else {
-                    *est = stood;
-                }
+            } else {
+                *est = stood;
             }
         }
     }
-    let unlifted = Keypoint::ALL
-        .into_iter()
-        .filter(|k| original.fused[k.index()].is_some() && keypoints.fused[k.index()].is_none())
-        .collect();
-    Ok(BodyFrame {
-        labels,
-        clouds,
-        observed,
-        estimate,
-        unlifted,
-        keypoints: checked,
-    })
+    Ok(())
 }
 
 /// Extension (issue 14): `keypoints` without the cameras' lifts of a limb keypoint (elbow,

@@ -52,12 +52,12 @@ fn main() {
         );
         let model_path = desc.model.clone();
         let mut m = OnnxHeatmapModel::new(&rt, desc).unwrap();
-        let crop = (
-            0.0,
-            0.0,
-            512.0 * f64::from(w) / f64::from(h).max(f64::from(w)),
-            512.0,
-        );
+        let crop = hct_onnx::CropBox {
+            left: -0.5,
+            top: -0.5,
+            width: 512.0 * f64::from(w) / f64::from(h).max(f64::from(w)),
+            height: 512.0,
+        };
         for _ in 0..5 {
             m.run_crop(&img, crop).unwrap();
         }

@@ -298,6 +298,123 @@ pub enum Region {
     },
 }
 
+/// A crop of an image: its left and top edges and its size, pixels. Coordinates are those
+/// of [`CropTransform`]: pixel `(u, v)`'s centre lies at `(u, v)`, so its edges at
+/// `u ± 0.5`, and the whole of a `W × H` image is the box `(-0.5, -0.5, W, H)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CropBox {
+    /// Left edge.
+    pub left: f64,
+    /// Top edge.
+    pub top: f64,
+    /// Width.
+    pub width: f64,
+    /// Height.
+    pub height: f64,
+}
+
+impl CropBox {
+    /// The whole of a `width × height` image.
+    pub fn whole(width: u32, height: u32) -> Self {
+        CropBox {
+            left: -0.5,
+            top: -0.5,
+            width: f64::from(width),
+            height: f64::from(height),
+        }
+    }
+
+    /// The map from a `heat_width × heat_height` heatmap's cells over this box to image
+    /// pixels ([`CropTransform::from_box`]).
+    pub fn transform(
+        &self,
+        heat_width: usize,
+        heat_height: usize,
+    ) -> hct_core::Result<CropTransform> {
+        CropTransform::from_box(
+            self.left,
+            self.top,
+            self.width,
+            self.height,
+            heat_width,
+            heat_height,
+        )
+    }
+}
+
+/// The least box holding a set of pixel centres: corners `(x0, y0)` and `(x1, y1)`, both
+/// included.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Bounds {
+    x0: f64,
+    y0: f64,
+    x1: f64,
+    y1: f64,
+}
+
+impl Bounds {
+    /// `bounds` grown to hold `(x, y)` (the point alone when there are none yet).
+    fn grow(bounds: Option<Bounds>, x: f64, y: f64) -> Option<Bounds> {
+        Some(match bounds {
+            None => Bounds {
+                x0: x,
+                y0: y,
+                x1: x,
+                y1: y,
+            },
+            Some(b) => Bounds {
+                x0: b.x0.min(x),
+                y0: b.y0.min(y),
+                x1: b.x1.max(x),
+                y1: b.y1.max(y),
+            },
+        })
+    }
+}
+
+/// Fills the network's input tensor `out` (laid out and normalised as `spec` says) from
+/// `img` over `crop`: each input pixel's centre samples the centre of the crop region it
+/// covers, bilinearly (outside the image: 0).
+fn fill_tensor(spec: &InputSpec, img: &ColorImage, crop: CropBox, out: &mut [f32]) {
+    let (iw, ih) = (spec.width as usize, spec.height as usize);
+    let (w, h) = (img.width() as usize, img.height() as usize);
+    let data = img.data();
+    let order: [usize; 3] = match spec.channels {
+        Channels::Rgb => [0, 1, 2],
+        Channels::Bgr => [2, 1, 0],
+    };
+    for y in 0..ih {
+        let v = crop.top + (y as f64 + 0.5) * crop.height / ih as f64;
+        for x in 0..iw {
+            let u = crop.left + (x as f64 + 0.5) * crop.width / iw as f64;
+            let mut px = [0f32; 3];
+            if u > -1.0 && v > -1.0 && u < w as f64 && v < h as f64 {
+                let (u0, v0) = (u.floor(), v.floor());
+                let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
+                for (dy, wy) in [(0i64, 1.0 - fv), (1, fv)] {
+                    for (dx, wx) in [(0i64, 1.0 - fu), (1, fu)] {
+                        let (xx, yy) = (u0 as i64 + dx, v0 as i64 + dy);
+                        if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
+                            let o = 3 * (yy as usize * w + xx as usize);
+                            for c in 0..3 {
+                                px[c] += wx * wy * f32::from(data[o + c]);
+                            }
+                        }
+                    }
+                }
+            }
+            for (k, &c) in order.iter().enumerate() {
+                let val = (px[c] * spec.scale - spec.mean[k]) / spec.std[k];
+                let idx = match spec.layout {
+                    Layout::Nchw => k * ih * iw + y * iw + x,
+                    Layout::Nhwc => (y * iw + x) * 3 + k,
+                };
+                out[idx] = val;
+            }
+        }
+    }
+}
+
 /// An ONNX heatmap network as a [`HeatmapModel`].
 pub struct OnnxHeatmapModel {
     session: ort::session::Session,
@@ -427,19 +544,15 @@ impl OnnxHeatmapModel {
         self.previous[camera] = detections;
     }
 
-    /// The crop box `(left, top, width, height)` for this frame.
-    fn crop(&self, camera: usize, frame: &RgbdFrame, w: f64, h: f64) -> (f64, f64, f64, f64) {
-        let mut bbox: Option<(f64, f64, f64, f64)> = None;
-        fn grow(bbox: &mut Option<(f64, f64, f64, f64)>, x: f64, y: f64) {
-            *bbox = Some(match *bbox {
-                None => (x, y, x, y),
-                Some((a, b, c, d)) => (a.min(x), b.min(y), c.max(x), d.max(y)),
-            });
-        }
+    /// The crop for this frame: around the previous frame's confident keypoints, else the
+    /// nearest foreground in depth, else the whole `w × h` image; widened by the margin and
+    /// to the network's aspect.
+    fn crop(&self, camera: usize, frame: &RgbdFrame, w: f64, h: f64) -> CropBox {
+        let mut bbox: Option<Bounds> = None;
         if let Some(Some(prev)) = self.previous.get(camera) {
             for p in prev.points() {
                 if p.confidence > 0.3 && p.pixel.x.is_finite() && p.pixel.y.is_finite() {
-                    grow(&mut bbox, p.pixel.x, p.pixel.y);
+                    bbox = Bounds::grow(bbox, p.pixel.x, p.pixel.y);
                 }
             }
         }
@@ -459,13 +572,18 @@ impl OnnxHeatmapModel {
                     for (i, v) in d.iter().enumerate() {
                         let v = *v as f64;
                         if v > 0.0 && v <= near + band {
-                            grow(&mut bbox, (i % width) as f64, (i / width) as f64);
+                            bbox = Bounds::grow(bbox, (i % width) as f64, (i / width) as f64);
                         }
                     }
                 }
             }
         }
-        let (x0, y0, x1, y1) = bbox.unwrap_or((0.0, 0.0, w - 1.0, h - 1.0));
+        let Bounds { x0, y0, x1, y1 } = bbox.unwrap_or(Bounds {
+            x0: 0.0,
+            y0: 0.0,
+            x1: w - 1.0,
+            y1: h - 1.0,
+        });
         let (cx, cy) = (0.5 * (x0 + x1), 0.5 * (y0 + y1));
         let mut bw = ((x1 - x0) * self.margin).max(16.0);
         let mut bh = ((y1 - y0) * self.margin).max(16.0);
@@ -475,56 +593,17 @@ impl OnnxHeatmapModel {
         } else {
             bw = bh * aspect;
         }
-        (cx - 0.5 * bw, cy - 0.5 * bh, bw, bh)
-    }
-
-    /// Fills the input tensor from `img` over the crop box (bilinear; outside the image: 0).
-    fn fill_input(&mut self, img: &ColorImage, crop: (f64, f64, f64, f64)) {
-        let spec = &self.desc.input;
-        let (iw, ih) = (spec.width as usize, spec.height as usize);
-        let (w, h) = (img.width() as usize, img.height() as usize);
-        let data = img.data();
-        let (left, top, bw, bh) = crop;
-        let order: [usize; 3] = match spec.channels {
-            Channels::Rgb => [0, 1, 2],
-            Channels::Bgr => [2, 1, 0],
-        };
-        for y in 0..ih {
-            // Input pixel centres map to the centres of the crop regions they cover.
-            let v = top + (y as f64 + 0.5) * bh / ih as f64 - 0.5;
-            for x in 0..iw {
-                let u = left + (x as f64 + 0.5) * bw / iw as f64 - 0.5;
-                let mut px = [0f32; 3];
-                if u > -1.0 && v > -1.0 && u < w as f64 && v < h as f64 {
-                    let (u0, v0) = (u.floor(), v.floor());
-                    let (fu, fv) = ((u - u0) as f32, (v - v0) as f32);
-                    for (dy, wy) in [(0i64, 1.0 - fv), (1, fv)] {
-                        for (dx, wx) in [(0i64, 1.0 - fu), (1, fu)] {
-                            let (xx, yy) = (u0 as i64 + dx, v0 as i64 + dy);
-                            if xx >= 0 && yy >= 0 && (xx as usize) < w && (yy as usize) < h {
-                                let o = 3 * (yy as usize * w + xx as usize);
-                                for c in 0..3 {
-                                    px[c] += wx * wy * f32::from(data[o + c]);
-                                }
-                            }
-                        }
-                    }
-                }
-                for (k, &c) in order.iter().enumerate() {
-                    let val = (px[c] * spec.scale - spec.mean[k]) / spec.std[k];
-                    let idx = match spec.layout {
-                        Layout::Nchw => k * ih * iw + y * iw + x,
-                        Layout::Nhwc => (y * iw + x) * 3 + k,
-                    };
-                    self.input[idx] = val;
-                }
-            }
+        CropBox {
+            left: cx - 0.5 * bw,
+            top: cy - 0.5 * bh,
+            width: bw,
+            height: bh,
         }
     }
 
     /// Runs the network on the crop and returns the COCO-17 heatmaps (activation applied).
-    pub fn run_crop(&mut self, img: &ColorImage, crop: (f64, f64, f64, f64)) -> Result<Heatmaps> {
-        self.fill_input(img, crop);
+    pub fn run_crop(&mut self, img: &ColorImage, crop: CropBox) -> Result<Heatmaps> {
+        fill_tensor(&self.desc.input, img, crop, &mut self.input);
         self.run_input()
     }
 
@@ -619,7 +698,7 @@ impl HeatmapModel for OnnxHeatmapModel {
             reason: e.to_string(),
         })?;
         let (_, hh, ww) = self.heat;
-        let transform = CropTransform::from_box(crop.0, crop.1, crop.2, crop.3, ww, hh)?;
+        let transform = crop.transform(ww, hh)?;
         Ok((heat, transform))
     }
 }
@@ -688,4 +767,84 @@ pub fn decode_png(bytes: &[u8], origin: &str) -> Result<ColorImage> {
         other => return Err(file_err(format!("unsupported PNG colour type {other:?}"))),
     };
     ColorImage::new(info.width, info.height, rgb).map_err(|e| file_err(e.to_string()))
+}
+
+#[cfg(test)]
+mod crop_tests {
+    use super::*;
+
+    fn spec(width: u32, height: u32, layout: Layout) -> InputSpec {
+        InputSpec {
+            name: "input".into(),
+            width,
+            height,
+            layout,
+            channels: Channels::Rgb,
+            scale: 1.0,
+            mean: [0.0; 3],
+            std: [1.0; 3],
+        }
+    }
+
+    /// The whole image at the network's own size is the image itself, pixel for pixel (no
+    /// half-pixel shift between the tensor and the heatmap's map back to the image); the
+    /// right half at the same size is every pixel of it twice, and its map back puts the
+    /// heatmap cells where the tensor sampled.
+    #[test]
+    fn a_crop_samples_where_its_transform_maps_back() {
+        let (w, h) = (8u32, 6u32);
+        let img = ColorImage::new(w, h, (0..w * h * 3).map(|i| (i % 251) as u8).collect()).unwrap();
+        let pixel =
+            |u: usize, v: usize, c: usize| f32::from(img.data()[3 * (v * w as usize + u) + c]);
+        for layout in [Layout::Nchw, Layout::Nhwc] {
+            let s = spec(w, h, layout);
+            let mut out = vec![0f32; (w * h * 3) as usize];
+            fill_tensor(&s, &img, CropBox::whole(w, h), &mut out);
+            for v in 0..h as usize {
+                for u in 0..w as usize {
+                    for c in 0..3 {
+                        let idx = match layout {
+                            Layout::Nchw => c * (w * h) as usize + v * w as usize + u,
+                            Layout::Nhwc => (v * w as usize + u) * 3 + c,
+                        };
+                        assert_eq!(out[idx], pixel(u, v, c), "{layout:?} ({u}, {v}) {c}");
+                    }
+                }
+            }
+            let t = CropBox::whole(w, h)
+                .transform(w as usize, h as usize)
+                .unwrap();
+            let p = t.apply(&nalgebra::Point2::new(3.0, 2.0));
+            assert!(
+                (p.x - 3.0).abs() < 1e-12 && (p.y - 2.0).abs() < 1e-12,
+                "{p}"
+            );
+        }
+        // The right half, each image pixel two input pixels wide: input pixel x samples
+        // u = 3.75 + x / 2, so pixels 2k + 1 and 2k + 2 sample a quarter pixel either side of
+        // the edge between image pixels 4 + k and 5 + k, and average to their mean.
+        let half = CropBox {
+            left: 3.5,
+            top: -0.5,
+            width: 4.0,
+            height: 6.0,
+        };
+        let s = spec(8, 6, Layout::Nhwc);
+        let mut out = vec![0f32; 8 * 6 * 3];
+        fill_tensor(&s, &img, half, &mut out);
+        let at = |x: usize, v: usize| out[(v * 8 + x) * 3];
+        for v in 0..6 {
+            for k in 0..3 {
+                let mean = 0.5 * (at(2 * k + 1, v) + at(2 * k + 2, v));
+                let centre = 0.5 * (pixel(4 + k, v, 0) + pixel(5 + k, v, 0));
+                assert!(
+                    (mean - centre).abs() < 1e-3,
+                    "({k}, {v}): {mean} vs {centre}"
+                );
+            }
+        }
+        let t = half.transform(8, 6).unwrap();
+        let p = t.apply(&nalgebra::Point2::new(0.0, 0.0));
+        assert!((p.x - 3.75).abs() < 1e-12, "{p}");
+    }
 }

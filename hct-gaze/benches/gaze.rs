@@ -76,12 +76,16 @@ fn bench(c: &mut Criterion) {
     c.bench_function("command QP, one axis, built afresh", |b| {
         b.iter(|| {
             hct_gaze::smooth::smooth_axis(
-                st.pan,
-                st.pan_rate,
+                hct_gaze::smooth::AxisState {
+                    angle: st.pan,
+                    rate: st.pan_rate,
+                },
                 0.7,
-                limits.pan,
-                limits.max_speed,
-                limits.max_accel,
+                &hct_gaze::smooth::AxisLimits {
+                    range: limits.pan,
+                    max_speed: limits.max_speed,
+                    max_accel: limits.max_accel,
+                },
                 0.1,
                 &s,
             )
@@ -92,12 +96,16 @@ fn bench(c: &mut Criterion) {
     c.bench_function("command QP, one axis, kept (update_q, update_b)", |b| {
         b.iter(|| {
             kept.solve(
-                st.pan,
-                st.pan_rate,
+                hct_gaze::smooth::AxisState {
+                    angle: st.pan,
+                    rate: st.pan_rate,
+                },
                 0.7,
-                limits.pan,
-                limits.max_speed,
-                limits.max_accel,
+                &hct_gaze::smooth::AxisLimits {
+                    range: limits.pan,
+                    max_speed: limits.max_speed,
+                    max_accel: limits.max_accel,
+                },
                 0.1,
                 &s,
             )

@@ -111,18 +111,40 @@ fn pos(k: usize) -> usize {
     3 * k + 2
 }
 
+/// One mount axis's state: its angle (rad) and rate (rad/s).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisState {
+    /// Angle, radians.
+    pub angle: f64,
+    /// Rate, radians per second.
+    pub rate: f64,
+}
+
+/// One mount axis's limits.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AxisLimits {
+    /// The angles it reaches, radians (`lo ≤ hi`).
+    pub range: (f64, f64),
+    /// Top speed, radians per second.
+    pub max_speed: f64,
+    /// Top acceleration, radians per second².
+    pub max_accel: f64,
+}
+
 /// Checks a smoothing call's input, limits and settings.
-#[allow(clippy::too_many_arguments)]
 fn check_axis_input(
-    angle: f64,
-    rate: f64,
+    state: AxisState,
     target: f64,
-    range: (f64, f64),
-    max_speed: f64,
-    max_accel: f64,
+    limits: &AxisLimits,
     dt: f64,
     s: &SmoothSettings,
 ) -> Result<()> {
+    let AxisState { angle, rate } = state;
+    let AxisLimits {
+        range,
+        max_speed,
+        max_accel,
+    } = *limits;
     if !(range.0.is_finite() && range.1.is_finite() && range.0 <= range.1)
         || !(max_speed.is_finite() && max_speed > 0.0 && max_accel.is_finite() && max_accel > 0.0)
     {
@@ -143,17 +165,19 @@ fn check_axis_input(
 }
 
 /// Builds the QP of one axis (input already checked; `target` already clamped).
-#[allow(clippy::too_many_arguments)]
 fn axis_problem(
-    angle: f64,
-    rate: f64,
+    state: AxisState,
     target: f64,
-    range: (f64, f64),
-    max_speed: f64,
-    max_accel: f64,
+    limits: &AxisLimits,
     dt: f64,
     s: &SmoothSettings,
 ) -> AxisProblem {
+    let AxisState { angle, rate } = state;
+    let AxisLimits {
+        range,
+        max_speed,
+        max_accel,
+    } = *limits;
     let n = s.cycles * s.substeps;
     let h = dt / s.substeps as f64;
     let vars = 3 * n;
@@ -257,16 +281,15 @@ fn new_solver(pr: &AxisProblem) -> Result<DefaultSolver<f64>> {
 }
 
 /// Reads the set-point after one cycle from a solved QP, or falls back.
-#[allow(clippy::too_many_arguments)]
 fn read_out(
     solver: &DefaultSolver<f64>,
     pr: &AxisProblem,
     angle: f64,
     target: f64,
-    range: (f64, f64),
-    max_speed: f64,
+    limits: &AxisLimits,
     dt: f64,
 ) -> (f64, SmoothOutcome) {
+    let (range, max_speed) = (limits.range, limits.max_speed);
     let solved = matches!(
         solver.solution.status,
         SolverStatus::Solved | SolverStatus::AlmostSolved
@@ -291,20 +314,17 @@ fn read_out(
     }
 }
 
-/// The next set-point of one axis: `(angle, outcome)`. A fresh solver each call; a loop
-/// keeps an [`AxisQp`] instead.
-#[allow(clippy::too_many_arguments)]
+/// The next set-point of one axis from `state` toward `target` within `limits` after one
+/// cycle of `dt` seconds: `(angle, outcome)`. A fresh solver each call; a loop keeps an
+/// [`AxisQp`] instead.
 pub fn smooth_axis(
-    angle: f64,
-    rate: f64,
+    state: AxisState,
     target: f64,
-    range: (f64, f64),
-    max_speed: f64,
-    max_accel: f64,
+    limits: &AxisLimits,
     dt: f64,
     s: &SmoothSettings,
 ) -> Result<(f64, SmoothOutcome)> {
-    AxisQp::default().solve(angle, rate, target, range, max_speed, max_accel, dt, s)
+    AxisQp::default().solve(state, target, limits, dt, s)
 }
 
 /// One axis's command QP kept from cycle to cycle (issue 16: the QP warm-started). `P` and
@@ -340,21 +360,17 @@ impl std::fmt::Debug for AxisQp {
 impl AxisQp {
     /// As [`smooth_axis`], reusing the solver of the previous call where `P` and `A` are
     /// the same.
-    #[allow(clippy::too_many_arguments)]
     pub fn solve(
         &mut self,
-        angle: f64,
-        rate: f64,
+        state: AxisState,
         target: f64,
-        range: (f64, f64),
-        max_speed: f64,
-        max_accel: f64,
+        limits: &AxisLimits,
         dt: f64,
         s: &SmoothSettings,
     ) -> Result<(f64, SmoothOutcome)> {
-        check_axis_input(angle, rate, target, range, max_speed, max_accel, dt, s)?;
-        let target = target.clamp(range.0, range.1);
-        let pr = axis_problem(angle, rate, target, range, max_speed, max_accel, dt, s);
+        check_axis_input(state, target, limits, dt, s)?;
+        let target = target.clamp(limits.range.0, limits.range.1);
+        let pr = axis_problem(state, target, limits, dt, s);
         let key = QpKey {
             cycles: s.cycles,
             substeps: s.substeps,
@@ -374,13 +390,13 @@ impl AxisQp {
         match self.kept.as_mut() {
             Some((_, solver)) => {
                 solver.solve();
-                Ok(read_out(solver, &pr, angle, target, range, max_speed, dt))
+                Ok(read_out(solver, &pr, state.angle, target, limits, dt))
             }
             // Not reached (a solver was just kept); a fresh solver is the same answer.
             None => {
                 let mut solver = new_solver(&pr)?;
                 solver.solve();
-                Ok(read_out(&solver, &pr, angle, target, range, max_speed, dt))
+                Ok(read_out(&solver, &pr, state.angle, target, limits, dt))
             }
         }
     }
@@ -416,22 +432,30 @@ pub fn smooth_command_with(
     let l = mount.limits();
     let [pan_qp, tilt_qp] = qps;
     let (p, op) = pan_qp.solve(
-        state.pan,
-        state.pan_rate,
+        AxisState {
+            angle: state.pan,
+            rate: state.pan_rate,
+        },
         target.0,
-        l.pan,
-        l.max_speed,
-        l.max_accel,
+        &AxisLimits {
+            range: l.pan,
+            max_speed: l.max_speed,
+            max_accel: l.max_accel,
+        },
         dt,
         s,
     )?;
     let (t, ot) = tilt_qp.solve(
-        state.tilt,
-        state.tilt_rate,
+        AxisState {
+            angle: state.tilt,
+            rate: state.tilt_rate,
+        },
         target.1,
-        l.tilt,
-        l.max_speed,
-        l.max_accel,
+        &AxisLimits {
+            range: l.tilt,
+            max_speed: l.max_speed,
+            max_accel: l.max_accel,
+        },
         dt,
         s,
     )?;
@@ -510,7 +534,18 @@ mod tests {
         let mut rate: f64 = 0.0;
         let mut last = 0.0;
         for _ in 0..30 {
-            let (next, o) = smooth_axis(angle, rate, 1.5, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
+            let (next, o) = smooth_axis(
+                AxisState { angle, rate },
+                1.5,
+                &AxisLimits {
+                    range: (-2.0, 2.0),
+                    max_speed: vmax,
+                    max_accel: amax,
+                },
+                dt,
+                &s,
+            )
+            .unwrap();
             assert_eq!(o, SmoothOutcome::Solved);
             // One cycle's reach from the current rate under the acceleration limit.
             assert!(
@@ -528,9 +563,37 @@ mod tests {
             "{angle}"
         );
         // The range is respected even for a target beyond it.
-        let (next, _) = smooth_axis(1.95, 1.0, 5.0, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
+        let (next, _) = smooth_axis(
+            AxisState {
+                angle: 1.95,
+                rate: 1.0,
+            },
+            5.0,
+            &AxisLimits {
+                range: (-2.0, 2.0),
+                max_speed: vmax,
+                max_accel: amax,
+            },
+            dt,
+            &s,
+        )
+        .unwrap();
         assert!(next <= 2.0);
-        assert!(smooth_axis(f64::NAN, 0.0, 1.0, (-2.0, 2.0), vmax, amax, dt, &s).is_err());
+        assert!(smooth_axis(
+            AxisState {
+                angle: f64::NAN,
+                rate: 0.0
+            },
+            1.0,
+            &AxisLimits {
+                range: (-2.0, 2.0),
+                max_speed: vmax,
+                max_accel: amax
+            },
+            dt,
+            &s
+        )
+        .is_err());
     }
 
     #[test]
@@ -544,9 +607,30 @@ mod tests {
             // dt changes twice (a rebuild), targets jump about, one beyond the range.
             let dt = if (20..40).contains(&i) { 0.05 } else { 0.1 };
             let target = if i == 33 { 9.0 } else { rng.range(-2.0, 2.0) };
-            let fresh = smooth_axis(angle, rate, target, (-2.0, 2.0), vmax, amax, dt, &s).unwrap();
+            let fresh = smooth_axis(
+                AxisState { angle, rate },
+                target,
+                &AxisLimits {
+                    range: (-2.0, 2.0),
+                    max_speed: vmax,
+                    max_accel: amax,
+                },
+                dt,
+                &s,
+            )
+            .unwrap();
             let warm = kept
-                .solve(angle, rate, target, (-2.0, 2.0), vmax, amax, dt, &s)
+                .solve(
+                    AxisState { angle, rate },
+                    target,
+                    &AxisLimits {
+                        range: (-2.0, 2.0),
+                        max_speed: vmax,
+                        max_accel: amax,
+                    },
+                    dt,
+                    &s,
+                )
                 .unwrap();
             assert_eq!(fresh.1, warm.1);
             // Within the solver's tolerance (the kept solver keeps its first problem's
@@ -557,15 +641,68 @@ mod tests {
             angle = warm.0;
         }
         assert!(kept
-            .solve(0.0, f64::INFINITY, 0.0, (-2.0, 2.0), vmax, amax, 0.1, &s)
+            .solve(
+                AxisState {
+                    angle: 0.0,
+                    rate: f64::INFINITY
+                },
+                0.0,
+                &AxisLimits {
+                    range: (-2.0, 2.0),
+                    max_speed: vmax,
+                    max_accel: amax
+                },
+                0.1,
+                &s
+            )
             .is_err());
         // Bad limits are errors, not a panic in `clamp`.
         assert!(kept
-            .solve(0.0, 0.0, 0.0, (2.0, -2.0), vmax, amax, 0.1, &s)
+            .solve(
+                AxisState {
+                    angle: 0.0,
+                    rate: 0.0
+                },
+                0.0,
+                &AxisLimits {
+                    range: (2.0, -2.0),
+                    max_speed: vmax,
+                    max_accel: amax
+                },
+                0.1,
+                &s
+            )
             .is_err());
         assert!(kept
-            .solve(0.0, 0.0, 0.0, (-2.0, f64::NAN), vmax, amax, 0.1, &s)
+            .solve(
+                AxisState {
+                    angle: 0.0,
+                    rate: 0.0
+                },
+                0.0,
+                &AxisLimits {
+                    range: (-2.0, f64::NAN),
+                    max_speed: vmax,
+                    max_accel: amax
+                },
+                0.1,
+                &s
+            )
             .is_err());
-        assert!(smooth_axis(0.0, 0.0, 0.0, (-2.0, 2.0), -1.0, amax, 0.1, &s).is_err());
+        assert!(smooth_axis(
+            AxisState {
+                angle: 0.0,
+                rate: 0.0
+            },
+            0.0,
+            &AxisLimits {
+                range: (-2.0, 2.0),
+                max_speed: -1.0,
+                max_accel: amax
+            },
+            0.1,
+            &s
+        )
+        .is_err());
     }
 }

@@ -92,6 +92,21 @@ done <<'BAD'
 --strid keypart_frame --strid 2
 rrt_conect planner_swap --planners rrt_conect
 BAD
+# The other crates' examples too: a misspelt option of the body-error sweep or the keypoint
+# example is an error, not ignored.
+while read -r token pkg example bad; do
+    set +e
+    err=$(cargo run --release --locked -q -p "$pkg" --example "$example" -- $bad 2>&1 >/dev/null)
+    rc=$?
+    set -e
+    if [ "$rc" -ne 2 ] || ! grep -q -- "$token" <<<"$err"; then
+        echo "error: the example $example did not refuse \`$bad\` (exit $rc): $err"
+        exit 1
+    fi
+done <<'BAD'
+--seeed hct-cli body_errors 1 multi-fixed --seeed 3
+--frame hct-core keypoints --frame 3
+BAD
 cargo run --release --locked -q -p hct-ffi --features ompl,ruckig --example ompl_planners -- RRTConnect BITstar >/dev/null
 cargo run --release --locked -q -p hct-onnx --example detect >/dev/null
 cargo run --release --locked -q -p hct-cli --bin hct -- --duration 3 --resolution-scale 0.5 --quiet --out target/hct-report-smoke >/dev/null

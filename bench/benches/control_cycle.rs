@@ -12,14 +12,23 @@ use hct_cli::avoid::{phase_names, run_avoidance_trial, AvoidanceRecord};
 use hct_cli::experiment::{quantile, trial_seed, VisualSystem};
 use hct_sim::scene::Scene;
 
+/// The closed loop's latency per stage.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Visual system.
+    #[arg(default_value = "multi-active")]
+    system: String,
+    /// Trials per phase.
+    #[arg(default_value_t = 1)]
+    trials: usize,
+    /// (What `cargo bench` passes.)
+    #[arg(long, hide = true)]
+    bench: bool,
+}
+
 fn main() {
-    // `cargo bench` passes `--bench`; the rest are ours.
-    let args: Vec<String> = std::env::args()
-        .skip(1)
-        .filter(|a| !a.starts_with("--"))
-        .collect();
-    let system = args.first().map_or("multi-active", String::as_str);
-    let trials: usize = args.get(1).and_then(|t| t.parse().ok()).unwrap_or(1);
+    let cli = <Cli as clap::Parser>::parse();
+    let (system, trials) = (cli.system.as_str(), cli.trials);
     let base = Scene::avoidance_scene().unwrap();
     let sys = VisualSystem::by_name(system, &base).expect("a known system");
     let mut records: Vec<AvoidanceRecord> = Vec::new();

@@ -10,22 +10,39 @@ use hct_cli::avoid::run_avoidance_trial;
 use hct_cli::experiment::{trial_seed, VisualSystem};
 use hct_sim::scene::Scene;
 
+/// One avoidance trial per phase.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Visual system.
+    #[arg(default_value = "multi-fixed")]
+    system: String,
+    /// The run's seed, or `=N`: a trial's own seed (the `seed` column of `avoidance.md`).
+    #[arg(default_value = "1")]
+    seed: String,
+    /// Only this phase (an index); all phases without it.
+    phase: Option<usize>,
+    /// Print every frame: the controller's status, the monitor's scale, the part that set it
+    /// and its padding.
+    #[arg(long)]
+    trace: bool,
+    /// Give the controller the simulator's true person.
+    #[arg(long)]
+    true_person: bool,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let cli = <Cli as clap::Parser>::parse();
     let base = Scene::avoidance_scene()?;
-    let trace = std::env::args().any(|a| a == "--trace");
+    let trace = cli.trace;
     let options = hct_cli::TrialOptions {
-        true_person: std::env::args().any(|a| a == "--true-person"),
+        true_person: cli.true_person,
         ..Default::default()
     };
-    let mut args = std::env::args()
-        .skip(1)
-        .filter(|a| a != "--trace" && a != "--true-person");
-    let sys = args.next().unwrap_or_else(|| "multi-fixed".into());
-    let seed_arg = args.next().unwrap_or_else(|| "1".into());
-    let raw: Option<u64> = seed_arg.strip_prefix('=').map(str::parse).transpose()?;
-    let seed: u64 = if raw.is_some() { 0 } else { seed_arg.parse()? };
+    let sys = cli.system;
+    let raw: Option<u64> = cli.seed.strip_prefix('=').map(str::parse).transpose()?;
+    let seed: u64 = if raw.is_some() { 0 } else { cli.seed.parse()? };
     let system = VisualSystem::by_name(&sys, &base).ok_or(format!("unknown system `{sys}`"))?;
-    let only: Option<usize> = args.next().map(|p| p.parse()).transpose()?;
+    let only = cli.phase;
     for ph in 0..hct_cli::avoid::phase_names(&base).len() {
         if only.is_some_and(|o| o != ph) {
             continue;

@@ -35,15 +35,209 @@ fn parent_of(k: Keypoint) -> Keypoint {
     }
 }
 
+/// The options: (name, takes a value, help). Every other `--` word is an error.
+const OPTIONS: &[(&str, bool, &str)] = &[
+    (
+        "angle-sigma",
+        true,
+        "the refinement's prior σ on the angles, radians",
+    ),
+    (
+        "calibration-error",
+        true,
+        "every camera's extrinsic error, σ per axis in degrees",
+    ),
+    ("chain-rounds", true, "the chains' re-segmentation rounds"),
+    (
+        "depth-sigma",
+        true,
+        "the refinement's σ along a keypoint ray, metres",
+    ),
+    (
+        "head-tilt-sigma",
+        true,
+        "the refinement's head-tilt prior σ",
+    ),
+    (
+        "inside-torso",
+        true,
+        "how deep inside the torso an arm keypoint may be, metres",
+    ),
+    (
+        "keypoint-dump",
+        true,
+        "frames whose tree error of this keypoint exceeds 150 mm",
+    ),
+    ("kp-sigma", true, "the refinement's keypoint σ, metres"),
+    (
+        "layout",
+        true,
+        "`three` (a third camera behind the person) or `behind` (both cameras behind it)",
+    ),
+    ("limb-band", true, "the limb band, metres (`none`: off)"),
+    (
+        "limb-gate-abs",
+        true,
+        "the limb-length gate's absolute tolerance, metres (with --limb-gate-rel)",
+    ),
+    (
+        "limb-gate-rel",
+        true,
+        "the limb-length gate's relative tolerance (with --limb-gate-abs)",
+    ),
+    ("neff", true, "the refinement's effective points per cloud"),
+    ("one-side", true, "the padding's one-side value"),
+    (
+        "pad-m",
+        true,
+        "the padding's margin quantile (with --pad-q)",
+    ),
+    ("pad-min-cloud", true, "the padding's least cloud size"),
+    ("pad-q", true, "the padding's cloud quantile (with --pad-m)"),
+    (
+        "part-dump",
+        true,
+        "frames whose axis error of this keypart (e.g. LeftLowerArm) exceeds --part-dump-min",
+    ),
+    (
+        "part-dump-min",
+        true,
+        "the --part-dump threshold, degrees [default: 45]",
+    ),
+    (
+        "pixel-ray-confidence",
+        true,
+        "the least confidence of a pixel ray",
+    ),
+    (
+        "pixel-stride",
+        true,
+        "extract every N-th pixel of each row and column",
+    ),
+    (
+        "ray-sigma",
+        true,
+        "the refinement's σ across a keypoint ray, metres",
+    ),
+    (
+        "ray-start-confidence",
+        true,
+        "the least confidence of a ray start",
+    ),
+    (
+        "refine-iterations",
+        true,
+        "the refinement's iterations (0: off)",
+    ),
+    (
+        "refine-points",
+        true,
+        "points per keypart in the refinement",
+    ),
+    ("scale", true, "scale every camera's resolution"),
+    ("seed", true, "trial seed [default: 1000]"),
+    ("torso-band", true, "the torso band, metres"),
+    (
+        "torso-roll-sigma",
+        true,
+        "the refinement's torso-roll prior σ (`inf`: none)",
+    ),
+    (
+        "tree-points",
+        true,
+        "points per keypart in the hierarchical pass",
+    ),
+    ("voxel", true, "voxel edge, metres"),
+    (
+        "arm-dump",
+        false,
+        "frames whose forearm axis is more than 20° off",
+    ),
+    ("cov-dump", false, "frames whose coverage is below 0.9"),
+    ("dump", false, "a line per frame"),
+    (
+        "fixed-model",
+        false,
+        "the 1.75 m default body model for everyone",
+    ),
+    (
+        "gate-log",
+        false,
+        "every lift the keypart stage dropped or fused again",
+    ),
+    ("head-dump", false, "the head's frames"),
+    ("no-face-from-behind", false, "no face-from-behind check"),
+    ("no-face-gate", false, "no face gate"),
+    ("no-frame-margin", false, "no frame margin in the padding"),
+    ("no-inside-torso", false, "no inside-torso check"),
+    ("no-limb-gate", false, "no limb-length gate"),
+    ("no-ray-start", false, "no ray starts"),
+    ("no-refine", false, "no joint refinement"),
+    (
+        "no-refine-fixed",
+        false,
+        "trust the fixed cameras' extrinsics",
+    ),
+    ("no-roll", false, "no torso-roll refinement"),
+    ("no-torso-band", false, "no torso band"),
+    ("no-torso-gate", false, "no torso gate"),
+    (
+        "no-triangulate",
+        false,
+        "no triangulation of occluded lifts",
+    ),
+    ("paper-lift", false, "Eq. 7 as written"),
+    (
+        "paper-masks",
+        false,
+        "Eq. 12 as written (no prior below the confidence floor)",
+    ),
+    ("part-dump-all", false, "with --part-dump: every frame"),
+    ("pointing-dump", false, "print the pointing fixes"),
+    ("rays", false, "the refinement's keypoint rays"),
+    (
+        "sep-debug",
+        false,
+        "frames whose separation error exceeds 50 mm",
+    ),
+    ("trace", false, "a trace per frame"),
+    (
+        "true-model",
+        false,
+        "perception gets the person's own body model (an oracle)",
+    ),
+];
+
+/// The command line (clap's builder on [`OPTIONS`]): a misspelt option is an error.
+fn command_line() -> clap::ArgMatches {
+    let mut cmd = clap::Command::new("body_errors")
+        .about("Where the body estimate goes wrong, per keypoint and keypart, for one scene and system")
+        .allow_negative_numbers(true)
+        .arg(clap::Arg::new("scene").default_value("1").help("paper scene 1, 2 or 3"))
+        .arg(clap::Arg::new("system").default_value("multi-fixed").help("visual system"));
+    for &(name, takes, help) in OPTIONS {
+        let arg = clap::Arg::new(name).long(name).help(help);
+        cmd = cmd.arg(if takes {
+            arg.value_name("X").num_args(1)
+        } else {
+            arg.action(clap::ArgAction::SetTrue)
+        });
+    }
+    cmd.get_matches()
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let pos: Vec<&String> = args
+    let matches = command_line();
+    let flag = |name: &str| {
+        matches
+            .get_flag(name.trim_start_matches("--"))
+            .then_some(())
+    };
+    let value = |name: &str| matches.get_one::<String>(name.trim_start_matches("--"));
+    let pos: Vec<&String> = ["scene", "system"]
         .iter()
-        .skip(1)
-        .filter(|a| !a.starts_with("--"))
+        .filter_map(|n| matches.get_one::<String>(n))
         .collect();
-    let flag = |name: &str| args.iter().position(|a| a == name);
-    let value = |name: &str| flag(name).and_then(|i| args.get(i + 1));
     let idx: usize = pos.first().map_or(1, |s| s.parse().unwrap());
     let seed: u64 = value("--seed").map_or(1000, |s| s.parse().unwrap());
     let mut scene = Scene::paper_scenes().unwrap()[idx - 1].clone();

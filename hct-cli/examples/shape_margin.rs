@@ -15,10 +15,20 @@ use hct_core::rng::SplitMix64;
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
 
+/// How far the simulated body's surface lies outside the model cylinders at its own pose.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Seeded persons.
+    #[arg(default_value_t = 12)]
+    persons: u64,
+    /// Frames per person.
+    #[arg(default_value_t = 40)]
+    frames: usize,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let mut args = std::env::args().skip(1);
-    let persons: u64 = args.next().map_or(Ok(12), |s| s.parse())?;
-    let frames: usize = args.next().map_or(Ok(40), |s| s.parse())?;
+    let cli = <Cli as clap::Parser>::parse();
+    let (persons, frames) = (cli.persons, cli.frames);
     let base = Scene::avoidance_scene()?;
     let phases = hct_cli::avoid::phase_names(&base).len().max(1);
     let mut outside: Vec<Vec<f64>> = vec![Vec::new(); Keypart::COUNT];

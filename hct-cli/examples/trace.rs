@@ -11,14 +11,26 @@ use hct_core::body::{BodyState, Keypart, Keypoint};
 use hct_sim::cell::{Cell, Visibility};
 use hct_sim::scene::Scene;
 
+/// Frame-by-frame trace of one trial.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Paper scene (1, 2 or 3).
+    #[arg(default_value_t = 1, value_parser = clap::value_parser!(u8).range(1..=3))]
+    scene: u8,
+    /// Visual system.
+    #[arg(default_value = "single-fixed")]
+    system: String,
+    /// Frames.
+    #[arg(default_value_t = 30)]
+    frames: usize,
+}
+
 fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let idx: usize = args.get(1).map_or(1, |s| s.parse().unwrap());
+    let cli = <Cli as clap::Parser>::parse();
+    let idx = usize::from(cli.scene);
     let scene = Scene::paper_scenes().unwrap()[idx - 1].clone();
-    let sys =
-        hct_cli::VisualSystem::by_name(args.get(2).map_or("single-fixed", String::as_str), &scene)
-            .unwrap();
-    let frames: usize = args.get(3).map_or(30, |s| s.parse().unwrap());
+    let sys = hct_cli::VisualSystem::by_name(&cli.system, &scene).unwrap();
+    let frames = cli.frames;
     let scene = sys.scene_for(&scene).unwrap();
     let mut cell = Cell::new(&scene, 1000).unwrap();
     // The settings of `run_trial`, so the trace shows what the experiment runs.

@@ -34,11 +34,15 @@ use hct_plan::{
 use hct_sim::cell::Cell;
 use hct_sim::scene::Scene;
 use nalgebra::Vector3;
+use plotters::prelude::{
+    ChartBuilder, Circle, Color, IntoDrawingArea, PathElement, RGBColor, SVGBackend, WHITE,
+};
 
 use crate::experiment::{
     decide_gaze, initial_belief, quantile, scheduler_for, Perception, TrialError, TrialOptions,
     VisualSystem,
 };
+use crate::figure::{draw_legend, failed, Swatch, COLOURS};
 use crate::safety::{padded_cylinders, true_separation};
 
 /// A phase must complete within this multiple of its nominal time to succeed.
@@ -732,10 +736,7 @@ pub fn write_report(
          wrist as a circle; the least true separation over time](avoidance.svg)\n"
     );
     std::fs::write(dir.join("avoidance.md"), md)?;
-    std::fs::write(
-        dir.join("avoidance.svg"),
-        crate::figure::avoidance_svg(records)?,
-    )?;
+    std::fs::write(dir.join("avoidance.svg"), avoidance_svg(records)?)?;
     let json =
         serde_json::json!({ "command": command, "settings": settings, "avoidance": records });
     std::fs::write(
@@ -771,6 +772,141 @@ pub fn merge_into_results(
          `results.json`'s `avoidance` list.\n",
     );
     std::fs::write(report, md)
+}
+
+/// The figure of `avoidance.md`: one panel per phase with the end effector's `y–z` path of
+/// every trial (a colour per system; y to the right as seen from the person) and the held
+/// wrist as a circle of a forearm's radius, as in the paper's figure; below, the least true
+/// separation over time of every trial.
+pub fn avoidance_svg(records: &[AvoidanceRecord]) -> std::io::Result<String> {
+    let mut systems: Vec<&str> = Vec::new();
+    let mut phases: Vec<&str> = Vec::new();
+    for r in records {
+        if !systems.contains(&r.system.as_str()) {
+            systems.push(&r.system);
+        }
+        if !phases.contains(&r.phase.as_str()) {
+            phases.push(&r.phase);
+        }
+    }
+    let colour =
+        |sys: &str| COLOURS[systems.iter().position(|s| *s == sys).unwrap_or(0) % COLOURS.len()];
+    let finite = |p: &[f64; 2]| p[0].is_finite() && p[1].is_finite();
+    let w = 40 + phases.len().max(1) as u32 * 240;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w.max(520), 560)).into_drawing_area();
+        root.fill(&WHITE).map_err(failed)?;
+        let (top, bottom) = root.split_vertically(300);
+        let (bottom, side) = bottom.split_horizontally(bottom.dim_in_pixel().0.saturating_sub(150));
+        let entries: Vec<_> = systems
+            .iter()
+            .map(|s| (*s, colour(s), Swatch::Square))
+            .collect();
+        draw_legend(&side.margin(30, 0, 0, 0), &entries)?;
+        let panels = top.split_evenly((1, phases.len().max(1)));
+        for (panel, phase) in panels.iter().zip(&phases) {
+            let rs: Vec<&AvoidanceRecord> = records.iter().filter(|r| r.phase == *phase).collect();
+            // A square window around every path and the wrist, equal scales on y and z.
+            let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+            for r in &rs {
+                for p in r.ee_yz.iter().chain([&[r.wrist[1], r.wrist[2]]]) {
+                    if finite(p) {
+                        for a in 0..2 {
+                            lo[a] = lo[a].min(p[a]);
+                            hi[a] = hi[a].max(p[a]);
+                        }
+                    }
+                }
+            }
+            if !(lo[0].is_finite() && hi[0].is_finite()) {
+                continue;
+            }
+            let span = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(0.1) * 1.15;
+            let c = [(lo[0] + hi[0]) / 2.0, (lo[1] + hi[1]) / 2.0];
+            // −y on the right: the person's view.
+            let mut chart = ChartBuilder::on(panel)
+                .caption(*phase, ("sans-serif", 12))
+                .margin(8)
+                .x_label_area_size(24)
+                .y_label_area_size(36)
+                .build_cartesian_2d(
+                    (c[0] + span / 2.0)..(c[0] - span / 2.0),
+                    (c[1] - span / 2.0)..(c[1] + span / 2.0),
+                )
+                .map_err(failed)?;
+            chart
+                .configure_mesh()
+                .x_desc("y (m)")
+                .y_desc("z (m)")
+                // (+ 0.0: no "-0.0")
+                .x_label_formatter(&|v| format!("{:.1}", v + 0.0))
+                .x_labels(4)
+                .y_labels(4)
+                .draw()
+                .map_err(failed)?;
+            for r in &rs {
+                let pts: Vec<(f64, f64)> = r
+                    .ee_yz
+                    .iter()
+                    .filter(|p| finite(p))
+                    .map(|p| (p[0], p[1]))
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(PathElement::new(
+                        pts,
+                        colour(&r.system).mix(0.8).stroke_width(1),
+                    )))
+                    .map_err(failed)?;
+            }
+            if let Some(r) = rs.first() {
+                // A forearm's radius (4 cm) in pixels of this panel.
+                let (px, _) = panel.dim_in_pixel();
+                let radius = (0.04 / span * f64::from(px.saturating_sub(44))).max(1.0) as i32;
+                let (y, z) = (r.wrist[1], r.wrist[2]);
+                chart
+                    .draw_series([
+                        Circle::new((y, z), radius, RGBColor(0xbb, 0xbb, 0xbb).filled()),
+                        Circle::new((y, z), radius, RGBColor(0x33, 0x33, 0x33)),
+                    ])
+                    .map_err(failed)?;
+            }
+        }
+        let t_max = records
+            .iter()
+            .flat_map(|r| r.separation.iter().map(|p| p[0]))
+            .filter(|t| t.is_finite())
+            .fold(1.0f64, f64::max);
+        let d_max = 0.6;
+        let mut chart = ChartBuilder::on(&bottom)
+            .caption("least true separation over time", ("sans-serif", 12))
+            .margin(10)
+            .x_label_area_size(28)
+            .y_label_area_size(45)
+            .build_cartesian_2d(0.0..t_max, 0.0..d_max)
+            .map_err(failed)?;
+        chart
+            .configure_mesh()
+            .x_desc("time (s)")
+            .y_desc("separation (m)")
+            .draw()
+            .map_err(failed)?;
+        for sys in &systems {
+            let c = colour(sys);
+            let lines = records.iter().filter(|r| r.system == *sys).map(|r| {
+                let pts: Vec<(f64, f64)> = r
+                    .separation
+                    .iter()
+                    .filter(|p| finite(p))
+                    .map(|p| (p[0], p[1].clamp(0.0, d_max)))
+                    .collect();
+                PathElement::new(pts, c.mix(0.6).stroke_width(1))
+            });
+            chart.draw_series(lines).map_err(failed)?;
+        }
+        root.present().map_err(failed)?;
+    }
+    Ok(svg)
 }
 
 #[cfg(test)]

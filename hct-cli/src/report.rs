@@ -7,7 +7,15 @@ use std::path::Path;
 
 use hct_core::body::Keypart;
 
+use plotters::element::DashedPathElement;
+use plotters::prelude::{
+    ChartBuilder, Color, IntoDrawingArea, PathElement, RGBColor, Rectangle, SVGBackend, BLACK,
+    WHITE,
+};
+
 use crate::experiment::{mean, Metrics, TrialResult};
+use crate::figure::{draw_legend, failed, Swatch, COLOURS};
+use crate::picture::{FrameErrors, TrialViews};
 use crate::stats::Sample;
 
 /// The paper's Table 2 (average accuracy): system, scenes 1–3, total.
@@ -386,16 +394,13 @@ pub fn write(
 ) -> std::io::Result<()> {
     std::fs::create_dir_all(dir)?;
     std::fs::write(dir.join("report.md"), markdown(summary, command))?;
-    std::fs::write(
-        dir.join("accuracy.svg"),
-        crate::figure::accuracy_svg(summary)?,
-    )?;
+    std::fs::write(dir.join("accuracy.svg"), accuracy_svg(summary)?)?;
     for (t, stem) in viewed_trials(summary) {
         let Some(views) = &t.views else { continue };
         let title = format!("{} — {}: errors per frame", t.scene, t.system);
         std::fs::write(
             dir.join(format!("{stem}-errors.svg")),
-            crate::figure::timeline_svg(views, &title)?,
+            timeline_svg(views, &title)?,
         )?;
         for (what, shot) in [("worst", &views.worst), ("typical", &views.typical)] {
             if let Some(shot) = shot {
@@ -412,4 +417,187 @@ pub fn write(
     }))
     .map_err(std::io::Error::other)?;
     std::fs::write(dir.join("results.json"), json)
+}
+
+/// The accuracy figure: grouped bars per scene and for the total (mean ± sd over trials per
+/// system), the paper's value as a dashed tick where it has one.
+pub fn accuracy_svg(summary: &Summary) -> std::io::Result<String> {
+    let groups: Vec<Option<&str>> = summary
+        .scenes
+        .iter()
+        .map(|s| Some(s.as_str()))
+        .chain([None])
+        .collect();
+    let n = groups.len() as f64;
+    let nsys = summary.systems.len().max(1) as f64;
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (760, 400)).into_drawing_area();
+        root.fill(&WHITE).map_err(failed)?;
+        let (plot, side) = root.split_horizontally(600);
+        let mut legend: Vec<(&str, RGBColor, Swatch)> = summary
+            .systems
+            .iter()
+            .enumerate()
+            .map(|(k, s)| (s.as_str(), COLOURS[k % COLOURS.len()], Swatch::Square))
+            .collect();
+        legend.push(("the paper", BLACK, Swatch::Dashed));
+        draw_legend(&side.margin(30, 0, 0, 0), &legend)?;
+        let mut chart = ChartBuilder::on(&plot)
+            .caption(
+                "keypart recognition accuracy (mean ± sd over trials; dashed: paper)",
+                ("sans-serif", 14),
+            )
+            .margin(10)
+            .x_label_area_size(30)
+            .y_label_area_size(45)
+            .build_cartesian_2d(0.0..n, 0.0..1.0)
+            .map_err(failed)?;
+        // Ticks every half group (2n + 1 of them: plotters' step 0.5), the centres named.
+        let label = |x: &f64| {
+            let g = (x - 0.5).round();
+            if (x - 0.5 - g).abs() < 1e-6 && g >= 0.0 {
+                groups
+                    .get(g as usize)
+                    .map_or(String::new(), |s| s.unwrap_or("total").to_owned())
+            } else {
+                String::new()
+            }
+        };
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .x_labels(2 * groups.len() + 1)
+            .x_label_formatter(&label)
+            .y_desc("accuracy")
+            .y_labels(6)
+            .draw()
+            .map_err(failed)?;
+        let bw = 0.8 / nsys;
+        for (k, sy) in summary.systems.iter().enumerate() {
+            let colour = COLOURS[k % COLOURS.len()];
+            let mut bars = Vec::new();
+            let mut whiskers = Vec::new();
+            let mut paper = Vec::new();
+            for (g, scene) in groups.iter().enumerate() {
+                let Some((m, sd)) = mean_sd(&summary.accuracies(*scene, sy)) else {
+                    continue;
+                };
+                let x = g as f64 + 0.1 + k as f64 * bw;
+                bars.push(Rectangle::new(
+                    [(x, 0.0), (x + 0.9 * bw, m.clamp(0.0, 1.0))],
+                    colour.filled(),
+                ));
+                let xm = x + 0.45 * bw;
+                whiskers.push(PathElement::new(
+                    vec![(xm, (m - sd).max(0.0)), (xm, (m + sd).min(1.0))],
+                    BLACK,
+                ));
+                let col = paper_column(*scene, &summary.scenes);
+                if let (Some(col), Some((_, row))) =
+                    (col, PAPER_TABLE2.iter().find(|(name, _)| name == sy))
+                {
+                    if let Some(p) = row.get(col) {
+                        paper.push((x, x + 0.9 * bw, *p));
+                    }
+                }
+            }
+            chart.draw_series(bars).map_err(failed)?;
+            chart.draw_series(whiskers).map_err(failed)?;
+            chart
+                .draw_series(paper.into_iter().map(|(x0, x1, p)| {
+                    DashedPathElement::new(vec![(x0, p), (x1, p)], 3, 2, BLACK.stroke_width(2))
+                }))
+                .map_err(failed)?;
+        }
+        root.present().map_err(failed)?;
+    }
+    Ok(svg)
+}
+
+/// A picked series of a trial's timeline.
+type Pick = fn(&FrameErrors) -> Option<f64>;
+
+/// The errors of one trial over time (two panels: millimetres, degrees); each panel's scale
+/// spans 1.2 times the 2nd to the 98th percentile of its values (and 0), values beyond are
+/// drawn at its edge; a frame without a value breaks its line.
+pub fn timeline_svg(views: &TrialViews, title: &str) -> std::io::Result<String> {
+    let tl = &views.timeline;
+    let t0 = tl.first().map_or(0.0, |f| f.time);
+    let t1 = tl.last().map_or(1.0, |f| f.time).max(t0 + 1e-9);
+    let mm: [(&str, RGBColor, Pick); 3] = [
+        ("fused keypoints", RGBColor(0x44, 0x77, 0xaa), |f| {
+            f.fused_mm
+        }),
+        ("tree keypoints", RGBColor(0xee, 0x33, 0x22), |f| f.tree_mm),
+        ("separation error", RGBColor(0x22, 0x22, 0x22), |f| {
+            f.separation_error_mm
+        }),
+    ];
+    let deg: [(&str, RGBColor, Pick); 1] =
+        [("keypart axis", RGBColor(0x22, 0x88, 0x33), |f| f.axis_deg)];
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (760, 440)).into_drawing_area();
+        root.fill(&WHITE).map_err(failed)?;
+        let root = root.titled(title, ("sans-serif", 14)).map_err(failed)?;
+        let (plots, side) = root.split_horizontally(620);
+        let panels = plots.split_evenly((2, 1));
+        let sides = side.split_evenly((2, 1));
+        for ((panel, side), (series, unit)) in panels
+            .iter()
+            .zip(&sides)
+            .zip([(&mm[..], "error (mm)"), (&deg[..], "axis error (°)")])
+        {
+            let entries: Vec<_> = series
+                .iter()
+                .map(|(n, c, _)| (*n, *c, Swatch::Line))
+                .collect();
+            draw_legend(&side.margin(10, 0, 0, 0), &entries)?;
+            let values: Vec<f64> = series
+                .iter()
+                .flat_map(|(_, _, f)| tl.iter().filter_map(f))
+                .filter(|v| v.is_finite())
+                .collect();
+            let lo = (1.2 * crate::stats::quantile(&values, 0.02).unwrap_or(0.0)).min(0.0);
+            let hi = (1.2 * crate::stats::quantile(&values, 0.98).unwrap_or(1.0)).max(lo + 1.0);
+            let mut chart = ChartBuilder::on(panel)
+                .margin(8)
+                .x_label_area_size(38)
+                .y_label_area_size(50)
+                .build_cartesian_2d(t0..t1, lo..hi)
+                .map_err(failed)?;
+            chart
+                .configure_mesh()
+                .x_desc("time (s)")
+                .y_desc(unit)
+                .draw()
+                .map_err(failed)?;
+            for (_, colour, pick) in series {
+                // One line per run of frames with a value.
+                let mut runs: Vec<Vec<(f64, f64)>> = vec![Vec::new()];
+                for f in tl {
+                    match pick(f).filter(|v| v.is_finite()) {
+                        Some(v) => runs
+                            .last_mut()
+                            .map_or((), |r| r.push((f.time, v.clamp(lo, hi)))),
+                        None if runs.last().is_some_and(|r| !r.is_empty()) => {
+                            runs.push(Vec::new());
+                        }
+                        None => {}
+                    }
+                }
+                let colour = *colour;
+                chart
+                    .draw_series(
+                        runs.into_iter()
+                            .filter(|r| !r.is_empty())
+                            .map(|r| PathElement::new(r, colour.stroke_width(1))),
+                    )
+                    .map_err(failed)?;
+            }
+        }
+        root.present().map_err(failed)?;
+    }
+    Ok(svg)
 }

@@ -6,8 +6,7 @@ use std::path::PathBuf;
 use std::process::{Command, Output};
 
 use hct_cli::experiment::trial_seed;
-use hct_cli::figure::accuracy_svg;
-use hct_cli::report::{paper_column, Summary};
+use hct_cli::report::{accuracy_svg, paper_column, Summary};
 
 fn hct() -> Command {
     Command::new(env!("CARGO_BIN_EXE_hct"))

@@ -3,8 +3,7 @@
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 
 use hct_cli::experiment::{run_trial, VisualSystem};
-use hct_cli::figure::accuracy_svg;
-use hct_cli::report::{markdown, Summary};
+use hct_cli::report::{accuracy_svg, markdown, Summary};
 use hct_core::body::Keypart;
 use hct_sim::scene::Scene;
 

@@ -21,22 +21,23 @@ use hct_core::depth::DiscMean;
 use hct_core::pipeline::{sense_body, BodyInput, BodySettings, CameraView, KeypointEstimator};
 use hct_core::synth;
 
-fn arg(args: &[String], name: &str, default: u64) -> u64 {
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1))
-        .map(|v| {
-            v.parse()
-                .unwrap_or_else(|_| panic!("{name} takes a whole number, got {v}"))
-        })
-        .unwrap_or(default)
+/// The keypoint stage and the tree on seeded synthetic frames.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Seed of the synthetic person and detections.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Frames.
+    #[arg(long, default_value_t = 200)]
+    frames: usize,
+    /// Cameras.
+    #[arg(long, default_value_t = 2)]
+    cameras: usize,
 }
 
 fn main() -> Result<(), hct_core::HctError> {
-    let args: Vec<String> = std::env::args().collect();
-    let seed = arg(&args, "--seed", 1);
-    let frames = arg(&args, "--frames", 200) as usize;
-    let n_cams = arg(&args, "--cameras", 2) as usize;
+    let cli = <Cli as clap::Parser>::parse();
+    let (seed, frames, n_cams) = (cli.seed, cli.frames, cli.cameras);
 
     let mut rng = synth::SplitMix64::new(seed);
     let cameras = synth::camera_rig(n_cams)?;

@@ -16,8 +16,15 @@ fn wall(q: &[f64]) -> bool {
     !(0.45..=0.55).contains(&q[0]) || (0.8..=0.9).contains(&q[1])
 }
 
+/// Every OMPL planner (or the ones named) on a wall with a gap.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// OMPL planner names (all of them without any).
+    names: Vec<String>,
+}
+
 fn main() {
-    let names: Vec<String> = std::env::args().skip(1).collect();
+    let names = <Cli as clap::Parser>::parse().names;
     let names = if names.is_empty() {
         ompl_planner_names()
     } else {

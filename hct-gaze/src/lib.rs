@@ -15,7 +15,6 @@
 //! Pan-tilt kinematics and servo dynamics are [`hct_core::mount`], shared with the
 //! simulated cell, so perception always uses the pose at capture time.
 
-mod beam;
 pub mod belief;
 pub mod error;
 pub mod risk;

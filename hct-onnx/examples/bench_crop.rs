@@ -22,8 +22,16 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Milliseconds per crop: hct's ort against Python's onnxruntime.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Runs per round.
+    #[arg(default_value_t = 50)]
+    runs: usize,
+}
+
 fn main() {
-    let runs: usize = std::env::args().nth(1).map_or(50, |s| s.parse().unwrap());
+    let runs = <Cli as clap::Parser>::parse().runs;
     let dir = default_models_dir();
     let rt = Runtime::load(None).unwrap();
     let img = load_png(&dir.join("astronaut.png")).unwrap();

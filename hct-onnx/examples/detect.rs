@@ -14,14 +14,23 @@ use hct_onnx::{
     default_models_dir, load_png, shipped_description, ModelDescription, OnnxHeatmapModel, Runtime,
 };
 
+/// Detects the COCO-17 keypoints in a PNG with an ONNX network.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// The model description (TOML) [default: the shipped BlazePose's].
+    description: Option<std::path::PathBuf>,
+    /// The PNG [default: the test photograph in the models folder].
+    image: Option<std::path::PathBuf>,
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let args: Vec<String> = std::env::args().collect();
-    let desc_path = args
-        .get(1)
-        .map_or_else(|| shipped_description("blazepose_full"), Into::into);
-    let image = args
-        .get(2)
-        .map_or_else(|| default_models_dir().join("astronaut.png"), Into::into);
+    let cli = <Cli as clap::Parser>::parse();
+    let desc_path = cli
+        .description
+        .unwrap_or_else(|| shipped_description("blazepose_full"));
+    let image = cli
+        .image
+        .unwrap_or_else(|| default_models_dir().join("astronaut.png"));
     let runtime = Runtime::load(None)?;
     let desc = ModelDescription::load(&desc_path, &default_models_dir())?;
     let img = load_png(&image)?;

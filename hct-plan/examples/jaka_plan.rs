@@ -18,15 +18,25 @@ use hct_plan::{
 };
 use nalgebra::{Isometry3, Vector3};
 
+/// A random valid JAKA Zu7 query around a box, planned by RRT-Connect.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Seed of the random start and goal.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// The planner's seed [default: --seed].
+    #[arg(long)]
+    planner_seed: Option<u64>,
+    /// No box in the cell.
+    #[arg(long)]
+    no_box: bool,
+}
+
 fn main() -> Result<(), hct_plan::PlanError> {
-    let args: Vec<String> = std::env::args().collect();
-    let seed: f64 = args
-        .iter()
-        .position(|a| a == "--seed")
-        .and_then(|i| args.get(i + 1))
-        .map_or(1.0, |s| s.parse().expect("--seed takes a whole number"));
+    let cli = <Cli as clap::Parser>::parse();
+    let seed = cli.seed;
     let mut world = CollisionWorld::with_geometry(Robot::jaka_zu7()?, 0.01)?;
-    let with_box = !args.iter().any(|a| a == "--no-box");
+    let with_box = !cli.no_box;
     if with_box {
         world.add_obstacle(Obstacle::Box {
             pose: Isometry3::translation(0.45, 0.0, 0.35),
@@ -40,7 +50,7 @@ fn main() -> Result<(), hct_plan::PlanError> {
         .collect();
     // Seeded search for poses with the tool in front of the arm on either side of the box.
     let tip = world.robot().link_index("Link_6").expect("JAKA has Link_6");
-    let mut rng = hct_geom::rng::SplitMix64::new(seed as u64);
+    let mut rng = hct_geom::rng::SplitMix64::new(seed);
     let mut pick = |side: f64| -> Result<Vec<f64>, hct_plan::PlanError> {
         let q = world.sample_valid(&bounds, &mut rng, 0.03, 1_000_000, |_, poses| {
             let t = poses[tip].translation.vector;
@@ -65,14 +75,8 @@ fn main() -> Result<(), hct_plan::PlanError> {
         state: &world,
         motion: &motion,
     };
-    let planner_seed: f64 = args
-        .iter()
-        .position(|a| a == "--planner-seed")
-        .and_then(|i| args.get(i + 1))
-        .map_or(seed, |s| {
-            s.parse().expect("--planner-seed takes a whole number")
-        });
-    let mut planner = planner_by_name("rrt_connect", &[("seed", planner_seed)])?;
+    let planner_seed = cli.planner_seed.unwrap_or(seed);
+    let mut planner = planner_by_name("rrt_connect", &[("seed", planner_seed as f64)])?;
     let r = planner.solve(&problem, &validity, &IterationLimit(100_000).or(OnSolution))?;
     println!(
         "{}: {:?} after {} iterations, {} states, {:.2} ms; path {} waypoints, length {:.3} rad (raw {:.3})",

@@ -70,13 +70,16 @@ impl Planner for ViaPoint {
     }
 }
 
+/// A planner written by a user beside the native one, on the JAKA around a box.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Seed.
+    #[arg(long, default_value_t = 5)]
+    seed: u64,
+}
+
 fn main() -> Result<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let seed: u64 = args
-        .iter()
-        .position(|a| a == "--seed")
-        .and_then(|i| args.get(i + 1))
-        .map_or(5, |s| s.parse().expect("--seed takes a whole number"));
+    let seed = <Cli as clap::Parser>::parse().seed;
     let mut world = CollisionWorld::with_geometry(Robot::jaka_zu7()?, 0.01)?;
     world.add_obstacle(Obstacle::Box {
         pose: Isometry3::translation(0.45, 0.0, 0.35),

@@ -55,12 +55,16 @@ fn errors<S: DepthSampler, F: KeypointFuser>(s: S, f: F, frames: usize) -> Out<[
     }))
 }
 
+/// A user's pipeline: their own depth sampler and fuser beside the paper's.
+#[derive(Debug, clap::Parser)]
+struct Cli {
+    /// Frames.
+    #[arg(long, default_value_t = 60)]
+    frames: usize,
+}
+
 fn main() -> Out<()> {
-    let args: Vec<String> = std::env::args().collect();
-    let at = args.iter().position(|a| a == "--frames");
-    let frames = at
-        .and_then(|i| args.get(i + 1))
-        .map_or(Ok(60), |s| s.parse())?;
+    let frames = <Cli as clap::Parser>::parse().frames;
     let paper = errors(DiscMean::default(), ConfidenceWeightedFusion, frames)?;
     let user = errors(NearQuartile { radius: 3.0 }, MostConfident, frames)?;
     println!("median keypoint error, scene 2, {frames} frames: fused / tree (mm)");

@@ -142,10 +142,12 @@ impl Solid {
                     k0 * (k0 - 1.0) / k1
                 }
             }
-            Solid::Cuboid { pose, half } => crate::query::point_box_signed_distance(
-                &pose.inverse_transform_point(p).coords,
-                &half,
-            ),
+            // (`query::point_box_signed_distance`'s formula: `query` depends on `shape`.)
+            Solid::Cuboid { pose, half } => {
+                let q = pose.inverse_transform_point(p).coords.abs() - half;
+                let outside = q.map(|v| v.max(0.0)).norm();
+                outside + q.max().min(0.0)
+            }
         }
     }
 

@@ -11,6 +11,8 @@
 //! every cycle. [`GreedyGaze`] is the one-step special case, [`FixedGaze`] never moves,
 //! [`TorsoGaze`] (the baseline) always looks at the torso.
 
+mod beam;
+
 use nalgebra::Point3;
 
 use hct_core::body::Keypart;
@@ -18,10 +20,10 @@ use hct_core::camera::{Camera, Intrinsics};
 use hct_core::geometry::{segment_segment_distance, Capsule};
 use hct_core::mount::{PanTiltMount, PanTiltState};
 
-use crate::beam::{best, candidate_targets, Combos, Forecast, Node, Search};
 use crate::belief::HumanBelief;
 use crate::error::{GazeError, Result};
 use crate::risk::ArmForecast;
+use beam::{best, candidate_targets, Combos, Forecast, Node, Search};
 
 /// What a scheduler sees each cycle.
 pub struct GazeInput<'a> {

@@ -1,4 +1,4 @@
-//! The steps of [`RecedingHorizon::decide`](crate::scheduler::RecedingHorizon): the
+//! The steps of [`RecedingHorizon::decide`](super::RecedingHorizon): the
 //! forecast of the horizon (distances, the keyparts' means, occlusion), the candidate targets
 //! per camera, and the beam search over joint target sequences, one named step each.
 
@@ -8,10 +8,10 @@ use hct_core::body::Keypart;
 use hct_core::camera::Camera;
 use hct_core::mount::PanTiltState;
 
+use super::{adjacent, blocks, in_view, GazeInput, HorizonSettings, ViewModel};
 use crate::belief::{BeliefSettings, HumanBelief};
 use crate::error::{GazeError, Result};
 use crate::risk::{interval_distances, part_collision_probability};
-use crate::scheduler::{adjacent, blocks, in_view, GazeInput, HorizonSettings, ViewModel};
 
 /// Two aims of one camera closer than this (|Δpan| + |Δtilt|, radians) are one candidate.
 pub(crate) const MIN_TARGET_SEPARATION: f64 = 0.02;

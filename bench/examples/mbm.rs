@@ -35,7 +35,9 @@ use std::time::Duration;
 
 use hct_bench::mbm::{data_dir, load_suite, pct, Checker};
 use hct_plan::mesh::audit_path;
-use hct_plan::{planner_by_name, OnSolution, PlanStatus, Termination, TimeLimit, Validity};
+use hct_plan::{
+    planner_by_name, OnSolution, ParamValue, PlanStatus, Termination, TimeLimit, Validity,
+};
 
 /// Native RRT-Connect on the MotionBenchMaker problems, every solved path audited on the
 /// meshes.
@@ -76,9 +78,9 @@ fn main() {
     let checker = cli.checker.clone();
     let (check, motion_kind) = (checker.check, checker.motion);
     let paths_out = cli.paths_out.clone();
-    let with_range = |mut p: Vec<(&'static str, f64)>| {
+    let with_range = |mut p: Vec<(&'static str, ParamValue)>| {
         if range > 0.0 {
-            p.push(("range", range));
+            p.push(("range", range.into()));
         }
         p
     };
@@ -133,7 +135,7 @@ fn main() {
             };
             let mut planner = planner_by_name(
                 "rrt_connect",
-                &with_range(vec![("seed", (seed + k as u64) as f64)]),
+                &with_range(vec![("seed", (seed + k as u64).into())]),
             )
             .unwrap();
             let r = planner
@@ -176,8 +178,8 @@ fn main() {
                         let raw = planner_by_name(
                             "rrt_connect",
                             &with_range(vec![
-                                ("seed", (seed + k as u64) as f64),
-                                ("shortcut_attempts", 0.0),
+                                ("seed", (seed + k as u64).into()),
+                                ("shortcut_attempts", 0u64.into()),
                             ]),
                         )
                         .unwrap()

@@ -120,16 +120,16 @@ fn main() {
             };
             for (name, row) in planners.iter().zip(rows.iter_mut()) {
                 row.problems += 1;
-                let s = (seed + k as u64) as f64;
+                let s = seed + k as u64;
                 // Optimising planners stop at their first solution, like the native one.
-                let mut params: Vec<(&str, f64)> = if name.starts_with("ompl:") {
-                    vec![("seed", s), ("first_solution", 1.0)]
+                let mut params: Vec<(&str, hct_plan::ParamValue)> = if name.starts_with("ompl:") {
+                    vec![("seed", s.into()), ("first_solution", true.into())]
                 } else {
-                    vec![("seed", s)]
+                    vec![("seed", s.into())]
                 };
                 // One range for every planner that takes one (0: each its own default).
                 if range > 0.0 && (*name == "rrt_connect" || name.contains("RRT")) {
-                    params.push(("range", range));
+                    params.push(("range", range.into()));
                 }
                 let mut planner = hct_ffi::planner_by_name(name, &params).unwrap();
                 let stop = TimeLimit(Duration::from_secs_f64(seconds)).or(OnSolution);

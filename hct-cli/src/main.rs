@@ -12,10 +12,12 @@
 //! trial count of 0, a confidence outside `[0, 1]`, an empty `--out`, a misspelt flag are
 //! errors before any trial runs). `--config FILE` reads a TOML file whose `[recognise]` and
 //! `[avoid]` tables hold the same settings by the same names (`scenes` and `systems` as
-//! lists); a value on the command line wins. Its `[body]` table holds the body estimate's
-//! settings (`hct_core::pipeline::BodySettings` by its field names, checked by
-//! `BodySettings::validate`), the base both experiments apply the scene and the switches
-//! over. Trial `i` of a run with seed `s` uses seed
+//! lists); a value on the command line wins. Its other tables hold every library setting of
+//! both experiments, one table per stage (`hct_cli::settings::RunSettings`: `[body]` the body
+//! estimate's `BodySettings`, `[padding]`, `[shape]`, `[pointing]`, `[triangulation]`,
+//! `[horizon]`, `[command]`, `[belief]`, `[controller]`, `[planner]`, `[tracker]`), each by its
+//! settings struct's field names and checked by its `validate`; the experiments apply the
+//! scene and the switches over them. Trial `i` of a run with seed `s` uses seed
 //! `trial_seed(s, i)` (a mixing function), the same for every system, so systems see the
 //! same person. `--lift-floor` wins over `--paper-lift`'s floor of 0.
 
@@ -220,6 +222,13 @@ fn read_config(path: &std::path::Path) -> Result<ConfigFile, String> {
         .transpose()
         .map_err(|e| in_file(format!("[avoid]: {e}")))?
         .unwrap_or_default();
+    // Each table alone first, so an error names its table.
+    for (name, value) in &table {
+        let one = toml::Table::from_iter([(name.clone(), value.clone())]);
+        toml::Value::Table(one)
+            .try_into::<RunSettings>()
+            .map_err(|e| in_file(format!("[{name}]: {e}")))?;
+    }
     let settings: RunSettings = toml::Value::Table(table)
         .try_into()
         .map_err(|e| in_file(e.to_string()))?;

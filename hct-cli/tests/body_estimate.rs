@@ -189,7 +189,7 @@ fn one_camera_behind_the_person_keeps_the_hidden_arm_covered() {
     }
 }
 
-/// `TrialOptions::body` (`hct --config`'s `[body]` table) is what the trial's body estimate
+/// `TrialOptions::settings.body` (`hct --config`'s `[body]` table) is what the trial's body estimate
 /// starts from: no refinement asked for there gives the run `refine: false` gives, and
 /// differs from the default's.
 #[test]

@@ -252,7 +252,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
         }
         let scale = ScaleLimits::for_limits(&limits, &settings.timing)?;
         // Finite bounds also for a continuous joint (two turns either side of zero), which
-        // `Problem::validate` accepts.
+        // `Problem::validate` accepts; a replan centres them on its start (`bounds_about`).
         let bounds = Problem::joint_bounds(world.robot());
         Ok(Controller {
             planned_limits: settings.timing.apply(&limits),
@@ -306,6 +306,33 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
     /// The commanded limits.
     pub fn limits(&self) -> &KinematicLimits {
         &self.limits
+    }
+
+    /// The bounds of a replan from `start`: the joints' limits, and a continuous joint's
+    /// side without a limit two turns from where it is (not from zero: an arm that has
+    /// wound its joint past two turns still plans).
+    fn bounds_about(&self, start: &[f64]) -> Vec<(f64, f64)> {
+        let turns = 2.0 * std::f64::consts::TAU;
+        self.world
+            .robot()
+            .active_joints()
+            .zip(&self.bounds)
+            .zip(start)
+            .map(|((j, &(lo, hi)), &q)| {
+                (
+                    if j.limits.lower.is_finite() {
+                        lo
+                    } else {
+                        q - turns
+                    },
+                    if j.limits.upper.is_finite() {
+                        hi
+                    } else {
+                        q + turns
+                    },
+                )
+            })
+            .collect()
     }
 
     /// Planning calls made so far.
@@ -607,7 +634,7 @@ impl<P: Planner, S: TrajectorySmoother, M: SafetyMonitor> Controller<P, S, M> {
                 return Ok(None);
             }
             let problem = Problem {
-                bounds: self.bounds.clone(),
+                bounds: self.bounds_about(&start),
                 start: start.clone(),
                 goals: vec![goal.to_vec()],
             };

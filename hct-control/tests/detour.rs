@@ -27,13 +27,16 @@ struct Outcome {
 /// the first `present` cycles of 0.1 s; every sample within the joint limits and (while
 /// the forearm is there) clear of its padded cylinder.
 fn trial(seed: u64, present: usize, cycles: usize) -> Outcome {
-    trial_of(Robot::jaka_zu7().unwrap(), seed, present, cycles)
+    trial_of(Robot::jaka_zu7().unwrap(), 0.0, seed, present, cycles)
 }
 
-/// [`trial`] for another six-joint robot.
-fn trial_of(robot: Robot, seed: u64, present: usize, cycles: usize) -> Outcome {
-    let up = common::deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
-    let down = common::deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+/// [`trial`] for another six-joint robot, its last joint wound by `wound` radians at both
+/// ends.
+fn trial_of(robot: Robot, wound: f64, seed: u64, present: usize, cycles: usize) -> Outcome {
+    let mut up = common::deg([25.0, 35.0, 0.0, 50.0, 90.0, 0.0]);
+    let mut down = common::deg([-25.0, 15.0, 0.0, 30.0, 90.0, 0.0]);
+    up[5] += wound;
+    down[5] += wound;
     let limits = common::jaka_limits();
     let mut c = common::robot_controller(robot, &up, seed, BlendedSmoother::default());
     // Across the end effector's way at the middle of the straight joint motion.
@@ -122,7 +125,8 @@ fn a_withdrawn_forearm_lets_the_arm_go_straight() {
 }
 
 /// A JAKA whose last joint turns without limits (a continuous joint, ±∞ in the URDF):
-/// the controller's replans get finite bounds for it and plan around the forearm.
+/// the controller's replans get finite bounds for it and plan around the forearm, also with
+/// the joint wound five turns, past the bounds about zero.
 #[test]
 fn a_continuous_joint_is_planned_within_finite_bounds() {
     let urdf = include_str!("../../hct-geom/robots/jaka_zu7.urdf").replace(
@@ -135,9 +139,14 @@ fn a_continuous_joint_is_planned_within_finite_bounds() {
         .unwrap();
     let last = robot.active_joints().last().unwrap();
     assert!(last.limits.upper.is_infinite(), "{:?}", last.limits);
-    let o = trial_of(robot, 0, 20, 120);
-    assert!(o.replans > 0, "the forearm forced no plan");
-    assert!(o.reached.is_some(), "the goal was not reached");
+    for wound in [0.0, 5.0 * std::f64::consts::TAU] {
+        let o = trial_of(robot.clone(), wound, 0, 20, 120);
+        assert!(o.replans > 0, "wound {wound}: the forearm forced no plan");
+        assert!(
+            o.reached.is_some(),
+            "wound {wound}: the goal was not reached"
+        );
+    }
 }
 
 /// A forearm that stays: the arm waits for it about as long as the detour costs over the

@@ -85,7 +85,7 @@ pub mod prelude {
     };
     pub use crate::heatmap::{Detections2D, Keypoint2D};
     pub use crate::pipeline::{
-        sense_body, sense_body_with, BodyFrame, BodySettings, BodyWorkspace, CameraView,
+        sense_body, sense_body_with, BodyFrame, BodyInput, BodySettings, BodyWorkspace, CameraView,
         HeatmapDetector, HeatmapModel, KeypointDetector, KeypointEstimator, KeypointFrame,
     };
     pub use crate::tree::{NodeStatus, PartStatus, TreeEstimate};

@@ -48,8 +48,11 @@ fn main() {
         "planner", "status", "seconds", "length"
     );
     for name in names {
-        let mut planner =
-            OmplPlanner::new(&name, &[("seed", 1.0), ("first_solution", 1.0)]).unwrap();
+        let mut planner = OmplPlanner::new(
+            &name,
+            &[("seed", 1u64.into()), ("first_solution", true.into())],
+        )
+        .unwrap();
         let r = planner
             .solve(&p, &v, &OnSolution.or(TimeLimit(Duration::from_secs(5))))
             .unwrap();

@@ -14,11 +14,11 @@ pub mod ompl;
 #[cfg(feature = "ruckig")]
 pub mod ruckig;
 
-use hct_plan::{PlanError, Planner, Result};
+use hct_plan::{ParamValue, PlanError, Planner, Result};
 
 /// A planner by name: hct-plan's native ones (`rrt_connect`, …) or `ompl:<OMPL class name>`
 /// (with feature `ompl`), with named parameters.
-pub fn planner_by_name(name: &str, params: &[(&str, f64)]) -> Result<Box<dyn Planner>> {
+pub fn planner_by_name(name: &str, params: &[(&str, ParamValue)]) -> Result<Box<dyn Planner>> {
     match name.strip_prefix("ompl:") {
         #[cfg(feature = "ompl")]
         Some(ompl_name) => Ok(Box::new(ompl::OmplPlanner::new(ompl_name, params)?)),

@@ -13,8 +13,8 @@ use std::panic::{catch_unwind, AssertUnwindSafe};
 use std::time::Instant;
 
 use hct_plan::{
-    MotionValidator, PlanError, PlanResult, PlanStats, PlanStatus, Planner, Problem, Progress,
-    Result, StateValidator, Termination, Validity,
+    MotionValidator, ParamValue, PlanError, PlanResult, PlanStats, PlanStatus, Planner, Problem,
+    Progress, Result, StateValidator, Termination, Validity,
 };
 
 #[allow(unsafe_code, missing_docs)]
@@ -75,7 +75,8 @@ pub struct Callbacks<'a> {
     started: Instant,
     state_checks: u64,
     motion_checks: u64,
-    /// Times the planner polled its termination condition: its iterations.
+    /// Times the planner polled its termination condition and was let go on: the
+    /// iterations it began.
     polls: u64,
     panic: Option<String>,
 }
@@ -121,7 +122,7 @@ fn should_stop(cb: &mut Callbacks<'_>, solved: bool) -> bool {
     if cb.panic.is_some() {
         return true;
     }
-    cb.polls += 1;
+    // The iterations begun so far: the polls that let the planner go on.
     let progress = Progress {
         iterations: cb.polls,
         motion_checks: cb.motion_checks,
@@ -130,7 +131,10 @@ fn should_stop(cb: &mut Callbacks<'_>, solved: bool) -> bool {
     };
     let stop = cb.stop;
     match catch_unwind(AssertUnwindSafe(|| stop.should_stop(&progress))) {
-        Ok(v) => v,
+        Ok(v) => {
+            cb.polls += u64::from(!v);
+            v
+        }
         Err(p) => {
             cb.panic = Some(panic_text(p));
             true
@@ -277,7 +281,10 @@ impl OmplPlanner {
     /// The OMPL planner `planner` (e.g. `"RRTConnect"`, `"BITstar"`) with named parameters:
     /// hct's ([`HCT_OMPL_PARAMS`]) and the planner's own (`range`, `goal_bias`, …, checked
     /// against OMPL's parameter set).
-    pub fn new(planner: &str, params: &[(&str, f64)]) -> Result<Self> {
+    ///
+    /// A seed is a whole number (`ParamValue::Whole`), `simplify` and `first_solution` are
+    /// flags, the rest numbers.
+    pub fn new(planner: &str, params: &[(&str, ParamValue)]) -> Result<Self> {
         {
             let _guard = ompl_lock();
             ffi::install_log_handler();
@@ -290,25 +297,31 @@ impl OmplPlanner {
             params: Vec::new(),
             settings: OmplSettings::default(),
         };
-        for &(k, v) in params {
+        for &(k, value) in params {
             let bad = |reason: &str| PlanError::InvalidParameter {
                 name: k.to_owned(),
-                value: v,
+                value: value.as_f64(),
                 reason: reason.to_owned(),
             };
-            let flag = |v: f64| match v {
-                0.0 => Ok(false),
-                1.0 => Ok(true),
-                _ => Err(bad("must be 0 or 1")),
+            let flag = || {
+                value
+                    .flag()
+                    .ok_or_else(|| bad("must be a flag (ParamValue::Flag)"))
             };
             let s = &mut p.settings;
+            if !matches!(k, "seed" | "simplify" | "first_solution") && value.real().is_none() {
+                return Err(bad("must be a number"));
+            }
+            let v = value.as_f64();
             match k {
-                "seed" if v >= 0.0 && v.fract() == 0.0 && v <= f64::from(u32::MAX) => {
-                    s.seed = v as u32
+                "seed" => {
+                    s.seed = value
+                        .whole()
+                        .and_then(|n| u32::try_from(n).ok())
+                        .ok_or_else(|| bad("must be a whole number in [0, 2^32)"))?
                 }
-                "seed" => return Err(bad("must be a whole number in [0, 2^32)")),
-                "simplify" => s.simplify = flag(v)?,
-                "first_solution" => s.first_solution = flag(v)?,
+                "simplify" => s.simplify = flag()?,
+                "first_solution" => s.first_solution = flag()?,
                 "simplify_time" | "goal_tolerance" | "resolution" | "time_limit"
                     if !(v.is_finite() && v >= 0.0) =>
                 {
@@ -327,7 +340,7 @@ impl OmplPlanner {
                         .find(|(n, _)| n == k)
                         .map_or("", |(_, r)| r.as_str());
                     within_suggestion(v, range).map_err(|r| bad(&r))?;
-                    p.params.push((k.to_owned(), format!("{v}")));
+                    p.params.push((k.to_owned(), value.to_string()));
                 }
                 _ => {
                     return Err(PlanError::UnknownParameter {

@@ -53,7 +53,11 @@ fn run(
 
 #[test]
 fn rrt_connect_finds_the_gap_and_every_segment_is_valid() {
-    let mut planner = planner_by_name("ompl:RRTConnect", &[("range", 0.1), ("seed", 3.0)]).unwrap();
+    let mut planner = planner_by_name(
+        "ompl:RRTConnect",
+        &[("range", 0.1.into()), ("seed", 3u64.into())],
+    )
+    .unwrap();
     assert_eq!(planner.name(), "ompl:RRTConnect");
     let p = square([0.1, 0.1], [0.9, 0.1]);
     let r = run(
@@ -81,9 +85,12 @@ fn rrt_connect_finds_the_gap_and_every_segment_is_valid() {
 fn same_seed_same_path_in_one_process() {
     let p = square([0.1, 0.1], [0.9, 0.2]);
     let mut paths = Vec::new();
-    for seed in [7.0, 7.0, 8.0] {
-        let mut planner =
-            OmplPlanner::new("RRTConnect", &[("seed", seed), ("simplify", 0.0)]).unwrap();
+    for seed in [7u64, 7, 8] {
+        let mut planner = OmplPlanner::new(
+            "RRTConnect",
+            &[("seed", seed.into()), ("simplify", false.into())],
+        )
+        .unwrap();
         paths.push(
             run(&mut planner, &p, wall, &TimeLimit(Duration::from_secs(5)))
                 .unwrap()
@@ -109,8 +116,11 @@ fn several_planners_by_name_solve_it() {
             names.iter().any(|n| n == name),
             "{name} missing from {names:?}"
         );
-        let mut planner =
-            OmplPlanner::new(name, &[("seed", 2.0), ("first_solution", 1.0)]).unwrap();
+        let mut planner = OmplPlanner::new(
+            name,
+            &[("seed", 2u64.into()), ("first_solution", true.into())],
+        )
+        .unwrap();
         let p = square([0.1, 0.1], [0.9, 0.1]);
         let r = run(&mut planner, &p, wall, &TimeLimit(Duration::from_secs(10))).unwrap();
         assert_eq!(r.status, PlanStatus::ExactSolution, "{name}");
@@ -119,7 +129,7 @@ fn several_planners_by_name_solve_it() {
 
 #[test]
 fn statuses_map_and_approximate_is_not_success() {
-    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1.0)]).unwrap();
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1u64.into())]).unwrap();
     let stop = TimeLimit(Duration::from_millis(300));
     let r = run(&mut planner, &square([0.5, 0.5], [0.9, 0.1]), wall, &stop).unwrap();
     assert_eq!(r.status, PlanStatus::InvalidStart);
@@ -133,7 +143,7 @@ fn statuses_map_and_approximate_is_not_success() {
         PlanStatus::Timeout | PlanStatus::ApproximateSolution
     ));
     assert!(!r.status.is_solved());
-    let mut rrt = OmplPlanner::new("RRT", &[("seed", 1.0)]).unwrap();
+    let mut rrt = OmplPlanner::new("RRT", &[("seed", 1u64.into())]).unwrap();
     let r = run(&mut rrt, &square([0.1, 0.1], [0.9, 0.1]), closed, &stop).unwrap();
     assert_eq!(r.status, PlanStatus::ApproximateSolution);
     assert!(!r.status.is_solved());
@@ -145,23 +155,27 @@ fn bad_names_and_parameters_are_errors() {
         planner_by_name("ompl:NoSuchPlanner", &[]),
         Err(PlanError::UnknownPlanner(..))
     ));
-    match OmplPlanner::new("RRTConnect", &[("rnage", 0.1)]) {
+    match OmplPlanner::new("RRTConnect", &[("rnage", 0.1.into())]) {
         Err(PlanError::UnknownParameter { known, .. }) => assert!(known.contains("range")),
         other => panic!("{other:?}"),
     }
-    assert!(OmplPlanner::new("RRTConnect", &[("seed", -1.0)]).is_err());
-    assert!(OmplPlanner::new("RRTConnect", &[("simplify", 0.5)]).is_err());
-    assert!(OmplPlanner::new("RRTConnect", &[("range", f64::NAN)]).is_err());
+    assert!(OmplPlanner::new("RRTConnect", &[("seed", (-1.0).into())]).is_err());
+    assert!(OmplPlanner::new("RRTConnect", &[("simplify", 0.5.into())]).is_err());
+    assert!(OmplPlanner::new("RRTConnect", &[("range", f64::NAN.into())]).is_err());
     // Below OMPL's suggested minimum, or off a choice: errors.
-    match OmplPlanner::new("RRTstar", &[("range", -1.0)]) {
+    match OmplPlanner::new("RRTstar", &[("range", (-1.0).into())]) {
         Err(PlanError::InvalidParameter { name, .. }) => assert_eq!(name, "range"),
         other => panic!("{other:?}"),
     }
-    assert!(OmplPlanner::new("RRT", &[("goal_bias", -0.1)]).is_err());
+    assert!(OmplPlanner::new("RRT", &[("goal_bias", (-0.1).into())]).is_err());
     // A value below OMPL's suggested minimum but not negative is OMPL's to judge.
-    assert!(OmplPlanner::new("PRM", &[("max_nearest_neighbors", 5.0)]).is_ok());
-    assert!(OmplPlanner::new("RRTConnect", &[("intermediate_states", 0.5)]).is_err());
-    assert!(OmplPlanner::new("RRTstar", &[("range", 0.5), ("goal_bias", 0.1)]).is_ok());
+    assert!(OmplPlanner::new("PRM", &[("max_nearest_neighbors", 5.0.into())]).is_ok());
+    assert!(OmplPlanner::new("RRTConnect", &[("intermediate_states", 0.5.into())]).is_err());
+    assert!(OmplPlanner::new(
+        "RRTstar",
+        &[("range", 0.5.into()), ("goal_bias", 0.1.into())]
+    )
+    .is_ok());
     // An unknown native name lists the OMPL planners too.
     match planner_by_name("rrt_conect", &[]) {
         Err(PlanError::UnknownPlanner(_, known)) => {
@@ -184,7 +198,7 @@ fn the_cancel_flag_stops_a_hopeless_search() {
         std::thread::sleep(Duration::from_millis(100));
         f2.store(true, Ordering::Relaxed);
     });
-    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1.0)]).unwrap();
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1u64.into())]).unwrap();
     let started = Instant::now();
     let stop = Cancel(flag).or(TimeLimit(Duration::from_secs(30)));
     let r = run(&mut planner, &square([0.1, 0.1], [0.9, 0.1]), closed, &stop).unwrap();
@@ -202,7 +216,7 @@ fn a_panicking_checker_is_an_error_not_an_abort() {
         }
         wall(q)
     }
-    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1.0)]).unwrap();
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 1u64.into())]).unwrap();
     let e = run(
         &mut planner,
         &square([0.1, 0.1], [0.9, 0.1]),
@@ -219,7 +233,7 @@ fn a_panicking_checker_is_an_error_not_an_abort() {
 #[test]
 fn optimising_planners_stop_at_the_first_solution_when_asked() {
     let p = square([0.1, 0.1], [0.9, 0.1]);
-    let mut planner = OmplPlanner::new("RRTstar", &[("seed", 4.0)]).unwrap();
+    let mut planner = OmplPlanner::new("RRTstar", &[("seed", 4u64.into())]).unwrap();
     let started = Instant::now();
     let r = run(
         &mut planner,
@@ -257,7 +271,7 @@ fn ompl_log_reaches_the_log_facade() {
     let logger = LOGGER.get_or_init(|| Capture(std::sync::Mutex::new(Vec::new())));
     let _ = log::set_logger(logger);
     log::set_max_level(log::LevelFilter::Trace);
-    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 5.0)]).unwrap();
+    let mut planner = OmplPlanner::new("RRTConnect", &[("seed", 5u64.into())]).unwrap();
     run(
         &mut planner,
         &square([0.1, 0.1], [0.9, 0.1]),
@@ -278,7 +292,8 @@ fn the_limits_count_the_same_units_under_the_native_planner_and_ompl() {
     use hct_plan::{IterationLimit, MotionCheckLimit};
     let p = square([0.1, 0.1], [0.9, 0.1]);
     for name in ["rrt_connect", "ompl:RRTConnect"] {
-        let mut planner = planner_by_name(name, &[("range", 0.1), ("seed", 3.0)]).unwrap();
+        let mut planner =
+            planner_by_name(name, &[("range", 0.1.into()), ("seed", 3u64.into())]).unwrap();
         // (OMPL calls the nearest miss an approximate solution.)
         let r = run(planner.as_mut(), &p, closed, &MotionCheckLimit(400)).unwrap();
         assert!(!r.status.is_solved(), "{name}: {:?}", r.status);

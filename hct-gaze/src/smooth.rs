@@ -299,7 +299,9 @@ fn read_out(
             (theta.clamp(range.0, range.1), SmoothOutcome::Solved)
         }
         _ => {
-            log::warn!(
+            // (Expected where a state is already past its limits: a diagnostic, not a
+            // warning every cycle.)
+            log::debug!(
                 target: "hct_gaze",
                 "the command QP ended {:?}: the axis steps toward its target at its top speed",
                 solver.solution.status

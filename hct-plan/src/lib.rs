@@ -53,7 +53,7 @@ pub use problem::{
     Cancel, Either, IterationLimit, MotionCheckLimit, OnSolution, PlanResult, PlanStats,
     PlanStatus, Problem, Progress, Termination, TimeLimit,
 };
-pub use registry::planner_by_name;
+pub use registry::{planner_by_name, ParamValue};
 pub use rrt_connect::{path_length, shortcut, shortcut_until, RrtConnect, RrtConnectParams};
 pub use session::PlanSession;
 pub use smooth::{
@@ -67,7 +67,7 @@ pub use world::{person_obstacles, CollisionWorld, NarrowPhase, Obstacle};
 ///
 /// ```
 /// use hct_plan::prelude::*;
-/// let mut planner = planner_by_name("rrt_connect", &[("seed", 7.0)])?;
+/// let mut planner = planner_by_name("rrt_connect", &[("seed", 7u64.into())])?;
 /// let problem = Problem {
 ///     bounds: vec![(0.0, 1.0); 2],
 ///     start: vec![0.1, 0.1],
@@ -85,10 +85,10 @@ pub mod prelude {
     pub use crate::{
         path_length, planner_by_name, shortcut, solve_ik, CertifiedMotion, CollisionWorld,
         DiscreteMotion, FnState, IkSettings, IterationLimit, KinematicLimits, MotionCheckLimit,
-        MotionValidator, Obstacle, PlanError, PlanResult, PlanSession, PlanStats, PlanStatus,
-        Planner, PoseGoal, Problem, Progress, Result, RrtConnect, RrtConnectParams, SmoothResult,
-        SmoothStatus, StateValidator, Termination, TimeLimit, TimedTrajectory, TrajectorySmoother,
-        Validity,
+        MotionValidator, Obstacle, ParamValue, PlanError, PlanResult, PlanSession, PlanStats,
+        PlanStatus, Planner, PoseGoal, Problem, Progress, Result, RrtConnect, RrtConnectParams,
+        SmoothResult, SmoothStatus, StateValidator, Termination, TimeLimit, TimedTrajectory,
+        TrajectorySmoother, Validity,
     };
 }
 

@@ -176,9 +176,11 @@ impl Termination for TimeLimit {
 
 /// Stops after this many of the planner's own main-loop iterations: RRT-Connect's
 /// sample–extend–connect rounds; through hct-ffi's OMPL bridge, the times the planner polled
-/// its termination condition (OMPL's planners poll it once per iteration). What an
-/// iteration costs differs between planners, so a swap of planners under the same limit
-/// changes the budget: compare planners under a [`MotionCheckLimit`] or a [`TimeLimit`].
+/// its termination condition and went on (OMPL's tree planners poll it once per iteration;
+/// a planner that polls it from a second thread as well, as PRM does, counts those polls
+/// too, so its count depends on time). What an iteration costs differs between planners,
+/// so a swap of planners under the same limit changes the budget: compare planners under a
+/// [`MotionCheckLimit`] or a [`TimeLimit`].
 #[derive(Debug, Clone, Copy)]
 pub struct IterationLimit(pub u64);
 
@@ -191,7 +193,8 @@ impl Termination for IterationLimit {
 /// Stops after this many motion checks (calls of the motion validator): the same unit under
 /// every planner, native or OMPL, and deterministic, so the budget of a planner swap. It is
 /// read when the planner polls its termination, so the checks of one step (a connection's
-/// extensions) may run a little past it.
+/// extensions) may run a little past it; OMPL's path simplification runs under its own
+/// time budget (`simplify_time`), not this one, while the native shortcutting stops at it.
 #[derive(Debug, Clone, Copy)]
 pub struct MotionCheckLimit(pub u64);
 

@@ -283,7 +283,6 @@ impl Planner for RrtConnect {
         };
         // A direct connection first: many queries need nothing else.
         for g in &goals {
-            stats.state_checks += 1;
             if v.motion.is_valid_motion(&problem.start, g) {
                 let path = vec![problem.start.clone(), g.to_vec()];
                 stats.raw_length = path_length(&path);

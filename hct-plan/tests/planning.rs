@@ -22,7 +22,7 @@ fn square(start: [f64; 2], goal: [f64; 2]) -> Problem {
     }
 }
 
-fn solve(p: &Problem, seed: f64, stop: &dyn Termination) -> hct_plan::PlanResult {
+fn solve(p: &Problem, seed: u64, stop: &dyn Termination) -> hct_plan::PlanResult {
     let motion = DiscreteMotion {
         state: FnState(wall),
         resolution: 0.005,
@@ -31,16 +31,19 @@ fn solve(p: &Problem, seed: f64, stop: &dyn Termination) -> hct_plan::PlanResult
         state: &FnState(wall),
         motion: &motion,
     };
-    planner_by_name("rrt_connect", &[("seed", seed), ("range", 0.1)])
-        .unwrap()
-        .solve(p, &v, stop)
-        .unwrap()
+    planner_by_name(
+        "rrt_connect",
+        &[("seed", seed.into()), ("range", 0.1.into())],
+    )
+    .unwrap()
+    .solve(p, &v, stop)
+    .unwrap()
 }
 
 #[test]
 fn finds_the_gap_and_shortcuts() {
     let p = square([0.1, 0.1], [0.9, 0.1]);
-    let r = solve(&p, 3.0, &IterationLimit(100_000).or(OnSolution));
+    let r = solve(&p, 3, &IterationLimit(100_000).or(OnSolution));
     assert_eq!(r.status, PlanStatus::ExactSolution);
     assert_eq!(r.path.first().unwrap(), &p.start);
     assert_eq!(r.path.last().unwrap(), &p.goals[0]);
@@ -103,10 +106,13 @@ fn a_cancel_during_shortcutting_returns_the_path_found_so_far() {
             state: &FnState(wall),
             motion: &motion,
         };
-        planner_by_name("rrt_connect", &[("seed", 3.0), ("range", 0.1)])
-            .unwrap()
-            .solve(&p, &v, &IterationLimit(100_000).or(Cancel(flag)))
-            .unwrap()
+        planner_by_name(
+            "rrt_connect",
+            &[("seed", 3u64.into()), ("range", 0.1.into())],
+        )
+        .unwrap()
+        .solve(&p, &v, &IterationLimit(100_000).or(Cancel(flag)))
+        .unwrap()
     };
     let full = run(u64::MAX);
     assert_eq!(full.status, PlanStatus::ExactSolution);
@@ -134,9 +140,9 @@ fn a_cancel_during_shortcutting_returns_the_path_found_so_far() {
 #[test]
 fn same_seed_same_path() {
     let p = square([0.1, 0.1], [0.9, 0.2]);
-    let a = solve(&p, 7.0, &IterationLimit(100_000).or(OnSolution));
-    let b = solve(&p, 7.0, &IterationLimit(100_000).or(OnSolution));
-    let c = solve(&p, 8.0, &IterationLimit(100_000).or(OnSolution));
+    let a = solve(&p, 7, &IterationLimit(100_000).or(OnSolution));
+    let b = solve(&p, 7, &IterationLimit(100_000).or(OnSolution));
+    let c = solve(&p, 8, &IterationLimit(100_000).or(OnSolution));
     assert_eq!(a.path, b.path);
     assert_eq!(a.stats.iterations, b.stats.iterations);
     assert_ne!(a.path, c.path);
@@ -166,10 +172,14 @@ fn best_of_several_searches_keeps_the_shortest() {
         start: vec![0.05, 0.5],
         goals: vec![vec![0.95, 0.5]],
     };
-    let run = |seed: f64, best_of: f64| {
+    let run = |seed: u64, best_of: u64| {
         planner_by_name(
             "rrt_connect",
-            &[("seed", seed), ("range", 0.1), ("best_of", best_of)],
+            &[
+                ("seed", seed.into()),
+                ("range", 0.1.into()),
+                ("best_of", best_of.into()),
+            ],
         )
         .unwrap()
         .solve(&p, &v, &IterationLimit(400_000))
@@ -177,9 +187,9 @@ fn best_of_several_searches_keeps_the_shortest() {
     };
     let shortest = 2.0 * 0.4f64.hypot(0.1) + 0.1;
     let mut shorter = 0;
-    for seed in 1..=12 {
-        let one = run(f64::from(seed), 1.0);
-        let best = run(f64::from(seed), 16.0);
+    for seed in 1..=12u64 {
+        let one = run(seed, 1);
+        let best = run(seed, 16);
         assert_eq!(one.status, PlanStatus::ExactSolution);
         assert_eq!(best.status, PlanStatus::ExactSolution);
         assert!(best.stats.length <= one.stats.length + 1e-12, "seed {seed}");
@@ -190,21 +200,21 @@ fn best_of_several_searches_keeps_the_shortest() {
             best.stats.length
         );
         shorter += usize::from(best.stats.length < one.stats.length - 1e-9);
-        assert_eq!(best.path, run(f64::from(seed), 16.0).path);
+        assert_eq!(best.path, run(seed, 16).path);
     }
     assert!(shorter >= 6, "only {shorter} of 12 seeds gained");
-    assert!(planner_by_name("rrt_connect", &[("best_of", 0.0)]).is_err());
+    assert!(planner_by_name("rrt_connect", &[("best_of", 0u64.into())]).is_err());
 }
 
 #[test]
 fn outcomes_and_bad_input() {
     let stop = IterationLimit(2000);
     assert_eq!(
-        solve(&square([0.5, 0.5], [0.9, 0.1]), 1.0, &stop).status,
+        solve(&square([0.5, 0.5], [0.9, 0.1]), 1, &stop).status,
         PlanStatus::InvalidStart
     );
     assert_eq!(
-        solve(&square([0.1, 0.1], [0.5, 0.1]), 1.0, &stop).status,
+        solve(&square([0.1, 0.1], [0.5, 0.1]), 1, &stop).status,
         PlanStatus::InvalidGoal
     );
     // A goal walled in: the budget runs out.
@@ -228,7 +238,7 @@ fn outcomes_and_bad_input() {
     // Time limits compose too.
     let r = solve(
         &square([0.1, 0.1], [0.9, 0.1]),
-        1.0,
+        1,
         &TimeLimit(std::time::Duration::from_secs(5)).or(OnSolution),
     );
     assert!(r.status.is_solved());
@@ -261,14 +271,14 @@ fn outcomes_and_bad_input() {
         Err(PlanError::UnknownPlanner(..))
     ));
     assert!(matches!(
-        planner_by_name("rrt_connect", &[("speed", 1.0)]),
+        planner_by_name("rrt_connect", &[("speed", 1.0.into())]),
         Err(PlanError::UnknownParameter { .. })
     ));
     assert!(matches!(
-        planner_by_name("rrt_connect", &[("goal_bias", 2.0)]),
+        planner_by_name("rrt_connect", &[("goal_bias", 2.0.into())]),
         Err(PlanError::InvalidParameter { .. })
     ));
-    assert!(planner_by_name("rrt_connect", &[("seed", 1.5)]).is_err());
+    assert!(planner_by_name("rrt_connect", &[("seed", 1.5.into())]).is_err());
 }
 
 #[test]
@@ -343,7 +353,7 @@ fn jaka_plans_around_a_box_and_every_state_is_valid() {
         state: &world,
         motion: &motion,
     };
-    let r = planner_by_name("rrt_connect", &[("seed", 2.0)])
+    let r = planner_by_name("rrt_connect", &[("seed", 2u64.into())])
         .unwrap()
         .solve(&p, &v, &IterationLimit(50_000).or(OnSolution))
         .unwrap();
@@ -406,8 +416,8 @@ fn six_dimensional_ball_is_always_solved() {
         start: vec![0.05; 6],
         goals: vec![vec![0.95; 6]],
     };
-    for seed in 1..=20 {
-        let r = planner_by_name("rrt_connect", &[("seed", f64::from(seed))])
+    for seed in 1..=20u64 {
+        let r = planner_by_name("rrt_connect", &[("seed", seed.into())])
             .unwrap()
             .solve(&p, &v, &IterationLimit(20_000).or(OnSolution))
             .unwrap();
@@ -663,7 +673,7 @@ fn random_jaka_queries_plan_against_its_boxes() {
         state: &world,
         motion: &motion,
     };
-    for i in 0..26 {
+    for i in 0..26u64 {
         let mut draw = || loop {
             let q: Vec<f64> = bounds.iter().map(|&(lo, hi)| rng.range(lo, hi)).collect();
             if hct_plan::StateValidator::is_valid(&world, &q) {
@@ -676,10 +686,40 @@ fn random_jaka_queries_plan_against_its_boxes() {
             start,
             goals: vec![goal],
         };
-        let mut planner = planner_by_name("rrt_connect", &[("seed", f64::from(i))]).unwrap();
+        let mut planner = planner_by_name("rrt_connect", &[("seed", i.into())]).unwrap();
         let r = planner
             .solve(&problem, &validity, &IterationLimit(20_000))
             .unwrap();
         assert_eq!(r.status, PlanStatus::ExactSolution, "query {i}");
     }
+}
+
+/// Parameters are typed: a seed or a count is a whole number (all 64 bits of a seed; a real
+/// number, even an integral one, is an error), a range or a bias a number (a flag is an
+/// error), and the values are range-checked as before.
+#[test]
+fn planner_parameters_are_typed() {
+    use hct_plan::ParamValue;
+    assert!(planner_by_name("rrt_connect", &[("seed", u64::MAX.into())]).is_ok());
+    assert!(planner_by_name("rrt_connect", &[("seed", ((1u64 << 53) + 1).into())]).is_ok());
+    for (name, value) in [
+        ("seed", ParamValue::Real(3.0)),
+        ("best_of", ParamValue::Real(2.0)),
+        ("shortcut_attempts", ParamValue::Whole(u64::MAX)),
+        ("range", ParamValue::Flag(true)),
+        ("goal_bias", ParamValue::Real(f64::NAN)),
+        ("best_of", ParamValue::Whole(0)),
+    ] {
+        assert!(
+            matches!(
+                planner_by_name("rrt_connect", &[(name, value)]),
+                Err(hct_plan::PlanError::InvalidParameter { .. })
+            ),
+            "{name} = {value:?}"
+        );
+    }
+    // A whole number where a number goes is that number.
+    assert!(planner_by_name("rrt_connect", &[("range", 1u64.into())]).is_ok());
+    assert_eq!(ParamValue::Flag(true).to_string(), "1");
+    assert_eq!(ParamValue::Whole(7).real(), Some(7.0));
 }

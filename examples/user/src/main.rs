@@ -119,7 +119,7 @@ fn main() -> Out<()> {
     // The swap: the user's planner or one by name, behind the same trait.
     let planners: Vec<Box<dyn Planner>> = vec![
         Box::new(ViaPoint { seed: 3 }),
-        planner_by_name("rrt_connect", &[("seed", 3.0)])?,
+        planner_by_name("rrt_connect", &[("seed", 3u64.into())])?,
     ];
     for mut planner in planners {
         let r = planner.solve(&problem, &validity, &IterationLimit(20_000))?;

@@ -770,6 +770,162 @@ impl FrameSample {
     }
 }
 
+/// Each camera's pointing error in degrees: the pose perception used (refined, or the
+/// reported one) against the one the frame was rendered from.
+fn score_pointing(
+    metrics: &mut Metrics,
+    frame: &hct_sim::cell::SimFrame,
+    fixes: &[Option<hct_core::pointing::PointingFix>],
+) {
+    for (i, (view, cam)) in frame.frames.iter().zip(&frame.truth.cameras).enumerate() {
+        let used = fixes
+            .get(i)
+            .and_then(Option::as_ref)
+            .map_or(&view.camera, |fix| &fix.camera);
+        let off = used.pose().rotation.inverse() * cam.actual.pose().rotation;
+        metrics.pointing_deg.push(off.angle().to_degrees());
+    }
+}
+
+/// The keypoints the cameras see (visible, not occluded) in this frame, summed over them.
+fn visible_keypoints(truth: &hct_sim::cell::FrameTruth) -> usize {
+    truth
+        .cameras
+        .iter()
+        .map(|c| {
+            c.visibility
+                .iter()
+                .filter(|v| **v == hct_sim::cell::Visibility::Visible)
+                .count()
+        })
+        .sum()
+}
+
+/// Per keypart: whether a camera saw it (half its keypoints visible), the recognition
+/// decision against the truth (present in the workspace; recognised where observed and
+/// placed inside it), and for a recognised present keypart its axis and tree keypoint
+/// errors and its padding.
+fn score_keyparts(
+    metrics: &mut Metrics,
+    frame_errors: &mut FrameSample,
+    truth: &hct_sim::cell::FrameTruth,
+    body: &hct_core::pipeline::BodyFrame,
+    inside: &dyn Fn(&nalgebra::Point3<f64>) -> bool,
+) {
+    for part in Keypart::ALL {
+        let j = part.index();
+        if truth.in_workspace[j] {
+            let need = part.keypoints().len().div_ceil(2);
+            let seen = truth.cameras.iter().any(|c| {
+                part.keypoints()
+                    .iter()
+                    .filter(|k| c.visibility[k.index()] == hct_sim::cell::Visibility::Visible)
+                    .count()
+                    >= need
+            });
+            metrics.seen[j].0 += usize::from(seen);
+            metrics.seen[j].1 += 1;
+        }
+        let placed = body.estimate.as_ref().map(|e| e.pose.cylinders[j].center());
+        let recognised = body.observed[j] && placed.is_none_or(|c| inside(&c));
+        let present = truth.in_workspace[j];
+        metrics.score(part, recognised, present);
+        if recognised && present {
+            if let Some(est) = &body.estimate {
+                let (a, b) = (est.pose.cylinders[j].axis, truth.pose.cylinders[j].axis);
+                let axis = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
+                metrics.axis_deg.push(axis);
+                metrics.part_axis_deg[j].push(axis);
+                frame_errors.axis.push(axis);
+                metrics.padding_mm.push(est.padding[j] * 1000.0);
+                for &k in part.keypoints() {
+                    let t = truth.pose.keypoint(k);
+                    let e = (est.pose.keypoint(k) - t).norm() * 1000.0;
+                    metrics.tree_mm.push(e);
+                    metrics.part_tree_mm[j].push(e);
+                    frame_errors.tree.push(e);
+                }
+            }
+        }
+    }
+}
+
+/// The fused keypoints' errors (Eq. 10) where their keypart is present.
+fn score_fused(
+    metrics: &mut Metrics,
+    frame_errors: &mut FrameSample,
+    kf: &hct_core::pipeline::KeypointFrame,
+    truth: &hct_sim::cell::FrameTruth,
+) {
+    for k in Keypoint::ALL {
+        if let Some(fk) = &kf.fused[k.index()] {
+            let part_present = Keypart::ALL
+                .iter()
+                .any(|p| p.keypoints().contains(&k) && truth.in_workspace[p.index()]);
+            if part_present {
+                let e = (fk.position - truth.pose.keypoint(k)).norm() * 1000.0;
+                metrics.lifted_mm.push(e);
+                frame_errors.fused.push(e);
+            }
+        }
+    }
+}
+
+/// Safety: the estimate against the TRUE person. The separation error `d_est − d_true`
+/// where the person is within [`NEAR_ARM`] of the arm (a missing estimate counted apart),
+/// and the coverage of the person's surface (seeded by the trial's `seed` and frame `f`)
+/// while anyone is in the workspace.
+fn score_safety(
+    metrics: &mut Metrics,
+    frame_errors: &mut FrameSample,
+    cell: &Cell,
+    frame: &hct_sim::cell::SimFrame,
+    body: &hct_core::pipeline::BodyFrame,
+    seed: u64,
+    f: usize,
+) -> Result<(), TrialError> {
+    let truth = &frame.truth;
+    let solids = hct_sim::person::human_shapes(&truth.pose, cell.motion().height());
+    let links = cell.robot_envelopes(&frame.robot_q, 0.0)?;
+    let d_true = crate::safety::true_separation(&links, &solids);
+    if d_true <= NEAR_ARM {
+        match &body.estimate {
+            Some(est) => {
+                let e = (crate::safety::estimated_separation(&links, est) - d_true) * 1000.0;
+                metrics.separation_error_mm.push(e);
+                frame_errors.separation = Some(e);
+            }
+            None => metrics.separation_missing += 1,
+        }
+    }
+    if truth.in_workspace.iter().any(|x| *x) {
+        let mut rng =
+            hct_core::rng::SplitMix64::new(seed ^ (f as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+        let samples =
+            crate::safety::surface_samples(&solids, crate::safety::SAMPLES_PER_M2, &mut rng);
+        metrics.coverage.push(
+            body.estimate
+                .as_ref()
+                .map_or(0.0, |est| crate::safety::coverage(&samples, est)),
+        );
+    }
+    Ok(())
+}
+
+/// The keyparts the tree registered this frame (observed, neither supplemented nor
+/// absent): the belief's observations.
+fn registered_parts(body: &hct_core::pipeline::BodyFrame) -> [bool; Keypart::COUNT] {
+    std::array::from_fn(|j| {
+        body.observed[j]
+            && body.estimate.as_ref().is_some_and(|e| {
+                !matches!(
+                    e.parts[j].status,
+                    PartStatus::Supplemented | PartStatus::Absent
+                )
+            })
+    })
+}
+
 /// Runs one trial of `system` on `scene` with `seed`. Active systems point their cameras
 /// with their [`Scheduler`] from the human belief the perception keeps updating; `progress`
 /// is called every frame with (frame, total).
@@ -811,105 +967,25 @@ pub fn run_trial(
             ..
         } = perception.step(&frame, &previous)?;
         let truth = &frame.truth;
-        for (i, (view, cam)) in frame.frames.iter().zip(&truth.cameras).enumerate() {
-            let used = perception
-                .pointing_fixes
-                .get(i)
-                .and_then(Option::as_ref)
-                .map_or(&view.camera, |fix| &fix.camera);
-            let off = used.pose().rotation.inverse() * cam.actual.pose().rotation;
-            metrics.pointing_deg.push(off.angle().to_degrees());
-        }
+        score_pointing(&mut metrics, &frame, &perception.pointing_fixes);
         if let Some(prev) = &last_mounts {
             for (a, b) in prev.iter().zip(&frame.mounts) {
                 travel += (a.pan - b.pan).abs() + (a.tilt - b.tilt).abs();
             }
         }
         last_mounts = Some(frame.mounts.clone());
-        visible += truth
-            .cameras
-            .iter()
-            .map(|c| {
-                c.visibility
-                    .iter()
-                    .filter(|v| **v == hct_sim::cell::Visibility::Visible)
-                    .count()
-            })
-            .sum::<usize>();
-        for part in Keypart::ALL {
-            let j = part.index();
-            if truth.in_workspace[j] {
-                let need = part.keypoints().len().div_ceil(2);
-                let seen = truth.cameras.iter().any(|c| {
-                    part.keypoints()
-                        .iter()
-                        .filter(|k| c.visibility[k.index()] == hct_sim::cell::Visibility::Visible)
-                        .count()
-                        >= need
-                });
-                metrics.seen[j].0 += usize::from(seen);
-                metrics.seen[j].1 += 1;
-            }
-            let placed = body.estimate.as_ref().map(|e| e.pose.cylinders[j].center());
-            let recognised = body.observed[j] && placed.is_none_or(|c| inside(&c));
-            let present = truth.in_workspace[j];
-            metrics.score(part, recognised, present);
-            if recognised && present {
-                if let Some(est) = &body.estimate {
-                    let (a, b) = (est.pose.cylinders[j].axis, truth.pose.cylinders[j].axis);
-                    let axis = a.dot(&b).clamp(-1.0, 1.0).acos().to_degrees();
-                    metrics.axis_deg.push(axis);
-                    metrics.part_axis_deg[j].push(axis);
-                    frame_errors.axis.push(axis);
-                    metrics.padding_mm.push(est.padding[j] * 1000.0);
-                    for &k in part.keypoints() {
-                        let t = truth.pose.keypoint(k);
-                        let e = (est.pose.keypoint(k) - t).norm() * 1000.0;
-                        metrics.tree_mm.push(e);
-                        metrics.part_tree_mm[j].push(e);
-                        frame_errors.tree.push(e);
-                    }
-                }
-            }
-        }
-        for k in Keypoint::ALL {
-            if let Some(fk) = &kf.fused[k.index()] {
-                let part_present = Keypart::ALL
-                    .iter()
-                    .any(|p| p.keypoints().contains(&k) && truth.in_workspace[p.index()]);
-                if part_present {
-                    let e = (fk.position - truth.pose.keypoint(k)).norm() * 1000.0;
-                    metrics.lifted_mm.push(e);
-                    frame_errors.fused.push(e);
-                }
-            }
-        }
-        // Safety: the estimate against the TRUE person.
-        let solids = hct_sim::person::human_shapes(&truth.pose, cell.motion().height());
-        let links = cell.robot_envelopes(&frame.robot_q, 0.0)?;
-        let d_true = crate::safety::true_separation(&links, &solids);
-        if d_true <= NEAR_ARM {
-            match &body.estimate {
-                Some(est) => {
-                    let e = (crate::safety::estimated_separation(&links, est) - d_true) * 1000.0;
-                    metrics.separation_error_mm.push(e);
-                    frame_errors.separation = Some(e);
-                }
-                None => metrics.separation_missing += 1,
-            }
-        }
-        if truth.in_workspace.iter().any(|x| *x) {
-            let mut rng = hct_core::rng::SplitMix64::new(
-                seed ^ (f as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
-            );
-            let samples =
-                crate::safety::surface_samples(&solids, crate::safety::SAMPLES_PER_M2, &mut rng);
-            metrics.coverage.push(
-                body.estimate
-                    .as_ref()
-                    .map_or(0.0, |est| crate::safety::coverage(&samples, est)),
-            );
-        }
+        visible += visible_keypoints(truth);
+        score_keyparts(&mut metrics, &mut frame_errors, truth, &body, &inside);
+        score_fused(&mut metrics, &mut frame_errors, &kf, truth);
+        score_safety(
+            &mut metrics,
+            &mut frame_errors,
+            &cell,
+            &frame,
+            &body,
+            seed,
+            f,
+        )?;
         if let Some(picker) = picker.as_mut() {
             let errors = frame_errors.summary(frame.time);
             picker.record(errors, |error_mm| {
@@ -930,19 +1006,10 @@ pub fn run_trial(
             previous = est.state.clone();
         }
         // The belief: registered keyparts are observations, the rest only age.
-        let registered: [bool; Keypart::COUNT] = std::array::from_fn(|j| {
-            body.observed[j]
-                && body.estimate.as_ref().is_some_and(|e| {
-                    !matches!(
-                        e.parts[j].status,
-                        PartStatus::Supplemented | PartStatus::Absent
-                    )
-                })
-        });
         belief.update(
             frame.time,
             body.estimate.as_ref().map(|e| &e.pose.cylinders),
-            &registered,
+            &registered_parts(&body),
         )?;
         perception.recycle(body);
         let t_gaze = Instant::now();

@@ -71,7 +71,7 @@ fn main() -> Result<()> {
                 start,
                 goals: vec![goal],
             };
-            let mut planner = planner_by_name("rrt_connect", &[("seed", (i as f64).into())])?;
+            let mut planner = planner_by_name("rrt_connect", &[("seed", (i as u64).into())])?;
             let t = std::time::Instant::now();
             let r = planner.solve(&problem, &validity, &IterationLimit(iterations))?;
             times.push(t.elapsed().as_secs_f64() * 1e3);

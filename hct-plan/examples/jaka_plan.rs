@@ -76,7 +76,7 @@ fn main() -> Result<(), hct_plan::PlanError> {
         motion: &motion,
     };
     let planner_seed = cli.planner_seed.unwrap_or(seed);
-    let mut planner = planner_by_name("rrt_connect", &[("seed", (planner_seed as f64).into())])?;
+    let mut planner = planner_by_name("rrt_connect", &[("seed", planner_seed.into())])?;
     let r = planner.solve(&problem, &validity, &IterationLimit(100_000).or(OnSolution))?;
     println!(
         "{}: {:?} after {} iterations, {} states, {:.2} ms; path {} waypoints, length {:.3} rad (raw {:.3})",

@@ -117,7 +117,7 @@ fn main() -> Result<()> {
     // The swap: any `Box<dyn Planner>`, the user's or one by name.
     let planners: Vec<Box<dyn Planner>> = vec![
         Box::new(ViaPoint { seed }),
-        planner_by_name("rrt_connect", &[("seed", (seed as f64).into())])?,
+        planner_by_name("rrt_connect", &[("seed", seed.into())])?,
     ];
     for mut planner in planners {
         let r = planner.solve(&problem, &validity, &IterationLimit(20_000).or(OnSolution))?;

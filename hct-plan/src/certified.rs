@@ -389,16 +389,68 @@ impl<'a> CertifiedMotion<'a> {
         let nl = w.robot.links().len();
         let no = w.obstacles.len();
         let remaining = 1.0 - t;
-        // Least capsule distance per (link, obstacle) and per checked link pair.
-        let mut lo = vec![f64::INFINITY; nl * no];
-        let mut map = vec![f64::INFINITY; nl];
         let world_caps: Vec<_> = w
             .capsules
             .iter()
             .map(|(l, c)| (*l, c.transformed(&poses[*l])))
             .collect();
-        // Bounding-ball bounds first; exact distances only where a bound could limit the step
-        // (a bound is itself a valid distance to step by).
+        let lo = self.obstacle_distances(&world_caps, link_speed);
+        let map = self.map_distances(&world_caps, link_speed, remaining);
+        let pairs = self_pair_distances(w, &world_caps);
+        let mut grant = Grant {
+            world: w,
+            poses,
+            world_caps: &world_caps,
+            dq,
+            link_speed,
+            remaining,
+            local,
+            ready: false,
+        };
+        // First the pairs the capsules keep apart (cheap), collecting those that touch.
+        let mut step = f64::INFINITY;
+        let mut touching: Vec<(Pair, f64)> = Vec::new();
+        for l in 0..nl {
+            for k in 0..no {
+                let d = lo[l * no + k];
+                if d <= 0.0 {
+                    w.narrow.as_ref()?;
+                    touching.push((Pair::Obstacle(l, k), link_speed[l]));
+                } else {
+                    step = step.min(grant.step(Who::Link(l), d)?);
+                }
+            }
+            // Map cells have no narrow phase: touching collides.
+            if map[l] <= 0.0 {
+                return None;
+            }
+            step = step.min(grant.step(Who::Link(l), map[l])?);
+        }
+        for (a, b, d) in pairs {
+            let v = w.bound.pair_speed(a, b, dq);
+            if d <= 0.0 {
+                w.narrow.as_ref()?;
+                touching.push((Pair::Links(a, b), v));
+            } else {
+                step = step.min(grant.step(Who::Pair(a, b, v), d)?);
+            }
+        }
+        self.narrow_steps(touching, poses, t, cache, &mut grant, step)
+    }
+
+    /// The least capsule distance per `(link, obstacle)` (row-major, `links × obstacles`;
+    /// allowed contacts infinite): bounding-ball bounds first, exact distances only where a
+    /// bound could limit the step (a bound is itself a valid distance to step by) —
+    /// overlapping balls need the distance, then any bound within twice the step so far is
+    /// refined, the rest stand.
+    fn obstacle_distances(
+        &self,
+        world_caps: &[(usize, hct_geom::shape::Capsule)],
+        link_speed: &[f64],
+    ) -> Vec<f64> {
+        let w = self.world;
+        let no = w.obstacles.len();
+        let mut lo = vec![f64::INFINITY; w.robot.links().len() * no];
         let mut bounds: Vec<(usize, usize, usize, f64)> = Vec::new();
         for (ci, (l, c)) in world_caps.iter().enumerate() {
             for k in 0..no {
@@ -417,8 +469,6 @@ impl<'a> CertifiedMotion<'a> {
                 f64::INFINITY
             }
         };
-        // Overlapping balls need the distance; then any bound within twice the step so far
-        // is refined, the rest stand.
         let mut ds: Vec<f64> = bounds
             .iter()
             .map(|b| if b.3 <= 0.0 { exact(b) } else { b.3 })
@@ -437,77 +487,43 @@ impl<'a> CertifiedMotion<'a> {
             let e = &mut lo[b.1 * no + b.2];
             *e = e.min(*d);
         }
-        for (l, c) in &world_caps {
-            if let Some(m) = &w.occupancy {
-                // Cells farther than the link can travel in the rest of the segment cannot
-                // be reached.
+        lo
+    }
+
+    /// The least distance per link to the occupancy map's occupied cells (infinite without
+    /// a map); cells farther than the link can travel in the `remaining` share of the
+    /// segment cannot be reached and are not looked at.
+    fn map_distances(
+        &self,
+        world_caps: &[(usize, hct_geom::shape::Capsule)],
+        link_speed: &[f64],
+        remaining: f64,
+    ) -> Vec<f64> {
+        let w = self.world;
+        let mut map = vec![f64::INFINITY; w.robot.links().len()];
+        if let Some(m) = &w.occupancy {
+            for (l, c) in world_caps {
                 let reach = link_speed[*l] * remaining;
                 let d = m.capsule_distance(c, reach);
                 map[*l] = map[*l].min(d);
             }
         }
-        let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
-        for &(i, j) in &w.self_pairs {
-            let (la, a) = &world_caps[i];
-            let (lb, b) = &world_caps[j];
-            let d = a.distance(b);
-            match pairs.iter_mut().find(|p| p.0 == *la && p.1 == *lb) {
-                Some(p) => p.2 = p.2.min(d),
-                None => pairs.push((*la, *lb, d)),
-            }
-        }
-        // The step a pair `d` apart grants: the configuration-independent one where that
-        // reaches the segment's end, else the longer of it and the local one (the state's
-        // levers, computed once, on first need; a shorter step than allowed is still free).
-        let mut ready = false;
-        let mut grant = |who: Who, d: f64| -> Option<f64> {
-            let v = match who {
-                Who::Link(l) => link_speed[l],
-                Who::Pair(_, _, v) => v,
-            };
-            let global = if v > 0.0 { d / v } else { f64::INFINITY };
-            // Within two such steps of the end the state's levers would save at most one
-            // step; they cost more than that (measured on the JAKA's random queries).
-            if global >= LOCAL_BELOW * remaining {
-                return Some(global);
-            }
-            if !ready {
-                w.bound.at_state_into(poses, &world_caps, dq, local).ok()?;
-                ready = true;
-            }
-            Some(match who {
-                Who::Link(l) => w.bound.link_step(local, l, d),
-                Who::Pair(a, b, _) => w.bound.pair_step(local, a, b, d),
-            })
-        };
-        // First the pairs the capsules keep apart (cheap), collecting those that touch.
-        let mut step = f64::INFINITY;
-        let mut touching: Vec<(Pair, f64)> = Vec::new();
-        for l in 0..nl {
-            for k in 0..no {
-                let d = lo[l * no + k];
-                if d <= 0.0 {
-                    w.narrow.as_ref()?;
-                    touching.push((Pair::Obstacle(l, k), link_speed[l]));
-                } else {
-                    step = step.min(grant(Who::Link(l), d)?);
-                }
-            }
-            // Map cells have no narrow phase: touching collides.
-            if map[l] <= 0.0 {
-                return None;
-            }
-            step = step.min(grant(Who::Link(l), map[l])?);
-        }
-        for (a, b, d) in pairs {
-            let v = w.bound.pair_speed(a, b, dq);
-            if d <= 0.0 {
-                w.narrow.as_ref()?;
-                touching.push((Pair::Links(a, b), v));
-            } else {
-                step = step.min(grant(Who::Pair(a, b, v), d)?);
-            }
-        }
+        map
+    }
+
+    /// The narrow phase's steps for the pairs whose capsules touch (`(pair, speed)`), from
+    /// `step` so far: a cached distance's bound where it does not limit the step, else the
+    /// distance measured (and cached); `None` when a pair collides.
+    fn narrow_steps(
+        &self,
+        touching: Vec<(Pair, f64)>,
+        poses: &[Isometry3<f64>],
+        t: f64,
+        cache: &mut Vec<(Pair, f64, f64)>,
+        grant: &mut Grant<'_, '_>,
+        mut step: f64,
+    ) -> Option<f64> {
+        let w = self.world;
         let narrow = w.narrow.as_ref();
         for (p, v) in touching {
             let n = narrow?;
@@ -534,11 +550,73 @@ impl<'a> CertifiedMotion<'a> {
                 None => cache.push((p, d, t)),
             }
             step = step.min(match p {
-                Pair::Obstacle(l, _) => grant(Who::Link(l), d)?,
-                Pair::Links(a, b) => grant(Who::Pair(a, b, v), d)?,
+                Pair::Obstacle(l, _) => grant.step(Who::Link(l), d)?,
+                Pair::Links(a, b) => grant.step(Who::Pair(a, b, v), d)?,
             });
         }
         Some(step)
+    }
+}
+
+/// The least capsule distance per checked link pair `(a, b, d)`, in the world's pair
+/// order.
+fn self_pair_distances(
+    w: &CollisionWorld,
+    world_caps: &[(usize, hct_geom::shape::Capsule)],
+) -> Vec<(usize, usize, f64)> {
+    let mut pairs: Vec<(usize, usize, f64)> = Vec::new();
+    for &(i, j) in &w.self_pairs {
+        let (la, a) = &world_caps[i];
+        let (lb, b) = &world_caps[j];
+        let d = a.distance(b);
+        match pairs.iter_mut().find(|p| p.0 == *la && p.1 == *lb) {
+            Some(p) => p.2 = p.2.min(d),
+            None => pairs.push((*la, *lb, d)),
+        }
+    }
+    pairs
+}
+
+/// The step a pair `d` apart grants at one state of a segment: the configuration-
+/// independent one where that reaches the segment's end, else the longer of it and the
+/// local one (the state's levers, computed once, on first need; a shorter step than allowed
+/// is still free).
+struct Grant<'a, 'l> {
+    world: &'a CollisionWorld,
+    poses: &'a [Isometry3<f64>],
+    world_caps: &'a [(usize, hct_geom::shape::Capsule)],
+    dq: &'a [f64],
+    link_speed: &'a [f64],
+    remaining: f64,
+    local: &'l mut crate::bound::LocalBound,
+    /// Whether `local` holds this state's levers yet.
+    ready: bool,
+}
+
+impl Grant<'_, '_> {
+    /// The step `who`, `d` apart, grants; `None` where the state's levers cannot be had.
+    fn step(&mut self, who: Who, d: f64) -> Option<f64> {
+        let v = match who {
+            Who::Link(l) => self.link_speed[l],
+            Who::Pair(_, _, v) => v,
+        };
+        let global = if v > 0.0 { d / v } else { f64::INFINITY };
+        // Within two such steps of the end the state's levers would save at most one
+        // step; they cost more than that (measured on the JAKA's random queries).
+        if global >= LOCAL_BELOW * self.remaining {
+            return Some(global);
+        }
+        let bound = &self.world.bound;
+        if !self.ready {
+            bound
+                .at_state_into(self.poses, self.world_caps, self.dq, self.local)
+                .ok()?;
+            self.ready = true;
+        }
+        Some(match who {
+            Who::Link(l) => bound.link_step(self.local, l, d),
+            Who::Pair(a, b, _) => bound.pair_step(self.local, a, b, d),
+        })
     }
 }
 

@@ -278,237 +278,13 @@ impl Robot {
         }
         let name = robot.attribute("name").unwrap_or("robot").to_owned();
         let mut notes = Vec::new();
-        let mut links = Vec::new();
-        let mut index = HashMap::new();
-        for l in robot.children().filter(|c| c.has_tag_name("link")) {
-            let lname = l
-                .attribute("name")
-                .ok_or_else(|| parse_err("URDF", "a <link> has no name"))?;
-            let what = format!("URDF link `{lname}`");
-            let mut collisions = Vec::new();
-            for c in l.children().filter(|c| c.has_tag_name("collision")) {
-                let origin = origin_of(c, &what)?;
-                let g = c
-                    .children()
-                    .find(|g| g.has_tag_name("geometry"))
-                    .and_then(|g| g.children().find(|e| e.is_element()))
-                    .ok_or_else(|| parse_err(&what, "<collision> without geometry"))?;
-                let attr = |a: &str| {
-                    g.attribute(a).ok_or_else(|| {
-                        parse_err(&what, format!("<{}> needs `{a}`", g.tag_name().name()))
-                    })
-                };
-                let geometry = match g.tag_name().name() {
-                    "box" => {
-                        let s = lengths(&what, attr("size")?, 3)?;
-                        Geometry::Box(Vector3::new(s[0], s[1], s[2]) * 0.5)
-                    }
-                    "cylinder" => Geometry::Cylinder {
-                        radius: lengths(&what, attr("radius")?, 1)?[0],
-                        length: lengths(&what, attr("length")?, 1)?[0],
-                    },
-                    "sphere" => Geometry::Sphere(lengths(&what, attr("radius")?, 1)?[0]),
-                    "mesh" => {
-                        let path = resolve_mesh(base, attr("filename")?, &mut notes);
-                        let mut mesh = TriMesh::from_stl_file(&path)?;
-                        if let Some(s) = g.attribute("scale") {
-                            let s = floats(&what, s, 3)?;
-                            mesh.scale(&Vector3::new(s[0], s[1], s[2]));
-                        }
-                        let (mut lo, mut hi) = (
-                            Vector3::repeat(f64::INFINITY),
-                            Vector3::repeat(f64::NEG_INFINITY),
-                        );
-                        for v in &mesh.vertices {
-                            if !v
-                                .coords
-                                .iter()
-                                .all(|c| c.is_finite() && c.abs() <= MAX_URDF_LENGTH)
-                            {
-                                return Err(parse_err(
-                                    &what,
-                                    format!("a scaled mesh vertex of {} lies beyond {MAX_URDF_LENGTH} m", path.display()),
-                                ));
-                            }
-                            lo = lo.inf(&v.coords);
-                            hi = hi.sup(&v.coords);
-                        }
-                        if (hi - lo).max() < MIN_MESH_EXTENT {
-                            return Err(parse_err(
-                                &what,
-                                format!(
-                                    "the scaled mesh {} is smaller than {MIN_MESH_EXTENT} m",
-                                    path.display()
-                                ),
-                            ));
-                        }
-                        Geometry::Mesh(mesh, path)
-                    }
-                    other => return Err(parse_err(&what, format!("unknown geometry <{other}>"))),
-                };
-                collisions.push(Collision { origin, geometry });
-            }
-            if index.insert(lname.to_owned(), links.len()).is_some() {
-                return Err(parse_err("URDF", format!("link `{lname}` defined twice")));
-            }
-            links.push(RobotLink {
-                name: lname.to_owned(),
-                collisions,
-            });
-        }
-        if links.is_empty() {
-            return Err(HctError::Empty { what: "URDF links" });
-        }
-
-        let mut raw = Vec::new();
-        for j in robot.children().filter(|c| c.has_tag_name("joint")) {
-            let jname = j
-                .attribute("name")
-                .ok_or_else(|| parse_err("URDF", "a <joint> has no name"))?;
-            let what = format!("URDF joint `{jname}`");
-            let kind = match j.attribute("type") {
-                Some("revolute") => JointKind::Revolute,
-                Some("continuous") => JointKind::Continuous,
-                Some("prismatic") => JointKind::Prismatic,
-                Some("fixed") => JointKind::Fixed,
-                other => {
-                    return Err(parse_err(
-                        &what,
-                        format!("unsupported joint type {other:?}"),
-                    ))
-                }
-            };
-            let link_of = |tag: &str| -> Result<usize> {
-                let n = j
-                    .children()
-                    .find(|c| c.has_tag_name(tag))
-                    .and_then(|c| c.attribute("link"))
-                    .ok_or_else(|| parse_err(&what, format!("missing <{tag} link=…>")))?;
-                index.get(n).copied().ok_or_else(|| HctError::Unknown {
-                    what: "link",
-                    name: n.to_owned(),
-                })
-            };
-            let (parent, child) = (link_of("parent")?, link_of("child")?);
-            let axis = match j
-                .children()
-                .find(|c| c.has_tag_name("axis"))
-                .and_then(|a| a.attribute("xyz"))
-            {
-                Some(s) => {
-                    let a = floats(&what, s, 3)?;
-                    // Scaled by its largest component first: `1e200 0 0` is the x axis (its
-                    // norm overflowed and it became a zero axis).
-                    let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-                    let a = if big > 0.0 {
-                        a.iter().map(|x| x / big).collect()
-                    } else {
-                        a
-                    };
-                    match Unit::try_new(Vector3::new(a[0], a[1], a[2]), 1e-12) {
-                        Some(u) => u,
-                        // A fixed joint never uses its axis; some files write 0 0 0.
-                        None if kind == JointKind::Fixed => Vector3::x_axis(),
-                        None => return Err(parse_err(&what, "zero axis on a movable joint")),
-                    }
-                }
-                None => Vector3::x_axis(),
-            };
-            let limit = j.children().find(|c| c.has_tag_name("limit"));
-            let num = |a: &str| -> Result<Option<f64>> {
-                limit
-                    .and_then(|l| l.attribute(a))
-                    .map(|s| floats(&what, s, 1).map(|v| v[0]))
-                    .transpose()
-            };
-            let limits = match kind {
-                JointKind::Continuous | JointKind::Fixed => JointLimits {
-                    lower: f64::NEG_INFINITY,
-                    upper: f64::INFINITY,
-                    velocity: num("velocity")?,
-                },
-                _ => {
-                    let (lo, hi) = (num("lower")?, num("upper")?);
-                    let (Some(lower), Some(upper)) = (lo, hi) else {
-                        return Err(parse_err(
-                            &what,
-                            "a revolute or prismatic joint needs <limit lower upper>",
-                        ));
-                    };
-                    if lower > upper {
-                        return Err(parse_err(
-                            &what,
-                            format!("lower limit {lower} > upper {upper}"),
-                        ));
-                    }
-                    // A prismatic travel of 1e300 m (or a revolute range of 1e300 rad) let
-                    // planners sample states no pose can be computed at.
-                    if let Some(x) = [lower, upper]
-                        .into_iter()
-                        .find(|x| x.abs() > MAX_URDF_LENGTH)
-                    {
-                        let unit = if kind == JointKind::Prismatic {
-                            "m"
-                        } else {
-                            "rad"
-                        };
-                        return Err(parse_err(
-                            &what,
-                            format!("limit {x} {unit} exceeds {MAX_URDF_LENGTH} in magnitude"),
-                        ));
-                    }
-                    JointLimits {
-                        lower,
-                        upper,
-                        velocity: num("velocity")?,
-                    }
-                }
-            };
-            raw.push(RobotJoint {
-                name: jname.to_owned(),
-                kind,
-                parent,
-                child,
-                origin: origin_of(j, &what)?,
-                axis,
-                limits,
-            });
-        }
-
-        // Tree order: breadth-first from the one link that is nobody's child.
-        let mut parent_of = vec![None; links.len()];
-        for (k, j) in raw.iter().enumerate() {
-            if parent_of[j.child].replace(k).is_some() {
-                return Err(parse_err(
-                    "URDF",
-                    format!("link `{}` has two parent joints", links[j.child].name),
-                ));
-            }
-        }
-        let roots: Vec<usize> = (0..links.len())
-            .filter(|&l| parent_of[l].is_none())
-            .collect();
-        let [root] = roots[..] else {
-            return Err(parse_err(
-                "URDF",
-                format!("expected one root link, found {}", roots.len()),
-            ));
-        };
-        let mut joints = Vec::with_capacity(raw.len());
-        let mut frontier = vec![root];
-        while !frontier.is_empty() {
-            let mut next = Vec::new();
-            for &l in &frontier {
-                for j in raw.iter().filter(|j| j.parent == l) {
-                    joints.push(j.clone());
-                    next.push(j.child);
-                }
-            }
-            frontier = next;
-        }
-        if joints.len() != raw.len() {
-            return Err(parse_err("URDF", "joints form a cycle"));
-        }
+        let (links, index) = urdf_links(robot, base, &mut notes)?;
+        let raw = robot
+            .children()
+            .filter(|c| c.has_tag_name("joint"))
+            .map(|j| urdf_joint(j, &index))
+            .collect::<Result<Vec<_>>>()?;
+        let (root, joints) = tree_order(&links, raw)?;
         let active = (0..joints.len())
             .filter(|&k| joints[k].kind != JointKind::Fixed)
             .collect();
@@ -700,6 +476,287 @@ impl Robot {
             })
             .collect())
     }
+}
+
+/// A URDF's `<link>`s with their collision geometry, and each one's index by name. Errors
+/// on a nameless or twice-defined link, or on none.
+fn urdf_links(
+    robot: roxmltree::Node<'_, '_>,
+    base: Option<&Path>,
+    notes: &mut Vec<String>,
+) -> Result<(Vec<RobotLink>, HashMap<String, usize>)> {
+    let mut links = Vec::new();
+    let mut index = HashMap::new();
+    for l in robot.children().filter(|c| c.has_tag_name("link")) {
+        let lname = l
+            .attribute("name")
+            .ok_or_else(|| parse_err("URDF", "a <link> has no name"))?;
+        let what = format!("URDF link `{lname}`");
+        let mut collisions = Vec::new();
+        for c in l.children().filter(|c| c.has_tag_name("collision")) {
+            let origin = origin_of(c, &what)?;
+            let g = c
+                .children()
+                .find(|g| g.has_tag_name("geometry"))
+                .and_then(|g| g.children().find(|e| e.is_element()))
+                .ok_or_else(|| parse_err(&what, "<collision> without geometry"))?;
+            let geometry = urdf_geometry(g, &what, base, notes)?;
+            collisions.push(Collision { origin, geometry });
+        }
+        if index.insert(lname.to_owned(), links.len()).is_some() {
+            return Err(parse_err("URDF", format!("link `{lname}` defined twice")));
+        }
+        links.push(RobotLink {
+            name: lname.to_owned(),
+            collisions,
+        });
+    }
+    if links.is_empty() {
+        return Err(HctError::Empty { what: "URDF links" });
+    }
+    Ok((links, index))
+}
+
+/// One `<collision>`'s geometry element `g` (`<box>`, `<cylinder>`, `<sphere>` or a
+/// `<mesh>` loaded from its STL file); `what` names the link in errors.
+fn urdf_geometry(
+    g: roxmltree::Node<'_, '_>,
+    what: &str,
+    base: Option<&Path>,
+    notes: &mut Vec<String>,
+) -> Result<Geometry> {
+    let attr = |a: &str| {
+        g.attribute(a)
+            .ok_or_else(|| parse_err(what, format!("<{}> needs `{a}`", g.tag_name().name())))
+    };
+    Ok(match g.tag_name().name() {
+        "box" => {
+            let s = lengths(what, attr("size")?, 3)?;
+            Geometry::Box(Vector3::new(s[0], s[1], s[2]) * 0.5)
+        }
+        "cylinder" => Geometry::Cylinder {
+            radius: lengths(what, attr("radius")?, 1)?[0],
+            length: lengths(what, attr("length")?, 1)?[0],
+        },
+        "sphere" => Geometry::Sphere(lengths(what, attr("radius")?, 1)?[0]),
+        "mesh" => {
+            let path = resolve_mesh(base, attr("filename")?, notes);
+            let mut mesh = TriMesh::from_stl_file(&path)?;
+            if let Some(s) = g.attribute("scale") {
+                let s = floats(what, s, 3)?;
+                mesh.scale(&Vector3::new(s[0], s[1], s[2]));
+            }
+            check_mesh_extent(&mesh, &path, what)?;
+            Geometry::Mesh(mesh, path)
+        }
+        other => return Err(parse_err(what, format!("unknown geometry <{other}>"))),
+    })
+}
+
+/// Errors unless every scaled vertex of `mesh` (loaded from `path`) is finite within
+/// [`MAX_URDF_LENGTH`] and the mesh spans at least [`MIN_MESH_EXTENT`].
+fn check_mesh_extent(mesh: &TriMesh, path: &Path, what: &str) -> Result<()> {
+    let (mut lo, mut hi) = (
+        Vector3::repeat(f64::INFINITY),
+        Vector3::repeat(f64::NEG_INFINITY),
+    );
+    for v in &mesh.vertices {
+        if !v
+            .coords
+            .iter()
+            .all(|c| c.is_finite() && c.abs() <= MAX_URDF_LENGTH)
+        {
+            return Err(parse_err(
+                what,
+                format!(
+                    "a scaled mesh vertex of {} lies beyond {MAX_URDF_LENGTH} m",
+                    path.display()
+                ),
+            ));
+        }
+        lo = lo.inf(&v.coords);
+        hi = hi.sup(&v.coords);
+    }
+    if (hi - lo).max() < MIN_MESH_EXTENT {
+        return Err(parse_err(
+            what,
+            format!(
+                "the scaled mesh {} is smaller than {MIN_MESH_EXTENT} m",
+                path.display()
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// One URDF `<joint>`: its type, the parent and child links (by `index`), origin, axis and
+/// limits.
+fn urdf_joint(j: roxmltree::Node<'_, '_>, index: &HashMap<String, usize>) -> Result<RobotJoint> {
+    let jname = j
+        .attribute("name")
+        .ok_or_else(|| parse_err("URDF", "a <joint> has no name"))?;
+    let what = format!("URDF joint `{jname}`");
+    let kind = match j.attribute("type") {
+        Some("revolute") => JointKind::Revolute,
+        Some("continuous") => JointKind::Continuous,
+        Some("prismatic") => JointKind::Prismatic,
+        Some("fixed") => JointKind::Fixed,
+        other => {
+            return Err(parse_err(
+                &what,
+                format!("unsupported joint type {other:?}"),
+            ))
+        }
+    };
+    let link_of = |tag: &str| -> Result<usize> {
+        let n = j
+            .children()
+            .find(|c| c.has_tag_name(tag))
+            .and_then(|c| c.attribute("link"))
+            .ok_or_else(|| parse_err(&what, format!("missing <{tag} link=…>")))?;
+        index.get(n).copied().ok_or_else(|| HctError::Unknown {
+            what: "link",
+            name: n.to_owned(),
+        })
+    };
+    let (parent, child) = (link_of("parent")?, link_of("child")?);
+    Ok(RobotJoint {
+        name: jname.to_owned(),
+        kind,
+        parent,
+        child,
+        origin: origin_of(j, &what)?,
+        axis: joint_axis(j, kind, &what)?,
+        limits: joint_limits(j, kind, &what)?,
+    })
+}
+
+/// A joint's `<axis xyz>`, normalised (x without one; a fixed joint's zero axis is x too).
+fn joint_axis(
+    j: roxmltree::Node<'_, '_>,
+    kind: JointKind,
+    what: &str,
+) -> Result<Unit<Vector3<f64>>> {
+    Ok(
+        match j
+            .children()
+            .find(|c| c.has_tag_name("axis"))
+            .and_then(|a| a.attribute("xyz"))
+        {
+            Some(s) => {
+                let a = floats(what, s, 3)?;
+                // Scaled by its largest component first: `1e200 0 0` is the x axis (its
+                // norm overflowed and it became a zero axis).
+                let big = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+                let a = if big > 0.0 {
+                    a.iter().map(|x| x / big).collect()
+                } else {
+                    a
+                };
+                match Unit::try_new(Vector3::new(a[0], a[1], a[2]), 1e-12) {
+                    Some(u) => u,
+                    // A fixed joint never uses its axis; some files write 0 0 0.
+                    None if kind == JointKind::Fixed => Vector3::x_axis(),
+                    None => return Err(parse_err(what, "zero axis on a movable joint")),
+                }
+            }
+            None => Vector3::x_axis(),
+        },
+    )
+}
+
+/// A joint's `<limit>`: a revolute or prismatic joint's `lower ≤ upper` (within
+/// [`MAX_URDF_LENGTH`]), a continuous or fixed joint's ±∞; the velocity where given.
+fn joint_limits(j: roxmltree::Node<'_, '_>, kind: JointKind, what: &str) -> Result<JointLimits> {
+    let limit = j.children().find(|c| c.has_tag_name("limit"));
+    let num = |a: &str| -> Result<Option<f64>> {
+        limit
+            .and_then(|l| l.attribute(a))
+            .map(|s| floats(what, s, 1).map(|v| v[0]))
+            .transpose()
+    };
+    Ok(match kind {
+        JointKind::Continuous | JointKind::Fixed => JointLimits {
+            lower: f64::NEG_INFINITY,
+            upper: f64::INFINITY,
+            velocity: num("velocity")?,
+        },
+        _ => {
+            let (lo, hi) = (num("lower")?, num("upper")?);
+            let (Some(lower), Some(upper)) = (lo, hi) else {
+                return Err(parse_err(
+                    what,
+                    "a revolute or prismatic joint needs <limit lower upper>",
+                ));
+            };
+            if lower > upper {
+                return Err(parse_err(
+                    what,
+                    format!("lower limit {lower} > upper {upper}"),
+                ));
+            }
+            // A prismatic travel of 1e300 m (or a revolute range of 1e300 rad) let
+            // planners sample states no pose can be computed at.
+            if let Some(x) = [lower, upper]
+                .into_iter()
+                .find(|x| x.abs() > MAX_URDF_LENGTH)
+            {
+                let unit = if kind == JointKind::Prismatic {
+                    "m"
+                } else {
+                    "rad"
+                };
+                return Err(parse_err(
+                    what,
+                    format!("limit {x} {unit} exceeds {MAX_URDF_LENGTH} in magnitude"),
+                ));
+            }
+            JointLimits {
+                lower,
+                upper,
+                velocity: num("velocity")?,
+            }
+        }
+    })
+}
+
+/// The root link (the one that is nobody's child) and the joints in tree order, breadth
+/// first from it. Errors on a link with two parents, not exactly one root, or a cycle.
+fn tree_order(links: &[RobotLink], raw: Vec<RobotJoint>) -> Result<(usize, Vec<RobotJoint>)> {
+    let mut parent_of = vec![None; links.len()];
+    for (k, j) in raw.iter().enumerate() {
+        if parent_of[j.child].replace(k).is_some() {
+            return Err(parse_err(
+                "URDF",
+                format!("link `{}` has two parent joints", links[j.child].name),
+            ));
+        }
+    }
+    let roots: Vec<usize> = (0..links.len())
+        .filter(|&l| parent_of[l].is_none())
+        .collect();
+    let [root] = roots[..] else {
+        return Err(parse_err(
+            "URDF",
+            format!("expected one root link, found {}", roots.len()),
+        ));
+    };
+    let mut joints = Vec::with_capacity(raw.len());
+    let mut frontier = vec![root];
+    while !frontier.is_empty() {
+        let mut next = Vec::new();
+        for &l in &frontier {
+            for j in raw.iter().filter(|j| j.parent == l) {
+                joints.push(j.clone());
+                next.push(j.child);
+            }
+        }
+        frontier = next;
+    }
+    if joints.len() != raw.len() {
+        return Err(parse_err("URDF", "joints form a cycle"));
+    }
+    Ok((root, joints))
 }
 
 #[cfg(test)]

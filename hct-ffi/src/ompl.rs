@@ -223,7 +223,9 @@ fn unknown(planner: &str) -> PlanError {
 }
 
 /// hct's own settings of an OMPL run (OMPL's planner parameters are passed through by name).
-#[derive(Debug, Clone, PartialEq)]
+/// Loads from a settings file by its field names (a field left out keeps its default).
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct OmplSettings {
     /// Seed of OMPL's RNG (0 is replaced by 1).
     pub seed: u32,
@@ -253,6 +255,28 @@ impl Default for OmplSettings {
             first_solution: false,
             time_limit: 3600.0,
         }
+    }
+}
+
+impl OmplSettings {
+    /// Errors unless the times, the goal tolerance and the resolution are finite and ≥ 0
+    /// (as [`OmplPlanner::new`] checks them one by one).
+    pub fn validate(&self) -> Result<()> {
+        for (name, v) in [
+            ("simplify_time", self.simplify_time),
+            ("goal_tolerance", self.goal_tolerance),
+            ("resolution", self.resolution),
+            ("time_limit", self.time_limit),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(PlanError::InvalidParameter {
+                    name: name.to_owned(),
+                    value: v,
+                    reason: "must be finite and >= 0".to_owned(),
+                });
+            }
+        }
+        Ok(())
     }
 }
 

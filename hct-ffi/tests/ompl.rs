@@ -309,3 +309,22 @@ fn the_limits_count_the_same_units_under_the_native_planner_and_ompl() {
         assert!(r.stats.motion_checks > 0, "{name}");
     }
 }
+
+/// hct's OMPL settings load from a file by their field names: the defaults round-trip, a
+/// misspelt field is an error, and the loaded values are validated.
+#[test]
+fn ompl_settings_load_from_a_file_and_are_validated() {
+    use hct_ffi::ompl::OmplSettings;
+    let d = OmplSettings::default();
+    d.validate().unwrap();
+    let text = serde_json::to_string(&d).unwrap();
+    assert_eq!(serde_json::from_str::<OmplSettings>(&text).unwrap(), d);
+    let some: OmplSettings = serde_json::from_str(r#"{"seed": 9, "simplify": false}"#).unwrap();
+    assert_eq!(
+        (some.seed, some.simplify, some.time_limit),
+        (9, false, d.time_limit)
+    );
+    assert!(serde_json::from_str::<OmplSettings>(r#"{"sed": 9}"#).is_err());
+    let bad: OmplSettings = serde_json::from_str(r#"{"simplify_time": -1.0}"#).unwrap();
+    assert!(bad.validate().is_err());
+}

@@ -25,7 +25,6 @@
 //! occupied cell, each cell an axis-aligned cube) through per-block occupancy bit masks.
 
 use std::collections::HashMap;
-use std::hash::{BuildHasherDefault, Hasher};
 
 use hct_geom::shape::Capsule;
 use nalgebra::{Point3, Vector3};
@@ -206,26 +205,6 @@ impl Block {
             occupied: [0; CELLS / 64],
             known: [0; CELLS / 64],
         })
-    }
-}
-
-/// A multiply–xorshift hasher for packed block keys (std's SipHash is several times slower
-/// here and hash flooding is not a concern for sensor data).
-#[derive(Default, Clone, Copy)]
-struct KeyHasher(u64);
-
-impl Hasher for KeyHasher {
-    fn finish(&self) -> u64 {
-        self.0
-    }
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(u64::from(b));
-        }
-    }
-    fn write_u64(&mut self, x: u64) {
-        let h = (self.0 ^ x).wrapping_mul(0x9E37_79B9_7F4A_7C15);
-        self.0 = h ^ (h >> 29);
     }
 }
 
@@ -757,7 +736,10 @@ impl Sink for OccupancyMap {
 /// every ray worker's.
 #[derive(Default, Clone)]
 struct BlockIndex {
-    index: HashMap<u64, u32, BuildHasherDefault<KeyHasher>>,
+    /// (foldhash's fixed-seed hasher: deterministic, and measured the same as the
+    /// multiply–xorshift hasher it replaced — the block lookups are 0.2 % of the occupancy
+    /// example's instructions either way.)
+    index: HashMap<u64, u32, foldhash::fast::FixedState>,
     /// Each block's key (its cells' keys shifted right by 3).
     keys: Vec<[i32; 3]>,
     /// Per block, its six face neighbours (−x, +x, −y, +y, −z, +z) once looked up, or

@@ -389,30 +389,10 @@ fn dense_dims(bounds: &(VoxelKey, VoxelKey), cap: u64) -> Option<(u64, u64, u64)
         .map(|_| (dx, dy, dz))
 }
 
-/// A multiply–rotate hasher (the Fx hash of rustc) for voxel indices: a few cycles per key
-/// where the default SipHash costs tens. Not collision-resistant against chosen input,
-/// which voxel indices of a depth image are not.
-#[derive(Debug, Default, Clone, Copy)]
-struct FxHasher(u64);
-
-impl std::hash::Hasher for FxHasher {
-    fn write(&mut self, bytes: &[u8]) {
-        for &b in bytes {
-            self.write_u64(u64::from(b));
-        }
-    }
-    fn write_u64(&mut self, w: u64) {
-        self.0 = (self.0.rotate_left(5) ^ w).wrapping_mul(0x517c_c1b7_2722_0a95);
-    }
-    fn write_i64(&mut self, w: i64) {
-        self.write_u64(w as u64);
-    }
-    fn finish(&self) -> u64 {
-        self.0
-    }
-}
-
-type FxBuild = std::hash::BuildHasherDefault<FxHasher>;
+/// The hash of voxel indices in the sparse clustering grid: foldhash's fast hasher with a
+/// fixed seed (deterministic; a few cycles per key where std's SipHash costs tens; not
+/// collision-resistant against chosen input, which voxel indices of a depth image are not).
+type FxBuild = foldhash::fast::FixedState;
 
 /// An axis-aligned box.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]

@@ -29,6 +29,13 @@ impl TriMesh {
     ///
     /// A buffer whose length is exactly `84 + 50 n` for the triangle count `n` in its header is
     /// binary (many binary files begin with "solid" too); otherwise it must be ASCII STL.
+    ///
+    /// Kept, measured against stl_io 0.8 (issue 18, 2026-12-25): the 23 MotionBenchMaker
+    /// meshes (4.8 MB, 96 115 triangles) parse in 11–15 ms here (welded) and 12.4–12.6 ms with
+    /// stl_io (indexed), so neither is faster; but stl_io's errors do not say where or what:
+    /// "failed to fill whole buffer" for a truncated binary file, for a file that is not STL
+    /// and for an empty one (here: the size mismatch, or no `solid`), "invalid float
+    /// literal" for `vertex 1 0 zero` (here: its line and text).
     pub fn from_stl_bytes(bytes: &[u8], what: &str) -> Result<Self> {
         let mesh = if bytes.len() >= 84 && {
             let n = u32::from_le_bytes([bytes[80], bytes[81], bytes[82], bytes[83]]) as usize;

@@ -270,6 +270,12 @@ impl Robot {
 
     /// Parses URDF text. `base` is the folder relative mesh paths resolve against (`None`:
     /// the working directory). Errors name the element at fault.
+    ///
+    /// Kept, measured against urdf-rs 0.9 (issue 18, 2026-12-25): the JAKA Zu7 parses in
+    /// 0.035 ms here, its link envelopes included, against 0.354 ms for urdf-rs's document
+    /// alone; and urdf-rs accepts a joint whose child link does not exist and a revolute
+    /// joint without `<limit>` (here: `unknown link`, and `needs <limit lower upper>`), and
+    /// says "custom: invalid float literal" where this names the joint.
     pub fn from_urdf_str(xml: &str, base: Option<&Path>) -> Result<Robot> {
         let doc = roxmltree::Document::parse(xml).map_err(|e| parse_err("URDF", e.to_string()))?;
         let robot = doc.root_element();

@@ -1,5 +1,12 @@
 //! Nearest-neighbour search: an incremental k-d tree (split axis cycles with depth).
 //! Random insertion order, as in sampling planners, keeps it balanced in expectation.
+//!
+//! Measured against kiddo 5 (issue 18, 2026-12-25; an RRT's pattern, one insert then the
+//! nearest of a new uniform sample, 7 dimensions, the same answers): 6.4–6.9 µs against
+//! 1.1 µs per step at 10³ points, 24–25 against 2.4 µs at 10⁴, 56–64 against 3.7–3.8 µs at
+//! 5·10⁴. kiddo pays and is to replace this tree (issue 17's planning time), but kiddo 5
+//! brings nine crates with it, among them `generator` (stackful coroutines); its features, an
+//! older kiddo and rstar are to be weighed first. Not yet done.
 
 /// A k-d tree over points stored elsewhere, indexed by insertion order.
 #[derive(Debug, Clone, Default)]

@@ -528,6 +528,20 @@ impl<S: GazeScheduler> GazeScheduler for Smoothed<S> {
 mod tests {
     use super::*;
 
+    /// An axis at `angle` turning at `rate`.
+    fn at(angle: f64, rate: f64) -> AxisState {
+        AxisState { angle, rate }
+    }
+
+    /// The tests' axis: ±2 rad, top speed `vmax`, top acceleration `amax`.
+    fn limits(vmax: f64, amax: f64) -> AxisLimits {
+        AxisLimits {
+            range: (-2.0, 2.0),
+            max_speed: vmax,
+            max_accel: amax,
+        }
+    }
+
     #[test]
     fn set_points_approach_the_target_within_one_cycles_reach() {
         let s = SmoothSettings::default();
@@ -536,18 +550,7 @@ mod tests {
         let mut rate: f64 = 0.0;
         let mut last = 0.0;
         for _ in 0..30 {
-            let (next, o) = smooth_axis(
-                AxisState { angle, rate },
-                1.5,
-                &AxisLimits {
-                    range: (-2.0, 2.0),
-                    max_speed: vmax,
-                    max_accel: amax,
-                },
-                dt,
-                &s,
-            )
-            .unwrap();
+            let (next, o) = smooth_axis(at(angle, rate), 1.5, &limits(vmax, amax), dt, &s).unwrap();
             assert_eq!(o, SmoothOutcome::Solved);
             // One cycle's reach from the current rate under the acceleration limit.
             assert!(
@@ -565,37 +568,9 @@ mod tests {
             "{angle}"
         );
         // The range is respected even for a target beyond it.
-        let (next, _) = smooth_axis(
-            AxisState {
-                angle: 1.95,
-                rate: 1.0,
-            },
-            5.0,
-            &AxisLimits {
-                range: (-2.0, 2.0),
-                max_speed: vmax,
-                max_accel: amax,
-            },
-            dt,
-            &s,
-        )
-        .unwrap();
+        let (next, _) = smooth_axis(at(1.95, 1.0), 5.0, &limits(vmax, amax), dt, &s).unwrap();
         assert!(next <= 2.0);
-        assert!(smooth_axis(
-            AxisState {
-                angle: f64::NAN,
-                rate: 0.0
-            },
-            1.0,
-            &AxisLimits {
-                range: (-2.0, 2.0),
-                max_speed: vmax,
-                max_accel: amax
-            },
-            dt,
-            &s
-        )
-        .is_err());
+        assert!(smooth_axis(at(f64::NAN, 0.0), 1.0, &limits(vmax, amax), dt, &s).is_err());
     }
 
     #[test]
@@ -609,30 +584,9 @@ mod tests {
             // dt changes twice (a rebuild), targets jump about, one beyond the range.
             let dt = if (20..40).contains(&i) { 0.05 } else { 0.1 };
             let target = if i == 33 { 9.0 } else { rng.range(-2.0, 2.0) };
-            let fresh = smooth_axis(
-                AxisState { angle, rate },
-                target,
-                &AxisLimits {
-                    range: (-2.0, 2.0),
-                    max_speed: vmax,
-                    max_accel: amax,
-                },
-                dt,
-                &s,
-            )
-            .unwrap();
+            let fresh = smooth_axis(at(angle, rate), target, &limits(vmax, amax), dt, &s).unwrap();
             let warm = kept
-                .solve(
-                    AxisState { angle, rate },
-                    target,
-                    &AxisLimits {
-                        range: (-2.0, 2.0),
-                        max_speed: vmax,
-                        max_accel: amax,
-                    },
-                    dt,
-                    &s,
-                )
+                .solve(at(angle, rate), target, &limits(vmax, amax), dt, &s)
                 .unwrap();
             assert_eq!(fresh.1, warm.1);
             // Within the solver's tolerance (the kept solver keeps its first problem's
@@ -643,33 +597,16 @@ mod tests {
             angle = warm.0;
         }
         assert!(kept
-            .solve(
-                AxisState {
-                    angle: 0.0,
-                    rate: f64::INFINITY
-                },
-                0.0,
-                &AxisLimits {
-                    range: (-2.0, 2.0),
-                    max_speed: vmax,
-                    max_accel: amax
-                },
-                0.1,
-                &s
-            )
+            .solve(at(0.0, f64::INFINITY), 0.0, &limits(vmax, amax), 0.1, &s)
             .is_err());
         // Bad limits are errors, not a panic in `clamp`.
         assert!(kept
             .solve(
-                AxisState {
-                    angle: 0.0,
-                    rate: 0.0
-                },
+                at(0.0, 0.0),
                 0.0,
                 &AxisLimits {
                     range: (2.0, -2.0),
-                    max_speed: vmax,
-                    max_accel: amax
+                    ..limits(vmax, amax)
                 },
                 0.1,
                 &s
@@ -677,30 +614,22 @@ mod tests {
             .is_err());
         assert!(kept
             .solve(
-                AxisState {
-                    angle: 0.0,
-                    rate: 0.0
-                },
+                at(0.0, 0.0),
                 0.0,
                 &AxisLimits {
                     range: (-2.0, f64::NAN),
-                    max_speed: vmax,
-                    max_accel: amax
+                    ..limits(vmax, amax)
                 },
                 0.1,
                 &s
             )
             .is_err());
         assert!(smooth_axis(
-            AxisState {
-                angle: 0.0,
-                rate: 0.0
-            },
+            at(0.0, 0.0),
             0.0,
             &AxisLimits {
-                range: (-2.0, 2.0),
                 max_speed: -1.0,
-                max_accel: amax
+                ..limits(vmax, amax)
             },
             0.1,
             &s

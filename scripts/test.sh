@@ -76,16 +76,22 @@ cargo run --release --locked -q -p hct-bench --example occupancy -- --reps 1 >/d
 cargo run --release --locked -q -p hct-bench --example mbm -- --robot panda --per-family 1 --seconds 0.2 >/dev/null
 # The bench examples parse with clap, as the CLI does: a misspelt flag or an unknown planner
 # is an error before any work starts (issue 18).
-# Each line: the word the refusal must name, then the command.
-while read -r token bad; do
+# `refuses WORD COMMAND...`: the command exits 2 and its message names WORD.
+refuses() {
+    local token=$1 err rc
+    shift
     set +e
-    err=$(target/release/examples/$bad 2>&1 >/dev/null)
+    err=$("$@" 2>&1 >/dev/null)
     rc=$?
     set -e
     if [ "$rc" -ne 2 ] || ! grep -q -- "$token" <<<"$err"; then
-        echo "error: the bench example did not refuse \`$bad\` (exit $rc): $err"
+        echo "error: \`$*\` was not refused (exit $rc): $err"
         exit 1
     fi
+}
+# Each line: the word the refusal must name, then the bench example and its arguments.
+while read -r token example args; do
+    refuses "$token" target/release/examples/$example $args
 done <<'BAD'
 --per-famly mbm --per-famly 1
 --querys jaka_queries --querys 2
@@ -94,15 +100,8 @@ rrt_conect planner_swap --planners rrt_conect
 BAD
 # The other crates' examples too: a misspelt option of the body-error sweep or the keypoint
 # example is an error, not ignored.
-while read -r token pkg example bad; do
-    set +e
-    err=$(cargo run --release --locked -q -p "$pkg" --example "$example" -- $bad 2>&1 >/dev/null)
-    rc=$?
-    set -e
-    if [ "$rc" -ne 2 ] || ! grep -q -- "$token" <<<"$err"; then
-        echo "error: the example $example did not refuse \`$bad\` (exit $rc): $err"
-        exit 1
-    fi
+while read -r token pkg example args; do
+    refuses "$token" cargo run --release --locked -q -p "$pkg" --example "$example" -- $args
 done <<'BAD'
 --seeed hct-cli body_errors 1 multi-fixed --seeed 3
 --frame hct-core keypoints --frame 3

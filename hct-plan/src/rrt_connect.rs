@@ -94,10 +94,14 @@ impl Tree {
             dim,
         }
     }
-    fn add(&mut self, q: &[f64], parent: usize) -> usize {
+    /// Adds a state under `parent`; `None` (nothing added) for a state the index rejects,
+    /// one of another dimension or with a non-finite coordinate, which a validated problem
+    /// does not produce.
+    fn add(&mut self, q: &[f64], parent: usize) -> Option<usize> {
+        let id = self.index.insert(q).ok()?;
         self.nodes.extend_from_slice(q);
         self.parents.push(parent);
-        self.index.insert(q)
+        Some(id)
     }
     fn q(&self, i: usize) -> &[f64] {
         &self.nodes[i * self.dim..(i + 1) * self.dim]
@@ -157,7 +161,9 @@ fn extend(tree: &mut Tree, target: &[f64], range: f64, v: &Validity<'_>, checks:
     if !v.state.is_valid(&new) || !v.motion.is_valid_motion(&from, &new) {
         return Grow::Trapped;
     }
-    let id = tree.add(&new, near);
+    let Some(id) = tree.add(&new, near) else {
+        return Grow::Trapped;
+    };
     if reached {
         Grow::Reached(id)
     } else {
@@ -381,10 +387,11 @@ fn search(
     let dim = problem.dim();
     let mut rng = SplitMix64::new(seed);
     let mut start_tree = Tree::new(dim);
-    start_tree.add(&problem.start, usize::MAX);
+    // The roots of a validated problem are finite states of its dimension: always added.
+    let _ = start_tree.add(&problem.start, usize::MAX);
     let mut goal_tree = Tree::new(dim);
     for g in goals {
-        goal_tree.add(g, usize::MAX);
+        let _ = goal_tree.add(g, usize::MAX);
     }
     let mut solution: Option<Vec<Vec<f64>>> = None;
     let mut a_is_start = true;

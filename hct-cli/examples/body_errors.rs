@@ -437,11 +437,7 @@ fn main() {
         let truth = &f.truth;
         // Pointing: the angle between the camera perception used and the actual one.
         for (i, fr) in f.frames.iter().enumerate() {
-            let used = perception
-                .pointing_fixes
-                .get(i)
-                .and_then(|x| x.as_ref())
-                .map_or(&fr.camera, |x| &x.camera);
+            let used = perception.pointing_fix(i).map_or(&fr.camera, |x| &x.camera);
             let actual = &truth.cameras[i].actual;
             let ang = |c: &hct_core::camera::Camera| {
                 (c.pose().rotation.inverse() * actual.pose().rotation)
@@ -454,7 +450,7 @@ fn main() {
                         .scaled_axis()
                         .map(f64::to_degrees)
                 };
-                let fix = perception.pointing_fixes.get(i).and_then(|x| x.as_ref());
+                let fix = perception.pointing_fix(i);
                 println!(
                     "t {:.1} cam {i}: reported err {:.3?} used err {:.3?} status {:?} pts {:?} rms {:?}",
                     f.time,

@@ -24,11 +24,12 @@ use crate::settings::RunSettings;
 use crate::stats::Sample;
 use hct_core::body::{BodyModel, BodyShapeEstimator, BodyState, Keypart, Keypoint};
 use hct_core::depth::DiscMean;
+use hct_core::fusion::ConfidenceWeightedFusion;
 use hct_core::pipeline::{
-    sense_body_with, BodyInput, BodySettings, BodyWorkspace, CameraView, HeatmapDetector,
-    KeypointDetector, KeypointEstimator,
+    sense_body_with, BodyInput, BodySettings, BodyWorkspace, HeatmapDetector, KeypointEstimator,
+    KeypointPipeline,
 };
-use hct_core::pointing::{PointingStatus, PointingTracker, StaticScene};
+use hct_core::pointing::{PointingFix, PointingRefinement, PointingTracker, StaticScene};
 use hct_core::tree::uncertainty::PaddingEstimator;
 use hct_core::tree::PartStatus;
 use hct_gaze::belief::{BeliefSettings, HumanBelief};
@@ -419,14 +420,22 @@ pub struct TrialResult {
     pub views: Option<crate::picture::TrialViews>,
 }
 
-/// The perception of one simulated frame: the simulated HRNet decoded by hct-core, the
-/// keypoint estimator, then the keypart stage. `run_trial` and the debugging examples share
-/// it, so they run the same pipeline.
+/// Perception's keypoint stages: the simulated detector, the pointing refinement of the
+/// cameras (`None`: the encoders are trusted) and the paper's estimator.
+pub type SimKeypoints = KeypointPipeline<
+    HeatmapDetector<SimHeatmapModel>,
+    DiscMean,
+    ConfidenceWeightedFusion,
+    Option<PointingRefinement>,
+>;
+
+/// The perception of one simulated frame: hct-core's keypoint pipeline (the simulated HRNet
+/// decoded by hct-core, the pointing refinement, the keypoint estimator), then the keypart
+/// stage. `run_trial` and the debugging examples share it, so they run the same pipeline.
 pub struct Perception {
-    /// The simulated detector (told each frame's truth).
-    pub detector: HeatmapDetector<SimHeatmapModel>,
-    /// Presence, depth slice, lift, fusion.
-    pub estimator: KeypointEstimator,
+    /// The simulated detector (told each frame's truth), the pointing refinement over the
+    /// cell's static geometry, and presence, depth slice, lift, fusion.
+    pub keypoints: SimKeypoints,
     /// The body model perception assumes (the adult default: it does not know the
     /// person's height).
     pub model: BodyModel,
@@ -442,11 +451,6 @@ pub struct Perception {
     /// The last estimate a frame gave, and its time: a frame that gives none reports it
     /// held ([`PaddingEstimator::hold`]).
     pub last: Option<(f64, hct_core::tree::TreeEstimate)>,
-    /// The pointing refiner over the cell's static geometry and which cameras it refines
-    /// (`None`: the encoders are trusted).
-    pub pointing: Option<(PointingTracker, Vec<bool>)>,
-    /// Per camera, the last refinement's outcome (`None`: not refined this frame).
-    pub pointing_fixes: Vec<Option<hct_core::pointing::PointingFix>>,
 }
 
 /// What [`Perception::step`] produced for one frame.
@@ -486,12 +490,31 @@ impl Perception {
         if options.triangulate {
             estimator = estimator.with_triangulation(Some(options.settings.triangulation))?;
         }
+        let pointing = if options.pointing {
+            let statics = StaticScene {
+                room: Some((
+                    nalgebra::Point3::from(scene.cell.room_min),
+                    nalgebra::Point3::from(scene.cell.room_max),
+                )),
+                boxes: background_boxes(scene),
+            };
+            Some(PointingRefinement::new(
+                PointingTracker::new(statics, options.settings.pointing)?,
+                scene
+                    .cameras
+                    .iter()
+                    .map(|c| !c.fixed || options.refine_fixed)
+                    .collect(),
+            ))
+        } else {
+            None
+        };
+        let detector = HeatmapDetector {
+            model: SimHeatmapModel::new(scene.detector, seed),
+            decode: Default::default(),
+        };
         Ok(Perception {
-            detector: HeatmapDetector {
-                model: SimHeatmapModel::new(scene.detector, seed),
-                decode: Default::default(),
-            },
-            estimator,
+            keypoints: KeypointPipeline::new(detector, estimator).with_pose(pointing),
             model,
             settings,
             workspace: BodyWorkspace::default(),
@@ -502,26 +525,6 @@ impl Perception {
             },
             padding: PaddingEstimator::new(options.settings.padding)?,
             last: None,
-            pointing: if options.pointing {
-                let statics = StaticScene {
-                    room: Some((
-                        nalgebra::Point3::from(scene.cell.room_min),
-                        nalgebra::Point3::from(scene.cell.room_max),
-                    )),
-                    boxes: background_boxes(scene),
-                };
-                Some((
-                    PointingTracker::new(statics, options.settings.pointing)?,
-                    scene
-                        .cameras
-                        .iter()
-                        .map(|c| !c.fixed || options.refine_fixed)
-                        .collect(),
-                ))
-            } else {
-                None
-            },
-            pointing_fixes: Vec::new(),
         })
     }
 
@@ -551,60 +554,34 @@ impl Perception {
         settings
     }
 
+    /// Camera `index`'s pointing fix of the last frame, when it was refined (`None`: its
+    /// reported pose was used).
+    pub fn pointing_fix(&self, index: usize) -> Option<&PointingFix> {
+        self.keypoints.pose.as_ref()?.refined(index)
+    }
+
     /// Detects, estimates and registers one frame; `previous` seeds the tree.
     pub fn step(
         &mut self,
         frame: &hct_sim::cell::SimFrame,
         previous: &BodyState,
     ) -> Result<Perceived, TrialError> {
-        self.detector.model.set_truth(&frame.truth);
-        let t0 = std::time::Instant::now();
-        let detections = (0..frame.frames.len())
-            .map(|i| self.detector.detect(i, &frame.frames[i]))
-            .collect::<Result<Vec<_>, _>>()?;
-        let detector_seconds = t0.elapsed().as_secs_f64();
+        self.keypoints.detector.model.set_truth(&frame.truth);
         // The pointing the static cell shows, not only the encoders' (active cameras) or
         // the calibration (fixed ones, with `refine_fixed`).
-        self.pointing_fixes = match &mut self.pointing {
-            Some((tracker, active)) => frame
-                .frames
-                .iter()
-                .enumerate()
-                .map(|(i, f)| {
-                    // Optional: a camera it cannot refine keeps its reported pose.
-                    active
-                        .get(i)
-                        .copied()
-                        .unwrap_or(false)
-                        .then(|| {
-                            tracker
-                                .camera(i, &f.camera, &f.depth)
-                                .inspect_err(|e| {
-                                    log::debug!(
-                                        target: "hct_cli",
-                                        "camera {i}: pointing not refined ({e}); its reported pose is used"
-                                    );
-                                })
-                                .ok()
-                        })
-                        .flatten()
-                        .filter(|fix| fix.status == PointingStatus::Refined)
-                })
-                .collect(),
-            None => vec![None; frame.frames.len()],
-        };
-        let views: Vec<CameraView<'_>> = frame
-            .frames
-            .iter()
-            .zip(&detections)
-            .zip(&self.pointing_fixes)
-            .map(|((f, d), fix)| CameraView {
-                camera: fix.as_ref().map_or(&f.camera, |x| &x.camera),
-                depth: &f.depth,
-                detections: d,
-            })
-            .collect();
-        let keypoints = self.estimator.estimate(&views)?;
+        let out = self.keypoints.process(&frame.frames)?;
+        if let Some(pointing) = &self.keypoints.pose {
+            for (i, outcome) in pointing.outcomes.iter().enumerate() {
+                if let Some(Err(e)) = outcome {
+                    log::debug!(
+                        target: "hct_cli",
+                        "camera {i}: pointing not refined ({e}); its reported pose is used"
+                    );
+                }
+            }
+        }
+        let views = out.views(&frame.frames);
+        let keypoints = &out.keypoints;
         if let Some(shape) = &mut self.shape {
             shape.observe_confident(
                 &keypoints
@@ -618,7 +595,7 @@ impl Perception {
             &BodyInput {
                 model: &self.model,
                 views: &views,
-                keypoints: &keypoints,
+                keypoints,
                 sampler: &DiscMean::default(),
                 robot: &frame.robot_envelopes,
                 previous,
@@ -629,7 +606,7 @@ impl Perception {
         match body.estimate.as_mut() {
             Some(est) => {
                 // The lifts the keypart stage kept (it drops implausible ones).
-                let used = body.keypoints.as_ref().unwrap_or(&keypoints);
+                let used = body.keypoints.as_ref().unwrap_or(keypoints);
                 let rays = hct_core::tree::refine::keypoint_rays(&views, used);
                 let fused = used.fused_positions();
                 // Every detection of some confidence: a ray only ever raises a padding.
@@ -666,10 +643,10 @@ impl Perception {
             }
         }
         Ok(Perceived {
-            detections,
-            keypoints,
+            detections: out.detections,
+            keypoints: out.keypoints,
             body,
-            detector_seconds,
+            detector_seconds: out.detector_seconds,
             tentative,
         })
     }
@@ -772,15 +749,10 @@ impl FrameSample {
 
 /// Each camera's pointing error in degrees: the pose perception used (refined, or the
 /// reported one) against the one the frame was rendered from.
-fn score_pointing(
-    metrics: &mut Metrics,
-    frame: &hct_sim::cell::SimFrame,
-    fixes: &[Option<hct_core::pointing::PointingFix>],
-) {
+fn score_pointing(metrics: &mut Metrics, frame: &hct_sim::cell::SimFrame, perception: &Perception) {
     for (i, (view, cam)) in frame.frames.iter().zip(&frame.truth.cameras).enumerate() {
-        let used = fixes
-            .get(i)
-            .and_then(Option::as_ref)
+        let used = perception
+            .pointing_fix(i)
             .map_or(&view.camera, |fix| &fix.camera);
         let off = used.pose().rotation.inverse() * cam.actual.pose().rotation;
         metrics.pointing_deg.push(off.angle().to_degrees());
@@ -967,7 +939,7 @@ pub fn run_trial(
             ..
         } = perception.step(&frame, &previous)?;
         let truth = &frame.truth;
-        score_pointing(&mut metrics, &frame, &perception.pointing_fixes);
+        score_pointing(&mut metrics, &frame, &perception);
         if let Some(prev) = &last_mounts {
             for (a, b) in prev.iter().zip(&frame.mounts) {
                 travel += (a.pan - b.pan).abs() + (a.tilt - b.tilt).abs();

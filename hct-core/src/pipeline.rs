@@ -51,7 +51,7 @@ use crate::fusion::{ConfidenceWeightedFusion, KeypointFuser};
 ///     hct_core::fusion::ConfidenceWeightedFusion,
 /// )?;
 /// let mut pipeline = BodyPipeline::new(
-///     KeypointPipeline { detector: NoOne, estimator },
+///     KeypointPipeline::new(NoOne, estimator),
 ///     Default::default(),
 ///     BodySettings::default(),
 /// )?;
@@ -59,9 +59,9 @@ use crate::fusion::{ConfidenceWeightedFusion, KeypointFuser};
 /// assert!(pipeline.process(&[], &[]).is_err());
 /// # Ok::<(), hct_core::error::HctError>(())
 /// ```
-pub struct BodyPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion> {
-    /// The detector and the keypoint estimator.
-    pub stages: KeypointPipeline<D, S, F>,
+pub struct BodyPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion, P = ReportedPose> {
+    /// The detector, the camera poses and the keypoint estimator.
+    pub stages: KeypointPipeline<D, S, F, P>,
     /// The body model the tree is fitted with.
     pub model: BodyModel,
     /// The keypart stage's settings.
@@ -74,10 +74,10 @@ pub struct BodyPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion> {
     last_keypoints: Option<KeypointFrame>,
 }
 
-impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, F> {
+impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser, P: ViewPose> BodyPipeline<D, S, F, P> {
     /// A pipeline of these stages; errors on invalid settings ([`BodySettings::validate`]).
     pub fn new(
-        stages: KeypointPipeline<D, S, F>,
+        stages: KeypointPipeline<D, S, F, P>,
         model: BodyModel,
         settings: BodySettings,
     ) -> Result<Self> {
@@ -102,8 +102,8 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
     pub fn process(&mut self, frames: &[RgbdFrame], robot: &[Capsule]) -> Result<&BodyFrame> {
         // A frame that fails leaves no stale keypoints behind (its body is gone too).
         self.last_keypoints = None;
-        let (detections, keypoints) = self.stages.process(frames)?;
-        let views = camera_views(frames, &detections);
+        let out = self.stages.process(frames)?;
+        let views = out.views(frames);
         if let Some(last) = self.last.take() {
             self.workspace.recycle(last);
         }
@@ -112,7 +112,7 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
             &BodyInput {
                 model: &self.model,
                 views: &views,
-                keypoints: &keypoints,
+                keypoints: &out.keypoints,
                 sampler: self.stages.estimator.sampler(),
                 robot,
                 previous: &self.previous,
@@ -122,7 +122,7 @@ impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> BodyPipeline<D, S, 
         if let Some(est) = &frame.estimate {
             self.previous = est.state.clone();
         }
-        self.last_keypoints = Some(keypoints);
+        self.last_keypoints = Some(out.keypoints);
         Ok(self.last.insert(frame))
     }
 

@@ -35,10 +35,7 @@ fn one_call_gives_what_the_stages_give_and_tracks_the_person() {
     let settings = BodySettings::default();
     let model = BodyModel::default();
     let mut pipeline = BodyPipeline::new(
-        KeypointPipeline {
-            detector: detector(),
-            estimator: estimator(),
-        },
+        KeypointPipeline::new(detector(), estimator()),
         model.clone(),
         settings.clone(),
     )

@@ -23,10 +23,7 @@ fn errors<S: DepthSampler, F: KeypointFuser>(s: S, f: F, frames: usize) -> Out<[
         decode: Default::default(),
     };
     let estimator = KeypointEstimator::new(scene.cameras.len(), Default::default(), s, f)?;
-    let stages = KeypointPipeline {
-        detector,
-        estimator,
-    };
+    let stages = KeypointPipeline::new(detector, estimator);
     let mut pipeline = BodyPipeline::new(stages, BodyModel::default(), Default::default())?;
     let (mut cell, mut fused, mut tree) = (Cell::new(&scene, 4)?, Vec::new(), Vec::new());
     for _ in 0..frames {

@@ -507,27 +507,129 @@ pub fn keypart_confidence(detections: &Detections2D, part: Keypart) -> f64 {
         .fold(0.0, f64::max)
 }
 
-/// A detector in front of an estimator: frames in, fused keypoints out.
+/// The seam between the detector and the estimator: the pose each camera is seen from this
+/// frame. The paper trusts the reported pose (the encoders, the calibration:
+/// [`ReportedPose`]); [`PointingRefinement`](crate::pointing::PointingRefinement) corrects
+/// it against the cell's static geometry first.
+pub trait ViewPose {
+    /// Per frame, the camera to use instead of its reported `frame.camera` (`None`: the
+    /// reported one; a shorter list leaves the rest reported). A camera it cannot place
+    /// keeps its reported pose: a refinement is optional, never a failed frame.
+    fn cameras(&mut self, frames: &[RgbdFrame]) -> Vec<Option<Camera>>;
+}
+
+/// Every camera as reported (the paper's).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ReportedPose;
+
+impl ViewPose for ReportedPose {
+    fn cameras(&mut self, _: &[RgbdFrame]) -> Vec<Option<Camera>> {
+        Vec::new()
+    }
+}
+
+/// `None` trusts the reported poses; `Some` asks the pose stage it holds.
+impl<P: ViewPose> ViewPose for Option<P> {
+    fn cameras(&mut self, frames: &[RgbdFrame]) -> Vec<Option<Camera>> {
+        self.as_mut().map_or_else(Vec::new, |p| p.cameras(frames))
+    }
+}
+
+/// A detector in front of an estimator, with the camera poses between them: frames in,
+/// fused keypoints out.
 #[derive(Debug, Clone)]
-pub struct KeypointPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion> {
+pub struct KeypointPipeline<D, S = DiscMean, F = ConfidenceWeightedFusion, P = ReportedPose> {
     /// The 2D detector, shared by all cameras.
     pub detector: D,
     /// The estimator.
     pub estimator: KeypointEstimator<S, F>,
+    /// The pose each camera is seen from (the reported one by default).
+    pub pose: P,
+}
+
+/// What [`KeypointPipeline::process`] gives for one frame of every camera.
+#[derive(Debug, Clone)]
+pub struct KeypointOutput {
+    /// Per camera, the 2D detections.
+    pub detections: Vec<Detections2D>,
+    /// Per camera, the pose stage's camera (`None`: the frame's reported one).
+    pub cameras: Vec<Option<Camera>>,
+    /// The fused keypoints.
+    pub keypoints: KeypointFrame,
+    /// Seconds the detector took over all cameras (a network's share of the latency).
+    pub detector_seconds: f64,
+}
+
+impl KeypointOutput {
+    /// The views the estimator saw: each frame's depth and detections, from the pose
+    /// stage's camera where it gave one (pairs up to the shorter list, as
+    /// [`camera_views`]).
+    pub fn views<'a>(&'a self, frames: &'a [RgbdFrame]) -> Vec<CameraView<'a>> {
+        posed_views(frames, &self.detections, &self.cameras)
+    }
+}
+
+/// [`camera_views`] with `cameras[i]` in place of frame `i`'s reported camera where given.
+fn posed_views<'a>(
+    frames: &'a [RgbdFrame],
+    detections: &'a [Detections2D],
+    cameras: &'a [Option<Camera>],
+) -> Vec<CameraView<'a>> {
+    frames
+        .iter()
+        .zip(detections)
+        .enumerate()
+        .map(|(i, (f, d))| CameraView {
+            camera: cameras.get(i).and_then(Option::as_ref).unwrap_or(&f.camera),
+            depth: &f.depth,
+            detections: d,
+        })
+        .collect()
 }
 
 impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser> KeypointPipeline<D, S, F> {
-    /// Runs the detector on every frame, then the estimator. Returns the detections too.
-    pub fn process(&mut self, frames: &[RgbdFrame]) -> Result<(Vec<Detections2D>, KeypointFrame)> {
+    /// The detector and the estimator, the cameras as reported.
+    pub fn new(detector: D, estimator: KeypointEstimator<S, F>) -> Self {
+        KeypointPipeline {
+            detector,
+            estimator,
+            pose: ReportedPose,
+        }
+    }
+}
+
+impl<D: KeypointDetector, S: DepthSampler, F: KeypointFuser, P: ViewPose>
+    KeypointPipeline<D, S, F, P>
+{
+    /// The same stages with `pose` placing the cameras.
+    pub fn with_pose<Q: ViewPose>(self, pose: Q) -> KeypointPipeline<D, S, F, Q> {
+        KeypointPipeline {
+            detector: self.detector,
+            estimator: self.estimator,
+            pose,
+        }
+    }
+
+    /// Runs the detector on every frame, the pose stage, then the estimator on the views
+    /// from the cameras it gave. Errors as the detector and the estimator do.
+    pub fn process(&mut self, frames: &[RgbdFrame]) -> Result<KeypointOutput> {
+        let t0 = std::time::Instant::now();
         let detections = frames
             .iter()
             .enumerate()
             .map(|(i, f)| self.detector.detect(i, f))
             .collect::<Result<Vec<_>>>()?;
+        let detector_seconds = t0.elapsed().as_secs_f64();
+        let cameras = self.pose.cameras(frames);
         let keypoints = self
             .estimator
-            .estimate(&camera_views(frames, &detections))?;
-        Ok((detections, keypoints))
+            .estimate(&posed_views(frames, &detections, &cameras))?;
+        Ok(KeypointOutput {
+            detections,
+            cameras,
+            keypoints,
+            detector_seconds,
+        })
     }
 }
 

@@ -32,6 +32,8 @@ use serde::{Deserialize, Serialize};
 use crate::camera::Camera;
 use crate::cloud::BackgroundBox;
 use crate::depth::DepthImage;
+use crate::keypoints::detector::RgbdFrame;
+use crate::keypoints::estimator::ViewPose;
 use hct_geom::error::{HctError, Result};
 
 /// The cell's static geometry, in the world frame.
@@ -632,6 +634,59 @@ impl PointingTracker {
     }
 }
 
+/// A [`PointingTracker`] as the keypoint pipeline's pose stage ([`ViewPose`]): the cameras
+/// it is told to refine get the tracker's camera when it refined one; every other camera,
+/// and one whose refinement failed or was not [`PointingStatus::Refined`], keeps its
+/// reported pose.
+#[derive(Debug, Clone)]
+pub struct PointingRefinement {
+    /// The tracker.
+    pub tracker: PointingTracker,
+    /// Per camera, whether it is refined (one past the list's end is not): a servo's
+    /// pointing drifts, a calibrated fixed camera's need not.
+    pub refine: Vec<bool>,
+    /// Per camera, the last frame's outcome (`None`: not refined).
+    pub outcomes: Vec<Option<Result<PointingFix>>>,
+}
+
+impl PointingRefinement {
+    /// Refines the cameras `refine` marks with `tracker`.
+    pub fn new(tracker: PointingTracker, refine: Vec<bool>) -> Self {
+        PointingRefinement {
+            tracker,
+            refine,
+            outcomes: Vec::new(),
+        }
+    }
+
+    /// Camera `index`'s fix of the last frame, when it was refined.
+    pub fn refined(&self, index: usize) -> Option<&PointingFix> {
+        match self.outcomes.get(index) {
+            Some(Some(Ok(fix))) if fix.status == PointingStatus::Refined => Some(fix),
+            _ => None,
+        }
+    }
+}
+
+impl ViewPose for PointingRefinement {
+    fn cameras(&mut self, frames: &[RgbdFrame]) -> Vec<Option<Camera>> {
+        self.outcomes = frames
+            .iter()
+            .enumerate()
+            .map(|(i, f)| {
+                self.refine
+                    .get(i)
+                    .copied()
+                    .unwrap_or(false)
+                    .then(|| self.tracker.camera(i, &f.camera, &f.depth))
+            })
+            .collect();
+        (0..frames.len())
+            .map(|i| self.refined(i).map(|fix| fix.camera.clone()))
+            .collect()
+    }
+}
+
 #[cfg(test)]
 #[allow(clippy::unwrap_used)]
 mod tests {
@@ -1038,5 +1093,85 @@ mod tests {
             boxes: Vec::new(),
         };
         assert!(refine_pointing(&reported, &empty, &inverted, &Default::default()).is_err());
+    }
+
+    #[test]
+    fn the_refinement_stage_places_only_the_cameras_it_refines() {
+        use crate::keypoints::estimator::{KeypointOutput, ViewPose};
+        use crate::keypoints::heatmap::{Detections2D, Keypoint2D};
+        let scene = scene();
+        let settings = PointingSettings {
+            stride: 4,
+            ..Default::default()
+        };
+        let reported = camera(Vector3::zeros());
+        let actual = camera(Vector3::new(0.015, -0.01, 0.0));
+        let k = reported.intrinsics();
+        let frame = |depth: DepthImage| RgbdFrame {
+            camera: reported.clone(),
+            color: None,
+            depth,
+            timestamp: 0.0,
+        };
+        let seen = render(&actual, &scene);
+        let frames = [
+            frame(seen.clone()),                                        // refined
+            frame(seen.clone()),                                        // not asked to
+            frame(DepthImage::filled(k.width, k.height, 0.0).unwrap()), // nothing to fit
+            frame(DepthImage::filled(4, 4, 1.0).unwrap()),              // bad depth: an Err
+            frame(seen),                                                // past the list
+        ];
+        let mut stage = PointingRefinement::new(
+            PointingTracker::new(scene, settings).unwrap(),
+            vec![true, false, true, true],
+        );
+        let cameras = stage.cameras(&frames);
+        assert_eq!(cameras.len(), 5);
+        let fixed = cameras[0].as_ref().expect("camera 0 refined");
+        let off = (fixed.pose().rotation.inverse() * actual.pose().rotation).angle();
+        assert!(off < 0.1f64.to_radians(), "{:.3}°", off.to_degrees());
+        assert!(cameras[1..].iter().all(Option::is_none));
+        assert!(stage.outcomes[1].is_none() && stage.outcomes[4].is_none());
+        assert!(matches!(
+            &stage.outcomes[2],
+            Some(Ok(PointingFix {
+                status: PointingStatus::TooFewPoints,
+                ..
+            }))
+        ));
+        assert!(matches!(stage.outcomes[3], Some(Err(_))));
+        assert_eq!(stage.refined(0).map(|f| &f.camera), Some(fixed));
+        assert!(stage.refined(2).is_none() && stage.refined(9).is_none());
+        // The views the estimator gets: camera 0 from the fix, the rest as reported.
+        let none = Detections2D::new(
+            [Keypoint2D {
+                pixel: nalgebra::Point2::new(0.0, 0.0),
+                confidence: 0.0,
+            }; crate::body::Keypoint::COUNT],
+        )
+        .unwrap();
+        let estimator = crate::keypoints::estimator::KeypointEstimator::paper(5).unwrap();
+        let mut out_cameras = cameras.clone();
+        out_cameras.truncate(1);
+        let out = KeypointOutput {
+            detections: vec![none.clone(); 5],
+            cameras: out_cameras,
+            keypoints: {
+                // Any frame will do for the keypoints (nothing detected): five of the
+                // right size.
+                let good: Vec<RgbdFrame> = (0..5).map(|_| frames[0].clone()).collect();
+                let d = vec![none; 5];
+                let mut e = estimator;
+                e.estimate(&crate::keypoints::estimator::camera_views(&good, &d))
+                    .unwrap()
+            },
+            detector_seconds: 0.0,
+        };
+        let views = out.views(&frames);
+        assert_eq!(views.len(), 5);
+        assert_eq!(views[0].camera, fixed);
+        assert!(views[1..].iter().all(|v| *v.camera == reported));
+        // No stage, or the reported poses: nothing replaced.
+        assert!(None::<PointingRefinement>.cameras(&frames).is_empty());
     }
 }

@@ -261,65 +261,27 @@ impl Planner for RrtConnect {
                 stats,
             })
         };
-        stats.state_checks += 1;
-        if !v.state.is_valid(&problem.start) {
-            return done(PlanStatus::InvalidStart, Vec::new(), stats);
-        }
-        let goals: Vec<&Vec<f64>> = problem
-            .goals
-            .iter()
-            .filter(|g| {
-                stats.state_checks += 1;
-                v.state.is_valid(g)
-            })
-            .collect();
-        if goals.is_empty() {
-            return done(PlanStatus::InvalidGoal, Vec::new(), stats);
-        }
-        let diag = problem
-            .bounds
-            .iter()
-            .map(|(lo, hi)| (hi - lo) * (hi - lo))
-            .sum::<f64>()
-            .sqrt();
-        let range = if p.range > 0.0 {
-            p.range
-        } else {
-            0.2 * diag.max(1e-9)
+        let goals = match valid_roots(problem, v, &mut stats) {
+            Ok(goals) => goals,
+            Err(status) => return done(status, Vec::new(), stats),
         };
         // A direct connection first: many queries need nothing else.
-        for g in &goals {
-            if v.motion.is_valid_motion(&problem.start, g) {
-                let path = vec![problem.start.clone(), g.to_vec()];
-                stats.raw_length = path_length(&path);
-                stats.length = stats.raw_length;
-                return done(PlanStatus::ExactSolution, path, stats);
-            }
+        if let Some(path) = direct(problem, &goals, v) {
+            stats.raw_length = path_length(&path);
+            stats.length = stats.raw_length;
+            return done(PlanStatus::ExactSolution, path, stats);
         }
-        let mut best: Option<Vec<Vec<f64>>> = None;
-        let mut seeds = SplitMix64::new(p.seed);
-        for k in 0..p.best_of.max(1) {
-            let seed = if k == 0 { p.seed } else { seeds.next_u64() };
-            let solved = best.is_some();
-            let clock = Clock {
-                started,
-                solved,
-                motion_checks: &counted.checks,
-            };
-            let found = search(problem, &goals, v, stop, range, seed, p, &clock, &mut stats);
-            match found {
-                Some(path) => {
-                    if best
-                        .as_ref()
-                        .is_none_or(|b| path_length(&path) < path_length(b))
-                    {
-                        best = Some(path);
-                    }
-                }
-                None => break,
-            }
-        }
-        let Some(path) = best else {
+        let searches = Searches {
+            problem,
+            goals: &goals,
+            v,
+            stop,
+            range: extension_range(problem, p.range),
+            params: p,
+            started,
+            motion_checks: &counted.checks,
+        };
+        let Some(path) = searches.best(&mut stats) else {
             return done(PlanStatus::Timeout, Vec::new(), stats);
         };
         stats.length = path_length(&path);
@@ -366,6 +328,102 @@ impl Clock<'_> {
             started: self.started,
             solved: self.solved,
         }
+    }
+}
+
+/// The valid goals, or the status that ends the query: an invalid start, no valid goal.
+fn valid_roots<'p>(
+    problem: &'p Problem,
+    v: &Validity<'_>,
+    stats: &mut PlanStats,
+) -> std::result::Result<Vec<&'p Vec<f64>>, PlanStatus> {
+    stats.state_checks += 1;
+    if !v.state.is_valid(&problem.start) {
+        return Err(PlanStatus::InvalidStart);
+    }
+    let goals: Vec<&Vec<f64>> = problem
+        .goals
+        .iter()
+        .filter(|g| {
+            stats.state_checks += 1;
+            v.state.is_valid(g)
+        })
+        .collect();
+    if goals.is_empty() {
+        return Err(PlanStatus::InvalidGoal);
+    }
+    Ok(goals)
+}
+
+/// The straight motion from the start to the first goal it reaches validly.
+fn direct(problem: &Problem, goals: &[&Vec<f64>], v: &Validity<'_>) -> Option<Vec<Vec<f64>>> {
+    goals
+        .iter()
+        .find(|g| v.motion.is_valid_motion(&problem.start, g))
+        .map(|g| vec![problem.start.clone(), g.to_vec()])
+}
+
+/// The extension step: `range`, or 0.2 × the bounds' diagonal when it is 0.
+fn extension_range(problem: &Problem, range: f64) -> f64 {
+    if range > 0.0 {
+        return range;
+    }
+    let diag = problem
+        .bounds
+        .iter()
+        .map(|(lo, hi)| (hi - lo) * (hi - lo))
+        .sum::<f64>()
+        .sqrt();
+    0.2 * diag.max(1e-9)
+}
+
+/// `best_of` searches of one query and what they share.
+struct Searches<'a> {
+    problem: &'a Problem,
+    goals: &'a [&'a Vec<f64>],
+    v: &'a Validity<'a>,
+    stop: &'a dyn Termination,
+    range: f64,
+    params: RrtConnectParams,
+    started: Instant,
+    motion_checks: &'a Cell<u64>,
+}
+
+impl Searches<'_> {
+    /// The shortest shortcut path of the searches that finish (the first seeded by
+    /// `seed`, the others by seeds drawn from it); `None` when the first does not.
+    fn best(&self, stats: &mut PlanStats) -> Option<Vec<Vec<f64>>> {
+        let p = self.params;
+        let mut best: Option<Vec<Vec<f64>>> = None;
+        let mut seeds = SplitMix64::new(p.seed);
+        for k in 0..p.best_of.max(1) {
+            let seed = if k == 0 { p.seed } else { seeds.next_u64() };
+            let clock = Clock {
+                started: self.started,
+                solved: best.is_some(),
+                motion_checks: self.motion_checks,
+            };
+            let Some(path) = search(
+                self.problem,
+                self.goals,
+                self.v,
+                self.stop,
+                self.range,
+                seed,
+                p,
+                &clock,
+                stats,
+            ) else {
+                break;
+            };
+            if best
+                .as_ref()
+                .is_none_or(|b| path_length(&path) < path_length(b))
+            {
+                best = Some(path);
+            }
+        }
+        best
     }
 }
 

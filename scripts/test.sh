@@ -72,7 +72,7 @@ cargo run --release --locked -q -p hct-plan --example user_planner >/dev/null
 cargo run --release --locked -q -p hct-plan --example jaka_plan -- --seed 3 >/dev/null
 cargo run --release --locked -q -p hct-user >/dev/null
 cargo run --release --locked -q -p hct-control --example avoid_box >/dev/null
-cargo run --release --locked -q -p hct-bench --example occupancy -- --reps 1 >/dev/null
+cargo run --release --locked -q -p hct-bench --example occupancy_bench -- --reps 1 >/dev/null
 cargo run --release --locked -q -p hct-bench --example mbm -- --robot panda --per-family 1 --seconds 0.2 >/dev/null
 # The bench examples parse with clap, as the CLI does: a misspelt flag or an unknown planner
 # is an error before any work starts (issue 18).

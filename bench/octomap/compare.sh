@@ -9,12 +9,12 @@ res="${1:-0.02}"
 [ -f /usr/include/octomap/octomap.h ] || { echo "liboctomap-dev is not installed (apt-get install liboctomap-dev)" >&2; exit 2; }
 mkdir -p bench/out
 g++ -O2 -std=c++17 -o bench/out/octomap_insert bench/octomap/octomap_insert.cpp -loctomap -loctomath
-cargo build --release -q -p hct-bench --example occupancy
-hct=$(./target/release/examples/occupancy --resolution "$res" | head -1)
+cargo build --release -q -p hct-bench --example occupancy_bench
+hct=$(./target/release/examples/occupancy_bench --resolution "$res" | head -1)
 echo "hct:     $hct"
 om=$(./bench/out/octomap_insert bench/out/occupancy_cloud.bin "$res" bench/out/octomap_occupied.bin 5)
 echo "octomap: $om"
-./target/release/examples/occupancy --resolution "$res" --reps 1 --compare bench/out/octomap_occupied.bin | tail -1
+./target/release/examples/occupancy_bench --resolution "$res" --reps 1 --compare bench/out/octomap_occupied.bin | tail -1
 python3 - "$hct" "$om" <<'PY'
 import json, sys
 h, o = json.loads(sys.argv[1]), json.loads(sys.argv[2])

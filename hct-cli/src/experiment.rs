@@ -52,8 +52,9 @@ pub struct TrialOptions {
     /// sets itself.
     pub settings: Box<RunSettings>,
     /// Mask keypoints below this detector confidence come from the previous estimate (see
-    /// [`BodySettings::prior_below_confidence`]); `None` runs Eq. 12 as written
-    /// (`hct --paper-masks`).
+    /// [`BodySettings::prior_below_confidence`]) unless the settings' `[body]` table names
+    /// its own; `None` runs Eq. 12 as written whatever the table says (`hct
+    /// --paper-masks`).
     pub prior_below_confidence: Option<f64>,
     /// Lift keypoints to the joints, a limb radius past the surface the depth reads
     /// ([`KeypointEstimator::with_surface_depths`]); `false` is Eq. 7 as written
@@ -534,7 +535,11 @@ impl Perception {
         let (lo, hi) = (scene.cell.workspace_min, scene.cell.workspace_max);
         let base = options.settings.body.clone();
         let mut settings = BodySettings {
-            prior_below_confidence: options.prior_below_confidence,
+            // The table's own threshold wins over the run's default; `--paper-masks`
+            // (`None`) over both.
+            prior_below_confidence: options
+                .prior_below_confidence
+                .map(|d| base.prior_below_confidence.unwrap_or(d)),
             ..base
         };
         if !options.refine {

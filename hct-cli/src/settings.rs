@@ -5,8 +5,8 @@
 //!
 //! A few values are the experiment's own and replace the file's: the body estimate's
 //! workspace, background boxes and floor come from the scene ([`Perception::trial_settings`]),
-//! its `prior_below_confidence` from the command line's (`--paper-masks` turns it off; 0.1
-//! otherwise) and `refine.iterations` is 0 with `--no-refine`; the controller's reaction
+//! its `prior_below_confidence` is 0.1 unless the `[body]` table names one (`--paper-masks`
+//! turns it off whatever the table says) and `refine.iterations` is 0 with `--no-refine`; the controller's reaction
 //! time is the loop's frame period plus its latency budget; the planner's seed is the
 //! trial's. `results.json` records the file's settings as read. (JSON has no infinity: a
 //! setting that is infinite is recorded as `null`.)

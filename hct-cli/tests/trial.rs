@@ -188,3 +188,18 @@ fn the_report_shows_the_errors_over_time_and_the_worst_and_typical_frames() {
     }
     std::fs::remove_dir_all(&dir).unwrap();
 }
+
+/// The mask prior's threshold: the run's 0.1 by default, a `[body]` table's own when it
+/// names one, none with `--paper-masks` whatever the table says.
+#[test]
+fn the_body_tables_mask_prior_is_used_and_paper_masks_win() {
+    use hct_cli::experiment::{Perception, TrialOptions};
+    let scene = short(0);
+    let mut options = TrialOptions::default();
+    let used = |o: &TrialOptions| Perception::trial_settings(&scene, o).prior_below_confidence;
+    assert_eq!(used(&options), Some(0.1));
+    options.settings.body.prior_below_confidence = Some(0.3);
+    assert_eq!(used(&options), Some(0.3));
+    options.prior_below_confidence = None;
+    assert_eq!(used(&options), None);
+}

@@ -10,7 +10,7 @@
 //! and prints how many cells the two maps share.
 //!
 //! ```text
-//! cargo run --release -p hct-bench --example occupancy -- [--resolution 0.02] [--reps 7] [--compare FILE]
+//! cargo run --release -p hct-bench --example occupancy_bench -- [--resolution 0.02] [--reps 7] [--compare FILE]
 //! ```
 #![allow(clippy::unwrap_used, clippy::expect_used, clippy::panic, missing_docs)]
 

@@ -495,12 +495,19 @@ fn label_and_extract<S: DepthSampler>(
         }
         let k = view.camera.intrinsics();
         let img = LabelImage::draw_reusing(k.width, k.height, &traps, spare_images.next())?;
+        let farthest = ck
+            .lifted
+            .iter()
+            .flatten()
+            .map(|p| p.z)
+            .filter(|z| z.is_finite())
+            .reduce(f64::max);
         extract_clouds_strided(
             view.camera,
             view.depth,
             &img,
             settings.depth_range,
-            settings.preprocess.pixel_stride,
+            settings.preprocess.stride_for((k.fx, k.fy), farthest),
             raw,
         )?;
         labels.push(img);

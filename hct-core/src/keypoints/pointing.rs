@@ -207,6 +207,12 @@ fn rotated_box_distance(b: &BackgroundBox, s: f64, c: f64, p: &Point3<f64>) -> f
     hct_geom::query::point_box_signed_distance(&q, &b.half).abs()
 }
 
+/// Gauss–Newton iterations of a fit that see every grid pixel: the last ones.
+const FULL_ITERATIONS: usize = 2;
+
+/// The earlier iterations use every this-many-th grid pixel.
+const COARSE_EVERY: usize = 4;
+
 /// Settings of [`refine_pointing`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -229,8 +235,15 @@ pub struct PointingSettings {
     pub prior: f64,
     /// The largest correction accepted, radians.
     pub max_correction: f64,
-    /// Gauss–Newton iterations.
+    /// Gauss–Newton iterations, at most.
     pub iterations: usize,
+    /// The iterations stop after a step shorter than this, radians (1e-7). They converge
+    /// linearly, about fourfold per step: on the avoidance cell 1834 of 1993 fits ran all
+    /// six, the last steps 1e-5–6e-5 rad. Measured 2026-12-25, 1e-4 instead saved at most
+    /// 0.9 ms of perception per cycle (within the machine's noise, `hct avoid`) and left the
+    /// paper scenes' pointing medians 0.01° worse (0.073–0.111° → 0.083–0.123°
+    /// multi-active, `hct recognise --system multi-active --system single-active`).
+    pub tolerance: f64,
     /// The fewest pixels a refinement needs.
     pub min_points: usize,
     /// The smallest eigenvalue of the data's normal matrix per pixel, m² per rad² (below it
@@ -248,6 +261,7 @@ impl Default for PointingSettings {
             prior: 3f64.to_radians(),
             max_correction: 5f64.to_radians(),
             iterations: 6,
+            tolerance: 1e-7,
             min_points: 200,
             min_information: 0.01,
         }
@@ -276,11 +290,13 @@ impl PointingSettings {
                 return bad(name, format!("must be finite and > 0, got {v}"));
             }
         }
-        if !(self.depth_noise.is_finite() && self.depth_noise >= 0.0) {
-            return bad(
-                "pointing.depth_noise",
-                format!("must be finite and >= 0, got {}", self.depth_noise),
-            );
+        for (name, v) in [
+            ("pointing.depth_noise", self.depth_noise),
+            ("pointing.tolerance", self.tolerance),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, format!("must be finite and >= 0, got {v}"));
+            }
         }
         Ok(())
     }
@@ -434,7 +450,18 @@ fn fit_from(
     let prior = 1.0 / (settings.prior * settings.prior);
     let mut w = start;
     let mut info = Matrix3::zeros();
-    for _ in 0..settings.iterations {
+    // All but the last FULL_ITERATIONS on every COARSE_EVERY-th pixel, their sums scaled
+    // up to all of them (the prior keeps its weight): the early steps only need to get
+    // near, the last ones see every pixel (and give `info`).
+    let coarse_until = settings.iterations.saturating_sub(FULL_ITERATIONS);
+    let mut iteration = 0;
+    while iteration < settings.iterations {
+        let coarse = iteration < coarse_until;
+        let (every, scale_up) = if coarse {
+            (COARSE_EVERY, COARSE_EVERY as f64)
+        } else {
+            (1, 1.0)
+        };
         let mut jtj = Matrix3::zeros();
         let mut jtr = Vector3::zeros();
         let (rot, shift) = frame(&w);
@@ -442,7 +469,7 @@ fn fit_from(
         // In scaled residuals r/σ, the Huber threshold at 1σ; `info` in metres (the
         // conditioning test's units), the normal equations scaled.
         let mut metric = Matrix3::zeros();
-        for (p, sc) in &pts {
+        for (p, sc) in pts.iter().step_by(every) {
             // x(w) = R₀ exp(w) p + t: dx/dw = −R [p]× J_r(w), so the residual's gradient
             // is J_r(w)ᵀ (p × Rᵀ n) with n the nearest surface's normal at x.
             let (r, n) = distance_gradient(&Point3::from(rot * p.coords + shift));
@@ -453,10 +480,10 @@ fn fit_from(
             jtj += weight * g * g.transpose();
             jtr += weight * g * r;
         }
-        info = metric;
+        info = metric * scale_up;
         // The prior in scaled residual units: weighted as one pixel at the threshold.
-        let a = jtj + Matrix3::identity() * prior;
-        let b = jtr + w * prior;
+        let a = jtj * scale_up + Matrix3::identity() * prior;
+        let b = jtr * scale_up + w * prior;
         let Some(step) = a.lu().solve(&(-b)) else {
             return Ok((
                 keep(PointingStatus::IllConditioned, n, (before, before)),
@@ -467,8 +494,13 @@ fn fit_from(
             first = step.norm();
         }
         w += step;
-        if step.norm() < 1e-7 {
-            break;
+        iteration += 1;
+        if step.norm() < settings.tolerance {
+            if !coarse {
+                break;
+            }
+            // Near enough on the coarse grid: on to the full one.
+            iteration = iteration.max(coarse_until);
         }
     }
     if !info.iter().all(|x| x.is_finite()) {
@@ -999,6 +1031,14 @@ mod tests {
             ..settings
         };
         assert!(bad.validate().is_err());
+        for tolerance in [-1e-4, f64::NAN] {
+            assert!(PointingSettings {
+                tolerance,
+                ..settings
+            }
+            .validate()
+            .is_err());
+        }
     }
 
     #[test]

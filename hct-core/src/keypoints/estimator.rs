@@ -639,13 +639,5 @@ pub fn camera_views<'a>(
     frames: &'a [RgbdFrame],
     detections: &'a [Detections2D],
 ) -> Vec<CameraView<'a>> {
-    frames
-        .iter()
-        .zip(detections)
-        .map(|(f, d)| CameraView {
-            camera: &f.camera,
-            depth: &f.depth,
-            detections: d,
-        })
-        .collect()
+    posed_views(frames, detections, &[])
 }
